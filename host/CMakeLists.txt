@@ -1,0 +1,11 @@
+# SPDX-License-Identifier: MIT
+file(GLOB_RECURSE NKD_CORE_SOURCES CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/src/*.cpp)
+add_library(nkd_core STATIC ${NKD_CORE_SOURCES})
+add_library(nkd::core ALIAS nkd_core)
+target_include_directories(nkd_core PUBLIC ${CMAKE_CURRENT_SOURCE_DIR}/include)
+target_compile_features(nkd_core PUBLIC cxx_std_17)
+target_link_libraries(nkd_core PUBLIC glm::glm Threads::Threads PRIVATE TinyGLTF::TinyGLTF nlohmann_json::nlohmann_json nkd_warnings)
+target_include_directories(nkd_core SYSTEM PRIVATE /usr/include/stb)
+
+add_executable(nkd cli/nkd_main.cpp)
+target_link_libraries(nkd PRIVATE nkd_core nlohmann_json::nlohmann_json nkd_warnings)

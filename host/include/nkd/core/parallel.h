@@ -1,0 +1,21 @@
+// SPDX-License-Identifier: MIT
+// Minimal fork-join helpers. Results never depend on the thread count: work is split into
+// fixed chunks and every output slot is written by exactly one task.
+#pragma once
+#include <cstddef>
+#include <functional>
+
+namespace nkd {
+
+/// Threads used by parallel loops: NKD_THREADS if set, else the hardware concurrency.
+int thread_count();
+/// Overrides thread_count() (0 restores the default).
+void set_thread_count(int n);
+
+/// Runs body(begin, end) over [0, n) in chunks of at least `grain`, on up to thread_count() threads.
+void parallel_for(size_t n, size_t grain, const std::function<void(size_t, size_t)>& body);
+
+/// Runs a and b, b possibly on another thread when `fork` is true and a thread is free.
+void fork_join(bool fork, const std::function<void()>& a, const std::function<void()>& b);
+
+}  // namespace nkd

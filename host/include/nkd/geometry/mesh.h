@@ -1,0 +1,45 @@
+// SPDX-License-Identifier: MIT
+// Triangle meshes and point sets, the two kinds of primitive the builders take.
+#pragma once
+#include <cstdint>
+#include <string>
+#include <vector>
+
+#include "nkd/core/bbox.h"
+
+namespace nkd {
+
+/// A triangle soup in world space: positions plus triangles indexing them.
+struct Mesh {
+  std::vector<Vec3> positions;
+  std::vector<UVec3> triangles;
+
+  size_t triangle_count() const { return triangles.size(); }
+  Vec3 vertex(size_t tri, int k) const { return positions[triangles[tri][k]]; }
+  Bounds triangle_bounds(size_t tri) const {
+    Bounds b;
+    for (int k = 0; k < 3; ++k) b.grow(vertex(tri, k));
+    return b;
+  }
+  Bounds bounds() const;
+  /// Twice the area of triangle `tri`, in double.
+  double double_area(size_t tri) const;
+};
+
+/// Bounds of a point set (empty box for no points).
+Bounds bounds_of(const std::vector<Vec3>& points);
+
+/// What validation found: counts of what was rejected or dropped.
+struct MeshReport {
+  size_t input_triangles = 0;
+  size_t zero_area_dropped = 0;   ///< triangles of zero area (repeated or collinear vertices)
+  size_t non_triangle_skipped = 0;  ///< primitives of mode points/lines, skipped
+};
+
+/// Throws InputError(path) naming the count and first index of non-finite coordinates.
+void validate_points(const std::vector<Vec3>& points, const std::string& path);
+
+/// Drops zero-area triangles in place and counts them; non-finite vertices are an InputError.
+void validate_mesh(Mesh& mesh, const std::string& path, MeshReport& report);
+
+}  // namespace nkd

@@ -1,0 +1,79 @@
+// SPDX-License-Identifier: MIT
+// Greedy (locally optimal) k-d tree builders with the SAH or VVH cost (paper §2, §6.3 baseline):
+//  - exact for points: every point coordinate on every axis is a candidate, on both sides of the
+//    point (pos = v puts the point right, pos = nextafter(v) puts it left), found by presorting once
+//    and sweeping, with stable partitions keeping the order: O(N log N) per level;
+//  - exact for triangles: events at the node-clipped bounds ("perfect splits", Wald & Havran),
+//    sorted per node;
+//  - binned (12..256 bins per axis over the node box) for both.
+// Termination by cost (a split must cost less than the leaf), maximum depth and minimum leaf size.
+// A top-tree mode stops at a given depth and can force complete trees. Subtrees build in parallel;
+// the result never depends on the thread count.
+#pragma once
+#include <cstdint>
+#include <vector>
+
+#include "nkd/kdtree/cost.h"
+
+namespace nkd {
+
+enum class SplitSearch { kExact, kBinned };
+
+struct GreedyOptions {
+  SplitSearch search = SplitSearch::kExact;
+  int bins = 32;              ///< binned search: bins per axis (12..256)
+  int max_depth = 48;         ///< no leaf below this depth
+  uint32_t min_leaf = 1;      ///< a node with at most this many primitives is a leaf
+  bool cost_termination = true;  ///< leaf when no split costs less than the leaf
+  bool complete = false;      ///< split every non-empty node down to max_depth (top-tree mode)
+  bool presorted = true;      ///< exact point search by presorting; false: per-node sort (slow twin)
+};
+
+/// One candidate split and its cost (Eq. 4 with leaf children).
+struct SplitChoice {
+  int axis = -1;  ///< -1: no valid candidate
+  float pos = 0;
+  double cost = 0;
+  uint32_t nl = 0, nr = 0;
+  bool valid() const { return axis >= 0; }
+};
+
+/// Exact tree over all `points` in their bounds.
+KdTree build_greedy_points(const std::vector<Vec3>& points, const CostParams& cost, const GreedyOptions& opt);
+
+/// Subtree over points[ids[i]] inside `box`, costs resolved by `cm` (r of the whole scene).
+/// prim_indices hold the ids. Used to expand the leaves of a top tree.
+KdTree build_greedy_points(const std::vector<Vec3>& points, const std::vector<uint32_t>& ids, const Bounds& box,
+                           const CostModel& cm, const GreedyOptions& opt);
+
+/// Tree over all triangles of `mesh` in its bounds.
+KdTree build_greedy_triangles(const Mesh& mesh, const CostParams& cost, const GreedyOptions& opt);
+
+/// Subtree over mesh triangles `ids` clipped to `box`.
+KdTree build_greedy_triangles(const Mesh& mesh, const std::vector<uint32_t>& ids, const Bounds& box,
+                              const CostModel& cm, const GreedyOptions& opt);
+
+/// Best exact split of primitives with per-axis bounds lo[a][i], hi[a][i] inside `box`
+/// (points: lo = hi). `axis_mask` bit a enables axis a. The sweep every exact builder uses.
+SplitChoice best_split_exact(const std::vector<float> lo[3], const std::vector<float> hi[3], const Bounds& box,
+                             const CostModel& cm, int axis_mask = 7);
+
+/// Best binned split, same inputs; candidates are the K-1 inner bin boundaries of each axis.
+SplitChoice best_split_binned(const std::vector<float> lo[3], const std::vector<float> hi[3], const Bounds& box,
+                              const CostModel& cm, int bins, int axis_mask = 7);
+
+/// Counts on each side of (axis, pos) by the layout's rule (kdtree.h), by plain loops.
+void count_sides(const std::vector<float>& lo, const std::vector<float>& hi, float pos, uint32_t& nl, uint32_t& nr);
+
+/// Brute force over the exact candidate set: every lo/hi value v and nextafter(v), counted by
+/// count_sides. The slow twin of best_split_exact for tests.
+SplitChoice best_split_brute_force(const std::vector<float> lo[3], const std::vector<float> hi[3], const Bounds& box,
+                                   const CostModel& cm, int axis_mask = 7);
+
+/// Replaces every leaf of `top` by a greedy subtree over its primitives, built in parallel, with
+/// depth limits counted from the root. `top` must already be populated (populate.h).
+KdTree expand_leaves_points(const KdTree& top, const std::vector<Vec3>& points, const CostModel& cm,
+                            const GreedyOptions& opt);
+KdTree expand_leaves_triangles(const KdTree& top, const Mesh& mesh, const CostModel& cm, const GreedyOptions& opt);
+
+}  // namespace nkd

@@ -1,0 +1,67 @@
+// SPDX-License-Identifier: MIT
+// The recursive tree cost of paper Eq. 4 with the SAH (Eq. 5) or VVH (Eq. 6) weights:
+//   C(leaf) = ci N,  C(inner) = ct + w_L C(L) + w_R C(R),  w = measure(child) / measure(node),
+// measure = surface area (SAH) or volume of the box expanded by r on every side (VVH).
+// r is given in normalised root units (the root's largest extent is 1) and resolved per scene.
+#pragma once
+#include <string>
+#include <vector>
+
+#include "nkd/geometry/mesh.h"
+#include "nkd/kdtree/kdtree.h"
+
+namespace nkd {
+
+enum class CostKind { kSah, kVvh };
+
+/// Cost parameters; defaults are the paper's (§6.3, §6.4).
+struct CostParams {
+  CostKind kind = CostKind::kVvh;
+  double cost_traversal = 1.2;  ///< ct
+  double cost_intersect = 1.0;  ///< ci
+  double radius = 1e-4;         ///< r of Eq. 6, in normalised root units (VVH only)
+};
+
+const char* to_string(CostKind k);
+CostKind parse_cost_kind(const std::string& s);
+
+/// CostParams resolved for one scene: r converted to world units of `root`.
+struct CostModel {
+  CostParams params;
+  double radius_world = 0.0;
+
+  CostModel() = default;
+  CostModel(const CostParams& p, const Bounds& root)
+      : params(p), radius_world(p.radius * double(root.max_extent())) {}
+
+  double measure(const Bounds& b) const {
+    return params.kind == CostKind::kSah ? surface_area(b) : expanded_volume(b, radius_world);
+  }
+  double leaf_cost(double n) const { return params.cost_intersect * n; }
+  /// Cost of splitting `box` at (axis, pos) into leaves of nl and nr primitives.
+  double split_cost(const Bounds& box, double box_measure, int axis, float pos, double nl, double nr) const {
+    double wl = measure_ratio(measure(box.left_of(axis, pos)), box_measure);
+    double wr = measure_ratio(measure(box.right_of(axis, pos)), box_measure);
+    return params.cost_traversal + params.cost_intersect * (wl * nl + wr * nr);
+  }
+};
+
+/// Eq. 4 of a tree as it stands, leaves costing ci * (their primitive count).
+struct TreeCost {
+  double cost = 0;        ///< C(root)
+  double normalised = 0;  ///< C(root) / (ci N): cost relative to the root as a single leaf
+  size_t primitives = 0;  ///< N, distinct primitives
+  size_t references = 0;  ///< primitive references in leaves (> N when triangles straddle)
+};
+
+/// Cost of `tree` from its own leaf counts; `n` is the number of distinct primitives.
+TreeCost tree_cost(const KdTree& tree, const CostModel& cm, size_t n);
+
+/// Cost of the structure of `tree` with `points` distributed through it (they need not be the
+/// points it was built on: this is how a top tree built on samples is scored on every point).
+TreeCost tree_cost_with_points(const KdTree& tree, const CostModel& cm, const std::vector<Vec3>& points);
+
+/// Same for triangles, each counted in every leaf its node-clipped bounds reach.
+TreeCost tree_cost_with_mesh(const KdTree& tree, const CostModel& cm, const Mesh& mesh);
+
+}  // namespace nkd

@@ -1,0 +1,71 @@
+// SPDX-License-Identifier: MIT
+// The hybrid build of the paper end to end, for any top-tree builder: samples -> top tree of depth
+// d on the samples -> populated with every primitive (§4.4) -> each leaf expanded by the greedy
+// builder (§4.5), with the cost and the time of every part. The baseline ("full") is the greedy
+// builder on all primitives.
+#pragma once
+#include <cstdint>
+#include <functional>
+#include <string>
+#include <vector>
+
+#include "nkd/io/gltf.h"
+#include "nkd/kdtree/build_greedy.h"
+
+namespace nkd {
+
+enum class Task { kNn, kRt };
+Task parse_task(const std::string& s);
+const char* to_string(Task t);
+
+/// The default cost of a task: VVH (r = 1e-4) for nearest neighbours, SAH for ray tracing.
+CostParams default_cost(Task t);
+
+/// Builds a top tree from samples in their own box. Signature shared by every top-tree builder
+/// (greedy, binned, oracle, neural), so the pipeline treats them alike.
+using TopBuilder = std::function<KdTree(const std::vector<Vec3>& samples, const Bounds& box, const CostModel& cm, int depth)>;
+
+struct BuildRequest {
+  Task task = Task::kNn;
+  std::string builder = "greedy";  ///< greedy | binned | oracle | full (greedy on all primitives)
+  int depth = -1;                  ///< top-tree depth; -1: task default (nn 5, rt 6; oracle 4)
+  size_t samples = 2048;           ///< M
+  uint64_t seed = 1;
+  size_t nn_points = 1000000;      ///< nn task: area-weighted surface samples that are the primitives
+  int bins = 32;                   ///< binned top builder
+  int oracle_bins = 16;
+  bool complete = false;           ///< force complete top trees
+  bool exact_expansion = true;     ///< expand with exact (true) or 32-bin greedy (false)
+  CostParams cost;                 ///< set from the task by make_request
+};
+
+struct BuildReport {
+  BuildRequest request;
+  size_t primitives = 0;
+  double top_cost_samples = 0;     ///< normalised cost of the top tree on the M samples
+  double top_cost_all = 0;         ///< normalised cost of the top tree populated with all primitives
+  double final_cost = 0;           ///< normalised cost of the expanded tree
+  double final_cost_abs = 0;
+  size_t references = 0;
+  size_t top_nodes = 0, top_leaves = 0, nodes = 0, leaves = 0;
+  int top_depth = 0, depth = 0;
+  double ms_primitives = 0, ms_samples = 0, ms_top = 0, ms_populate = 0, ms_expand = 0;
+  double ms_build() const { return ms_top + ms_populate + ms_expand; }  ///< excluding sampling
+  KdTree tree;
+  KdTree top;
+};
+
+BuildRequest make_request(Task task, const std::string& builder);
+
+/// Top builder by name (greedy, binned, oracle). Throws InvalidArgument for an unknown name.
+TopBuilder top_builder(const BuildRequest& req);
+
+/// Runs the pipeline on a loaded scene. `top` overrides the named builder when set.
+BuildReport run_build(const Scene& scene, const BuildRequest& req, const TopBuilder& top = nullptr);
+
+/// Primitives of the nn task: the scene's area-weighted surface samples (deterministic in seed).
+std::vector<Vec3> nn_primitives(const Scene& scene, const BuildRequest& req);
+/// The M samples a top builder sees.
+std::vector<Vec3> top_samples(const Scene& scene, const std::vector<Vec3>& nn_prims, const BuildRequest& req);
+
+}  // namespace nkd

@@ -1,0 +1,22 @@
+// SPDX-License-Identifier: MIT
+// Hierarchy population (paper §4.4): a tree's splits stay as they are and every primitive is
+// distributed to the leaves it falls in. Valid for any primitive subset because k-d nodes do not
+// overlap, so a top tree inferred on samples can hold the full scene.
+#pragma once
+#include <vector>
+
+#include "nkd/geometry/mesh.h"
+#include "nkd/kdtree/kdtree.h"
+
+namespace nkd {
+
+/// Same structure, leaves refilled with `points` (indices into it); bounds grow to contain them.
+KdTree populate_points(const KdTree& tree, const std::vector<Vec3>& points);
+
+/// Same structure, leaves refilled with the triangles of `mesh` their node-clipped bounds reach.
+KdTree populate_triangles(const KdTree& tree, const Mesh& mesh);
+
+/// The leaf of `tree` a point falls in (point location, no backtracking).
+uint32_t locate_leaf(const KdTree& tree, const Vec3& p);
+
+}  // namespace nkd

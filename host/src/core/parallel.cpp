@@ -1,0 +1,85 @@
+// SPDX-License-Identifier: MIT
+#include "nkd/core/parallel.h"
+
+#include <algorithm>
+#include <atomic>
+#include <cstdlib>
+#include <exception>
+#include <thread>
+#include <vector>
+
+namespace nkd {
+namespace {
+std::atomic<int> g_override{0};
+std::atomic<int> g_busy{0};  // extra threads currently running fork_join branches
+}  // namespace
+
+int thread_count() {
+  if (int o = g_override.load()) return o;
+  if (const char* env = std::getenv("NKD_THREADS")) {
+    int n = std::atoi(env);
+    if (n > 0) return n;
+  }
+  return std::max(1u, std::thread::hardware_concurrency());
+}
+
+void set_thread_count(int n) { g_override = std::max(0, n); }
+
+void parallel_for(size_t n, size_t grain, const std::function<void(size_t, size_t)>& body) {
+  if (n == 0) return;
+  size_t threads = size_t(thread_count());
+  size_t chunks = std::min(threads, std::max<size_t>(1, n / std::max<size_t>(1, grain)));
+  if (chunks <= 1) {
+    body(0, n);
+    return;
+  }
+  std::vector<std::thread> pool;
+  std::vector<std::exception_ptr> errors(chunks);
+  for (size_t c = 0; c < chunks; ++c) {
+    size_t b = n * c / chunks, e = n * (c + 1) / chunks;
+    auto run = [&, b, e, c] {
+      try {
+        body(b, e);
+      } catch (...) {
+        errors[c] = std::current_exception();
+      }
+    };
+    if (c + 1 == chunks)
+      run();
+    else
+      pool.emplace_back(run);
+  }
+  for (auto& t : pool) t.join();
+  for (auto& e : errors)
+    if (e) std::rethrow_exception(e);
+}
+
+void fork_join(bool fork, const std::function<void()>& a, const std::function<void()>& b) {
+  // Take a thread slot only if one is free; otherwise run both inline (same result either way).
+  if (fork && g_busy.fetch_add(1) + 1 < thread_count()) {
+    std::exception_ptr err;
+    std::thread t([&] {
+      try {
+        b();
+      } catch (...) {
+        err = std::current_exception();
+      }
+    });
+    try {
+      a();
+    } catch (...) {
+      t.join();
+      g_busy.fetch_sub(1);
+      throw;
+    }
+    t.join();
+    g_busy.fetch_sub(1);
+    if (err) std::rethrow_exception(err);
+    return;
+  }
+  if (fork) g_busy.fetch_sub(1);
+  a();
+  b();
+}
+
+}  // namespace nkd

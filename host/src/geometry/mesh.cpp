@@ -1,0 +1,59 @@
+// SPDX-License-Identifier: MIT
+#include "nkd/geometry/mesh.h"
+
+#include <cmath>
+
+#include "nkd/core/error.h"
+
+namespace nkd {
+
+Bounds Mesh::bounds() const {
+  Bounds b;
+  for (const UVec3& t : triangles)
+    for (int k = 0; k < 3; ++k) b.grow(positions[t[k]]);
+  return b;
+}
+
+double Mesh::double_area(size_t tri) const {
+  DVec3 a(vertex(tri, 0)), b(vertex(tri, 1)), c(vertex(tri, 2));
+  return glm::length(glm::cross(b - a, c - a));
+}
+
+Bounds bounds_of(const std::vector<Vec3>& points) {
+  Bounds b;
+  for (const Vec3& p : points) b.grow(p);
+  return b;
+}
+
+static bool finite3(const Vec3& p) {
+  return std::isfinite(p.x) && std::isfinite(p.y) && std::isfinite(p.z);
+}
+
+void validate_points(const std::vector<Vec3>& points, const std::string& path) {
+  size_t bad = 0, first = 0;
+  for (size_t i = 0; i < points.size(); ++i)
+    if (!finite3(points[i]) && bad++ == 0) first = i;
+  if (bad)
+    throw InputError(path, std::to_string(bad) + " points with NaN/Inf coordinates (first: point " +
+                               std::to_string(first) + ")");
+}
+
+void validate_mesh(Mesh& mesh, const std::string& path, MeshReport& report) {
+  size_t bad = 0, first = 0;
+  for (size_t i = 0; i < mesh.positions.size(); ++i)
+    if (!finite3(mesh.positions[i]) && bad++ == 0) first = i;
+  if (bad)
+    throw InputError(path, std::to_string(bad) + " vertices with NaN/Inf coordinates (first: vertex " +
+                               std::to_string(first) + ")");
+  // Drop zero-area triangles: they can never be hit and carry no surface to sample.
+  size_t out = 0;
+  for (size_t t = 0; t < mesh.triangles.size(); ++t) {
+    if (mesh.double_area(t) > 0.0)
+      mesh.triangles[out++] = mesh.triangles[t];
+    else
+      ++report.zero_area_dropped;
+  }
+  mesh.triangles.resize(out);
+}
+
+}  // namespace nkd

@@ -1,0 +1,453 @@
+// SPDX-License-Identifier: MIT
+// Greedy k-d builders. See build_greedy.h for the candidate sets; every builder scores a candidate
+// with CostModel::split_cost and keeps the first strictly cheaper one in the order
+// (axis 0..2, position ascending, v before nextafter(v)), so exact builders agree bit for bit.
+#include "nkd/kdtree/build_greedy.h"
+
+#include <algorithm>
+#include <cmath>
+#include <numeric>
+
+#include "nkd/core/error.h"
+#include "nkd/core/parallel.h"
+#include "nkd/geometry/clip.h"
+
+namespace nkd {
+namespace {
+
+constexpr size_t kForkMin = 1 << 15;  // fork subtrees larger than this onto another thread
+
+float next_up(float v) { return std::nextafter(v, INFINITY); }
+
+// Keeps the cheapest candidate; ties keep the earlier one.
+struct BestSplit {
+  const Bounds& box;
+  const CostModel& cm;
+  double box_measure;
+  SplitChoice best;
+  BestSplit(const Bounds& b, const CostModel& c) : box(b), cm(c), box_measure(c.measure(b)) {}
+  void offer(int axis, float pos, size_t nl, size_t nr) {
+    // Only planes strictly inside the box make progress.
+    if (!(pos > box.lo[axis] && pos < box.hi[axis])) return;
+    double c = cm.split_cost(box, box_measure, axis, pos, double(nl), double(nr));
+    if (!best.valid() || c < best.cost) best = {axis, pos, c, uint32_t(nl), uint32_t(nr)};
+  }
+};
+
+void check_options(const GreedyOptions& opt) {
+  if (opt.max_depth < 0) throw InvalidArgument("greedy builder: negative max_depth " + std::to_string(opt.max_depth));
+  if (opt.search == SplitSearch::kBinned && (opt.bins < 2 || opt.bins > 4096))
+    throw InvalidArgument("greedy builder: bins " + std::to_string(opt.bins) + " outside [2, 4096]");
+}
+
+bool stop_here(const GreedyOptions& opt, const CostModel& cm, size_t n, int depth) {
+  if (depth >= opt.max_depth || n == 0) return true;
+  if (!opt.complete && n <= opt.min_leaf) return true;
+  (void)cm;
+  return false;
+}
+
+bool split_pays(const GreedyOptions& opt, const CostModel& cm, const SplitChoice& s, size_t n) {
+  if (!s.valid()) return false;
+  if (opt.complete || !opt.cost_termination) return true;
+  return s.cost < cm.leaf_cost(double(n));
+}
+
+KdNode make_leaf(size_t first, size_t count) {
+  KdNode l;
+  l.a = uint32_t(first);
+  l.b = uint32_t(count);
+  return l;
+}
+
+KdNode make_inner(int axis, float pos) {
+  KdNode n;
+  n.axis = uint32_t(axis);
+  n.split = pos;
+  return n;
+}
+
+// Appends a subtree built elsewhere, shifting its node and primitive indices.
+void append_subtree(std::vector<KdNode>& nodes, const std::vector<KdNode>& sub, size_t prim_offset) {
+  uint32_t off = uint32_t(nodes.size());
+  for (KdNode n : sub) {
+    if (n.is_leaf())
+      n.a += uint32_t(prim_offset);
+    else
+      n.a += off;
+    nodes.push_back(n);
+  }
+}
+
+// ---------------------------------------------------------------------------------------------
+// Exact point builder on presorted orders.
+class PresortedPointBuilder {
+ public:
+  PresortedPointBuilder(const std::vector<Vec3>& pts, const CostModel& cm, const GreedyOptions& opt)
+      : p_(pts), cm_(cm), opt_(opt) {}
+
+  KdTree run(const std::vector<uint32_t>& ids, const Bounds& box) {
+    size_t n = ids.size();
+    for (int a = 0; a < 3; ++a) {
+      order_[a] = ids;
+      // Sort by (coordinate, id) so equal coordinates have one fixed order.
+      std::sort(order_[a].begin(), order_[a].end(), [&](uint32_t i, uint32_t j) {
+        float x = p_[i][a], y = p_[j][a];
+        return x < y || (x == y && i < j);
+      });
+    }
+    tmp_.resize(n);
+    KdTree t;
+    t.bounds = box;
+    t.kind = PrimKind::kPoints;
+    build(0, n, box, 0, t.nodes);
+    t.prim_indices = order_[0];
+    return t;
+  }
+
+ private:
+  SplitChoice best_split(size_t b, size_t e, const Bounds& box) const {
+    BestSplit best(box, cm_);
+    size_t n = e - b;
+    for (int a = 0; a < 3; ++a) {
+      const uint32_t* o = order_[a].data();
+      for (size_t i = b; i < e;) {
+        float v = p_[o[i]][a];
+        size_t j = i + 1;
+        while (j < e && p_[o[j]][a] == v) ++j;
+        best.offer(a, v, i - b, n - (i - b));              // the points at v go right
+        best.offer(a, next_up(v), j - b, n - (j - b));     // the points at v go left
+        i = j;
+      }
+    }
+    return best.best;
+  }
+
+  void build(size_t b, size_t e, const Bounds& box, int depth, std::vector<KdNode>& nodes) {
+    size_t n = e - b;
+    if (stop_here(opt_, cm_, n, depth)) {
+      nodes.push_back(make_leaf(b, n));
+      return;
+    }
+    SplitChoice s = best_split(b, e, box);
+    if (!split_pays(opt_, cm_, s, n)) {
+      nodes.push_back(make_leaf(b, n));
+      return;
+    }
+    // Stable partition of the two other orders; the split axis' order is already partitioned.
+    size_t m = b + s.nl;
+    for (int a = 0; a < 3; ++a) {
+      if (a == s.axis) continue;
+      uint32_t* o = order_[a].data();
+      size_t l = b, r = m;
+      for (size_t i = b; i < e; ++i) {
+        uint32_t id = o[i];
+        if (p_[id][s.axis] < s.pos)
+          tmp_[l++] = id;
+        else
+          tmp_[r++] = id;
+      }
+      NKD_CHECK(l == m && r == e) << "partition mismatch";
+      std::copy(tmp_.begin() + long(b), tmp_.begin() + long(e), o + b);
+    }
+    size_t self = nodes.size();
+    nodes.push_back(make_inner(s.axis, s.pos));
+    Bounds lb = box.left_of(s.axis, s.pos), rb = box.right_of(s.axis, s.pos);
+    std::vector<KdNode> right;
+    fork_join(
+        n > kForkMin, [&] { build(b, m, lb, depth + 1, nodes); },
+        [&] { build(m, e, rb, depth + 1, right); });
+    nodes[self].a = uint32_t(nodes.size());
+    append_subtree(nodes, right, 0);
+  }
+
+  const std::vector<Vec3>& p_;
+  const CostModel& cm_;
+  const GreedyOptions& opt_;
+  std::vector<uint32_t> order_[3];
+  std::vector<uint32_t> tmp_;
+};
+
+// ---------------------------------------------------------------------------------------------
+// Generic builder over primitive id lists: triangles (clipped per node), binned points, and the
+// per-node-sort exact point path (the slow twin of the presorted builder).
+class ListBuilder {
+ public:
+  ListBuilder(const std::vector<Vec3>* pts, const Mesh* mesh, const CostModel& cm, const GreedyOptions& opt)
+      : pts_(pts), mesh_(mesh), cm_(cm), opt_(opt) {}
+
+  KdTree run(std::vector<uint32_t> ids, const Bounds& box) {
+    KdTree t;
+    t.bounds = box;
+    t.kind = mesh_ ? PrimKind::kTriangles : PrimKind::kPoints;
+    build(ids, box, 0, t.nodes, t.prim_indices);
+    return t;
+  }
+
+ private:
+  // Per-axis bounds of each primitive inside `box`; triangles that miss the box are dropped.
+  void prim_bounds(std::vector<uint32_t>& ids, const Bounds& box, std::vector<float> lo[3],
+                   std::vector<float> hi[3]) const {
+    for (int a = 0; a < 3; ++a) lo[a].clear(), hi[a].clear();
+    size_t out = 0;
+    for (size_t k = 0; k < ids.size(); ++k) {
+      uint32_t id = ids[k];
+      Bounds b;
+      if (mesh_) {
+        b = clip_triangle_bounds(mesh_->vertex(id, 0), mesh_->vertex(id, 1), mesh_->vertex(id, 2), box);
+        if (b.is_empty()) continue;
+      } else {
+        b.lo = b.hi = (*pts_)[id];
+      }
+      ids[out++] = id;
+      for (int a = 0; a < 3; ++a) lo[a].push_back(b.lo[a]), hi[a].push_back(b.hi[a]);
+    }
+    ids.resize(out);
+  }
+
+  void build(std::vector<uint32_t>& ids, const Bounds& box, int depth, std::vector<KdNode>& nodes,
+             std::vector<uint32_t>& prims) {
+    std::vector<float> lo[3], hi[3];
+    if (mesh_) prim_bounds(ids, box, lo, hi);
+    size_t n = ids.size();
+    auto leaf = [&] {
+      nodes.push_back(make_leaf(prims.size(), n));
+      prims.insert(prims.end(), ids.begin(), ids.end());
+    };
+    if (stop_here(opt_, cm_, n, depth)) return leaf();
+    if (!mesh_) prim_bounds(ids, box, lo, hi);
+    SplitChoice s = opt_.search == SplitSearch::kBinned ? best_split_binned(lo, hi, box, cm_, opt_.bins)
+                                                        : best_split_exact(lo, hi, box, cm_);
+    if (!split_pays(opt_, cm_, s, n)) return leaf();
+
+    std::vector<uint32_t> left, right;
+    const std::vector<float>& l = lo[s.axis];
+    const std::vector<float>& h = hi[s.axis];
+    for (size_t k = 0; k < n; ++k) {
+      bool goes_left = l[k] < s.pos;
+      bool goes_right = h[k] > s.pos || (l[k] == s.pos && h[k] == s.pos);
+      if (goes_left) left.push_back(ids[k]);
+      if (goes_right) right.push_back(ids[k]);
+    }
+    for (int a = 0; a < 3; ++a) std::vector<float>().swap(lo[a]), std::vector<float>().swap(hi[a]);
+    std::vector<uint32_t>().swap(ids);
+
+    size_t self = nodes.size();
+    nodes.push_back(make_inner(s.axis, s.pos));
+    Bounds lb = box.left_of(s.axis, s.pos), rb = box.right_of(s.axis, s.pos);
+    std::vector<KdNode> rnodes;
+    std::vector<uint32_t> rprims;
+    fork_join(
+        n > kForkMin / 4, [&] { build(left, lb, depth + 1, nodes, prims); },
+        [&] { build(right, rb, depth + 1, rnodes, rprims); });
+    nodes[self].a = uint32_t(nodes.size());
+    append_subtree(nodes, rnodes, prims.size());
+    prims.insert(prims.end(), rprims.begin(), rprims.end());
+  }
+
+  const std::vector<Vec3>* pts_;
+  const Mesh* mesh_;
+  const CostModel& cm_;
+  const GreedyOptions& opt_;
+};
+
+std::vector<uint32_t> iota_ids(size_t n) {
+  std::vector<uint32_t> ids(n);
+  std::iota(ids.begin(), ids.end(), 0u);
+  return ids;
+}
+
+// Sorted values and a merged, de-duplicated candidate list for one axis.
+struct AxisEvents {
+  std::vector<float> mins, maxs, planar, values;
+  AxisEvents(const std::vector<float>& lo, const std::vector<float>& hi) : mins(lo), maxs(hi) {
+    for (size_t i = 0; i < lo.size(); ++i)
+      if (lo[i] == hi[i]) planar.push_back(lo[i]);
+    std::sort(mins.begin(), mins.end());
+    std::sort(maxs.begin(), maxs.end());
+    std::sort(planar.begin(), planar.end());
+    values.resize(mins.size() + maxs.size());
+    std::merge(mins.begin(), mins.end(), maxs.begin(), maxs.end(), values.begin());
+    values.erase(std::unique(values.begin(), values.end()), values.end());
+  }
+  // nl = #{lo < s}; nr = #{hi > s} + #{lo == hi == s} (the layout's rule, kdtree.h).
+  void counts(float s, size_t& nl, size_t& nr) const {
+    nl = size_t(std::lower_bound(mins.begin(), mins.end(), s) - mins.begin());
+    nr = size_t(maxs.end() - std::upper_bound(maxs.begin(), maxs.end(), s));
+    auto r = std::equal_range(planar.begin(), planar.end(), s);
+    nr += size_t(r.second - r.first);
+  }
+};
+
+}  // namespace
+
+void count_sides(const std::vector<float>& lo, const std::vector<float>& hi, float pos, uint32_t& nl, uint32_t& nr) {
+  nl = nr = 0;
+  for (size_t i = 0; i < lo.size(); ++i) {
+    if (lo[i] < pos) ++nl;
+    if (hi[i] > pos || (lo[i] == pos && hi[i] == pos)) ++nr;
+  }
+}
+
+SplitChoice best_split_exact(const std::vector<float> lo[3], const std::vector<float> hi[3], const Bounds& box,
+                             const CostModel& cm, int axis_mask) {
+  BestSplit best(box, cm);
+  for (int a = 0; a < 3; ++a) {
+    if (!(axis_mask & (1 << a))) continue;
+    AxisEvents ev(lo[a], hi[a]);
+    for (float v : ev.values) {
+      size_t nl, nr;
+      ev.counts(v, nl, nr);
+      best.offer(a, v, nl, nr);
+      float u = next_up(v);
+      ev.counts(u, nl, nr);
+      best.offer(a, u, nl, nr);
+    }
+  }
+  return best.best;
+}
+
+SplitChoice best_split_brute_force(const std::vector<float> lo[3], const std::vector<float> hi[3], const Bounds& box,
+                                   const CostModel& cm, int axis_mask) {
+  BestSplit best(box, cm);
+  for (int a = 0; a < 3; ++a) {
+    if (!(axis_mask & (1 << a))) continue;
+    std::vector<float> vals(lo[a]);
+    vals.insert(vals.end(), hi[a].begin(), hi[a].end());
+    std::sort(vals.begin(), vals.end());
+    vals.erase(std::unique(vals.begin(), vals.end()), vals.end());
+    for (float v : vals) {
+      for (float s : {v, next_up(v)}) {
+        uint32_t nl, nr;
+        count_sides(lo[a], hi[a], s, nl, nr);
+        best.offer(a, s, nl, nr);
+      }
+    }
+  }
+  return best.best;
+}
+
+SplitChoice best_split_binned(const std::vector<float> lo[3], const std::vector<float> hi[3], const Bounds& box,
+                              const CostModel& cm, int bins, int axis_mask) {
+  BestSplit best(box, cm);
+  std::vector<float> bound;
+  std::vector<uint32_t> cmin, cmax;
+  for (int a = 0; a < 3; ++a) {
+    if (!(axis_mask & (1 << a))) continue;
+    double l = box.lo[a], e = double(box.hi[a]) - l;
+    if (!(e > 0)) continue;
+    // Inner boundaries, strictly increasing and strictly inside the box.
+    bound.clear();
+    for (int j = 1; j < bins; ++j) {
+      float s = float(l + e * j / bins);
+      if (s > box.lo[a] && s < box.hi[a] && (bound.empty() || s > bound.back())) bound.push_back(s);
+    }
+    size_t k = bound.size();
+    if (k == 0) continue;
+    // bin(x) = #{boundaries <= x}; lo < s_j iff bin(lo) < j, hi >= s_j iff bin(hi) >= j.
+    cmin.assign(k + 1, 0);
+    cmax.assign(k + 1, 0);
+    auto bin_of = [&](float x) {
+      // Estimate, then correct against the float boundaries so the count is exact.
+      long g = long((double(x) - l) / e * bins) - 1;
+      g = std::clamp(g, 0l, long(k));
+      while (g > 0 && bound[size_t(g - 1)] > x) --g;
+      while (size_t(g) < k && bound[size_t(g)] <= x) ++g;
+      return size_t(g);
+    };
+    size_t n = lo[a].size();
+    for (size_t i = 0; i < n; ++i) {
+      ++cmin[bin_of(lo[a][i])];
+      ++cmax[bin_of(hi[a][i])];
+    }
+    size_t nl = 0, nr = n;
+    for (size_t j = 1; j <= k; ++j) {
+      nl += cmin[j - 1];
+      nr -= cmax[j - 1];
+      best.offer(a, bound[j - 1], nl, nr);
+    }
+  }
+  return best.best;
+}
+
+KdTree build_greedy_points(const std::vector<Vec3>& points, const std::vector<uint32_t>& ids, const Bounds& box,
+                           const CostModel& cm, const GreedyOptions& opt) {
+  check_options(opt);
+  if (opt.search == SplitSearch::kExact && opt.presorted) return PresortedPointBuilder(points, cm, opt).run(ids, box);
+  return ListBuilder(&points, nullptr, cm, opt).run(ids, box);
+}
+
+KdTree build_greedy_points(const std::vector<Vec3>& points, const CostParams& cost, const GreedyOptions& opt) {
+  validate_points(points, "<points>");
+  Bounds box = bounds_of(points);
+  if (points.empty()) box = Bounds{Vec3(0.0f), Vec3(0.0f)};
+  return build_greedy_points(points, iota_ids(points.size()), box, CostModel(cost, box), opt);
+}
+
+KdTree build_greedy_triangles(const Mesh& mesh, const std::vector<uint32_t>& ids, const Bounds& box,
+                              const CostModel& cm, const GreedyOptions& opt) {
+  check_options(opt);
+  return ListBuilder(nullptr, &mesh, cm, opt).run(ids, box);
+}
+
+KdTree build_greedy_triangles(const Mesh& mesh, const CostParams& cost, const GreedyOptions& opt) {
+  Bounds box = mesh.bounds();
+  if (mesh.triangles.empty()) box = Bounds{Vec3(0.0f), Vec3(0.0f)};
+  return build_greedy_triangles(mesh, iota_ids(mesh.triangle_count()), box, CostModel(cost, box), opt);
+}
+
+namespace {
+// Splices one subtree per top leaf into the top tree, in pre-order.
+template <class BuildLeaf>
+KdTree expand_leaves(const KdTree& top, const GreedyOptions& opt, BuildLeaf build_leaf) {
+  auto boxes = top.node_bounds();
+  auto depths = top.node_depths();
+  std::vector<size_t> leaves;
+  for (size_t i = 0; i < top.nodes.size(); ++i)
+    if (top.nodes[i].is_leaf()) leaves.push_back(i);
+  std::vector<KdTree> subs(leaves.size());
+  parallel_for(leaves.size(), 1, [&](size_t b, size_t e) {
+    for (size_t k = b; k < e; ++k) {
+      const KdNode& l = top.nodes[leaves[k]];
+      std::vector<uint32_t> ids(top.prim_indices.begin() + l.first(), top.prim_indices.begin() + l.first() + l.count());
+      GreedyOptions o = opt;
+      o.max_depth = std::max(0, opt.max_depth - depths[leaves[k]]);
+      subs[k] = build_leaf(ids, boxes[leaves[k]], o);
+    }
+  });
+  KdTree out;
+  out.bounds = top.bounds;
+  out.kind = top.kind;
+  // Map old node index -> new index while copying in pre-order; leaves become subtrees.
+  std::vector<uint32_t> new_index(top.nodes.size());
+  size_t leaf_k = 0;
+  for (size_t i = 0; i < top.nodes.size(); ++i) {
+    new_index[i] = uint32_t(out.nodes.size());
+    if (top.nodes[i].is_leaf()) {
+      const KdTree& s = subs[leaf_k++];
+      append_subtree(out.nodes, s.nodes, out.prim_indices.size());
+      out.prim_indices.insert(out.prim_indices.end(), s.prim_indices.begin(), s.prim_indices.end());
+    } else {
+      out.nodes.push_back(top.nodes[i]);
+    }
+  }
+  for (size_t i = 0; i < top.nodes.size(); ++i)
+    if (!top.nodes[i].is_leaf()) out.nodes[new_index[i]].a = new_index[top.nodes[i].right()];
+  return out;
+}
+}  // namespace
+
+KdTree expand_leaves_points(const KdTree& top, const std::vector<Vec3>& points, const CostModel& cm,
+                            const GreedyOptions& opt) {
+  return expand_leaves(top, opt, [&](const std::vector<uint32_t>& ids, const Bounds& box, const GreedyOptions& o) {
+    return build_greedy_points(points, ids, box, cm, o);
+  });
+}
+
+KdTree expand_leaves_triangles(const KdTree& top, const Mesh& mesh, const CostModel& cm, const GreedyOptions& opt) {
+  return expand_leaves(top, opt, [&](const std::vector<uint32_t>& ids, const Bounds& box, const GreedyOptions& o) {
+    return build_greedy_triangles(mesh, ids, box, cm, o);
+  });
+}
+
+}  // namespace nkd

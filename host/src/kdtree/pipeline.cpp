@@ -1,0 +1,145 @@
+// SPDX-License-Identifier: MIT
+#include "nkd/kdtree/pipeline.h"
+
+#include "nkd/core/error.h"
+#include "nkd/core/timer.h"
+#include "nkd/geometry/sampling.h"
+#include "nkd/kdtree/build_oracle.h"
+#include "nkd/kdtree/populate.h"
+
+namespace nkd {
+
+Task parse_task(const std::string& s) {
+  if (s == "nn") return Task::kNn;
+  if (s == "rt") return Task::kRt;
+  throw InvalidArgument("unknown task '" + s + "' (expected nn or rt)");
+}
+
+const char* to_string(Task t) { return t == Task::kNn ? "nn" : "rt"; }
+
+CostParams default_cost(Task t) {
+  CostParams c;
+  c.kind = t == Task::kNn ? CostKind::kVvh : CostKind::kSah;
+  return c;
+}
+
+BuildRequest make_request(Task task, const std::string& builder) {
+  BuildRequest r;
+  r.task = task;
+  r.builder = builder;
+  r.cost = default_cost(task);
+  return r;
+}
+
+TopBuilder top_builder(const BuildRequest& req) {
+  if (req.builder == "greedy" || req.builder == "binned") {
+    bool binned = req.builder == "binned";
+    int bins = req.bins;
+    bool complete = req.complete;
+    return [binned, bins, complete](const std::vector<Vec3>& s, const Bounds& box, const CostModel& cm, int depth) {
+      GreedyOptions o;
+      o.search = binned ? SplitSearch::kBinned : SplitSearch::kExact;
+      o.bins = bins;
+      o.max_depth = depth;
+      o.complete = complete;
+      std::vector<uint32_t> ids(s.size());
+      for (size_t i = 0; i < ids.size(); ++i) ids[i] = uint32_t(i);
+      return build_greedy_points(s, ids, box, cm, o);
+    };
+  }
+  if (req.builder == "oracle") {
+    int bins = req.oracle_bins;
+    return [bins](const std::vector<Vec3>& s, const Bounds& box, const CostModel& cm, int depth) {
+      OracleOptions o;
+      o.depth = depth;
+      o.bins = bins;
+      return build_oracle(s, box, cm, o).tree;
+    };
+  }
+  throw InvalidArgument("unknown builder '" + req.builder + "' (expected greedy, binned, oracle or full)");
+}
+
+std::vector<Vec3> nn_primitives(const Scene& scene, const BuildRequest& req) {
+  return sample_surface_area_weighted(scene.mesh, req.nn_points, req.seed);
+}
+
+std::vector<Vec3> top_samples(const Scene& scene, const std::vector<Vec3>& nn_prims, const BuildRequest& req) {
+  // nn: M of the N points uniformly (§4.1); rt: a triangle uniformly, then a point on it (§6.1).
+  if (req.task == Task::kNn) return subsample(nn_prims, req.samples, req.seed ^ 0x5eedull);
+  return sample_triangles_uniform(scene.mesh, req.samples, req.seed ^ 0x5eedull);
+}
+
+BuildReport run_build(const Scene& scene, const BuildRequest& req, const TopBuilder& top_override) {
+  BuildReport rep;
+  rep.request = req;
+  int depth = req.depth >= 0 ? req.depth : (req.builder == "oracle" ? 4 : (req.task == Task::kNn ? 5 : 6));
+  rep.request.depth = depth;
+  if (req.samples == 0) throw InvalidArgument("build: --samples must be positive");
+
+  Timer t;
+  std::vector<Vec3> points;
+  if (req.task == Task::kNn) points = nn_primitives(scene, req);
+  rep.ms_primitives = t.ms();
+  rep.primitives = req.task == Task::kNn ? points.size() : scene.mesh.triangle_count();
+  Bounds world = req.task == Task::kNn ? bounds_of(points) : scene.mesh.bounds();
+  CostModel cm(req.cost, world);
+  GreedyOptions expand;
+  expand.search = req.exact_expansion ? SplitSearch::kExact : SplitSearch::kBinned;
+
+  auto finish = [&](KdTree tree) {
+    TreeCost tc = tree_cost(tree, cm, rep.primitives);
+    rep.final_cost = tc.normalised;
+    rep.final_cost_abs = tc.cost;
+    rep.references = tc.references;
+    rep.nodes = tree.nodes.size();
+    rep.leaves = tree.leaf_count();
+    rep.depth = tree.depth();
+    rep.tree = std::move(tree);
+  };
+
+  if (req.builder == "full") {
+    t.reset();
+    KdTree tree;
+    if (req.task == Task::kNn) {
+      std::vector<uint32_t> ids(points.size());
+      for (size_t i = 0; i < ids.size(); ++i) ids[i] = uint32_t(i);
+      tree = build_greedy_points(points, ids, world, cm, expand);
+    } else {
+      std::vector<uint32_t> ids(scene.mesh.triangle_count());
+      for (size_t i = 0; i < ids.size(); ++i) ids[i] = uint32_t(i);
+      tree = build_greedy_triangles(scene.mesh, ids, world, cm, expand);
+    }
+    rep.ms_expand = t.ms();
+    finish(std::move(tree));
+    return rep;
+  }
+
+  // Samples and the top tree on them, in the samples' own box.
+  t.reset();
+  std::vector<Vec3> samples = top_samples(scene, points, req);
+  rep.ms_samples = t.ms();
+  Bounds sbox = bounds_of(samples);
+  TopBuilder builder = top_override ? top_override : top_builder(req);
+  t.reset();
+  KdTree top = builder(samples, sbox, cm, depth);
+  rep.ms_top = t.ms();
+  rep.top_cost_samples = tree_cost(top, cm, samples.size()).normalised;
+  rep.top_nodes = top.nodes.size();
+  rep.top_leaves = top.leaf_count();
+  rep.top_depth = top.depth();
+
+  // Populate with every primitive (the root box grows to the full scene), then expand.
+  t.reset();
+  KdTree populated = req.task == Task::kNn ? populate_points(top, points) : populate_triangles(top, scene.mesh);
+  rep.ms_populate = t.ms();
+  rep.top_cost_all = tree_cost(populated, cm, rep.primitives).normalised;
+  t.reset();
+  KdTree tree = req.task == Task::kNn ? expand_leaves_points(populated, points, cm, expand)
+                                      : expand_leaves_triangles(populated, scene.mesh, cm, expand);
+  rep.ms_expand = t.ms();
+  rep.top = std::move(populated);
+  finish(std::move(tree));
+  return rep;
+}
+
+}  // namespace nkd

@@ -1,0 +1,92 @@
+// SPDX-License-Identifier: MIT
+#include "nkd/kdtree/populate.h"
+
+#include <algorithm>
+
+#include "nkd/core/parallel.h"
+#include "nkd/geometry/clip.h"
+
+namespace nkd {
+namespace {
+
+// Rewrites leaf ranges from per-leaf lists, in node order.
+KdTree with_leaf_lists(const KdTree& tree, const std::vector<std::vector<uint32_t>>& lists) {
+  KdTree out = tree;
+  out.prim_indices.clear();
+  for (size_t i = 0; i < out.nodes.size(); ++i) {
+    if (!out.nodes[i].is_leaf()) continue;
+    out.nodes[i].a = uint32_t(out.prim_indices.size());
+    out.nodes[i].b = uint32_t(lists[i].size());
+    out.prim_indices.insert(out.prim_indices.end(), lists[i].begin(), lists[i].end());
+  }
+  return out;
+}
+
+}  // namespace
+
+uint32_t locate_leaf(const KdTree& tree, const Vec3& p) {
+  uint32_t i = 0;
+  while (!tree.nodes[i].is_leaf()) {
+    const KdNode& n = tree.nodes[i];
+    i = p[int(n.axis)] < n.split ? i + 1 : n.right();
+  }
+  return i;
+}
+
+KdTree populate_points(const KdTree& tree, const std::vector<Vec3>& points) {
+  std::vector<uint32_t> leaf_of(points.size());
+  parallel_for(points.size(), 1 << 14, [&](size_t b, size_t e) {
+    for (size_t i = b; i < e; ++i) leaf_of[i] = locate_leaf(tree, points[i]);
+  });
+  std::vector<std::vector<uint32_t>> lists(tree.nodes.size());
+  for (size_t i = 0; i < points.size(); ++i) lists[leaf_of[i]].push_back(uint32_t(i));
+  KdTree out = with_leaf_lists(tree, lists);
+  // Points outside the original root box (a top tree built on samples) widen it.
+  for (const Vec3& p : points) out.bounds.grow(p);
+  return out;
+}
+
+KdTree populate_triangles(const KdTree& tree, const Mesh& mesh) {
+  KdTree grown = tree;
+  grown.bounds.grow(mesh.bounds());
+  auto boxes = grown.node_bounds();
+  std::vector<std::vector<uint32_t>> lists(tree.nodes.size());
+  // Walk each triangle down with its bounds clipped to each node it reaches (exact: a convex
+  // polygon inside the node meets the half-space p[axis] < s iff its clipped min < s).
+  std::vector<std::vector<std::pair<uint32_t, uint32_t>>> hits{size_t(thread_count())};
+  size_t nt = mesh.triangle_count();
+  size_t chunks = std::min<size_t>(hits.size(), std::max<size_t>(1, nt / 4096));
+  parallel_for(chunks, 1, [&](size_t c0, size_t c1) {
+    for (size_t c = c0; c < c1; ++c) {
+      std::vector<uint32_t> stack;
+      for (size_t t = nt * c / chunks; t < nt * (c + 1) / chunks; ++t) {
+        Vec3 a = mesh.vertex(t, 0), b = mesh.vertex(t, 1), d = mesh.vertex(t, 2);
+        stack.assign(1, 0);
+        while (!stack.empty()) {
+          uint32_t i = stack.back();
+          stack.pop_back();
+          const KdNode& n = grown.nodes[i];
+          if (n.is_leaf()) {
+            hits[c].emplace_back(i, uint32_t(t));
+            continue;
+          }
+          Bounds cb = clip_triangle_bounds(a, b, d, boxes[i]);
+          if (cb.is_empty()) continue;
+          float lo = cb.lo[int(n.axis)], hi = cb.hi[int(n.axis)];
+          bool left = lo < n.split;
+          bool right = hi > n.split || (lo == n.split && hi == n.split);
+          if (right) stack.push_back(n.right());
+          if (left) stack.push_back(i + 1);
+        }
+      }
+    }
+  });
+  for (auto& h : hits)
+    for (auto [leaf, t] : h) lists[leaf].push_back(t);
+  for (auto& l : lists) std::sort(l.begin(), l.end());
+  KdTree out = with_leaf_lists(grown, lists);
+  out.kind = PrimKind::kTriangles;
+  return out;
+}
+
+}  // namespace nkd

@@ -1,0 +1,26 @@
+#!/usr/bin/env bash
+# SPDX-License-Identifier: MIT
+# Idempotent set-up for a fresh Debian 12 machine: system packages, Python side, configured build.
+# Usage: scripts/setup.sh [build-dir]   (needs root or sudo for apt-get)
+set -euo pipefail
+cd "$(dirname "$0")/.."
+build=${1:-build}
+
+pkgs=(build-essential cmake pkg-config
+      ocl-icd-opencl-dev opencl-headers opencl-clhpp-headers pocl-opencl-icd clinfo
+      libembree-dev libflann-dev liblz4-dev libnanoflann-dev libglm-dev
+      libtinygltf-dev libstb-dev nlohmann-json3-dev
+      libgtest-dev libbenchmark-dev python3 python3-pip python3-venv)
+missing=()
+for p in "${pkgs[@]}"; do
+  dpkg-query -W -f='${Status}' "$p" 2>/dev/null | grep -q "install ok installed" || missing+=("$p")
+done
+if [ ${#missing[@]} -gt 0 ]; then
+  sudo_cmd=""; [ "$(id -u)" -ne 0 ] && sudo_cmd="sudo"
+  echo "setup: installing ${missing[*]}" >&2
+  $sudo_cmd apt-get update -qq
+  DEBIAN_FRONTEND=noninteractive $sudo_cmd apt-get install -y -qq "${missing[@]}" >/dev/null
+fi
+
+cmake -S . -B "$build" -DCMAKE_BUILD_TYPE=Release "${NKD_CMAKE_ARGS:-}" >/dev/null
+cmake --build "$build" -j "$(nproc)"

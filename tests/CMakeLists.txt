@@ -1,0 +1,25 @@
+# SPDX-License-Identifier: MIT
+include(GoogleTest)
+add_library(nkd_test_support STATIC support/test_support.cpp)
+target_include_directories(nkd_test_support PUBLIC support)
+target_link_libraries(nkd_test_support PUBLIC nkd_core GTest::gtest)
+target_compile_definitions(nkd_test_support PRIVATE NKD_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
+
+# One gtest executable per folder, discovered into ctest with a label.
+function(nkd_test_suite name label)
+  file(GLOB srcs CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/${name}/*.cpp)
+  if(NOT srcs)
+    return()
+  endif()
+  add_executable(nkd_tests_${name} ${srcs})
+  target_link_libraries(nkd_tests_${name} PRIVATE nkd_test_support GTest::gtest_main nkd_warnings ${ARGN})
+  gtest_discover_tests(nkd_tests_${name}
+    WORKING_DIRECTORY ${PROJECT_SOURCE_DIR}
+    PROPERTIES LABELS ${label} ENVIRONMENT "POCL_CACHE_DIR=${PROJECT_BINARY_DIR}/pocl_cache"
+    DISCOVERY_TIMEOUT 60)
+endfunction()
+
+nkd_test_suite(core cpu)
+nkd_test_suite(geometry cpu)
+nkd_test_suite(io cpu TinyGLTF::TinyGLTF)
+nkd_test_suite(kdtree cpu)

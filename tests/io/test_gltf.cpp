@@ -1,0 +1,227 @@
+// SPDX-License-Identifier: MIT
+// The glTF loader on every shared scene and on broken files the tests write themselves.
+#include <gtest/gtest.h>
+
+#include <cmath>
+#include <cstring>
+#include <filesystem>
+#include <fstream>
+#include <sstream>
+
+#include "nkd/core/error.h"
+#include "nkd/io/gltf.h"
+#include "test_support.h"
+
+using namespace nkd;
+
+namespace {
+
+struct Buf {
+  std::vector<uint8_t> bytes;
+  size_t add(const void* p, size_t n) {
+    while (bytes.size() % 4) bytes.push_back(0);
+    size_t off = bytes.size();
+    bytes.insert(bytes.end(), static_cast<const uint8_t*>(p), static_cast<const uint8_t*>(p) + n);
+    return off;
+  }
+};
+
+// A unit quad (2 triangles) with the given index type (5121 u8, 5123 u16, 5125 u32, 0 none),
+// mode and node JSON; returns the path of the written GLB.
+std::string quad(const std::string& name, int index_type = 5125, int mode = 4, const std::string& nodes = "",
+                 const std::string& extra = "", int stride = 0, float bad = 0) {
+  Buf b;
+  std::vector<float> pos = {0, 0, 0, 1, 0, 0, 1, 1, 0, 0, 1, 0};
+  if (bad != 0) pos[4] = bad;
+  std::vector<float> strided;
+  if (stride) {
+    for (size_t v = 0; v < 4; ++v) {
+      for (int k = 0; k < 3; ++k) strided.push_back(pos[v * 3 + size_t(k)]);
+      for (int k = 3; k < stride / 4; ++k) strided.push_back(-99.0f);  // padding that must be skipped
+    }
+  }
+  const std::vector<float>& pdata = stride ? strided : pos;
+  size_t poff = b.add(pdata.data(), pdata.size() * 4);
+  std::vector<uint32_t> tri = mode == 4 ? std::vector<uint32_t>{0, 1, 2, 0, 2, 3} : std::vector<uint32_t>{0, 1, 3, 2};
+  if (mode == 6) tri = {0, 1, 2, 3};
+  size_t ioff = 0, ilen = 0;
+  if (index_type == 5121) {
+    std::vector<uint8_t> i(tri.begin(), tri.end());
+    ioff = b.add(i.data(), i.size()), ilen = i.size();
+  } else if (index_type == 5123) {
+    std::vector<uint16_t> i(tri.begin(), tri.end());
+    ioff = b.add(i.data(), i.size() * 2), ilen = i.size() * 2;
+  } else if (index_type == 5125) {
+    ioff = b.add(tri.data(), tri.size() * 4), ilen = tri.size() * 4;
+  }
+  std::ostringstream j;
+  j << R"({"asset":{"version":"2.0"},"scene":0,"scenes":[{"nodes":[0]}],)";
+  j << (nodes.empty() ? R"("nodes":[{"mesh":0}],)" : nodes + ",");
+  j << R"("meshes":[{"primitives":[{"attributes":{"POSITION":0})";
+  if (index_type) j << R"(,"indices":1)";
+  j << R"(,"mode":)" << mode << "}]}],";
+  j << R"("buffers":[{"byteLength":)" << ((b.bytes.size() + 3) / 4 * 4) << "}],";
+  j << R"("bufferViews":[{"buffer":0,"byteOffset":)" << poff << R"(,"byteLength":)" << pdata.size() * 4;
+  if (stride) j << R"(,"byteStride":)" << stride;
+  j << "}";
+  if (index_type) j << R"(,{"buffer":0,"byteOffset":)" << ioff << R"(,"byteLength":)" << ilen << "}";
+  j << R"(],"accessors":[{"bufferView":0,"componentType":5126,"count":4,"type":"VEC3"})";
+  if (index_type)
+    j << R"(,{"bufferView":1,"componentType":)" << index_type << R"(,"count":)" << tri.size() << R"(,"type":"SCALAR"})";
+  j << "]" << extra << "}";
+  std::string path = test::temp_dir() + "/" + name + ".glb";
+  test::write_glb(path, j.str(), b.bytes);
+  return path;
+}
+
+std::string error_of(const std::string& path) {
+  try {
+    load_gltf(path);
+  } catch (const InputError& e) {
+    return e.what();
+  }
+  return "";
+}
+
+void expect_error(const std::string& path, const std::string& fragment) {
+  std::string e = error_of(path);
+  EXPECT_NE(e.find(path), std::string::npos) << "error must name the file: " << e;
+  EXPECT_NE(e.find(fragment), std::string::npos) << "expected '" << fragment << "' in: " << e;
+}
+
+}  // namespace
+
+TEST(Gltf, LoadsEveryIndexTypeAndMode) {
+  for (int it : {0, 5121, 5123, 5125}) {
+    Scene s = load_gltf(quad("q" + std::to_string(it), it, it == 0 ? 4 : 4));
+    EXPECT_EQ(s.mesh.triangle_count(), it == 0 ? 1u : 2u) << "index type " << it;  // 4 vertices unindexed: 1 tri
+  }
+  EXPECT_EQ(load_gltf(quad("strip", 5125, 5)).mesh.triangle_count(), 2u);
+  EXPECT_EQ(load_gltf(quad("fan", 5125, 6)).mesh.triangle_count(), 2u);
+  // A file of lines alone has no usable triangles: an error that says so.
+  std::string lines = quad("lines", 5125, 1);
+  EXPECT_NE(error_of(lines).find("no usable triangles"), std::string::npos) << error_of(lines);
+}
+
+TEST(Gltf, HonoursByteStride) {
+  Scene s = load_gltf(quad("stride", 5125, 4, "", "", 20));
+  Bounds b = s.mesh.bounds();
+  EXPECT_EQ(b.lo, Vec3(0, 0, 0));
+  EXPECT_EQ(b.hi, Vec3(1, 1, 0));
+}
+
+TEST(Gltf, AppliesNestedTransforms) {
+  // Parent translates by (10, 0, 0) and scales by 2; child rotates 90 degrees about z, with matrix form
+  // on a second instance.
+  std::string nodes =
+      R"("nodes":[{"children":[1,2],"translation":[10,0,0],"scale":[2,2,2]},)"
+      R"({"mesh":0,"rotation":[0,0,0.7071067811865476,0.7071067811865476]},)"
+      R"({"mesh":0,"matrix":[1,0,0,0, 0,1,0,0, 0,0,1,0, 0,0,5,1]}])";
+  Scene s = load_gltf(quad("trs", 5125, 4, nodes));
+  EXPECT_EQ(s.mesh.triangle_count(), 4u);
+  EXPECT_EQ(s.mesh_instances, 2u);
+  // Instance 1: x' = 10 + 2 * (-y), y' = 2 * x: vertex (1,0,0) -> (10, 2, 0).
+  EXPECT_NEAR(s.mesh.positions[1].x, 10.0f, 1e-5);
+  EXPECT_NEAR(s.mesh.positions[1].y, 2.0f, 1e-5);
+  // Instance 2: translated by (0,0,5) then the parent: (1,0,0) -> (12, 0, 10).
+  EXPECT_NEAR(s.mesh.positions[5].x, 12.0f, 1e-5);
+  EXPECT_NEAR(s.mesh.positions[5].z, 10.0f, 1e-5);
+}
+
+TEST(Gltf, ZeroAreaTrianglesAreCountedAndDropped) {
+  // Strip with a repeated vertex gives a zero-area triangle.
+  Buf b;
+  std::vector<float> pos = {0, 0, 0, 1, 0, 0, 1, 1, 0, 2, 2, 0};
+  b.add(pos.data(), pos.size() * 4);
+  std::vector<uint32_t> idx = {0, 1, 2, 0, 2, 3};  // second: (0,0),(1,1),(2,2) collinear
+  b.add(idx.data(), idx.size() * 4);
+  std::string j =
+      R"({"asset":{"version":"2.0"},"nodes":[{"mesh":0}],"scenes":[{"nodes":[0]}],"meshes":[{"primitives":[{"attributes":{"POSITION":0},"indices":1}]}],)"
+      R"("buffers":[{"byteLength":72}],"bufferViews":[{"buffer":0,"byteLength":48},{"buffer":0,"byteOffset":48,"byteLength":24}],)"
+      R"("accessors":[{"bufferView":0,"componentType":5126,"count":4,"type":"VEC3"},{"bufferView":1,"componentType":5125,"count":6,"type":"SCALAR"}]})";
+  std::string path = test::temp_dir() + "/zero.glb";
+  test::write_glb(path, j, b.bytes);
+  Scene s = load_gltf(path);
+  EXPECT_EQ(s.mesh.triangle_count(), 1u);
+  EXPECT_EQ(s.report.zero_area_dropped, 1u);
+}
+
+TEST(Gltf, BrokenFilesGiveClearErrors) {
+  std::string d = test::temp_dir();
+  expect_error(d + "/does_not_exist.glb", "cannot open");
+  test::write_text(d + "/bad_json.gltf", "{\"asset\": {\"version\": \"2.0\"}, \"meshes\": [");
+  expect_error(d + "/bad_json.gltf", "malformed glTF");
+  test::write_text(d + "/not_glb.glb", "this is not a glb");
+  expect_error(d + "/not_glb.glb", "not a GLB");
+  {
+    // Truncated GLB: cut a valid file in half.
+    std::string good = quad("good");
+    std::ifstream f(good, std::ios::binary);
+    std::string bytes((std::istreambuf_iterator<char>(f)), {});
+    test::write_text(d + "/truncated.glb", bytes.substr(0, bytes.size() / 2));
+    expect_error(d + "/truncated.glb", "malformed glTF");
+  }
+  test::write_text(d + "/missing_buffer.gltf",
+                   R"({"asset":{"version":"2.0"},"nodes":[{"mesh":0}],"scenes":[{"nodes":[0]}],"meshes":[{"primitives":[{"attributes":{"POSITION":0}}]}],)"
+                   R"("buffers":[{"byteLength":36,"uri":"nowhere.bin"}],"bufferViews":[{"buffer":0,"byteLength":36}],)"
+                   R"("accessors":[{"bufferView":0,"componentType":5126,"count":3,"type":"VEC3"}]})");
+  expect_error(d + "/missing_buffer.gltf", "malformed glTF");
+  expect_error(quad("draco", 5125, 4, "", R"(,"extensionsUsed":["KHR_draco_mesh_compression"],"extensionsRequired":["KHR_draco_mesh_compression"])"),
+               "KHR_draco_mesh_compression");
+  expect_error(quad("meshopt", 5125, 4, "", R"(,"extensionsRequired":["EXT_meshopt_compression"])"),
+               "EXT_meshopt_compression");
+  expect_error(quad("nan", 5125, 4, "", "", 0, std::nanf("")), "NaN/Inf");
+  expect_error(quad("inf", 5125, 4, "", "", 0, INFINITY), "first: vertex 1");
+  expect_error(quad("cycle", 5125, 4, R"("nodes":[{"mesh":0,"children":[0]}])"), "cycle");
+}
+
+TEST(Gltf, RejectsNonFloatPositionsAndBadIndices) {
+  std::string d = test::temp_dir();
+  std::string p = quad("u16pos");
+  // Rewrite the POSITION component type to unsigned short (5123) in the JSON chunk (same length).
+  {
+    std::ifstream f(p, std::ios::binary);
+    std::string bytes((std::istreambuf_iterator<char>(f)), {});
+    size_t at = bytes.find(R"("componentType":5126)");
+    ASSERT_NE(at, std::string::npos);
+    bytes.replace(at, 20, R"("componentType":5123)");
+    test::write_text(d + "/u16pos.glb", bytes);
+    expect_error(d + "/u16pos.glb", "POSITION must be float VEC3");
+  }
+  {
+    std::ifstream f(quad("badidx"), std::ios::binary);
+    std::string bytes((std::istreambuf_iterator<char>(f)), {});
+    // Make index 2 of the u32 index buffer point past the 4 vertices.
+    std::vector<uint32_t> tri = {0, 1, 2, 0, 2, 3};
+    std::string needle(reinterpret_cast<const char*>(tri.data()), 24);
+    size_t at = bytes.find(needle);
+    ASSERT_NE(at, std::string::npos);
+    uint32_t big = 77;
+    std::memcpy(&bytes[at + 8], &big, 4);
+    test::write_text(d + "/badidx.glb", bytes);
+    expect_error(d + "/badidx.glb", "index 77 at position 2 out of range (4 vertices)");
+  }
+}
+
+TEST(Gltf, LoadsEverySharedSceneWithItsManifestCount) {
+  std::string dir = test::scenes_dir();
+  if (dir.empty()) GTEST_SKIP() << "../shared/scenes not found (set NKD_SCENES)";
+  std::ifstream m(dir + "/MANIFEST.tsv");
+  std::string line;
+  std::getline(m, line);  // header
+  int scenes = 0;
+  while (std::getline(m, line)) {
+    std::istringstream row(line);
+    std::string file, name, kind, tris;
+    std::getline(row, file, '\t');
+    std::getline(row, name, '\t');
+    std::getline(row, kind, '\t');
+    std::getline(row, tris, '\t');
+    Scene s = load_gltf(dir + "/" + file);
+    EXPECT_EQ(s.mesh.triangle_count(), std::stoul(tris)) << file;
+    EXPECT_EQ(s.report.zero_area_dropped, 0u) << file;
+    EXPECT_TRUE(s.mesh.bounds().is_finite()) << file;
+    ++scenes;
+  }
+  EXPECT_GE(scenes, 10);
+}

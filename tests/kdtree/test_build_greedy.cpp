@@ -1,0 +1,230 @@
+// SPDX-License-Identifier: MIT
+// Greedy builders: every split equals brute force over all candidates; the presorted fast path
+// equals the per-node-sort twin; every tree is valid; binned search never beats exact.
+#include <gtest/gtest.h>
+
+#include "nkd/core/parallel.h"
+#include "nkd/kdtree/build_greedy.h"
+#include "nkd/kdtree/populate.h"
+#include "test_support.h"
+
+using namespace nkd;
+using nkd::test::check_point_tree;
+
+namespace {
+void to_bounds(const std::vector<Vec3>& p, std::vector<float> lo[3], std::vector<float> hi[3]) {
+  for (int a = 0; a < 3; ++a) {
+    lo[a].clear();
+    for (const Vec3& v : p) lo[a].push_back(v[a]);
+    hi[a] = lo[a];
+  }
+}
+CostParams cost_of(CostKind k) {
+  CostParams c;
+  c.kind = k;
+  c.radius = 1e-2;
+  return c;
+}
+void expect_same_tree(const KdTree& a, const KdTree& b) {
+  ASSERT_EQ(a.nodes.size(), b.nodes.size());
+  for (size_t i = 0; i < a.nodes.size(); ++i) {
+    EXPECT_EQ(a.nodes[i].axis, b.nodes[i].axis) << "node " << i;
+    EXPECT_EQ(a.nodes[i].split, b.nodes[i].split) << "node " << i;
+    EXPECT_EQ(a.nodes[i].count(), b.nodes[i].count()) << "node " << i;
+  }
+}
+}  // namespace
+
+class GreedySplit : public ::testing::TestWithParam<CostKind> {};
+
+TEST_P(GreedySplit, SweepEqualsBruteForceOnPointsPerAxis) {
+  for (uint64_t seed = 1; seed <= 40; ++seed) {
+    auto pts = seed % 2 ? test::random_points(1 + seed * 3, seed) : test::clustered_points(1 + seed * 3, seed);
+    // Quantise some coordinates so ties and duplicates occur.
+    if (seed % 3 == 0)
+      for (auto& p : pts) p.y = float(int(p.y * 4)) / 4;
+    std::vector<float> lo[3], hi[3];
+    to_bounds(pts, lo, hi);
+    Bounds box = bounds_of(pts);
+    box.lo -= Vec3(0.05f);  // some empty space to cut off
+    CostModel cm(cost_of(GetParam()), box);
+    for (int mask : {1, 2, 4, 7}) {
+      SplitChoice s = best_split_exact(lo, hi, box, cm, mask);
+      SplitChoice b = best_split_brute_force(lo, hi, box, cm, mask);
+      ASSERT_EQ(s.valid(), b.valid()) << "seed " << seed;
+      if (!s.valid()) continue;
+      EXPECT_EQ(s.axis, b.axis) << "seed " << seed << " mask " << mask;
+      EXPECT_EQ(s.pos, b.pos) << "seed " << seed << " mask " << mask;
+      EXPECT_EQ(s.cost, b.cost) << "seed " << seed << " mask " << mask;
+      EXPECT_EQ(s.nl, b.nl);
+      EXPECT_EQ(s.nr, b.nr);
+    }
+  }
+}
+
+TEST_P(GreedySplit, SweepEqualsBruteForceOnTriangles) {
+  for (uint64_t seed = 1; seed <= 30; ++seed) {
+    Mesh m = test::random_triangles(2 + seed, seed, 0.3f);
+    Bounds box{Vec3(0.2f), Vec3(0.8f)};  // triangles cross the box: clipped bounds
+    std::vector<float> lo[3], hi[3];
+    for (size_t t = 0; t < m.triangle_count(); ++t) {
+      Bounds b = m.triangle_bounds(t);
+      b.lo = glm::max(b.lo, box.lo);
+      b.hi = glm::min(b.hi, box.hi);
+      if (b.is_empty()) continue;
+      for (int a = 0; a < 3; ++a) lo[a].push_back(b.lo[a]), hi[a].push_back(b.hi[a]);
+    }
+    CostModel cm(cost_of(GetParam()), box);
+    for (int mask : {1, 2, 4, 7}) {
+      SplitChoice s = best_split_exact(lo, hi, box, cm, mask);
+      SplitChoice b = best_split_brute_force(lo, hi, box, cm, mask);
+      ASSERT_EQ(s.valid(), b.valid());
+      if (!s.valid()) continue;
+      EXPECT_EQ(s.pos, b.pos) << "seed " << seed;
+      EXPECT_EQ(s.cost, b.cost) << "seed " << seed;
+    }
+  }
+}
+
+TEST_P(GreedySplit, BinnedNeverBeatsExact) {
+  for (uint64_t seed = 1; seed <= 20; ++seed) {
+    auto pts = test::clustered_points(200, seed);
+    std::vector<float> lo[3], hi[3];
+    to_bounds(pts, lo, hi);
+    Bounds box = bounds_of(pts);
+    CostModel cm(cost_of(GetParam()), box);
+    SplitChoice e = best_split_exact(lo, hi, box, cm);
+    for (int bins : {12, 32, 256}) {
+      SplitChoice b = best_split_binned(lo, hi, box, cm, bins);
+      ASSERT_TRUE(b.valid());
+      EXPECT_GE(b.cost, e.cost);
+      uint32_t nl, nr;
+      count_sides(lo[b.axis], hi[b.axis], b.pos, nl, nr);
+      EXPECT_EQ(nl, b.nl) << "binned counts must follow the layout rule";
+      EXPECT_EQ(nr, b.nr);
+    }
+  }
+}
+
+INSTANTIATE_TEST_SUITE_P(Costs, GreedySplit, ::testing::Values(CostKind::kSah, CostKind::kVvh),
+                         [](const auto& i) { return std::string(to_string(i.param)); });
+
+TEST(GreedyBuilder, PresortedEqualsPerNodeSort) {
+  for (CostKind k : {CostKind::kSah, CostKind::kVvh}) {
+    for (uint64_t seed = 1; seed <= 4; ++seed) {
+      auto pts = test::clustered_points(3000, seed);
+      GreedyOptions fast, slow;
+      slow.presorted = false;
+      KdTree a = build_greedy_points(pts, cost_of(k), fast);
+      KdTree b = build_greedy_points(pts, cost_of(k), slow);
+      expect_same_tree(a, b);
+      EXPECT_EQ(check_point_tree(a, pts), "");
+    }
+  }
+}
+
+TEST(GreedyBuilder, EveryTreeIsValid) {
+  for (CostKind k : {CostKind::kSah, CostKind::kVvh})
+    for (SplitSearch s : {SplitSearch::kExact, SplitSearch::kBinned}) {
+      auto pts = test::clustered_points(5000, 7);
+      GreedyOptions o;
+      o.search = s;
+      KdTree t = build_greedy_points(pts, cost_of(k), o);
+      EXPECT_EQ(check_point_tree(t, pts), "");
+      EXPECT_GT(t.leaf_count(), 1u);
+    }
+}
+
+TEST(GreedyBuilder, SplitsOnlyWhenItPays) {
+  auto pts = test::random_points(2000, 3);
+  GreedyOptions o;
+  KdTree t = build_greedy_points(pts, cost_of(CostKind::kSah), o);
+  CostModel cm(cost_of(CostKind::kSah), t.bounds);
+  // Each inner node's local split cost is below its leaf cost (greedy termination).
+  auto boxes = t.node_bounds();
+  std::vector<uint32_t> count(t.nodes.size(), 0);
+  for (size_t i = t.nodes.size(); i-- > 0;)
+    count[i] = t.nodes[i].is_leaf() ? t.nodes[i].count() : count[i + 1] + count[t.nodes[i].right()];
+  for (size_t i = 0; i < t.nodes.size(); ++i) {
+    const KdNode& n = t.nodes[i];
+    if (n.is_leaf()) continue;
+    double c = cm.split_cost(boxes[i], cm.measure(boxes[i]), int(n.axis), n.split, count[i + 1], count[n.right()]);
+    EXPECT_LT(c, cm.leaf_cost(count[i]));
+  }
+}
+
+TEST(GreedyBuilder, DepthAndLeafSizeLimits) {
+  auto pts = test::random_points(4000, 5);
+  GreedyOptions o;
+  o.max_depth = 5;
+  KdTree t = build_greedy_points(pts, cost_of(CostKind::kVvh), o);
+  EXPECT_LE(t.depth(), 5);
+  o.max_depth = 48;
+  o.min_leaf = 64;
+  t = build_greedy_points(pts, cost_of(CostKind::kVvh), o);
+  for (const KdNode& n : t.nodes)
+    if (n.is_leaf()) EXPECT_LE(n.count(), 200u);
+  o.complete = true;
+  o.max_depth = 4;
+  t = build_greedy_points(pts, cost_of(CostKind::kVvh), o);
+  EXPECT_EQ(t.leaf_count(), 16u);
+  EXPECT_EQ(t.depth(), 4);
+}
+
+TEST(GreedyBuilder, TrianglesCoverEveryTriangleAndLeafBoxesTouchTheirTriangles) {
+  Mesh m = test::random_triangles(3000, 11, 0.08f);
+  for (SplitSearch s : {SplitSearch::kExact, SplitSearch::kBinned}) {
+    GreedyOptions o;
+    o.search = s;
+    KdTree t = build_greedy_triangles(m, cost_of(CostKind::kSah), o);
+    EXPECT_EQ(check_structure(t), "");
+    std::vector<int> seen(m.triangle_count(), 0);
+    auto boxes = t.node_bounds();
+    for (size_t i = 0; i < t.nodes.size(); ++i) {
+      if (!t.nodes[i].is_leaf()) continue;
+      for (uint32_t k = 0; k < t.nodes[i].count(); ++k) {
+        uint32_t id = t.prim_indices[t.nodes[i].first() + k];
+        ++seen[id];
+        Bounds tb = m.triangle_bounds(id);
+        for (int a = 0; a < 3; ++a) {
+          EXPECT_LE(tb.lo[a], boxes[i].hi[a]);
+          EXPECT_GE(tb.hi[a], boxes[i].lo[a]);
+        }
+      }
+    }
+    for (int c : seen) EXPECT_GE(c, 1);
+    // The tree is the one populate_triangles reproduces from its own splits.
+    KdTree p = populate_triangles(t, m);
+    EXPECT_EQ(p.prim_indices.size(), t.prim_indices.size());
+  }
+}
+
+TEST(GreedyBuilder, ExpansionOfATopTreeIsValidAndHasTheTopAsPrefix) {
+  auto pts = test::clustered_points(20000, 9);
+  CostParams c = cost_of(CostKind::kVvh);
+  GreedyOptions top;
+  top.max_depth = 3;
+  top.complete = true;
+  KdTree t = build_greedy_points(pts, c, top);
+  CostModel cm(c, t.bounds);
+  KdTree full = expand_leaves_points(t, pts, cm, GreedyOptions());
+  EXPECT_EQ(check_point_tree(full, pts), "");
+  EXPECT_EQ(full.nodes[0].split, t.nodes[0].split);
+  // Expanding a greedy top tree with the greedy builder gives the full greedy tree.
+  GreedyOptions whole;
+  KdTree ref = build_greedy_points(pts, c, whole);
+  KdTree top_only = build_greedy_points(pts, c, [] { GreedyOptions o; o.max_depth = 3; return o; }());
+  KdTree again = expand_leaves_points(top_only, pts, cm, whole);
+  expect_same_tree(again, ref);
+}
+
+TEST(GreedyBuilder, SameTreeForAnyThreadCount) {
+  auto pts = test::clustered_points(200000, 13);
+  set_thread_count(1);
+  KdTree a = build_greedy_points(pts, cost_of(CostKind::kVvh), GreedyOptions());
+  set_thread_count(4);
+  KdTree b = build_greedy_points(pts, cost_of(CostKind::kVvh), GreedyOptions());
+  set_thread_count(0);
+  expect_same_tree(a, b);
+  EXPECT_EQ(a.prim_indices, b.prim_indices);
+}

@@ -1,0 +1,101 @@
+// SPDX-License-Identifier: MIT
+// Oracle: never above the greedy top tree of the same depth; equal to exhaustive brute force on
+// tiny inputs; valid trees whose cost is what it reports.
+#include <gtest/gtest.h>
+
+#include <cmath>
+#include <limits>
+
+#include "nkd/core/error.h"
+#include "nkd/kdtree/build_greedy.h"
+#include "nkd/kdtree/build_oracle.h"
+#include "test_support.h"
+
+using namespace nkd;
+
+namespace {
+// Plain exhaustive recursion: every coordinate on both sides, every axis, leaf option everywhere.
+double brute_force(const std::vector<Vec3>& p, const std::vector<uint32_t>& ids, const Bounds& box, int k,
+                   const CostModel& cm) {
+  double best = cm.leaf_cost(double(ids.size()));
+  if (k == 0 || ids.empty()) return best;
+  double m = cm.measure(box);
+  for (int a = 0; a < 3; ++a) {
+    for (uint32_t i : ids) {
+      for (float s : {p[i][a], std::nextafter(p[i][a], INFINITY)}) {
+        if (!(s > box.lo[a] && s < box.hi[a])) continue;
+        std::vector<uint32_t> l, r;
+        for (uint32_t j : ids) (p[j][a] < s ? l : r).push_back(j);
+        double c = cm.params.cost_traversal +
+                   measure_ratio(cm.measure(box.left_of(a, s)), m) * brute_force(p, l, box.left_of(a, s), k - 1, cm) +
+                   measure_ratio(cm.measure(box.right_of(a, s)), m) * brute_force(p, r, box.right_of(a, s), k - 1, cm);
+        best = std::min(best, c);
+      }
+    }
+  }
+  return best;
+}
+CostParams cost(CostKind k) {
+  CostParams c;
+  c.kind = k;
+  c.radius = 1e-2;
+  return c;
+}
+}  // namespace
+
+TEST(Oracle, EqualsExhaustiveBruteForceOnTinyInputs) {
+  for (CostKind kind : {CostKind::kSah, CostKind::kVvh}) {
+    for (uint64_t seed = 1; seed <= 6; ++seed) {
+      auto pts = test::clustered_points(7, seed);
+      Bounds box = bounds_of(pts);
+      CostModel cm(cost(kind), box);
+      std::vector<uint32_t> ids(pts.size());
+      for (size_t i = 0; i < ids.size(); ++i) ids[i] = uint32_t(i);
+      for (int depth : {1, 2, 3}) {
+        OracleOptions o;
+        o.depth = depth;
+        o.exhaustive = true;
+        OracleResult r = build_oracle(pts, box, cm, o);
+        double bf = brute_force(pts, ids, box, depth, cm);
+        EXPECT_NEAR(r.cost, bf, 1e-9 * bf) << "seed " << seed << " depth " << depth;
+        EXPECT_NEAR(tree_cost(r.tree, cm, pts.size()).cost, r.cost, 1e-9 * r.cost);
+        EXPECT_EQ(test::check_point_tree(r.tree, pts), "");
+        EXPECT_LE(r.tree.depth(), depth);
+      }
+    }
+  }
+}
+
+TEST(Oracle, NeverAboveGreedyAtTheSameDepth) {
+  for (CostKind kind : {CostKind::kSah, CostKind::kVvh}) {
+    for (uint64_t seed = 1; seed <= 4; ++seed) {
+      auto pts = seed % 2 ? test::clustered_points(512, seed) : test::random_points(512, seed);
+      Bounds box = bounds_of(pts);
+      CostModel cm(cost(kind), box);
+      for (int depth : {1, 2, 3}) {
+        GreedyOptions g;
+        g.max_depth = depth;
+        std::vector<uint32_t> ids(pts.size());
+        for (size_t i = 0; i < ids.size(); ++i) ids[i] = uint32_t(i);
+        double greedy = tree_cost(build_greedy_points(pts, ids, box, cm, g), cm, pts.size()).cost;
+        OracleOptions o;
+        o.depth = depth;
+        o.bins = 8;
+        OracleResult r = build_oracle(pts, box, cm, o);
+        EXPECT_LE(r.cost, greedy * (1 + 1e-12)) << "seed " << seed << " depth " << depth;
+        EXPECT_EQ(test::check_point_tree(r.tree, pts), "");
+      }
+    }
+  }
+}
+
+TEST(Oracle, RejectsBadOptions) {
+  std::vector<Vec3> pts = test::random_points(10, 1);
+  CostModel cm(cost(CostKind::kSah), bounds_of(pts));
+  OracleOptions o;
+  o.depth = -1;
+  EXPECT_THROW(build_oracle(pts, bounds_of(pts), cm, o), InvalidArgument);
+  o.depth = 2;
+  o.bins = 1;
+  EXPECT_THROW(build_oracle(pts, bounds_of(pts), cm, o), InvalidArgument);
+}

@@ -1,0 +1,40 @@
+// SPDX-License-Identifier: MIT
+// Shared test helpers: point generators, a tiny glTF writer for fixtures the tests make themselves,
+// tree validity checks, and the shared-scenes folder.
+#pragma once
+#include <gtest/gtest.h>
+
+#include <cstdint>
+#include <string>
+#include <vector>
+
+#include "nkd/core/rng.h"
+#include "nkd/geometry/mesh.h"
+#include "nkd/kdtree/kdtree.h"
+
+namespace nkd::test {
+
+std::vector<Vec3> random_points(size_t n, uint64_t seed, float lo = 0.0f, float hi = 1.0f);
+/// Clustered Gaussian blobs, with some duplicates: a harder distribution than uniform.
+std::vector<Vec3> clustered_points(size_t n, uint64_t seed);
+Mesh random_triangles(size_t n, uint64_t seed, float size = 0.1f);
+
+/// Folder of ../shared/scenes (NKD_SCENES overrides); empty when absent.
+std::string scenes_dir();
+/// A writable temporary folder for this test binary.
+std::string temp_dir();
+
+/// Minimal glTF JSON + binary buffer writer for test fixtures.
+struct GltfFixture {
+  std::string json;            ///< the glTF JSON, with "uri" of buffer 0 set to `bin_name` unless GLB
+  std::vector<uint8_t> bin;
+};
+/// Writes `json` with buffer `bin` as a .glb file.
+void write_glb(const std::string& path, const std::string& json, const std::vector<uint8_t>& bin);
+void write_text(const std::string& path, const std::string& text);
+
+/// Every point in exactly one leaf, inside that leaf's box; children inside parents; finite boxes.
+/// Returns "" when valid.
+std::string check_point_tree(const KdTree& t, const std::vector<Vec3>& pts);
+
+}  // namespace nkd::test
