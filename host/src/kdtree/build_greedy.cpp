@@ -23,14 +23,19 @@ float next_up(float v) { return std::nextafter(v, INFINITY); }
 struct BestSplit {
   const Bounds& box;
   const CostModel& cm;
-  double box_measure;
   SplitChoice best;
-  BestSplit(const Bounds& b, const CostModel& c) : box(b), cm(c), box_measure(c.measure(b)) {}
+  AxisSplitCost axis_cost[3];
+  BestSplit(const Bounds& b, const CostModel& c)
+      : box(b), cm(c), axis_cost{AxisSplitCost(c, b, 0), AxisSplitCost(c, b, 1), AxisSplitCost(c, b, 2)} {}
   void offer(int axis, float pos, size_t nl, size_t nr) {
     // Only planes strictly inside the box make progress.
     if (!(pos > box.lo[axis] && pos < box.hi[axis])) return;
-    double c = cm.split_cost(box, box_measure, axis, pos, double(nl), double(nr));
+    double c = axis_cost[axis](pos, double(nl), double(nr));
     if (!best.valid() || c < best.cost) best = {axis, pos, c, uint32_t(nl), uint32_t(nr)};
+  }
+  // Merges a per-axis result found separately (same tie rule: earlier axis wins ties).
+  void merge(const SplitChoice& s) {
+    if (s.valid() && (!best.valid() || s.cost < best.cost)) best = s;
   }
 };
 
@@ -80,7 +85,9 @@ void append_subtree(std::vector<KdNode>& nodes, const std::vector<KdNode>& sub, 
 }
 
 // ---------------------------------------------------------------------------------------------
-// Exact point builder on presorted orders.
+// Exact point builder on presorted orders. Each axis keeps (coordinate, id) pairs sorted by
+// (coordinate, id), so sweeps read memory sequentially; partitions go through a one-byte side flag
+// per id, which stays in cache far better than the points themselves.
 class PresortedPointBuilder {
  public:
   PresortedPointBuilder(const std::vector<Vec3>& pts, const CostModel& cm, const GreedyOptions& opt)
@@ -88,38 +95,56 @@ class PresortedPointBuilder {
 
   KdTree run(const std::vector<uint32_t>& ids, const Bounds& box) {
     size_t n = ids.size();
-    for (int a = 0; a < 3; ++a) {
-      order_[a] = ids;
-      // Sort by (coordinate, id) so equal coordinates have one fixed order.
-      std::sort(order_[a].begin(), order_[a].end(), [&](uint32_t i, uint32_t j) {
-        float x = p_[i][a], y = p_[j][a];
-        return x < y || (x == y && i < j);
-      });
-    }
-    tmp_.resize(n);
+    parallel_for(3, 1, [&](size_t a0, size_t a1) {
+      for (size_t a = a0; a < a1; ++a) {
+        order_[a].resize(n);
+        for (size_t i = 0; i < n; ++i) order_[a][i] = {p_[ids[i]][int(a)], ids[i]};
+        std::sort(order_[a].begin(), order_[a].end(),
+                  [](const Entry& x, const Entry& y) { return x.v < y.v || (x.v == y.v && x.id < y.id); });
+        tmp_[a].resize(n);
+      }
+    });
+    uint32_t max_id = 0;
+    for (uint32_t id : ids) max_id = std::max(max_id, id);
+    left_.assign(n ? size_t(max_id) + 1 : 0, 0);
     KdTree t;
     t.bounds = box;
     t.kind = PrimKind::kPoints;
     build(0, n, box, 0, t.nodes);
-    t.prim_indices = order_[0];
+    t.prim_indices.resize(n);
+    for (size_t i = 0; i < n; ++i) t.prim_indices[i] = order_[0][i].id;
     return t;
   }
 
  private:
-  SplitChoice best_split(size_t b, size_t e, const Bounds& box) const {
+  struct Entry {
+    float v;
+    uint32_t id;
+  };
+
+  SplitChoice best_split_axis(size_t b, size_t e, const Bounds& box, int a) const {
     BestSplit best(box, cm_);
     size_t n = e - b;
-    for (int a = 0; a < 3; ++a) {
-      const uint32_t* o = order_[a].data();
-      for (size_t i = b; i < e;) {
-        float v = p_[o[i]][a];
-        size_t j = i + 1;
-        while (j < e && p_[o[j]][a] == v) ++j;
-        best.offer(a, v, i - b, n - (i - b));              // the points at v go right
-        best.offer(a, next_up(v), j - b, n - (j - b));     // the points at v go left
-        i = j;
-      }
+    const Entry* o = order_[a].data();
+    for (size_t i = b; i < e;) {
+      float v = o[i].v;
+      size_t j = i + 1;
+      while (j < e && o[j].v == v) ++j;
+      best.offer(a, v, i - b, n - (i - b));           // the points at v go right
+      best.offer(a, next_up(v), j - b, n - (j - b));  // the points at v go left
+      i = j;
     }
+    return best.best;
+  }
+
+  SplitChoice best_split(size_t b, size_t e, const Bounds& box) const {
+    SplitChoice per_axis[3];
+    // Large nodes sweep their three axes on separate threads; the merge keeps axis order.
+    parallel_for(3, e - b > kForkMin ? 1 : 3, [&](size_t a0, size_t a1) {
+      for (size_t a = a0; a < a1; ++a) per_axis[a] = best_split_axis(b, e, box, int(a));
+    });
+    BestSplit best(box, cm_);
+    for (const SplitChoice& s : per_axis) best.merge(s);
     return best.best;
   }
 
@@ -134,22 +159,27 @@ class PresortedPointBuilder {
       nodes.push_back(make_leaf(b, n));
       return;
     }
-    // Stable partition of the two other orders; the split axis' order is already partitioned.
+    // The split axis' order is already partitioned (a prefix of nl entries); flag its ids, then
+    // stable-partition the two other orders by the flags.
     size_t m = b + s.nl;
-    for (int a = 0; a < 3; ++a) {
-      if (a == s.axis) continue;
-      uint32_t* o = order_[a].data();
-      size_t l = b, r = m;
-      for (size_t i = b; i < e; ++i) {
-        uint32_t id = o[i];
-        if (p_[id][s.axis] < s.pos)
-          tmp_[l++] = id;
-        else
-          tmp_[r++] = id;
+    const Entry* so = order_[s.axis].data();
+    for (size_t i = b; i < e; ++i) left_[so[i].id] = i < m;
+    parallel_for(3, n > kForkMin ? 1 : 3, [&](size_t a0, size_t a1) {
+      for (size_t ai = a0; ai < a1; ++ai) {
+        if (int(ai) == s.axis) continue;
+        Entry* o = order_[ai].data();
+        Entry* tmp = tmp_[ai].data();
+        size_t l = b, r = m;
+        for (size_t i = b; i < e; ++i) {
+          if (left_[o[i].id])
+            tmp[l++] = o[i];
+          else
+            tmp[r++] = o[i];
+        }
+        NKD_CHECK(l == m && r == e) << "partition mismatch";
+        std::copy(tmp + b, tmp + e, o + b);
       }
-      NKD_CHECK(l == m && r == e) << "partition mismatch";
-      std::copy(tmp_.begin() + long(b), tmp_.begin() + long(e), o + b);
-    }
+    });
     size_t self = nodes.size();
     nodes.push_back(make_inner(s.axis, s.pos));
     Bounds lb = box.left_of(s.axis, s.pos), rb = box.right_of(s.axis, s.pos);
@@ -164,8 +194,9 @@ class PresortedPointBuilder {
   const std::vector<Vec3>& p_;
   const CostModel& cm_;
   const GreedyOptions& opt_;
-  std::vector<uint32_t> order_[3];
-  std::vector<uint32_t> tmp_;
+  std::vector<Entry> order_[3];
+  std::vector<Entry> tmp_[3];
+  std::vector<uint8_t> left_;  // per id: goes left at the node being split (disjoint per subtree)
 };
 
 // ---------------------------------------------------------------------------------------------

@@ -14,6 +14,28 @@ CostKind parse_cost_kind(const std::string& s) {
   throw InvalidArgument("cost: unknown cost kind '" + s + "' (expected sah or vvh)");
 }
 
+AxisSplitCost::AxisSplitCost(const CostModel& cm, const Bounds& box, int axis)
+    : ct_(cm.params.cost_traversal), ci_(cm.params.cost_intersect), lo_(box.lo[axis]), hi_(box.hi[axis]) {
+  double m = cm.measure(box);
+  if (!(m > kMeasureEpsilon)) {
+    degenerate_ = true;
+    return;
+  }
+  double eb = double(box.hi[(axis + 1) % 3]) - box.lo[(axis + 1) % 3];
+  double ec = double(box.hi[(axis + 2) % 3]) - box.lo[(axis + 2) % 3];
+  if (cm.params.kind == CostKind::kSah) {
+    // SA = 2 (e_a eb + e_a ec + eb ec)
+    k0_ = 2 * eb * ec;
+    k1_ = 2 * (eb + ec);
+  } else {
+    // V = (e_a + 2r)(eb + 2r)(ec + 2r)
+    double r2 = 2 * cm.radius_world, p = (eb + r2) * (ec + r2);
+    k0_ = r2 * p;
+    k1_ = p;
+  }
+  ci_over_m_ = ci_ / m;
+}
+
 TreeCost tree_cost(const KdTree& tree, const CostModel& cm, size_t n) {
   TreeCost out;
   out.primitives = n;

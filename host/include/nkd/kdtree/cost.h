@@ -25,6 +25,24 @@ struct CostParams {
 const char* to_string(CostKind k);
 CostKind parse_cost_kind(const std::string& s);
 
+struct CostModel;
+
+/// Split cost along one axis of one box as a function of the plane: the child measures are linear
+/// in the plane position, m(child) = k0 + k1 * (child extent on the axis), so a sweep costs a few
+/// flops per candidate. Every builder scores candidates through this one function.
+struct AxisSplitCost {
+  AxisSplitCost(const CostModel& cm, const Bounds& box, int axis);
+  double operator()(float pos, double nl, double nr) const {
+    if (degenerate_) return ct_ + ci_ * (nl + nr);  // unit weights, see measure_ratio
+    double ml = k0_ + k1_ * (double(pos) - lo_), mr = k0_ + k1_ * (hi_ - double(pos));
+    return ct_ + ci_over_m_ * (nl * ml + nr * mr);
+  }
+
+ private:
+  double ct_, ci_, ci_over_m_ = 0, lo_, hi_, k0_ = 0, k1_ = 0;
+  bool degenerate_ = false;
+};
+
 /// CostParams resolved for one scene: r converted to world units of `root`.
 struct CostModel {
   CostParams params;
@@ -39,10 +57,8 @@ struct CostModel {
   }
   double leaf_cost(double n) const { return params.cost_intersect * n; }
   /// Cost of splitting `box` at (axis, pos) into leaves of nl and nr primitives.
-  double split_cost(const Bounds& box, double box_measure, int axis, float pos, double nl, double nr) const {
-    double wl = measure_ratio(measure(box.left_of(axis, pos)), box_measure);
-    double wr = measure_ratio(measure(box.right_of(axis, pos)), box_measure);
-    return params.cost_traversal + params.cost_intersect * (wl * nl + wr * nr);
+  double split_cost(const Bounds& box, double /*box_measure*/, int axis, float pos, double nl, double nr) const {
+    return AxisSplitCost(*this, box, axis)(pos, nl, nr);
   }
 };
 
