@@ -163,7 +163,9 @@ TEST(GreedyBuilder, DepthAndLeafSizeLimits) {
   o.min_leaf = 64;
   t = build_greedy_points(pts, cost_of(CostKind::kVvh), o);
   for (const KdNode& n : t.nodes)
-    if (n.is_leaf()) EXPECT_LE(n.count(), 200u);
+    if (n.is_leaf()) {
+      EXPECT_LE(n.count(), 200u);
+    }
   o.complete = true;
   o.max_depth = 4;
   t = build_greedy_points(pts, cost_of(CostKind::kVvh), o);

@@ -12,15 +12,21 @@ namespace nkd {
 namespace {
 std::atomic<int> g_override{0};
 std::atomic<int> g_busy{0};  // extra threads currently running fork_join branches
-}  // namespace
 
-int thread_count() {
-  if (int o = g_override.load()) return o;
+// Read once: hardware_concurrency() opens /sys files on every call, and parallel loops ask often.
+int default_thread_count() {
   if (const char* env = std::getenv("NKD_THREADS")) {
     int n = std::atoi(env);
     if (n > 0) return n;
   }
-  return std::max(1u, std::thread::hardware_concurrency());
+  return int(std::max(1u, std::thread::hardware_concurrency()));
+}
+}  // namespace
+
+int thread_count() {
+  if (int o = g_override.load()) return o;
+  static const int n = default_thread_count();
+  return n;
 }
 
 void set_thread_count(int n) { g_override = std::max(0, n); }

@@ -87,13 +87,18 @@ class Oracle {
       double m = cm_.measure(box);
       const double ct = cm_.params.cost_traversal;
       std::vector<uint32_t> l, r;
+      // Lower bound of any subtree over n > 0 primitives: a leaf costs ci n, anything else at
+      // least ct for its root; so LB(n) = min(ci n, ct), and 0 for an empty node.
+      auto lower = [&](uint32_t cnt) { return std::min(cm_.leaf_cost(double(cnt)), ct); };
       for (const Candidate& c : cands) {
         if (ct >= target) break;  // children cost >= 0, so nothing later can win either
         double wl = measure_ratio(cm_.measure(box.left_of(c.axis, c.pos)), m);
         double wr = measure_ratio(cm_.measure(box.right_of(c.axis, c.pos)), m);
+        double lb_l = lower(c.nl), lb_r = lower(c.nr);
+        if (ct + wl * lb_l + wr * lb_r >= target) continue;
         split(ids, c.axis, c.pos, l, r);
-        Result rl = solve(l, box.left_of(c.axis, c.pos), k - 1, wl > 0 ? (target - ct) / wl : kInf);
-        if (!rl.exact || ct + wl * rl.cost >= target) continue;
+        Result rl = solve(l, box.left_of(c.axis, c.pos), k - 1, wl > 0 ? (target - ct - wr * lb_r) / wl : kInf);
+        if (!rl.exact || ct + wl * rl.cost + wr * lb_r >= target) continue;
         Result rr = solve(r, box.right_of(c.axis, c.pos), k - 1, wr > 0 ? (target - ct - wl * rl.cost) / wr : kInf);
         if (!rr.exact) continue;
         double total = ct + wl * rl.cost + wr * rr.cost;

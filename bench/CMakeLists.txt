@@ -1,0 +1,5 @@
+# SPDX-License-Identifier: MIT
+# Benchmark binaries (Google Benchmark). Timings live here, never in the tests.
+add_executable(nkd_bench_build bench_build.cpp)
+target_link_libraries(nkd_bench_build PRIVATE nkd_core benchmark::benchmark nkd_warnings)
+target_compile_definitions(nkd_bench_build PRIVATE NKD_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
