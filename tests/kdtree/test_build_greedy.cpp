@@ -109,11 +109,14 @@ TEST_P(GreedySplit, BinnedNeverBeatsExact) {
 INSTANTIATE_TEST_SUITE_P(Costs, GreedySplit, ::testing::Values(CostKind::kSah, CostKind::kVvh),
                          [](const auto& i) { return std::string(to_string(i.param)); });
 
-TEST(GreedyBuilder, PresortedEqualsPerNodeSort) {
+TEST(GreedyBuilder, FastPointBuildersEqualListBuilder) {
+  for (SplitSearch search : {SplitSearch::kExact, SplitSearch::kBinned})
   for (CostKind k : {CostKind::kSah, CostKind::kVvh}) {
     for (uint64_t seed = 1; seed <= 4; ++seed) {
       auto pts = test::clustered_points(3000, seed);
       GreedyOptions fast, slow;
+      fast.search = slow.search = search;
+      fast.bins = slow.bins = int(12 + 40 * seed);
       slow.presorted = false;
       KdTree a = build_greedy_points(pts, cost_of(k), fast);
       KdTree b = build_greedy_points(pts, cost_of(k), slow);

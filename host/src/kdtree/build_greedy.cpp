@@ -5,6 +5,7 @@
 #include "nkd/kdtree/build_greedy.h"
 
 #include <algorithm>
+#include <atomic>
 #include <cmath>
 #include <numeric>
 
@@ -16,6 +17,7 @@ namespace nkd {
 namespace {
 
 constexpr size_t kForkMin = 1 << 15;  // fork subtrees larger than this onto another thread
+constexpr int kMaxBins = 256;          // binned search: most bins per axis
 
 float next_up(float v) { return std::nextafter(v, INFINITY); }
 
@@ -41,8 +43,8 @@ struct BestSplit {
 
 void check_options(const GreedyOptions& opt) {
   if (opt.max_depth < 0) throw InvalidArgument("greedy builder: negative max_depth " + std::to_string(opt.max_depth));
-  if (opt.search == SplitSearch::kBinned && (opt.bins < 2 || opt.bins > 4096))
-    throw InvalidArgument("greedy builder: bins " + std::to_string(opt.bins) + " outside [2, 4096]");
+  if (opt.search == SplitSearch::kBinned && (opt.bins < 2 || opt.bins > kMaxBins))
+    throw InvalidArgument("greedy builder: bins " + std::to_string(opt.bins) + " outside [2, 256]");
 }
 
 bool stop_here(const GreedyOptions& opt, const CostModel& cm, size_t n, int depth) {
@@ -83,6 +85,152 @@ void append_subtree(std::vector<KdNode>& nodes, const std::vector<KdNode>& sub, 
     nodes.push_back(n);
   }
 }
+
+// Where a subtree is written: its nodes, and for list builders the primitive references.
+struct TreeOut {
+  std::vector<KdNode>& nodes;
+  std::vector<uint32_t>* prims;
+};
+
+// Builds the two children of out.nodes[self] in pre-order. The left child is written straight
+// into `out`; the right one follows it there directly when the left one is finished by the time it
+// starts (always, when nothing forks), and otherwise goes to separate vectors spliced in after the
+// join. The layout is the same either way; only forked levels copy.
+template <class Left, class Right>
+void build_children(bool fork, TreeOut out, size_t self, const Left& left, const Right& right) {
+  std::atomic<bool> left_done{false};
+  bool direct = false;
+  std::vector<KdNode> rn;
+  std::vector<uint32_t> rp;
+  fork_join(
+      fork,
+      [&] {
+        left(out);
+        left_done.store(true, std::memory_order_release);
+      },
+      [&] {
+        if (left_done.load(std::memory_order_acquire)) {
+          direct = true;
+          out.nodes[self].a = uint32_t(out.nodes.size());
+          right(out);
+        } else {
+          right(TreeOut{rn, out.prims ? &rp : nullptr});
+        }
+      });
+  if (direct) return;
+  out.nodes[self].a = uint32_t(out.nodes.size());
+  append_subtree(out.nodes, rn, out.prims ? out.prims->size() : 0);
+  if (out.prims) out.prims->insert(out.prims->end(), rp.begin(), rp.end());
+}
+
+// Bin boundaries of one axis of a box: s_j = float(lo + step * j), j = 1..bins-1 (non-decreasing;
+// those not strictly inside the box are never offered), and the bin of a coordinate,
+// bin(x) = #{j : s_j <= x}, exact against the float boundaries. Boundaries are computed on demand.
+struct AxisBins {
+  double l = 0, step = 0, scale = 0;
+  size_t k = 0;  // boundaries: bins - 1, or 0 for a flat axis
+  AxisBins(const Bounds& box, int a, int bins) : l(box.lo[a]) {
+    double e = double(box.hi[a]) - l;
+    if (!(e > 0)) return;
+    step = e / bins;
+    scale = bins / e;
+    k = size_t(bins - 1);
+  }
+  float bound(size_t j) const { return float(l + step * double(j)); }
+  size_t bin_of(float x) const {
+    // Estimate, then correct against the float boundaries so the count is exact.
+    long g = std::clamp(long((double(x) - l) * scale), 0l, long(k));
+    while (g > 0 && bound(size_t(g)) > x) --g;
+    while (size_t(g) < k && bound(size_t(g) + 1) <= x) ++g;
+    return size_t(g);
+  }
+};
+
+// Offers the boundaries of one axis given per-bin counts of lower (cmin) and upper (cmax) bounds.
+// Between boundaries where no count changes the cost is linear in the position, so only the ends
+// of each such run can be the first strict minimum; the others are skipped.
+void offer_bins(BestSplit& best, int a, const AxisBins& ab, const uint32_t* cmin, const uint32_t* cmax, size_t n) {
+  size_t nl = 0, nr = n;
+  for (size_t j = 1; j <= ab.k; ++j) {
+    bool changes = cmin[j - 1] || cmax[j - 1];
+    nl += cmin[j - 1];
+    nr -= cmax[j - 1];
+    bool run_ends = j == ab.k || cmin[j] || cmax[j];
+    if (changes || run_ends || j == 1) best.offer(a, ab.bound(j), nl, nr);
+  }
+}
+
+// ---------------------------------------------------------------------------------------------
+// Binned point builder, in place: one histogram pass over the node's points for all three axes,
+// then an in-place partition. O(n) per node, no per-node allocation beyond the histograms.
+class BinnedPointBuilder {
+ public:
+  BinnedPointBuilder(const std::vector<Vec3>& pts, const CostModel& cm, const GreedyOptions& opt)
+      : p_(pts), cm_(cm), opt_(opt) {}
+
+  KdTree run(const std::vector<uint32_t>& ids, const Bounds& box) {
+    size_t n = ids.size();
+    e_.resize(n);
+    for (size_t i = 0; i < n; ++i) e_[i] = {p_[ids[i]], ids[i]};
+    KdTree t;
+    t.bounds = box;
+    t.kind = PrimKind::kPoints;
+    t.nodes.reserve(2 * n + 1);
+    build(0, n, box, 0, t.nodes);
+    t.prim_indices.resize(n);
+    for (size_t i = 0; i < n; ++i) t.prim_indices[i] = e_[i].id;
+    return t;
+  }
+
+ private:
+  struct Entry {
+    Vec3 p;
+    uint32_t id;
+  };
+
+  SplitChoice best_split(size_t b, size_t e, const Bounds& box) const {
+    BestSplit best(box, cm_);
+    size_t n = e - b;
+    const AxisBins ab[3] = {AxisBins(box, 0, opt_.bins), AxisBins(box, 1, opt_.bins), AxisBins(box, 2, opt_.bins)};
+    uint32_t count[3][kMaxBins];
+    for (int a = 0; a < 3; ++a) std::fill(count[a], count[a] + ab[a].k + 1, 0u);
+    for (size_t i = b; i < e; ++i)
+      for (int a = 0; a < 3; ++a)
+        if (ab[a].k) ++count[a][ab[a].bin_of(e_[i].p[a])];
+    for (int a = 0; a < 3; ++a)
+      if (ab[a].k) offer_bins(best, a, ab[a], count[a], count[a], n);
+    return best.best;
+  }
+
+  void build(size_t b, size_t e, const Bounds& box, int depth, std::vector<KdNode>& nodes) {
+    size_t n = e - b;
+    if (stop_here(opt_, cm_, n, depth)) {
+      nodes.push_back(make_leaf(b, n));
+      return;
+    }
+    SplitChoice s = best_split(b, e, box);
+    if (!split_pays(opt_, cm_, s, n)) {
+      nodes.push_back(make_leaf(b, n));
+      return;
+    }
+    int a = s.axis;
+    float pos = s.pos;
+    Entry* mid = std::partition(e_.data() + b, e_.data() + e, [&](const Entry& x) { return x.p[a] < pos; });
+    size_t m = size_t(mid - e_.data());
+    NKD_CHECK(m - b == s.nl) << "binned partition mismatch";
+    size_t self = nodes.size();
+    nodes.push_back(make_inner(a, pos));
+    Bounds lb = box.left_of(a, pos), rb = box.right_of(a, pos);
+    build_children(
+        n > kForkMin, TreeOut{nodes, nullptr}, self, [&](TreeOut o) { build(b, m, lb, depth + 1, o.nodes); },
+        [&](TreeOut o) { build(m, e, rb, depth + 1, o.nodes); });
+  }
+
+  const std::vector<Vec3>& p_;
+  const CostModel& cm_;
+  const GreedyOptions& opt_;
+  std::vector<Entry> e_;
+};
 
 // ---------------------------------------------------------------------------------------------
 // Exact point builder on presorted orders. Each axis keeps (coordinate, id) pairs sorted by
@@ -183,12 +331,9 @@ class PresortedPointBuilder {
     size_t self = nodes.size();
     nodes.push_back(make_inner(s.axis, s.pos));
     Bounds lb = box.left_of(s.axis, s.pos), rb = box.right_of(s.axis, s.pos);
-    std::vector<KdNode> right;
-    fork_join(
-        n > kForkMin, [&] { build(b, m, lb, depth + 1, nodes); },
-        [&] { build(m, e, rb, depth + 1, right); });
-    nodes[self].a = uint32_t(nodes.size());
-    append_subtree(nodes, right, 0);
+    build_children(
+        n > kForkMin, TreeOut{nodes, nullptr}, self, [&](TreeOut o) { build(b, m, lb, depth + 1, o.nodes); },
+        [&](TreeOut o) { build(m, e, rb, depth + 1, o.nodes); });
   }
 
   const std::vector<Vec3>& p_;
@@ -266,14 +411,10 @@ class ListBuilder {
     size_t self = nodes.size();
     nodes.push_back(make_inner(s.axis, s.pos));
     Bounds lb = box.left_of(s.axis, s.pos), rb = box.right_of(s.axis, s.pos);
-    std::vector<KdNode> rnodes;
-    std::vector<uint32_t> rprims;
-    fork_join(
-        n > kForkMin / 4, [&] { build(left, lb, depth + 1, nodes, prims); },
-        [&] { build(right, rb, depth + 1, rnodes, rprims); });
-    nodes[self].a = uint32_t(nodes.size());
-    append_subtree(nodes, rnodes, prims.size());
-    prims.insert(prims.end(), rprims.begin(), rprims.end());
+    build_children(
+        n > kForkMin / 4, TreeOut{nodes, &prims}, self,
+        [&](TreeOut o) { build(left, lb, depth + 1, o.nodes, *o.prims); },
+        [&](TreeOut o) { build(right, rb, depth + 1, o.nodes, *o.prims); });
   }
 
   const std::vector<Vec3>* pts_;
@@ -360,43 +501,23 @@ SplitChoice best_split_brute_force(const std::vector<float> lo[3], const std::ve
 
 SplitChoice best_split_binned(const std::vector<float> lo[3], const std::vector<float> hi[3], const Bounds& box,
                               const CostModel& cm, int bins, int axis_mask) {
+  if (bins < 2 || bins > kMaxBins) throw InvalidArgument("binned split: bins " + std::to_string(bins) + " outside [2, 256]");
   BestSplit best(box, cm);
-  std::vector<float> bound;
   std::vector<uint32_t> cmin, cmax;
   for (int a = 0; a < 3; ++a) {
     if (!(axis_mask & (1 << a))) continue;
-    double l = box.lo[a], e = double(box.hi[a]) - l;
-    if (!(e > 0)) continue;
-    // Inner boundaries, strictly increasing and strictly inside the box.
-    bound.clear();
-    for (int j = 1; j < bins; ++j) {
-      float s = float(l + e * j / bins);
-      if (s > box.lo[a] && s < box.hi[a] && (bound.empty() || s > bound.back())) bound.push_back(s);
-    }
-    size_t k = bound.size();
+    AxisBins ab(box, a, bins);
+    size_t k = ab.k;
     if (k == 0) continue;
-    // bin(x) = #{boundaries <= x}; lo < s_j iff bin(lo) < j, hi >= s_j iff bin(hi) >= j.
+    // lo < s_j iff bin(lo) < j, hi >= s_j iff bin(hi) >= j.
     cmin.assign(k + 1, 0);
     cmax.assign(k + 1, 0);
-    auto bin_of = [&](float x) {
-      // Estimate, then correct against the float boundaries so the count is exact.
-      long g = long((double(x) - l) / e * bins) - 1;
-      g = std::clamp(g, 0l, long(k));
-      while (g > 0 && bound[size_t(g - 1)] > x) --g;
-      while (size_t(g) < k && bound[size_t(g)] <= x) ++g;
-      return size_t(g);
-    };
     size_t n = lo[a].size();
     for (size_t i = 0; i < n; ++i) {
-      ++cmin[bin_of(lo[a][i])];
-      ++cmax[bin_of(hi[a][i])];
+      ++cmin[ab.bin_of(lo[a][i])];
+      ++cmax[ab.bin_of(hi[a][i])];
     }
-    size_t nl = 0, nr = n;
-    for (size_t j = 1; j <= k; ++j) {
-      nl += cmin[j - 1];
-      nr -= cmax[j - 1];
-      best.offer(a, bound[j - 1], nl, nr);
-    }
+    offer_bins(best, a, ab, cmin.data(), cmax.data(), n);
   }
   return best.best;
 }
@@ -405,6 +526,7 @@ KdTree build_greedy_points(const std::vector<Vec3>& points, const std::vector<ui
                            const CostModel& cm, const GreedyOptions& opt) {
   check_options(opt);
   if (opt.search == SplitSearch::kExact && opt.presorted) return PresortedPointBuilder(points, cm, opt).run(ids, box);
+  if (opt.search == SplitSearch::kBinned && opt.presorted) return BinnedPointBuilder(points, cm, opt).run(ids, box);
   return ListBuilder(&points, nullptr, cm, opt).run(ids, box);
 }
 

@@ -85,6 +85,7 @@ BuildReport run_build(const Scene& scene, const BuildRequest& req, const TopBuil
   CostModel cm(req.cost, world);
   GreedyOptions expand;
   expand.search = req.exact_expansion ? SplitSearch::kExact : SplitSearch::kBinned;
+  expand.bins = req.bins;
 
   auto finish = [&](KdTree tree) {
     TreeCost tc = tree_cost(tree, cm, rep.primitives);

@@ -26,7 +26,7 @@ struct GreedyOptions {
   uint32_t min_leaf = 1;      ///< a node with at most this many primitives is a leaf
   bool cost_termination = true;  ///< leaf when no split costs less than the leaf
   bool complete = false;      ///< split every non-empty node down to max_depth (top-tree mode)
-  bool presorted = true;      ///< exact point search by presorting; false: per-node sort (slow twin)
+  bool presorted = true;  ///< points: presorted exact / in-place binned builders; false: the generic list builder (slow twin)
 };
 
 /// One candidate split and its cost (Eq. 4 with leaf children).
