@@ -1,1 +1,137 @@
-int main() { return 0; }
+// SPDX-License-Identifier: MIT
+// Build-time benchmarks of the core builders (issue 2, item 9). Run:
+//   build/bin/nkd_bench_build --benchmark_out=bench_build.json --benchmark_out_format=json
+// Scenes come from $NKD_SCENES or ../shared/scenes; NKD_BENCH_POINT_SCENE / NKD_BENCH_TRI_SCENE
+// pick the files (default: the Stanford bunny for 1M surface samples, the Cessna for triangles).
+#include <benchmark/benchmark.h>
+
+#include <cstdlib>
+#include <map>
+#include <memory>
+#include <string>
+
+#include "nkd/core/error.h"
+#include "nkd/core/parallel.h"
+#include "nkd/geometry/sampling.h"
+#include "nkd/io/gltf.h"
+#include "nkd/io/scenes.h"
+#include "nkd/kdtree/build_greedy.h"
+#include "nkd/kdtree/build_oracle.h"
+
+namespace {
+using namespace nkd;
+
+std::string scene_path(const char* env, const char* fallback) {
+  if (const char* e = std::getenv(env)) return e;
+  std::string dir = shared_scenes_dir();
+  if (dir.empty()) throw InputError("../shared/scenes", "scene folder not found (set NKD_SCENES)");
+  return dir + "/" + fallback;
+}
+
+const Scene& scene(const std::string& path) {
+  static std::map<std::string, std::unique_ptr<Scene>> cache;
+  auto& s = cache[path];
+  if (!s) s = std::make_unique<Scene>(load_gltf(path));
+  return *s;
+}
+
+const Scene& point_scene() { return scene(scene_path("NKD_BENCH_POINT_SCENE", "stanford_bunny.glb")); }
+const Scene& tri_scene() { return scene(scene_path("NKD_BENCH_TRI_SCENE", "cessna_c172p.glb")); }
+
+const std::vector<Vec3>& points_1m() {
+  static std::vector<Vec3> p = sample_surface_area_weighted(point_scene().mesh, 1000000, 1);
+  return p;
+}
+
+void report_tree(benchmark::State& st, const KdTree& t, size_t prims) {
+  st.counters["nodes"] = double(t.nodes.size());
+  st.counters["leaves"] = double(t.leaf_count());
+  st.counters["depth"] = double(t.depth());
+  st.counters["prims"] = double(prims);
+  st.counters["threads"] = double(thread_count());
+}
+
+// Full greedy VVH tree over 1M surface samples; range(0) = 0 exact, else the bin count.
+void BM_GreedyVvhPoints(benchmark::State& st) {
+  const auto& pts = points_1m();
+  GreedyOptions o;
+  if (st.range(0) > 0) {
+    o.search = SplitSearch::kBinned;
+    o.bins = int(st.range(0));
+  }
+  CostParams c;
+  c.kind = CostKind::kVvh;
+  KdTree t;
+  for (auto _ : st) {
+    t = build_greedy_points(pts, c, o);
+    benchmark::DoNotOptimize(t.nodes.data());
+  }
+  report_tree(st, t, pts.size());
+  st.SetLabel(st.range(0) ? "binned" : "exact");
+}
+BENCHMARK(BM_GreedyVvhPoints)->Arg(0)->Arg(12)->Arg(32)->Arg(64)->Arg(256)->Unit(benchmark::kMillisecond)
+    ->UseRealTime()->Iterations(3);
+
+// Full greedy SAH tree over 1M surface samples (points), exact or binned.
+void BM_GreedySahPoints(benchmark::State& st) {
+  const auto& pts = points_1m();
+  GreedyOptions o;
+  if (st.range(0) > 0) {
+    o.search = SplitSearch::kBinned;
+    o.bins = int(st.range(0));
+  }
+  CostParams c;
+  c.kind = CostKind::kSah;
+  KdTree t;
+  for (auto _ : st) {
+    t = build_greedy_points(pts, c, o);
+    benchmark::DoNotOptimize(t.nodes.data());
+  }
+  report_tree(st, t, pts.size());
+}
+BENCHMARK(BM_GreedySahPoints)->Arg(0)->Arg(32)->Unit(benchmark::kMillisecond)->UseRealTime()->Iterations(3);
+
+// Full greedy SAH k-d tree over the triangles (clipped per node), exact events or binned.
+void BM_GreedySahTriangles(benchmark::State& st) {
+  const Mesh& mesh = tri_scene().mesh;
+  GreedyOptions o;
+  if (st.range(0) > 0) {
+    o.search = SplitSearch::kBinned;
+    o.bins = int(st.range(0));
+  }
+  CostParams c;
+  c.kind = CostKind::kSah;
+  KdTree t;
+  for (auto _ : st) {
+    t = build_greedy_triangles(mesh, c, o);
+    benchmark::DoNotOptimize(t.nodes.data());
+  }
+  report_tree(st, t, mesh.triangle_count());
+}
+BENCHMARK(BM_GreedySahTriangles)->Arg(0)->Arg(32)->Unit(benchmark::kMillisecond)->UseRealTime()->Iterations(2);
+
+// Oracle top tree on M = 2048 samples, 16 bins; range(0) = depth, range(1) = 0 VVH / 1 SAH.
+void BM_Oracle(benchmark::State& st) {
+  static std::vector<Vec3> samples = subsample(points_1m(), 2048, 7);
+  CostParams c;
+  c.kind = st.range(1) ? CostKind::kSah : CostKind::kVvh;
+  Bounds box = bounds_of(samples);
+  CostModel cm(c, bounds_of(points_1m()));
+  OracleOptions o;
+  o.depth = int(st.range(0));
+  o.bins = 16;
+  OracleResult r;
+  for (auto _ : st) {
+    r = build_oracle(samples, box, cm, o);
+    benchmark::DoNotOptimize(r.cost);
+  }
+  st.counters["cost"] = r.cost;
+  st.counters["nodes_evaluated"] = double(r.nodes_evaluated);
+  st.counters["memo_hits"] = double(r.memo_hits);
+}
+BENCHMARK(BM_Oracle)->Args({2, 0})->Args({3, 0})->Args({4, 0})->Args({2, 1})->Args({3, 1})->Args({4, 1})
+    ->Unit(benchmark::kMillisecond)->UseRealTime()->Iterations(1);
+
+}  // namespace
+
+BENCHMARK_MAIN();

@@ -6,6 +6,7 @@ target_include_directories(nkd_core PUBLIC ${CMAKE_CURRENT_SOURCE_DIR}/include)
 target_compile_features(nkd_core PUBLIC cxx_std_17)
 target_link_libraries(nkd_core PUBLIC glm::glm Threads::Threads PRIVATE TinyGLTF::TinyGLTF nlohmann_json::nlohmann_json nkd_warnings)
 target_include_directories(nkd_core SYSTEM PRIVATE /usr/include/stb)
+target_compile_definitions(nkd_core PRIVATE NKD_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
 
 add_executable(nkd cli/nkd_main.cpp)
 target_link_libraries(nkd PRIVATE nkd_core nlohmann_json::nlohmann_json nkd_warnings)

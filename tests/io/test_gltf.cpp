@@ -10,6 +10,7 @@
 
 #include "nkd/core/error.h"
 #include "nkd/io/gltf.h"
+#include "nkd/io/scenes.h"
 #include "test_support.h"
 
 using namespace nkd;
@@ -206,21 +207,12 @@ TEST(Gltf, RejectsNonFloatPositionsAndBadIndices) {
 TEST(Gltf, LoadsEverySharedSceneWithItsManifestCount) {
   std::string dir = test::scenes_dir();
   if (dir.empty()) GTEST_SKIP() << "../shared/scenes not found (set NKD_SCENES)";
-  std::ifstream m(dir + "/MANIFEST.tsv");
-  std::string line;
-  std::getline(m, line);  // header
   int scenes = 0;
-  while (std::getline(m, line)) {
-    std::istringstream row(line);
-    std::string file, name, kind, tris;
-    std::getline(row, file, '\t');
-    std::getline(row, name, '\t');
-    std::getline(row, kind, '\t');
-    std::getline(row, tris, '\t');
-    Scene s = load_gltf(dir + "/" + file);
-    EXPECT_EQ(s.mesh.triangle_count(), std::stoul(tris)) << file;
-    EXPECT_EQ(s.report.zero_area_dropped, 0u) << file;
-    EXPECT_TRUE(s.mesh.bounds().is_finite()) << file;
+  for (const SceneEntry& e : read_scene_manifest(dir)) {
+    Scene s = load_gltf(e.path);
+    EXPECT_EQ(s.mesh.triangle_count(), e.triangles) << e.file;
+    EXPECT_EQ(s.report.zero_area_dropped, 0u) << e.file;
+    EXPECT_TRUE(s.mesh.bounds().is_finite()) << e.file;
     ++scenes;
   }
   EXPECT_GE(scenes, 10);

@@ -7,6 +7,7 @@
 #include <limits>
 
 #include "nkd/core/error.h"
+#include "nkd/core/parallel.h"
 #include "nkd/kdtree/build_greedy.h"
 #include "nkd/kdtree/build_oracle.h"
 #include "test_support.h"
@@ -87,6 +88,30 @@ TEST(Oracle, NeverAboveGreedyAtTheSameDepth) {
       }
     }
   }
+}
+
+TEST(Oracle, SameTreeForAnyThreadCount) {
+  // The root's candidates are split over threads; the result must not depend on how.
+  auto pts = test::clustered_points(600, 21);
+  Bounds box = bounds_of(pts);
+  CostModel cm(cost(CostKind::kVvh), box);
+  OracleOptions o;
+  o.depth = 3;
+  o.bins = 8;
+  set_thread_count(1);
+  OracleResult a = build_oracle(pts, box, cm, o);
+  for (int threads : {2, 3, 5}) {
+    set_thread_count(threads);
+    OracleResult b = build_oracle(pts, box, cm, o);
+    EXPECT_EQ(a.cost, b.cost) << threads;
+    ASSERT_EQ(a.tree.nodes.size(), b.tree.nodes.size()) << threads;
+    for (size_t i = 0; i < a.tree.nodes.size(); ++i) {
+      EXPECT_EQ(a.tree.nodes[i].axis, b.tree.nodes[i].axis) << threads << " node " << i;
+      EXPECT_EQ(a.tree.nodes[i].split, b.tree.nodes[i].split) << threads << " node " << i;
+    }
+    EXPECT_EQ(a.tree.prim_indices, b.tree.prim_indices) << threads;
+  }
+  set_thread_count(0);
 }
 
 TEST(Oracle, RejectsBadOptions) {

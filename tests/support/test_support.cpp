@@ -1,6 +1,8 @@
 // SPDX-License-Identifier: MIT
 #include "test_support.h"
 
+#include "nkd/io/scenes.h"
+
 #include <cmath>
 #include <cstdlib>
 #include <cstring>
@@ -52,12 +54,7 @@ Mesh random_triangles(size_t n, uint64_t seed, float size) {
   return m;
 }
 
-std::string scenes_dir() {
-  if (const char* e = std::getenv("NKD_SCENES")) return e;
-  for (const char* c : {"../shared/scenes", "../../shared/scenes", "../../../shared/scenes", NKD_SOURCE_DIR "/../shared/scenes"})
-    if (std::filesystem::exists(std::string(c) + "/MANIFEST.tsv")) return c;
-  return "";
-}
+std::string scenes_dir() { return shared_scenes_dir(); }
 
 std::string temp_dir() {
   auto d = std::filesystem::temp_directory_path() / ("nkd_tests_" + std::to_string(::getpid()));

@@ -8,6 +8,7 @@
 #include <cmath>
 #include <cstring>
 #include <limits>
+#include <memory>
 #include <mutex>
 #include <thread>
 #include <unordered_map>
@@ -75,22 +76,50 @@ class Oracle {
         return e.r;
       }
     }
+    std::vector<Candidate> cands = ordered_candidates(ids, box, k);
+    Result best = search(ids, box, k, budget, cands, 0, 1);
+    // Below budget the result is exact; otherwise only "the minimum is >= budget" is known.
+    if (best.cost >= budget) best.exact = false;
+    remember(key, best, budget);
+    return best;
+  }
+
+  // Candidates of a node, best-first by the one-level cost for k > 1 (good splits first tighten
+  // the bound sooner).
+  std::vector<Candidate> ordered_candidates(const std::vector<uint32_t>& ids, const Bounds& box, int k) const {
     std::vector<Candidate> cands = candidates(ids, box);
+    if (k > 1)
+      std::stable_sort(cands.begin(), cands.end(), [](const Candidate& a, const Candidate& b) { return a.cost1 < b.cost1; });
+    return cands;
+  }
+
+  // Minimum over the leaf and the candidates cands[first], cands[first + stride], ...; a candidate
+  // replaces the best only when strictly cheaper, so the first minimum in order wins. `winner` gets
+  // the index of the winning candidate (-1: the leaf).
+  Result search(const std::vector<uint32_t>& ids, const Bounds& box, int k, double budget,
+                const std::vector<Candidate>& cands, size_t first, size_t stride, long* winner = nullptr) {
+    size_t n = ids.size();
+    double leaf = cm_.leaf_cost(double(n));
     Result best{leaf, true, {}};
+    if (winner) *winner = -1;
     double target = std::min(leaf, budget);
     if (k == 1) {
-      for (const Candidate& c : cands)
-        if (c.cost1 < best.cost) best = {c.cost1, true, {c.axis, c.pos}};
+      for (size_t i = first; i < cands.size(); i += stride) {
+        const Candidate& c = cands[i];
+        if (c.cost1 < best.cost) {
+          best = {c.cost1, true, {c.axis, c.pos}};
+          if (winner) *winner = long(i);
+        }
+      }
     } else {
-      // Best-first by the one-level cost: good splits first tighten the bound sooner.
-      std::stable_sort(cands.begin(), cands.end(), [](const Candidate& a, const Candidate& b) { return a.cost1 < b.cost1; });
       double m = cm_.measure(box);
       const double ct = cm_.params.cost_traversal;
       std::vector<uint32_t> l, r;
       // Lower bound of any subtree over n > 0 primitives: a leaf costs ci n, anything else at
       // least ct for its root; so LB(n) = min(ci n, ct), and 0 for an empty node.
       auto lower = [&](uint32_t cnt) { return std::min(cm_.leaf_cost(double(cnt)), ct); };
-      for (const Candidate& c : cands) {
+      for (size_t i = first; i < cands.size(); i += stride) {
+        const Candidate& c = cands[i];
         if (ct >= target) break;  // children cost >= 0, so nothing later can win either
         double wl = measure_ratio(cm_.measure(box.left_of(c.axis, c.pos)), m);
         double wr = measure_ratio(cm_.measure(box.right_of(c.axis, c.pos)), m);
@@ -104,16 +133,13 @@ class Oracle {
         double total = ct + wl * rl.cost + wr * rr.cost;
         if (total < best.cost) {
           best = {total, true, {c.axis, c.pos}};
+          if (winner) *winner = long(i);
           target = std::min(best.cost, budget);
         }
       }
     }
-    // Below budget the result is exact; otherwise only "the minimum is >= budget" is known.
-    if (best.cost >= budget) best.exact = false;
-    remember(key, best, budget);
     return best;
   }
-
 
   // Builds the tree by re-solving each chosen child exactly (the memo answers most of it).
   void emit(const std::vector<uint32_t>& ids, const Bounds& box, int k, const Result& r, KdTree& t) {
@@ -218,16 +244,36 @@ OracleResult build_oracle(const std::vector<Vec3>& points, const Bounds& box, co
   Timer timer;
   std::vector<uint32_t> ids(points.size());
   for (size_t i = 0; i < ids.size(); ++i) ids[i] = uint32_t(i);
-  Oracle o(points, cm, opt);
-  Result r = o.solve(ids, box, opt.depth, kInf);
   OracleResult out;
+  // The root's candidates are dealt round-robin to one oracle per thread, each with its own memo
+  // and bound, so the work split never depends on timing; the merge keeps the cheapest, and on
+  // equal cost the earliest in candidate order, exactly as one sequential search would.
+  size_t threads = size_t(std::max(1, thread_count()));
+  std::vector<std::unique_ptr<Oracle>> oracles;
+  for (size_t t = 0; t < threads; ++t) oracles.push_back(std::make_unique<Oracle>(points, cm, opt));
+  std::vector<Candidate> cands = oracles[0]->ordered_candidates(ids, box, std::max(1, opt.depth));
+  std::vector<Result> part(threads);
+  std::vector<long> winner(threads, -1);
+  if (opt.depth == 0 || ids.empty()) {
+    part[0] = oracles[0]->solve(ids, box, opt.depth, kInf);
+    threads = 1;
+  } else {
+    parallel_for(threads, 1, [&](size_t b, size_t e) {
+      for (size_t t = b; t < e; ++t)
+        part[t] = oracles[t]->search(ids, box, opt.depth, kInf, cands, t, threads, &winner[t]);
+    });
+  }
+  size_t w = 0;
+  for (size_t t = 1; t < threads; ++t)
+    if (part[t].cost < part[w].cost || (part[t].cost == part[w].cost && winner[t] < winner[w])) w = t;
+  Result r = part[w];
+  Oracle& o = *oracles[w];
   out.tree.bounds = box;
   out.tree.kind = PrimKind::kPoints;
   o.emit(ids, box, opt.depth, r, out.tree);
   out.cost = r.cost;
   out.ms = timer.ms();
-  out.nodes_evaluated = o.evaluated_;
-  out.memo_hits = o.hits_;
+  for (const auto& x : oracles) out.nodes_evaluated += x->evaluated_, out.memo_hits += x->hits_;
   return out;
 }
 
