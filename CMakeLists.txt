@@ -25,6 +25,7 @@ if(NKD_WITH_EMBREE)
 endif()
 if(NKD_WITH_FLANN)
   find_package(flann REQUIRED)
+  find_package(nanoflann REQUIRED)
 endif()
 
 set(CMAKE_RUNTIME_OUTPUT_DIRECTORY ${PROJECT_BINARY_DIR}/bin)

@@ -143,10 +143,10 @@ int cmd_build(int argc, char** argv) {
   if (builder != "full") {
     std::printf("top tree          depth %d, %zu nodes, %zu leaves, M = %zu\n", r.top_depth, r.top_nodes, r.top_leaves,
                 req.samples);
-    std::printf("top cost          %.6f on samples, %.6f on all primitives (normalised)\n", r.top_cost_samples,
+    std::printf("top cost          %.6g on samples, %.6g on all primitives (normalised)\n", r.top_cost_samples,
                 r.top_cost_all);
   }
-  std::printf("final cost        %.6f normalised (%.6g absolute)\n", r.final_cost, r.final_cost_abs);
+  std::printf("final cost        %.6g normalised (%.6g absolute)\n", r.final_cost, r.final_cost_abs);
   std::printf("final tree        %zu nodes, %zu leaves, depth %d\n", r.nodes, r.leaves, r.depth);
   std::printf("build ms          top %.2f + populate %.2f + expand %.2f = %.2f (sampling %.2f not included)\n",
               r.ms_top, r.ms_populate, r.ms_expand, r.ms_build(), r.ms_primitives + r.ms_samples);
@@ -166,6 +166,11 @@ int main(int argc, char** argv) {
       std::fputs(kUsage, stdout);
       return 0;
     }
+    for (int i = 2; i < argc; ++i)
+      if (std::string(argv[i]) == "--help" || std::string(argv[i]) == "-h") {
+        std::fputs(kUsage, stdout);
+        return 0;
+      }
     if (cmd == "info") return cmd_info(argc, argv);
     if (cmd == "build") return cmd_build(argc, argv);
     throw cli::UsageError("unknown command '" + cmd + "'");

@@ -1,0 +1,71 @@
+// SPDX-License-Identifier: MIT
+// Nearest-neighbour queries over a point k-d tree in the shared layout (kdtree.h): point location,
+// k nearest neighbours (k <= 64, backtracking with incremental box distances, Arya & Mount) and
+// radius search. The same traversal serves every tree (greedy, hybrid), so timings compare trees,
+// not code.
+//
+// Distances are squared Euclidean, computed in float as ((dx*dx + dy*dy) + dz*dz), the order FLANN's
+// L2 uses. Results are ordered by (distance, point index): ties go to the lower index, so answers
+// are deterministic and independent of the tree. Radius search is the closed ball: d^2 <= r^2.
+#pragma once
+#include <cstdint>
+#include <vector>
+
+#include "nkd/kdtree/kdtree.h"
+
+namespace nkd {
+
+struct Neighbor {
+  float dist2 = 0;
+  uint32_t index = 0;
+  bool operator<(const Neighbor& o) const { return dist2 < o.dist2 || (dist2 == o.dist2 && index < o.index); }
+  bool operator==(const Neighbor& o) const { return dist2 == o.dist2 && index == o.index; }
+};
+
+constexpr int kMaxK = 64;
+
+class PointIndex {
+ public:
+  /// Keeps a copy of the points in leaf order for locality. Throws InvalidArgument when the tree is
+  /// not a point tree over exactly these points (each index < points.size()).
+  PointIndex(const KdTree& tree, const std::vector<Vec3>& points);
+
+  /// Population of the leaf holding q (points on a plane belong to the right side).
+  uint32_t locate(const Vec3& q) const;
+  /// The min(k, N) nearest points, ascending by (dist2, index); returns how many. 1 <= k <= 64.
+  size_t knn(const Vec3& q, int k, Neighbor* out) const;
+  /// Number of points with dist2 <= r^2.
+  size_t radius_count(const Vec3& q, float r) const;
+  /// Those points, ascending by (dist2, index).
+  void radius_search(const Vec3& q, float r, std::vector<Neighbor>& out) const;
+
+  // Batches, threaded over queries (NKD_THREADS); results in query order.
+  std::vector<uint32_t> locate_batch(const std::vector<Vec3>& qs) const;
+  /// Row-major qs.size() x k; rows with fewer than k points (N < k) are padded with index
+  /// UINT32_MAX and dist2 +inf.
+  void knn_batch(const std::vector<Vec3>& qs, int k, std::vector<uint32_t>& index, std::vector<float>& dist2) const;
+  std::vector<uint32_t> radius_count_batch(const std::vector<Vec3>& qs, float r) const;
+
+  size_t size() const { return pts_.size(); }
+  const KdTree& tree() const { return tree_; }
+
+ private:
+  template <class Visit>
+  void radius_visit(const Vec3& q, float r2, Visit&& visit) const;
+
+  KdTree tree_;               // leaf ranges index pts_/ids_ directly
+  std::vector<Vec3> pts_;     // points in leaf order
+  std::vector<uint32_t> ids_; // original index of pts_[i]
+};
+
+/// Brute-force references (tests, checks): same distance formula and ordering.
+size_t brute_force_knn(const std::vector<Vec3>& points, const Vec3& q, int k, Neighbor* out);
+size_t brute_force_radius_count(const std::vector<Vec3>& points, const Vec3& q, float r);
+
+/// Squared distance in the documented float order.
+inline float distance2(const Vec3& a, const Vec3& b) {
+  float dx = a.x - b.x, dy = a.y - b.y, dz = a.z - b.z;
+  return dx * dx + dy * dy + dz * dz;
+}
+
+}  // namespace nkd

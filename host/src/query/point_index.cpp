@@ -1,0 +1,204 @@
+// SPDX-License-Identifier: MIT
+#include "nkd/query/point_index.h"
+
+#include <algorithm>
+#include <cmath>
+#include <limits>
+#include <string>
+
+#include "nkd/core/error.h"
+#include "nkd/core/parallel.h"
+
+namespace nkd {
+namespace {
+
+constexpr float kInfF = std::numeric_limits<float>::infinity();
+// The incremental box distance is a float lower bound; shrink it by a few ulps before pruning so
+// rounding can never drop a point whose own float distance ties or beats the current worst.
+constexpr float kBoundSlack = 1.0f - 8 * std::numeric_limits<float>::epsilon();
+constexpr size_t kGrain = 512;
+
+// The k best so far, ascending by (dist2, index), in a small sorted array.
+struct KBest {
+  Neighbor* out;
+  int k;
+  int n = 0;
+  float worst() const { return n < k ? kInfF : out[k - 1].dist2; }
+  void offer(float d2, uint32_t id) {
+    Neighbor c{d2, id};
+    if (n == k && !(c < out[k - 1])) return;
+    int i = n < k ? n++ : k - 1;
+    while (i > 0 && c < out[i - 1]) {
+      out[i] = out[i - 1];
+      --i;
+    }
+    out[i] = c;
+  }
+};
+
+}  // namespace
+
+PointIndex::PointIndex(const KdTree& tree, const std::vector<Vec3>& points) : tree_(tree) {
+  if (tree.kind != PrimKind::kPoints) throw InvalidArgument("point index: the tree is not over points");
+  if (tree.nodes.empty()) throw InvalidArgument("point index: empty tree");
+  if (tree.depth() >= 127) throw InvalidArgument("point index: tree depth " + std::to_string(tree.depth()) + " above 126");
+  pts_.resize(tree.prim_indices.size());
+  ids_ = tree.prim_indices;
+  for (size_t i = 0; i < ids_.size(); ++i) {
+    if (ids_[i] >= points.size())
+      throw InvalidArgument("point index: tree references point " + std::to_string(ids_[i]) + " of " +
+                            std::to_string(points.size()));
+    pts_[i] = points[ids_[i]];
+  }
+}
+
+uint32_t PointIndex::locate(const Vec3& q) const {
+  const KdNode* nodes = tree_.nodes.data();
+  uint32_t i = 0;
+  while (!nodes[i].is_leaf()) i = q[int(nodes[i].axis)] < nodes[i].split ? i + 1 : nodes[i].right();
+  return nodes[i].count();
+}
+
+size_t PointIndex::knn(const Vec3& q, int k, Neighbor* out) const {
+  if (k < 1 || k > kMaxK) throw InvalidArgument("knn: k = " + std::to_string(k) + " outside [1, 64]");
+  KBest best{out, k};
+  const KdNode* nodes = tree_.nodes.data();
+  // Explicit stack of (node, box distance, per-axis offsets) for the far children still to visit.
+  struct Item {
+    uint32_t node;
+    float rd;
+    float off[3];
+  };
+  Item stack[128];
+  int top = 0;
+  stack[top++] = {0, 0.0f, {0, 0, 0}};
+  while (top > 0) {
+    Item it = stack[--top];
+    if (it.rd * kBoundSlack > best.worst()) continue;
+    uint32_t i = it.node;
+    // Descend to the near leaf, pushing far children with their updated box distances.
+    while (!nodes[i].is_leaf()) {
+      const KdNode& nd = nodes[i];
+      int a = int(nd.axis);
+      float diff = q[a] - nd.split;
+      uint32_t near_child = diff < 0 ? i + 1 : nd.right();
+      uint32_t far_child = diff < 0 ? nd.right() : i + 1;
+      float rd = it.rd - it.off[a] * it.off[a] + diff * diff;
+      if (rd * kBoundSlack <= best.worst()) {
+        Item f = it;
+        f.node = far_child;
+        f.rd = rd;
+        f.off[a] = diff;
+        NKD_CHECK(top < 128) << "knn stack overflow";
+        stack[top++] = f;
+      }
+      i = near_child;
+    }
+    const KdNode& leaf = nodes[i];
+    for (uint32_t j = leaf.first(), e = leaf.first() + leaf.count(); j < e; ++j) {
+      float d2 = distance2(q, pts_[j]);
+      if (d2 <= best.worst()) best.offer(d2, ids_[j]);
+    }
+  }
+  return size_t(best.n);
+}
+
+template <class Visit>
+void PointIndex::radius_visit(const Vec3& q, float r2, Visit&& visit) const {
+  const KdNode* nodes = tree_.nodes.data();
+  struct Item {
+    uint32_t node;
+    float rd;
+    float off[3];
+  };
+  Item stack[128];
+  int top = 0;
+  stack[top++] = {0, 0.0f, {0, 0, 0}};
+  while (top > 0) {
+    Item it = stack[--top];
+    uint32_t i = it.node;
+    while (!nodes[i].is_leaf()) {
+      const KdNode& nd = nodes[i];
+      int a = int(nd.axis);
+      float diff = q[a] - nd.split;
+      uint32_t near_child = diff < 0 ? i + 1 : nd.right();
+      uint32_t far_child = diff < 0 ? nd.right() : i + 1;
+      float rd = it.rd - it.off[a] * it.off[a] + diff * diff;
+      if (rd * kBoundSlack <= r2) {
+        Item f = it;
+        f.node = far_child;
+        f.rd = rd;
+        f.off[a] = diff;
+        NKD_CHECK(top < 128) << "radius stack overflow";
+        stack[top++] = f;
+      }
+      i = near_child;
+    }
+    const KdNode& leaf = nodes[i];
+    for (uint32_t j = leaf.first(), e = leaf.first() + leaf.count(); j < e; ++j) {
+      float d2 = distance2(q, pts_[j]);
+      if (d2 <= r2) visit(d2, ids_[j]);
+    }
+  }
+}
+
+size_t PointIndex::radius_count(const Vec3& q, float r) const {
+  size_t n = 0;
+  radius_visit(q, r * r, [&](float, uint32_t) { ++n; });
+  return n;
+}
+
+void PointIndex::radius_search(const Vec3& q, float r, std::vector<Neighbor>& out) const {
+  out.clear();
+  radius_visit(q, r * r, [&](float d2, uint32_t id) { out.push_back({d2, id}); });
+  std::sort(out.begin(), out.end());
+}
+
+std::vector<uint32_t> PointIndex::locate_batch(const std::vector<Vec3>& qs) const {
+  std::vector<uint32_t> out(qs.size());
+  parallel_for(qs.size(), kGrain, [&](size_t b, size_t e) {
+    for (size_t i = b; i < e; ++i) out[i] = locate(qs[i]);
+  });
+  return out;
+}
+
+void PointIndex::knn_batch(const std::vector<Vec3>& qs, int k, std::vector<uint32_t>& index,
+                           std::vector<float>& dist2) const {
+  if (k < 1 || k > kMaxK) throw InvalidArgument("knn: k = " + std::to_string(k) + " outside [1, 64]");
+  index.assign(qs.size() * size_t(k), UINT32_MAX);
+  dist2.assign(qs.size() * size_t(k), kInfF);
+  parallel_for(qs.size(), kGrain, [&](size_t b, size_t e) {
+    Neighbor nb[kMaxK];
+    for (size_t i = b; i < e; ++i) {
+      size_t n = knn(qs[i], k, nb);
+      for (size_t j = 0; j < n; ++j) {
+        index[i * size_t(k) + j] = nb[j].index;
+        dist2[i * size_t(k) + j] = nb[j].dist2;
+      }
+    }
+  });
+}
+
+std::vector<uint32_t> PointIndex::radius_count_batch(const std::vector<Vec3>& qs, float r) const {
+  std::vector<uint32_t> out(qs.size());
+  parallel_for(qs.size(), kGrain, [&](size_t b, size_t e) {
+    for (size_t i = b; i < e; ++i) out[i] = uint32_t(radius_count(qs[i], r));
+  });
+  return out;
+}
+
+size_t brute_force_knn(const std::vector<Vec3>& points, const Vec3& q, int k, Neighbor* out) {
+  if (k < 1 || k > kMaxK) throw InvalidArgument("knn: k = " + std::to_string(k) + " outside [1, 64]");
+  KBest best{out, k};
+  for (size_t i = 0; i < points.size(); ++i) best.offer(distance2(q, points[i]), uint32_t(i));
+  return size_t(best.n);
+}
+
+size_t brute_force_radius_count(const std::vector<Vec3>& points, const Vec3& q, float r) {
+  float r2 = r * r;
+  size_t n = 0;
+  for (const Vec3& p : points) n += distance2(q, p) <= r2;
+  return n;
+}
+
+}  // namespace nkd
