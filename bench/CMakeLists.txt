@@ -3,3 +3,10 @@
 add_executable(nkd_bench_build bench_build.cpp)
 target_link_libraries(nkd_bench_build PRIVATE nkd_core benchmark::benchmark nkd_warnings)
 target_compile_definitions(nkd_bench_build PRIVATE NKD_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
+
+if(NKD_WITH_FLANN)
+  add_executable(nkd_bench_nn bench_nn.cpp)
+  target_include_directories(nkd_bench_nn PRIVATE ${PROJECT_SOURCE_DIR}/host/cli)
+  target_link_libraries(nkd_bench_nn PRIVATE nkd_core flann::flann_cpp nanoflann::nanoflann nlohmann_json::nlohmann_json
+                        nkd_warnings)
+endif()

@@ -1,15 +1,21 @@
 // SPDX-License-Identifier: MIT
-// nkd: the command line. Subcommands: info, build (query, render and trace come with their
-// applications). Every figure printed is also available as JSON on stdout with --json.
+// nkd: the command line. Subcommands: info, build, query (render and trace come with the
+// ray-tracing application). Every figure printed is also available as JSON on stdout with --json.
+#include <cmath>
 #include <cstdio>
 #include <iostream>
 #include <nlohmann/json.hpp>
 
 #include "args.h"
 #include "nkd/core/error.h"
+#include "nkd/core/parallel.h"
+#include "nkd/core/timer.h"
+#include "nkd/geometry/sampling.h"
 #include "nkd/io/gltf.h"
+#include "nkd/io/npy.h"
 #include "nkd/io/tree_file.h"
 #include "nkd/kdtree/pipeline.h"
+#include "nkd/query/point_index.h"
 
 using nlohmann::json;
 using namespace nkd;
@@ -24,12 +30,24 @@ const char* kUsage =
     "        [--depth D] [--samples M] [--seed S] [--points N] [--bins K] [--oracle-bins K]\n"
     "        [--cost sah|vvh] [--ct X] [--ci X] [--radius R] [--complete] [--binned-expansion]\n"
     "        [--out tree.nkdt] [--dump-json tree.json] [--json]\n"
+    "  query SCENE | --points-file pts.npy [--tree tree.nkdt] [--builder greedy|full] [--depth D]\n"
+    "        [--points N] [--seed S] [--queries q.npy | --num-queries Q] (--k K | --radius R | --locate)\n"
+    "        [--out-indices i.npy] [--out-dists d.npy] [--out-counts c.npy] [--squared] [--threads T] [--json]\n"
     "  help                                      this text\n"
     "build: the top tree (depth D on M samples) is populated with every primitive and its leaves\n"
     "expanded by the greedy builder; nn primitives are N area-weighted surface samples (default 1e6),\n"
     "rt primitives the triangles. 'full' is the greedy builder on all primitives (the baseline).\n"
     "Costs are normalised: Eq. 4 divided by the cost of the root as one leaf. Exit codes: 0 ok,\n"
-    "1 runtime error, 2 bad usage.\n";
+    "1 runtime error, 2 bad usage.\n"
+    "query: builds (or loads with --tree; it must be over the same points) a VVH tree and answers\n"
+    "the queries exactly: --k K nearest neighbours (1..64; ties by distance, then index), --radius R\n"
+    "(world units, closed ball d <= R) counts and indices, or --locate (population of the query's\n"
+    "leaf). Points: N area-weighted samples of SCENE (seed S) or a float32 (N, 3) .npy file;\n"
+    "queries: a float32 (Q, 3) .npy file or Q surface samples (seed S + 1000). Outputs (.npy):\n"
+    "knn indices int64 (Q, k) and distances float32 (Q, k), plain unless --squared (rows padded\n"
+    "with -1 / inf when N < k); radius: counts int64 (Q, 1) in --out-counts and the indices of all\n"
+    "queries concatenated, each query's ascending by (distance, index), int64 (total, 1); locate:\n"
+    "populations int64 (Q, 1).\n";
 
 json bounds_json(const Bounds& b) {
   return {{"lo", {b.lo.x, b.lo.y, b.lo.z}}, {"hi", {b.hi.x, b.hi.y, b.hi.z}}};
@@ -153,6 +171,142 @@ int cmd_build(int argc, char** argv) {
   return 0;
 }
 
+int cmd_query(int argc, char** argv) {
+  cli::Args args(argc, argv, 2, {"json", "squared", "locate"},
+                 {"points-file", "tree", "builder", "depth", "points", "seed", "queries", "num-queries", "k", "radius",
+                  "out-indices", "out-dists", "out-counts", "threads"});
+  bool from_file = args.has("points-file");
+  if (from_file == (args.positional().size() == 1) || args.positional().size() > 1)
+    throw cli::UsageError("query: give one scene file or --points-file, not both");
+  int modes = int(args.has("k")) + int(args.has("radius")) + int(args.flag("locate"));
+  if (modes > 1) throw cli::UsageError("query: choose one of --k, --radius, --locate");
+  int k = int(args.integer("k", 1, 1, kMaxK));
+  float radius = float(args.real("radius", 0, 0, 1e30));
+  std::string builder = args.str("builder", "greedy");
+  if (builder != "greedy" && builder != "full") throw cli::UsageError("query: --builder must be greedy or full");
+  if (args.has("threads")) set_thread_count(int(args.integer("threads", 0, 1, 1024)));
+  uint64_t seed = uint64_t(args.integer("seed", 1, 0, 1ll << 62));
+
+  Timer t;
+  std::vector<Vec3> points;
+  Scene scene;
+  std::string source;
+  if (from_file) {
+    source = args.str("points-file", "");
+    points = load_npy_points(source);
+  } else {
+    source = args.positional()[0];
+    scene = load_gltf(source);
+    points = sample_surface_area_weighted(scene.mesh, size_t(args.integer("points", 1000000, 1, 1ll << 31)), seed);
+  }
+  double ms_points = t.ms();
+  t.reset();
+  KdTree tree;
+  json build;
+  if (args.has("tree")) {
+    tree = load_tree(args.str("tree", ""));
+    build["loaded"] = args.str("tree", "");
+    if (tree.prim_indices.size() != points.size())
+      throw InputError(args.str("tree", ""), "tree holds " + std::to_string(tree.prim_indices.size()) +
+                                                 " point references, the point set has " + std::to_string(points.size()));
+  } else {
+    BuildRequest req = make_request(Task::kNn, builder);
+    req.depth = int(args.integer("depth", -1, -1, 16));
+    req.seed = seed;
+    BuildReport r = run_build_points(points, req);
+    build = {{"builder", builder}, {"cost", r.final_cost}, {"nodes", r.nodes}, {"depth", r.depth},
+             {"ms", {{"top", r.ms_top}, {"populate", r.ms_populate}, {"expand", r.ms_expand}}}};
+    tree = std::move(r.tree);
+  }
+  double ms_build = t.ms();
+  PointIndex index(tree, points);
+
+  std::vector<Vec3> queries;
+  if (args.has("queries")) {
+    queries = load_npy_points(args.str("queries", ""));
+  } else {
+    size_t q = size_t(args.integer("num-queries", 100000, 1, 1ll << 31));
+    queries = from_file ? subsample(points, std::min(q, points.size()), seed + 1000)
+                        : sample_surface_area_weighted(scene.mesh, q, seed + 1000);
+  }
+  size_t nq = queries.size();
+  json j;
+  j["points"] = {{"source", source}, {"count", points.size()}};
+  j["queries"] = nq;
+  j["threads"] = thread_count();
+  j["build"] = build;
+  t.reset();
+  auto out_path = [&](const char* key) { return args.has(key) ? args.str(key, "") : std::string(); };
+  if (args.flag("locate")) {
+    std::vector<uint32_t> pop = index.locate_batch(queries);
+    double ms = t.ms();
+    j["mode"] = "locate";
+    double mean = 0;
+    for (uint32_t p : pop) mean += p;
+    j["mean_population"] = mean / double(nq);
+    j["ms"] = ms;
+    if (!out_path("out-counts").empty())
+      save_npy_int64(out_path("out-counts"), std::vector<int64_t>(pop.begin(), pop.end()), nq, 1);
+  } else if (args.has("radius")) {
+    std::vector<uint32_t> counts = index.radius_count_batch(queries, radius);
+    double ms = t.ms();
+    j["mode"] = "radius";
+    j["radius"] = radius;
+    uint64_t total = 0;
+    for (uint32_t c : counts) total += c;
+    j["mean_count"] = double(total) / double(nq);
+    j["ms"] = ms;
+    if (!out_path("out-counts").empty())
+      save_npy_int64(out_path("out-counts"), std::vector<int64_t>(counts.begin(), counts.end()), nq, 1);
+    if (!out_path("out-indices").empty()) {
+      std::vector<int64_t> all;
+      all.reserve(total);
+      std::vector<Neighbor> found;
+      for (const Vec3& q : queries) {
+        index.radius_search(q, radius, found);
+        for (const Neighbor& n : found) all.push_back(int64_t(n.index));
+      }
+      save_npy_int64(out_path("out-indices"), all, all.size(), 1);
+    }
+  } else {
+    std::vector<uint32_t> idx;
+    std::vector<float> d2;
+    index.knn_batch(queries, k, idx, d2);
+    double ms = t.ms();
+    j["mode"] = "knn";
+    j["k"] = k;
+    j["ms"] = ms;
+    double mean_d = 0;
+    for (size_t i = 0; i < nq; ++i) mean_d += std::sqrt(double(d2[i * size_t(k)]));
+    j["mean_nearest_distance"] = mean_d / double(nq);
+    if (!out_path("out-indices").empty()) {
+      std::vector<int64_t> v(idx.size());
+      for (size_t i = 0; i < idx.size(); ++i) v[i] = idx[i] == UINT32_MAX ? -1 : int64_t(idx[i]);
+      save_npy_int64(out_path("out-indices"), v, nq, size_t(k));
+    }
+    if (!out_path("out-dists").empty()) {
+      if (!args.flag("squared"))
+        for (float& d : d2) d = std::sqrt(d);
+      save_npy_float32(out_path("out-dists"), d2, nq, size_t(k));
+    }
+  }
+  j["ms_points"] = ms_points;
+  j["ms_build"] = ms_build;
+  j["queries_per_s"] = double(nq) / (j["ms"].get<double>() / 1e3);
+  if (args.flag("json")) {
+    std::cout << j.dump(2) << "\n";
+    return 0;
+  }
+  std::printf("points            %zu from %s\n", points.size(), source.c_str());
+  std::printf("tree              %s\n", build.dump().c_str());
+  std::printf("queries           %zu, mode %s, %d threads\n", nq, j["mode"].get<std::string>().c_str(), thread_count());
+  std::printf("query time        %.2f ms (%.3g queries/s)\n", j["ms"].get<double>(), j["queries_per_s"].get<double>());
+  if (j.contains("mean_nearest_distance")) std::printf("mean nearest      %.6g\n", j["mean_nearest_distance"].get<double>());
+  if (j.contains("mean_count")) std::printf("mean count        %.6g\n", j["mean_count"].get<double>());
+  if (j.contains("mean_population")) std::printf("mean population   %.6g\n", j["mean_population"].get<double>());
+  return 0;
+}
+
 }  // namespace
 
 int main(int argc, char** argv) {
@@ -173,6 +327,7 @@ int main(int argc, char** argv) {
       }
     if (cmd == "info") return cmd_info(argc, argv);
     if (cmd == "build") return cmd_build(argc, argv);
+    if (cmd == "query") return cmd_query(argc, argv);
     throw cli::UsageError("unknown command '" + cmd + "'");
   } catch (const cli::UsageError& e) {
     std::fprintf(stderr, "nkd: error: %s\n%s", e.what(), kUsage);

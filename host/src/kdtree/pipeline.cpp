@@ -69,17 +69,21 @@ std::vector<Vec3> top_samples(const Scene& scene, const std::vector<Vec3>& nn_pr
   return sample_triangles_uniform(scene.mesh, req.samples, req.seed ^ 0x5eedull);
 }
 
-BuildReport run_build(const Scene& scene, const BuildRequest& req, const TopBuilder& top_override) {
+namespace {
+// Shared by both entry points: nn trees over `points` (scene unused), rt trees over scene->mesh.
+BuildReport build_impl(const Scene* scene_ptr, std::vector<Vec3> points, double ms_primitives, const BuildRequest& req,
+                       const TopBuilder& top_override) {
+  static const Scene kNoScene;
+  const Scene& scene = scene_ptr ? *scene_ptr : kNoScene;
   BuildReport rep;
   rep.request = req;
   int depth = req.depth >= 0 ? req.depth : (req.builder == "oracle" ? 4 : (req.task == Task::kNn ? 5 : 6));
   rep.request.depth = depth;
   if (req.samples == 0) throw InvalidArgument("build: --samples must be positive");
+  if (req.task == Task::kNn && points.empty()) throw InvalidArgument("build: no points");
 
   Timer t;
-  std::vector<Vec3> points;
-  if (req.task == Task::kNn) points = nn_primitives(scene, req);
-  rep.ms_primitives = t.ms();
+  rep.ms_primitives = ms_primitives;
   rep.primitives = req.task == Task::kNn ? points.size() : scene.mesh.triangle_count();
   Bounds world = req.task == Task::kNn ? bounds_of(points) : scene.mesh.bounds();
   CostModel cm(req.cost, world);
@@ -141,6 +145,20 @@ BuildReport run_build(const Scene& scene, const BuildRequest& req, const TopBuil
   rep.top = std::move(populated);
   finish(std::move(tree));
   return rep;
+}
+}  // namespace
+
+BuildReport run_build(const Scene& scene, const BuildRequest& req, const TopBuilder& top_override) {
+  Timer t;
+  std::vector<Vec3> points;
+  if (req.task == Task::kNn) points = nn_primitives(scene, req);
+  return build_impl(&scene, std::move(points), t.ms(), req, top_override);
+}
+
+BuildReport run_build_points(const std::vector<Vec3>& points, const BuildRequest& req, const TopBuilder& top_override) {
+  if (req.task != Task::kNn) throw InvalidArgument("build: a point set builds nearest-neighbour (nn) trees only");
+  validate_points(points, "<points>");
+  return build_impl(nullptr, points, 0.0, req, top_override);
 }
 
 }  // namespace nkd

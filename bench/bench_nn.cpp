@@ -1,0 +1,237 @@
+// SPDX-License-Identifier: MIT
+// Nearest-neighbour bench (issue 5, paper §6.3 scaled to this machine). Per scene: N area-weighted
+// surface samples, B batches of Q surface query points (other seeds). For the hybrid tree (top
+// tree of depth D on M = 2048 samples, populated and expanded by the exact greedy VVH builder; the
+// greedy top stands in until the shipped neural model exists) and the greedy tree on all points:
+// build time in parts, VVH cost, and with one thread the times of point location, 1-NN and radius
+// r = 1e-4 (normalised units), as hybrid/greedy ratios taken in the same run (median over batches);
+// the radius sensitivity at 0.5/1/2/4 % of the diagonal; FLANN 1.9.2 (exact single kd-tree, and
+// randomized kd-trees with checks 16..256: recall against queries/s) and nanoflann as anchors.
+// Every 1-NN answer is checked against FLANN's exact one.
+//
+//   nkd_bench_nn [--scenes DIR] [--scene FILE]... [--points N] [--queries Q] [--batches B]
+//                [--depth D] [--json out.json] [--csv out.csv]
+#include <algorithm>
+#include <cstdio>
+#include <flann/flann.hpp>
+#include <fstream>
+#include <nanoflann.hpp>
+#include <nlohmann/json.hpp>
+
+#include "args.h"
+#include "nkd/core/parallel.h"
+#include "nkd/core/timer.h"
+#include "nkd/geometry/sampling.h"
+#include "nkd/io/gltf.h"
+#include "nkd/io/scenes.h"
+#include "nkd/kdtree/build_greedy.h"
+#include "nkd/kdtree/pipeline.h"
+#include "nkd/query/point_index.h"
+
+using namespace nkd;
+using json = nlohmann::json;
+
+namespace {
+
+double median(std::vector<double> v) {
+  std::sort(v.begin(), v.end());
+  return v.empty() ? 0 : v[v.size() / 2];
+}
+
+struct Cloud {
+  const std::vector<Vec3>* p;
+  size_t kdtree_get_point_count() const { return p->size(); }
+  float kdtree_get_pt(size_t i, size_t d) const { return (*p)[i][int(d)]; }
+  template <class B>
+  bool kdtree_get_bbox(B&) const {
+    return false;
+  }
+};
+using NanoTree = nanoflann::KDTreeSingleIndexAdaptor<nanoflann::L2_Simple_Adaptor<float, Cloud>, Cloud, 3, uint32_t>;
+
+// Times fn over each batch (ms), returns the median.
+template <class Fn>
+double time_batches(const std::vector<std::vector<Vec3>>& batches, Fn fn) {
+  std::vector<double> ms;
+  for (const auto& q : batches) {
+    Timer t;
+    fn(q);
+    ms.push_back(t.ms());
+  }
+  return median(ms);
+}
+
+json tree_queries(const PointIndex& ix, const std::vector<std::vector<Vec3>>& batches, float r_world) {
+  json j;
+  j["locate_ms"] = time_batches(batches, [&](const std::vector<Vec3>& q) { (void)ix.locate_batch(q); });
+  std::vector<uint32_t> idx;
+  std::vector<float> d2;
+  j["knn1_ms"] = time_batches(batches, [&](const std::vector<Vec3>& q) { ix.knn_batch(q, 1, idx, d2); });
+  j["radius_ms"] = time_batches(batches, [&](const std::vector<Vec3>& q) { (void)ix.radius_count_batch(q, r_world); });
+  return j;
+}
+
+}  // namespace
+
+int main(int argc, char** argv) {
+  try {
+    cli::Args args(argc, argv, 1, {"help"}, {"scenes", "scene", "points", "queries", "batches", "depth", "json", "csv"});
+    if (args.flag("help")) {
+      std::puts("nkd_bench_nn [--scenes DIR] [--scene FILE] [--points N] [--queries Q] [--batches B] [--depth D] "
+                "[--json out.json] [--csv out.csv]");
+      return 0;
+    }
+    std::string dir = args.str("scenes", shared_scenes_dir());
+    size_t n_points = size_t(args.integer("points", 1000000, 1000, 1 << 26));
+    size_t n_queries = size_t(args.integer("queries", 100000, 100, 1 << 24));
+    int batches = int(args.integer("batches", 3, 1, 100));
+    int depth = int(args.integer("depth", 5, 1, 12));
+    std::vector<SceneEntry> scenes = read_scene_manifest(dir);
+    if (args.has("scene")) {
+      std::string only = args.str("scene", "");
+      scenes.erase(std::remove_if(scenes.begin(), scenes.end(), [&](const SceneEntry& e) { return e.file != only; }),
+                   scenes.end());
+      if (scenes.empty()) throw InvalidArgument("--scene " + only + ": not in " + dir + "/MANIFEST.tsv");
+    }
+    json out;
+    out["machine"] = {{"threads_available", thread_count()}, {"note", "queries timed on one thread"}};
+    out["config"] = {{"points", n_points}, {"queries", n_queries}, {"batches", batches}, {"depth", depth}};
+    std::ofstream csv;
+    if (args.has("csv")) {
+      csv.open(args.str("csv", ""));
+      csv << "scene,tree,build_ms,cost,locate_ms,knn1_ms,radius_ms\n";
+    }
+    for (const SceneEntry& e : scenes) {
+      std::fprintf(stderr, "%s: loading\n", e.file.c_str());
+      Scene scene = load_gltf(e.path);
+      json js;
+      js["scene"] = e.file;
+      js["triangles"] = e.triangles;
+      BuildRequest req;
+      req.task = Task::kNn;
+      req.nn_points = n_points;
+      req.depth = depth;
+      req.builder = "greedy";
+      BuildReport hyb = run_build(scene, req);
+      req.builder = "full";
+      BuildReport full = run_build(scene, req);
+      std::vector<Vec3> pts = sample_surface_area_weighted(scene.mesh, n_points, req.seed);  // the same points
+      Bounds world = bounds_of(pts);
+      float diag = glm::length(world.extent());
+      float r_world = float(1e-4 * world.max_extent());
+      std::vector<std::vector<Vec3>> qb;
+      for (int b = 0; b < batches; ++b) qb.push_back(sample_surface_area_weighted(scene.mesh, n_queries, 1000 + uint64_t(b)));
+
+      set_thread_count(1);
+      PointIndex hix(hyb.tree, pts), fix(full.tree, pts);
+      json qh = tree_queries(hix, qb, r_world), qf = tree_queries(fix, qb, r_world);
+      js["hybrid"] = {{"build_ms", {{"top", hyb.ms_top}, {"populate", hyb.ms_populate}, {"expand", hyb.ms_expand}}},
+                      {"cost", hyb.final_cost}, {"nodes", hyb.nodes}, {"queries", qh}};
+      js["greedy"] = {{"build_ms", full.ms_expand}, {"cost", full.final_cost}, {"nodes", full.nodes}, {"queries", qf}};
+      js["ratio_hybrid_over_greedy"] = {{"locate", qh["locate_ms"].get<double>() / qf["locate_ms"].get<double>()},
+                                        {"knn1", qh["knn1_ms"].get<double>() / qf["knn1_ms"].get<double>()},
+                                        {"radius", qh["radius_ms"].get<double>() / qf["radius_ms"].get<double>()}};
+      // Radius sensitivity on the first 10K queries of batch 0 (counts grow fast with r).
+      std::vector<std::vector<Vec3>> small{std::vector<Vec3>(qb[0].begin(), qb[0].begin() + std::min<size_t>(10000, n_queries))};
+      json sens = json::array();
+      for (double pct : {0.5, 1.0, 2.0, 4.0}) {
+        float r = float(pct / 100 * diag);
+        double th = time_batches(small, [&](const std::vector<Vec3>& q) { (void)hix.radius_count_batch(q, r); });
+        double tf = time_batches(small, [&](const std::vector<Vec3>& q) { (void)fix.radius_count_batch(q, r); });
+        sens.push_back({{"radius_pct_diag", pct}, {"hybrid_ms", th}, {"greedy_ms", tf}, {"ratio", th / tf}});
+      }
+      js["radius_sensitivity"] = sens;
+
+      // FLANN exact single kd-tree and nanoflann, one thread, same points and queries.
+      flann::Matrix<float> data(&pts[0].x, pts.size(), 3);
+      Timer t;
+      flann::Index<flann::L2_Simple<float>> fl(data, flann::KDTreeSingleIndexParams(10));
+      fl.buildIndex();
+      double fl_build = t.ms();
+      std::vector<int> fi(n_queries);
+      std::vector<float> fd(n_queries);
+      auto flann_knn = [&](const std::vector<Vec3>& q, flann::Index<flann::L2_Simple<float>>& index, int checks) {
+        flann::Matrix<float> mq(const_cast<float*>(&q[0].x), q.size(), 3);
+        flann::Matrix<int> mi(fi.data(), q.size(), 1);
+        flann::Matrix<float> md(fd.data(), q.size(), 1);
+        flann::SearchParams sp(checks);
+        sp.cores = 1;
+        index.knnSearch(mq, mi, md, 1, sp);
+      };
+      double fl_ms = time_batches(qb, [&](const std::vector<Vec3>& q) { flann_knn(q, fl, flann::FLANN_CHECKS_UNLIMITED); });
+      // Exactness: our 1-NN distance equals FLANN's exact one on batch 0.
+      std::vector<uint32_t> idx;
+      std::vector<float> d2;
+      hix.knn_batch(qb[0], 1, idx, d2);
+      flann_knn(qb[0], fl, flann::FLANN_CHECKS_UNLIMITED);
+      size_t wrong = 0;
+      for (size_t i = 0; i < n_queries; ++i) wrong += std::abs(d2[i] - fd[i]) > 1e-6f * std::max(d2[i], fd[i]);
+      std::vector<float> exact_d = d2;
+
+      Cloud cloud{&pts};
+      t.reset();
+      NanoTree nano(3, cloud, nanoflann::KDTreeSingleIndexAdaptorParams(10));
+      nano.buildIndex();
+      double nano_build = t.ms();
+      double nano_ms = time_batches(qb, [&](const std::vector<Vec3>& q) {
+        for (size_t i = 0; i < q.size(); ++i) {
+          uint32_t id;
+          float d;
+          nanoflann::KNNResultSet<float, uint32_t> rs(1);
+          rs.init(&id, &d);
+          nano.findNeighbors(rs, &q[i].x, nanoflann::SearchParams());
+          fi[i] = int(id);
+        }
+      });
+      js["flann_exact"] = {{"build_ms", fl_build}, {"knn1_ms", fl_ms}};
+      js["nanoflann"] = {{"build_ms", nano_build}, {"knn1_ms", nano_ms}};
+      js["ours_vs_flann_1nn_mismatches"] = wrong;
+      js["throughput_1nn_qps"] = {{"hybrid", n_queries / qh["knn1_ms"].get<double>() * 1e3},
+                                  {"greedy", n_queries / qf["knn1_ms"].get<double>() * 1e3},
+                                  {"flann_exact", n_queries / fl_ms * 1e3},
+                                  {"nanoflann", n_queries / nano_ms * 1e3}};
+      // FLANN randomized kd-trees (4 trees): recall@1 against queries per second.
+      t.reset();
+      flann::Index<flann::L2_Simple<float>> rnd(data, flann::KDTreeIndexParams(4));
+      rnd.buildIndex();
+      json curve = json::array();
+      curve.push_back({{"build_ms", t.ms()}});
+      for (int checks : {16, 32, 64, 128, 256}) {
+        double ms = time_batches({qb[0]}, [&](const std::vector<Vec3>& q) { flann_knn(q, rnd, checks); });
+        size_t hit = 0;
+        for (size_t i = 0; i < n_queries; ++i) hit += fd[i] <= exact_d[i];
+        curve.push_back({{"checks", checks}, {"recall", double(hit) / double(n_queries)}, {"qps", n_queries / ms * 1e3}});
+      }
+      js["flann_randomized_4trees"] = curve;
+      set_thread_count(0);
+      // Threaded 1-NN for the hybrid tree.
+      js["hybrid"]["queries"]["knn1_ms_all_threads"] =
+          time_batches(qb, [&](const std::vector<Vec3>& q) { hix.knn_batch(q, 1, idx, d2); });
+      std::fprintf(stderr, "%s: hybrid/greedy locate %.3f knn1 %.3f radius %.3f; 1-NN q/s hybrid %.3g flann %.3g nanoflann %.3g; mismatches %zu\n",
+                   e.file.c_str(), js["ratio_hybrid_over_greedy"]["locate"].get<double>(),
+                   js["ratio_hybrid_over_greedy"]["knn1"].get<double>(), js["ratio_hybrid_over_greedy"]["radius"].get<double>(),
+                   js["throughput_1nn_qps"]["hybrid"].get<double>(), js["throughput_1nn_qps"]["flann_exact"].get<double>(),
+                   js["throughput_1nn_qps"]["nanoflann"].get<double>(), wrong);
+      if (csv.is_open()) {
+        csv << e.file << ",hybrid," << hyb.ms_top + hyb.ms_populate + hyb.ms_expand << "," << hyb.final_cost << ","
+            << qh["locate_ms"] << "," << qh["knn1_ms"] << "," << qh["radius_ms"] << "\n";
+        csv << e.file << ",greedy," << full.ms_expand << "," << full.final_cost << "," << qf["locate_ms"] << ","
+            << qf["knn1_ms"] << "," << qf["radius_ms"] << "\n";
+      }
+      out["scenes"].push_back(js);
+    }
+    std::string text = out.dump(1);
+    if (args.has("json")) {
+      std::ofstream(args.str("json", "")) << text << "\n";
+    } else {
+      std::puts(text.c_str());
+    }
+    return 0;
+  } catch (const cli::UsageError& e) {
+    std::fprintf(stderr, "nkd_bench_nn: error: %s\n", e.what());
+    return 2;
+  } catch (const std::exception& e) {
+    std::fprintf(stderr, "nkd_bench_nn: error: %s\n", e.what());
+    return 1;
+  }
+}

@@ -1,0 +1,67 @@
+// SPDX-License-Identifier: MIT
+// .npy points in and results out: round trip, and clear errors naming the file for bad input.
+#include <gtest/gtest.h>
+
+#include <cmath>
+#include <fstream>
+
+#include "nkd/core/error.h"
+#include "nkd/io/npy.h"
+#include "test_support.h"
+
+using namespace nkd;
+
+namespace {
+void expect_error(const std::string& path, const std::string& what) {
+  try {
+    load_npy_points(path);
+    ADD_FAILURE() << "no error for " << path;
+  } catch (const InputError& e) {
+    EXPECT_NE(std::string(e.what()).find(path), std::string::npos) << e.what();
+    EXPECT_NE(std::string(e.what()).find(what), std::string::npos) << e.what();
+  }
+}
+std::string raw_npy(const std::string& header_dict, size_t data_bytes) {
+  std::string h = header_dict;
+  while ((10 + h.size() + 1) % 64) h.push_back(' ');
+  h.push_back('\n');
+  std::string out = std::string("\x93NUMPY\x01\x00", 8);
+  uint16_t len = uint16_t(h.size());
+  out.append(reinterpret_cast<const char*>(&len), 2);
+  out += h;
+  out.append(data_bytes, '\0');
+  return out;
+}
+}  // namespace
+
+TEST(Npy, PointsRoundTrip) {
+  std::string d = test::temp_dir();
+  auto pts = test::random_points(1000, 3);
+  save_npy_points(d + "/p.npy", pts);
+  EXPECT_EQ(load_npy_points(d + "/p.npy"), pts);
+  // The header is what NumPy writes: 64-byte aligned data, version 1.0.
+  std::ifstream f(d + "/p.npy", std::ios::binary | std::ios::ate);
+  EXPECT_EQ(size_t(f.tellg()), 128u + 1000 * 12);
+}
+
+TEST(Npy, BadFilesGiveClearErrors) {
+  std::string d = test::temp_dir();
+  expect_error(d + "/missing.npy", "cannot open");
+  test::write_text(d + "/magic.npy", "not numpy at all");
+  expect_error(d + "/magic.npy", "bad magic");
+  test::write_text(d + "/f8.npy", raw_npy("{'descr': '<f8', 'fortran_order': False, 'shape': (2, 3), }", 48));
+  expect_error(d + "/f8.npy", "dtype <f8");
+  test::write_text(d + "/shape.npy", raw_npy("{'descr': '<f4', 'fortran_order': False, 'shape': (2, 4), }", 32));
+  expect_error(d + "/shape.npy", "is not (N, 3)");
+  test::write_text(d + "/fort.npy", raw_npy("{'descr': '<f4', 'fortran_order': True, 'shape': (2, 3), }", 24));
+  expect_error(d + "/fort.npy", "fortran");
+  test::write_text(d + "/short.npy", raw_npy("{'descr': '<f4', 'fortran_order': False, 'shape': (5, 3), }", 24));
+  expect_error(d + "/short.npy", "size mismatch");
+  test::write_text(d + "/empty.npy", raw_npy("{'descr': '<f4', 'fortran_order': False, 'shape': (0, 3), }", 0));
+  expect_error(d + "/empty.npy", "no points");
+  auto pts = test::random_points(10, 4);
+  pts[3].y = NAN;
+  pts[7].z = INFINITY;
+  save_npy_points(d + "/nan.npy", pts);
+  expect_error(d + "/nan.npy", "2 rows with NaN/Inf coordinates (first at row 3)");
+}
