@@ -1,0 +1,46 @@
+// SPDX-License-Identifier: MIT
+// Configuration of the neural top-tree builder (paper §4-5) and its encoder, shared by the CPU
+// reference (host/ref), the OpenCL path (host/src/neural) and the trainer. Read from JSON.
+#pragma once
+#include <string>
+#include <vector>
+
+#include "nkd/kdtree/cost.h"
+
+namespace nkd {
+
+struct EncoderConfig {
+  /// "compact" (default): an H-bin histogram of the node's coordinates along the axis, normalised
+  /// to the node's tight bounds, then dense layers. "paper": per-point dense layers 1 -> 128 ->
+  /// 128 -> 128 (the authors' 1x1 convolutions, input t in [1, 2]), a mean over the node's points,
+  /// then dense 128 -> 128 -> 64 -> 1.
+  std::string arch = "compact";
+  int hist_bins = 32;                    ///< compact: histogram bins H
+  std::vector<int> point_widths;         ///< paper: per-point widths after the input (128,128,128)
+  std::vector<int> hidden = {64, 64};    ///< widths of the dense layers after the summary
+  /// Parameters of one encoder (weights and biases of every layer).
+  size_t parameter_count() const;
+  /// Input width of the first dense layer after the summary (H, or the last point width).
+  int summary_width() const;
+};
+
+struct NeuralConfig {
+  int depth = 5;                  ///< levels of the top tree (encoders), 1..7
+  CostParams cost;                ///< SAH or VVH, ct, ci, r (normalised units)
+  bool leaf_option = false;       ///< inner nodes may also be leaves (authors' default: complete trees)
+  double softmin_t = 1.0;         ///< nLSE sharpness; softmax weights exp(-C/t) over Eq. 4's options, C in units of ci
+  double count_eps = 1e-3;        ///< e in dN/db = n / (eps + e), root units (§5.3)
+  double huber_delta = 0.1;       ///< Eq. 9's Huber parameter
+  double bound_weight = 1.0;      ///< extra factor on Eq. 10 (gamma = 2^(d-k) - 1 is applied inside)
+  bool count_gradient = true;     ///< false drops the replacement count gradient (finite-difference tests only)
+  EncoderConfig encoder;
+
+  static NeuralConfig paper_architecture();
+  /// Throws InvalidArgument naming the field for out-of-range values.
+  void validate() const;
+};
+
+NeuralConfig neural_config_from_json(const std::string& text, const std::string& path);
+std::string neural_config_to_json(const NeuralConfig& c);
+
+}  // namespace nkd

@@ -1,0 +1,38 @@
+// SPDX-License-Identifier: MIT
+// Shapes of the 6-way expanded tree (paper Fig. 1, §5.1) and of the encoder's parameters, shared by
+// the CPU reference and the OpenCL path. Shape letters (kernels/README.md): B batch, M points per
+// cloud, L level, N nodes on a level (6^L), A = 3 axes, C channels, P parameters per encoder.
+//
+// Level k holds 6^k nodes; node n's candidate split on axis a has children 6n + 2a (left) and
+// 6n + 2a + 1 (right) on level k + 1. Levels 0..d-1 carry encoders and splits; level d is leaves.
+#pragma once
+#include <cstddef>
+#include <cstdint>
+#include <vector>
+
+#include "nkd/neural/config.h"
+
+namespace nkd {
+
+inline size_t level_nodes(int k) {
+  size_t n = 1;
+  for (int i = 0; i < k; ++i) n *= 6;
+  return n;
+}
+/// Nodes of levels 0..d-1 of the expanded tree: (6^d - 1) / 5.
+inline size_t expanded_inner_nodes(int d) { return (level_nodes(d) - 1) / 5; }
+inline size_t child_index(size_t n, int axis, int side) { return 6 * n + 2 * size_t(axis) + size_t(side); }
+
+/// One dense layer of an encoder: y = act(x W + b), W [in, out] row-major at params[w], b at params[b].
+struct EncoderLayer {
+  int in = 0, out = 0;
+  bool relu = true;
+  bool per_point = false;  ///< applied to every point before the mean (paper architecture)
+  size_t w = 0, b = 0;
+};
+
+/// The layers of one encoder in order; the last is linear with out = 1. Offsets add up to
+/// EncoderConfig::parameter_count().
+std::vector<EncoderLayer> encoder_layers(const EncoderConfig& c);
+
+}  // namespace nkd

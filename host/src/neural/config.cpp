@@ -1,0 +1,141 @@
+// SPDX-License-Identifier: MIT
+#include "nkd/neural/config.h"
+
+#include <nlohmann/json.hpp>
+
+#include "nkd/core/error.h"
+
+namespace nkd {
+
+size_t EncoderConfig::parameter_count() const {
+  size_t p = 0;
+  int in = 1;
+  if (arch == "paper")
+    for (int w : point_widths) p += size_t(in) * size_t(w) + size_t(w), in = w;
+  else
+    in = hist_bins;
+  for (int w : hidden) p += size_t(in) * size_t(w) + size_t(w), in = w;
+  return p + size_t(in) + 1;  // the last, linear layer to one output
+}
+
+int EncoderConfig::summary_width() const {
+  if (arch == "paper") return point_widths.empty() ? 1 : point_widths.back();
+  return hist_bins;
+}
+
+NeuralConfig NeuralConfig::paper_architecture() {
+  NeuralConfig c;
+  c.encoder.arch = "paper";
+  c.encoder.point_widths = {128, 128, 128};
+  c.encoder.hidden = {128, 64};
+  return c;
+}
+
+void NeuralConfig::validate() const {
+  auto bad = [](const std::string& f, const std::string& v) { throw InvalidArgument("neural config: " + f + " " + v); };
+  if (depth < 1 || depth > 7) bad("depth", std::to_string(depth) + " outside [1, 7]");
+  if (!(softmin_t > 0)) bad("softmin_t", "must be positive");
+  if (!(count_eps > 0)) bad("count_eps", "must be positive");
+  if (!(huber_delta > 0)) bad("huber_delta", "must be positive");
+  if (!(bound_weight >= 0)) bad("bound_weight", "must be >= 0");
+  if (encoder.arch != "compact" && encoder.arch != "paper")
+    bad("encoder.arch", "'" + encoder.arch + "' (expected compact or paper)");
+  if (encoder.arch == "compact" && (encoder.hist_bins < 2 || encoder.hist_bins > 1024))
+    bad("encoder.hist_bins", std::to_string(encoder.hist_bins) + " outside [2, 1024]");
+  if (encoder.arch == "paper" && encoder.point_widths.empty()) bad("encoder.point_widths", "empty for the paper architecture");
+  for (int w : encoder.hidden)
+    if (w < 1 || w > 4096) bad("encoder.hidden", std::to_string(w) + " outside [1, 4096]");
+  for (int w : encoder.point_widths)
+    if (w < 1 || w > 4096) bad("encoder.point_widths", std::to_string(w) + " outside [1, 4096]");
+}
+
+NeuralConfig neural_config_from_json(const std::string& text, const std::string& path) {
+  nlohmann::json j;
+  try {
+    j = nlohmann::json::parse(text);
+  } catch (const std::exception& e) {
+    throw InputError(path, std::string("malformed JSON: ") + e.what());
+  }
+  NeuralConfig c;
+  try {
+    c.depth = j.value("depth", c.depth);
+    c.cost.kind = parse_cost_kind(j.value("cost", std::string(to_string(c.cost.kind))));
+    c.cost.cost_traversal = j.value("ct", c.cost.cost_traversal);
+    c.cost.cost_intersect = j.value("ci", c.cost.cost_intersect);
+    c.cost.radius = j.value("radius", c.cost.radius);
+    c.leaf_option = j.value("leaf_option", c.leaf_option);
+    c.softmin_t = j.value("softmin_t", c.softmin_t);
+    c.count_eps = j.value("count_eps", c.count_eps);
+    c.huber_delta = j.value("huber_delta", c.huber_delta);
+    c.bound_weight = j.value("bound_weight", c.bound_weight);
+    if (j.contains("encoder")) {
+      const auto& e = j["encoder"];
+      c.encoder.arch = e.value("arch", c.encoder.arch);
+      c.encoder.hist_bins = e.value("hist_bins", c.encoder.hist_bins);
+      if (c.encoder.arch == "paper") c.encoder.point_widths = {128, 128, 128}, c.encoder.hidden = {128, 64};
+      c.encoder.point_widths = e.value("point_widths", c.encoder.point_widths);
+      c.encoder.hidden = e.value("hidden", c.encoder.hidden);
+    }
+  } catch (const InvalidArgument& e) {
+    throw InputError(path, e.what());
+  } catch (const std::exception& e) {
+    throw InputError(path, std::string("bad field type: ") + e.what());
+  }
+  try {
+    c.validate();
+  } catch (const InvalidArgument& e) {
+    throw InputError(path, e.what());
+  }
+  return c;
+}
+
+std::string neural_config_to_json(const NeuralConfig& c) {
+  nlohmann::json j = {{"depth", c.depth},
+                      {"cost", to_string(c.cost.kind)},
+                      {"ct", c.cost.cost_traversal},
+                      {"ci", c.cost.cost_intersect},
+                      {"radius", c.cost.radius},
+                      {"leaf_option", c.leaf_option},
+                      {"softmin_t", c.softmin_t},
+                      {"count_eps", c.count_eps},
+                      {"huber_delta", c.huber_delta},
+                      {"bound_weight", c.bound_weight},
+                      {"encoder",
+                       {{"arch", c.encoder.arch},
+                        {"hist_bins", c.encoder.hist_bins},
+                        {"point_widths", c.encoder.point_widths},
+                        {"hidden", c.encoder.hidden}}}};
+  return j.dump(2);
+}
+
+}  // namespace nkd
+
+#include "nkd/neural/shapes.h"
+
+namespace nkd {
+std::vector<EncoderLayer> encoder_layers(const EncoderConfig& c) {
+  std::vector<EncoderLayer> out;
+  size_t at = 0;
+  int in = 1;
+  auto add = [&](int w, bool relu, bool per_point) {
+    EncoderLayer l;
+    l.in = in;
+    l.out = w;
+    l.relu = relu;
+    l.per_point = per_point;
+    l.w = at;
+    at += size_t(in) * size_t(w);
+    l.b = at;
+    at += size_t(w);
+    out.push_back(l);
+    in = w;
+  };
+  if (c.arch == "paper")
+    for (int w : c.point_widths) add(w, true, true);
+  else
+    in = c.hist_bins;
+  for (int w : c.hidden) add(w, true, false);
+  add(1, false, false);
+  return out;
+}
+}  // namespace nkd

@@ -1,0 +1,291 @@
+// SPDX-License-Identifier: MIT
+// The CPU reference of the neural builder against finite differences (double, STYLE §4 tolerances)
+// and closed forms: encoder parameters (both architectures), the recursive cost wrt the split
+// parameters lambda (Eq. 14; counts held, hard min), the full chain to the parameters at depth 1,
+// the soft-min weights, the replacement count gradient, the bound penalty and Adam.
+#include <gtest/gtest.h>
+
+#include <cmath>
+#include <random>
+
+#include "neural_ref.h"
+#include "nkd/core/rng.h"
+
+using namespace nkd;
+using namespace nkd::ref;
+
+namespace {
+
+bool close(double g, double fd) { return std::abs(g - fd) <= 1e-5 + 1e-3 * std::abs(fd); }
+
+std::vector<double> he_init(const EncoderConfig& c, uint64_t seed) {
+  std::mt19937_64 rng(seed);
+  std::vector<double> p(c.parameter_count());
+  for (const EncoderLayer& l : encoder_layers(c)) {
+    double lim = std::sqrt(6.0 / l.in);
+    std::uniform_real_distribution<double> u(-lim, lim);
+    for (int i = 0; i < l.in * l.out; ++i) p[l.w + size_t(i)] = u(rng) * (l.relu ? 1.0 : 0.1);
+    for (int o = 0; o < l.out; ++o) p[l.b + size_t(o)] = 0.01 * u(rng);
+  }
+  return p;
+}
+
+std::vector<std::array<double, 3>> cloud(size_t m, uint64_t seed) {
+  std::mt19937_64 rng(seed);
+  std::normal_distribution<double> g(0.0, 0.12);
+  std::uniform_real_distribution<double> u(0.0, 1.0);
+  std::vector<std::array<double, 3>> p(m);
+  for (size_t i = 0; i < m; ++i) {
+    double cx = i % 3 == 0 ? 0.3 : 0.7;  // two clusters, anisotropic
+    p[i] = {std::clamp(cx + g(rng), 0.0, 1.0), std::clamp(0.5 + 0.5 * g(rng), 0.0, 1.0), u(rng) * 0.4};
+  }
+  return p;
+}
+
+Box bounds(const std::vector<std::array<double, 3>>& p) {
+  Box b{1e30, 1e30, 1e30, -1e30, -1e30, -1e30};
+  for (const auto& q : p)
+    for (size_t a = 0; a < 3; ++a) b[a] = std::min(b[a], q[a]), b[3 + a] = std::max(b[3 + a], q[a]);
+  return b;
+}
+
+double encoder_loss(const EncoderConfig& c, const std::vector<double>& p, const std::vector<std::vector<double>>& rows,
+                    const std::vector<double>& w) {
+  std::vector<double> out;
+  EncoderCache cache;
+  encoder_forward(c, p.data(), rows, out, cache);
+  double s = 0;
+  for (size_t r = 0; r < out.size(); ++r) s += w[r] * out[r];
+  return s;
+}
+
+void check_encoder(const EncoderConfig& c) {
+  std::mt19937_64 rng(3);
+  std::uniform_real_distribution<double> u(0.0, 1.0);
+  std::vector<std::vector<double>> rows(7);
+  for (size_t r = 0; r < rows.size(); ++r)
+    for (size_t j = 0; j < 5 + 3 * r; ++j) rows[r].push_back(u(rng));
+  rows[2].clear();  // an empty node
+  std::vector<double> w(rows.size());
+  for (double& x : w) x = u(rng) - 0.5;
+  if (c.arch == "paper") w[2] = 0;  // the mean of no points is not defined; such rows are masked
+  std::vector<double> p = he_init(c, 5), grad(p.size(), 0.0), out;
+  EncoderCache cache;
+  encoder_forward(c, p.data(), rows, out, cache);
+  encoder_backward(c, p.data(), cache, w, grad.data());
+  size_t bad = 0;
+  for (size_t i = 0; i < p.size(); ++i) {
+    double h = 1e-6 * std::max(1.0, std::abs(p[i]));
+    std::vector<double> a = p, b = p;
+    a[i] += h;
+    b[i] -= h;
+    double fd = (encoder_loss(c, a, rows, w) - encoder_loss(c, b, rows, w)) / (2 * h);
+    if (!close(grad[i], fd) && bad++ < 5) ADD_FAILURE() << c.arch << " param " << i << ": " << grad[i] << " vs " << fd;
+  }
+  EXPECT_EQ(bad, 0u);
+}
+
+NeuralConfig small_config(CostKind kind, int depth) {
+  NeuralConfig c;
+  c.depth = depth;
+  c.cost.kind = kind;
+  c.cost.radius = 1e-2;
+  c.softmin_t = 1e-9;  // hard min, so finite differences of the forward apply
+  c.count_gradient = false;
+  c.encoder.hist_bins = 8;
+  c.encoder.hidden = {6, 5};
+  return c;
+}
+
+}  // namespace
+
+TEST(EncoderReference, CompactBackwardMatchesFiniteDifferences) {
+  EncoderConfig c;
+  c.hist_bins = 8;
+  c.hidden = {6, 5};
+  check_encoder(c);
+}
+
+TEST(EncoderReference, PaperBackwardMatchesFiniteDifferences) {
+  EncoderConfig c;
+  c.arch = "paper";
+  c.point_widths = {4, 5};
+  c.hidden = {6, 3};
+  check_encoder(c);
+}
+
+TEST(EncoderReference, PaperArchitectureHas58113Parameters) {
+  EXPECT_EQ(NeuralConfig::paper_architecture().encoder.parameter_count(), 58113u);
+  EncoderConfig compact;
+  EXPECT_EQ(compact.parameter_count(), size_t(32 * 64 + 64 + 64 * 64 + 64 + 64 + 1));
+}
+
+class TreeReference : public ::testing::TestWithParam<std::tuple<CostKind, int, bool>> {};
+
+TEST_P(TreeReference, CostBackwardMatchesFiniteDifferencesInLambda) {
+  auto [kind, depth, leaf_option] = GetParam();
+  NeuralConfig cfg = small_config(kind, depth);
+  cfg.leaf_option = leaf_option;
+  auto pts = cloud(64, 11);
+  Box root = bounds(pts);
+  // Splits inside their boxes, away from the clamp.
+  std::mt19937_64 rng(13);
+  std::uniform_real_distribution<double> u(0.2, 0.8);
+  std::vector<std::vector<double>> lam(static_cast<size_t>(depth));
+  for (int k = 0; k < depth; ++k) {
+    lam[size_t(k)].resize(level_nodes(k) * 3);
+    for (double& x : lam[size_t(k)]) x = u(rng);
+  }
+  ExpandedTree t = tree_forward(cfg, pts, root, {}, &lam);
+  tree_backward(cfg, pts, t, 1.0, 0.0, {}, nullptr);
+  size_t checked = 0, bad = 0;
+  for (int k = 0; k < depth; ++k)
+    for (size_t i = 0; i < lam[size_t(k)].size(); ++i) {
+      const Level& L = t.levels[size_t(k)];
+      size_t n = i / 3, a = i % 3;
+      if (L.count[n] == 0) continue;
+      double ext = L.box[n][3 + a] - L.box[n][a];
+      double g = L.grad_split[i] * ext;  // dC/dlambda = dC/db * ext
+      double h = 1e-6;
+      auto cost_at = [&](double v) {
+        auto l2 = lam;
+        l2[size_t(k)][i] = v;
+        ExpandedTree t2 = tree_forward(cfg, pts, root, {}, &l2);
+        // The finite difference is valid only if no point crossed a plane (counts constant).
+        for (size_t q = 0; q < t2.levels.size(); ++q)
+          if (t2.levels[q].count != t.levels[q].count) return std::nan("");
+        return t2.root_cost;
+      };
+      double fd = (cost_at(lam[size_t(k)][i] + h) - cost_at(lam[size_t(k)][i] - h)) / (2 * h);
+      if (std::isnan(fd)) continue;
+      ++checked;
+      if (!close(g, fd) && bad++ < 5) ADD_FAILURE() << "level " << k << " node " << n << " axis " << a << ": " << g << " vs " << fd;
+    }
+  EXPECT_EQ(bad, 0u);
+  EXPECT_GT(checked, size_t(depth));
+}
+
+INSTANTIATE_TEST_SUITE_P(Costs, TreeReference,
+                         ::testing::Combine(::testing::Values(CostKind::kSah, CostKind::kVvh), ::testing::Values(1, 2, 3),
+                                            ::testing::Bool()));
+
+TEST(TreeReference, FullChainMatchesFiniteDifferencesAtDepthOne) {
+  // At depth 1 no split sits below another, so the re-parameterisation is exact and the
+  // gradient of the loss (Eq. 8 + Eq. 10) wrt the encoder's parameters is the true derivative.
+  for (CostKind kind : {CostKind::kSah, CostKind::kVvh}) {
+    NeuralConfig cfg = small_config(kind, 1);
+    auto pts = cloud(48, 17);
+    Box root = bounds(pts);
+    std::vector<std::vector<double>> params = {he_init(cfg.encoder, 19)};
+    auto loss = [&](const std::vector<std::vector<double>>& p) {
+      ExpandedTree t = tree_forward(cfg, pts, root, p);
+      return t.normalised * t.normalised + t.loss_bound;
+    };
+    ExpandedTree t = tree_forward(cfg, pts, root, params);
+    std::vector<std::vector<double>> grad = {std::vector<double>(params[0].size(), 0.0)};
+    tree_backward(cfg, pts, t, 2 * t.normalised / (cfg.cost.cost_intersect * double(pts.size())), 1.0, params, &grad);
+    size_t bad = 0;
+    for (size_t i = 0; i < params[0].size(); ++i) {
+      double h = 1e-6 * std::max(1.0, std::abs(params[0][i]));
+      auto a = params, b = params;
+      a[0][i] += h;
+      b[0][i] -= h;
+      double fd = (loss(a) - loss(b)) / (2 * h);
+      if (!close(grad[0][i], fd) && bad++ < 5) ADD_FAILURE() << to_string(kind) << " param " << i << ": " << grad[0][i] << " vs " << fd;
+    }
+    EXPECT_EQ(bad, 0u);
+  }
+}
+
+TEST(TreeReference, SoftMinWeightsAreTheSoftmaxOfNegativeCosts) {
+  NeuralConfig cfg = small_config(CostKind::kSah, 1);
+  cfg.softmin_t = 1.0;
+  cfg.leaf_option = true;
+  auto pts = cloud(32, 23);
+  std::vector<std::vector<double>> lam = {{0.5, 0.4, 0.6}};
+  ExpandedTree t = tree_forward(cfg, pts, bounds(pts), {}, &lam);
+  const auto& oc = t.levels[0].option_cost[0];
+  const auto& w = t.levels[0].weight[0];
+  double z = 0;
+  for (double c : oc) z += std::exp(-c);
+  for (size_t o = 0; o < 4; ++o) EXPECT_NEAR(w[o], std::exp(-oc[o]) / z, 1e-12);
+  EXPECT_DOUBLE_EQ(t.root_cost, *std::min_element(oc.begin(), oc.end()));
+  // The cost gradient reaches the leaf option's count with its weight: dL/dN(root) = w_leaf ci.
+  tree_backward(cfg, pts, t, 1.0, 0.0, {}, nullptr);
+  EXPECT_NEAR(t.levels[0].grad_count[0], w[0] * cfg.cost.cost_intersect, 1e-12);
+  EXPECT_NEAR(t.levels[1].grad_cost[child_index(0, 1, 0)], w[2] * node_measure(cfg.cost, t.levels[1].box[child_index(0, 1, 0)]) /
+                                                               node_measure(cfg.cost, t.levels[0].box[0]), 1e-12);
+}
+
+TEST(TreeReference, ReplacementCountGradientClosedForm) {
+  std::vector<double> x = {0.1, 0.3, 0.3, 0.5, 0.9};
+  double dl, dr;
+  count_gradients(x, 0.25, 0.01, dl, dr);
+  EXPECT_NEAR(dl, 2 / (0.05 + 0.01), 1e-12);  // two points at 0.3 join the left side
+  EXPECT_NEAR(dr, -1 / (0.15 + 0.01), 1e-12); // one point at 0.1 joins the right side
+  count_gradients(x, 0.3, 0.01, dl, dr);      // on the plane: the points at 0.3 are right, eps = 0
+  EXPECT_NEAR(dl, 2 / 0.01, 1e-12);
+  count_gradients(x, 0.95, 0.01, dl, dr);
+  EXPECT_EQ(dl, 0.0);  // nothing above
+  count_gradients(x, 0.05, 0.01, dl, dr);
+  EXPECT_EQ(dr, 0.0);  // nothing below
+}
+
+TEST(TreeReference, OffsetsOutsideTheirNodeGetNoCostGradient) {
+  NeuralConfig cfg = small_config(CostKind::kVvh, 2);
+  auto pts = cloud(40, 29);
+  std::vector<std::vector<double>> lam = {{1.3, 0.5, -0.2}, std::vector<double>(18, 0.5)};
+  ExpandedTree t = tree_forward(cfg, pts, bounds(pts), {}, &lam);
+  tree_backward(cfg, pts, t, 1.0, 0.0, {}, nullptr);
+  EXPECT_EQ(t.levels[0].clamped[0], 1);
+  EXPECT_EQ(t.levels[0].grad_split[0], 0.0);
+  EXPECT_EQ(t.levels[0].grad_split[2], 0.0);
+  EXPECT_NE(t.levels[0].grad_split[1], 0.0);
+}
+
+TEST(TreeReference, BoundPenaltyMatchesFiniteDifferences) {
+  for (double x : {-0.5, -0.05, 0.3, 0.97, 1.04, 1.6}) {
+    double h = 1e-7;
+    double fd = (bound_penalty(x + h, 0.1) - bound_penalty(x - h, 0.1)) / (2 * h);
+    EXPECT_NEAR(bound_penalty_grad(x, 0.1), fd, 1e-6) << x;
+  }
+  EXPECT_EQ(bound_penalty(0.5, 0.1), 0.0);
+  EXPECT_NEAR(bound_penalty(-0.05, 0.1), 0.5 * 0.0025, 1e-15);
+  EXPECT_NEAR(bound_penalty(1.5, 0.1), 0.1 * (0.5 - 0.05), 1e-15);
+}
+
+TEST(TreeReference, PointsArePropagatedAsCompactListsOf3PowKTimesM) {
+  NeuralConfig cfg = small_config(CostKind::kSah, 3);
+  auto pts = cloud(100, 31);
+  std::vector<std::vector<double>> lam = {std::vector<double>(3, 0.5), std::vector<double>(18, 0.4),
+                                          std::vector<double>(108, 0.6)};
+  ExpandedTree t = tree_forward(cfg, pts, bounds(pts), {}, &lam);
+  for (int k = 0; k <= 3; ++k) {
+    const Level& L = t.levels[size_t(k)];
+    EXPECT_EQ(L.list.size(), size_t(std::pow(3, k)) * pts.size());
+    EXPECT_EQ(L.nodes, level_nodes(k));
+    if (k == 0) continue;
+    // Every child's points lie in its box; siblings partition their parent.
+    const Level& P = t.levels[size_t(k) - 1];
+    for (size_t n = 0; n < P.nodes; ++n)
+      for (int a = 0; a < 3; ++a)
+        EXPECT_EQ(L.count[child_index(n, a, 0)] + L.count[child_index(n, a, 1)], P.count[n]);
+    for (size_t n = 0; n < L.nodes; ++n)
+      for (uint32_t j = 0; j < L.count[n]; ++j)
+        for (size_t a = 0; a < 3; ++a) {
+          double v = pts[L.list[L.first[n] + j]][a];
+          EXPECT_TRUE(v >= L.box[n][a] && v <= L.box[n][3 + a]);
+        }
+  }
+}
+
+TEST(AdamReference, FirstStepMovesByLearningRateAgainstTheGradient) {
+  std::vector<double> p = {1.0, -2.0, 0.5}, g = {0.3, -4.0, 0.0}, m(3, 0.0), v(3, 0.0);
+  adam_step(p, g, m, v, 1, 0.01);
+  EXPECT_NEAR(p[0], 1.0 - 0.01 * 0.3 / (0.3 + 1e-7), 1e-12);
+  EXPECT_NEAR(p[1], -2.0 + 0.01 * 4.0 / (4.0 + 1e-7), 1e-12);
+  EXPECT_EQ(p[2], 0.5);
+  // Second step with the same gradient: the bias-corrected moments equal the gradient again.
+  adam_step(p, g, m, v, 2, 0.01);
+  EXPECT_NEAR(p[0], 1.0 - 2 * 0.01 * 0.3 / (0.3 + 1e-7), 1e-9);
+}
