@@ -1,0 +1,134 @@
+// SPDX-License-Identifier: MIT
+// OpenCL runtime layer: device choice (PoCL's CPU device by default; NKD_CL_DEVICE or an explicit
+// selector picks another), programs built from kernels/*.cl (embedded, or read from
+// $NKD_KERNEL_DIR) with the build log in the error, compiled programs and kernels reused, and
+// every OpenCL call checked and reported by its error name.
+#pragma once
+#define CL_TARGET_OPENCL_VERSION 120
+#include <CL/cl.h>
+
+#include <map>
+#include <memory>
+#include <string>
+#include <vector>
+
+#include "nkd/core/error.h"
+
+namespace nkd::cl {
+
+/// Symbolic name of an OpenCL status code ("CL_INVALID_WORK_GROUP_SIZE").
+const char* error_name(cl_int code);
+
+class ClError : public Error {
+ public:
+  ClError(const std::string& call, cl_int code, const char* file, int line);
+  cl_int code() const { return code_; }
+
+ private:
+  cl_int code_;
+};
+
+class ClBuildError : public Error {
+ public:
+  ClBuildError(const std::string& file, const std::string& options, const std::string& log);
+  const std::string& log() const { return log_; }
+
+ private:
+  std::string log_;
+};
+
+#define NKD_CL_CHECK(call)                                                                 \
+  do {                                                                                     \
+    cl_int nkd_cl_status_ = (call);                                                        \
+    if (nkd_cl_status_ != CL_SUCCESS) throw ::nkd::cl::ClError(#call, nkd_cl_status_, __FILE__, __LINE__); \
+  } while (0)
+
+struct DeviceInfo {
+  std::string platform, name, version, c_version;
+  bool fp64 = false;
+  size_t max_work_group = 0;
+};
+
+/// Devices as "platform index:device index" with their names, for --list-devices and errors.
+std::vector<std::pair<std::string, DeviceInfo>> list_devices();
+
+/// A device buffer (RAII).
+class Buffer {
+ public:
+  Buffer() = default;
+  Buffer(cl_context ctx, size_t bytes);
+  Buffer(Buffer&& o) noexcept : mem_(o.mem_), bytes_(o.bytes_) { o.mem_ = nullptr, o.bytes_ = 0; }
+  Buffer& operator=(Buffer&& o) noexcept;
+  Buffer(const Buffer&) = delete;
+  Buffer& operator=(const Buffer&) = delete;
+  ~Buffer();
+  cl_mem get() const { return mem_; }
+  size_t bytes() const { return bytes_; }
+
+ private:
+  cl_mem mem_ = nullptr;
+  size_t bytes_ = 0;
+};
+
+class Context {
+ public:
+  /// selector: "" (NKD_CL_DEVICE, else the first CPU device, else the first device),
+  /// "P:D" (indices), or a case-insensitive substring of "platform device". Throws ClError /
+  /// InvalidArgument naming the selector and the devices found.
+  explicit Context(const std::string& selector = "");
+  ~Context();
+  Context(const Context&) = delete;
+  Context& operator=(const Context&) = delete;
+
+  /// The process-wide default context (created on first use).
+  static Context& shared();
+
+  const DeviceInfo& info() const { return info_; }
+  cl_context context() const { return ctx_; }
+  cl_command_queue queue() const { return queue_; }
+
+  /// Kernel `name` from program `file` built with `options` (cached per file and options).
+  cl_kernel kernel(const std::string& file, const std::string& name, const std::string& options = "");
+  /// Builds `file` with `options` (throws ClBuildError with the log); cached.
+  cl_program program(const std::string& file, const std::string& options = "");
+
+  Buffer alloc(size_t bytes) { return Buffer(ctx_, bytes); }
+  void write(const Buffer& b, const void* data, size_t bytes, size_t offset = 0);
+  void read(const Buffer& b, void* data, size_t bytes, size_t offset = 0);
+  void fill_zero(const Buffer& b);
+  /// Enqueues `k` over `global` work-items (local size chosen by the runtime).
+  void run(cl_kernel k, size_t global);
+  void finish();
+
+ private:
+  std::string source_of(const std::string& file) const;
+  DeviceInfo info_;
+  cl_device_id device_ = nullptr;
+  cl_context ctx_ = nullptr;
+  cl_command_queue queue_ = nullptr;
+  std::map<std::string, cl_program> programs_;
+  std::map<std::string, cl_kernel> kernels_;
+};
+
+/// Sets kernel arguments in order: set_args(k, a, b, c) sets index 0, 1, 2.
+template <class... T>
+void set_args(cl_kernel k, const T&... args);
+
+namespace detail {
+inline void set_arg(cl_kernel k, cl_uint i, const Buffer& b) {
+  cl_mem m = b.get();
+  NKD_CL_CHECK(clSetKernelArg(k, i, sizeof(cl_mem), &m));
+}
+template <class T>
+void set_arg(cl_kernel k, cl_uint i, const T& v) {
+  NKD_CL_CHECK(clSetKernelArg(k, i, sizeof(T), &v));
+}
+}  // namespace detail
+
+template <class... T>
+void set_args(cl_kernel k, const T&... args) {
+  cl_uint i = 0;
+  (detail::set_arg(k, i++, args), ...);
+}
+
+}  // namespace nkd::cl

@@ -1,0 +1,77 @@
+// SPDX-License-Identifier: MIT
+// The neural builder on an OpenCL device: per-level encoders and the 6-way expanded tree for a
+// batch of clouds, forward and backward (kernels/encoder_*.cl, tree_*.cl, loss.cl), Adam
+// (adam.cl). Host code only orders the kernels and moves data; the maths is in the kernels and
+// mirrored by the CPU reference (host/ref/neural_ref.h), against which tests compare every array.
+#pragma once
+#include <array>
+#include <memory>
+#include <string>
+#include <vector>
+
+#include "nkd/cl/context.h"
+#include "nkd/neural/config.h"
+#include "nkd/neural/shapes.h"
+
+namespace nkd {
+
+using Cloud = std::vector<std::array<double, 3>>;  ///< root-space points of one cloud
+using Box6 = std::array<double, 6>;                ///< lo x y z, hi x y z
+
+/// One level's arrays read back from the device (tests, inference), batch-major [B, ...].
+struct LevelArrays {
+  size_t nodes = 0, list_per_cloud = 0;
+  std::vector<double> box, tight, lambda_local, lambda, split, cost, option_cost, weight;
+  std::vector<uint32_t> count, first, list;
+  std::vector<uint8_t> clamped;
+  std::vector<double> grad_cost, grad_count, grad_box, grad_split, grad_lambda_local;
+};
+
+struct LossParts {
+  std::vector<double> normalised;  ///< [B] C(root) / (ci M)
+  double tree = 0;                 ///< Eq. 8: mean of normalised^2
+  double bound = 0;                ///< Eq. 10: batch mean
+  double total() const { return tree + bound; }
+};
+
+class NeuralCl {
+ public:
+  /// fp64: build the kernels with -DNKD_REAL_DOUBLE (the device must report cl_khr_fp64).
+  NeuralCl(cl::Context& ctx, const NeuralConfig& cfg, bool fp64 = false);
+  ~NeuralCl();
+
+  const NeuralConfig& config() const { return cfg_; }
+  bool fp64() const { return fp64_; }
+
+  /// Parameters per level (flat, EncoderConfig layout: W [in, out] then b per layer).
+  void set_params(const std::vector<std::vector<double>>& p);
+  std::vector<std::vector<double>> params();
+  std::vector<std::vector<double>> grads();
+  void zero_grads();
+
+  /// Forward pass over a batch of clouds of equal size M (root space) with their root boxes.
+  /// With fixed_lambda ([d][N*A], shared by the batch) the splits ignore the encoders (tests).
+  LossParts forward(const std::vector<Cloud>& clouds, const std::vector<Box6>& roots,
+                    const std::vector<std::vector<double>>* fixed_lambda = nullptr);
+  /// Backward of the loss of the last forward (Eq. 11, batch mean); parameter gradients are
+  /// accumulated (+=) until zero_grads(). count_gradient / softmin come from the config.
+  void backward();
+  /// Backward with given dL/dC(root) per cloud and dL/dLbound (tests).
+  void backward(const std::vector<double>& grad_root, double bound_scale);
+  /// One Adam step over all parameters (step t from 1).
+  void adam(double lr, int t, double beta1 = 0.9, double beta2 = 0.999, double eps = 1e-7);
+
+  LevelArrays level(int k);
+  /// Milliseconds of the last forward and backward (device time including transfers).
+  double ms_forward = 0, ms_backward = 0;
+
+ private:
+  std::vector<std::vector<double>> gather(bool gradients);
+  struct Impl;
+  std::unique_ptr<Impl> impl_;
+  cl::Context& ctx_;
+  NeuralConfig cfg_;
+  bool fp64_;
+};
+
+}  // namespace nkd

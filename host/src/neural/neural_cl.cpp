@@ -1,0 +1,489 @@
+// SPDX-License-Identifier: MIT
+// Host side of the OpenCL neural builder: allocation, kernel order, transfers. No maths here.
+#include "nkd/neural/neural_cl.h"
+
+#include <cmath>
+#include <cstring>
+
+#include "nkd/core/error.h"
+#include "nkd/core/timer.h"
+
+namespace nkd {
+
+using cl::Buffer;
+using cl::set_args;
+
+namespace {
+cl_uint u32(size_t v) { return cl_uint(v); }
+}  // namespace
+
+struct NeuralCl::Impl {
+  struct Level {
+    size_t N = 0, S = 0;  // nodes, list entries per cloud
+    Buffer box, count, first, list, tight, lambda_local, lambda_in, lambda, split, clamped, cost, option_cost, weight;
+    Buffer grad_cost, grad_count, grad_box, grad_split, grad_lambda_local, penalty;
+    Buffer features, point_rows;          // encoder inputs
+    std::vector<Buffer> point_act, act;   // per layer outputs (per-point, then dense)
+    Buffer pooled;                        // paper: mean over points [R, C]
+  };
+  size_t rs = 4;  // bytes per real
+  std::string opts;
+  std::vector<EncoderLayer> layers;
+  std::vector<std::vector<Buffer>> w, b, gw, gb, mw, mb, vw, vb;  // [level][layer]
+  std::vector<Level> lv;
+  Buffer points;
+  size_t B = 0, M = 0;
+  bool have_forward = false, used_fixed = false;
+  std::vector<double> root_cost;
+
+  Buffer reals(cl::Context& c, size_t n) { return c.alloc(n * rs); }
+  void put(cl::Context& c, const Buffer& buf, const std::vector<double>& v) {
+    if (rs == 8) {
+      c.write(buf, v.data(), v.size() * 8);
+    } else {
+      std::vector<float> f(v.begin(), v.end());
+      c.write(buf, f.data(), f.size() * 4);
+    }
+  }
+  std::vector<double> get(cl::Context& c, const Buffer& buf, size_t n) {
+    std::vector<double> v(n);
+    if (rs == 8) {
+      c.read(buf, v.data(), n * 8);
+    } else {
+      std::vector<float> f(n);
+      c.read(buf, f.data(), n * 4);
+      v.assign(f.begin(), f.end());
+    }
+    return v;
+  }
+  std::vector<uint32_t> get_u32(cl::Context& c, const Buffer& buf, size_t n) {
+    std::vector<uint32_t> v(n);
+    c.read(buf, v.data(), n * 4);
+    return v;
+  }
+  // Scalars of type `real` for kernel arguments.
+  struct Real {
+    double v;
+  };
+};
+
+// Kernel arguments of type real go through this so fp64 and fp32 builds share the host code.
+namespace {
+struct RealArg {
+  double v;
+  size_t rs;
+};
+void set_real(cl_kernel k, cl_uint i, const RealArg& r) {
+  if (r.rs == 8) {
+    NKD_CL_CHECK(clSetKernelArg(k, i, 8, &r.v));
+  } else {
+    float f = float(r.v);
+    NKD_CL_CHECK(clSetKernelArg(k, i, 4, &f));
+  }
+}
+template <class T>
+void arg(cl_kernel k, cl_uint i, const T& v) {
+  cl::detail::set_arg(k, i, v);
+}
+void arg(cl_kernel k, cl_uint i, const RealArg& v) { set_real(k, i, v); }
+template <class... T>
+void args(cl_kernel k, const T&... a) {
+  cl_uint i = 0;
+  (arg(k, i++, a), ...);
+}
+}  // namespace
+
+NeuralCl::NeuralCl(cl::Context& ctx, const NeuralConfig& cfg, bool fp64)
+    : impl_(std::make_unique<Impl>()), ctx_(ctx), cfg_(cfg), fp64_(fp64) {
+  cfg_.validate();
+  if (fp64 && !ctx.info().fp64) throw InvalidArgument("OpenCL device '" + ctx.info().name + "' has no cl_khr_fp64");
+  Impl& m = *impl_;
+  m.rs = fp64 ? 8 : 4;
+  m.opts = fp64 ? "-DNKD_REAL_DOUBLE" : "";
+  m.layers = encoder_layers(cfg_.encoder);
+  size_t d = size_t(cfg_.depth);
+  for (auto* v : {&m.w, &m.b, &m.gw, &m.gb, &m.mw, &m.mb, &m.vw, &m.vb}) v->resize(d);
+  for (size_t k = 0; k < d; ++k)
+    for (const EncoderLayer& l : m.layers) {
+      size_t nw = size_t(l.in) * size_t(l.out), nb = size_t(l.out);
+      m.w[k].push_back(m.reals(ctx, nw));
+      m.b[k].push_back(m.reals(ctx, nb));
+      m.gw[k].push_back(m.reals(ctx, nw));
+      m.gb[k].push_back(m.reals(ctx, nb));
+      m.mw[k].push_back(m.reals(ctx, nw));
+      m.mb[k].push_back(m.reals(ctx, nb));
+      m.vw[k].push_back(m.reals(ctx, nw));
+      m.vb[k].push_back(m.reals(ctx, nb));
+    }
+  for (size_t k = 0; k < d; ++k)
+    for (size_t l = 0; l < m.layers.size(); ++l)
+      for (Buffer* x : {&m.gw[k][l], &m.gb[k][l], &m.mw[k][l], &m.mb[k][l], &m.vw[k][l], &m.vb[k][l], &m.w[k][l], &m.b[k][l]})
+        ctx.fill_zero(*x);
+}
+
+NeuralCl::~NeuralCl() = default;
+
+void NeuralCl::set_params(const std::vector<std::vector<double>>& p) {
+  Impl& m = *impl_;
+  if (p.size() != size_t(cfg_.depth)) throw InvalidArgument("neural: need one encoder per level");
+  for (size_t k = 0; k < p.size(); ++k) {
+    if (p[k].size() != cfg_.encoder.parameter_count())
+      throw InvalidArgument("neural: level " + std::to_string(k) + " has " + std::to_string(p[k].size()) +
+                            " parameters, the encoder needs " + std::to_string(cfg_.encoder.parameter_count()));
+    for (size_t l = 0; l < m.layers.size(); ++l) {
+      const EncoderLayer& L = m.layers[l];
+      m.put(ctx_, m.w[k][l], std::vector<double>(p[k].begin() + long(L.w), p[k].begin() + long(L.w + size_t(L.in * L.out))));
+      m.put(ctx_, m.b[k][l], std::vector<double>(p[k].begin() + long(L.b), p[k].begin() + long(L.b + size_t(L.out))));
+    }
+  }
+}
+
+std::vector<std::vector<double>> NeuralCl::gather(bool gradients) {
+  Impl& m = *impl_;
+  cl::Context& ctx = ctx_;
+  const NeuralConfig& cfg = cfg_;
+  auto& w = gradients ? m.gw : m.w;
+  auto& b = gradients ? m.gb : m.b;
+  std::vector<std::vector<double>> out(size_t(cfg.depth), std::vector<double>(cfg.encoder.parameter_count()));
+  for (size_t k = 0; k < out.size(); ++k)
+    for (size_t l = 0; l < m.layers.size(); ++l) {
+      const EncoderLayer& L = m.layers[l];
+      auto wv = m.get(ctx, w[k][l], size_t(L.in * L.out));
+      auto bv = m.get(ctx, b[k][l], size_t(L.out));
+      std::copy(wv.begin(), wv.end(), out[k].begin() + long(L.w));
+      std::copy(bv.begin(), bv.end(), out[k].begin() + long(L.b));
+    }
+  return out;
+}
+
+std::vector<std::vector<double>> NeuralCl::params() { return gather(false); }
+std::vector<std::vector<double>> NeuralCl::grads() { return gather(true); }
+
+void NeuralCl::zero_grads() {
+  for (auto& lvl : impl_->gw)
+    for (auto& x : lvl) ctx_.fill_zero(x);
+  for (auto& lvl : impl_->gb)
+    for (auto& x : lvl) ctx_.fill_zero(x);
+}
+
+LossParts NeuralCl::forward(const std::vector<Cloud>& clouds, const std::vector<Box6>& roots,
+                            const std::vector<std::vector<double>>* fixed_lambda) {
+  Timer timer;
+  Impl& m = *impl_;
+  const int d = cfg_.depth;
+  if (clouds.empty() || clouds.size() != roots.size()) throw InvalidArgument("neural: need one root box per cloud");
+  m.B = clouds.size();
+  m.M = clouds[0].size();
+  if (m.M == 0) throw InvalidArgument("neural: empty cloud");
+  for (const Cloud& c : clouds)
+    if (c.size() != m.M) throw InvalidArgument("neural: clouds of one batch need the same size");
+  const size_t B = m.B, M = m.M;
+  const double ct = cfg_.cost.cost_traversal, ci = cfg_.cost.cost_intersect;
+  const int kind = cfg_.cost.kind == CostKind::kSah ? 0 : 1;
+  const size_t rs = m.rs;
+  auto R = [&](double v) { return RealArg{v, rs}; };
+
+  // Upload points [B, M, 3] and the root level.
+  std::vector<double> pts(B * M * 3);
+  for (size_t b = 0; b < B; ++b)
+    for (size_t i = 0; i < M; ++i)
+      for (size_t a = 0; a < 3; ++a) pts[(b * M + i) * 3 + a] = clouds[b][i][a];
+  m.points = m.reals(ctx_, pts.size());
+  m.put(ctx_, m.points, pts);
+  m.lv.clear();
+  m.lv.resize(size_t(d) + 1);
+  for (int k = 0; k <= d; ++k) {
+    Impl::Level& L = m.lv[size_t(k)];
+    L.N = level_nodes(k);
+    L.S = M * size_t(std::pow(3, k));
+    size_t BN = B * L.N;
+    L.box = m.reals(ctx_, BN * 6);
+    L.count = ctx_.alloc(BN * 4);
+    L.first = ctx_.alloc(BN * 4);
+    L.list = ctx_.alloc(B * L.S * 4);
+    L.cost = m.reals(ctx_, BN);
+    L.grad_cost = m.reals(ctx_, BN);
+    L.grad_count = m.reals(ctx_, BN);
+    L.grad_box = m.reals(ctx_, BN * 6);
+    if (k < d) {
+      for (Buffer* x : {&L.tight, &L.grad_box}) *x = m.reals(ctx_, BN * 6);
+      for (Buffer* x : {&L.lambda_local, &L.lambda_in, &L.lambda, &L.split, &L.grad_split, &L.grad_lambda_local, &L.penalty})
+        *x = m.reals(ctx_, BN * 3);
+      L.clamped = ctx_.alloc(BN * 3);
+      L.option_cost = m.reals(ctx_, BN * 4);
+      L.weight = m.reals(ctx_, BN * 4);
+    }
+  }
+  {
+    Impl::Level& L0 = m.lv[0];
+    std::vector<double> box(B * 6);
+    std::vector<uint32_t> count(B, uint32_t(M)), first(B, 0), list(B * M);
+    for (size_t b = 0; b < B; ++b) {
+      for (size_t q = 0; q < 6; ++q) box[b * 6 + q] = roots[b][q];
+      for (size_t i = 0; i < M; ++i) list[b * M + i] = uint32_t(i);
+    }
+    m.put(ctx_, L0.box, box);
+    ctx_.write(L0.count, count.data(), count.size() * 4);
+    ctx_.write(L0.first, first.data(), first.size() * 4);
+    ctx_.write(L0.list, list.data(), list.size() * 4);
+  }
+
+  m.used_fixed = fixed_lambda != nullptr;
+  for (int k = 0; k < d; ++k) {
+    Impl::Level& L = m.lv[size_t(k)];
+    Impl::Level& C = m.lv[size_t(k) + 1];
+    const size_t BN = B * L.N, rows = BN * 3;
+    // Tight bounds, then the encoder on every (node, axis) row.
+    cl_kernel kt = ctx_.kernel("tree_forward.cl", "node_tight_bounds", m.opts);
+    args(kt, u32(L.N), u32(M), u32(L.S), m.points, L.list, L.first, L.count, L.tight);
+    ctx_.run(kt, BN);
+    if (fixed_lambda) {
+      std::vector<double> lam(rows);
+      for (size_t b = 0; b < B; ++b)
+        std::copy((*fixed_lambda)[size_t(k)].begin(), (*fixed_lambda)[size_t(k)].end(), lam.begin() + long(b * L.N * 3));
+      m.put(ctx_, L.lambda_in, lam);
+    } else {
+      const Buffer* x = nullptr;
+      size_t li = 0;
+      L.act.reserve(m.layers.size());  // x points into these vectors: no reallocation
+      L.point_act.reserve(m.layers.size());
+      if (cfg_.encoder.arch == "paper") {
+        const size_t P = B * 3 * L.S;
+        L.point_rows = m.reals(ctx_, P);
+        cl_kernel kp = ctx_.kernel("encoder_forward.cl", "encoder_point_input", m.opts);
+        args(kp, u32(L.N), u32(M), u32(L.S), m.points, L.list, L.first, L.count, L.tight, L.point_rows);
+        ctx_.run(kp, rows);
+        x = &L.point_rows;
+        for (; li < m.layers.size() && m.layers[li].per_point; ++li) {
+          const EncoderLayer& El = m.layers[li];
+          L.point_act.push_back(m.reals(ctx_, P * size_t(El.out)));
+          cl_kernel kd = ctx_.kernel("encoder_forward.cl", "dense_forward", m.opts);
+          args(kd, u32(El.in), u32(El.out), u32(El.relu), *x, m.w[size_t(k)][li], m.b[size_t(k)][li], L.point_act.back());
+          ctx_.run(kd, P * size_t(El.out));
+          x = &L.point_act.back();
+        }
+        size_t Cw = size_t(cfg_.encoder.summary_width());
+        L.pooled = m.reals(ctx_, rows * Cw);
+        cl_kernel kpool = ctx_.kernel("encoder_forward.cl", "mean_pool_forward", m.opts);
+        args(kpool, u32(L.N), u32(L.S), u32(Cw), L.first, L.count, *x, L.pooled);
+        ctx_.run(kpool, rows * Cw);
+        x = &L.pooled;
+      } else {
+        const size_t H = size_t(cfg_.encoder.hist_bins);
+        L.features = m.reals(ctx_, rows * H);
+        cl_kernel ks = ctx_.kernel("encoder_forward.cl", "encoder_summary_compact", m.opts);
+        args(ks, u32(L.N), u32(M), u32(L.S), u32(H), m.points, L.list, L.first, L.count, L.tight, L.features);
+        ctx_.run(ks, rows);
+        x = &L.features;
+      }
+      for (; li < m.layers.size(); ++li) {
+        const EncoderLayer& El = m.layers[li];
+        L.act.push_back(m.reals(ctx_, rows * size_t(El.out)));
+        cl_kernel kd = ctx_.kernel("encoder_forward.cl", "dense_forward", m.opts);
+        args(kd, u32(El.in), u32(El.out), u32(El.relu), *x, m.w[size_t(k)][li], m.b[size_t(k)][li], L.act.back());
+        ctx_.run(kd, rows * size_t(El.out));
+        x = &L.act.back();
+      }
+      cl_kernel ko = ctx_.kernel("encoder_forward.cl", "encoder_output_forward", m.opts);
+      args(ko, *x, L.lambda_local);
+      ctx_.run(ko, rows);
+    }
+    // Splits, then the children: boxes, counts and lists.
+    cl_kernel ksp = ctx_.kernel("tree_forward.cl", "split_forward", m.opts);
+    args(ksp, u32(fixed_lambda ? 1 : 0), L.box, L.tight, L.count, L.lambda_local, L.lambda_in, L.split, L.lambda, L.clamped);
+    ctx_.run(ksp, rows);
+    cl_kernel kpr = ctx_.kernel("tree_forward.cl", "propagate_forward", m.opts);
+    args(kpr, u32(L.N), u32(M), u32(L.S), m.points, L.list, L.first, L.count, L.box, L.split, C.box, C.first, C.count, C.list);
+    ctx_.run(kpr, rows);
+    // Bound penalty (Eq. 10) of this level.
+    if (!fixed_lambda) {
+      cl_kernel kb = ctx_.kernel("loss.cl", "bound_penalty_forward", m.opts);
+      args(kb, R(cfg_.bound_weight * (std::pow(2.0, d - k) - 1)), R(cfg_.huber_delta), L.count, L.lambda_local, L.penalty);
+      ctx_.run(kb, rows);
+    }
+  }
+  // Cost bottom-up.
+  {
+    Impl::Level& Ld = m.lv[size_t(d)];
+    cl_kernel kl = ctx_.kernel("tree_forward.cl", "leaf_cost_forward", m.opts);
+    args(kl, R(ci), Ld.count, Ld.cost);
+    ctx_.run(kl, B * Ld.N);
+  }
+  for (int k = d - 1; k >= 0; --k) {
+    Impl::Level& L = m.lv[size_t(k)];
+    Impl::Level& C = m.lv[size_t(k) + 1];
+    cl_kernel kc = ctx_.kernel("tree_forward.cl", "tree_cost_forward", m.opts);
+    args(kc, u32(L.N), cl_int(kind), R(cfg_.cost.radius), R(ct), R(ci), u32(cfg_.leaf_option), R(cfg_.softmin_t), L.count,
+         L.box, C.box, C.cost, L.option_cost, L.weight, L.cost);
+    ctx_.run(kc, B * L.N);
+  }
+  // Loss: root costs and the penalty sum.
+  LossParts lp;
+  m.root_cost = m.get(ctx_, m.lv[0].cost, B);
+  for (double c : m.root_cost) {
+    double nc = c / (ci * double(M));
+    lp.normalised.push_back(nc);
+    lp.tree += nc * nc / double(B);
+  }
+  if (!fixed_lambda)
+    for (int k = 0; k < d; ++k) {
+      auto pen = m.get(ctx_, m.lv[size_t(k)].penalty, B * m.lv[size_t(k)].N * 3);
+      for (double p : pen) lp.bound += p / double(B);
+    }
+  m.have_forward = true;
+  ms_forward = timer.ms();
+  return lp;
+}
+
+void NeuralCl::backward() {
+  Impl& m = *impl_;
+  if (!m.have_forward) throw InvalidArgument("neural: backward before forward");
+  std::vector<double> g(m.B);
+  const double ci = cfg_.cost.cost_intersect;
+  for (size_t b = 0; b < m.B; ++b) {
+    double nc = m.root_cost[b] / (ci * double(m.M));
+    g[b] = 2 * nc / (ci * double(m.M)) / double(m.B);  // d(mean nc^2)/dC
+  }
+  backward(g, 1.0 / double(m.B));
+}
+
+void NeuralCl::backward(const std::vector<double>& grad_root, double bound_scale) {
+  Timer timer;
+  Impl& m = *impl_;
+  if (!m.have_forward) throw InvalidArgument("neural: backward before forward");
+  if (grad_root.size() != m.B) throw InvalidArgument("neural: one root gradient per cloud");
+  const int d = cfg_.depth;
+  const size_t B = m.B, M = m.M, rs = m.rs;
+  const double ci = cfg_.cost.cost_intersect;
+  const int kind = cfg_.cost.kind == CostKind::kSah ? 0 : 1;
+  auto R = [&](double v) { return RealArg{v, rs}; };
+  m.put(ctx_, m.lv[0].grad_cost, grad_root);
+  // dL/dC top-down.
+  for (int k = 0; k < d; ++k) {
+    Impl::Level& L = m.lv[size_t(k)];
+    Impl::Level& C = m.lv[size_t(k) + 1];
+    cl_kernel kb = ctx_.kernel("tree_backward.cl", "tree_cost_backward", m.opts);
+    args(kb, u32(L.N), cl_int(kind), R(cfg_.cost.radius), R(ci), L.count, L.box, C.box, L.weight, L.grad_cost, L.grad_count,
+         C.grad_cost);
+    ctx_.run(kb, B * L.N);
+  }
+  Impl::Level& Ld = m.lv[size_t(d)];
+  cl_kernel kl = ctx_.kernel("tree_backward.cl", "leaf_cost_backward", m.opts);
+  args(kl, R(ci), Ld.grad_cost, Ld.grad_count);
+  ctx_.run(kl, B * Ld.N);
+  ctx_.fill_zero(Ld.grad_box);
+  // Boxes, splits and encoders bottom-up.
+  for (int k = d - 1; k >= 0; --k) {
+    Impl::Level& L = m.lv[size_t(k)];
+    Impl::Level& C = m.lv[size_t(k) + 1];
+    const size_t rows = B * L.N * 3;
+    double penalty_scale = m.used_fixed ? 0.0 : bound_scale * cfg_.bound_weight * (std::pow(2.0, d - k) - 1);
+    cl_kernel ks = ctx_.kernel("tree_backward.cl", "split_backward", m.opts);
+    args(ks, u32(L.N), u32(M), u32(L.S), cl_int(kind), R(cfg_.cost.radius), u32(cfg_.count_gradient), R(cfg_.count_eps),
+         R(penalty_scale), R(cfg_.huber_delta), m.points, L.list, L.first, L.count, L.box, L.tight, L.split, L.lambda,
+         L.clamped, L.lambda_local, L.weight, L.grad_cost, C.box, C.cost, C.grad_count, C.grad_box, L.grad_box, L.grad_split,
+         L.grad_lambda_local);
+    ctx_.run(ks, B * L.N);
+    if (m.used_fixed) continue;
+    // Encoder backward: dense layers last to first (grad wrt y = grad wrt lambda'), then the
+    // mean and the per-point layers for the paper architecture.
+    size_t first_dense = 0;
+    while (first_dense < m.layers.size() && m.layers[first_dense].per_point) ++first_dense;
+    Buffer g_cur = m.reals(ctx_, rows);
+    ctx_.finish();
+    {
+      // copy grad_lambda_local into g_cur
+      std::vector<char> tmp(rows * rs);
+      ctx_.read(L.grad_lambda_local, tmp.data(), tmp.size());
+      ctx_.write(g_cur, tmp.data(), tmp.size());
+    }
+    for (size_t li = m.layers.size(); li-- > first_dense;) {
+      const EncoderLayer& El = m.layers[li];
+      const Buffer& x = li == first_dense ? (cfg_.encoder.arch == "paper" ? L.pooled : L.features) : L.act[li - first_dense - 1];
+      const Buffer& y = L.act[li - first_dense];
+      cl_kernel kp = ctx_.kernel("encoder_backward.cl", "dense_backward_params", m.opts);
+      args(kp, u32(rows), u32(El.in), u32(El.out), u32(El.relu), x, y, g_cur, m.gw[size_t(k)][li], m.gb[size_t(k)][li]);
+      ctx_.run(kp, size_t(El.in * El.out + El.out));
+      if (li == first_dense && cfg_.encoder.arch != "paper") break;  // no gradient into the histogram
+      Buffer g_in = m.reals(ctx_, rows * size_t(El.in));
+      cl_kernel ki = ctx_.kernel("encoder_backward.cl", "dense_backward_input", m.opts);
+      args(ki, u32(El.in), u32(El.out), u32(El.relu), y, g_cur, m.w[size_t(k)][li], g_in);
+      ctx_.run(ki, rows * size_t(El.in));
+      g_cur = std::move(g_in);
+    }
+    if (cfg_.encoder.arch == "paper") {
+      const size_t P = B * 3 * L.S, Cw = size_t(cfg_.encoder.summary_width());
+      Buffer gp = m.reals(ctx_, P * Cw);
+      cl_kernel kpool = ctx_.kernel("encoder_backward.cl", "mean_pool_backward", m.opts);
+      args(kpool, u32(L.N), u32(L.S), u32(Cw), L.first, L.count, g_cur, gp);
+      ctx_.run(kpool, rows * Cw);
+      for (size_t li = first_dense; li-- > 0;) {
+        const EncoderLayer& El = m.layers[li];
+        const Buffer& x = li == 0 ? L.point_rows : L.point_act[li - 1];
+        const Buffer& y = L.point_act[li];
+        cl_kernel kp = ctx_.kernel("encoder_backward.cl", "dense_backward_params", m.opts);
+        args(kp, u32(P), u32(El.in), u32(El.out), u32(El.relu), x, y, gp, m.gw[size_t(k)][li], m.gb[size_t(k)][li]);
+        ctx_.run(kp, size_t(El.in * El.out + El.out));
+        if (li == 0) break;
+        Buffer g_in = m.reals(ctx_, P * size_t(El.in));
+        cl_kernel ki = ctx_.kernel("encoder_backward.cl", "dense_backward_input", m.opts);
+        args(ki, u32(El.in), u32(El.out), u32(El.relu), y, gp, m.w[size_t(k)][li], g_in);
+        ctx_.run(ki, P * size_t(El.in));
+        gp = std::move(g_in);
+      }
+    }
+    ctx_.finish();
+  }
+  ctx_.finish();
+  ms_backward = timer.ms();
+}
+
+void NeuralCl::adam(double lr, int t, double beta1, double beta2, double eps) {
+  Impl& m = *impl_;
+  const size_t rs = m.rs;
+  auto R = [&](double v) { return RealArg{v, rs}; };
+  double c1 = 1 - std::pow(beta1, t), c2 = 1 - std::pow(beta2, t);
+  cl_kernel k = ctx_.kernel("adam.cl", "adam_step", m.opts);
+  for (size_t lv = 0; lv < m.w.size(); ++lv)
+    for (size_t l = 0; l < m.layers.size(); ++l) {
+      const EncoderLayer& El = m.layers[l];
+      args(k, R(lr), R(beta1), R(beta2), R(eps), R(c1), R(c2), m.gw[lv][l], m.mw[lv][l], m.vw[lv][l], m.w[lv][l]);
+      ctx_.run(k, size_t(El.in * El.out));
+      args(k, R(lr), R(beta1), R(beta2), R(eps), R(c1), R(c2), m.gb[lv][l], m.mb[lv][l], m.vb[lv][l], m.b[lv][l]);
+      ctx_.run(k, size_t(El.out));
+    }
+  ctx_.finish();
+}
+
+LevelArrays NeuralCl::level(int k) {
+  Impl& m = *impl_;
+  if (!m.have_forward || k < 0 || k > cfg_.depth) throw InvalidArgument("neural: no level " + std::to_string(k));
+  Impl::Level& L = m.lv[size_t(k)];
+  LevelArrays a;
+  size_t BN = m.B * L.N;
+  a.nodes = L.N;
+  a.list_per_cloud = L.S;
+  a.box = m.get(ctx_, L.box, BN * 6);
+  a.count = m.get_u32(ctx_, L.count, BN);
+  a.first = m.get_u32(ctx_, L.first, BN);
+  a.list = m.get_u32(ctx_, L.list, m.B * L.S);
+  a.cost = m.get(ctx_, L.cost, BN);
+  a.grad_cost = m.get(ctx_, L.grad_cost, BN);
+  a.grad_count = m.get(ctx_, L.grad_count, BN);
+  a.grad_box = m.get(ctx_, L.grad_box, BN * 6);
+  if (k < cfg_.depth) {
+    a.tight = m.get(ctx_, L.tight, BN * 6);
+    a.lambda_local = m.get(ctx_, L.lambda_local, BN * 3);
+    a.lambda = m.get(ctx_, L.lambda, BN * 3);
+    a.split = m.get(ctx_, L.split, BN * 3);
+    a.clamped.resize(BN * 3);
+    ctx_.read(L.clamped, a.clamped.data(), BN * 3);
+    a.option_cost = m.get(ctx_, L.option_cost, BN * 4);
+    a.weight = m.get(ctx_, L.weight, BN * 4);
+    a.grad_split = m.get(ctx_, L.grad_split, BN * 3);
+    a.grad_lambda_local = m.get(ctx_, L.grad_lambda_local, BN * 3);
+  }
+  return a;
+}
+
+}  // namespace nkd

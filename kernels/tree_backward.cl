@@ -1,0 +1,126 @@
+// SPDX-License-Identifier: MIT
+// Backward pass of the expanded tree (paper §5): soft-min routing (§5.1), re-parameterised bounds
+// (Eqs. 14-16), replacement count gradients (§5.3, Eqs. 18-19), the bound penalty (Eqs. 9-10).
+//   tree_cost_backward [B, N] (top-down):  grad_cost of the 6 children (=), grad_count leaf part (=)
+//   leaf_cost_backward [B, N] (level d):   grad_count = ci grad_cost (=)
+//   split_backward     [B, N] (bottom-up): adds the weight numerators to the children's grad_box
+//     (+=, each child has one parent), writes grad_box of the node (=), grad_split and
+//     grad_lambda_local (=, the penalty's gradient included)
+// Same layouts as tree_forward.cl. No atomics: bit-reproducible.
+#include "nkd_common.clh"
+
+__kernel void tree_cost_backward(const uint N, const int kind, const real radius, const real ci,
+                                 __global const uint* count, __global const real* box,
+                                 __global const real* child_box, __global const real* weight,
+                                 __global const real* grad_cost, __global real* grad_count,
+                                 __global real* child_grad_cost) {
+  const uint bn = get_global_id(0), b = bn / N, n = bn % N;
+  const real G = grad_cost[bn];
+  const real mp = node_measure(kind, radius, box + bn * 6u);
+  const int empty = count[bn] == 0u;
+  grad_count[bn] = empty ? (real)0 : weight[bn * 4u] * G * ci;
+  for (uint a = 0; a < 3u; ++a) {
+    const uint cl = b * 6u * N + child_index(n, a, 0u), cr = cl + 1u;
+    const real wl = mp > NKD_SAFE_EPS ? node_measure(kind, radius, child_box + cl * 6u) / mp : (real)1;
+    const real wr = mp > NKD_SAFE_EPS ? node_measure(kind, radius, child_box + cr * 6u) / mp : (real)1;
+    const real ga = empty ? (real)0 : weight[bn * 4u + 1u + a] * G;
+    child_grad_cost[cl] = ga * wl;
+    child_grad_cost[cr] = ga * wr;
+  }
+}
+
+__kernel void leaf_cost_backward(const real ci, __global const real* grad_cost, __global real* grad_count) {
+  const uint i = get_global_id(0);
+  grad_count[i] = ci * grad_cost[i];
+}
+
+inline real bound_penalty_grad(real x, real delta) {
+  // Eq. 9: Huber(x) below 0, Huber(1 - x) above 1; dHuber(v) = v inside delta, else delta sign(v).
+  if (x < (real)0) return fabs(x) <= delta ? x : -delta;
+  if (x > (real)1) {
+    real v = (real)1 - x;
+    return -(fabs(v) <= delta ? v : -delta);
+  }
+  return (real)0;
+}
+
+__kernel void split_backward(const uint N, const uint M, const uint S, const int kind, const real radius,
+                             const uint count_gradient, const real count_eps, const real penalty_scale,
+                             const real huber_delta, __global const real* points, __global const uint* list,
+                             __global const uint* first, __global const uint* count, __global const real* box,
+                             __global const real* tight, __global const real* split, __global const real* lambda,
+                             __global const uchar* clamped, __global const real* lambda_local,
+                             __global const real* weight, __global const real* grad_cost,
+                             __global const real* child_box, __global const real* child_cost,
+                             __global const real* child_grad_count, __global real* child_grad_box,
+                             __global real* grad_box, __global real* grad_split, __global real* grad_lambda_local) {
+  const uint bn = get_global_id(0), b = bn / N, n = bn % N;
+  real gbox[6] = {0, 0, 0, 0, 0, 0};
+  const uint c = count[bn];
+  if (c == 0u) {
+    for (int q = 0; q < 6; ++q) grad_box[bn * 6u + q] = (real)0;
+    for (uint a = 0; a < 3u; ++a) grad_split[bn * 3u + a] = grad_lambda_local[bn * 3u + a] = (real)0;
+    return;
+  }
+  real pb[6], gmp[6];
+  for (int q = 0; q < 6; ++q) pb[q] = box[bn * 6u + q];
+  const real G = grad_cost[bn];
+  const real mp = node_measure_p(kind, radius, pb);
+  node_measure_grad(kind, radius, pb, gmp);
+  __global const uint* ids = list + (size_t)b * S + first[bn];
+  for (uint a = 0; a < 3u; ++a) {
+    const uint i = bn * 3u + a;
+    const uint cl = b * 6u * N + child_index(n, a, 0u), cr = cl + 1u;
+    const real ga = weight[bn * 4u + 1u + a] * G;
+    real lb[6], rb[6], gl[6], gr[6];
+    for (int q = 0; q < 6; ++q) lb[q] = child_box[cl * 6u + q], rb[q] = child_box[cr * 6u + q];
+    // Weights m(child) / m(node): numerators to the children's boxes, the denominator to ours.
+    if (mp > NKD_SAFE_EPS && ga != (real)0) {
+      const real ml = node_measure_p(kind, radius, lb), mr = node_measure_p(kind, radius, rb);
+      node_measure_grad(kind, radius, lb, gl);
+      node_measure_grad(kind, radius, rb, gr);
+      const real dml = ga * child_cost[cl] / mp, dmr = ga * child_cost[cr] / mp;
+      const real dmp = -ga * (ml * child_cost[cl] + mr * child_cost[cr]) / (mp * mp);
+      for (int q = 0; q < 6; ++q) {
+        child_grad_box[cl * 6u + q] += dml * gl[q];  // += : the child's own terms are already there
+        child_grad_box[cr * 6u + q] += dmr * gr[q];
+        gbox[q] += dmp * gmp[q];
+      }
+    }
+    // The children's boxes are ours except the split face, which is b.
+    real gb = (real)0;
+    for (uint q = 0; q < 6u; ++q) {
+      if (q == 3u + a) gb += child_grad_box[cl * 6u + q];
+      else gbox[q] += child_grad_box[cl * 6u + q];
+      if (q == a) gb += child_grad_box[cr * 6u + q];
+      else gbox[q] += child_grad_box[cr * 6u + q];
+    }
+    // Replacement count gradient (§5.3): distance to the nearest coordinate that changes a count.
+    const real s = split[i];
+    if (count_gradient) {
+      real up = INFINITY, down = INFINITY;
+      for (uint j = 0; j < c; ++j) {
+        real p = points[((size_t)b * M + ids[j]) * 3u + a];
+        if (p >= s) up = fmin(up, p - s);
+        else down = fmin(down, s - p);
+      }
+      real nu = (real)0, nd = (real)0;
+      for (uint j = 0; j < c; ++j) {
+        real p = points[((size_t)b * M + ids[j]) * 3u + a];
+        if (p >= s && p - s == up) nu += (real)1;
+        if (p < s && s - p == down) nd += (real)1;
+      }
+      const real dl = isinf(up) ? (real)0 : nu / (up + count_eps);
+      const real dr = isinf(down) ? (real)0 : -nd / (down + count_eps);
+      gb += child_grad_count[cl] * dl + child_grad_count[cr] * dr;
+    }
+    if (clamped[i]) gb = (real)0;  // an offset outside its node gets no cost gradient
+    grad_split[i] = gb;
+    const real lam = lambda[i];
+    gbox[a] += gb * ((real)1 - lam);
+    gbox[3u + a] += gb * lam;
+    const real text = tight[bn * 6u + 3u + a] - tight[bn * 6u + a];
+    grad_lambda_local[i] = gb * text + penalty_scale * bound_penalty_grad(lambda_local[i], huber_delta);
+  }
+  for (int q = 0; q < 6; ++q) grad_box[bn * 6u + q] = gbox[q];
+}

@@ -1,0 +1,117 @@
+// SPDX-License-Identifier: MIT
+// Forward pass of the 6-way expanded tree (paper Fig. 1, §4.2, Eq. 4), one level at a time.
+//   node_tight_bounds  [B, N]:    tight bounds of each node's points               -> tight [B, N, 6]
+//   split_forward      [B, N, A]: lambda' (or a given lambda) -> b clamped into the box (Eqs. 7, 14)
+//   propagate_forward  [B, N, A]: child boxes (Eqs. 15-16), counts and compact point lists
+//   leaf_cost_forward  [B, N]:    level d: C = ci n
+//   tree_cost_forward  [B, N]:    C = min(leaf?, ct + wL C(L) + wR C(R) per axis), soft-min weights
+// Layouts: points [B, M, 3]; list [B, S] (S = 3^k M ids per cloud); box [B, N, 6]; first, count
+// [B, N]; per-axis arrays [B, N, A]; children of node n on axis a: 6n + 2a (left), 6n + 2a + 1.
+// Outputs are overwritten; one work-item per output row, no atomics: bit-reproducible.
+#include "nkd_common.clh"
+
+__kernel void node_tight_bounds(const uint N, const uint M, const uint S, __global const real* points,
+                                __global const uint* list, __global const uint* first,
+                                __global const uint* count, __global real* tight) {
+  const uint bn = get_global_id(0), b = bn / N;
+  real lo[3] = {INFINITY, INFINITY, INFINITY}, hi[3] = {-INFINITY, -INFINITY, -INFINITY};
+  const uint c = count[bn];
+  __global const uint* ids = list + (size_t)b * S + first[bn];
+  for (uint j = 0; j < c; ++j) {
+    __global const real* p = points + ((size_t)b * M + ids[j]) * 3u;
+    for (int a = 0; a < 3; ++a) lo[a] = fmin(lo[a], p[a]), hi[a] = fmax(hi[a], p[a]);
+  }
+  for (int a = 0; a < 3; ++a) {
+    tight[bn * 6u + a] = c ? lo[a] : (real)0;
+    tight[bn * 6u + 3u + a] = c ? hi[a] : (real)0;
+  }
+}
+
+// use_lambda = 0: raw = tight_lo + lambda' (tight extent) (the encoders); 1: raw = lo + lambda ext
+// with lambda given in `lambda_in` (tests). Empty nodes split in the middle and carry no gradient.
+__kernel void split_forward(const uint use_lambda, __global const real* box, __global const real* tight,
+                            __global const uint* count, __global const real* lambda_local,
+                            __global const real* lambda_in, __global real* split, __global real* lambda,
+                            __global uchar* clamped) {
+  const uint i = get_global_id(0), bn = i / 3u, a = i % 3u;
+  const real lo = box[bn * 6u + a], hi = box[bn * 6u + 3u + a], ext = hi - lo;
+  real raw;
+  if (count[bn] == 0u)
+    raw = (real)0.5 * (lo + hi);
+  else if (use_lambda)
+    raw = lo + lambda_in[i] * ext;
+  else
+    raw = tight[bn * 6u + a] + lambda_local[i] * (tight[bn * 6u + 3u + a] - tight[bn * 6u + a]);
+  clamped[i] = (count[bn] == 0u || raw < lo || raw > hi) ? 1 : 0;
+  const real s = clamp(raw, lo, hi);
+  split[i] = s;
+  lambda[i] = ext > NKD_SAFE_EPS ? (s - lo) / ext : (real)0.5;
+}
+
+// The two children of node bn on axis a take one block of the parent's size at
+// 3 first + a count (left part first, stable order); a point on the plane goes right.
+__kernel void propagate_forward(const uint N, const uint M, const uint S, __global const real* points,
+                                __global const uint* list, __global const uint* first,
+                                __global const uint* count, __global const real* box, __global const real* split,
+                                __global real* child_box, __global uint* child_first, __global uint* child_count,
+                                __global uint* child_list) {
+  const uint i = get_global_id(0), bn = i / 3u, a = i % 3u, b = bn / N, n = bn % N;
+  const real s = split[i];
+  const uint cl = b * 6u * N + child_index(n, a, 0u), cr = cl + 1u;
+  for (int q = 0; q < 6; ++q) child_box[cl * 6u + q] = child_box[cr * 6u + q] = box[bn * 6u + q];
+  child_box[cl * 6u + 3u + a] = s;
+  child_box[cr * 6u + a] = s;
+  const uint c = count[bn];
+  __global const uint* ids = list + (size_t)b * S + first[bn];
+  const uint base = 3u * first[bn] + a * c;
+  __global uint* out = child_list + (size_t)b * 3u * S;
+  uint w = base;
+  for (uint j = 0; j < c; ++j)
+    if (points[((size_t)b * M + ids[j]) * 3u + a] < s) out[w++] = ids[j];
+  child_first[cl] = base;
+  child_count[cl] = w - base;
+  child_first[cr] = w;
+  for (uint j = 0; j < c; ++j)
+    if (!(points[((size_t)b * M + ids[j]) * 3u + a] < s)) out[w++] = ids[j];
+  child_count[cr] = w - child_first[cr];
+}
+
+__kernel void leaf_cost_forward(const real ci, __global const uint* count, __global real* cost) {
+  const uint i = get_global_id(0);
+  cost[i] = ci * (real)count[i];
+}
+
+// option_cost / weight [B, N, 4]: leaf, x, y, z. Infinite options get weight 0; the hard min
+// keeps the first of equal options.
+__kernel void tree_cost_forward(const uint N, const int kind, const real radius, const real ct, const real ci,
+                                const uint leaf_option, const real softmin_t, __global const uint* count,
+                                __global const real* box, __global const real* child_box,
+                                __global const real* child_cost, __global real* option_cost,
+                                __global real* weight, __global real* cost) {
+  const uint bn = get_global_id(0), b = bn / N, n = bn % N;
+  real oc[4] = {INFINITY, INFINITY, INFINITY, INFINITY};
+  if (count[bn] == 0u) {
+    oc[0] = (real)0;  // an empty node is a leaf of cost 0
+  } else {
+    if (leaf_option) oc[0] = ci * (real)count[bn];
+    const real mp = node_measure(kind, radius, box + bn * 6u);
+    for (uint a = 0; a < 3u; ++a) {
+      const uint cl = b * 6u * N + child_index(n, a, 0u), cr = cl + 1u;
+      const real wl = mp > NKD_SAFE_EPS ? node_measure(kind, radius, child_box + cl * 6u) / mp : (real)1;
+      const real wr = mp > NKD_SAFE_EPS ? node_measure(kind, radius, child_box + cr * 6u) / mp : (real)1;
+      oc[a + 1u] = ct + wl * child_cost[cl] + wr * child_cost[cr];
+    }
+  }
+  real best = INFINITY;
+  for (int o = 0; o < 4; ++o) best = fmin(best, oc[o]);
+  real e[4], z = (real)0;
+  for (int o = 0; o < 4; ++o) {
+    e[o] = isinf(oc[o]) ? (real)0 : exp(-(oc[o] - best) / softmin_t);
+    z += e[o];
+  }
+  for (int o = 0; o < 4; ++o) {
+    option_cost[bn * 4u + o] = oc[o];
+    weight[bn * 4u + o] = e[o] / z;
+  }
+  cost[bn] = best;
+}
