@@ -2,6 +2,7 @@
 #include "nkd/cl/context.h"
 
 #include <algorithm>
+#include <chrono>
 #include <cctype>
 #include <cstdio>
 #include <cstdlib>
@@ -215,6 +216,7 @@ Context::Context(const std::string& selector_in) {
   NKD_CL_CHECK(st);
   queue_ = clCreateCommandQueue(ctx_, device_, 0, &st);
   NKD_CL_CHECK(st);
+  if (const char* p = std::getenv("NKD_CL_PROFILE")) profiling_ = std::string(p) == "1";
 }
 
 Context::~Context() {
@@ -311,9 +313,29 @@ void Context::fill_zero(const Buffer& b) {
   NKD_CL_CHECK(clEnqueueFillBuffer(queue_, b.get(), &zero, 1, 0, std::max<size_t>(b.bytes(), 4), 0, nullptr, nullptr));
 }
 
+void Context::copy(const Buffer& src, const Buffer& dst, size_t bytes) {
+  if (bytes == 0) return;
+  if (bytes > src.bytes() || bytes > dst.bytes()) throw InvalidArgument("OpenCL copy past the end of a buffer");
+  NKD_CL_CHECK(clEnqueueCopyBuffer(queue_, src.get(), dst.get(), 0, 0, bytes, 0, nullptr, nullptr));
+}
+
 void Context::run(cl_kernel k, size_t global) {
   if (global == 0) return;
+  if (!profiling_) {
+    NKD_CL_CHECK(clEnqueueNDRangeKernel(queue_, k, 1, nullptr, &global, nullptr, 0, nullptr, nullptr));
+    return;
+  }
+  NKD_CL_CHECK(clFinish(queue_));
+  auto t0 = std::chrono::steady_clock::now();
   NKD_CL_CHECK(clEnqueueNDRangeKernel(queue_, k, 1, nullptr, &global, nullptr, 0, nullptr, nullptr));
+  NKD_CL_CHECK(clFinish(queue_));
+  char name[256] = {0};
+  clGetKernelInfo(k, CL_KERNEL_FUNCTION_NAME, sizeof name - 1, name, nullptr);
+  profile_ms_[name] += std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - t0).count();
+}
+
+void Context::print_profile() const {
+  for (const auto& [k, ms] : profile_ms_) std::fprintf(stderr, "  %-28s %10.1f ms\n", k.c_str(), ms);
 }
 
 void Context::finish() { NKD_CL_CHECK(clFinish(queue_)); }

@@ -123,8 +123,10 @@ NeuralCl::NeuralCl(cl::Context& ctx, const NeuralConfig& cfg, bool fp64)
 
 NeuralCl::~NeuralCl() = default;
 
-void NeuralCl::set_params(const std::vector<std::vector<double>>& p) {
+void NeuralCl::scatter(Which which, const std::vector<std::vector<double>>& p) {
   Impl& m = *impl_;
+  auto& w = which == Which::kParams ? m.w : which == Which::kM ? m.mw : which == Which::kV ? m.vw : m.gw;
+  auto& b = which == Which::kParams ? m.b : which == Which::kM ? m.mb : which == Which::kV ? m.vb : m.gb;
   if (p.size() != size_t(cfg_.depth)) throw InvalidArgument("neural: need one encoder per level");
   for (size_t k = 0; k < p.size(); ++k) {
     if (p[k].size() != cfg_.encoder.parameter_count())
@@ -132,18 +134,25 @@ void NeuralCl::set_params(const std::vector<std::vector<double>>& p) {
                             " parameters, the encoder needs " + std::to_string(cfg_.encoder.parameter_count()));
     for (size_t l = 0; l < m.layers.size(); ++l) {
       const EncoderLayer& L = m.layers[l];
-      m.put(ctx_, m.w[k][l], std::vector<double>(p[k].begin() + long(L.w), p[k].begin() + long(L.w + size_t(L.in * L.out))));
-      m.put(ctx_, m.b[k][l], std::vector<double>(p[k].begin() + long(L.b), p[k].begin() + long(L.b + size_t(L.out))));
+      m.put(ctx_, w[k][l], std::vector<double>(p[k].begin() + long(L.w), p[k].begin() + long(L.w + size_t(L.in * L.out))));
+      m.put(ctx_, b[k][l], std::vector<double>(p[k].begin() + long(L.b), p[k].begin() + long(L.b + size_t(L.out))));
     }
   }
 }
 
-std::vector<std::vector<double>> NeuralCl::gather(bool gradients) {
+void NeuralCl::set_params(const std::vector<std::vector<double>>& p) { scatter(Which::kParams, p); }
+
+void NeuralCl::set_adam_state(const std::vector<std::vector<double>>& mm, const std::vector<std::vector<double>>& vv) {
+  scatter(Which::kM, mm);
+  scatter(Which::kV, vv);
+}
+
+std::vector<std::vector<double>> NeuralCl::gather(Which which) {
   Impl& m = *impl_;
   cl::Context& ctx = ctx_;
   const NeuralConfig& cfg = cfg_;
-  auto& w = gradients ? m.gw : m.w;
-  auto& b = gradients ? m.gb : m.b;
+  auto& w = which == Which::kParams ? m.w : which == Which::kM ? m.mw : which == Which::kV ? m.vw : m.gw;
+  auto& b = which == Which::kParams ? m.b : which == Which::kM ? m.mb : which == Which::kV ? m.vb : m.gb;
   std::vector<std::vector<double>> out(size_t(cfg.depth), std::vector<double>(cfg.encoder.parameter_count()));
   for (size_t k = 0; k < out.size(); ++k)
     for (size_t l = 0; l < m.layers.size(); ++l) {
@@ -156,8 +165,10 @@ std::vector<std::vector<double>> NeuralCl::gather(bool gradients) {
   return out;
 }
 
-std::vector<std::vector<double>> NeuralCl::params() { return gather(false); }
-std::vector<std::vector<double>> NeuralCl::grads() { return gather(true); }
+std::vector<std::vector<double>> NeuralCl::params() { return gather(Which::kParams); }
+std::vector<std::vector<double>> NeuralCl::grads() { return gather(Which::kGrads); }
+std::vector<std::vector<double>> NeuralCl::adam_m() { return gather(Which::kM); }
+std::vector<std::vector<double>> NeuralCl::adam_v() { return gather(Which::kV); }
 
 void NeuralCl::zero_grads() {
   for (auto& lvl : impl_->gw)
@@ -358,6 +369,26 @@ void NeuralCl::backward(const std::vector<double>& grad_root, double bound_scale
   const int kind = cfg_.cost.kind == CostKind::kSah ? 0 : 1;
   auto R = [&](double v) { return RealArg{v, rs}; };
   m.put(ctx_, m.lv[0].grad_cost, grad_root);
+  // Parameter gradients of one dense layer: one pass for few rows, a blocked two-stage sum for many.
+  auto params_backward = [&](size_t rows, const EncoderLayer& El, const Buffer& x, const Buffer& y, const Buffer& gy,
+                             const Buffer& gw, const Buffer& gbias) {
+    const size_t P = size_t(El.in * El.out + El.out), block = 256;
+    if (rows <= 4 * block) {
+      cl_kernel kp = ctx_.kernel("encoder_backward.cl", "dense_backward_params", m.opts);
+      args(kp, u32(rows), u32(El.in), u32(El.out), u32(El.relu), x, y, gy, gw, gbias);
+      ctx_.run(kp, P);
+      return;
+    }
+    const size_t blocks = (rows + block - 1) / block;
+    Buffer partial = m.reals(ctx_, blocks * P);
+    cl_kernel k1 = ctx_.kernel("encoder_backward.cl", "dense_backward_params_partial", m.opts);
+    args(k1, u32(rows), u32(El.in), u32(El.out), u32(El.relu), u32(block), x, y, gy, partial);
+    ctx_.run(k1, blocks * P);
+    cl_kernel k2 = ctx_.kernel("encoder_backward.cl", "dense_backward_params_reduce", m.opts);
+    args(k2, u32(El.in), u32(El.out), u32(blocks), partial, gw, gbias);
+    ctx_.run(k2, P);
+    ctx_.finish();  // `partial` is released when this returns
+  };
   // dL/dC top-down.
   for (int k = 0; k < d; ++k) {
     Impl::Level& L = m.lv[size_t(k)];
@@ -390,20 +421,12 @@ void NeuralCl::backward(const std::vector<double>& grad_root, double bound_scale
     size_t first_dense = 0;
     while (first_dense < m.layers.size() && m.layers[first_dense].per_point) ++first_dense;
     Buffer g_cur = m.reals(ctx_, rows);
-    ctx_.finish();
-    {
-      // copy grad_lambda_local into g_cur
-      std::vector<char> tmp(rows * rs);
-      ctx_.read(L.grad_lambda_local, tmp.data(), tmp.size());
-      ctx_.write(g_cur, tmp.data(), tmp.size());
-    }
+    ctx_.copy(L.grad_lambda_local, g_cur, rows * rs);  // lambda' = 0.5 + y, so dL/dy = dL/dlambda' 
     for (size_t li = m.layers.size(); li-- > first_dense;) {
       const EncoderLayer& El = m.layers[li];
       const Buffer& x = li == first_dense ? (cfg_.encoder.arch == "paper" ? L.pooled : L.features) : L.act[li - first_dense - 1];
       const Buffer& y = L.act[li - first_dense];
-      cl_kernel kp = ctx_.kernel("encoder_backward.cl", "dense_backward_params", m.opts);
-      args(kp, u32(rows), u32(El.in), u32(El.out), u32(El.relu), x, y, g_cur, m.gw[size_t(k)][li], m.gb[size_t(k)][li]);
-      ctx_.run(kp, size_t(El.in * El.out + El.out));
+      params_backward(rows, El, x, y, g_cur, m.gw[size_t(k)][li], m.gb[size_t(k)][li]);
       if (li == first_dense && cfg_.encoder.arch != "paper") break;  // no gradient into the histogram
       Buffer g_in = m.reals(ctx_, rows * size_t(El.in));
       cl_kernel ki = ctx_.kernel("encoder_backward.cl", "dense_backward_input", m.opts);
@@ -421,9 +444,7 @@ void NeuralCl::backward(const std::vector<double>& grad_root, double bound_scale
         const EncoderLayer& El = m.layers[li];
         const Buffer& x = li == 0 ? L.point_rows : L.point_act[li - 1];
         const Buffer& y = L.point_act[li];
-        cl_kernel kp = ctx_.kernel("encoder_backward.cl", "dense_backward_params", m.opts);
-        args(kp, u32(P), u32(El.in), u32(El.out), u32(El.relu), x, y, gp, m.gw[size_t(k)][li], m.gb[size_t(k)][li]);
-        ctx_.run(kp, size_t(El.in * El.out + El.out));
+        params_backward(P, El, x, y, gp, m.gw[size_t(k)][li], m.gb[size_t(k)][li]);
         if (li == 0) break;
         Buffer g_in = m.reals(ctx_, P * size_t(El.in));
         cl_kernel ki = ctx_.kernel("encoder_backward.cl", "dense_backward_input", m.opts);
@@ -455,7 +476,7 @@ void NeuralCl::adam(double lr, int t, double beta1, double beta2, double eps) {
   ctx_.finish();
 }
 
-LevelArrays NeuralCl::level(int k) {
+LevelArrays NeuralCl::level(int k, bool full) {
   Impl& m = *impl_;
   if (!m.have_forward || k < 0 || k > cfg_.depth) throw InvalidArgument("neural: no level " + std::to_string(k));
   Impl::Level& L = m.lv[size_t(k)];
@@ -465,6 +486,13 @@ LevelArrays NeuralCl::level(int k) {
   a.list_per_cloud = L.S;
   a.box = m.get(ctx_, L.box, BN * 6);
   a.count = m.get_u32(ctx_, L.count, BN);
+  if (!full) {
+    if (k < cfg_.depth) {
+      a.split = m.get(ctx_, L.split, BN * 3);
+      a.option_cost = m.get(ctx_, L.option_cost, BN * 4);
+    }
+    return a;
+  }
   a.first = m.get_u32(ctx_, L.first, BN);
   a.list = m.get_u32(ctx_, L.list, m.B * L.S);
   a.cost = m.get(ctx_, L.cost, BN);

@@ -96,11 +96,18 @@ class Context {
   void write(const Buffer& b, const void* data, size_t bytes, size_t offset = 0);
   void read(const Buffer& b, void* data, size_t bytes, size_t offset = 0);
   void fill_zero(const Buffer& b);
+  /// Device-side copy of `bytes` from src to dst.
+  void copy(const Buffer& src, const Buffer& dst, size_t bytes);
   /// Enqueues `k` over `global` work-items (local size chosen by the runtime).
   void run(cl_kernel k, size_t global);
   void finish();
+  /// With NKD_CL_PROFILE=1 every run() waits and its wall time is summed per kernel name.
+  const std::map<std::string, double>& profile() const { return profile_ms_; }
+  void print_profile() const;
 
  private:
+  std::map<std::string, double> profile_ms_;
+  bool profiling_ = false;
   std::string source_of(const std::string& file) const;
   DeviceInfo info_;
   cl_device_id device_ = nullptr;

@@ -47,6 +47,10 @@ class NeuralCl {
   void set_params(const std::vector<std::vector<double>>& p);
   std::vector<std::vector<double>> params();
   std::vector<std::vector<double>> grads();
+  /// Adam's first and second moments (for checkpoints), same layout as params().
+  std::vector<std::vector<double>> adam_m();
+  std::vector<std::vector<double>> adam_v();
+  void set_adam_state(const std::vector<std::vector<double>>& m, const std::vector<std::vector<double>>& v);
   void zero_grads();
 
   /// Forward pass over a batch of clouds of equal size M (root space) with their root boxes.
@@ -61,12 +65,15 @@ class NeuralCl {
   /// One Adam step over all parameters (step t from 1).
   void adam(double lr, int t, double beta1 = 0.9, double beta2 = 0.999, double eps = 1e-7);
 
-  LevelArrays level(int k);
+  /// Level k's arrays; full = false reads only box, count, split and option_cost (inference).
+  LevelArrays level(int k, bool full = true);
   /// Milliseconds of the last forward and backward (device time including transfers).
   double ms_forward = 0, ms_backward = 0;
 
  private:
-  std::vector<std::vector<double>> gather(bool gradients);
+  enum class Which { kParams, kGrads, kM, kV };
+  std::vector<std::vector<double>> gather(Which which);
+  void scatter(Which which, const std::vector<std::vector<double>>& p);
   struct Impl;
   std::unique_ptr<Impl> impl_;
   cl::Context& ctx_;

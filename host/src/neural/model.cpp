@@ -1,0 +1,194 @@
+// SPDX-License-Identifier: MIT
+#include "nkd/neural/model.h"
+
+#include <cmath>
+#include <cstring>
+#include <fstream>
+#include <functional>
+#include <nlohmann/json.hpp>
+#include <random>
+
+#include "nkd/core/error.h"
+#include "nkd/core/timer.h"
+#include "nkd/geometry/sampling.h"
+
+namespace nkd {
+
+namespace {
+constexpr char kMagic[4] = {'N', 'K', 'D', 'M'};
+constexpr uint32_t kVersion = 1;
+}  // namespace
+
+std::vector<std::vector<double>> init_params(const NeuralConfig& c, uint64_t seed) {
+  std::mt19937_64 rng(seed);
+  std::vector<std::vector<double>> out;
+  for (int k = 0; k < c.depth; ++k) {
+    std::vector<double> p(c.encoder.parameter_count(), 0.0);
+    for (const EncoderLayer& l : encoder_layers(c.encoder)) {
+      // He-uniform (limit sqrt(6 / fan_in)) for ReLU layers; the last, linear layer starts small
+      // so the first splits sit near the middle of the tight bounds (lambda' = 0.5 + y).
+      double lim = l.relu ? std::sqrt(6.0 / l.in) : 0.1 * std::sqrt(6.0 / (l.in + l.out));
+      std::uniform_real_distribution<double> u(-lim, lim);
+      for (int i = 0; i < l.in * l.out; ++i) p[l.w + size_t(i)] = u(rng);
+    }
+    out.push_back(std::move(p));
+  }
+  return out;
+}
+
+void save_model(const NeuralModel& m, const std::string& path) {
+  nlohmann::json j;
+  j["config"] = nlohmann::json::parse(neural_config_to_json(m.config));
+  j["task"] = m.task;
+  j["metadata"] = nlohmann::json::parse(m.metadata);
+  std::string text = j.dump();
+  std::ofstream f(path, std::ios::binary);
+  if (!f) throw InputError(path, "cannot open for writing");
+  uint32_t len = uint32_t(text.size());
+  f.write(kMagic, 4);
+  f.write(reinterpret_cast<const char*>(&kVersion), 4);
+  f.write(reinterpret_cast<const char*>(&len), 4);
+  f.write(text.data(), std::streamsize(text.size()));
+  for (const auto& p : m.params) f.write(reinterpret_cast<const char*>(p.data()), std::streamsize(p.size() * 8));
+  if (!f) throw InputError(path, "write failed");
+}
+
+NeuralModel load_model(const std::string& path, const std::string& expect_task) {
+  std::ifstream f(path, std::ios::binary | std::ios::ate);
+  if (!f) throw InputError(path, "cannot open model file");
+  uint64_t size = uint64_t(f.tellg());
+  f.seekg(0);
+  char magic[4];
+  uint32_t version = 0, len = 0;
+  if (size < 12 || !f.read(magic, 4) || std::memcmp(magic, kMagic, 4) != 0) throw InputError(path, "not an nkd model (bad magic)");
+  f.read(reinterpret_cast<char*>(&version), 4);
+  f.read(reinterpret_cast<char*>(&len), 4);
+  if (version != kVersion)
+    throw InputError(path, "model version " + std::to_string(version) + " not supported (expected " + std::to_string(kVersion) + ")");
+  if (12 + uint64_t(len) > size) throw InputError(path, "truncated header");
+  std::string text(len, '\0');
+  f.read(text.data(), len);
+  NeuralModel m;
+  nlohmann::json j;
+  try {
+    j = nlohmann::json::parse(text);
+    m.task = j.at("task").get<std::string>();
+    m.metadata = j.value("metadata", nlohmann::json::object()).dump();
+  } catch (const std::exception& e) {
+    throw InputError(path, std::string("malformed model header: ") + e.what());
+  }
+  m.config = neural_config_from_json(j["config"].dump(), path);
+  if (m.task != "nn" && m.task != "rt") throw InputError(path, "unknown task '" + m.task + "'");
+  if (!expect_task.empty() && m.task != expect_task)
+    throw InputError(path, "model is for task " + m.task + ", not " + expect_task);
+  size_t P = m.config.encoder.parameter_count(), D = size_t(m.config.depth);
+  uint64_t need = 12 + uint64_t(len) + uint64_t(P) * D * 8;
+  if (size != need)
+    throw InputError(path, "size mismatch: the config needs " + std::to_string(D) + " x " + std::to_string(P) +
+                               " parameters (" + std::to_string(need) + " bytes), the file has " + std::to_string(size));
+  m.params.assign(D, std::vector<double>(P));
+  for (auto& p : m.params) f.read(reinterpret_cast<char*>(p.data()), std::streamsize(P * 8));
+  if (!f) throw InputError(path, "read failed");
+  for (size_t k = 0; k < D; ++k)
+    for (size_t i = 0; i < P; ++i)
+      if (!std::isfinite(m.params[k][i]))
+        throw InputError(path, "non-finite parameter at level " + std::to_string(k) + " index " + std::to_string(i));
+  return m;
+}
+
+Inference parse_inference(const std::string& s) {
+  if (s == "greedy") return Inference::kGreedy;
+  if (s == "recursive") return Inference::kRecursive;
+  throw InvalidArgument("unknown inference '" + s + "' (expected greedy or recursive)");
+}
+
+KdTree infer_top_tree(NeuralCl& net, const std::vector<Vec3>& samples, const Bounds& box, Inference mode, int depth) {
+  const NeuralConfig& cfg = net.config();
+  if (depth < 1 || depth > cfg.depth)
+    throw InvalidArgument("neural inference: depth " + std::to_string(depth) + " outside [1, " + std::to_string(cfg.depth) + "]");
+  if (samples.empty()) throw InvalidArgument("neural inference: no samples");
+  // Root space: the samples' box scaled to max extent 1 (paper §2).
+  RootTransform rt = RootTransform::fit(box);
+  Cloud cloud(samples.size());
+  for (size_t i = 0; i < samples.size(); ++i) {
+    Vec3 q = rt.to_root(samples[i]);
+    cloud[i] = {q.x, q.y, q.z};
+  }
+  Vec3 lo = rt.to_root(box.lo), hi = rt.to_root(box.hi);
+  Box6 root{lo.x, lo.y, lo.z, hi.x, hi.y, hi.z};
+  net.forward({cloud}, {root});
+  std::vector<LevelArrays> lv;
+  for (int k = 0; k <= depth; ++k) lv.push_back(net.level(k, false));
+  const double ct = cfg.cost.cost_traversal, ci = cfg.cost.cost_intersect;
+  CostParams cp = cfg.cost;
+
+  KdTree t;
+  t.bounds = box;
+  t.kind = PrimKind::kPoints;
+  std::function<void(int, size_t)> emit = [&](int k, size_t n) {
+    const LevelArrays& L = lv[size_t(k)];
+    int axis = -1;
+    if (k < depth && L.count[n] > 0) {
+      if (mode == Inference::kRecursive && depth == cfg.depth) {
+        // Recursive: the option of the minimum (first of equals), as the forward chose it.
+        size_t best = 0;
+        for (size_t o = 1; o < 4; ++o)
+          if (L.option_cost[n * 4 + o] < L.option_cost[n * 4 + best]) best = o;
+        axis = int(best) - 1;
+      } else {
+        // Greedy (or a shallower tree than trained): the axis whose inferred offset has the lowest
+        // one-level cost (Eq. 4 with leaf children); a leaf when that does not pay and leaves are allowed.
+        const LevelArrays& C = lv[size_t(k) + 1];
+        auto measure = [&](const double* b) {
+          double e0 = std::max(0.0, b[3] - b[0]), e1 = std::max(0.0, b[4] - b[1]), e2 = std::max(0.0, b[5] - b[2]);
+          if (cp.kind == CostKind::kSah) return 2 * (e0 * e1 + e1 * e2 + e2 * e0);
+          double r2 = 2 * cp.radius;
+          return (e0 + r2) * (e1 + r2) * (e2 + r2);
+        };
+        double mp = measure(&L.box[n * 6]), best = std::numeric_limits<double>::infinity();
+        for (int a = 0; a < 3; ++a) {
+          size_t cl = child_index(n, a, 0), cr = cl + 1;
+          double wl = mp > 1e-12 ? measure(&C.box[cl * 6]) / mp : 1.0, wr = mp > 1e-12 ? measure(&C.box[cr * 6]) / mp : 1.0;
+          double c = ct + ci * (wl * C.count[cl] + wr * C.count[cr]);
+          if (c < best) best = c, axis = a;
+        }
+        if (cfg.leaf_option && ci * L.count[n] <= best) axis = -1;
+      }
+    }
+    if (axis < 0) {
+      KdNode leaf;
+      t.nodes.push_back(leaf);
+      return;
+    }
+    size_t self = t.nodes.size();
+    KdNode inner;
+    inner.axis = uint32_t(axis);
+    inner.split = rt.coord_to_world(axis, float(L.split[n * 3 + size_t(axis)]));
+    t.nodes.push_back(inner);
+    emit(k + 1, child_index(n, axis, 0));
+    t.nodes[self].a = uint32_t(t.nodes.size());
+    emit(k + 1, child_index(n, axis, 1));
+  };
+  emit(0, 0);
+  // World-space splits can round onto or past a face of their node box; such a split is kept
+  // (populate/expansion handle empty children) but must stay inside the box: clamp.
+  auto boxes = t.node_bounds();
+  for (size_t i = 0; i < t.nodes.size(); ++i)
+    if (!t.nodes[i].is_leaf()) {
+      int a = int(t.nodes[i].axis);
+      t.nodes[i].split = std::clamp(t.nodes[i].split, boxes[i].lo[a], boxes[i].hi[a]);
+    }
+  // Leaves own nothing yet; populate_points / populate_triangles fill them.
+  return t;
+}
+
+TopBuilder neural_top_builder(NeuralCl& net, Inference mode, double* ms_infer) {
+  return [&net, mode, ms_infer](const std::vector<Vec3>& s, const Bounds& box, const CostModel&, int depth) {
+    Timer t;
+    KdTree tree = infer_top_tree(net, s, box, mode, std::min(depth, net.config().depth));
+    if (ms_infer) *ms_infer = t.ms();
+    return tree;
+  };
+}
+
+}  // namespace nkd

@@ -1,0 +1,109 @@
+// SPDX-License-Identifier: MIT
+// nkd-train: trains a neural top-tree model from a config (trainer/configs/*.json) on the shared
+// scenes and writes a .nkdm model with a sidecar JSON. Exit codes: 0 ok, 1 runtime error, 2 bad
+// usage or config.
+#include <cstdio>
+#include <fstream>
+#include <iostream>
+#include <nlohmann/json.hpp>
+
+#include "args.h"
+#include "dataset.h"
+#include "nkd/cl/context.h"
+#include "nkd/core/timer.h"
+#include "nkd/io/scenes.h"
+#include "nkd/neural/model.h"
+#include "train_loop.h"
+
+using namespace nkd;
+
+namespace {
+const char* kUsage =
+    "usage: nkd-train --config FILE [--scenes DIR] [--out model.nkdm] [--steps N] [--seed S]\n"
+    "                 [--checkpoint ck.nkdc] [--checkpoint-every K] [--resume ck.nkdc] [--log log.csv]\n"
+    "                 [--max-minutes T] [--device SELECTOR] [--fp64] [--quiet] [--json]\n"
+    "Builds the dataset (paper §6.1) from the config's scenes, trains with Adam on Eq. 11 and writes\n"
+    "the model and MODEL.json (command, scenes, steps, wall time, validation). Progress on stderr,\n"
+    "a JSON summary on stdout with --json. Exit codes: 0 ok, 1 runtime error, 2 bad usage/config.\n";
+}
+
+int main(int argc, char** argv) {
+  try {
+    cli::Args args(argc, argv, 1, {"fp64", "quiet", "json", "help"},
+                   {"config", "scenes", "out", "steps", "seed", "checkpoint", "checkpoint-every", "resume", "log",
+                    "max-minutes", "device"});
+    if (args.flag("help")) {
+      std::fputs(kUsage, stdout);
+      return 0;
+    }
+    if (!args.has("config")) throw cli::UsageError("--config is required");
+    train::TrainConfig cfg;
+    try {
+      cfg = train::load_train_config(args.str("config", ""));
+    } catch (const InputError& e) {
+      std::fprintf(stderr, "nkd-train: error: %s\n", e.what());
+      return 2;
+    }
+    std::string dir = args.str("scenes", shared_scenes_dir());
+    if (dir.empty()) throw cli::UsageError("no scene folder: pass --scenes or set NKD_SCENES");
+    train::TrainOptions opt;
+    opt.steps = int(args.integer("steps", cfg.steps, 0, 100000000));
+    opt.seed = uint64_t(args.integer("seed", 1, 0, 1ll << 62));
+    opt.checkpoint = args.str("checkpoint", "");
+    opt.checkpoint_every = int(args.integer("checkpoint-every", 100, 1, 100000000));
+    opt.resume = args.str("resume", "");
+    opt.log_csv = args.str("log", "");
+    opt.max_minutes = args.real("max-minutes", 0, 0, 1e6);
+    opt.progress = !args.flag("quiet");
+    std::string out = args.str("out", "");
+
+    Timer t;
+    train::Dataset ds = train::build_dataset(cfg, dir, opt.seed, opt.progress);
+    double ms_dataset = t.ms();
+    cl::Context ctx(args.str("device", ""));
+    if (opt.progress)
+      std::fprintf(stderr, "nkd-train: %zu training / %zu test clouds, device %s, %zu parameters per level\n",
+                   ds.train.clouds.size(), ds.test.clouds.size(), ctx.info().name.c_str(), cfg.model.encoder.parameter_count());
+    NeuralCl net(ctx, cfg.model, args.flag("fp64"));
+    train::TrainResult r = train::run_training(cfg, ds, net, opt);
+    if (!ctx.profile().empty()) ctx.print_profile();
+
+    std::string command;
+    for (int i = 0; i < argc; ++i) command += (i ? " " : "") + std::string(argv[i]);
+    nlohmann::json val = nlohmann::json::array();
+    for (const auto& v : r.validation)
+      val.push_back({{"step", v.step}, {"neural", v.neural}, {"greedy", v.greedy}, {"ratio", v.ratio()}});
+    nlohmann::json summary = {{"command", command},
+                              {"config", nlohmann::json::parse(cfg.json)},
+                              {"seed", opt.seed},
+                              {"steps", r.steps_done},
+                              {"stopped_early", r.stopped_early},
+                              {"wall_s", r.wall_s},
+                              {"dataset_ms", ms_dataset},
+                              {"train_clouds", ds.train.clouds.size()},
+                              {"test_clouds", ds.test.clouds.size()},
+                              {"device", ctx.info().name},
+                              {"final_loss", r.loss.empty() ? 0.0 : r.loss.back()},
+                              {"validation", val}};
+    if (!out.empty()) {
+      NeuralModel m;
+      m.config = cfg.model;
+      m.task = cfg.task;
+      m.metadata = summary.dump();
+      m.params = net.params();
+      save_model(m, out);
+      std::ofstream(out + ".json") << summary.dump(2) << "\n";
+    }
+    if (args.flag("json")) std::cout << summary.dump(2) << "\n";
+    return 0;
+  } catch (const cli::UsageError& e) {
+    std::fprintf(stderr, "nkd-train: error: %s\n%s", e.what(), kUsage);
+    return 2;
+  } catch (const InvalidArgument& e) {
+    std::fprintf(stderr, "nkd-train: error: %s\n", e.what());
+    return 2;
+  } catch (const std::exception& e) {
+    std::fprintf(stderr, "nkd-train: error: %s\n", e.what());
+    return 1;
+  }
+}

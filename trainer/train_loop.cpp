@@ -1,0 +1,231 @@
+// SPDX-License-Identifier: MIT
+#include "train_loop.h"
+
+#include <algorithm>
+#include <cmath>
+#include <cstdio>
+#include <cstring>
+#include <fstream>
+#include <nlohmann/json.hpp>
+
+#include "nkd/core/error.h"
+#include "nkd/core/rng.h"
+#include "nkd/core/timer.h"
+#include "nkd/kdtree/build_greedy.h"
+#include "nkd/neural/model.h"
+
+namespace nkd::train {
+
+namespace {
+constexpr char kMagic[4] = {'N', 'K', 'D', 'C'};
+constexpr uint32_t kVersion = 1;
+
+void write_arrays(std::ofstream& f, const std::vector<std::vector<double>>& a) {
+  for (const auto& v : a) f.write(reinterpret_cast<const char*>(v.data()), std::streamsize(v.size() * 8));
+}
+
+std::string fmt_time(double s) {
+  char b[32];
+  int m = int(s / 60);
+  std::snprintf(b, sizeof b, "%dm%02ds", m, int(s - 60 * m));
+  return b;
+}
+
+// The batch of a step: an epoch-seeded permutation of the training clouds, so any step's batch is
+// known without replaying the run (this is what makes --resume exact).
+std::vector<size_t> batch_of(int step, size_t n, size_t B, uint64_t seed) {
+  size_t per_epoch = std::max<size_t>(1, n / B);
+  size_t epoch = size_t(step) / per_epoch, k = size_t(step) % per_epoch;
+  Rng rng = Rng(seed).fork(epoch);
+  std::vector<size_t> perm(n);
+  for (size_t i = 0; i < n; ++i) perm[i] = i;
+  for (size_t i = n; i > 1; --i) std::swap(perm[i - 1], perm[rng.below(i)]);
+  return std::vector<size_t>(perm.begin() + long(k * B), perm.begin() + long(std::min(n, (k + 1) * B)));
+}
+}  // namespace
+
+void save_checkpoint(const Checkpoint& c, const std::string& path) {
+  nlohmann::json j = {{"step", c.step}, {"seed", c.seed}, {"config", c.config_json}, {"loss", c.loss},
+                      {"levels", c.params.size()}, {"parameters", c.params.empty() ? 0 : c.params[0].size()}};
+  std::string text = j.dump();
+  std::string tmp = path + ".tmp";
+  {
+    std::ofstream f(tmp, std::ios::binary);
+    if (!f) throw InputError(path, "cannot open checkpoint for writing");
+    uint32_t len = uint32_t(text.size());
+    f.write(kMagic, 4);
+    f.write(reinterpret_cast<const char*>(&kVersion), 4);
+    f.write(reinterpret_cast<const char*>(&len), 4);
+    f.write(text.data(), std::streamsize(text.size()));
+    write_arrays(f, c.params);
+    write_arrays(f, c.m);
+    write_arrays(f, c.v);
+    if (!f) throw InputError(path, "checkpoint write failed");
+  }
+  std::rename(tmp.c_str(), path.c_str());  // never leave a half-written checkpoint behind
+}
+
+Checkpoint load_checkpoint(const std::string& path) {
+  std::ifstream f(path, std::ios::binary | std::ios::ate);
+  if (!f) throw InputError(path, "cannot open checkpoint");
+  uint64_t size = uint64_t(f.tellg());
+  f.seekg(0);
+  char magic[4];
+  uint32_t version = 0, len = 0;
+  if (size < 12 || !f.read(magic, 4) || std::memcmp(magic, kMagic, 4) != 0) throw InputError(path, "not an nkd checkpoint (bad magic)");
+  f.read(reinterpret_cast<char*>(&version), 4);
+  f.read(reinterpret_cast<char*>(&len), 4);
+  if (version != kVersion) throw InputError(path, "checkpoint version " + std::to_string(version) + " not supported");
+  if (12 + uint64_t(len) > size) throw InputError(path, "truncated checkpoint header");
+  std::string text(len, '\0');
+  f.read(text.data(), len);
+  Checkpoint c;
+  size_t levels = 0, P = 0;
+  try {
+    auto j = nlohmann::json::parse(text);
+    c.step = j.at("step");
+    c.seed = j.at("seed");
+    c.config_json = j.at("config");
+    c.loss = j.at("loss").get<std::vector<double>>();
+    levels = j.at("levels");
+    P = j.at("parameters");
+  } catch (const std::exception& e) {
+    throw InputError(path, std::string("malformed checkpoint header: ") + e.what());
+  }
+  if (size != 12 + uint64_t(len) + 3 * uint64_t(levels) * P * 8) throw InputError(path, "checkpoint size does not match its header");
+  for (auto* a : {&c.params, &c.m, &c.v}) {
+    a->assign(levels, std::vector<double>(P));
+    for (auto& v : *a) f.read(reinterpret_cast<char*>(v.data()), std::streamsize(P * 8));
+  }
+  if (!f) throw InputError(path, "checkpoint read failed");
+  for (const auto& v : c.params)
+    for (double x : v)
+      if (!std::isfinite(x)) throw InputError(path, "non-finite parameter in checkpoint");
+  return c;
+}
+
+std::vector<double> greedy_costs(const CloudSet& set, const NeuralConfig& cfg) {
+  std::vector<double> out;
+  for (size_t i = 0; i < set.clouds.size(); ++i) {
+    std::vector<Vec3> p(set.clouds[i].size());
+    for (size_t j = 0; j < p.size(); ++j) p[j] = Vec3(float(set.clouds[i][j][0]), float(set.clouds[i][j][1]), float(set.clouds[i][j][2]));
+    const Box6& r = set.roots[i];
+    Bounds box{Vec3(float(r[0]), float(r[1]), float(r[2])), Vec3(float(r[3]), float(r[4]), float(r[5]))};
+    CostModel cm(cfg.cost, Bounds{Vec3(0.0f), Vec3(1.0f)});  // root space: r is already normalised
+    GreedyOptions g;
+    g.max_depth = cfg.depth;
+    g.complete = !cfg.leaf_option;
+    std::vector<uint32_t> ids(p.size());
+    for (size_t j = 0; j < ids.size(); ++j) ids[j] = uint32_t(j);
+    KdTree t = build_greedy_points(p, ids, box, cm, g);
+    out.push_back(tree_cost(t, cm, p.size()).normalised);
+  }
+  return out;
+}
+
+Validation validate(NeuralCl& net, const CloudSet& set, const NeuralConfig& cfg, const std::vector<double>* greedy_cache) {
+  Validation v;
+  const size_t B = 32;
+  for (size_t b = 0; b < set.clouds.size(); b += B) {
+    size_t e = std::min(set.clouds.size(), b + B);
+    std::vector<Cloud> c(set.clouds.begin() + long(b), set.clouds.begin() + long(e));
+    std::vector<Box6> r(set.roots.begin() + long(b), set.roots.begin() + long(e));
+    LossParts lp = net.forward(c, r);
+    for (double x : lp.normalised) v.neural += x;
+  }
+  v.neural /= double(set.clouds.size());
+  std::vector<double> g = greedy_cache ? *greedy_cache : greedy_costs(set, cfg);
+  for (double x : g) v.greedy += x;
+  v.greedy /= double(g.size());
+  return v;
+}
+
+TrainResult run_training(const TrainConfig& cfg, const Dataset& ds, NeuralCl& net, const TrainOptions& opt) {
+  TrainResult res;
+  Timer wall;
+  int start = 0;
+  if (!opt.resume.empty()) {
+    Checkpoint c = load_checkpoint(opt.resume);
+    if (c.config_json != cfg.json) throw InputError(opt.resume, "checkpoint was written with a different trainer config");
+    if (c.seed != opt.seed) throw InputError(opt.resume, "checkpoint seed " + std::to_string(c.seed) + " differs from --seed");
+    net.set_params(c.params);
+    net.set_adam_state(c.m, c.v);
+    start = c.step;
+    res.loss = c.loss;
+  } else {
+    net.set_params(init_params(cfg.model, opt.seed));
+  }
+  std::vector<double> greedy = greedy_costs(ds.test, cfg.model);
+  std::ofstream csv;
+  if (!opt.log_csv.empty()) {
+    csv.open(opt.log_csv, start > 0 ? std::ios::app : std::ios::trunc);
+    if (!csv) throw InputError(opt.log_csv, "cannot open log for writing");
+    if (start == 0) csv << "step,epoch,loss_tree,loss_bound,grad_norm,lr,ms_per_step\n";
+  }
+  auto checkpoint = [&](int step) {
+    if (opt.checkpoint.empty()) return;
+    Checkpoint c;
+    c.step = step;
+    c.seed = opt.seed;
+    c.config_json = cfg.json;
+    c.params = net.params();
+    c.m = net.adam_m();
+    c.v = net.adam_v();
+    c.loss = res.loss;
+    save_checkpoint(c, opt.checkpoint);
+  };
+  const size_t n = ds.train.clouds.size(), B = std::min<size_t>(size_t(cfg.batch), n);
+  Validation last{};
+  int step = start;
+  for (; step < opt.steps; ++step) {
+    Timer t;
+    std::vector<size_t> idx = batch_of(step, n, B, opt.seed);
+    std::vector<Cloud> clouds;
+    std::vector<Box6> roots;
+    for (size_t i : idx) clouds.push_back(ds.train.clouds[i]), roots.push_back(ds.train.roots[i]);
+    LossParts lp = net.forward(clouds, roots);
+    if (!std::isfinite(lp.total()))
+      throw InternalError("training: non-finite loss at step " + std::to_string(step) + " (tree " + std::to_string(lp.tree) +
+                          ", bound " + std::to_string(lp.bound) + ")");
+    net.zero_grads();
+    net.backward();
+    auto g = net.grads();
+    double gn = 0;
+    for (const auto& v : g)
+      for (double x : v) gn += x * x;
+    gn = std::sqrt(gn);
+    if (!std::isfinite(gn)) throw InternalError("training: non-finite gradient at step " + std::to_string(step));
+    net.adam(cfg.lr, step + 1);
+    double ms = t.ms();
+    res.loss.push_back(lp.total());
+    size_t per_epoch = std::max<size_t>(1, n / B);
+    if (csv) csv << step + 1 << "," << size_t(step) / per_epoch << "," << lp.tree << "," << lp.bound << "," << gn << "," << cfg.lr << "," << ms << "\n";
+    if ((step + 1) % cfg.eval_every == 0 || step + 1 == opt.steps) {
+      last = validate(net, ds.test, cfg.model, &greedy);
+      last.step = step + 1;
+      res.validation.push_back(last);
+    }
+    if ((step + 1) % opt.checkpoint_every == 0) checkpoint(step + 1);
+    if (opt.progress) {
+      double el = wall.ms() / 1e3, eta = el / double(step + 1 - start) * double(opt.steps - step - 1);
+      int done = int(30.0 * (step + 1) / std::max(1, opt.steps));
+      std::fprintf(stderr, "\r[%.*s%*s] step %d/%d ETA %s loss %.5f (tree %.5f bound %.2g)", done,
+                   "##############################", 30 - done, "", step + 1, opt.steps, fmt_time(eta).c_str(),
+                   lp.total(), lp.tree, lp.bound);
+      if (last.step) std::fprintf(stderr, " val %.4f = %.3fx greedy", last.neural, last.ratio());
+      std::fflush(stderr);
+    }
+    if (opt.max_minutes > 0 && wall.ms() > opt.max_minutes * 60e3) {
+      res.stopped_early = step + 1 < opt.steps;
+      ++step;
+      break;
+    }
+  }
+  if (opt.progress) std::fprintf(stderr, "\n");
+  res.steps_done = step;
+  checkpoint(step);
+  res.wall_s = wall.ms() / 1e3;
+  return res;
+}
+
+}  // namespace nkd::train

@@ -1,0 +1,57 @@
+// SPDX-License-Identifier: MIT
+// The training loop (paper §4.2, §6): Adam on Eq. 11 over shuffled batches, validation against the
+// greedy top tree on the same test clouds, a progress line with ETA on stderr, a CSV log
+// (step,epoch,loss_tree,loss_bound,grad_norm,lr,ms_per_step), checkpoints and exact --resume.
+#pragma once
+#include <string>
+#include <vector>
+
+#include "dataset.h"
+#include "nkd/neural/neural_cl.h"
+
+namespace nkd::train {
+
+struct TrainOptions {
+  int steps = 0;                 ///< total steps (the run ends there; resume continues to it)
+  uint64_t seed = 1;
+  std::string checkpoint;        ///< written every checkpoint_every steps and at the end ("" = none)
+  int checkpoint_every = 100;
+  std::string resume;            ///< checkpoint to continue from
+  std::string log_csv;
+  double max_minutes = 0;        ///< stop early (and checkpoint) after this wall time; 0 = no limit
+  bool progress = true;
+};
+
+struct Validation {
+  int step = 0;
+  double neural = 0;  ///< mean normalised cost of the recursive tree (forward's minimum) on the test clouds
+  double greedy = 0;  ///< mean normalised cost of the greedy top tree at the same depth
+  double ratio() const { return greedy > 0 ? neural / greedy : 0; }
+};
+
+struct TrainResult {
+  int steps_done = 0;
+  double wall_s = 0;
+  std::vector<double> loss;          ///< per step
+  std::vector<Validation> validation;
+  bool stopped_early = false;
+};
+
+struct Checkpoint {
+  int step = 0;
+  uint64_t seed = 0;
+  std::string config_json;
+  std::vector<std::vector<double>> params, m, v;
+  std::vector<double> loss;
+};
+void save_checkpoint(const Checkpoint& c, const std::string& path);
+Checkpoint load_checkpoint(const std::string& path);
+
+/// Mean normalised costs on a cloud set: the network's (recursive minimum) and the greedy top tree's.
+Validation validate(NeuralCl& net, const CloudSet& set, const NeuralConfig& cfg, const std::vector<double>* greedy_cache);
+/// Normalised cost of the greedy top tree (depth d, cost termination) on each cloud.
+std::vector<double> greedy_costs(const CloudSet& set, const NeuralConfig& cfg);
+
+TrainResult run_training(const TrainConfig& cfg, const Dataset& ds, NeuralCl& net, const TrainOptions& opt);
+
+}  // namespace nkd::train
