@@ -13,6 +13,7 @@ target_compile_definitions(nkd_core PRIVATE NKD_SOURCE_DIR="${PROJECT_SOURCE_DIR
 
 add_executable(nkd cli/nkd_main.cpp)
 target_link_libraries(nkd PRIVATE nkd_core nlohmann_json::nlohmann_json nkd_warnings)
+target_compile_definitions(nkd PRIVATE NKD_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
 
 # CPU reference of every kernel (plain loops, double), used by the tests and the trainer's checks.
 file(GLOB NKD_REF_SOURCES CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/ref/*.cpp)

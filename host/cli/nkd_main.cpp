@@ -3,6 +3,8 @@
 // ray-tracing application). Every figure printed is also available as JSON on stdout with --json.
 #include <cmath>
 #include <cstdio>
+#include <fstream>
+#include <memory>
 #include <iostream>
 #include <nlohmann/json.hpp>
 
@@ -15,6 +17,8 @@
 #include "nkd/io/npy.h"
 #include "nkd/io/tree_file.h"
 #include "nkd/kdtree/pipeline.h"
+#include "nkd/neural/model.h"
+#include "nkd/neural/policy.h"
 #include "nkd/query/point_index.h"
 
 using nlohmann::json;
@@ -26,7 +30,8 @@ const char* kUsage =
     "usage: nkd <command> [options]\n"
     "commands:\n"
     "  info SCENE [--json]                      triangles, bounds, dropped counts\n"
-    "  build SCENE --task nn|rt --builder greedy|binned|oracle|full\n"
+    "  build SCENE --task nn|rt --builder greedy|binned|oracle|full|neural [--model M.nkdm]\n"
+    "        [--inference greedy|recursive] [--device SELECTOR]\n"
     "        [--depth D] [--samples M] [--seed S] [--points N] [--bins K] [--oracle-bins K]\n"
     "        [--cost sah|vvh] [--ct X] [--ci X] [--radius R] [--complete] [--binned-expansion]\n"
     "        [--out tree.nkdt] [--dump-json tree.json] [--json]\n"
@@ -48,6 +53,16 @@ const char* kUsage =
     "with -1 / inf when N < k); radius: counts int64 (Q, 1) in --out-counts and the indices of all\n"
     "queries concatenated, each query's ascending by (distance, index), int64 (total, 1); locate:\n"
     "populations int64 (Q, 1).\n";
+
+// models/<task default>.nkdm next to the working directory or the source tree.
+std::string default_model_path(Task task) {
+  std::string name = task == Task::kNn ? "models/nn_vvh_d5.nkdm" : "models/rt_sah_d6.nkdm";
+  for (const std::string& base : {std::string("."), std::string(NKD_SOURCE_DIR)}) {
+    std::ifstream f(base + "/" + name);
+    if (f) return base + "/" + name;
+  }
+  return name;
+}
 
 json bounds_json(const Bounds& b) {
   return {{"lo", {b.lo.x, b.lo.y, b.lo.z}}, {"hi", {b.hi.x, b.hi.y, b.hi.z}}};
@@ -106,7 +121,7 @@ json report_json(const BuildReport& r) {
 int cmd_build(int argc, char** argv) {
   cli::Args args(argc, argv, 2, {"json", "complete", "binned-expansion"},
                  {"task", "builder", "depth", "samples", "seed", "points", "bins", "oracle-bins", "cost", "ct", "ci",
-                  "radius", "out", "dump-json"});
+                  "radius", "out", "dump-json", "model", "inference", "device"});
   if (args.positional().size() != 1) throw cli::UsageError("build: expected one scene file");
   if (!args.has("task")) throw cli::UsageError("build: --task nn|rt is required");
   Task task;
@@ -116,8 +131,8 @@ int cmd_build(int argc, char** argv) {
     throw cli::UsageError(e.what());
   }
   std::string builder = args.str("builder", "greedy");
-  if (builder != "greedy" && builder != "binned" && builder != "oracle" && builder != "full")
-    throw cli::UsageError("build: unknown builder '" + builder + "' (expected greedy, binned, oracle or full)");
+  if (builder != "greedy" && builder != "binned" && builder != "oracle" && builder != "full" && builder != "neural")
+    throw cli::UsageError("build: unknown builder '" + builder + "' (expected greedy, binned, oracle, full or neural)");
   BuildRequest req = make_request(task, builder);
   req.depth = int(args.integer("depth", -1, -1, builder == "oracle" ? 6 : 16));
   req.samples = size_t(args.integer("samples", 2048, 1, 1 << 24));
@@ -139,7 +154,43 @@ int cmd_build(int argc, char** argv) {
   req.cost.radius = args.real("radius", req.cost.radius, 0, 1);
 
   Scene scene = load_gltf(args.positional()[0]);
-  BuildReport r = run_build(scene, req);
+  // The neural top: a trained model on the OpenCL device, depth by the policy unless --depth.
+  std::unique_ptr<cl::Context> cl_ctx;
+  std::unique_ptr<NeuralCl> net;
+  TopBuilder top;
+  json neural_info;
+  double ms_infer = 0;
+  if (builder == "neural") {
+    std::string path = args.str("model", default_model_path(task));
+    Inference mode;
+    try {
+      mode = parse_inference(args.str("inference", "greedy"));
+    } catch (const InvalidArgument& e) {
+      throw cli::UsageError(e.what());
+    }
+    NeuralModel model = load_model(path, to_string(task));
+    if (model.config.cost.kind != req.cost.kind)
+      throw InputError(path, std::string("model trained for ") + to_string(model.config.cost.kind) + ", build asks " +
+                                 to_string(req.cost.kind));
+    size_t prims = task == Task::kNn ? req.nn_points : scene.mesh.triangle_count();
+    NeuralChoice choice = choose_neural(task, prims, model.config.depth, req.depth);
+    req.depth = choice.depth;
+    neural_info = {{"model", path}, {"inference", args.str("inference", "greedy")}, {"used", choice.neural},
+                   {"depth", choice.depth}, {"reason", choice.reason}};
+    if (!args.flag("json")) std::printf("neural top        %s: %s\n", choice.neural ? "yes" : "no", choice.reason.c_str());
+    if (choice.neural) {
+      cl_ctx = std::make_unique<cl::Context>(args.str("device", ""));
+      net = std::make_unique<NeuralCl>(*cl_ctx, model.config);
+      net->set_params(model.params);
+      top = neural_top_builder(*net, mode, &ms_infer);
+      neural_info["device"] = cl_ctx->info().name;
+    } else {
+      BuildRequest g = req;
+      g.builder = "greedy";
+      top = top_builder(g);
+    }
+  }
+  BuildReport r = run_build(scene, req, top);
   if (args.has("out")) save_tree(r.tree, args.str("out", ""));
   if (args.has("dump-json")) {
     FILE* f = std::fopen(args.str("dump-json", "").c_str(), "w");
@@ -150,6 +201,10 @@ int cmd_build(int argc, char** argv) {
   }
   json j = report_json(r);
   j["scene"] = scene.path;
+  if (builder == "neural") {
+    neural_info["ms_inference"] = ms_infer;
+    j["neural"] = neural_info;
+  }
   if (args.flag("json")) {
     std::cout << j.dump(2) << "\n";
     return 0;

@@ -117,7 +117,7 @@ TEST(EncoderReference, PaperBackwardMatchesFiniteDifferences) {
 TEST(EncoderReference, PaperArchitectureHas58113Parameters) {
   EXPECT_EQ(NeuralConfig::paper_architecture().encoder.parameter_count(), 58113u);
   EncoderConfig compact;
-  EXPECT_EQ(compact.parameter_count(), size_t(32 * 64 + 64 + 64 * 64 + 64 + 64 + 1));
+  EXPECT_EQ(compact.parameter_count(), size_t(32 * 32 + 32 + 32 * 32 + 32 + 32 + 1));  // 2145
 }
 
 class TreeReference : public ::testing::TestWithParam<std::tuple<CostKind, int, bool>> {};

@@ -128,7 +128,8 @@ BuildReport build_impl(const Scene* scene_ptr, std::vector<Vec3> points, double 
   t.reset();
   KdTree top = builder(samples, sbox, cm, depth);
   rep.ms_top = t.ms();
-  rep.top_cost_samples = tree_cost(top, cm, samples.size()).normalised;
+  // On the samples themselves (a neural top arrives without primitive references).
+  rep.top_cost_samples = tree_cost(populate_points(top, samples), cm, samples.size()).normalised;
   rep.top_nodes = top.nodes.size();
   rep.top_leaves = top.leaf_count();
   rep.top_depth = top.depth();

@@ -17,7 +17,7 @@ struct EncoderConfig {
   std::string arch = "compact";
   int hist_bins = 32;                    ///< compact: histogram bins H
   std::vector<int> point_widths;         ///< paper: per-point widths after the input (128,128,128)
-  std::vector<int> hidden = {64, 64};    ///< widths of the dense layers after the summary
+  std::vector<int> hidden = {32, 32};    ///< widths of the dense layers after the summary
   /// Parameters of one encoder (weights and biases of every layer).
   size_t parameter_count() const;
   /// Input width of the first dense layer after the summary (H, or the last point width).

@@ -1,0 +1,22 @@
+// SPDX-License-Identifier: MIT
+// "Model no more than a scene needs": whether a neural top tree pays for a scene, and how deep.
+#pragma once
+#include <string>
+
+#include "nkd/kdtree/pipeline.h"
+
+namespace nkd {
+
+struct NeuralChoice {
+  bool neural = true;   ///< false: the greedy top builder is used instead
+  int depth = 0;        ///< top-tree depth to infer
+  std::string reason;   ///< one line, printed by nkd build
+};
+
+/// Policy from the primitive count and task. `depth_override` >= 0 forces the depth (and a
+/// neural top). Thresholds: the paper's Fig. 3 (samples of 2048 represent VVH trees to depth 5,
+/// SAH trees to depth 6) and its note that small populations do not pay (§6.1); see
+/// docs/results for the measurements on this machine.
+NeuralChoice choose_neural(Task task, size_t primitives, int model_depth, int depth_override);
+
+}  // namespace nkd

@@ -1,0 +1,198 @@
+// SPDX-License-Identifier: MIT
+// nkd-train's library: a smoke run on a tiny dataset (the loss falls), checkpoints that round-trip
+// bit for bit, --resume that continues exactly as an uninterrupted run, and model files that are
+// truncated, of another version, for another task or holding NaN weights rejected with clear errors.
+#include <gtest/gtest.h>
+
+#include <cmath>
+#include <cstring>
+#include <fstream>
+
+#include "dataset.h"
+#include "nkd/cl/context.h"
+#include "nkd/core/error.h"
+#include "nkd/io/scenes.h"
+#include "nkd/neural/model.h"
+#include "test_support.h"
+#include "train_loop.h"
+
+using namespace nkd;
+using namespace nkd::train;
+
+namespace {
+
+std::string tiny_config_file(const std::string& dir) {
+  std::string path = dir + "/tiny.json";
+  test::write_text(path, R"({"task": "nn",
+    "model": {"depth": 2, "cost": "vvh", "radius": 1e-3, "encoder": {"arch": "compact", "hist_bins": 8, "hidden": [8]}},
+    "train_scenes": ["fzk_haus_ifc.glb"], "test_scenes": ["oa_sago2.glb"], "scene_points": 20000,
+    "dataset_depth": 1, "samples": 256, "rotations": 1, "batch": 4, "lr": 1e-2, "steps": 8, "eval_every": 4})");
+  return path;
+}
+
+struct Fixture {
+  std::string dir = test::temp_dir();
+  TrainConfig cfg;
+  Dataset ds;
+  bool ok = false;
+  Fixture() {
+    std::string scenes = shared_scenes_dir();
+    if (scenes.empty()) return;
+    cfg = load_train_config(tiny_config_file(dir));
+    ds = build_dataset(cfg, scenes, 3, false);
+    ok = true;
+  }
+};
+
+Fixture& fixture() {
+  static Fixture f;
+  return f;
+}
+
+cl::Context* device() {
+  try {
+    return &cl::Context::shared();
+  } catch (const std::exception&) {
+    return nullptr;
+  }
+}
+
+TrainOptions quiet(int steps) {
+  TrainOptions o;
+  o.steps = steps;
+  o.seed = 3;
+  o.progress = false;
+  return o;
+}
+
+}  // namespace
+
+TEST(Trainer, SmokeRunLossFalls) {
+  Fixture& f = fixture();
+  cl::Context* ctx = device();
+  if (!f.ok || !ctx) GTEST_SKIP() << "needs ../shared/scenes and an OpenCL device";
+  EXPECT_EQ(f.ds.train.clouds.size(), 4u);  // 2 nodes x (1 + 1 rotation)
+  EXPECT_GE(f.ds.test.clouds.size(), 5u);
+  NeuralCl net(*ctx, f.cfg.model);
+  TrainResult r = run_training(f.cfg, f.ds, net, quiet(12));
+  ASSERT_EQ(r.loss.size(), 12u);
+  double first = r.loss[0] + r.loss[1], last = r.loss[10] + r.loss[11];
+  EXPECT_LT(last, first) << "the loss should fall on a batch it sees every step";
+  EXPECT_EQ(r.validation.size(), 3u);
+  for (double l : r.loss) EXPECT_TRUE(std::isfinite(l));
+}
+
+TEST(Trainer, CheckpointRoundTripsBitForBit) {
+  Fixture& f = fixture();
+  Checkpoint c;
+  c.step = 7;
+  c.seed = 11;
+  c.config_json = "{\"a\": 1}";
+  c.params = {{1.0, -2.5, 1e-300}, {3.0, 0.1, -0.0}};
+  c.m = {{0.5, 0.25, 0.125}, {1, 2, 3}};
+  c.v = {{9, 8, 7}, {6, 5, 4}};
+  c.loss = {0.1, 0.05};
+  save_checkpoint(c, f.dir + "/c.nkdc");
+  Checkpoint d = load_checkpoint(f.dir + "/c.nkdc");
+  EXPECT_EQ(d.step, 7);
+  EXPECT_EQ(d.seed, 11u);
+  EXPECT_EQ(d.config_json, c.config_json);
+  EXPECT_EQ(std::memcmp(d.params[0].data(), c.params[0].data(), 24), 0);
+  EXPECT_EQ(d.params, c.params);
+  EXPECT_EQ(d.m, c.m);
+  EXPECT_EQ(d.v, c.v);
+  EXPECT_EQ(d.loss, c.loss);
+  // Truncated checkpoints are refused.
+  std::ifstream in(f.dir + "/c.nkdc", std::ios::binary);
+  std::string bytes((std::istreambuf_iterator<char>(in)), {});
+  test::write_text(f.dir + "/cut.nkdc", bytes.substr(0, bytes.size() - 5));
+  EXPECT_THROW(load_checkpoint(f.dir + "/cut.nkdc"), InputError);
+}
+
+TEST(Trainer, ResumeContinuesExactlyAsAnUninterruptedRun) {
+  Fixture& f = fixture();
+  cl::Context* ctx = device();
+  if (!f.ok || !ctx) GTEST_SKIP() << "needs ../shared/scenes and an OpenCL device";
+  NeuralCl a(*ctx, f.cfg.model);
+  TrainResult ra = run_training(f.cfg, f.ds, a, quiet(6));
+  auto pa = a.params();
+
+  NeuralCl b(*ctx, f.cfg.model);
+  TrainOptions o = quiet(3);
+  o.checkpoint = f.dir + "/resume.nkdc";
+  run_training(f.cfg, f.ds, b, o);
+  NeuralCl c(*ctx, f.cfg.model);
+  TrainOptions o2 = quiet(6);
+  o2.resume = f.dir + "/resume.nkdc";
+  TrainResult rc = run_training(f.cfg, f.ds, c, o2);
+  EXPECT_EQ(c.params(), pa) << "parameters after 3 + 3 steps must equal those after 6";
+  EXPECT_EQ(rc.loss, ra.loss);
+  // A different seed or config must not resume silently.
+  TrainOptions o3 = quiet(6);
+  o3.resume = f.dir + "/resume.nkdc";
+  o3.seed = 4;
+  EXPECT_THROW(run_training(f.cfg, f.ds, c, o3), InputError);
+}
+
+TEST(ModelFile, RoundTripAndBadFilesGiveClearErrors) {
+  Fixture& f = fixture();
+  NeuralModel m;
+  m.config.depth = 2;
+  m.config.encoder.hist_bins = 8;
+  m.config.encoder.hidden = {4};
+  m.task = "nn";
+  m.params = init_params(m.config, 5);
+  std::string p = f.dir + "/m.nkdm";
+  save_model(m, p);
+  NeuralModel back = load_model(p, "nn");
+  EXPECT_EQ(back.params, m.params);
+  EXPECT_EQ(back.config.encoder.hidden, m.config.encoder.hidden);
+
+  std::ifstream in(p, std::ios::binary);
+  std::string bytes((std::istreambuf_iterator<char>(in)), {});
+  auto expect_error = [&](const std::string& name, const std::string& content, const std::string& what,
+                          const std::string& task = "") {
+    std::string path = f.dir + "/" + name;
+    test::write_text(path, content);
+    try {
+      load_model(path, task);
+      ADD_FAILURE() << name << ": no error";
+    } catch (const InputError& e) {
+      EXPECT_NE(std::string(e.what()).find(path), std::string::npos) << e.what();
+      EXPECT_NE(std::string(e.what()).find(what), std::string::npos) << e.what();
+    }
+  };
+  expect_error("trunc.nkdm", bytes.substr(0, bytes.size() - 8), "size mismatch");
+  expect_error("short.nkdm", bytes.substr(0, 6), "bad magic");
+  std::string v2 = bytes;
+  v2[4] = 2;
+  expect_error("v2.nkdm", v2, "model version 2 not supported");
+  expect_error("task.nkdm", bytes, "model is for task nn, not rt", "rt");
+  std::string nan = bytes;
+  double q = std::nan("");
+  std::memcpy(&nan[nan.size() - 8], &q, 8);
+  expect_error("nan.nkdm", nan, "non-finite parameter");
+  std::string bad_json = bytes;
+  bad_json[12] = '#';
+  expect_error("json.nkdm", bad_json, "malformed model header");
+}
+
+TEST(TrainConfig, BadConfigsNameTheProblem) {
+  Fixture& f = fixture();
+  auto expect_error = [&](const std::string& text, const std::string& what) {
+    std::string path = f.dir + "/bad.json";
+    test::write_text(path, text);
+    try {
+      load_train_config(path);
+      ADD_FAILURE() << "no error for " << text;
+    } catch (const InputError& e) {
+      EXPECT_NE(std::string(e.what()).find(what), std::string::npos) << e.what();
+    }
+  };
+  expect_error("{", "malformed JSON");
+  expect_error(R"({"task": "nn"})", "train_scenes");
+  expect_error(R"({"task": "xx", "train_scenes": ["a"]})", "task 'xx'");
+  expect_error(R"({"task": "rt", "train_scenes": ["a"], "model": {"cost": "vvh"}})", "nn trains VVH");
+  expect_error(R"({"task": "nn", "train_scenes": ["a"], "model": {"depth": 9}})", "depth 9 outside");
+  expect_error(R"({"task": "nn", "train_scenes": ["a"], "batch": 0})", "batch outside");
+}
