@@ -12,6 +12,7 @@
 //   nkd_bench_nn [--scenes DIR] [--scene FILE]... [--points N] [--queries Q] [--batches B]
 //                [--depth D] [--json out.json] [--csv out.csv]
 #include <algorithm>
+#include <memory>
 #include <cstdio>
 #include <flann/flann.hpp>
 #include <fstream>
@@ -26,6 +27,7 @@
 #include "nkd/io/scenes.h"
 #include "nkd/kdtree/build_greedy.h"
 #include "nkd/kdtree/pipeline.h"
+#include "nkd/neural/model.h"
 #include "nkd/query/point_index.h"
 
 using namespace nkd;
@@ -38,7 +40,7 @@ double median(std::vector<double> v) {
   return v.empty() ? 0 : v[v.size() / 2];
 }
 
-struct Cloud {
+struct PointCloudAdaptor {
   const std::vector<Vec3>* p;
   size_t kdtree_get_point_count() const { return p->size(); }
   float kdtree_get_pt(size_t i, size_t d) const { return (*p)[i][int(d)]; }
@@ -47,7 +49,7 @@ struct Cloud {
     return false;
   }
 };
-using NanoTree = nanoflann::KDTreeSingleIndexAdaptor<nanoflann::L2_Simple_Adaptor<float, Cloud>, Cloud, 3, uint32_t>;
+using NanoTree = nanoflann::KDTreeSingleIndexAdaptor<nanoflann::L2_Simple_Adaptor<float, PointCloudAdaptor>, PointCloudAdaptor, 3, uint32_t>;
 
 // Times fn over each batch (ms), returns the median.
 template <class Fn>
@@ -75,10 +77,12 @@ json tree_queries(const PointIndex& ix, const std::vector<std::vector<Vec3>>& ba
 
 int main(int argc, char** argv) {
   try {
-    cli::Args args(argc, argv, 1, {"help"}, {"scenes", "scene", "points", "queries", "batches", "depth", "json", "csv"});
+    cli::Args args(argc, argv, 1, {"help"},
+                   {"scenes", "scene", "points", "queries", "batches", "depth", "json", "csv", "model"});
     if (args.flag("help")) {
       std::puts("nkd_bench_nn [--scenes DIR] [--scene FILE] [--points N] [--queries Q] [--batches B] [--depth D] "
-                "[--json out.json] [--csv out.csv]");
+                "[--model nn.nkdm] [--json out.json] [--csv out.csv]\n"
+                "The hybrid tree's top is the greedy top tree, or the neural one with --model.");
       return 0;
     }
     std::string dir = args.str("scenes", shared_scenes_dir());
@@ -93,7 +97,18 @@ int main(int argc, char** argv) {
                    scenes.end());
       if (scenes.empty()) throw InvalidArgument("--scene " + only + ": not in " + dir + "/MANIFEST.tsv");
     }
+    std::unique_ptr<NeuralCl> net;
+    double ms_infer = 0;
+    TopBuilder neural;
+    if (args.has("model")) {
+      NeuralModel m = load_model(args.str("model", ""), "nn");
+      net = std::make_unique<NeuralCl>(cl::Context::shared(), m.config);
+      net->set_params(m.params);
+      neural = neural_top_builder(*net, Inference::kGreedy, &ms_infer);
+      depth = std::min(depth, m.config.depth);
+    }
     json out;
+    out["hybrid_top"] = args.has("model") ? "neural:" + args.str("model", "") : std::string("greedy");
     out["machine"] = {{"threads_available", thread_count()}, {"note", "queries timed on one thread"}};
     out["config"] = {{"points", n_points}, {"queries", n_queries}, {"batches", batches}, {"depth", depth}};
     std::ofstream csv;
@@ -111,8 +126,8 @@ int main(int argc, char** argv) {
       req.task = Task::kNn;
       req.nn_points = n_points;
       req.depth = depth;
-      req.builder = "greedy";
-      BuildReport hyb = run_build(scene, req);
+      req.builder = neural ? "neural" : "greedy";
+      BuildReport hyb = run_build(scene, req, neural);
       req.builder = "full";
       BuildReport full = run_build(scene, req);
       std::vector<Vec3> pts = sample_surface_area_weighted(scene.mesh, n_points, req.seed);  // the same points
@@ -125,7 +140,8 @@ int main(int argc, char** argv) {
       set_thread_count(1);
       PointIndex hix(hyb.tree, pts), fix(full.tree, pts);
       json qh = tree_queries(hix, qb, r_world), qf = tree_queries(fix, qb, r_world);
-      js["hybrid"] = {{"build_ms", {{"top", hyb.ms_top}, {"populate", hyb.ms_populate}, {"expand", hyb.ms_expand}}},
+      js["hybrid"] = {{"build_ms", {{"top", hyb.ms_top}, {"inference", neural ? ms_infer : 0.0}, {"populate", hyb.ms_populate},
+                                    {"expand", hyb.ms_expand}}},
                       {"cost", hyb.final_cost}, {"nodes", hyb.nodes}, {"queries", qh}};
       js["greedy"] = {{"build_ms", full.ms_expand}, {"cost", full.final_cost}, {"nodes", full.nodes}, {"queries", qf}};
       js["ratio_hybrid_over_greedy"] = {{"locate", qh["locate_ms"].get<double>() / qf["locate_ms"].get<double>()},
@@ -168,7 +184,7 @@ int main(int argc, char** argv) {
       for (size_t i = 0; i < n_queries; ++i) wrong += std::abs(d2[i] - fd[i]) > 1e-6f * std::max(d2[i], fd[i]);
       std::vector<float> exact_d = d2;
 
-      Cloud cloud{&pts};
+      PointCloudAdaptor cloud{&pts};
       t.reset();
       NanoTree nano(3, cloud, nanoflann::KDTreeSingleIndexAdaptorParams(10));
       nano.buildIndex();

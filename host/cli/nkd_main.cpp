@@ -34,7 +34,7 @@ const char* kUsage =
     "        [--inference greedy|recursive] [--device SELECTOR]\n"
     "        [--depth D] [--samples M] [--seed S] [--points N] [--bins K] [--oracle-bins K]\n"
     "        [--cost sah|vvh] [--ct X] [--ci X] [--radius R] [--complete] [--binned-expansion]\n"
-    "        [--out tree.nkdt] [--dump-json tree.json] [--json]\n"
+    "        [--top-only] [--out tree.nkdt] [--dump-json tree.json] [--json]\n"
     "  query SCENE | --points-file pts.npy [--tree tree.nkdt] [--builder greedy|full] [--depth D]\n"
     "        [--points N] [--seed S] [--queries q.npy | --num-queries Q] (--k K | --radius R | --locate)\n"
     "        [--out-indices i.npy] [--out-dists d.npy] [--out-counts c.npy] [--squared] [--threads T] [--json]\n"
@@ -119,7 +119,7 @@ json report_json(const BuildReport& r) {
 }
 
 int cmd_build(int argc, char** argv) {
-  cli::Args args(argc, argv, 2, {"json", "complete", "binned-expansion"},
+  cli::Args args(argc, argv, 2, {"json", "complete", "binned-expansion", "top-only"},
                  {"task", "builder", "depth", "samples", "seed", "points", "bins", "oracle-bins", "cost", "ct", "ci",
                   "radius", "out", "dump-json", "model", "inference", "device"});
   if (args.positional().size() != 1) throw cli::UsageError("build: expected one scene file");
@@ -142,6 +142,7 @@ int cmd_build(int argc, char** argv) {
   req.oracle_bins = int(args.integer("oracle-bins", 16, 4, 64));
   req.complete = args.flag("complete");
   req.exact_expansion = !args.flag("binned-expansion");
+  req.expand = !args.flag("top-only");
   if (args.has("cost")) {
     try {
       req.cost.kind = parse_cost_kind(args.str("cost", ""));

@@ -105,6 +105,7 @@ BuildReport build_impl(const Scene* scene_ptr, std::vector<Vec3> points, double 
   if (req.builder == "full") {
     t.reset();
     KdTree tree;
+    if (req.depth >= 0) expand.max_depth = req.depth;  // the greedy builder on everything, to depth D
     if (req.task == Task::kNn) {
       std::vector<uint32_t> ids(points.size());
       for (size_t i = 0; i < ids.size(); ++i) ids[i] = uint32_t(i);
@@ -140,8 +141,9 @@ BuildReport build_impl(const Scene* scene_ptr, std::vector<Vec3> points, double 
   rep.ms_populate = t.ms();
   rep.top_cost_all = tree_cost(populated, cm, rep.primitives).normalised;
   t.reset();
-  KdTree tree = req.task == Task::kNn ? expand_leaves_points(populated, points, cm, expand)
-                                      : expand_leaves_triangles(populated, scene.mesh, cm, expand);
+  KdTree tree = !req.expand ? populated
+                : req.task == Task::kNn ? expand_leaves_points(populated, points, cm, expand)
+                                        : expand_leaves_triangles(populated, scene.mesh, cm, expand);
   rep.ms_expand = t.ms();
   rep.top = std::move(populated);
   finish(std::move(tree));

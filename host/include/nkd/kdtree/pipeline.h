@@ -35,7 +35,8 @@ struct BuildRequest {
   int bins = 32;                   ///< binned top builder
   int oracle_bins = 16;
   bool complete = false;           ///< force complete top trees
-  bool exact_expansion = true;     ///< expand with exact (true) or 32-bin greedy (false)
+  bool exact_expansion = true;     ///< expand with exact (true) or binned greedy (false)
+  bool expand = true;              ///< false: stop after populating the top tree (studies)
   CostParams cost;                 ///< set from the task by make_request
 };
 
