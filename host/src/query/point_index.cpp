@@ -59,8 +59,62 @@ uint32_t PointIndex::locate(const Vec3& q) const {
   return nodes[i].count();
 }
 
+namespace {
+// k = 1: depth-first with the incremental box distance (Arya & Mount), near child first; the
+// per-axis offsets live in one array, changed in place and restored, as nanoflann does.
+struct NearestOne {
+  const KdNode* nodes;
+  const Vec3* pts;
+  const uint32_t* ids;
+  Vec3 q;
+  float best = kInfF;
+  uint32_t best_id = UINT32_MAX;
+  float off[3] = {0, 0, 0};
+
+  void leaf(const KdNode& l) {
+    for (uint32_t j = l.first(), e = l.first() + l.count(); j < e; ++j) {
+      float d2 = distance2(q, pts[j]);
+      // (distance, index) order: an equal distance wins only with a lower index.
+      if (d2 < best || (d2 == best && ids[j] < best_id)) best = d2, best_id = ids[j];
+    }
+  }
+  void search(uint32_t i, float rd) {
+    while (!nodes[i].is_leaf()) {
+      const KdNode& nd = nodes[i];
+      const int a = int(nd.axis);
+      const float diff = q[a] - nd.split;
+      const uint32_t near_child = diff < 0 ? i + 1 : nd.right();
+      const uint32_t far_child = diff < 0 ? nd.right() : i + 1;
+      const float old = off[a];
+      const float far_rd = rd - old * old + diff * diff;
+      search(near_child, rd);
+      if (far_rd * kBoundSlack > best) return;
+      off[a] = diff;
+      rd = far_rd;
+      i = far_child;  // the far child as a loop step: no recursion for the last branch
+      if (nodes[i].is_leaf()) {
+        leaf(nodes[i]);
+        off[a] = old;
+        return;
+      }
+      search(i, rd);
+      off[a] = old;
+      return;
+    }
+    leaf(nodes[i]);
+  }
+};
+}  // namespace
+
 size_t PointIndex::knn(const Vec3& q, int k, Neighbor* out) const {
   if (k < 1 || k > kMaxK) throw InvalidArgument("knn: k = " + std::to_string(k) + " outside [1, 64]");
+  if (k == 1) {
+    if (pts_.empty()) return 0;
+    NearestOne s{tree_.nodes.data(), pts_.data(), ids_.data(), q};
+    s.search(0, 0.0f);
+    out[0] = {s.best, s.best_id};
+    return 1;
+  }
   KBest best{out, k};
   const KdNode* nodes = tree_.nodes.data();
   // Explicit stack of (node, box distance, per-axis offsets) for the far children still to visit.
