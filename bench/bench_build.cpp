@@ -51,8 +51,8 @@ void report_tree(benchmark::State& st, const KdTree& t, size_t prims) {
   st.counters["threads"] = double(thread_count());
 }
 
-// Full greedy VVH tree over 1M surface samples; range(0) = 0 exact, else the bin count.
-void BM_GreedyVvhPoints(benchmark::State& st) {
+// Full greedy tree over 1M surface samples with cost `kind`; range(0) = 0 exact, else the bin count.
+void greedy_points(benchmark::State& st, CostKind kind) {
   const auto& pts = points_1m();
   GreedyOptions o;
   if (st.range(0) > 0) {
@@ -60,35 +60,20 @@ void BM_GreedyVvhPoints(benchmark::State& st) {
     o.bins = int(st.range(0));
   }
   CostParams c;
-  c.kind = CostKind::kVvh;
+  c.kind = kind;
   KdTree t;
   for (auto _ : st) {
     t = build_greedy_points(pts, c, o);
     benchmark::DoNotOptimize(t.nodes.data());
   }
   report_tree(st, t, pts.size());
+  st.counters[kind == CostKind::kSah ? "sah_cost" : "vvh_cost"] = tree_cost(t, CostModel(c, bounds_of(pts)), pts.size()).normalised;
   st.SetLabel(st.range(0) ? "binned" : "exact");
 }
+void BM_GreedyVvhPoints(benchmark::State& st) { greedy_points(st, CostKind::kVvh); }
+void BM_GreedySahPoints(benchmark::State& st) { greedy_points(st, CostKind::kSah); }
 BENCHMARK(BM_GreedyVvhPoints)->Arg(0)->Arg(12)->Arg(32)->Arg(64)->Arg(256)->Unit(benchmark::kMillisecond)
     ->UseRealTime()->Iterations(3);
-
-// Full greedy SAH tree over 1M surface samples (points), exact or binned.
-void BM_GreedySahPoints(benchmark::State& st) {
-  const auto& pts = points_1m();
-  GreedyOptions o;
-  if (st.range(0) > 0) {
-    o.search = SplitSearch::kBinned;
-    o.bins = int(st.range(0));
-  }
-  CostParams c;
-  c.kind = CostKind::kSah;
-  KdTree t;
-  for (auto _ : st) {
-    t = build_greedy_points(pts, c, o);
-    benchmark::DoNotOptimize(t.nodes.data());
-  }
-  report_tree(st, t, pts.size());
-}
 BENCHMARK(BM_GreedySahPoints)->Arg(0)->Arg(32)->Unit(benchmark::kMillisecond)->UseRealTime()->Iterations(3);
 
 // Full greedy SAH k-d tree over the triangles (clipped per node), exact events or binned.
@@ -107,6 +92,7 @@ void BM_GreedySahTriangles(benchmark::State& st) {
     benchmark::DoNotOptimize(t.nodes.data());
   }
   report_tree(st, t, mesh.triangle_count());
+  st.counters["sah_cost"] = tree_cost(t, CostModel(c, mesh.bounds()), mesh.triangle_count()).normalised;
 }
 BENCHMARK(BM_GreedySahTriangles)->Arg(0)->Arg(32)->Unit(benchmark::kMillisecond)->UseRealTime()->Iterations(2);
 
@@ -134,4 +120,12 @@ BENCHMARK(BM_Oracle)->Args({2, 0})->Args({3, 0})->Args({4, 0})->Args({2, 1})->Ar
 
 }  // namespace
 
-BENCHMARK_MAIN();
+int main(int argc, char** argv) {
+  benchmark::Initialize(&argc, argv);
+  benchmark::AddCustomContext("threads", std::to_string(nkd::thread_count()));
+  benchmark::AddCustomContext("point_scene", "stanford_bunny.glb (NKD_BENCH_POINT_SCENE)");
+  benchmark::AddCustomContext("triangle_scene", "cessna_c172p.glb (NKD_BENCH_TRI_SCENE)");
+  benchmark::RunSpecifiedBenchmarks();
+  benchmark::Shutdown();
+  return 0;
+}

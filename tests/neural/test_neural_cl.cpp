@@ -13,6 +13,7 @@
 #include "nkd/cl/context.h"
 #include "nkd/cl/kernel_sources.h"
 #include "nkd/neural/neural_cl.h"
+#include "test_support.h"
 
 using namespace nkd;
 
@@ -31,17 +32,7 @@ cl::Context* device() {
   if (!ctx) GTEST_SKIP() << "no OpenCL device";                                    \
   if ((need_fp64) && !ctx->info().fp64) GTEST_SKIP() << ctx->info().name << ": no fp64"
 
-std::vector<double> init(const EncoderConfig& c, uint64_t seed) {
-  std::mt19937_64 rng(seed);
-  std::vector<double> p(c.parameter_count());
-  for (const EncoderLayer& l : encoder_layers(c)) {
-    double lim = std::sqrt(6.0 / l.in);
-    std::uniform_real_distribution<double> u(-lim, lim);
-    for (int i = 0; i < l.in * l.out; ++i) p[l.w + size_t(i)] = u(rng) * (l.relu ? 1.0 : 0.3);
-    for (int o = 0; o < l.out; ++o) p[l.b + size_t(o)] = 0.05 * u(rng);
-  }
-  return p;
-}
+std::vector<double> init(const EncoderConfig& c, uint64_t seed) { return test::encoder_test_params(c, seed, 0.3, 0.05); }
 
 Cloud make_cloud(size_t m, uint64_t seed) {
   std::mt19937_64 rng(seed);

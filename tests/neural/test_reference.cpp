@@ -10,6 +10,7 @@
 
 #include "neural_ref.h"
 #include "nkd/core/rng.h"
+#include "test_support.h"
 
 using namespace nkd;
 using namespace nkd::ref;
@@ -18,17 +19,7 @@ namespace {
 
 bool close(double g, double fd) { return std::abs(g - fd) <= 1e-5 + 1e-3 * std::abs(fd); }
 
-std::vector<double> he_init(const EncoderConfig& c, uint64_t seed) {
-  std::mt19937_64 rng(seed);
-  std::vector<double> p(c.parameter_count());
-  for (const EncoderLayer& l : encoder_layers(c)) {
-    double lim = std::sqrt(6.0 / l.in);
-    std::uniform_real_distribution<double> u(-lim, lim);
-    for (int i = 0; i < l.in * l.out; ++i) p[l.w + size_t(i)] = u(rng) * (l.relu ? 1.0 : 0.1);
-    for (int o = 0; o < l.out; ++o) p[l.b + size_t(o)] = 0.01 * u(rng);
-  }
-  return p;
-}
+std::vector<double> he_init(const EncoderConfig& c, uint64_t seed) { return test::encoder_test_params(c, seed, 0.1, 0.01); }
 
 std::vector<std::array<double, 3>> cloud(size_t m, uint64_t seed) {
   std::mt19937_64 rng(seed);

@@ -2,8 +2,10 @@
 #include "test_support.h"
 
 #include "nkd/io/scenes.h"
+#include "nkd/neural/shapes.h"
 
 #include <cmath>
+#include <random>
 #include <cstdlib>
 #include <cstring>
 #include <filesystem>
@@ -55,6 +57,18 @@ Mesh random_triangles(size_t n, uint64_t seed, float size) {
 }
 
 std::string scenes_dir() { return shared_scenes_dir(); }
+
+std::vector<double> encoder_test_params(const EncoderConfig& c, uint64_t seed, double last_scale, double bias_scale) {
+  std::mt19937_64 rng(seed);
+  std::vector<double> p(c.parameter_count());
+  for (const EncoderLayer& l : encoder_layers(c)) {
+    double lim = std::sqrt(6.0 / l.in);
+    std::uniform_real_distribution<double> u(-lim, lim);
+    for (int i = 0; i < l.in * l.out; ++i) p[l.w + size_t(i)] = u(rng) * (l.relu ? 1.0 : last_scale);
+    for (int o = 0; o < l.out; ++o) p[l.b + size_t(o)] = bias_scale * u(rng);
+  }
+  return p;
+}
 
 std::string temp_dir() {
   auto d = std::filesystem::temp_directory_path() / ("nkd_tests_" + std::to_string(::getpid()));

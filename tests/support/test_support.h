@@ -6,6 +6,8 @@
 
 #include <cstdint>
 #include <string>
+
+#include "nkd/neural/config.h"
 #include <vector>
 
 #include "nkd/core/rng.h"
@@ -21,6 +23,10 @@ Mesh random_triangles(size_t n, uint64_t seed, float size = 0.1f);
 
 /// Folder of ../shared/scenes (NKD_SCENES overrides); empty when absent.
 std::string scenes_dir();
+
+/// Encoder parameters for gradient tests: He-uniform weights (the last layer scaled by
+/// last_scale) and small non-zero biases, so that no ReLU input sits exactly at its kink.
+std::vector<double> encoder_test_params(const EncoderConfig& c, uint64_t seed, double last_scale, double bias_scale);
 /// A writable temporary folder for this test binary.
 std::string temp_dir();
 

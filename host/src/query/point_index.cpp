@@ -116,21 +116,31 @@ size_t PointIndex::knn(const Vec3& q, int k, Neighbor* out) const {
     return 1;
   }
   KBest best{out, k};
+  traverse(q, [&] { return best.worst(); }, [&](float d2, uint32_t id) {
+    if (d2 <= best.worst()) best.offer(d2, id);
+  });
+  return size_t(best.n);
+}
+
+// Depth-first traversal with the incremental box distance (Arya & Mount): near children first,
+// far children on an explicit stack with their box distance; a subtree is skipped when its box
+// distance exceeds bound() (re-read at every step, so a shrinking k-th distance prunes more).
+// leaf(d2, id) sees every point of every visited leaf.
+template <class Bound, class Leaf>
+void PointIndex::traverse(const Vec3& q, Bound&& bound, Leaf&& leaf) const {
   const KdNode* nodes = tree_.nodes.data();
-  // Explicit stack of (node, box distance, per-axis offsets) for the far children still to visit.
   struct Item {
     uint32_t node;
     float rd;
     float off[3];
   };
-  Item stack[128];
+  Item stack[128];  // depth <= 126 (checked in the constructor): at most one far child per level
   int top = 0;
   stack[top++] = {0, 0.0f, {0, 0, 0}};
   while (top > 0) {
     Item it = stack[--top];
-    if (it.rd * kBoundSlack > best.worst()) continue;
+    if (it.rd * kBoundSlack > bound()) continue;
     uint32_t i = it.node;
-    // Descend to the near leaf, pushing far children with their updated box distances.
     while (!nodes[i].is_leaf()) {
       const KdNode& nd = nodes[i];
       int a = int(nd.axis);
@@ -138,62 +148,25 @@ size_t PointIndex::knn(const Vec3& q, int k, Neighbor* out) const {
       uint32_t near_child = diff < 0 ? i + 1 : nd.right();
       uint32_t far_child = diff < 0 ? nd.right() : i + 1;
       float rd = it.rd - it.off[a] * it.off[a] + diff * diff;
-      if (rd * kBoundSlack <= best.worst()) {
+      if (rd * kBoundSlack <= bound()) {
         Item f = it;
         f.node = far_child;
         f.rd = rd;
         f.off[a] = diff;
-        NKD_CHECK(top < 128) << "knn stack overflow";
         stack[top++] = f;
       }
       i = near_child;
     }
-    const KdNode& leaf = nodes[i];
-    for (uint32_t j = leaf.first(), e = leaf.first() + leaf.count(); j < e; ++j) {
-      float d2 = distance2(q, pts_[j]);
-      if (d2 <= best.worst()) best.offer(d2, ids_[j]);
-    }
+    const KdNode& l = nodes[i];
+    for (uint32_t j = l.first(), e = l.first() + l.count(); j < e; ++j) leaf(distance2(q, pts_[j]), ids_[j]);
   }
-  return size_t(best.n);
 }
 
 template <class Visit>
 void PointIndex::radius_visit(const Vec3& q, float r2, Visit&& visit) const {
-  const KdNode* nodes = tree_.nodes.data();
-  struct Item {
-    uint32_t node;
-    float rd;
-    float off[3];
-  };
-  Item stack[128];
-  int top = 0;
-  stack[top++] = {0, 0.0f, {0, 0, 0}};
-  while (top > 0) {
-    Item it = stack[--top];
-    uint32_t i = it.node;
-    while (!nodes[i].is_leaf()) {
-      const KdNode& nd = nodes[i];
-      int a = int(nd.axis);
-      float diff = q[a] - nd.split;
-      uint32_t near_child = diff < 0 ? i + 1 : nd.right();
-      uint32_t far_child = diff < 0 ? nd.right() : i + 1;
-      float rd = it.rd - it.off[a] * it.off[a] + diff * diff;
-      if (rd * kBoundSlack <= r2) {
-        Item f = it;
-        f.node = far_child;
-        f.rd = rd;
-        f.off[a] = diff;
-        NKD_CHECK(top < 128) << "radius stack overflow";
-        stack[top++] = f;
-      }
-      i = near_child;
-    }
-    const KdNode& leaf = nodes[i];
-    for (uint32_t j = leaf.first(), e = leaf.first() + leaf.count(); j < e; ++j) {
-      float d2 = distance2(q, pts_[j]);
-      if (d2 <= r2) visit(d2, ids_[j]);
-    }
-  }
+  traverse(q, [r2] { return r2; }, [&](float d2, uint32_t id) {
+    if (d2 <= r2) visit(d2, id);
+  });
 }
 
 size_t PointIndex::radius_count(const Vec3& q, float r) const {

@@ -50,6 +50,8 @@ class PointIndex {
   const KdTree& tree() const { return tree_; }
 
  private:
+  template <class Bound, class Leaf>
+  void traverse(const Vec3& q, Bound&& bound, Leaf&& leaf) const;
   template <class Visit>
   void radius_visit(const Vec3& q, float r2, Visit&& visit) const;
 
