@@ -22,6 +22,15 @@ if [ ${#missing[@]} -gt 0 ]; then
   DEBIAN_FRONTEND=noninteractive $sudo_cmd apt-get install -y -qq "${missing[@]}" >/dev/null
 fi
 
+# Python side (bindings, plots) in a venv inside the build folder: numpy, pyopencl, pytest, matplotlib.
+if ! "$build/venv/bin/python3" -c "import numpy, pyopencl, pytest, matplotlib" 2>/dev/null; then
+  echo "setup: creating $build/venv (numpy pyopencl pytest matplotlib from PyPI)" >&2
+  mkdir -p "$build"
+  if python3 -m venv "$build/venv" && "$build/venv/bin/pip" install -q numpy pyopencl pytest matplotlib; then :; else
+    echo "setup: warning: the Python venv could not be set up; the python tests will be skipped" >&2
+  fi
+fi
+
 # shellcheck disable=SC2086
 cmake -S . -B "$build" -DCMAKE_BUILD_TYPE=Release ${NKD_CMAKE_ARGS:-} >/dev/null
 cmake --build "$build" -j "$(nproc)"

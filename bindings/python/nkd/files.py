@@ -1,0 +1,46 @@
+# SPDX-License-Identifier: MIT
+"""Readers for nkd's files (docs/FORMATS.md) with numpy."""
+import json
+import struct
+
+import numpy as np
+
+NODE = np.dtype([("split", "<f4"), ("axis", "<u4"), ("a", "<u4"), ("b", "<u4")])
+
+
+def read_tree(path):
+    """(header dict, nodes structured array, prim_indices) of a .nkdt file."""
+    data = open(path, "rb").read()
+    if data[:4] != b"NKDT":
+        raise ValueError(f"{path}: not an nkd tree file")
+    version, kind, _ = struct.unpack_from("<III", data, 4)
+    bounds = struct.unpack_from("<6f", data, 16)
+    nodes, indices = struct.unpack_from("<QQ", data, 40)
+    if len(data) != 56 + 16 * nodes + 4 * indices:
+        raise ValueError(f"{path}: size mismatch")
+    n = np.frombuffer(data, NODE, nodes, 56)
+    idx = np.frombuffer(data, "<u4", indices, 56 + 16 * nodes)
+    return {"version": version, "kind": kind, "bounds": bounds}, n, idx
+
+
+def read_model(path):
+    """(header dict, parameters [depth, P] float64) of a .nkdm file."""
+    data = open(path, "rb").read()
+    if data[:4] != b"NKDM":
+        raise ValueError(f"{path}: not an nkd model")
+    version, length = struct.unpack_from("<II", data, 4)
+    header = json.loads(data[12:12 + length])
+    params = np.frombuffer(data, "<f8", offset=12 + length)
+    depth = header["config"]["depth"]
+    return header, params.reshape(depth, -1)
+
+
+def check_tree(nodes, indices, n_points):
+    """Structural checks of a point tree: pre-order, every point in exactly one leaf."""
+    seen = np.zeros(n_points, dtype=np.int64)
+    for i, nd in enumerate(nodes):
+        if nd["axis"] == 3:
+            seen[indices[nd["a"]:nd["a"] + nd["b"]]] += 1
+        else:
+            assert i + 1 < len(nodes) and i < nd["a"] < len(nodes), f"node {i}: bad children"
+    assert (seen == 1).all(), "every point in exactly one leaf"

@@ -1,0 +1,48 @@
+# SPDX-License-Identifier: MIT
+"""numpy references of kernels/*.cl (the same maths as host/ref/neural_ref.cpp)."""
+import numpy as np
+
+
+def dense_forward(x, w, b, relu):
+    y = x @ w + b
+    return np.maximum(y, 0) if relu else y
+
+
+def encoder_summary_compact(t_rows, bins):
+    """Histogram fractions of each row's coordinates t in [0, 1] (zeros for an empty row)."""
+    out = np.zeros((len(t_rows), bins))
+    for r, t in enumerate(t_rows):
+        if len(t):
+            k = np.clip(np.floor(np.asarray(t) * bins).astype(int), 0, bins - 1)
+            np.add.at(out[r], k, 1.0)
+            out[r] /= len(t)
+    return out
+
+
+def adam_step(p, g, m, v, t, lr, beta1=0.9, beta2=0.999, eps=1e-7):
+    m = beta1 * m + (1 - beta1) * g
+    v = beta2 * v + (1 - beta2) * g * g
+    p = p - lr * (m / (1 - beta1 ** t)) / (np.sqrt(v / (1 - beta2 ** t)) + eps)
+    return p, m, v
+
+
+def node_measure(box, kind, radius):
+    """SAH surface area (kind 0) or VVH expanded volume (kind 1) of boxes [..., 6]."""
+    e = np.maximum(box[..., 3:] - box[..., :3], 0)
+    if kind == 0:
+        return 2 * (e[..., 0] * e[..., 1] + e[..., 1] * e[..., 2] + e[..., 2] * e[..., 0])
+    e = e + 2 * radius
+    return e[..., 0] * e[..., 1] * e[..., 2]
+
+
+def knn_brute_force(points, queries, k):
+    """(indices, squared distances) ordered by (distance, index), float32 distances as nkd computes them."""
+    p = points.astype(np.float32)
+    out_i = np.zeros((len(queries), k), dtype=np.int64)
+    out_d = np.zeros((len(queries), k), dtype=np.float32)
+    for i, q in enumerate(queries.astype(np.float32)):
+        d = p - q
+        d2 = (d[:, 0] * d[:, 0] + d[:, 1] * d[:, 1]) + d[:, 2] * d[:, 2]
+        order = np.lexsort((np.arange(len(p)), d2))[:k]
+        out_i[i], out_d[i] = order, d2[order]
+    return out_i, out_d

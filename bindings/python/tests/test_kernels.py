@@ -1,0 +1,43 @@
+# SPDX-License-Identifier: MIT
+"""kernels/*.cl through pyopencl against the numpy references."""
+import numpy as np
+import pytest
+
+pytest.importorskip("pyopencl")
+from nkd import reference  # noqa: E402
+from nkd.kernels import Kernels  # noqa: E402
+
+
+@pytest.fixture(scope="module")
+def k():
+    try:
+        return Kernels()
+    except Exception as e:  # no OpenCL platform
+        pytest.skip(f"no OpenCL device: {e}")
+
+
+def test_dense_forward_matches_numpy(k):
+    rng = np.random.default_rng(1)
+    x, w, b = rng.normal(size=(50, 7)), rng.normal(size=(7, 5)), rng.normal(size=5)
+    for relu in (0, 1):
+        np.testing.assert_allclose(k.dense_forward(x, w, b, relu), reference.dense_forward(x, w, b, relu), rtol=1e-5, atol=1e-5)
+
+
+def test_adam_step_matches_numpy(k):
+    rng = np.random.default_rng(2)
+    p, g = rng.normal(size=100), rng.normal(size=100)
+    m, v = np.zeros(100), np.zeros(100)
+    got = k.adam_step(p, g, m, v, 1, 1e-3)
+    want = reference.adam_step(p, g, m, v, 1, 1e-3)
+    for a, b in zip(got, want):
+        np.testing.assert_allclose(a, b, rtol=1e-5, atol=1e-7)
+
+
+def test_encoder_summary_matches_numpy(k):
+    rng = np.random.default_rng(3)
+    pts = rng.random((300, 3))
+    got = k.encoder_summary_compact(pts, 16)
+    lo, hi = pts.min(0), pts.max(0)
+    t = [(pts[:, a] - lo[a]) / (hi[a] - lo[a]) for a in range(3)]
+    np.testing.assert_allclose(got, reference.encoder_summary_compact(t, 16), atol=1e-6)
+    np.testing.assert_allclose(got.sum(1), 1.0, atol=1e-6)
