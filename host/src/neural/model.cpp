@@ -102,7 +102,8 @@ Inference parse_inference(const std::string& s) {
   throw InvalidArgument("unknown inference '" + s + "' (expected greedy or recursive)");
 }
 
-KdTree infer_top_tree(NeuralCl& net, const std::vector<Vec3>& samples, const Bounds& box, Inference mode, int depth) {
+KdTree infer_top_tree(NeuralCl& net, const std::vector<Vec3>& samples, const Bounds& box, Inference mode, int depth,
+                      bool full_forward) {
   const NeuralConfig& cfg = net.config();
   if (depth < 1 || depth > cfg.depth)
     throw InvalidArgument("neural inference: depth " + std::to_string(depth) + " outside [1, " + std::to_string(cfg.depth) + "]");
@@ -116,15 +117,46 @@ KdTree infer_top_tree(NeuralCl& net, const std::vector<Vec3>& samples, const Bou
   }
   Vec3 lo = rt.to_root(box.lo), hi = rt.to_root(box.hi);
   Box6 root{lo.x, lo.y, lo.z, hi.x, hi.y, hi.z};
+  KdTree t;
+  t.bounds = box;
+  t.kind = PrimKind::kPoints;
+  auto clamp_splits = [&] {
+    // World-space splits can round onto or past a face of their node box: keep them inside.
+    auto boxes = t.node_bounds();
+    for (size_t i = 0; i < t.nodes.size(); ++i)
+      if (!t.nodes[i].is_leaf()) {
+        int a = int(t.nodes[i].axis);
+        t.nodes[i].split = std::clamp(t.nodes[i].split, boxes[i].lo[a], boxes[i].hi[a]);
+      }
+  };
+  if (mode == Inference::kGreedy && !full_forward) {
+    // Greedy descent: only the chosen nodes are encoded.
+    auto g = net.infer_greedy(cloud, root, depth);
+    std::function<void(size_t, int)> emit_g = [&](size_t k, int n) {
+      if (k >= g.size() || g[k][size_t(n)].axis < 0) {
+        t.nodes.push_back(KdNode());
+        return;
+      }
+      const GreedyNode& gn = g[k][size_t(n)];
+      size_t self = t.nodes.size();
+      KdNode inner;
+      inner.axis = uint32_t(gn.axis);
+      inner.split = rt.coord_to_world(gn.axis, float(gn.split));
+      t.nodes.push_back(inner);
+      emit_g(k + 1, gn.left);
+      t.nodes[self].a = uint32_t(t.nodes.size());
+      emit_g(k + 1, gn.right);
+    };
+    emit_g(0, 0);
+    clamp_splits();
+    return t;
+  }
   net.forward({cloud}, {root});
   std::vector<LevelArrays> lv;
   for (int k = 0; k <= depth; ++k) lv.push_back(net.level(k, false));
   const double ct = cfg.cost.cost_traversal, ci = cfg.cost.cost_intersect;
   CostParams cp = cfg.cost;
 
-  KdTree t;
-  t.bounds = box;
-  t.kind = PrimKind::kPoints;
   std::function<void(int, size_t)> emit = [&](int k, size_t n) {
     const LevelArrays& L = lv[size_t(k)];
     int axis = -1;
@@ -170,14 +202,7 @@ KdTree infer_top_tree(NeuralCl& net, const std::vector<Vec3>& samples, const Bou
     emit(k + 1, child_index(n, axis, 1));
   };
   emit(0, 0);
-  // World-space splits can round onto or past a face of their node box; such a split is kept
-  // (populate/expansion handle empty children) but must stay inside the box: clamp.
-  auto boxes = t.node_bounds();
-  for (size_t i = 0; i < t.nodes.size(); ++i)
-    if (!t.nodes[i].is_leaf()) {
-      int a = int(t.nodes[i].axis);
-      t.nodes[i].split = std::clamp(t.nodes[i].split, boxes[i].lo[a], boxes[i].hi[a]);
-    }
+  clamp_splits();
   // Leaves own nothing yet; populate_points / populate_triangles fill them.
   return t;
 }

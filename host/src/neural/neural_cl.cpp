@@ -4,6 +4,7 @@
 
 #include <cmath>
 #include <cstring>
+#include <limits>
 
 #include "nkd/core/error.h"
 #include "nkd/core/timer.h"
@@ -37,6 +38,27 @@ struct NeuralCl::Impl {
   std::vector<double> root_cost;
 
   Buffer reals(cl::Context& c, size_t n) { return c.alloc(n * rs); }
+  // A level's arrays for B clouds: N nodes, S list entries per cloud; `inner` adds the split arrays.
+  void alloc_level(cl::Context& c, Level& L, size_t N, size_t S, size_t Bc, bool inner) {
+    L.N = N;
+    L.S = S;
+    size_t BN = Bc * N;
+    L.box = reals(c, BN * 6);
+    L.count = c.alloc(BN * 4);
+    L.first = c.alloc(BN * 4);
+    L.list = c.alloc(Bc * S * 4);
+    L.cost = reals(c, BN);
+    L.grad_cost = reals(c, BN);
+    L.grad_count = reals(c, BN);
+    L.grad_box = reals(c, BN * 6);
+    if (!inner) return;
+    L.tight = reals(c, BN * 6);
+    for (Buffer* x : {&L.lambda_local, &L.lambda_in, &L.lambda, &L.split, &L.grad_split, &L.grad_lambda_local, &L.penalty})
+      *x = reals(c, BN * 3);
+    L.clamped = c.alloc(BN * 3);
+    L.option_cost = reals(c, BN * 4);
+    L.weight = reals(c, BN * 4);
+  }
   void put(cl::Context& c, const Buffer& buf, const std::vector<double>& v) {
     if (rs == 8) {
       c.write(buf, v.data(), v.size() * 8);
@@ -177,83 +199,19 @@ void NeuralCl::zero_grads() {
     for (auto& x : lvl) ctx_.fill_zero(x);
 }
 
-LossParts NeuralCl::forward(const std::vector<Cloud>& clouds, const std::vector<Box6>& roots,
-                            const std::vector<std::vector<double>>* fixed_lambda) {
-  Timer timer;
+// One inner level of the forward pass on m.lv[k] -> m.lv[k + 1] (whose arrays must exist): tight
+// bounds, the encoder (unless `fixed`: lambda_in holds the splits), splits, propagation.
+void NeuralCl::level_forward(int k, bool fixed) {
   Impl& m = *impl_;
-  const int d = cfg_.depth;
-  if (clouds.empty() || clouds.size() != roots.size()) throw InvalidArgument("neural: need one root box per cloud");
-  m.B = clouds.size();
-  m.M = clouds[0].size();
-  if (m.M == 0) throw InvalidArgument("neural: empty cloud");
-  for (const Cloud& c : clouds)
-    if (c.size() != m.M) throw InvalidArgument("neural: clouds of one batch need the same size");
   const size_t B = m.B, M = m.M;
-  const double ct = cfg_.cost.cost_traversal, ci = cfg_.cost.cost_intersect;
-  const int kind = cfg_.cost.kind == CostKind::kSah ? 0 : 1;
-  const size_t rs = m.rs;
-  auto R = [&](double v) { return RealArg{v, rs}; };
-
-  // Upload points [B, M, 3] and the root level.
-  std::vector<double> pts(B * M * 3);
-  for (size_t b = 0; b < B; ++b)
-    for (size_t i = 0; i < M; ++i)
-      for (size_t a = 0; a < 3; ++a) pts[(b * M + i) * 3 + a] = clouds[b][i][a];
-  m.points = m.reals(ctx_, pts.size());
-  m.put(ctx_, m.points, pts);
-  m.lv.clear();
-  m.lv.resize(size_t(d) + 1);
-  for (int k = 0; k <= d; ++k) {
-    Impl::Level& L = m.lv[size_t(k)];
-    L.N = level_nodes(k);
-    L.S = M * size_t(std::pow(3, k));
-    size_t BN = B * L.N;
-    L.box = m.reals(ctx_, BN * 6);
-    L.count = ctx_.alloc(BN * 4);
-    L.first = ctx_.alloc(BN * 4);
-    L.list = ctx_.alloc(B * L.S * 4);
-    L.cost = m.reals(ctx_, BN);
-    L.grad_cost = m.reals(ctx_, BN);
-    L.grad_count = m.reals(ctx_, BN);
-    L.grad_box = m.reals(ctx_, BN * 6);
-    if (k < d) {
-      for (Buffer* x : {&L.tight, &L.grad_box}) *x = m.reals(ctx_, BN * 6);
-      for (Buffer* x : {&L.lambda_local, &L.lambda_in, &L.lambda, &L.split, &L.grad_split, &L.grad_lambda_local, &L.penalty})
-        *x = m.reals(ctx_, BN * 3);
-      L.clamped = ctx_.alloc(BN * 3);
-      L.option_cost = m.reals(ctx_, BN * 4);
-      L.weight = m.reals(ctx_, BN * 4);
-    }
-  }
-  {
-    Impl::Level& L0 = m.lv[0];
-    std::vector<double> box(B * 6);
-    std::vector<uint32_t> count(B, uint32_t(M)), first(B, 0), list(B * M);
-    for (size_t b = 0; b < B; ++b) {
-      for (size_t q = 0; q < 6; ++q) box[b * 6 + q] = roots[b][q];
-      for (size_t i = 0; i < M; ++i) list[b * M + i] = uint32_t(i);
-    }
-    m.put(ctx_, L0.box, box);
-    ctx_.write(L0.count, count.data(), count.size() * 4);
-    ctx_.write(L0.first, first.data(), first.size() * 4);
-    ctx_.write(L0.list, list.data(), list.size() * 4);
-  }
-
-  m.used_fixed = fixed_lambda != nullptr;
-  for (int k = 0; k < d; ++k) {
-    Impl::Level& L = m.lv[size_t(k)];
-    Impl::Level& C = m.lv[size_t(k) + 1];
+  Impl::Level& L = m.lv[size_t(k)];
+  Impl::Level& C = m.lv[size_t(k) + 1];
     const size_t BN = B * L.N, rows = BN * 3;
     // Tight bounds, then the encoder on every (node, axis) row.
     cl_kernel kt = ctx_.kernel("tree_forward.cl", "node_tight_bounds", m.opts);
     args(kt, u32(L.N), u32(M), u32(L.S), m.points, L.list, L.first, L.count, L.tight);
     ctx_.run(kt, BN);
-    if (fixed_lambda) {
-      std::vector<double> lam(rows);
-      for (size_t b = 0; b < B; ++b)
-        std::copy((*fixed_lambda)[size_t(k)].begin(), (*fixed_lambda)[size_t(k)].end(), lam.begin() + long(b * L.N * 3));
-      m.put(ctx_, L.lambda_in, lam);
-    } else {
+    if (!fixed) {
       const Buffer* x = nullptr;
       size_t li = 0;
       L.act.reserve(m.layers.size());  // x points into these vectors: no reallocation
@@ -301,11 +259,66 @@ LossParts NeuralCl::forward(const std::vector<Cloud>& clouds, const std::vector<
     }
     // Splits, then the children: boxes, counts and lists.
     cl_kernel ksp = ctx_.kernel("tree_forward.cl", "split_forward", m.opts);
-    args(ksp, u32(fixed_lambda ? 1 : 0), L.box, L.tight, L.count, L.lambda_local, L.lambda_in, L.split, L.lambda, L.clamped);
+    args(ksp, u32(fixed ? 1 : 0), L.box, L.tight, L.count, L.lambda_local, L.lambda_in, L.split, L.lambda, L.clamped);
     ctx_.run(ksp, rows);
     cl_kernel kpr = ctx_.kernel("tree_forward.cl", "propagate_forward", m.opts);
     args(kpr, u32(L.N), u32(M), u32(L.S), m.points, L.list, L.first, L.count, L.box, L.split, C.box, C.first, C.count, C.list);
     ctx_.run(kpr, rows);
+}
+
+LossParts NeuralCl::forward(const std::vector<Cloud>& clouds, const std::vector<Box6>& roots,
+                            const std::vector<std::vector<double>>* fixed_lambda) {
+  Timer timer;
+  Impl& m = *impl_;
+  const int d = cfg_.depth;
+  if (clouds.empty() || clouds.size() != roots.size()) throw InvalidArgument("neural: need one root box per cloud");
+  m.B = clouds.size();
+  m.M = clouds[0].size();
+  if (m.M == 0) throw InvalidArgument("neural: empty cloud");
+  for (const Cloud& c : clouds)
+    if (c.size() != m.M) throw InvalidArgument("neural: clouds of one batch need the same size");
+  const size_t B = m.B, M = m.M;
+  const double ct = cfg_.cost.cost_traversal, ci = cfg_.cost.cost_intersect;
+  const int kind = cfg_.cost.kind == CostKind::kSah ? 0 : 1;
+  const size_t rs = m.rs;
+  auto R = [&](double v) { return RealArg{v, rs}; };
+
+  // Upload points [B, M, 3] and the root level.
+  std::vector<double> pts(B * M * 3);
+  for (size_t b = 0; b < B; ++b)
+    for (size_t i = 0; i < M; ++i)
+      for (size_t a = 0; a < 3; ++a) pts[(b * M + i) * 3 + a] = clouds[b][i][a];
+  m.points = m.reals(ctx_, pts.size());
+  m.put(ctx_, m.points, pts);
+  m.lv.clear();
+  m.lv.resize(size_t(d) + 1);
+  for (int k = 0; k <= d; ++k)
+    m.alloc_level(ctx_, m.lv[size_t(k)], level_nodes(k), M * size_t(std::pow(3, k)), B, k < d);
+  {
+    Impl::Level& L0 = m.lv[0];
+    std::vector<double> box(B * 6);
+    std::vector<uint32_t> count(B, uint32_t(M)), first(B, 0), list(B * M);
+    for (size_t b = 0; b < B; ++b) {
+      for (size_t q = 0; q < 6; ++q) box[b * 6 + q] = roots[b][q];
+      for (size_t i = 0; i < M; ++i) list[b * M + i] = uint32_t(i);
+    }
+    m.put(ctx_, L0.box, box);
+    ctx_.write(L0.count, count.data(), count.size() * 4);
+    ctx_.write(L0.first, first.data(), first.size() * 4);
+    ctx_.write(L0.list, list.data(), list.size() * 4);
+  }
+
+  m.used_fixed = fixed_lambda != nullptr;
+  for (int k = 0; k < d; ++k) {
+    Impl::Level& L = m.lv[size_t(k)];
+    const size_t rows = B * L.N * 3;
+    if (fixed_lambda) {
+      std::vector<double> lam(rows);
+      for (size_t b = 0; b < B; ++b)
+        std::copy((*fixed_lambda)[size_t(k)].begin(), (*fixed_lambda)[size_t(k)].end(), lam.begin() + long(b * L.N * 3));
+      m.put(ctx_, L.lambda_in, lam);
+    }
+    level_forward(k, fixed_lambda != nullptr);
     // Bound penalty (Eq. 10) of this level.
     if (!fixed_lambda) {
       cl_kernel kb = ctx_.kernel("loss.cl", "bound_penalty_forward", m.opts);
@@ -344,6 +357,85 @@ LossParts NeuralCl::forward(const std::vector<Cloud>& clouds, const std::vector<
   m.have_forward = true;
   ms_forward = timer.ms();
   return lp;
+}
+
+std::vector<std::vector<GreedyNode>> NeuralCl::infer_greedy(const Cloud& cloud, const Box6& root, int depth) {
+  Timer timer;
+  Impl& m = *impl_;
+  if (depth < 1 || depth > cfg_.depth) throw InvalidArgument("neural: greedy inference depth " + std::to_string(depth));
+  if (cloud.empty()) throw InvalidArgument("neural: empty cloud");
+  const size_t M = cloud.size();
+  const double ct = cfg_.cost.cost_traversal, ci = cfg_.cost.cost_intersect;
+  m.B = 1;
+  m.M = M;
+  std::vector<double> pts(M * 3);
+  for (size_t i = 0; i < M; ++i)
+    for (size_t a = 0; a < 3; ++a) pts[i * 3 + a] = cloud[i][a];
+  m.points = m.reals(ctx_, pts.size());
+  m.put(ctx_, m.points, pts);
+  m.lv.clear();
+  m.lv.resize(size_t(depth) + 1);
+  // The current level holds only the nodes the greedy descent chose (<= 2^k), each point in one.
+  std::vector<double> box(root.begin(), root.end());
+  std::vector<uint32_t> count = {uint32_t(M)}, first = {0}, list(M);
+  for (size_t i = 0; i < M; ++i) list[i] = uint32_t(i);
+  std::vector<std::vector<GreedyNode>> out;
+  auto measure = [&](const double* b) {
+    double e0 = std::max(0.0, b[3] - b[0]), e1 = std::max(0.0, b[4] - b[1]), e2 = std::max(0.0, b[5] - b[2]);
+    if (cfg_.cost.kind == CostKind::kSah) return 2 * (e0 * e1 + e1 * e2 + e2 * e0);
+    double r2 = 2 * cfg_.cost.radius;
+    return (e0 + r2) * (e1 + r2) * (e2 + r2);
+  };
+  for (int k = 0; k < depth; ++k) {
+    const size_t N = count.size();
+    Impl::Level& L = m.lv[size_t(k)];
+    Impl::Level& C = m.lv[size_t(k) + 1];
+    m.alloc_level(ctx_, L, N, M, 1, true);
+    m.alloc_level(ctx_, C, 6 * N, 3 * M, 1, false);
+    m.put(ctx_, L.box, box);
+    ctx_.write(L.count, count.data(), N * 4);
+    ctx_.write(L.first, first.data(), N * 4);
+    ctx_.write(L.list, list.data(), M * 4);
+    level_forward(k, false);
+    std::vector<double> split = m.get(ctx_, L.split, N * 3), cbox = m.get(ctx_, C.box, 6 * N * 6);
+    std::vector<uint32_t> ccount = m.get_u32(ctx_, C.count, 6 * N), cfirst = m.get_u32(ctx_, C.first, 6 * N),
+                          clist = m.get_u32(ctx_, C.list, 3 * M);
+    // Each node's axis by the one-level cost of its inferred offsets (§4.3); the next level keeps
+    // the two children of that axis.
+    std::vector<GreedyNode> nodes(N);
+    std::vector<double> nbox;
+    std::vector<uint32_t> ncount, nfirst, nlist;
+    for (size_t n = 0; n < N; ++n) {
+      if (count[n] == 0) continue;
+      double mp = measure(&box[n * 6]), best = std::numeric_limits<double>::infinity();
+      int axis = -1;
+      for (int a = 0; a < 3; ++a) {
+        size_t cl = child_index(n, a, 0), cr = cl + 1;
+        double wl = mp > 1e-12 ? measure(&cbox[cl * 6]) / mp : 1.0, wr = mp > 1e-12 ? measure(&cbox[cr * 6]) / mp : 1.0;
+        double c = ct + ci * (wl * ccount[cl] + wr * ccount[cr]);
+        if (c < best) best = c, axis = a;
+      }
+      if (cfg_.leaf_option && ci * count[n] <= best) axis = -1;
+      if (axis < 0) continue;
+      nodes[n] = {axis, split[n * 3 + size_t(axis)], int(ncount.size()), int(ncount.size() + 1)};
+      for (int side = 0; side < 2; ++side) {
+        size_t c = child_index(n, axis, side);
+        nbox.insert(nbox.end(), cbox.begin() + long(c * 6), cbox.begin() + long(c * 6 + 6));
+        nfirst.push_back(uint32_t(nlist.size()));
+        ncount.push_back(ccount[c]);
+        nlist.insert(nlist.end(), clist.begin() + cfirst[c], clist.begin() + cfirst[c] + ccount[c]);
+      }
+    }
+    out.push_back(std::move(nodes));
+    if (ncount.empty()) break;
+    box.swap(nbox);
+    count.swap(ncount);
+    first.swap(nfirst);
+    list.swap(nlist);
+  }
+  m.have_forward = false;  // the level arrays are not a full expanded tree
+  ms_forward = timer.ms();
+  return out;
 }
 
 void NeuralCl::backward() {

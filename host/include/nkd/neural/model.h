@@ -35,8 +35,11 @@ NeuralModel load_model(const std::string& path, const std::string& expect_task =
 enum class Inference { kGreedy, kRecursive };
 Inference parse_inference(const std::string& s);
 
-/// Top tree over `samples` (world space) in `box`, depth <= the model's depth.
-KdTree infer_top_tree(NeuralCl& net, const std::vector<Vec3>& samples, const Bounds& box, Inference mode, int depth);
+/// Top tree over `samples` (world space) in `box`, depth <= the model's depth. Greedy inference
+/// encodes only the chosen nodes; full_forward = true runs it on the whole expanded tree instead
+/// (the slow twin, for tests). Recursive inference always needs the whole expanded tree.
+KdTree infer_top_tree(NeuralCl& net, const std::vector<Vec3>& samples, const Bounds& box, Inference mode, int depth,
+                      bool full_forward = false);
 
 /// A TopBuilder (pipeline.h) running `net`; `ms_infer` receives the inference time of each call.
 TopBuilder neural_top_builder(NeuralCl& net, Inference mode, double* ms_infer = nullptr);

@@ -34,6 +34,13 @@ struct LossParts {
   double total() const { return tree + bound; }
 };
 
+/// One node of a greedy descent: axis -1 for a leaf; left/right index the next level's nodes.
+struct GreedyNode {
+  int axis = -1;
+  double split = 0;  ///< root space
+  int left = -1, right = -1;
+};
+
 class NeuralCl {
  public:
   /// fp64: build the kernels with -DNKD_REAL_DOUBLE (the device must report cl_khr_fp64).
@@ -67,10 +74,14 @@ class NeuralCl {
 
   /// Level k's arrays; full = false reads only box, count, split and option_cost (inference).
   LevelArrays level(int k, bool full = true);
+  /// Greedy inference (§4.3) of one cloud: the encoders run level by level on the chosen nodes
+  /// only (<= 2^k per level instead of 6^k). Result [level][node].
+  std::vector<std::vector<GreedyNode>> infer_greedy(const Cloud& cloud, const Box6& root, int depth);
   /// Milliseconds of the last forward and backward (device time including transfers).
   double ms_forward = 0, ms_backward = 0;
 
  private:
+  void level_forward(int k, bool fixed);
   enum class Which { kParams, kGrads, kM, kV };
   std::vector<std::vector<double>> gather(Which which);
   void scatter(Which which, const std::vector<std::vector<double>>& p);

@@ -1,0 +1,91 @@
+// SPDX-License-Identifier: MIT
+// Inference (§4.3): greedy inference on the chosen nodes only equals greedy inference read off the
+// whole expanded tree; recursive inference gives a tree whose cost on the samples is the forward
+// pass's minimum; both are valid trees in the shared layout that populate and expand.
+#include <gtest/gtest.h>
+
+#include "nkd/cl/context.h"
+#include "nkd/geometry/sampling.h"
+#include "nkd/kdtree/build_greedy.h"
+#include "nkd/kdtree/populate.h"
+#include "nkd/neural/model.h"
+#include "test_support.h"
+
+using namespace nkd;
+
+namespace {
+cl::Context* device() {
+  try {
+    return &cl::Context::shared();
+  } catch (const std::exception&) {
+    return nullptr;
+  }
+}
+
+NeuralConfig cfg(bool leaf_option) {
+  NeuralConfig c;
+  c.depth = 4;
+  c.leaf_option = leaf_option;
+  c.encoder.hist_bins = 16;
+  c.encoder.hidden = {16};
+  return c;
+}
+
+void expect_same_tree(const KdTree& a, const KdTree& b) {
+  ASSERT_EQ(a.nodes.size(), b.nodes.size());
+  for (size_t i = 0; i < a.nodes.size(); ++i) {
+    EXPECT_EQ(a.nodes[i].axis, b.nodes[i].axis) << i;
+    EXPECT_EQ(a.nodes[i].split, b.nodes[i].split) << i;
+    EXPECT_EQ(a.nodes[i].a, b.nodes[i].a) << i;
+  }
+}
+}  // namespace
+
+TEST(Inference, GreedyOnChosenNodesEqualsGreedyOnTheExpandedTree) {
+  cl::Context* ctx = device();
+  if (!ctx) GTEST_SKIP() << "no OpenCL device";
+  for (bool leaf : {false, true}) {
+    NeuralConfig c = cfg(leaf);
+    NeuralCl net(*ctx, c);
+    net.set_params(init_params(c, 3));
+    auto pts = test::clustered_points(1500, 4);
+    Bounds box = bounds_of(pts);
+    for (int depth : {1, 3, 4}) {
+      KdTree fast = infer_top_tree(net, pts, box, Inference::kGreedy, depth);
+      KdTree slow = infer_top_tree(net, pts, box, Inference::kGreedy, depth, true);
+      expect_same_tree(fast, slow);
+      EXPECT_EQ(check_structure(fast), "");
+      if (!leaf) {
+        EXPECT_EQ(fast.depth(), depth);
+      }
+    }
+  }
+}
+
+TEST(Inference, RecursiveTreeCostsTheForwardMinimum) {
+  cl::Context* ctx = device();
+  if (!ctx) GTEST_SKIP() << "no OpenCL device";
+  NeuralConfig c = cfg(true);
+  NeuralCl net(*ctx, c);
+  net.set_params(init_params(c, 5));
+  auto pts = test::clustered_points(2048, 6);
+  Bounds box = bounds_of(pts);
+  KdTree t = infer_top_tree(net, pts, box, Inference::kRecursive, c.depth);
+  ASSERT_EQ(check_structure(t), "");
+  // The forward's minimum in root space; the tree's cost on the samples in world space.
+  RootTransform rt = RootTransform::fit(box);
+  Cloud cloud;
+  for (const Vec3& p : pts) {
+    Vec3 q = rt.to_root(p);
+    cloud.push_back({q.x, q.y, q.z});
+  }
+  Vec3 lo = rt.to_root(box.lo), hi = rt.to_root(box.hi);
+  LossParts lp = net.forward({cloud}, {Box6{lo.x, lo.y, lo.z, hi.x, hi.y, hi.z}});
+  CostModel cm(c.cost, box);
+  double cost = tree_cost(populate_points(t, pts), cm, pts.size()).normalised;
+  EXPECT_NEAR(cost, lp.normalised[0], 1e-3 * lp.normalised[0]);
+  // Populated with more points and expanded, it is a valid tree over them.
+  auto all = test::clustered_points(20000, 6);
+  KdTree full = expand_leaves_points(populate_points(t, all), all, CostModel(c.cost, bounds_of(all)), GreedyOptions());
+  EXPECT_EQ(test::check_point_tree(full, all), "");
+}
