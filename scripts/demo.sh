@@ -1,14 +1,22 @@
 #!/usr/bin/env bash
 # SPDX-License-Identifier: MIT
-# Sets everything up (scripts/setup.sh) and runs the main job on the bundled default scene:
-# the scene summary, then the top tree + populate + greedy expansion for nearest-neighbour (VVH)
-# and ray tracing (SAH), each beside the greedy builder on all primitives. Pass --json for JSON.
+# Sets everything up (scripts/setup.sh) and runs the main job on the bundled default scene: the
+# scene summary, then per task the neural top (when models/ has a model for it), the greedy top on
+# the same samples and the greedy builder on all primitives. Extra arguments (e.g. --json) are
+# passed to every nkd call.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 scripts/setup.sh build
 scene=data/koala_scan.glb
 build/bin/nkd info "$scene" "$@"
 for task in nn rt; do
+  model=models/nn_vvh_d5.nkdm
+  [ "$task" = rt ] && model=models/rt_sah_d6.nkdm
+  if [ -f "$model" ]; then
+    build/bin/nkd build "$scene" --task "$task" --builder neural --model "$model" "$@"
+  else
+    echo "demo: no $model; skipping the neural top for $task" >&2
+  fi
   for builder in greedy full; do
     build/bin/nkd build "$scene" --task "$task" --builder "$builder" "$@"
   done
