@@ -31,7 +31,7 @@ const char* kUsage =
     "commands:\n"
     "  info SCENE [--json]                      triangles, bounds, dropped counts\n"
     "  build SCENE --task nn|rt --builder greedy|binned|oracle|full|neural [--model M.nkdm]\n"
-    "        [--inference greedy|recursive] [--device SELECTOR]\n"
+    "        [--inference greedy|recursive] [--device SELECTOR] [--points-file pts.npy (nn, instead of SCENE)]\n"
     "        [--depth D] [--samples M] [--seed S] [--points N] [--bins K] [--oracle-bins K]\n"
     "        [--cost sah|vvh] [--ct X] [--ci X] [--radius R] [--complete] [--binned-expansion]\n"
     "        [--top-only] [--out tree.nkdt] [--dump-json tree.json] [--json]\n"
@@ -121,8 +121,10 @@ json report_json(const BuildReport& r) {
 int cmd_build(int argc, char** argv) {
   cli::Args args(argc, argv, 2, {"json", "complete", "binned-expansion", "top-only"},
                  {"task", "builder", "depth", "samples", "seed", "points", "bins", "oracle-bins", "cost", "ct", "ci",
-                  "radius", "out", "dump-json", "model", "inference", "device"});
-  if (args.positional().size() != 1) throw cli::UsageError("build: expected one scene file");
+                  "radius", "out", "dump-json", "model", "inference", "device", "points-file"});
+  const bool from_points = args.has("points-file");
+  if (args.positional().size() != (from_points ? 0u : 1u))
+    throw cli::UsageError("build: expected one scene file, or --points-file pts.npy (nn) instead");
   if (!args.has("task")) throw cli::UsageError("build: --task nn|rt is required");
   Task task;
   try {
@@ -154,7 +156,16 @@ int cmd_build(int argc, char** argv) {
   req.cost.cost_intersect = args.real("ci", req.cost.cost_intersect, 1e-9, 1e6);
   req.cost.radius = args.real("radius", req.cost.radius, 0, 1);
 
-  Scene scene = load_gltf(args.positional()[0]);
+  Scene scene;
+  std::vector<Vec3> point_file;
+  if (from_points) {
+    if (task != Task::kNn) throw cli::UsageError("build: --points-file builds nn trees only");
+    point_file = load_npy_points(args.str("points-file", ""));
+    scene.path = args.str("points-file", "");
+    req.nn_points = point_file.size();
+  } else {
+    scene = load_gltf(args.positional()[0]);
+  }
   // The neural top: a trained model on the OpenCL device, depth by the policy unless --depth.
   std::unique_ptr<cl::Context> cl_ctx;
   std::unique_ptr<NeuralCl> net;
@@ -191,7 +202,7 @@ int cmd_build(int argc, char** argv) {
       top = top_builder(g);
     }
   }
-  BuildReport r = run_build(scene, req, top);
+  BuildReport r = from_points ? run_build_points(point_file, req, top) : run_build(scene, req, top);
   if (args.has("out")) save_tree(r.tree, args.str("out", ""));
   if (args.has("dump-json")) {
     FILE* f = std::fopen(args.str("dump-json", "").c_str(), "w");
