@@ -160,6 +160,29 @@ void offer_bins(BestSplit& best, int a, const AxisBins& ab, const uint32_t* cmin
   }
 }
 
+// offer_bins for points (cmin = cmax = count) visiting only the occupied bins, found from a bit
+// mask: the same offers in the same order (j = 1, j = c and c + 1 for every occupied bin c, j = k),
+// in O(occupied) instead of O(bins); most nodes of a deep tree hold a handful of points.
+void offer_bins_occupied(BestSplit& best, int a, const AxisBins& ab, const uint32_t* count, const uint64_t* occupied,
+                         size_t n) {
+  size_t nl = 0, last = 0;  // boundaries offered so far are <= last
+  auto offer = [&](size_t j) {
+    if (j <= last || j > ab.k) return;
+    best.offer(a, ab.bound(j), nl, n - nl);
+    last = j;
+  };
+  for (size_t w = 0; w * 64 <= ab.k; ++w)
+    for (uint64_t bits = occupied[w]; bits; bits &= bits - 1) {
+      size_t c = w * 64 + size_t(__builtin_ctzll(bits));
+      if (c >= 1) offer(1);  // bins 1..c-1 are empty, so nl is also the count below boundary 1
+      offer(c);              // nl counts the bins below c
+      nl += count[c];
+      offer(c + 1);
+    }
+  offer(1);
+  offer(ab.k);
+}
+
 // ---------------------------------------------------------------------------------------------
 // Binned point builder, in place: one histogram pass over the node's points for all three axes,
 // then an in-place partition. O(n) per node, no per-node allocation beyond the histograms.
@@ -193,12 +216,17 @@ class BinnedPointBuilder {
     size_t n = e - b;
     const AxisBins ab[3] = {AxisBins(box, 0, opt_.bins), AxisBins(box, 1, opt_.bins), AxisBins(box, 2, opt_.bins)};
     uint32_t count[3][kMaxBins];
+    uint64_t occupied[3][kMaxBins / 64] = {};
     for (int a = 0; a < 3; ++a) std::fill(count[a], count[a] + ab[a].k + 1, 0u);
     for (size_t i = b; i < e; ++i)
       for (int a = 0; a < 3; ++a)
-        if (ab[a].k) ++count[a][ab[a].bin_of(e_[i].p[a])];
+        if (ab[a].k) {
+          size_t g = ab[a].bin_of(e_[i].p[a]);
+          ++count[a][g];
+          occupied[a][g >> 6] |= uint64_t(1) << (g & 63);
+        }
     for (int a = 0; a < 3; ++a)
-      if (ab[a].k) offer_bins(best, a, ab[a], count[a], count[a], n);
+      if (ab[a].k) offer_bins_occupied(best, a, ab[a], count[a], occupied[a], n);
     return best.best;
   }
 
