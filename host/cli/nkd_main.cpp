@@ -203,6 +203,7 @@ int cmd_build(int argc, char** argv) {
     }
   }
   BuildReport r = from_points ? run_build_points(point_file, req, top) : run_build(scene, req, top);
+  if (cl_ctx && !cl_ctx->profile().empty()) cl_ctx->print_profile();
   if (args.has("out")) save_tree(r.tree, args.str("out", ""));
   if (args.has("dump-json")) {
     FILE* f = std::fopen(args.str("dump-json", "").c_str(), "w");

@@ -296,16 +296,16 @@ cl_kernel Context::kernel(const std::string& file, const std::string& name, cons
   return k;
 }
 
-void Context::write(const Buffer& b, const void* data, size_t bytes, size_t offset) {
+void Context::write(const Buffer& b, const void* data, size_t bytes, size_t offset, bool async) {
   if (bytes == 0) return;
   if (offset + bytes > b.bytes()) throw InvalidArgument("OpenCL write past the end of a buffer");
-  NKD_CL_CHECK(clEnqueueWriteBuffer(queue_, b.get(), CL_TRUE, offset, bytes, data, 0, nullptr, nullptr));
+  NKD_CL_CHECK(clEnqueueWriteBuffer(queue_, b.get(), async ? CL_FALSE : CL_TRUE, offset, bytes, data, 0, nullptr, nullptr));
 }
 
-void Context::read(const Buffer& b, void* data, size_t bytes, size_t offset) {
+void Context::read(const Buffer& b, void* data, size_t bytes, size_t offset, bool async) {
   if (bytes == 0) return;
   if (offset + bytes > b.bytes()) throw InvalidArgument("OpenCL read past the end of a buffer");
-  NKD_CL_CHECK(clEnqueueReadBuffer(queue_, b.get(), CL_TRUE, offset, bytes, data, 0, nullptr, nullptr));
+  NKD_CL_CHECK(clEnqueueReadBuffer(queue_, b.get(), async ? CL_FALSE : CL_TRUE, offset, bytes, data, 0, nullptr, nullptr));
 }
 
 void Context::fill_zero(const Buffer& b) {

@@ -32,12 +32,39 @@ struct NeuralCl::Impl {
   std::vector<EncoderLayer> layers;
   std::vector<std::vector<Buffer>> w, b, gw, gb, mw, mb, vw, vb;  // [level][layer]
   std::vector<Level> lv;
+  std::vector<Level> gin, gout;  // greedy inference: chosen nodes per level, and their children
+  size_t greedy_M = 0;           // the point count gin/gout were sized for (0: none)
   Buffer points;
   size_t B = 0, M = 0;
   bool have_forward = false, used_fixed = false;
   std::vector<double> root_cost;
 
   Buffer reals(cl::Context& c, size_t n) { return c.alloc(n * rs); }
+  std::vector<char> pack(const std::vector<double>& v) const {
+    std::vector<char> out(v.size() * rs);
+    for (size_t i = 0; i < v.size(); ++i) {
+      if (rs == 8) {
+        std::memcpy(&out[i * 8], &v[i], 8);
+      } else {
+        float f = float(v[i]);
+        std::memcpy(&out[i * 4], &f, 4);
+      }
+    }
+    return out;
+  }
+  std::vector<double> unpack(const std::vector<char>& bytes) const {
+    std::vector<double> v(bytes.size() / rs);
+    for (size_t i = 0; i < v.size(); ++i) {
+      if (rs == 8) {
+        std::memcpy(&v[i], &bytes[i * 8], 8);
+      } else {
+        float f;
+        std::memcpy(&f, &bytes[i * 4], 4);
+        v[i] = f;
+      }
+    }
+    return v;
+  }
   // A level's arrays for B clouds: N nodes, S list entries per cloud; `inner` adds the split arrays.
   void alloc_level(cl::Context& c, Level& L, size_t N, size_t S, size_t Bc, bool inner) {
     L.N = N;
@@ -201,11 +228,13 @@ void NeuralCl::zero_grads() {
 
 // One inner level of the forward pass on m.lv[k] -> m.lv[k + 1] (whose arrays must exist): tight
 // bounds, the encoder (unless `fixed`: lambda_in holds the splits), splits, propagation.
-void NeuralCl::level_forward(int k, bool fixed) {
+void NeuralCl::level_forward(int k, bool fixed, bool greedy) {
   Impl& m = *impl_;
   const size_t B = m.B, M = m.M;
-  Impl::Level& L = m.lv[size_t(k)];
-  Impl::Level& C = m.lv[size_t(k) + 1];
+  Impl::Level& L = greedy ? m.gin[size_t(k)] : m.lv[size_t(k)];
+  Impl::Level& C = greedy ? m.gout[size_t(k)] : m.lv[size_t(k) + 1];
+  L.act.clear();
+  L.point_act.clear();
     const size_t BN = B * L.N, rows = BN * 3;
     // Tight bounds, then the encoder on every (node, axis) row.
     cl_kernel kt = ctx_.kernel("tree_forward.cl", "node_tight_bounds", m.opts);
@@ -373,8 +402,18 @@ std::vector<std::vector<GreedyNode>> NeuralCl::infer_greedy(const Cloud& cloud, 
     for (size_t a = 0; a < 3; ++a) pts[i * 3 + a] = cloud[i][a];
   m.points = m.reals(ctx_, pts.size());
   m.put(ctx_, m.points, pts);
-  m.lv.clear();
-  m.lv.resize(size_t(depth) + 1);
+  // Level buffers sized once per cloud size and depth (<= 2^k chosen nodes on level k), reused.
+  if (m.greedy_M != M || m.gin.size() < size_t(cfg_.depth)) {
+    m.gin.clear();
+    m.gout.clear();
+    m.gin.resize(size_t(cfg_.depth));
+    m.gout.resize(size_t(cfg_.depth));
+    for (int k = 0; k < cfg_.depth; ++k) {
+      m.alloc_level(ctx_, m.gin[size_t(k)], size_t(1) << k, M, 1, true);
+      m.alloc_level(ctx_, m.gout[size_t(k)], size_t(6) << k, 3 * M, 1, false);
+    }
+    m.greedy_M = M;
+  }
   // The current level holds only the nodes the greedy descent chose (<= 2^k), each point in one.
   std::vector<double> box(root.begin(), root.end());
   std::vector<uint32_t> count = {uint32_t(M)}, first = {0}, list(M);
@@ -388,18 +427,25 @@ std::vector<std::vector<GreedyNode>> NeuralCl::infer_greedy(const Cloud& cloud, 
   };
   for (int k = 0; k < depth; ++k) {
     const size_t N = count.size();
-    Impl::Level& L = m.lv[size_t(k)];
-    Impl::Level& C = m.lv[size_t(k) + 1];
-    m.alloc_level(ctx_, L, N, M, 1, true);
-    m.alloc_level(ctx_, C, 6 * N, 3 * M, 1, false);
-    m.put(ctx_, L.box, box);
-    ctx_.write(L.count, count.data(), N * 4);
-    ctx_.write(L.first, first.data(), N * 4);
-    ctx_.write(L.list, list.data(), M * 4);
-    level_forward(k, false);
-    std::vector<double> split = m.get(ctx_, L.split, N * 3), cbox = m.get(ctx_, C.box, 6 * N * 6);
-    std::vector<uint32_t> ccount = m.get_u32(ctx_, C.count, 6 * N), cfirst = m.get_u32(ctx_, C.first, 6 * N),
-                          clist = m.get_u32(ctx_, C.list, 3 * M);
+    Impl::Level& L = m.gin[size_t(k)];
+    Impl::Level& C = m.gout[size_t(k)];
+    L.N = N;
+    C.N = 6 * N;
+    // Asynchronous transfers, one wait per level: PoCL's per-command latency dominates here.
+    std::vector<char> box_dev = m.pack(box), split_dev(N * 3 * m.rs), cbox_dev(6 * N * 6 * m.rs);
+    ctx_.write(L.box, box_dev.data(), box_dev.size(), 0, true);
+    ctx_.write(L.count, count.data(), N * 4, 0, true);
+    ctx_.write(L.first, first.data(), N * 4, 0, true);
+    ctx_.write(L.list, list.data(), M * 4, 0, true);
+    level_forward(k, false, true);
+    std::vector<uint32_t> ccount(6 * N), cfirst(6 * N), clist(3 * M);
+    ctx_.read(L.split, split_dev.data(), split_dev.size(), 0, true);
+    ctx_.read(C.box, cbox_dev.data(), cbox_dev.size(), 0, true);
+    ctx_.read(C.count, ccount.data(), 6 * N * 4, 0, true);
+    ctx_.read(C.first, cfirst.data(), 6 * N * 4, 0, true);
+    ctx_.read(C.list, clist.data(), 3 * M * 4, 0, true);
+    ctx_.finish();
+    std::vector<double> split = m.unpack(split_dev), cbox = m.unpack(cbox_dev);
     // Each node's axis by the one-level cost of its inferred offsets (§4.3); the next level keeps
     // the two children of that axis.
     std::vector<GreedyNode> nodes(N);
@@ -433,7 +479,7 @@ std::vector<std::vector<GreedyNode>> NeuralCl::infer_greedy(const Cloud& cloud, 
     first.swap(nfirst);
     list.swap(nlist);
   }
-  m.have_forward = false;  // the level arrays are not a full expanded tree
+  m.have_forward = false;  // no backward after inference
   ms_forward = timer.ms();
   return out;
 }

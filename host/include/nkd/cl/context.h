@@ -93,8 +93,9 @@ class Context {
   cl_program program(const std::string& file, const std::string& options = "");
 
   Buffer alloc(size_t bytes) { return Buffer(ctx_, bytes); }
-  void write(const Buffer& b, const void* data, size_t bytes, size_t offset = 0);
-  void read(const Buffer& b, void* data, size_t bytes, size_t offset = 0);
+  /// Blocking unless `async`: then `data` must stay valid until finish().
+  void write(const Buffer& b, const void* data, size_t bytes, size_t offset = 0, bool async = false);
+  void read(const Buffer& b, void* data, size_t bytes, size_t offset = 0, bool async = false);
   void fill_zero(const Buffer& b);
   /// Device-side copy of `bytes` from src to dst.
   void copy(const Buffer& src, const Buffer& dst, size_t bytes);

@@ -81,7 +81,7 @@ class NeuralCl {
   double ms_forward = 0, ms_backward = 0;
 
  private:
-  void level_forward(int k, bool fixed);
+  void level_forward(int k, bool fixed, bool greedy = false);
   enum class Which { kParams, kGrads, kM, kV };
   std::vector<std::vector<double>> gather(Which which);
   void scatter(Which which, const std::vector<std::vector<double>>& p);
