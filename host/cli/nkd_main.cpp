@@ -196,6 +196,7 @@ int cmd_build(int argc, char** argv) {
       net->set_params(model.params);
       top = neural_top_builder(*net, mode, &ms_infer);
       neural_info["device"] = cl_ctx->info().name;
+      neural_info["ms_program_build"] = net->ms_setup;
     } else {
       BuildRequest g = req;
       g.builder = "greedy";

@@ -5,6 +5,7 @@
 #include <gtest/gtest.h>
 
 #include "nkd/cl/context.h"
+#include "nkd/core/error.h"
 #include "nkd/geometry/sampling.h"
 #include "nkd/kdtree/build_greedy.h"
 #include "nkd/kdtree/populate.h"
@@ -88,4 +89,30 @@ TEST(Inference, RecursiveTreeCostsTheForwardMinimum) {
   auto all = test::clustered_points(20000, 6);
   KdTree full = expand_leaves_points(populate_points(t, all), all, CostModel(c.cost, bounds_of(all)), GreedyOptions());
   EXPECT_EQ(test::check_point_tree(full, all), "");
+}
+
+TEST(Inference, DegenerateCloudsGiveValidTrees) {
+  cl::Context* ctx = device();
+  if (!ctx) GTEST_SKIP() << "no OpenCL device";
+  NeuralConfig c = cfg(false);
+  NeuralCl net(*ctx, c);
+  net.set_params(init_params(c, 7));
+  std::vector<std::vector<Vec3>> clouds;
+  clouds.push_back(std::vector<Vec3>(500, Vec3(1.5f, -2.0f, 3.0f)));  // all identical
+  auto plane = test::random_points(500, 8);
+  for (auto& p : plane) p.z = 0.25f;  // flat along z
+  clouds.push_back(plane);
+  clouds.push_back({Vec3(0.0f)});  // a single point
+  auto line = test::random_points(300, 9);
+  for (auto& p : line) p.y = p.z = 0.0f;
+  clouds.push_back(line);
+  for (const auto& pts : clouds)
+    for (Inference mode : {Inference::kGreedy, Inference::kRecursive}) {
+      KdTree t = infer_top_tree(net, pts, bounds_of(pts), mode, c.depth);
+      EXPECT_EQ(check_structure(t), "");
+      KdTree p = populate_points(t, pts);
+      EXPECT_EQ(test::check_point_tree(p, pts), "");
+    }
+  EXPECT_THROW(infer_top_tree(net, {}, Bounds(), Inference::kGreedy, 2), InvalidArgument);
+  EXPECT_THROW(infer_top_tree(net, clouds[1], bounds_of(clouds[1]), Inference::kGreedy, 9), InvalidArgument);
 }

@@ -168,6 +168,11 @@ NeuralCl::NeuralCl(cl::Context& ctx, const NeuralConfig& cfg, bool fp64)
     for (size_t l = 0; l < m.layers.size(); ++l)
       for (Buffer* x : {&m.gw[k][l], &m.gb[k][l], &m.mw[k][l], &m.mb[k][l], &m.vw[k][l], &m.vb[k][l], &m.w[k][l], &m.b[k][l]})
         ctx.fill_zero(*x);
+  // Build the programs now (PoCL compiles or loads its cache), so no timed call pays for it.
+  Timer t;
+  for (const char* f : {"encoder_forward.cl", "encoder_backward.cl", "tree_forward.cl", "tree_backward.cl", "loss.cl", "adam.cl"})
+    ctx.program(f, m.opts);
+  ms_setup = t.ms();
 }
 
 NeuralCl::~NeuralCl() = default;

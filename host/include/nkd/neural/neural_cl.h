@@ -79,6 +79,8 @@ class NeuralCl {
   std::vector<std::vector<GreedyNode>> infer_greedy(const Cloud& cloud, const Box6& root, int depth);
   /// Milliseconds of the last forward and backward (device time including transfers).
   double ms_forward = 0, ms_backward = 0;
+  /// Milliseconds the constructor spent building the OpenCL programs.
+  double ms_setup = 0;
 
  private:
   void level_forward(int k, bool fixed, bool greedy = false);
