@@ -67,9 +67,10 @@ def training(res):
         ax[0].set_xlabel("step")
         ax[0].set_ylabel("training loss (Eq. 11)")
         ax[0].set_yscale("log")
+        hist = os.path.join(d, f.replace(".csv", "_validation.json"))
         meta = os.path.join("models", f.replace(".csv", ".nkdm.json"))
-        if os.path.exists(meta):
-            v = json.load(open(meta))["validation"]
+        v = json.load(open(hist)) if os.path.exists(hist) else json.load(open(meta))["validation"] if os.path.exists(meta) else None
+        if v:
             ax[1].plot([x["step"] for x in v], [x["ratio"] for x in v], marker="o")
             ax[1].axhline(1, color="gray", lw=0.5)
             ax[1].set_xlabel("step")

@@ -21,7 +21,7 @@ namespace {
 const char* kUsage =
     "usage: nkd-train --config FILE [--scenes DIR] [--out model.nkdm] [--steps N] [--seed S]\n"
     "                 [--checkpoint ck.nkdc] [--checkpoint-every K] [--resume ck.nkdc] [--log log.csv]\n"
-    "                 [--max-minutes T] [--device SELECTOR] [--fp64] [--quiet] [--json]\n"
+    "                 [--max-minutes T] [--lr X] [--device SELECTOR] [--fp64] [--quiet] [--json]\n"
     "Builds the dataset (paper §6.1) from the config's scenes, trains with Adam on Eq. 11 and writes\n"
     "the model and MODEL.json (command, scenes, steps, wall time, validation). Progress on stderr,\n"
     "a JSON summary on stdout with --json. Exit codes: 0 ok, 1 runtime error, 2 bad usage/config.\n";
@@ -31,7 +31,7 @@ int main(int argc, char** argv) {
   try {
     cli::Args args(argc, argv, 1, {"fp64", "quiet", "json", "help"},
                    {"config", "scenes", "out", "steps", "seed", "checkpoint", "checkpoint-every", "resume", "log",
-                    "max-minutes", "device"});
+                    "max-minutes", "device", "lr"});
     if (args.flag("help")) {
       std::fputs(kUsage, stdout);
       return 0;
@@ -44,6 +44,9 @@ int main(int argc, char** argv) {
       std::fprintf(stderr, "nkd-train: error: %s\n", e.what());
       return 2;
     }
+    // --lr overrides the config's rate (e.g. a lower rate to finish a run with --resume); the
+    // command, recorded in the model's sidecar, says so.
+    cfg.lr = args.real("lr", cfg.lr, 1e-9, 1.0);
     std::string dir = args.str("scenes", shared_scenes_dir());
     if (dir.empty()) throw cli::UsageError("no scene folder: pass --scenes or set NKD_SCENES");
     train::TrainOptions opt;

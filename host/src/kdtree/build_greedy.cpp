@@ -123,6 +123,31 @@ void build_children(bool fork, TreeOut out, size_t self, const Left& left, const
   if (out.prims) out.prims->insert(out.prims->end(), rp.begin(), rp.end());
 }
 
+// The recursion the in-place point builders share: leaf tests, the builder's best split, its
+// partition of [b, e) (returning the first right index), then both children (build_children).
+template <class Builder>
+void build_range(Builder& self, const GreedyOptions& opt, const CostModel& cm, size_t b, size_t e, const Bounds& box,
+                 int depth, std::vector<KdNode>& nodes) {
+  const size_t n = e - b;
+  if (stop_here(opt, cm, n, depth)) {
+    nodes.push_back(make_leaf(b, n));
+    return;
+  }
+  SplitChoice s = self.best_split(b, e, box);
+  if (!split_pays(opt, cm, s, n)) {
+    nodes.push_back(make_leaf(b, n));
+    return;
+  }
+  const size_t m = self.partition(b, e, s);
+  const size_t at = nodes.size();
+  nodes.push_back(make_inner(s.axis, s.pos));
+  const Bounds lb = box.left_of(s.axis, s.pos), rb = box.right_of(s.axis, s.pos);
+  build_children(
+      n > kForkMin, TreeOut{nodes, nullptr}, at,
+      [&](TreeOut o) { build_range(self, opt, cm, b, m, lb, depth + 1, o.nodes); },
+      [&](TreeOut o) { build_range(self, opt, cm, m, e, rb, depth + 1, o.nodes); });
+}
+
 // Bin boundaries of one axis of a box: s_j = float(lo + step * j), j = 1..bins-1 (non-decreasing;
 // those not strictly inside the box are never offered), and the bin of a coordinate,
 // bin(x) = #{j : s_j <= x}, exact against the float boundaries. Boundaries are computed on demand.
@@ -188,6 +213,10 @@ void offer_bins_occupied(BestSplit& best, int a, const AxisBins& ab, const uint3
 // then an in-place partition. O(n) per node, no per-node allocation beyond the histograms.
 class BinnedPointBuilder {
  public:
+  template <class B>
+  friend void build_range(B&, const GreedyOptions&, const CostModel&, size_t, size_t, const Bounds&, int,
+                          std::vector<KdNode>&);
+
   BinnedPointBuilder(const std::vector<Vec3>& pts, const CostModel& cm, const GreedyOptions& opt)
       : p_(pts), cm_(cm), opt_(opt) {}
 
@@ -230,28 +259,18 @@ class BinnedPointBuilder {
     return best.best;
   }
 
-  void build(size_t b, size_t e, const Bounds& box, int depth, std::vector<KdNode>& nodes) {
-    size_t n = e - b;
-    if (stop_here(opt_, cm_, n, depth)) {
-      nodes.push_back(make_leaf(b, n));
-      return;
-    }
-    SplitChoice s = best_split(b, e, box);
-    if (!split_pays(opt_, cm_, s, n)) {
-      nodes.push_back(make_leaf(b, n));
-      return;
-    }
-    int a = s.axis;
-    float pos = s.pos;
+  // In-place partition of [b, e) at the split; returns the first right index.
+  size_t partition(size_t b, size_t e, const SplitChoice& s) {
+    const int a = s.axis;
+    const float pos = s.pos;
     Entry* mid = std::partition(e_.data() + b, e_.data() + e, [&](const Entry& x) { return x.p[a] < pos; });
     size_t m = size_t(mid - e_.data());
     NKD_CHECK(m - b == s.nl) << "binned partition mismatch";
-    size_t self = nodes.size();
-    nodes.push_back(make_inner(a, pos));
-    Bounds lb = box.left_of(a, pos), rb = box.right_of(a, pos);
-    build_children(
-        n > kForkMin, TreeOut{nodes, nullptr}, self, [&](TreeOut o) { build(b, m, lb, depth + 1, o.nodes); },
-        [&](TreeOut o) { build(m, e, rb, depth + 1, o.nodes); });
+    return m;
+  }
+
+  void build(size_t b, size_t e, const Bounds& box, int depth, std::vector<KdNode>& nodes) {
+    build_range(*this, opt_, cm_, b, e, box, depth, nodes);
   }
 
   const std::vector<Vec3>& p_;
@@ -266,6 +285,10 @@ class BinnedPointBuilder {
 // per id, which stays in cache far better than the points themselves.
 class PresortedPointBuilder {
  public:
+  template <class B>
+  friend void build_range(B&, const GreedyOptions&, const CostModel&, size_t, size_t, const Bounds&, int,
+                          std::vector<KdNode>&);
+
   PresortedPointBuilder(const std::vector<Vec3>& pts, const CostModel& cm, const GreedyOptions& opt)
       : p_(pts), cm_(cm), opt_(opt) {}
 
@@ -324,20 +347,10 @@ class PresortedPointBuilder {
     return best.best;
   }
 
-  void build(size_t b, size_t e, const Bounds& box, int depth, std::vector<KdNode>& nodes) {
-    size_t n = e - b;
-    if (stop_here(opt_, cm_, n, depth)) {
-      nodes.push_back(make_leaf(b, n));
-      return;
-    }
-    SplitChoice s = best_split(b, e, box);
-    if (!split_pays(opt_, cm_, s, n)) {
-      nodes.push_back(make_leaf(b, n));
-      return;
-    }
-    // The split axis' order is already partitioned (a prefix of nl entries); flag its ids, then
-    // stable-partition the two other orders by the flags.
-    size_t m = b + s.nl;
+  // The split axis' order is already partitioned (a prefix of nl entries); flag its ids, then
+  // stable-partition the two other orders by the flags. Returns the first right index.
+  size_t partition(size_t b, size_t e, const SplitChoice& s) {
+    size_t n = e - b, m = b + s.nl;
     const Entry* so = order_[s.axis].data();
     for (size_t i = b; i < e; ++i) left_[so[i].id] = i < m;
     parallel_for(3, n > kForkMin ? 1 : 3, [&](size_t a0, size_t a1) {
@@ -356,12 +369,11 @@ class PresortedPointBuilder {
         std::copy(tmp + b, tmp + e, o + b);
       }
     });
-    size_t self = nodes.size();
-    nodes.push_back(make_inner(s.axis, s.pos));
-    Bounds lb = box.left_of(s.axis, s.pos), rb = box.right_of(s.axis, s.pos);
-    build_children(
-        n > kForkMin, TreeOut{nodes, nullptr}, self, [&](TreeOut o) { build(b, m, lb, depth + 1, o.nodes); },
-        [&](TreeOut o) { build(m, e, rb, depth + 1, o.nodes); });
+    return m;
+  }
+
+  void build(size_t b, size_t e, const Bounds& box, int depth, std::vector<KdNode>& nodes) {
+    build_range(*this, opt_, cm_, b, e, box, depth, nodes);
   }
 
   const std::vector<Vec3>& p_;
