@@ -129,7 +129,10 @@ int main(int argc, char** argv) {
       req.builder = neural ? "neural" : "greedy";
       BuildReport hyb = run_build(scene, req, neural);
       req.builder = "full";
-      BuildReport full = run_build(scene, req);
+      req.depth = -1;  // the greedy builder on all points, to full depth
+      BuildRequest full_req = req;
+      req.depth = depth;
+      BuildReport full = run_build(scene, full_req);
       std::vector<Vec3> pts = sample_surface_area_weighted(scene.mesh, n_points, req.seed);  // the same points
       Bounds world = bounds_of(pts);
       float diag = glm::length(world.extent());

@@ -50,6 +50,45 @@ PointIndex::PointIndex(const KdTree& tree, const std::vector<Vec3>& points) : tr
                             std::to_string(points.size()));
     pts_[i] = points[ids_[i]];
   }
+  // The search tree: the same tree with every subtree of at most kBucket points collapsed into one
+  // leaf over its (contiguous, pre-order) range. A handful of distance tests is cheaper than
+  // descending the last levels of a VVH tree, whose leaves hold about one point each. The answers
+  // are the same; locate() keeps the tree's own leaves.
+  const std::vector<KdNode>& in = tree.nodes;
+  // Per node: points below it and the [lo, hi) range of their references (empty subtrees ignored).
+  std::vector<uint32_t> size(in.size(), 0), lo(in.size(), UINT32_MAX), hi(in.size(), 0);
+  for (size_t i = in.size(); i-- > 0;) {
+    if (in[i].is_leaf()) {
+      size[i] = in[i].count();
+      if (size[i]) lo[i] = in[i].first(), hi[i] = in[i].first() + in[i].count();
+    } else {
+      uint32_t l = uint32_t(i + 1), r = in[i].right();
+      size[i] = size[l] + size[r];
+      lo[i] = std::min(lo[l], lo[r]);
+      hi[i] = std::max(hi[l], hi[r]);
+    }
+  }
+  search_.reserve(in.size());
+  std::vector<std::pair<uint32_t, uint32_t>> stack = {{0u, UINT32_MAX}};  // (node, parent in search_)
+  while (!stack.empty()) {
+    auto [i, parent] = stack.back();
+    stack.pop_back();
+    if (parent != UINT32_MAX) search_[parent].a = uint32_t(search_.size());  // the right child lands here
+    // Collapse only where the references are one contiguous range (every builder here writes
+    // leaves in pre-order, so they are; a tree from elsewhere keeps its nodes).
+    bool contiguous = size[i] == 0 || hi[i] - lo[i] == size[i];
+    if (in[i].is_leaf() || (size[i] <= kBucket && contiguous)) {
+      KdNode leaf;
+      leaf.a = size[i] ? lo[i] : 0;
+      leaf.b = size[i];
+      search_.push_back(leaf);
+      continue;
+    }
+    uint32_t self = uint32_t(search_.size());
+    search_.push_back(in[i]);
+    stack.push_back({in[i].right(), self});  // visited after the whole left subtree
+    stack.push_back({i + 1, UINT32_MAX});
+  }
 }
 
 uint32_t PointIndex::locate(const Vec3& q) const {
@@ -110,7 +149,7 @@ size_t PointIndex::knn(const Vec3& q, int k, Neighbor* out) const {
   if (k < 1 || k > kMaxK) throw InvalidArgument("knn: k = " + std::to_string(k) + " outside [1, 64]");
   if (k == 1) {
     if (pts_.empty()) return 0;
-    NearestOne s{tree_.nodes.data(), pts_.data(), ids_.data(), q};
+    NearestOne s{search_.data(), pts_.data(), ids_.data(), q};
     s.search(0, 0.0f);
     out[0] = {s.best, s.best_id};
     return 1;
@@ -128,7 +167,7 @@ size_t PointIndex::knn(const Vec3& q, int k, Neighbor* out) const {
 // leaf(d2, id) sees every point of every visited leaf.
 template <class Bound, class Leaf>
 void PointIndex::traverse(const Vec3& q, Bound&& bound, Leaf&& leaf) const {
-  const KdNode* nodes = tree_.nodes.data();
+  const KdNode* nodes = search_.data();
   struct Item {
     uint32_t node;
     float rd;
