@@ -78,7 +78,7 @@ BuildReport build_impl(const Scene* scene_ptr, std::vector<Vec3> points, double 
   BuildReport rep;
   rep.request = req;
   int depth = req.depth >= 0 ? req.depth : (req.builder == "oracle" ? 4 : (req.task == Task::kNn ? 5 : 6));
-  rep.request.depth = depth;
+  rep.request.depth = req.builder == "full" ? req.depth : depth;  // full: -1 = no depth limit
   if (req.samples == 0) throw InvalidArgument("build: --samples must be positive");
   if (req.task == Task::kNn && points.empty()) throw InvalidArgument("build: no points");
 

@@ -8,7 +8,10 @@ namespace nkd {
 NeuralChoice choose_neural(Task task, size_t primitives, int model_depth, int depth_override) {
   NeuralChoice c;
   const bool nn = task == Task::kNn;
-  const int cap = nn ? 5 : 6;  // Fig. 3: deeper trees are not represented by 2048 samples
+  // docs/results/depth_study.md (Fig. 3 on the shared scenes): greedy tops from 2048 samples stay
+  // within 0.1 % of the all-points VVH cost to depth 5 (+1.9 % at 6); for SAH over triangles
+  // within 5 % to depth 4 (+9.9 % at 5, +13.7 % at 6), shallower than the paper's depth 6.
+  const int cap = nn ? 5 : 4;
   if (depth_override >= 0) {
     c.depth = std::min(depth_override, model_depth);
     c.reason = "--depth " + std::to_string(depth_override) + (depth_override > model_depth ? " (capped at the model's depth " + std::to_string(model_depth) + ")" : "");
@@ -24,7 +27,8 @@ NeuralChoice choose_neural(Task task, size_t primitives, int model_depth, int de
   }
   c.depth = std::min(model_depth, cap);
   c.reason = "depth " + std::to_string(c.depth) + " for " + std::to_string(primitives) + " primitives (" +
-             (nn ? "VVH" : "SAH") + ": 2048 samples represent trees to depth " + std::to_string(cap) + ")";
+             (nn ? "VVH" : "SAH") + ": 2048 samples represent trees to depth " + std::to_string(cap) +
+             " within " + (nn ? "0.1" : "5") + " %, docs/results/depth_study.md)";
   return c;
 }
 

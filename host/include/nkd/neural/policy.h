@@ -14,9 +14,10 @@ struct NeuralChoice {
 };
 
 /// Policy from the primitive count and task. `depth_override` >= 0 forces the depth (and a
-/// neural top). Thresholds: the paper's Fig. 3 (samples of 2048 represent VVH trees to depth 5,
-/// SAH trees to depth 6) and its note that small populations do not pay (§6.1); see
-/// docs/results for the measurements on this machine.
+/// neural top). Depth caps from docs/results/depth_study.md (2048 samples represent VVH trees to
+/// depth 5 and SAH trees over triangles to depth 4 on the shared scenes); the small-scene
+/// thresholds (100K points, 50K triangles) follow the paper's note that small populations do not
+/// pay (§6.1) and are not yet measured here.
 NeuralChoice choose_neural(Task task, size_t primitives, int model_depth, int depth_override);
 
 }  // namespace nkd
