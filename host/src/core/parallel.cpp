@@ -62,7 +62,13 @@ void parallel_for(size_t n, size_t grain, const std::function<void(size_t, size_
 
 void fork_join(bool fork, const std::function<void()>& a, const std::function<void()>& b) {
   // Take a thread slot only if one is free; otherwise run both inline (same result either way).
+  // Whichever branch finishes first gives the slot back at once, so the other branch's subtrees
+  // can fork while it waits (the join no longer idles a slot).
   if (fork && g_busy.fetch_add(1) + 1 < thread_count()) {
+    std::atomic<bool> one_done{false};
+    auto finish_one = [&] {
+      if (!one_done.exchange(true)) g_busy.fetch_sub(1);
+    };
     std::exception_ptr err;
     std::thread t([&] {
       try {
@@ -70,16 +76,17 @@ void fork_join(bool fork, const std::function<void()>& a, const std::function<vo
       } catch (...) {
         err = std::current_exception();
       }
+      finish_one();
     });
     try {
       a();
     } catch (...) {
+      finish_one();
       t.join();
-      g_busy.fetch_sub(1);
       throw;
     }
+    finish_one();
     t.join();
-    g_busy.fetch_sub(1);
     if (err) std::rethrow_exception(err);
     return;
   }

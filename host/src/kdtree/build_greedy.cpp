@@ -153,18 +153,28 @@ void build_range(Builder& self, const GreedyOptions& opt, const CostModel& cm, s
 // bin(x) = #{j : s_j <= x}, exact against the float boundaries. Boundaries are computed on demand.
 struct AxisBins {
   double l = 0, step = 0, scale = 0;
-  size_t k = 0;  // boundaries: bins - 1, or 0 for a flat axis
+  double slack = 1;  // in bin units: how far float rounding can move a boundary or a coordinate
+  size_t k = 0;      // boundaries: bins - 1, or 0 for a flat axis
   AxisBins(const Bounds& box, int a, int bins) : l(box.lo[a]) {
     double e = double(box.hi[a]) - l;
     if (!(e > 0)) return;
     step = e / bins;
     scale = bins / e;
     k = size_t(bins - 1);
+    // Two float ulps of the largest magnitude in the box, in bins (a deep node far from the
+    // origin can have bins narrower than an ulp: then every lookup takes the exact path).
+    slack = (std::abs(l) + e) * 0x1.0p-22 * scale + 1e-9;
   }
   float bound(size_t j) const { return float(l + step * double(j)); }
   size_t bin_of(float x) const {
-    // Estimate, then correct against the float boundaries so the count is exact.
-    long g = std::clamp(long((double(x) - l) * scale), 0l, long(k));
+    const double t = (double(x) - l) * scale;
+    // Clearly inside an inner bin: no boundary can round across x, so the estimate is exact.
+    if (t >= slack && t < double(k) - slack) {
+      double f = t - std::floor(t);
+      if (f >= slack && f <= 1 - slack) return size_t(t);
+    }
+    // Otherwise correct the estimate against the float boundaries so the count is exact.
+    long g = std::clamp(long(t), 0l, long(k));
     while (g > 0 && bound(size_t(g)) > x) --g;
     while (size_t(g) < k && bound(size_t(g) + 1) <= x) ++g;
     return size_t(g);
