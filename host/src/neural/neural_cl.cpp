@@ -250,6 +250,15 @@ void NeuralCl::level_forward(int k, bool fixed, bool greedy) {
       size_t li = 0;
       L.act.reserve(m.layers.size());  // x points into these vectors: no reallocation
       L.point_act.reserve(m.layers.size());
+      // Layer li over n rows of `in`: appends its output to `outs` and returns it.
+      auto dense = [&](size_t li_, const Buffer& in, size_t n, std::vector<Buffer>& outs) -> const Buffer& {
+        const EncoderLayer& El = m.layers[li_];
+        outs.push_back(m.reals(ctx_, n * size_t(El.out)));
+        cl_kernel kd = ctx_.kernel("encoder_forward.cl", "dense_forward", m.opts);
+        args(kd, u32(El.in), u32(El.out), u32(El.relu), in, m.w[size_t(k)][li_], m.b[size_t(k)][li_], outs.back());
+        ctx_.run(kd, n * size_t(El.out));
+        return outs.back();
+      };
       if (cfg_.encoder.arch == "paper") {
         const size_t P = B * 3 * L.S;
         L.point_rows = m.reals(ctx_, P);
@@ -257,14 +266,7 @@ void NeuralCl::level_forward(int k, bool fixed, bool greedy) {
         args(kp, u32(L.N), u32(M), u32(L.S), m.points, L.list, L.first, L.count, L.tight, L.point_rows);
         ctx_.run(kp, rows);
         x = &L.point_rows;
-        for (; li < m.layers.size() && m.layers[li].per_point; ++li) {
-          const EncoderLayer& El = m.layers[li];
-          L.point_act.push_back(m.reals(ctx_, P * size_t(El.out)));
-          cl_kernel kd = ctx_.kernel("encoder_forward.cl", "dense_forward", m.opts);
-          args(kd, u32(El.in), u32(El.out), u32(El.relu), *x, m.w[size_t(k)][li], m.b[size_t(k)][li], L.point_act.back());
-          ctx_.run(kd, P * size_t(El.out));
-          x = &L.point_act.back();
-        }
+        for (; li < m.layers.size() && m.layers[li].per_point; ++li) x = &dense(li, *x, P, L.point_act);
         size_t Cw = size_t(cfg_.encoder.summary_width());
         L.pooled = m.reals(ctx_, rows * Cw);
         cl_kernel kpool = ctx_.kernel("encoder_forward.cl", "mean_pool_forward", m.opts);
@@ -279,14 +281,7 @@ void NeuralCl::level_forward(int k, bool fixed, bool greedy) {
         ctx_.run(ks, rows);
         x = &L.features;
       }
-      for (; li < m.layers.size(); ++li) {
-        const EncoderLayer& El = m.layers[li];
-        L.act.push_back(m.reals(ctx_, rows * size_t(El.out)));
-        cl_kernel kd = ctx_.kernel("encoder_forward.cl", "dense_forward", m.opts);
-        args(kd, u32(El.in), u32(El.out), u32(El.relu), *x, m.w[size_t(k)][li], m.b[size_t(k)][li], L.act.back());
-        ctx_.run(kd, rows * size_t(El.out));
-        x = &L.act.back();
-      }
+      for (; li < m.layers.size(); ++li) x = &dense(li, *x, rows, L.act);
       cl_kernel ko = ctx_.kernel("encoder_forward.cl", "encoder_output_forward", m.opts);
       args(ko, *x, L.lambda_local);
       ctx_.run(ko, rows);
