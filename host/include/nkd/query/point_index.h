@@ -55,7 +55,7 @@ class PointIndex {
   template <class Visit>
   void radius_visit(const Vec3& q, float r2, Visit&& visit) const;
 
-  static constexpr uint32_t kBucket = 6;  // search-tree leaves hold up to this many points
+  static constexpr uint32_t kBucket = 16;  // search-tree leaves hold up to this many points (measured 6-24)
   KdTree tree_;               // leaf ranges index pts_/ids_ directly
   std::vector<KdNode> search_;  // tree_ with small subtrees collapsed into leaves (knn, radius)
   std::vector<Vec3> pts_;     // points in leaf order
