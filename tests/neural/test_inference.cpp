@@ -15,13 +15,7 @@
 using namespace nkd;
 
 namespace {
-cl::Context* device() {
-  try {
-    return &cl::Context::shared();
-  } catch (const std::exception&) {
-    return nullptr;
-  }
-}
+cl::Context* device() { return test::opencl_device(); }
 
 NeuralConfig cfg(bool leaf_option) {
   NeuralConfig c;

@@ -19,13 +19,7 @@ using namespace nkd;
 
 namespace {
 
-cl::Context* device() {
-  try {
-    return &cl::Context::shared();
-  } catch (const std::exception& e) {
-    return nullptr;
-  }
-}
+cl::Context* device() { return test::opencl_device(); }
 
 #define NKD_REQUIRE_DEVICE(need_fp64)                                              \
   cl::Context* ctx = device();                                                     \

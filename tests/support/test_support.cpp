@@ -58,6 +58,14 @@ Mesh random_triangles(size_t n, uint64_t seed, float size) {
 
 std::string scenes_dir() { return shared_scenes_dir(); }
 
+cl::Context* opencl_device() {
+  try {
+    return &cl::Context::shared();
+  } catch (const std::exception&) {
+    return nullptr;
+  }
+}
+
 std::vector<double> encoder_test_params(const EncoderConfig& c, uint64_t seed, double last_scale, double bias_scale) {
   std::mt19937_64 rng(seed);
   std::vector<double> p(c.parameter_count());

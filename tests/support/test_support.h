@@ -7,6 +7,7 @@
 #include <cstdint>
 #include <string>
 
+#include "nkd/cl/context.h"
 #include "nkd/neural/config.h"
 #include <vector>
 
@@ -23,6 +24,9 @@ Mesh random_triangles(size_t n, uint64_t seed, float size = 0.1f);
 
 /// Folder of ../shared/scenes (NKD_SCENES overrides); empty when absent.
 std::string scenes_dir();
+
+/// The shared OpenCL context, or null when no device is available (tests then skip).
+cl::Context* opencl_device();
 
 /// Encoder parameters for gradient tests: He-uniform weights (the last layer scaled by
 /// last_scale) and small non-zero biases, so that no ReLU input sits exactly at its kink.

@@ -49,13 +49,7 @@ Fixture& fixture() {
   return f;
 }
 
-cl::Context* device() {
-  try {
-    return &cl::Context::shared();
-  } catch (const std::exception&) {
-    return nullptr;
-  }
-}
+cl::Context* device() { return test::opencl_device(); }
 
 TrainOptions quiet(int steps) {
   TrainOptions o;

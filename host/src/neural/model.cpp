@@ -171,16 +171,10 @@ KdTree infer_top_tree(NeuralCl& net, const std::vector<Vec3>& samples, const Bou
         // Greedy (or a shallower tree than trained): the axis whose inferred offset has the lowest
         // one-level cost (Eq. 4 with leaf children); a leaf when that does not pay and leaves are allowed.
         const LevelArrays& C = lv[size_t(k) + 1];
-        auto measure = [&](const double* b) {
-          double e0 = std::max(0.0, b[3] - b[0]), e1 = std::max(0.0, b[4] - b[1]), e2 = std::max(0.0, b[5] - b[2]);
-          if (cp.kind == CostKind::kSah) return 2 * (e0 * e1 + e1 * e2 + e2 * e0);
-          double r2 = 2 * cp.radius;
-          return (e0 + r2) * (e1 + r2) * (e2 + r2);
-        };
-        double mp = measure(&L.box[n * 6]), best = std::numeric_limits<double>::infinity();
+        double mp = box_measure(cp, &L.box[n * 6]), best = std::numeric_limits<double>::infinity();
         for (int a = 0; a < 3; ++a) {
           size_t cl = child_index(n, a, 0), cr = cl + 1;
-          double wl = mp > 1e-12 ? measure(&C.box[cl * 6]) / mp : 1.0, wr = mp > 1e-12 ? measure(&C.box[cr * 6]) / mp : 1.0;
+          double wl = mp > 1e-12 ? box_measure(cp, &C.box[cl * 6]) / mp : 1.0, wr = mp > 1e-12 ? box_measure(cp, &C.box[cr * 6]) / mp : 1.0;
           double c = ct + ci * (wl * C.count[cl] + wr * C.count[cr]);
           if (c < best) best = c, axis = a;
         }

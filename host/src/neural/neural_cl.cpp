@@ -419,12 +419,6 @@ std::vector<std::vector<GreedyNode>> NeuralCl::infer_greedy(const Cloud& cloud, 
   std::vector<uint32_t> count = {uint32_t(M)}, first = {0}, list(M);
   for (size_t i = 0; i < M; ++i) list[i] = uint32_t(i);
   std::vector<std::vector<GreedyNode>> out;
-  auto measure = [&](const double* b) {
-    double e0 = std::max(0.0, b[3] - b[0]), e1 = std::max(0.0, b[4] - b[1]), e2 = std::max(0.0, b[5] - b[2]);
-    if (cfg_.cost.kind == CostKind::kSah) return 2 * (e0 * e1 + e1 * e2 + e2 * e0);
-    double r2 = 2 * cfg_.cost.radius;
-    return (e0 + r2) * (e1 + r2) * (e2 + r2);
-  };
   for (int k = 0; k < depth; ++k) {
     const size_t N = count.size();
     Impl::Level& L = m.gin[size_t(k)];
@@ -453,11 +447,11 @@ std::vector<std::vector<GreedyNode>> NeuralCl::infer_greedy(const Cloud& cloud, 
     std::vector<uint32_t> ncount, nfirst, nlist;
     for (size_t n = 0; n < N; ++n) {
       if (count[n] == 0) continue;
-      double mp = measure(&box[n * 6]), best = std::numeric_limits<double>::infinity();
+      double mp = box_measure(cfg_.cost, &box[n * 6]), best = std::numeric_limits<double>::infinity();
       int axis = -1;
       for (int a = 0; a < 3; ++a) {
         size_t cl = child_index(n, a, 0), cr = cl + 1;
-        double wl = mp > 1e-12 ? measure(&cbox[cl * 6]) / mp : 1.0, wr = mp > 1e-12 ? measure(&cbox[cr * 6]) / mp : 1.0;
+        double wl = mp > 1e-12 ? box_measure(cfg_.cost, &cbox[cl * 6]) / mp : 1.0, wr = mp > 1e-12 ? box_measure(cfg_.cost, &cbox[cr * 6]) / mp : 1.0;
         double c = ct + ci * (wl * ccount[cl] + wr * ccount[cr]);
         if (c < best) best = c, axis = a;
       }

@@ -23,6 +23,16 @@ inline size_t level_nodes(int k) {
 inline size_t expanded_inner_nodes(int d) { return (level_nodes(d) - 1) / 5; }
 inline size_t child_index(size_t n, int axis, int side) { return 6 * n + 2 * size_t(axis) + size_t(side); }
 
+/// Measure (SAH surface area, VVH volume expanded by r) of a root-space box [lo xyz, hi xyz],
+/// as the kernels compute it (kernels/nkd_common.clh node_measure).
+inline double box_measure(const CostParams& c, const double* b) {
+  double e0 = b[3] - b[0] > 0 ? b[3] - b[0] : 0, e1 = b[4] - b[1] > 0 ? b[4] - b[1] : 0,
+         e2 = b[5] - b[2] > 0 ? b[5] - b[2] : 0;
+  if (c.kind == CostKind::kSah) return 2 * (e0 * e1 + e1 * e2 + e2 * e0);
+  double r2 = 2 * c.radius;
+  return (e0 + r2) * (e1 + r2) * (e2 + r2);
+}
+
 /// One dense layer of an encoder: y = act(x W + b), W [in, out] row-major at params[w], b at params[b].
 struct EncoderLayer {
   int in = 0, out = 0;
