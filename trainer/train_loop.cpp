@@ -11,6 +11,7 @@
 #include "nkd/core/error.h"
 #include "nkd/core/rng.h"
 #include "nkd/core/timer.h"
+#include "nkd/io/json_blob.h"
 #include "nkd/kdtree/build_greedy.h"
 #include "nkd/neural/model.h"
 
@@ -20,9 +21,6 @@ namespace {
 constexpr char kMagic[4] = {'N', 'K', 'D', 'C'};
 constexpr uint32_t kVersion = 1;
 
-void write_arrays(std::ofstream& f, const std::vector<std::vector<double>>& a) {
-  for (const auto& v : a) f.write(reinterpret_cast<const char*>(v.data()), std::streamsize(v.size() * 8));
-}
 
 std::string fmt_time(double s) {
   char b[32];
@@ -47,42 +45,18 @@ std::vector<size_t> batch_of(int step, size_t n, size_t B, uint64_t seed) {
 void save_checkpoint(const Checkpoint& c, const std::string& path) {
   nlohmann::json j = {{"step", c.step}, {"seed", c.seed}, {"config", c.config_json}, {"loss", c.loss},
                       {"levels", c.params.size()}, {"parameters", c.params.empty() ? 0 : c.params[0].size()}};
-  std::string text = j.dump();
-  std::string tmp = path + ".tmp";
-  {
-    std::ofstream f(tmp, std::ios::binary);
-    if (!f) throw InputError(path, "cannot open checkpoint for writing");
-    uint32_t len = uint32_t(text.size());
-    f.write(kMagic, 4);
-    f.write(reinterpret_cast<const char*>(&kVersion), 4);
-    f.write(reinterpret_cast<const char*>(&len), 4);
-    f.write(text.data(), std::streamsize(text.size()));
-    write_arrays(f, c.params);
-    write_arrays(f, c.m);
-    write_arrays(f, c.v);
-    if (!f) throw InputError(path, "checkpoint write failed");
-  }
-  std::rename(tmp.c_str(), path.c_str());  // never leave a half-written checkpoint behind
+  std::vector<const std::vector<double>*> arrays;
+  for (const auto* group : {&c.params, &c.m, &c.v})
+    for (const auto& v : *group) arrays.push_back(&v);
+  write_json_blob(path, kMagic, kVersion, j.dump(), arrays);
 }
 
 Checkpoint load_checkpoint(const std::string& path) {
-  std::ifstream f(path, std::ios::binary | std::ios::ate);
-  if (!f) throw InputError(path, "cannot open checkpoint");
-  uint64_t size = uint64_t(f.tellg());
-  f.seekg(0);
-  char magic[4];
-  uint32_t version = 0, len = 0;
-  if (size < 12 || !f.read(magic, 4) || std::memcmp(magic, kMagic, 4) != 0) throw InputError(path, "not an nkd checkpoint (bad magic)");
-  f.read(reinterpret_cast<char*>(&version), 4);
-  f.read(reinterpret_cast<char*>(&len), 4);
-  if (version != kVersion) throw InputError(path, "checkpoint version " + std::to_string(version) + " not supported");
-  if (12 + uint64_t(len) > size) throw InputError(path, "truncated checkpoint header");
-  std::string text(len, '\0');
-  f.read(text.data(), len);
+  JsonBlob blob = read_json_blob(path, kMagic, kVersion, "checkpoint");
   Checkpoint c;
   size_t levels = 0, P = 0;
   try {
-    auto j = nlohmann::json::parse(text);
+    auto j = nlohmann::json::parse(blob.json);
     c.step = j.at("step");
     c.seed = j.at("seed");
     c.config_json = j.at("config");
@@ -92,12 +66,15 @@ Checkpoint load_checkpoint(const std::string& path) {
   } catch (const std::exception& e) {
     throw InputError(path, std::string("malformed checkpoint header: ") + e.what());
   }
-  if (size != 12 + uint64_t(len) + 3 * uint64_t(levels) * P * 8) throw InputError(path, "checkpoint size does not match its header");
+  if (blob.data.size() != 3 * levels * P) throw InputError(path, "checkpoint size does not match its header");
+  size_t at = 0;
   for (auto* a : {&c.params, &c.m, &c.v}) {
     a->assign(levels, std::vector<double>(P));
-    for (auto& v : *a) f.read(reinterpret_cast<char*>(v.data()), std::streamsize(P * 8));
+    for (auto& v : *a) {
+      std::copy(blob.data.begin() + long(at), blob.data.begin() + long(at + P), v.begin());
+      at += P;
+    }
   }
-  if (!f) throw InputError(path, "checkpoint read failed");
   for (const auto& v : c.params)
     for (double x : v)
       if (!std::isfinite(x)) throw InputError(path, "non-finite parameter in checkpoint");

@@ -26,15 +26,6 @@ def adam_step(p, g, m, v, t, lr, beta1=0.9, beta2=0.999, eps=1e-7):
     return p, m, v
 
 
-def node_measure(box, kind, radius):
-    """SAH surface area (kind 0) or VVH expanded volume (kind 1) of boxes [..., 6]."""
-    e = np.maximum(box[..., 3:] - box[..., :3], 0)
-    if kind == 0:
-        return 2 * (e[..., 0] * e[..., 1] + e[..., 1] * e[..., 2] + e[..., 2] * e[..., 0])
-    e = e + 2 * radius
-    return e[..., 0] * e[..., 1] * e[..., 2]
-
-
 def knn_brute_force(points, queries, k):
     """(indices, squared distances) ordered by (distance, index), float32 distances as nkd computes them."""
     p = points.astype(np.float32)

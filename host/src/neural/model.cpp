@@ -11,11 +11,12 @@
 #include "nkd/core/error.h"
 #include "nkd/core/timer.h"
 #include "nkd/geometry/sampling.h"
+#include "nkd/io/json_blob.h"
 
 namespace nkd {
 
 namespace {
-constexpr char kMagic[4] = {'N', 'K', 'D', 'M'};
+constexpr char kMagic[4] = {'N', 'K', 'D', 'M'};  // .nkdm, in a json_blob container
 constexpr uint32_t kVersion = 1;
 }  // namespace
 
@@ -41,37 +42,17 @@ void save_model(const NeuralModel& m, const std::string& path) {
   j["config"] = nlohmann::json::parse(neural_config_to_json(m.config));
   j["task"] = m.task;
   j["metadata"] = nlohmann::json::parse(m.metadata);
-  std::string text = j.dump();
-  std::ofstream f(path, std::ios::binary);
-  if (!f) throw InputError(path, "cannot open for writing");
-  uint32_t len = uint32_t(text.size());
-  f.write(kMagic, 4);
-  f.write(reinterpret_cast<const char*>(&kVersion), 4);
-  f.write(reinterpret_cast<const char*>(&len), 4);
-  f.write(text.data(), std::streamsize(text.size()));
-  for (const auto& p : m.params) f.write(reinterpret_cast<const char*>(p.data()), std::streamsize(p.size() * 8));
-  if (!f) throw InputError(path, "write failed");
+  std::vector<const std::vector<double>*> arrays;
+  for (const auto& p : m.params) arrays.push_back(&p);
+  write_json_blob(path, kMagic, kVersion, j.dump(), arrays);
 }
 
 NeuralModel load_model(const std::string& path, const std::string& expect_task) {
-  std::ifstream f(path, std::ios::binary | std::ios::ate);
-  if (!f) throw InputError(path, "cannot open model file");
-  uint64_t size = uint64_t(f.tellg());
-  f.seekg(0);
-  char magic[4];
-  uint32_t version = 0, len = 0;
-  if (size < 12 || !f.read(magic, 4) || std::memcmp(magic, kMagic, 4) != 0) throw InputError(path, "not an nkd model (bad magic)");
-  f.read(reinterpret_cast<char*>(&version), 4);
-  f.read(reinterpret_cast<char*>(&len), 4);
-  if (version != kVersion)
-    throw InputError(path, "model version " + std::to_string(version) + " not supported (expected " + std::to_string(kVersion) + ")");
-  if (12 + uint64_t(len) > size) throw InputError(path, "truncated header");
-  std::string text(len, '\0');
-  f.read(text.data(), len);
+  JsonBlob blob = read_json_blob(path, kMagic, kVersion, "model");
   NeuralModel m;
   nlohmann::json j;
   try {
-    j = nlohmann::json::parse(text);
+    j = nlohmann::json::parse(blob.json);
     m.task = j.at("task").get<std::string>();
     m.metadata = j.value("metadata", nlohmann::json::object()).dump();
   } catch (const std::exception& e) {
@@ -82,17 +63,16 @@ NeuralModel load_model(const std::string& path, const std::string& expect_task) 
   if (!expect_task.empty() && m.task != expect_task)
     throw InputError(path, "model is for task " + m.task + ", not " + expect_task);
   size_t P = m.config.encoder.parameter_count(), D = size_t(m.config.depth);
-  uint64_t need = 12 + uint64_t(len) + uint64_t(P) * D * 8;
-  if (size != need)
+  if (blob.data.size() != P * D)
     throw InputError(path, "size mismatch: the config needs " + std::to_string(D) + " x " + std::to_string(P) +
-                               " parameters (" + std::to_string(need) + " bytes), the file has " + std::to_string(size));
+                               " parameters, the file has " + std::to_string(blob.data.size()));
   m.params.assign(D, std::vector<double>(P));
-  for (auto& p : m.params) f.read(reinterpret_cast<char*>(p.data()), std::streamsize(P * 8));
-  if (!f) throw InputError(path, "read failed");
-  for (size_t k = 0; k < D; ++k)
+  for (size_t k = 0; k < D; ++k) {
+    std::copy(blob.data.begin() + long(k * P), blob.data.begin() + long((k + 1) * P), m.params[k].begin());
     for (size_t i = 0; i < P; ++i)
       if (!std::isfinite(m.params[k][i]))
         throw InputError(path, "non-finite parameter at level " + std::to_string(k) + " index " + std::to_string(i));
+  }
   return m;
 }
 
