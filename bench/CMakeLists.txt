@@ -10,3 +10,9 @@ if(NKD_WITH_FLANN)
   target_link_libraries(nkd_bench_nn PRIVATE nkd_core flann::flann_cpp nanoflann::nanoflann nlohmann_json::nlohmann_json
                         nkd_warnings)
 endif()
+
+if(TARGET nkd_rt)
+  add_executable(nkd_bench_rt bench_rt.cpp)
+  target_include_directories(nkd_bench_rt PRIVATE ${PROJECT_SOURCE_DIR}/host/cli)
+  target_link_libraries(nkd_bench_rt PRIVATE nkd_rt nlohmann_json::nlohmann_json nkd_warnings)
+endif()

@@ -1,5 +1,7 @@
 # SPDX-License-Identifier: MIT
 file(GLOB_RECURSE NKD_CORE_SOURCES CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/src/*.cpp)
+# Ray tracing (BVH, Embree, path tracer) is its own library: it needs Embree.
+list(FILTER NKD_CORE_SOURCES EXCLUDE REGEX "/src/(bvh|render)/")
 file(GLOB NKD_KERNEL_FILES CONFIGURE_DEPENDS ${PROJECT_SOURCE_DIR}/kernels/*.cl ${PROJECT_SOURCE_DIR}/kernels/*.clh)
 nkd_embed_kernels(${CMAKE_CURRENT_BINARY_DIR}/nkd_kernel_sources.cpp ${NKD_KERNEL_FILES})
 add_library(nkd_core STATIC ${NKD_CORE_SOURCES} ${CMAKE_CURRENT_BINARY_DIR}/nkd_kernel_sources.cpp)
@@ -11,8 +13,20 @@ target_link_libraries(nkd_core PUBLIC glm::glm Threads::Threads OpenCL::OpenCL O
 target_include_directories(nkd_core SYSTEM PRIVATE /usr/include/stb)
 target_compile_definitions(nkd_core PRIVATE NKD_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
 
-add_executable(nkd cli/nkd_main.cpp)
+if(NKD_WITH_EMBREE)
+  file(GLOB NKD_RT_SOURCES CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/src/bvh/*.cpp ${CMAKE_CURRENT_SOURCE_DIR}/src/render/*.cpp)
+  add_library(nkd_rt STATIC ${NKD_RT_SOURCES})
+  add_library(nkd::rt ALIAS nkd_rt)
+  target_link_libraries(nkd_rt PUBLIC nkd_core PRIVATE embree nkd_warnings)
+  target_include_directories(nkd_rt SYSTEM PRIVATE /usr/include/stb)
+endif()
+
+add_executable(nkd cli/nkd_main.cpp $<$<BOOL:${NKD_WITH_EMBREE}>:cli/nkd_rt.cpp>)
 target_link_libraries(nkd PRIVATE nkd_core nlohmann_json::nlohmann_json nkd_warnings)
+if(NKD_WITH_EMBREE)
+  target_link_libraries(nkd PRIVATE nkd_rt)
+  target_compile_definitions(nkd PRIVATE NKD_WITH_EMBREE=1)
+endif()
 target_compile_definitions(nkd PRIVATE NKD_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
 
 # CPU reference of every kernel (plain loops, double), used by the tests and the trainer's checks.

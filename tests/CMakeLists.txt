@@ -34,3 +34,6 @@ endif()
 # The Python bindings (pyopencl + numpy) as one ctest entry; skipped (77) without their venv.
 add_test(NAME python_bindings COMMAND ${PROJECT_SOURCE_DIR}/scripts/python_tests.sh ${PROJECT_BINARY_DIR})
 set_tests_properties(python_bindings PROPERTIES LABELS python SKIP_RETURN_CODE 77 TIMEOUT 600)
+if(TARGET nkd_rt)
+  nkd_test_suite(bvh cpu nkd_rt)
+endif()

@@ -1,6 +1,6 @@
 // SPDX-License-Identifier: MIT
-// nkd: the command line. Subcommands: info, build, query (render and trace come with the
-// ray-tracing application). Every figure printed is also available as JSON on stdout with --json.
+// nkd: the command line. Subcommands: info, build, query, and with Embree render and trace
+// (nkd_rt.cpp). Every figure printed is also available as JSON on stdout with --json.
 #include <cmath>
 #include <cstdio>
 #include <fstream>
@@ -9,6 +9,10 @@
 #include <nlohmann/json.hpp>
 
 #include "args.h"
+#include "neural_top.h"
+#ifdef NKD_WITH_EMBREE
+#include "nkd_rt.h"
+#endif
 #include "nkd/core/error.h"
 #include "nkd/core/parallel.h"
 #include "nkd/core/timer.h"
@@ -54,14 +58,11 @@ const char* kUsage =
     "queries concatenated, each query's ascending by (distance, index), int64 (total, 1); locate:\n"
     "populations int64 (Q, 1).\n";
 
-// models/<task default>.nkdm next to the working directory or the source tree.
-std::string default_model_path(Task task) {
-  std::string name = task == Task::kNn ? "models/nn_vvh_d5.nkdm" : "models/rt_sah_d6.nkdm";
-  for (const std::string& base : {std::string("."), std::string(NKD_SOURCE_DIR)}) {
-    std::ifstream f(base + "/" + name);
-    if (f) return base + "/" + name;
-  }
-  return name;
+void print_usage(FILE* f) {
+  std::fputs(kUsage, f);
+#ifdef NKD_WITH_EMBREE
+  std::fputs(cli::kRtUsage, f);
+#endif
 }
 
 json bounds_json(const Bounds& b) {
@@ -167,44 +168,16 @@ int cmd_build(int argc, char** argv) {
     scene = load_gltf(args.positional()[0]);
   }
   // The neural top: a trained model on the OpenCL device, depth by the policy unless --depth.
-  std::unique_ptr<cl::Context> cl_ctx;
-  std::unique_ptr<NeuralCl> net;
+  std::unique_ptr<cli::NeuralTop> neural;
   TopBuilder top;
-  json neural_info;
-  double ms_infer = 0;
   if (builder == "neural") {
-    std::string path = args.str("model", default_model_path(task));
-    Inference mode;
-    try {
-      mode = parse_inference(args.str("inference", "greedy"));
-    } catch (const InvalidArgument& e) {
-      throw cli::UsageError(e.what());
-    }
-    NeuralModel model = load_model(path, to_string(task));
-    if (model.config.cost.kind != req.cost.kind)
-      throw InputError(path, std::string("model trained for ") + to_string(model.config.cost.kind) + ", build asks " +
-                                 to_string(req.cost.kind));
     size_t prims = task == Task::kNn ? req.nn_points : scene.mesh.triangle_count();
-    NeuralChoice choice = choose_neural(task, prims, model.config.depth, req.depth);
-    req.depth = choice.depth;
-    neural_info = {{"model", path}, {"inference", args.str("inference", "greedy")}, {"used", choice.neural},
-                   {"depth", choice.depth}, {"reason", choice.reason}};
-    if (!args.flag("json")) std::printf("neural top        %s: %s\n", choice.neural ? "yes" : "no", choice.reason.c_str());
-    if (choice.neural) {
-      cl_ctx = std::make_unique<cl::Context>(args.str("device", ""));
-      net = std::make_unique<NeuralCl>(*cl_ctx, model.config);
-      net->set_params(model.params);
-      top = neural_top_builder(*net, mode, &ms_infer);
-      neural_info["device"] = cl_ctx->info().name;
-      neural_info["ms_program_build"] = net->ms_setup;
-    } else {
-      BuildRequest g = req;
-      g.builder = "greedy";
-      top = top_builder(g);
-    }
+    neural = cli::make_neural_top(args, task, req.cost.kind, prims, req.depth, args.flag("json"));
+    req.depth = neural->choice.depth;
+    top = neural->top;
   }
   BuildReport r = from_points ? run_build_points(point_file, req, top) : run_build(scene, req, top);
-  if (cl_ctx && !cl_ctx->profile().empty()) cl_ctx->print_profile();
+  if (neural && neural->ctx && !neural->ctx->profile().empty()) neural->ctx->print_profile();
   if (args.has("out")) save_tree(r.tree, args.str("out", ""));
   if (args.has("dump-json")) {
     FILE* f = std::fopen(args.str("dump-json", "").c_str(), "w");
@@ -215,9 +188,9 @@ int cmd_build(int argc, char** argv) {
   }
   json j = report_json(r);
   j["scene"] = scene.path;
-  if (builder == "neural") {
-    neural_info["ms_inference"] = ms_infer;
-    j["neural"] = neural_info;
+  if (neural) {
+    neural->info["ms_inference"] = neural->ms_infer;
+    j["neural"] = neural->info;
   }
   if (args.flag("json")) {
     std::cout << j.dump(2) << "\n";
@@ -381,25 +354,30 @@ int cmd_query(int argc, char** argv) {
 int main(int argc, char** argv) {
   try {
     if (argc < 2) {
-      std::fputs(kUsage, stderr);
+      print_usage(stderr);
       return 2;
     }
     std::string cmd = argv[1];
     if (cmd == "help" || cmd == "--help" || cmd == "-h") {
-      std::fputs(kUsage, stdout);
+      print_usage(stdout);
       return 0;
     }
     for (int i = 2; i < argc; ++i)
       if (std::string(argv[i]) == "--help" || std::string(argv[i]) == "-h") {
-        std::fputs(kUsage, stdout);
+        print_usage(stdout);
         return 0;
       }
     if (cmd == "info") return cmd_info(argc, argv);
     if (cmd == "build") return cmd_build(argc, argv);
     if (cmd == "query") return cmd_query(argc, argv);
+#ifdef NKD_WITH_EMBREE
+    if (cmd == "render") return cli::cmd_render(argc, argv);
+    if (cmd == "trace") return cli::cmd_trace(argc, argv);
+#endif
     throw cli::UsageError("unknown command '" + cmd + "'");
   } catch (const cli::UsageError& e) {
-    std::fprintf(stderr, "nkd: error: %s\n%s", e.what(), kUsage);
+    std::fprintf(stderr, "nkd: error: %s\n", e.what());
+    print_usage(stderr);
     return 2;
   } catch (const InvalidArgument& e) {
     std::fprintf(stderr, "nkd: error: %s\n", e.what());

@@ -58,10 +58,26 @@ TEST(Npy, BadFilesGiveClearErrors) {
   test::write_text(d + "/short.npy", raw_npy("{'descr': '<f4', 'fortran_order': False, 'shape': (5, 3), }", 24));
   expect_error(d + "/short.npy", "size mismatch");
   test::write_text(d + "/empty.npy", raw_npy("{'descr': '<f4', 'fortran_order': False, 'shape': (0, 3), }", 0));
-  expect_error(d + "/empty.npy", "no points");
+  expect_error(d + "/empty.npy", "no rows");
   auto pts = test::random_points(10, 4);
   pts[3].y = NAN;
   pts[7].z = INFINITY;
   save_npy_points(d + "/nan.npy", pts);
-  expect_error(d + "/nan.npy", "2 rows with NaN/Inf coordinates (first at row 3)");
+  expect_error(d + "/nan.npy", "2 rows with NaN/Inf values (first at row 3)");
+}
+
+TEST(Npy, RayFilesHaveSixColumns) {
+  std::string d = test::temp_dir();
+  std::vector<float> rays = {0, 0, 0, 0, 0, 1, 1, 2, 3, 1, 0, 0};
+  save_npy_float32(d + "/rays.npy", rays, 2, 6);
+  EXPECT_EQ(load_npy_float32(d + "/rays.npy", 6), rays);
+  try {
+    load_npy_float32(d + "/rays.npy", 3);
+    FAIL() << "a (2, 6) file read as (N, 3)";
+  } catch (const InputError& e) {
+    EXPECT_NE(std::string(e.what()).find("is not (N, 3)"), std::string::npos) << e.what();
+  }
+  rays[4] = NAN;
+  save_npy_float32(d + "/nan_rays.npy", rays, 2, 6);
+  EXPECT_THROW(load_npy_float32(d + "/nan_rays.npy", 6), InputError);
 }

@@ -44,3 +44,29 @@ def check_tree(nodes, indices, n_points):
         else:
             assert i + 1 < len(nodes) and i < nd["a"] < len(nodes), f"node {i}: bad children"
     assert (seen == 1).all(), "every point in exactly one leaf"
+
+
+def write_gltf(path, vertices, triangles):
+    """A minimal glTF 2.0 file (one mesh, embedded buffer) of float32 vertices and uint32 triangles."""
+    import base64
+    import json
+
+    v = np.ascontiguousarray(vertices, dtype=np.float32)
+    t = np.ascontiguousarray(triangles, dtype=np.uint32)
+    blob = t.tobytes() + v.tobytes()
+    doc = {
+        "asset": {"version": "2.0"},
+        "scene": 0,
+        "scenes": [{"nodes": [0]}],
+        "nodes": [{"mesh": 0}],
+        "meshes": [{"primitives": [{"attributes": {"POSITION": 1}, "indices": 0}]}],
+        "buffers": [{"byteLength": len(blob),
+                     "uri": "data:application/octet-stream;base64," + base64.b64encode(blob).decode()}],
+        "bufferViews": [{"buffer": 0, "byteOffset": 0, "byteLength": t.nbytes},
+                        {"buffer": 0, "byteOffset": t.nbytes, "byteLength": v.nbytes}],
+        "accessors": [{"bufferView": 0, "componentType": 5125, "count": int(t.size), "type": "SCALAR"},
+                      {"bufferView": 1, "componentType": 5126, "count": len(v), "type": "VEC3",
+                       "min": v.min(axis=0).tolist(), "max": v.max(axis=0).tolist()}],
+    }
+    with open(path, "w") as f:
+        json.dump(doc, f)

@@ -37,3 +37,30 @@ def knn_brute_force(points, queries, k):
         order = np.lexsort((np.arange(len(p)), d2))[:k]
         out_i[i], out_d[i] = order, d2[order]
     return out_i, out_d
+
+
+def ray_triangle_brute_force(vertices, triangles, rays):
+    """Closest hit of every ray (float32 (N, 6): origin, direction) against every triangle, in
+    float64 (Moeller-Trumbore): (distance, inf on a miss; triangle index, -1 on a miss)."""
+    v = vertices.astype(np.float64)
+    a, b, c = v[triangles[:, 0]], v[triangles[:, 1]], v[triangles[:, 2]]
+    e1, e2 = b - a, c - a
+    dist = np.full(len(rays), np.inf)
+    tri = np.full(len(rays), -1, dtype=np.int64)
+    for i, r in enumerate(rays.astype(np.float64)):
+        o, d = r[:3], r[3:]
+        p = np.cross(d, e2)
+        det = np.einsum("ij,ij->i", e1, p)
+        ok = np.abs(det) > 1e-300
+        inv = np.where(ok, 1.0 / np.where(ok, det, 1.0), 0.0)
+        s = o - a
+        u = np.einsum("ij,ij->i", s, p) * inv
+        q = np.cross(s, e1)
+        w = (q @ d) * inv
+        t = np.einsum("ij,ij->i", e2, q) * inv
+        hit = ok & (u >= 0) & (w >= 0) & (u + w <= 1) & (t > 0)
+        if hit.any():
+            t = np.where(hit, t, np.inf)
+            k = int(np.argmin(t))
+            dist[i], tri[i] = t[k], k
+    return dist, tri

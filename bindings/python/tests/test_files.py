@@ -50,3 +50,74 @@ def test_bad_point_file_is_a_clear_error(workdir):
     r = subprocess.run([NKD, "query", "--points-file", str(workdir / "bad.npy")], capture_output=True, text=True)
     assert r.returncode == 1
     assert "bad.npy" in r.stderr and "(N, 3)" in r.stderr
+
+
+def random_scene(rng, n):
+    centres = rng.random((n, 1, 3))
+    verts = (centres + 0.15 * (rng.random((n, 3, 3)) - 0.5)).reshape(-1, 3).astype(np.float32)
+    return verts, np.arange(3 * n, dtype=np.uint32).reshape(n, 3)
+
+
+def random_rays(rng, n):
+    o = rng.random((n, 3)) * 3 - 1
+    d = rng.random((n, 3)) - o
+    d /= np.linalg.norm(d, axis=1, keepdims=True)
+    return np.hstack([o, d]).astype(np.float32)
+
+
+@pytest.mark.parametrize("builder", ["greedy", "full", "embree"])
+def test_trace_hits_equal_numpy_brute_force(workdir, builder):
+    rng = np.random.default_rng(7)
+    verts, tris = random_scene(rng, 400)
+    files.write_gltf(workdir / "s.gltf", verts, tris)
+    rays = random_rays(rng, 300)
+    np.save(workdir / "rays.npy", rays)
+    subprocess.run([NKD, "trace", str(workdir / "s.gltf"), "--rays", str(workdir / "rays.npy"), "--out",
+                    str(workdir / "h.npy"), "--builder", builder, "--depth", "3"], check=True, capture_output=True)
+    dist, tri = np.load(workdir / "h.npy"), np.load(workdir / "h_tri.npy")
+    assert dist.dtype == np.float32 and dist.shape == (300, 1)
+    assert tri.dtype == np.int64 and tri.shape == (300, 1)
+    want_d, want_t = reference.ray_triangle_brute_force(verts, tris, rays)
+    hit = np.isfinite(want_d)
+    assert 30 < hit.sum() < 300
+    np.testing.assert_array_equal(np.isfinite(dist[:, 0]), hit)
+    np.testing.assert_array_equal(tri[:, 0] >= 0, hit)
+    np.testing.assert_allclose(dist[hit, 0], want_d[hit], rtol=1e-4)
+    assert (tri[hit, 0] == want_t[hit]).mean() > 0.99  # random triangles: ties are rare
+
+
+def test_trace_any_hit_agrees_with_closest(workdir):
+    rng = np.random.default_rng(8)
+    verts, tris = random_scene(rng, 200)
+    files.write_gltf(workdir / "a.gltf", verts, tris)
+    np.save(workdir / "r.npy", random_rays(rng, 200))
+    for extra, out in (([], "c.npy"), (["--any"], "o.npy")):
+        subprocess.run([NKD, "trace", str(workdir / "a.gltf"), "--rays", str(workdir / "r.npy"), "--out",
+                        str(workdir / out), "--builder", "greedy"] + extra, check=True, capture_output=True)
+    np.testing.assert_array_equal(np.isfinite(np.load(workdir / "c.npy")), np.load(workdir / "o.npy") == 0)
+
+
+def test_bad_ray_file_is_a_clear_error(workdir):
+    np.save(workdir / "r3.npy", np.zeros((4, 3), dtype=np.float32))
+    scene = os.path.join(os.path.dirname(__file__), "..", "..", "..", "data", "koala_scan.glb")
+    r = subprocess.run([NKD, "trace", scene, "--rays", str(workdir / "r3.npy"), "--out", str(workdir / "x.npy")],
+                       capture_output=True, text=True)
+    assert r.returncode == 1
+    assert "r3.npy" in r.stderr and "(N, 6)" in r.stderr
+
+
+def test_render_writes_png_and_wave_times(workdir):
+    import json
+
+    scene = os.path.join(os.path.dirname(__file__), "..", "..", "..", "data", "koala_scan.glb")
+    out = workdir / "k.png"
+    r = subprocess.run([NKD, "render", scene, "--builder", "greedy", "--width", "40", "--height", "24", "--out", str(out),
+                        "--json"], check=True, capture_output=True, text=True)
+    j = json.loads(r.stdout)
+    bounces = [w["bounce"] for w in j["waves"]]
+    assert bounces == list(range(len(bounces))) and 2 <= len(bounces) <= 5  # waves end when no path is left
+    assert j["waves"][0]["rays"] == 40 * 24 * 2
+    assert all(w["ms"] >= 0 for w in j["waves"])
+    assert open(out, "rb").read(8) == b"\x89PNG\r\n\x1a\n"
+    bad = subprocess.run([NKD, "render", scene, "--view", "nowhere"], capture_output=True, text=True)
+    assert bad.returncode == 2 and "outside" in bad.stderr

@@ -60,6 +60,33 @@ void parallel_for(size_t n, size_t grain, const std::function<void(size_t, size_
     if (e) std::rethrow_exception(e);
 }
 
+void parallel_for_dynamic(size_t n, size_t grain, const std::function<void(size_t, size_t)>& body, int threads) {
+  if (n == 0) return;
+  grain = std::max<size_t>(1, grain);
+  size_t chunks = (n + grain - 1) / grain;
+  size_t workers = std::min(chunks, size_t(threads > 0 ? threads : thread_count()));
+  if (workers <= 1) {
+    body(0, n);
+    return;
+  }
+  std::atomic<size_t> next{0};
+  std::vector<std::exception_ptr> errors(workers);
+  auto work = [&](size_t w) {
+    try {
+      for (size_t c; (c = next.fetch_add(1)) < chunks;) body(c * grain, std::min(n, (c + 1) * grain));
+    } catch (...) {
+      errors[w] = std::current_exception();
+      next = chunks;  // stop the others early
+    }
+  };
+  std::vector<std::thread> pool;
+  for (size_t w = 1; w < workers; ++w) pool.emplace_back(work, w);
+  work(0);
+  for (auto& t : pool) t.join();
+  for (auto& e : errors)
+    if (e) std::rethrow_exception(e);
+}
+
 void fork_join(bool fork, const std::function<void()>& a, const std::function<void()>& b) {
   // Take a thread slot only if one is free; otherwise run both inline (same result either way).
   // Whichever branch finishes first gives the slot back at once, so the other branch's subtrees

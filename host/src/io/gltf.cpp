@@ -7,6 +7,7 @@
 
 #include <tiny_gltf.h>
 
+#include <cmath>
 #include <fstream>
 #include <cstring>
 #include <glm/gtc/matrix_transform.hpp>
@@ -80,6 +81,20 @@ class Loader {
       const auto& mesh = model_.meshes[size_t(node.mesh)];
       for (size_t p = 0; p < mesh.primitives.size(); ++p)
         add_primitive(mesh.primitives[p], world, "mesh " + std::to_string(node.mesh) + " primitive " + std::to_string(p));
+    }
+    if (node.camera >= 0 && size_t(node.camera) < model_.cameras.size() &&
+        model_.cameras[size_t(node.camera)].type == "perspective") {
+      // glTF cameras look down their local -z with +y up.
+      const auto& cam = model_.cameras[size_t(node.camera)];
+      SceneCamera c;
+      c.name = cam.name.empty() ? "camera" + std::to_string(node.camera) : cam.name;
+      c.eye = Vec3(world * glm::dvec4(0, 0, 0, 1));
+      c.forward = Vec3(glm::normalize(glm::dvec3(world * glm::dvec4(0, 0, -1, 0))));
+      c.up = Vec3(glm::normalize(glm::dvec3(world * glm::dvec4(0, 1, 0, 0))));
+      c.yfov = float(cam.perspective.yfov);
+      bool ok = c.yfov > 0.0f && c.yfov < 3.1f;
+      for (int a = 0; a < 3; ++a) ok = ok && std::isfinite(c.eye[a]) && std::isfinite(c.forward[a]) && std::isfinite(c.up[a]);
+      if (ok) scene_.cameras.push_back(c);
     }
     for (int c : node.children) visit(c, world, depth + 1);
   }

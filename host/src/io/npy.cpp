@@ -30,7 +30,7 @@ void write_npy(const std::string& path, const char* descr, const void* data, siz
 
 }  // namespace
 
-std::vector<Vec3> load_npy_points(const std::string& path) {
+std::vector<float> load_npy_float32(const std::string& path, size_t cols_expected) {
   std::ifstream f(path, std::ios::binary | std::ios::ate);
   if (!f) throw InputError(path, "cannot open file");
   uint64_t size = uint64_t(f.tellg());
@@ -62,25 +62,39 @@ std::vector<Vec3> load_npy_points(const std::string& path) {
   if (std::regex_search(header, std::regex("'fortran_order'\\s*:\\s*True")))
     throw InputError(path, "fortran-ordered arrays not supported (save with np.ascontiguousarray)");
   if (!std::regex_search(header, m, std::regex("'shape'\\s*:\\s*\\(\\s*(\\d+)\\s*,\\s*(\\d+)\\s*,?\\s*\\)")))
-    throw InputError(path, "shape must be (N, 3)");
+    throw InputError(path, "shape must be (N, " + std::to_string(cols_expected) + ")");
   uint64_t rows = std::stoull(m[1]), cols = std::stoull(m[2]);
-  if (cols != 3) throw InputError(path, "shape (" + std::to_string(rows) + ", " + std::to_string(cols) + ") is not (N, 3)");
-  if (rows == 0) throw InputError(path, "no points (shape (0, 3))");
-  if (size - data_at != rows * 12)
-    throw InputError(path, "size mismatch: shape says " + std::to_string(rows * 12) + " data bytes, file has " +
+  const std::string want = "(N, " + std::to_string(cols_expected) + ")";
+  if (cols != cols_expected)
+    throw InputError(path, "shape (" + std::to_string(rows) + ", " + std::to_string(cols) + ") is not " + want);
+  if (rows == 0) throw InputError(path, "no rows (shape (0, " + std::to_string(cols) + "))");
+  uint64_t bytes = rows * cols * 4;
+  if (size - data_at != bytes)
+    throw InputError(path, "size mismatch: shape says " + std::to_string(bytes) + " data bytes, file has " +
                                std::to_string(size - data_at));
-  std::vector<Vec3> pts(rows);
+  std::vector<float> v(rows * cols);
   f.seekg(std::streamoff(data_at));
-  f.read(reinterpret_cast<char*>(pts.data()), std::streamsize(rows * 12));
+  f.read(reinterpret_cast<char*>(v.data()), std::streamsize(bytes));
   if (!f) throw InputError(path, "read failed");
   size_t bad = 0, first = 0;
-  for (size_t i = 0; i < pts.size(); ++i)
-    if (!std::isfinite(pts[i].x) || !std::isfinite(pts[i].y) || !std::isfinite(pts[i].z))
-      if (bad++ == 0) first = i;
-  if (bad)
-    throw InputError(path, std::to_string(bad) + " rows with NaN/Inf coordinates (first at row " + std::to_string(first) + ")");
+  for (size_t r = 0; r < rows; ++r)
+    for (size_t c = 0; c < cols; ++c)
+      if (!std::isfinite(v[r * cols + c])) {
+        if (bad++ == 0) first = r;
+        break;
+      }
+  if (bad) throw InputError(path, std::to_string(bad) + " rows with NaN/Inf values (first at row " + std::to_string(first) + ")");
+  return v;
+}
+
+std::vector<Vec3> load_npy_points(const std::string& path) {
+  std::vector<float> v = load_npy_float32(path, 3);
+  std::vector<Vec3> pts(v.size() / 3);
+  for (size_t i = 0; i < pts.size(); ++i) pts[i] = Vec3(v[3 * i], v[3 * i + 1], v[3 * i + 2]);
   return pts;
 }
+
+
 
 void save_npy_points(const std::string& path, const std::vector<Vec3>& points) {
   write_npy(path, "<f4", points.data(), points.size() * 12, points.size(), 3);

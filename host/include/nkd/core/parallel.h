@@ -15,6 +15,10 @@ void set_thread_count(int n);
 /// Runs body(begin, end) over [0, n) in chunks of at least `grain`, on up to thread_count() threads.
 void parallel_for(size_t n, size_t grain, const std::function<void(size_t, size_t)>& body);
 
+/// Like parallel_for, but threads take chunks of `grain` from a shared counter (for work of uneven
+/// cost per item: rays, per-leaf builds). `threads` > 0 caps the threads used.
+void parallel_for_dynamic(size_t n, size_t grain, const std::function<void(size_t, size_t)>& body, int threads = 0);
+
 /// Runs a and b, b possibly on another thread when `fork` is true and a thread is free.
 void fork_join(bool fork, const std::function<void()>& a, const std::function<void()>& b);
 

@@ -11,7 +11,9 @@
 
 namespace nkd {
 
-/// Reads a float32 (N, 3) array. NaN/Inf entries are rejected with their count.
+/// Reads a float32 (N, cols) array, row-major. NaN/Inf entries are rejected with their row count.
+std::vector<float> load_npy_float32(const std::string& path, size_t cols);
+/// Reads a float32 (N, 3) array of points.
 std::vector<Vec3> load_npy_points(const std::string& path);
 
 void save_npy_points(const std::string& path, const std::vector<Vec3>& points);

@@ -1,0 +1,259 @@
+// SPDX-License-Identifier: MIT
+// Ray-tracing bench (issue 6, paper §6.4 / Fig. 5 scaled to this machine). Per scene:
+//  - BVHs in one layout: Embree's rtcBuildBVH over the whole scene (the baseline) and the hybrids
+//    (a top k-d tree of depth D on M = 2048 triangle samples, neural from --model or greedy,
+//    converted with exact clipping, each leaf expanded by rtcBuildBVH), at HIGH (spatial splits)
+//    and MEDIUM (binned SAH) quality; build time in parts, SAH cost, references, duplication.
+//  - rays: primary rays of both automatic views (W x H x P each) and the diffuse rays of 4
+//    cosine-weighted bounces from them (the path tracer's waves), traced closest-hit on one thread
+//    through every BVH with the same traversal; median of R repeats; hybrid/baseline ratios
+//    taken in this run. Embree's own scene and rtcIntersect1 over the same rays: the anchor.
+//  - correctness: every ray's hybrid (HIGH) hit against rtcIntersect1 (hit/miss, distance 1e-4
+//    relative, same triangle but for ties), hybrid hits equal to the baseline's bit for bit, and
+//    the hybrid and baseline render the same image.
+//
+//   nkd_bench_rt [--scenes DIR] [--scene FILE] [--model rt.nkdm] [--depth D] [--width W]
+//                [--height H] [--paths P] [--repeats R] [--renders DIR] [--max-leaf K] [--sah-block B]
+//                [--json out.json] [--csv out.csv]
+#include <algorithm>
+#include <cstdio>
+#include <fstream>
+#include <iostream>
+#include <memory>
+#include <nlohmann/json.hpp>
+
+#include "args.h"
+#include "nkd/bvh/embree_scene.h"
+#include "nkd/bvh/pipeline.h"
+#include "nkd/cl/context.h"
+#include "nkd/core/parallel.h"
+#include "nkd/core/timer.h"
+#include "nkd/io/gltf.h"
+#include "nkd/io/scenes.h"
+#include "nkd/neural/model.h"
+#include "nkd/render/path_tracer.h"
+
+using namespace nkd;
+using json = nlohmann::json;
+
+namespace {
+
+double median(std::vector<double> v) {
+  std::sort(v.begin(), v.end());
+  return v.empty() ? 0 : v[v.size() / 2];
+}
+
+template <class Fn>
+double time_median(int repeats, Fn fn) {
+  std::vector<double> ms;
+  for (int r = 0; r < repeats; ++r) {
+    Timer t;
+    fn();
+    ms.push_back(t.ms());
+  }
+  return median(ms);
+}
+
+struct Variant {
+  std::string name;  // full_high, neural_high, greedy_high, ...
+  RtBuildReport rep;
+  std::unique_ptr<BvhTracer> tracer;
+};
+
+json build_json(const RtBuildReport& r) {
+  json j = {{"sah_cost", r.cost.normalised},
+            {"nodes", r.bvh.nodes.size()},
+            {"references", r.bvh.prim_indices.size()},
+            {"depth", r.bvh.depth()},
+            {"ms_build", r.ms_build()}};
+  if (r.request.builder == "full") {
+    j["spatial_split_refs"] = r.full.leaf_refs - r.full.input_refs;
+  } else {
+    j["top_depth"] = r.top_depth;
+    j["top_leaves"] = r.top_leaves;
+    j["empty_top_leaves"] = r.hybrid.empty_leaves;
+    j["duplication"] = r.hybrid.duplication();
+    j["ms"] = {{"top", r.ms_top},
+               {"distribute_clip", r.hybrid.ms_distribute},
+               {"leaf_builds", r.hybrid.ms_leaves},
+               {"assemble", r.hybrid.ms_assemble}};
+  }
+  return j;
+}
+
+}  // namespace
+
+int main(int argc, char** argv) {
+  try {
+    cli::Args args(argc, argv, 1, {"help"},
+                   {"scenes", "scene", "model", "depth", "width", "height", "paths", "repeats", "renders", "json",
+                    "csv", "max-leaf", "sah-block", "only-high"});
+    if (args.flag("help")) {
+      std::puts("nkd_bench_rt [--scenes DIR] [--scene FILE] [--model rt.nkdm] [--depth D] [--width W] [--height H]\n"
+                "             [--paths P] [--repeats R] [--renders DIR] [--max-leaf K] [--sah-block B]\n"
+                "             [--json out.json] [--csv out.csv]\n"
+                "Hybrid BVHs (neural top from --model, and the greedy top) against Embree's builds over the whole\n"
+                "scene, in one layout and traversal; Embree's rtcIntersect1 as the anchor. Rays on one thread.");
+      return 0;
+    }
+    std::string dir = args.str("scenes", shared_scenes_dir());
+    int width = int(args.integer("width", 640, 8, 8192)), height = int(args.integer("height", 360, 8, 8192));
+    int paths = int(args.integer("paths", 2, 1, 64));
+    int repeats = int(args.integer("repeats", 3, 1, 50));
+    int depth = int(args.integer("depth", 4, 1, 10));
+    BvhBuildOptions bvh_opts;
+    bvh_opts.max_leaf = uint32_t(args.integer("max-leaf", bvh_opts.max_leaf, 1, 32));
+    bvh_opts.sah_block = uint32_t(args.integer("sah-block", bvh_opts.sah_block, 1, 16));
+    std::vector<SceneEntry> scenes = read_scene_manifest(dir);
+    if (args.has("scene")) {
+      std::string only = args.str("scene", "");
+      scenes.erase(std::remove_if(scenes.begin(), scenes.end(), [&](const SceneEntry& e) { return e.file != only; }),
+                   scenes.end());
+      if (scenes.empty()) throw InvalidArgument("--scene " + only + ": not in " + dir + "/MANIFEST.tsv");
+    }
+    std::unique_ptr<NeuralCl> net;
+    double ms_infer = 0;
+    TopBuilder neural;
+    if (args.has("model")) {
+      NeuralModel m = load_model(args.str("model", ""), "rt");
+      net = std::make_unique<NeuralCl>(cl::Context::shared(), m.config);
+      net->set_params(m.params);
+      neural = neural_top_builder(*net, Inference::kGreedy, &ms_infer);
+      depth = std::min(depth, m.config.depth);
+    }
+    json out;
+    out["machine"] = {{"threads_available", thread_count()},
+                      {"note", "builds on all threads; rays traced on one thread"},
+                      {"embree", embree_version()}};
+    out["config"] = {{"width", width},       {"height", height},
+                     {"paths", paths},       {"repeats", repeats},
+                     {"depth", depth},       {"model", args.str("model", "")},
+                     {"max_leaf", bvh_opts.max_leaf}, {"sah_block", bvh_opts.sah_block}};
+    std::ofstream csv;
+    if (args.has("csv")) {
+      csv.open(args.str("csv", ""));
+      csv << "scene,bvh,quality,build_ms,sah_cost,references,primary_ms,diffuse_ms,primary_rays,diffuse_rays\n";
+    }
+    for (const SceneEntry& e : scenes) {
+      std::fprintf(stderr, "%s: loading\n", e.file.c_str());
+      Scene scene = load_gltf(e.path);
+      const Mesh& mesh = scene.mesh;
+      json js;
+      js["scene"] = e.file;
+      js["triangles"] = mesh.triangle_count();
+      EmbreeScene embree(mesh);
+      js["embree_scene_build_ms"] = embree.build_ms();
+
+      // Builds.
+      std::vector<Variant> vs;
+      for (BvhQuality q : {BvhQuality::kHigh, BvhQuality::kMedium}) {
+        std::vector<std::string> tops = {"full"};
+        if (neural) tops.push_back("neural");
+        tops.push_back("greedy");
+        for (const std::string& top : tops) {
+          std::fprintf(stderr, "%s: build %s/%s\n", e.file.c_str(), top.c_str(), to_string(q));
+          RtBuildRequest req;
+          req.builder = top;
+          req.depth = depth;
+          req.bvh = bvh_opts;
+          req.bvh.quality = q;
+          Variant v;
+          v.name = top + "_" + to_string(q);
+          v.rep = build_rt(mesh, req, top == "neural" ? neural : TopBuilder{});
+          if (top == "neural") js["ms_inference_" + std::string(to_string(q))] = ms_infer;
+          vs.push_back(std::move(v));
+        }
+      }
+      for (Variant& v : vs) v.tracer = std::make_unique<BvhTracer>(v.rep.bvh, mesh);
+      const Variant& base_high = vs[0];
+      const Variant& hyb_high = vs[1];  // neural when a model is given, else greedy
+
+      // Rays: primary of both views, then the diffuse waves of the path tracer (baseline hits).
+      std::vector<Ray> primary, diffuse;
+      RenderOptions ro;
+      ro.width = width, ro.height = height, ro.paths_per_pixel = paths, ro.keep_rays = true;
+      std::vector<Camera> views = scene_views(scene);
+      json render_check = json::array();
+      for (size_t vi = 0; vi < views.size(); ++vi) {
+        auto trace_base = [&](const std::vector<Ray>& r, std::vector<Hit>& h) { base_high.tracer->intersect(r, h); };
+        auto trace_hyb = [&](const std::vector<Ray>& r, std::vector<Hit>& h) { hyb_high.tracer->intersect(r, h); };
+        RenderResult rb = render(mesh, views[vi], ro, trace_base);
+        RenderResult rh = render(mesh, views[vi], ro, trace_hyb);
+        render_check.push_back({{"view", views[vi].name}, {"identical", rb.rgb == rh.rgb}});
+        if (args.has("renders") && vi == 0) {
+          RenderResult small = rh;
+          write_png(args.str("renders", "") + "/" + e.file.substr(0, e.file.find('.')) + ".png", small);
+        }
+        for (RayWave& w : rb.waves) {
+          auto& dst = w.bounce == 0 ? primary : diffuse;
+          dst.insert(dst.end(), w.kept.begin(), w.kept.end());
+        }
+      }
+      js["render_identical"] = render_check;
+      js["rays"] = {{"primary", primary.size()}, {"diffuse", diffuse.size()}};
+      std::fprintf(stderr, "%s: %zu primary, %zu diffuse rays\n", e.file.c_str(), primary.size(), diffuse.size());
+
+      // Correctness over every ray.
+      std::vector<Ray> all = primary;
+      all.insert(all.end(), diffuse.begin(), diffuse.end());
+      std::vector<Hit> hh, hb;
+      hyb_high.tracer->intersect(all, hh);
+      base_high.tracer->intersect(all, hb);
+      size_t differ = 0;
+      for (size_t i = 0; i < all.size(); ++i) differ += hh[i].tri != hb[i].tri || hh[i].t != hb[i].t;
+      EmbreeAgreement a = compare_with_embree(mesh, embree, all, hh);
+      js["check"] = {{"rays", a.rays},           {"hits", a.hits},         {"hit_miss_vs_embree", a.hit_miss},
+                     {"far_vs_embree", a.far},   {"ties_vs_embree", a.ties}, {"other_triangle_vs_embree", a.other_triangle},
+                     {"hybrid_vs_baseline_differ", differ}};
+      hh.clear(), hb.clear();
+
+      // Timing, one thread, same rays for everyone.
+      json jv;
+      std::vector<Hit> hits;
+      for (Variant& v : vs) {
+        json j = build_json(v.rep);
+        j["primary_ms"] = time_median(repeats, [&] { v.tracer->intersect(primary, hits, 1); });
+        j["diffuse_ms"] = time_median(repeats, [&] { v.tracer->intersect(diffuse, hits, 1); });
+        jv[v.name] = j;
+        if (csv)
+          csv << e.file << "," << v.rep.request.builder << "," << to_string(v.rep.request.bvh.quality) << ","
+              << j["ms_build"].get<double>() << "," << v.rep.cost.normalised << "," << v.rep.bvh.prim_indices.size()
+              << "," << j["primary_ms"].get<double>() << "," << j["diffuse_ms"].get<double>() << "," << primary.size()
+              << "," << diffuse.size() << "\n";
+      }
+      auto embree_ms = [&](const std::vector<Ray>& rays) {
+        return time_median(repeats, [&] {
+          for (const Ray& r : rays) hits.front() = embree.intersect(r);
+        });
+      };
+      hits.resize(1);
+      js["embree_rtcIntersect1"] = {{"primary_ms", embree_ms(primary)}, {"diffuse_ms", embree_ms(diffuse)}};
+      js["bvhs"] = jv;
+      json ratios;
+      for (const char* q : {"high", "medium"})
+        for (const char* top : {"neural", "greedy"}) {
+          std::string h = std::string(top) + "_" + q, b = std::string("full_") + q;
+          if (!jv.contains(h)) continue;
+          ratios[h] = {{"primary", jv[h]["primary_ms"].get<double>() / jv[b]["primary_ms"].get<double>()},
+                       {"diffuse", jv[h]["diffuse_ms"].get<double>() / jv[b]["diffuse_ms"].get<double>()},
+                       {"sah_cost", jv[h]["sah_cost"].get<double>() / jv[b]["sah_cost"].get<double>()}};
+        }
+      js["hybrid_over_baseline"] = ratios;
+      double ours = jv["full_high"]["primary_ms"].get<double>() + jv["full_high"]["diffuse_ms"].get<double>();
+      double emb = js["embree_rtcIntersect1"]["primary_ms"].get<double>() + js["embree_rtcIntersect1"]["diffuse_ms"].get<double>();
+      js["ours_over_embree_time"] = ours / emb;
+      std::fprintf(stderr, "%s: %s\n", e.file.c_str(), ratios.dump().c_str());
+      std::fprintf(stderr, "%s: check %s, ours/embree time %.2f\n", e.file.c_str(), js["check"].dump().c_str(), ours / emb);
+      out["scenes"].push_back(js);
+      if (args.has("json")) {  // written after every scene, so a long run leaves its results
+        std::ofstream f(args.str("json", ""));
+        f << out.dump(2) << "\n";
+      }
+    }
+    if (!args.has("json")) std::cout << out.dump(2) << "\n";
+    return 0;
+  } catch (const std::exception& ex) {
+    std::fprintf(stderr, "nkd_bench_rt: error: %s\n", ex.what());
+    return 1;
+  }
+}

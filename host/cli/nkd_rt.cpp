@@ -1,0 +1,263 @@
+// SPDX-License-Identifier: MIT
+#include "nkd_rt.h"
+
+#include <cstdio>
+#include <iostream>
+#include <nlohmann/json.hpp>
+
+#include "args.h"
+#include "neural_top.h"
+#include "nkd/bvh/embree_scene.h"
+#include "nkd/bvh/pipeline.h"
+#include "nkd/core/parallel.h"
+#include "nkd/core/timer.h"
+#include "nkd/io/gltf.h"
+#include "nkd/io/npy.h"
+#include "nkd/render/path_tracer.h"
+
+using nlohmann::json;
+
+namespace nkd::cli {
+
+const char* kRtUsage =
+    "  render SCENE [--out image.png] [--view N|NAME] [--width W] [--height H] [--paths P] [--bounces B]\n"
+    "        [BVH options] [--threads T] [--json]\n"
+    "  trace SCENE --rays rays.npy --out hits.npy [--out-tri tri.npy] [--any] [BVH options] [--threads T] [--json]\n"
+    "BVH options: --builder neural|greedy|binned|oracle|full|embree (default neural) [--model M.nkdm]\n"
+    "        [--inference greedy|recursive] [--device SELECTOR] [--depth D] [--samples M] [--seed S]\n"
+    "        [--quality high|medium] [--max-leaf K]\n"
+    "render/trace: hybrids put a top k-d tree (neural from the SAH model, depth by the policy, or\n"
+    "greedy/binned/oracle on M triangle samples) over leaves built by Embree's rtcBuildBVH at\n"
+    "--quality (high: spatial splits; medium: binned SAH); 'full' is that Embree build over the whole\n"
+    "scene; 'embree' is Embree's own scene and rtcIntersect1 (the reference). render: path tracing\n"
+    "with B diffuse bounces (default 4) from the scene's glTF cameras or automatic views ('outside',\n"
+    "'inside'), P paths per pixel, PNG output, ray time per bounce. trace: rays float32 (N, 6) =\n"
+    "origin, direction (tnear 0, tfar inf); --out: hit distance float32 (N, 1), inf on a miss;\n"
+    "--out-tri (default: --out with _tri before .npy): triangle index int64 (N, 1) in the order the\n"
+    "loader reads the scene (nkd info counts them), -1 on a miss; --any: occlusion only, distance\n"
+    "0 for occluded rays.\n";
+
+namespace {
+
+const std::set<std::string> kBvhOptions = {"builder", "model", "inference", "device", "depth", "samples",
+                                           "seed", "quality", "max-leaf", "threads"};
+
+struct Backend {
+  std::string builder;
+  RtBuildReport rep;
+  std::unique_ptr<BvhTracer> tracer;
+  std::unique_ptr<EmbreeScene> embree;
+  json info;
+
+  void trace(const std::vector<Ray>& rays, std::vector<Hit>& hits) const {
+    if (tracer) return tracer->intersect(rays, hits);
+    hits.resize(rays.size());
+    parallel_for_dynamic(rays.size(), 1024, [&](size_t b, size_t e) {
+      for (size_t i = b; i < e; ++i) hits[i] = embree->intersect(rays[i]);
+    });
+  }
+  void occluded(const std::vector<Ray>& rays, std::vector<uint8_t>& occ) const {
+    if (tracer) return tracer->occluded(rays, occ);
+    occ.resize(rays.size());
+    parallel_for_dynamic(rays.size(), 1024, [&](size_t b, size_t e) {
+      for (size_t i = b; i < e; ++i) occ[i] = embree->occluded(rays[i]);
+    });
+  }
+};
+
+std::unique_ptr<Backend> make_backend(const Args& args, const Scene& scene, bool quiet) {
+  auto be = std::make_unique<Backend>();
+  be->builder = args.str("builder", "neural");
+  const std::string& b = be->builder;
+  if (b != "neural" && b != "greedy" && b != "binned" && b != "oracle" && b != "full" && b != "embree")
+    throw UsageError("unknown builder '" + b + "' (expected neural, greedy, binned, oracle, full or embree)");
+  if (args.has("threads")) set_thread_count(int(args.integer("threads", 0, 1, 1024)));
+  if (b == "embree") {
+    be->embree = std::make_unique<EmbreeScene>(scene.mesh);
+    be->info = {{"builder", b}, {"ms_build", be->embree->build_ms()}};
+    return be;
+  }
+  RtBuildRequest req;
+  req.builder = b;
+  try {
+    req.bvh.quality = parse_bvh_quality(args.str("quality", "high"));
+  } catch (const InvalidArgument& e) {
+    throw UsageError(e.what());
+  }
+  req.bvh.max_leaf = uint32_t(args.integer("max-leaf", 8, 1, 32));
+  int depth = int(args.integer("depth", -1, -1, b == "oracle" ? 6 : 12));
+  req.depth = depth >= 0 ? depth : 4;
+  req.samples = size_t(args.integer("samples", 2048, 1, 1 << 24));
+  req.seed = uint64_t(args.integer("seed", 1, 0, 1ll << 62));
+  std::unique_ptr<NeuralTop> neural;
+  TopBuilder top;
+  if (b == "neural") {
+    neural = make_neural_top(args, Task::kRt, CostKind::kSah, scene.mesh.triangle_count(), depth, quiet);
+    req.depth = neural->choice.depth;
+    top = neural->top;
+  }
+  be->rep = build_rt(scene.mesh, req, top);
+  const RtBuildReport& r = be->rep;
+  be->info = {{"builder", b},
+              {"quality", to_string(req.bvh.quality)},
+              {"max_leaf", req.bvh.max_leaf},
+              {"sah_cost", r.cost.normalised},
+              {"nodes", r.bvh.nodes.size()},
+              {"leaves", r.bvh.leaf_count()},
+              {"depth", r.bvh.depth()},
+              {"references", r.bvh.prim_indices.size()},
+              {"ms_build", r.ms_build()}};
+  if (b != "full") {
+    be->info["top"] = {{"depth", r.top_depth}, {"leaves", r.top_leaves}, {"kd_nodes", r.bvh.kd_nodes}};
+    be->info["duplication"] = r.hybrid.duplication();
+    be->info["ms"] = {{"samples", r.ms_samples},
+                      {"top", r.ms_top},
+                      {"distribute_clip", r.hybrid.ms_distribute},
+                      {"leaf_builds", r.hybrid.ms_leaves},
+                      {"assemble", r.hybrid.ms_assemble}};
+  }
+  if (neural) {
+    neural->info["ms_inference"] = neural->ms_infer;
+    be->info["neural"] = neural->info;
+  }
+  be->tracer = std::make_unique<BvhTracer>(be->rep.bvh, scene.mesh);
+  return be;
+}
+
+void print_backend(const json& i) {
+  std::printf("bvh               %s", i["builder"].get<std::string>().c_str());
+  if (i.contains("quality"))
+    std::printf(" (%s quality, SAH cost %.5g, %zu nodes, %zu references, depth %d)", i["quality"].get<std::string>().c_str(),
+                i["sah_cost"].get<double>(), i["nodes"].get<size_t>(), i["references"].get<size_t>(), i["depth"].get<int>());
+  std::printf("\nbuild ms          %.2f", i["ms_build"].get<double>());
+  if (i.contains("ms"))
+    std::printf(" = top %.2f + distribute/clip %.2f + leaf builds %.2f + assemble %.2f (duplication %.2f %%)",
+                i["ms"]["top"].get<double>(), i["ms"]["distribute_clip"].get<double>(),
+                i["ms"]["leaf_builds"].get<double>(), i["ms"]["assemble"].get<double>(),
+                100.0 * i["duplication"].get<double>());
+  std::printf("\n");
+}
+
+}  // namespace
+
+int cmd_render(int argc, char** argv) {
+  std::set<std::string> opts = kBvhOptions;
+  opts.insert({"out", "view", "width", "height", "paths", "bounces"});
+  Args args(argc, argv, 2, {"json"}, opts);
+  if (args.positional().size() != 1) throw UsageError("render: expected one scene file");
+  Scene scene = load_gltf(args.positional()[0]);
+  RenderOptions ro;
+  ro.width = int(args.integer("width", ro.width, 1, 16384));
+  ro.height = int(args.integer("height", ro.height, 1, 16384));
+  ro.paths_per_pixel = int(args.integer("paths", ro.paths_per_pixel, 1, 4096));
+  ro.bounces = int(args.integer("bounces", ro.bounces, 0, 64));
+  ro.seed = uint64_t(args.integer("seed", 1, 0, 1ll << 62));
+  std::vector<Camera> views = scene_views(scene);
+  std::string view = args.str("view", "0");
+  const Camera* cam = nullptr;
+  for (size_t i = 0; i < views.size(); ++i)
+    if (views[i].name == view || std::to_string(i) == view) cam = &views[i];
+  if (!cam) {
+    std::string names;
+    for (size_t i = 0; i < views.size(); ++i) names += (i ? ", " : "") + std::to_string(i) + " = " + views[i].name;
+    throw UsageError("render: no view '" + view + "' (this scene has " + names + ")");
+  }
+  auto be = make_backend(args, scene, args.flag("json"));
+  RenderResult r = render(scene.mesh, *cam, ro, [&](const std::vector<Ray>& rays, std::vector<Hit>& hits) {
+    be->trace(rays, hits);
+  });
+  std::string out = args.str("out", "render.png");
+  write_png(out, r);
+  json waves = json::array();
+  for (const RayWave& w : r.waves)
+    waves.push_back({{"bounce", w.bounce}, {"rays", w.rays}, {"ms", w.ms}, {"rays_per_s", double(w.rays) / (w.ms / 1e3)}});
+  json j = {{"scene", scene.path},   {"triangles", scene.mesh.triangle_count()},
+            {"view", cam->name},     {"width", ro.width},
+            {"height", ro.height},   {"paths_per_pixel", ro.paths_per_pixel},
+            {"bounces", ro.bounces}, {"threads", thread_count()},
+            {"bvh", be->info},       {"waves", waves},
+            {"rays", r.rays()},      {"ms_rays", r.ms_rays()},
+            {"ms_total", r.ms_total}, {"image", out}};
+  if (args.flag("json")) {
+    std::cout << j.dump(2) << "\n";
+    return 0;
+  }
+  std::printf("scene             %s (%zu triangles), view %s, %dx%d, %d paths/pixel, %d bounces, %d threads\n",
+              scene.path.c_str(), scene.mesh.triangle_count(), cam->name.c_str(), ro.width, ro.height,
+              ro.paths_per_pixel, ro.bounces, thread_count());
+  print_backend(be->info);
+  for (const RayWave& w : r.waves)
+    std::printf("bounce %d          %8zu rays %9.2f ms  %.3g rays/s\n", w.bounce, w.rays, w.ms,
+                double(w.rays) / (w.ms / 1e3));
+  std::printf("total             %zu rays in %.2f ms (render %.2f ms) -> %s\n", r.rays(), r.ms_rays(), r.ms_total,
+              out.c_str());
+  return 0;
+}
+
+int cmd_trace(int argc, char** argv) {
+  std::set<std::string> opts = kBvhOptions;
+  opts.insert({"rays", "out", "out-tri"});
+  Args args(argc, argv, 2, {"json", "any"}, opts);
+  if (args.positional().size() != 1) throw UsageError("trace: expected one scene file");
+  if (!args.has("rays")) throw UsageError("trace: --rays rays.npy is required");
+  if (!args.has("out")) throw UsageError("trace: --out hits.npy is required");
+  std::string out = args.str("out", ""), out_tri = args.str("out-tri", "");
+  if (out_tri.empty()) {
+    size_t dot = out.size() >= 4 && out.compare(out.size() - 4, 4, ".npy") == 0 ? out.size() - 4 : out.size();
+    out_tri = out.substr(0, dot) + "_tri.npy";
+  }
+  Scene scene = load_gltf(args.positional()[0]);
+  std::string rays_path = args.str("rays", "");
+  std::vector<float> raw = load_npy_float32(rays_path, 6);
+  std::vector<Ray> rays(raw.size() / 6);
+  size_t zero_dir = 0;
+  for (size_t i = 0; i < rays.size(); ++i) {
+    rays[i].org = Vec3(raw[6 * i], raw[6 * i + 1], raw[6 * i + 2]);
+    rays[i].dir = Vec3(raw[6 * i + 3], raw[6 * i + 4], raw[6 * i + 5]);
+    if (rays[i].dir == Vec3(0.0f) && zero_dir++ == 0)
+      std::fprintf(stderr, "nkd: warning: %s: row %zu has a zero direction (it misses)\n", rays_path.c_str(), i);
+  }
+  auto be = make_backend(args, scene, args.flag("json"));
+  Timer t;
+  std::vector<float> dist(rays.size());
+  std::vector<int64_t> tri(rays.size(), -1);
+  size_t hits = 0;
+  if (args.flag("any")) {
+    std::vector<uint8_t> occ;
+    be->occluded(rays, occ);
+    for (size_t i = 0; i < rays.size(); ++i) {
+      dist[i] = occ[i] ? 0.0f : std::numeric_limits<float>::infinity();
+      hits += occ[i];
+    }
+  } else {
+    std::vector<Hit> h;
+    be->trace(rays, h);
+    for (size_t i = 0; i < rays.size(); ++i) {
+      dist[i] = h[i].t;
+      if (h[i].hit()) tri[i] = int64_t(h[i].tri), ++hits;
+    }
+  }
+  double ms = t.ms();
+  save_npy_float32(out, dist, rays.size(), 1);
+  if (!args.flag("any")) save_npy_int64(out_tri, tri, rays.size(), 1);
+  json j = {{"scene", scene.path}, {"triangles", scene.mesh.triangle_count()},
+            {"rays", rays.size()}, {"hits", hits},
+            {"zero_direction_rays", zero_dir}, {"mode", args.flag("any") ? "any" : "closest"},
+            {"threads", thread_count()}, {"bvh", be->info},
+            {"ms", ms}, {"rays_per_s", double(rays.size()) / (ms / 1e3)},
+            {"out", out}};
+  if (!args.flag("any")) j["out_tri"] = out_tri;
+  if (args.flag("json")) {
+    std::cout << j.dump(2) << "\n";
+    return 0;
+  }
+  std::printf("scene             %s (%zu triangles)\n", scene.path.c_str(), scene.mesh.triangle_count());
+  print_backend(be->info);
+  std::printf("rays              %zu from %s, %zu hit (%s), %d threads\n", rays.size(), rays_path.c_str(), hits,
+              args.flag("any") ? "any hit" : "closest hit", thread_count());
+  std::printf("trace time        %.2f ms (%.3g rays/s)\n", ms, double(rays.size()) / (ms / 1e3));
+  std::printf("written           %s%s%s\n", out.c_str(), args.flag("any") ? "" : ", ", args.flag("any") ? "" : out_tri.c_str());
+  return 0;
+}
+
+}  // namespace nkd::cli

@@ -1,0 +1,9 @@
+// SPDX-License-Identifier: MIT
+// nkd render and nkd trace (ray tracing, needs Embree).
+#pragma once
+
+namespace nkd::cli {
+int cmd_render(int argc, char** argv);
+int cmd_trace(int argc, char** argv);
+extern const char* kRtUsage;
+}  // namespace nkd::cli

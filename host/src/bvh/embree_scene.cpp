@@ -1,0 +1,114 @@
+// SPDX-License-Identifier: MIT
+#include "nkd/bvh/embree_scene.h"
+
+#include <embree3/rtcore.h>
+
+#include <algorithm>
+#include <cmath>
+
+#include "embree_device.h"
+#include "nkd/core/error.h"
+#include "nkd/core/timer.h"
+
+namespace nkd {
+
+struct EmbreeScene::Impl {
+  RTCScene scene = nullptr;
+  ~Impl() {
+    if (scene) rtcReleaseScene(scene);
+  }
+};
+
+EmbreeScene::EmbreeScene(const Mesh& mesh) : impl_(new Impl) {
+  Timer t;
+  RTCDevice device = embree_device();
+  impl_->scene = rtcNewScene(device);
+  RTCGeometry geom = rtcNewGeometry(device, RTC_GEOMETRY_TYPE_TRIANGLE);
+  auto* v = static_cast<float*>(rtcSetNewGeometryBuffer(geom, RTC_BUFFER_TYPE_VERTEX, 0, RTC_FORMAT_FLOAT3,
+                                                        3 * sizeof(float), mesh.positions.size()));
+  auto* ix = static_cast<uint32_t*>(rtcSetNewGeometryBuffer(geom, RTC_BUFFER_TYPE_INDEX, 0, RTC_FORMAT_UINT3,
+                                                            3 * sizeof(uint32_t), mesh.triangles.size()));
+  embree_check("rtcSetNewGeometryBuffer");
+  for (size_t i = 0; i < mesh.positions.size(); ++i)
+    for (int a = 0; a < 3; ++a) v[3 * i + a] = mesh.positions[i][a];
+  for (size_t i = 0; i < mesh.triangles.size(); ++i)
+    for (int a = 0; a < 3; ++a) ix[3 * i + a] = mesh.triangles[i][a];
+  rtcCommitGeometry(geom);
+  rtcAttachGeometry(impl_->scene, geom);
+  rtcReleaseGeometry(geom);
+  rtcCommitScene(impl_->scene);
+  embree_check("rtcCommitScene");
+  build_ms_ = t.ms();
+}
+
+EmbreeScene::~EmbreeScene() = default;
+
+Hit EmbreeScene::intersect(const Ray& ray) const {
+  RTCIntersectContext ctx;
+  rtcInitIntersectContext(&ctx);
+  RTCRayHit rh;
+  rh.ray.org_x = ray.org.x, rh.ray.org_y = ray.org.y, rh.ray.org_z = ray.org.z;
+  rh.ray.dir_x = ray.dir.x, rh.ray.dir_y = ray.dir.y, rh.ray.dir_z = ray.dir.z;
+  rh.ray.tnear = ray.tnear;
+  rh.ray.tfar = ray.tfar;
+  rh.ray.time = 0.0f;
+  rh.ray.mask = 0xffffffffu;
+  rh.ray.id = 0;
+  rh.ray.flags = 0;
+  rh.hit.geomID = RTC_INVALID_GEOMETRY_ID;
+  rh.hit.primID = RTC_INVALID_GEOMETRY_ID;
+  rh.hit.instID[0] = RTC_INVALID_GEOMETRY_ID;
+  rtcIntersect1(impl_->scene, &ctx, &rh);
+  Hit h;
+  if (rh.hit.geomID != RTC_INVALID_GEOMETRY_ID) {
+    h.t = rh.ray.tfar;
+    h.tri = rh.hit.primID;
+    h.u = rh.hit.u;
+    h.v = rh.hit.v;
+  }
+  return h;
+}
+
+bool EmbreeScene::occluded(const Ray& ray) const {
+  RTCIntersectContext ctx;
+  rtcInitIntersectContext(&ctx);
+  RTCRay r;
+  r.org_x = ray.org.x, r.org_y = ray.org.y, r.org_z = ray.org.z;
+  r.dir_x = ray.dir.x, r.dir_y = ray.dir.y, r.dir_z = ray.dir.z;
+  r.tnear = ray.tnear;
+  r.tfar = ray.tfar;
+  r.time = 0.0f;
+  r.mask = 0xffffffffu;
+  r.id = 0;
+  r.flags = 0;
+  rtcOccluded1(impl_->scene, &ctx, &r);
+  return r.tfar == -std::numeric_limits<float>::infinity();
+}
+
+EmbreeAgreement compare_with_embree(const Mesh& mesh, const EmbreeScene& embree, const std::vector<Ray>& rays,
+                                    const std::vector<Hit>& ours) {
+  if (ours.size() != rays.size()) throw InvalidArgument("compare_with_embree: one hit per ray expected");
+  EmbreeAgreement a;
+  a.rays = rays.size();
+  for (size_t i = 0; i < rays.size(); ++i) {
+    Hit e = embree.intersect(rays[i]);
+    const Hit& o = ours[i];
+    a.hits += o.hit();
+    if (e.hit() != o.hit()) {
+      ++a.hit_miss;
+      continue;
+    }
+    if (!e.hit()) continue;
+    if (std::fabs(e.t - o.t) > 1e-4f * std::max(std::fabs(e.t), 1e-30f)) ++a.far;
+    if (e.tri != o.tri) {
+      Hit mine;
+      mine.t = rays[i].tfar;
+      intersect_triangle(pack_triangle(mesh, e.tri), rays[i].org, rays[i].dir, rays[i].tnear, mine);
+      bool tie = mine.hit() && std::fabs(mine.t - o.t) <= 1e-6f * std::fabs(o.t);
+      ++(tie ? a.ties : a.other_triangle);
+    }
+  }
+  return a;
+}
+
+}  // namespace nkd

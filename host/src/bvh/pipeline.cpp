@@ -1,0 +1,45 @@
+// SPDX-License-Identifier: MIT
+#include "nkd/bvh/pipeline.h"
+
+#include "nkd/core/error.h"
+#include "nkd/core/timer.h"
+#include "nkd/geometry/sampling.h"
+
+namespace nkd {
+
+RtBuildReport build_rt(const Mesh& mesh, const RtBuildRequest& req, const TopBuilder& top_override) {
+  if (mesh.triangle_count() == 0) throw InvalidArgument("build_rt: the mesh has no triangles");
+  RtBuildReport rep;
+  rep.request = req;
+  rep.triangles = mesh.triangle_count();
+  Timer t;
+  if (req.builder == "full") {
+    rep.bvh = build_bvh_embree(mesh, req.bvh, &rep.full);
+    rep.ms_full = t.ms();
+  } else {
+    if (req.samples == 0) throw InvalidArgument("build_rt: samples must be positive");
+    if (req.depth < 0) throw InvalidArgument("build_rt: top depth must be >= 0");
+    TopBuilder builder = top_override;
+    if (!builder) {
+      if (req.builder == "neural") throw InvalidArgument("build_rt: the neural builder needs a model (TopBuilder)");
+      BuildRequest b = make_request(Task::kRt, req.builder);
+      builder = top_builder(b);
+    }
+    std::vector<Vec3> samples = sample_triangles_uniform(mesh, req.samples, req.seed ^ 0x5eedull);  // as top_samples
+    rep.ms_samples = t.ms();
+    CostParams cp = default_cost(Task::kRt);
+    cp.cost_traversal = req.bvh.cost_traversal;
+    cp.cost_intersect = req.bvh.cost_intersect;
+    CostModel cm(cp, mesh.bounds());
+    t.reset();
+    KdTree top = builder(samples, bounds_of(samples), cm, req.depth);
+    rep.ms_top = t.ms();
+    rep.top_depth = top.depth();
+    rep.top_leaves = top.leaf_count();
+    rep.bvh = bvh_from_kdtree(top, mesh, req.bvh, &rep.hybrid);
+  }
+  rep.cost = bvh_cost(rep.bvh, rep.triangles, req.bvh.cost_traversal, req.bvh.cost_intersect);
+  return rep;
+}
+
+}  // namespace nkd

@@ -1,0 +1,296 @@
+// SPDX-License-Identifier: MIT
+#include "nkd/bvh/traverse.h"
+
+#include <algorithm>
+#include <cmath>
+#if defined(__SSE2__)
+#include <emmintrin.h>
+#endif
+
+#include "nkd/core/parallel.h"
+
+namespace nkd {
+namespace {
+
+// Box tests widen the exit distance by 1 + 2 gamma(3) (pbrt's conservative slab test), so
+// rounding never loses a box the ray touches (flat boxes of axis-aligned triangles included).
+constexpr float kExitScale = 1.0f + 2.0f * (3.0f * 0x1.0p-24f) / (1.0f - 3.0f * 0x1.0p-24f);
+constexpr int kStackSize = 256;
+
+struct RaySetup {
+  Vec3 org, inv;
+  int neg[3];  // 1 where the direction is negative: the near slab is the box's hi side
+  explicit RaySetup(const Ray& r) : org(r.org) {
+    for (int a = 0; a < 3; ++a) {
+      float d = r.dir[a];
+      // A zero component becomes a tiny one of the same sign: the slab is then (-)infinitely far.
+      if (std::fabs(d) < 1e-30f) d = std::copysign(1e-30f, d);
+      inv[a] = 1.0f / d;
+      neg[a] = inv[a] < 0.0f;
+    }
+  }
+};
+
+// Entry distances of the four slots of n (+inf where the ray misses the box within [tnear, tfar],
+// and for empty slots, whose all +inf boxes no ray enters). One aligned load per axis and side.
+inline void box_entries(const BvhNode& n, const RaySetup& s, float tnear, float tfar, float t[4]) {
+#if defined(__SSE2__)
+  const __m128 ox = _mm_set1_ps(s.org.x), oy = _mm_set1_ps(s.org.y), oz = _mm_set1_ps(s.org.z);
+  const __m128 ix = _mm_set1_ps(s.inv.x), iy = _mm_set1_ps(s.inv.y), iz = _mm_set1_ps(s.inv.z);
+  const __m128 ax = _mm_mul_ps(_mm_sub_ps(_mm_load_ps(n.lo_x), ox), ix);
+  const __m128 bx = _mm_mul_ps(_mm_sub_ps(_mm_load_ps(n.hi_x), ox), ix);
+  const __m128 ay = _mm_mul_ps(_mm_sub_ps(_mm_load_ps(n.lo_y), oy), iy);
+  const __m128 by = _mm_mul_ps(_mm_sub_ps(_mm_load_ps(n.hi_y), oy), iy);
+  const __m128 az = _mm_mul_ps(_mm_sub_ps(_mm_load_ps(n.lo_z), oz), iz);
+  const __m128 bz = _mm_mul_ps(_mm_sub_ps(_mm_load_ps(n.hi_z), oz), iz);
+  const __m128 near = _mm_max_ps(_mm_max_ps(_mm_min_ps(ax, bx), _mm_min_ps(ay, by)),
+                                 _mm_max_ps(_mm_min_ps(az, bz), _mm_set1_ps(tnear)));
+  const __m128 far = _mm_mul_ps(_mm_min_ps(_mm_min_ps(_mm_max_ps(ax, bx), _mm_max_ps(ay, by)),
+                                           _mm_min_ps(_mm_max_ps(az, bz), _mm_set1_ps(tfar))),
+                                _mm_set1_ps(kExitScale));
+  const __m128 hit = _mm_cmple_ps(near, far);
+  _mm_storeu_ps(t, _mm_or_ps(_mm_and_ps(hit, near),
+                             _mm_andnot_ps(hit, _mm_set1_ps(std::numeric_limits<float>::infinity()))));
+#else
+  for (int c = 0; c < 4; ++c) {
+    float ax = (n.lo_x[c] - s.org.x) * s.inv.x, bx = (n.hi_x[c] - s.org.x) * s.inv.x;
+    float ay = (n.lo_y[c] - s.org.y) * s.inv.y, by = (n.hi_y[c] - s.org.y) * s.inv.y;
+    float az = (n.lo_z[c] - s.org.z) * s.inv.z, bz = (n.hi_z[c] - s.org.z) * s.inv.z;
+    float lo = std::max(std::max(std::min(ax, bx), std::min(ay, by)), std::max(std::min(az, bz), tnear));
+    float hi = std::min(std::min(std::max(ax, bx), std::max(ay, by)), std::min(std::max(az, bz), tfar)) * kExitScale;
+    t[c] = lo <= hi ? lo : std::numeric_limits<float>::infinity();
+  }
+#endif
+}
+
+inline float root_entry(const Bounds& b, const RaySetup& s, float tnear, float tfar) {
+  float t0 = tnear, t1 = tfar;
+  for (int a = 0; a < 3; ++a) {
+    float n = ((s.neg[a] ? b.hi[a] : b.lo[a]) - s.org[a]) * s.inv[a];
+    float f = ((s.neg[a] ? b.lo[a] : b.hi[a]) - s.org[a]) * s.inv[a];
+    t0 = std::max(t0, n);
+    t1 = std::min(t1, f);
+  }
+  return t0 <= t1 * kExitScale ? t0 : std::numeric_limits<float>::infinity();
+}
+
+// Four triangles at once: the same operations in the same order as intersect_triangle (so the
+// same bits), on four lanes. Returns whether any was hit in (tnear, hit.t].
+inline bool intersect_triangles4(const PackedTriangle4& g, const Vec3& org, const Vec3& dir, float tnear, Hit& hit) {
+#if defined(__SSE2__)
+  auto ld = [](const float* p) { return _mm_load_ps(p); };
+  const __m128 dx = _mm_set1_ps(dir.x), dy = _mm_set1_ps(dir.y), dz = _mm_set1_ps(dir.z);
+  const __m128 cx = _mm_sub_ps(ld(g.v0[0]), _mm_set1_ps(org.x));
+  const __m128 cy = _mm_sub_ps(ld(g.v0[1]), _mm_set1_ps(org.y));
+  const __m128 cz = _mm_sub_ps(ld(g.v0[2]), _mm_set1_ps(org.z));
+  // r = cross(c, dir)
+  const __m128 rx = _mm_sub_ps(_mm_mul_ps(cy, dz), _mm_mul_ps(dy, cz));
+  const __m128 ry = _mm_sub_ps(_mm_mul_ps(cz, dx), _mm_mul_ps(dz, cx));
+  const __m128 rz = _mm_sub_ps(_mm_mul_ps(cx, dy), _mm_mul_ps(dx, cy));
+  auto dot = [](__m128 ax, __m128 ay, __m128 az, __m128 bx, __m128 by, __m128 bz) {
+    return _mm_add_ps(_mm_add_ps(_mm_mul_ps(ax, bx), _mm_mul_ps(ay, by)), _mm_mul_ps(az, bz));
+  };
+  const __m128 nx = ld(g.ng[0]), ny = ld(g.ng[1]), nz = ld(g.ng[2]);
+  const __m128 den = dot(nx, ny, nz, dx, dy, dz);
+  const __m128 sign_bit = _mm_set1_ps(-0.0f);
+  const __m128 abs_den = _mm_andnot_ps(sign_bit, den);
+  const __m128 sgn = _mm_or_ps(_mm_and_ps(den, sign_bit), _mm_set1_ps(1.0f));  // -1 for den < 0, else 1
+  const __m128 u = _mm_mul_ps(dot(rx, ry, rz, ld(g.e2[0]), ld(g.e2[1]), ld(g.e2[2])), sgn);
+  const __m128 v = _mm_mul_ps(dot(rx, ry, rz, ld(g.e1[0]), ld(g.e1[1]), ld(g.e1[2])), sgn);
+  const __m128 zero = _mm_setzero_ps();
+  __m128 ok = _mm_and_ps(_mm_cmpneq_ps(den, zero), _mm_and_ps(_mm_cmpge_ps(u, zero), _mm_cmpge_ps(v, zero)));
+  ok = _mm_and_ps(ok, _mm_cmple_ps(_mm_add_ps(u, v), abs_den));
+  int mask = _mm_movemask_ps(ok);
+  if (!mask) return false;
+  const __m128 tt = _mm_mul_ps(dot(nx, ny, nz, cx, cy, cz), sgn);
+  ok = _mm_and_ps(ok, _mm_and_ps(_mm_cmplt_ps(_mm_mul_ps(abs_den, _mm_set1_ps(tnear)), tt),
+                                 _mm_cmple_ps(tt, _mm_mul_ps(abs_den, _mm_set1_ps(hit.t)))));
+  mask = _mm_movemask_ps(ok);
+  if (!mask) return false;
+  alignas(16) float t4[4], ad[4], u4[4], v4[4];
+  _mm_store_ps(t4, _mm_div_ps(tt, abs_den));
+  _mm_store_ps(ad, abs_den);
+  _mm_store_ps(u4, u);
+  _mm_store_ps(v4, v);
+  for (int k = 0; k < 4; ++k) {
+    if (!(mask & (1 << k))) continue;
+    const float t = t4[k];
+    if (t > hit.t || (t == hit.t && g.id[k] >= hit.tri)) continue;
+    const float inv = 1.0f / ad[k];
+    hit.t = t;
+    hit.tri = g.id[k];
+    hit.u = u4[k] * inv;
+    hit.v = v4[k] * inv;
+  }
+  return true;
+#else
+  bool any = false;
+  for (int k = 0; k < 4; ++k) {
+    if (g.id[k] == Hit::kMiss) continue;
+    PackedTriangle p;
+    for (int a = 0; a < 3; ++a) p.v0[a] = g.v0[a][k], p.e1[a] = g.e1[a][k], p.e2[a] = g.e2[a][k], p.ng[a] = g.ng[a][k];
+    p.id = g.id[k];
+    any = intersect_triangle(p, org, dir, tnear, hit) || any;
+  }
+  return any;
+#endif
+}
+
+}  // namespace
+
+PackedTriangle pack_triangle(const Mesh& mesh, uint32_t tri) {
+  Vec3 v0 = mesh.vertex(tri, 0), v1 = mesh.vertex(tri, 1), v2 = mesh.vertex(tri, 2);
+  PackedTriangle p;
+  p.v0 = v0;
+  p.e1 = v0 - v1;
+  p.e2 = v2 - v0;
+  p.ng = glm::cross(p.e2, p.e1);
+  p.id = tri;
+  return p;
+}
+
+Hit intersect_brute_force(const Mesh& mesh, const Ray& ray) {
+  Hit hit;
+  hit.t = ray.tfar;
+  for (size_t i = 0; i < mesh.triangle_count(); ++i)
+    intersect_triangle(pack_triangle(mesh, uint32_t(i)), ray.org, ray.dir, ray.tnear, hit);
+  if (!hit.hit()) hit = Hit();
+  return hit;
+}
+
+BvhTracer::BvhTracer(const Bvh& bvh, const Mesh& mesh) : bvh_(bvh), group_(bvh.prim_indices.size(), 0) {
+  std::vector<BvhRef> leaves;
+  if (bvh.root.is_leaf()) leaves.push_back(bvh.root);
+  for (const BvhNode& n : bvh.nodes)
+    for (int c = 0; c < BvhNode::kWidth; ++c)
+      if (n.ref(c).is_leaf()) leaves.push_back(n.ref(c));
+  std::vector<uint32_t> first(leaves.size() + 1, 0);
+  for (size_t k = 0; k < leaves.size(); ++k) first[k + 1] = first[k] + (leaves[k].count + 3) / 4;
+  PackedTriangle4 unused{};
+  for (uint32_t& id : unused.id) id = Hit::kMiss;
+  tris4_.assign(first.back(), unused);
+  parallel_for(leaves.size(), 1 << 10, [&](size_t b, size_t e) {
+    for (size_t k = b; k < e; ++k) {
+      group_[leaves[k].index] = first[k];
+      for (uint32_t j = 0; j < leaves[k].count; ++j) {
+        PackedTriangle p = pack_triangle(mesh, bvh.prim_indices[leaves[k].index + j]);
+        PackedTriangle4& g = tris4_[first[k] + j / 4];
+        int lane = int(j % 4);
+        for (int a = 0; a < 3; ++a) {
+          g.v0[a][lane] = p.v0[a];
+          g.e1[a][lane] = p.e1[a];
+          g.e2[a][lane] = p.e2[a];
+          g.ng[a][lane] = p.ng[a];
+        }
+        g.id[lane] = p.id;
+      }
+    }
+  });
+}
+
+template <bool kAny>
+Hit BvhTracer::traverse(const Ray& ray, TraversalStats* stats) const {
+  Hit hit;
+  hit.t = ray.tfar;
+  uint64_t n_nodes = 0, n_leaves = 0, n_tris = 0;
+  const RaySetup s(ray);
+  struct Entry {  // plain (no member initialisers): the stack is not cleared per ray
+    uint32_t index, count;
+    float t;
+  };
+  Entry stack[kStackSize];
+  int sp = 0;
+  const float inf = std::numeric_limits<float>::infinity();
+  // Rays with a NaN or infinite origin or direction, or no direction, hit nothing (and must not
+  // traverse: the empty slots' +inf boxes keep out only finite rays).
+  bool valid = glm::dot(ray.dir, ray.dir) > 0.0f && !(ray.tnear > ray.tfar);
+  for (int a = 0; a < 3; ++a) valid = valid && std::isfinite(ray.org[a]) && std::isfinite(ray.dir[a]);
+  float t_root = valid ? root_entry(bvh_.bounds, s, ray.tnear, ray.tfar) : inf;
+  bool any = false;
+  BvhRef cur = bvh_.root;
+  bool have = t_root != inf;
+  while (have) {
+    if (cur.is_leaf()) {
+      ++n_leaves;
+      n_tris += cur.count;
+      const PackedTriangle4* g = tris4_.data() + group_[cur.index];
+      for (uint32_t k = 0, groups = (cur.count + 3) / 4; k < groups; ++k)
+        if (intersect_triangles4(g[k], ray.org, ray.dir, ray.tnear, hit) && kAny) {
+          any = true;
+          break;
+        }
+      if (kAny && any) break;
+    } else {
+      ++n_nodes;
+      const BvhNode& n = bvh_.nodes[cur.index];
+      float t[4];
+      box_entries(n, s, ray.tnear, hit.t, t);
+      // Visit order: k-d nodes by the direction's signs on their split axes (exact: the cells do
+      // not overlap), BVH nodes by entry distance. The nearest is next, the rest go on the stack.
+      int order[4], m = 0;
+      if (n.kind == BvhNode::kKd) {
+        int first = s.neg[n.kd_axis[0]];
+        for (int h : {first, 1 - first}) {
+          int a = n.kd_axis[1 + h];
+          int sub = a < 3 ? s.neg[a] : 0;
+          for (int c : {2 * h + sub, 2 * h + 1 - sub})
+            if (t[c] != inf) order[m++] = c;
+        }
+      } else {
+        for (int c = 0; c < 4; ++c)
+          if (t[c] != inf) {
+            int k = m++;
+            for (; k > 0 && t[order[k - 1]] > t[c]; --k) order[k] = order[k - 1];
+            order[k] = c;
+          }
+      }
+      if (m > 0) {
+        for (int k = m - 1; k > 0; --k) stack[sp++] = {n.child[order[k]], n.count[order[k]], t[order[k]]};
+        cur = n.ref(order[0]);
+        continue;
+      }
+    }
+    // Next from the stack, skipping subtrees whose box starts beyond the nearest hit so far.
+    have = false;
+    while (sp > 0) {
+      const Entry& e = stack[--sp];
+      if (e.t > hit.t) continue;
+      cur = {e.index, e.count};
+      have = true;
+      break;
+    }
+  }
+  if (stats) {
+    stats->rays += 1;
+    stats->nodes += n_nodes;
+    stats->leaves += n_leaves;
+    stats->triangles += n_tris;
+  }
+  if (kAny) {
+    Hit h;
+    if (any) h.tri = 0, h.t = 0;  // only "occluded" is meaningful
+    return h;
+  }
+  if (!hit.hit()) hit = Hit();
+  return hit;
+}
+
+Hit BvhTracer::intersect(const Ray& ray, TraversalStats* stats) const { return traverse<false>(ray, stats); }
+
+bool BvhTracer::occluded(const Ray& ray, TraversalStats* stats) const { return traverse<true>(ray, stats).hit(); }
+
+void BvhTracer::intersect(const std::vector<Ray>& rays, std::vector<Hit>& hits, int threads) const {
+  hits.resize(rays.size());
+  parallel_for_dynamic(rays.size(), 1024, [&](size_t b, size_t e) {
+    for (size_t i = b; i < e; ++i) hits[i] = traverse<false>(rays[i], nullptr);
+  }, threads);
+}
+
+void BvhTracer::occluded(const std::vector<Ray>& rays, std::vector<uint8_t>& out, int threads) const {
+  out.resize(rays.size());
+  parallel_for_dynamic(rays.size(), 1024, [&](size_t b, size_t e) {
+    for (size_t i = b; i < e; ++i) out[i] = traverse<true>(rays[i], nullptr).hit();
+  }, threads);
+}
+
+}  // namespace nkd
