@@ -67,7 +67,7 @@ def main():
         d = json.load(open(os.path.join(a.out, f"neural_{a.task}.json")))
         write_md(a, d["model"], d["training"], d["depth"], d["rows"])
         return 0
-    model = a.model or ("models/nn_vvh_d5.nkdm" if a.task == "nn" else "models/rt_sah_d6.nkdm")
+    model = a.model or ("models/nn_vvh_d5.nkdm" if a.task == "nn" else "models/rt_sah_d4.nkdm")
     meta = json.load(open(model + ".json"))
     cfg = meta["config"]
     depth = cfg["model"]["depth"]

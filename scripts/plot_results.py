@@ -142,11 +142,87 @@ def depth_study(res):
     plt.close(fig)
 
 
+def rt_bench(res):
+    p = os.path.join(res, "bench_rt.json")
+    if not os.path.exists(p):
+        return
+    sc = json.load(open(p))["scenes"]
+    names = [short(s["scene"]) for s in sc]
+    top = "neural" if any("neural_high" in s["bvhs"] for s in sc) else "greedy"
+    fig, ax = plt.subplots(1, 3, figsize=(16, 5))
+    x = range(len(sc))
+    for k, (q, kind) in enumerate((("high", "primary"), ("high", "diffuse"), ("medium", "primary"), ("medium", "diffuse"))):
+        ys = [s["hybrid_over_baseline"][f"{top}_{q}"][kind] for s in sc]
+        ax[0].plot(x, ys, marker="os^v"[k], lw=0.8, label=f"{q}, {kind}")
+    ax[0].axhline(1, color="red", lw=1)
+    ax[0].set_xticks(list(x))
+    ax[0].set_xticklabels(names, rotation=60, fontsize=7)
+    ax[0].set_ylabel(f"ray time, hybrid ({top} top) / Embree build of the whole scene")
+    ax[0].set_title("Fig. 5: hybrid against baseline (same layout and traversal)", fontsize=9)
+    ax[0].legend(fontsize=7)
+    for i, s in enumerate(sc):
+        b = s["bvhs"]
+        for key, mark in (("full_high", "^"), (f"{top}_high", "o"), ("full_medium", "v"), (f"{top}_medium", "s")):
+            if key not in b:
+                continue
+            ax[1].scatter([b[key]["ms_build"]], [b[key]["diffuse_ms"] / s["rays"]["diffuse"] * 1e3], marker=mark,
+                          color=f"C{i % 10}", s=18)
+        ax[1].annotate(names[i], (b["full_high"]["ms_build"], b["full_high"]["diffuse_ms"] / s["rays"]["diffuse"] * 1e3),
+                       fontsize=6)
+    for key, mark in (("Embree high, whole scene", "^"), (f"hybrid {top}, high", "o"), ("Embree medium, whole scene", "v"),
+                      (f"hybrid {top}, medium", "s")):
+        ax[1].scatter([], [], marker=mark, color="gray", label=key)
+    ax[1].set_xscale("log")
+    ax[1].set_xlabel("build time [ms] (all threads)")
+    ax[1].set_ylabel("diffuse ray time [us per ray], one thread")
+    ax[1].set_title("Ray time against build time", fontsize=9)
+    ax[1].legend(fontsize=7)
+    ours = [1e-3 * (s["rays"]["primary"] + s["rays"]["diffuse"]) /
+            (s["bvhs"]["full_high"]["primary_ms"] + s["bvhs"]["full_high"]["diffuse_ms"]) for s in sc]
+    emb = [1e-3 * (s["rays"]["primary"] + s["rays"]["diffuse"]) /
+           (s["embree_rtcIntersect1"]["primary_ms"] + s["embree_rtcIntersect1"]["diffuse_ms"]) for s in sc]
+    ax[2].bar([i - 0.2 for i in x], emb, width=0.4, label="Embree rtcIntersect1 (its own BVH)")
+    ax[2].bar([i + 0.2 for i in x], ours, width=0.4, label="ours (same rays, Embree HIGH build in our layout)")
+    ax[2].set_xticks(list(x))
+    ax[2].set_xticklabels(names, rotation=60, fontsize=7)
+    ax[2].set_ylabel("M rays / s, one thread (primary + diffuse)")
+    ax[2].set_title("Throughput against Embree", fontsize=9)
+    ax[2].legend(fontsize=7)
+    fig.suptitle(f"Ray tracing ({MACHINE})")
+    fig.tight_layout()
+    fig.savefig(os.path.join(res, "rt_rays.png"), dpi=110)
+    plt.close(fig)
+
+
+def capacity(res):
+    p = os.path.join(res, "capacity_ablation.json")
+    if not os.path.exists(p):
+        return
+    rows = json.load(open(p))["rows"]
+    fig, ax = plt.subplots(1, 2, figsize=(11, 4))
+    for r in rows:
+        ax[0].scatter([r["parameters"]], [r["test_cost_ratio"]], s=30)
+        ax[0].annotate(r["name"], (r["parameters"], r["test_cost_ratio"]), fontsize=8)
+        ax[1].scatter([r["parameters"]], [r["ms_inference"]], s=30)
+        ax[1].annotate(r["name"], (r["parameters"], r["ms_inference"]), fontsize=8)
+    for a in ax:
+        a.set_xscale("log")
+        a.set_xlabel("parameters (all levels)")
+    ax[0].axhline(1, color="red", lw=1, label="greedy top tree")
+    ax[0].set_ylabel("held-out test cost / greedy top")
+    ax[0].legend(fontsize=8)
+    ax[1].set_ylabel("inference of the top tree [ms]")
+    fig.suptitle(f"Capacity ablation: VVH, depth 3, equal training ({MACHINE})")
+    fig.tight_layout()
+    fig.savefig(os.path.join(res, "capacity_ablation.png"), dpi=110)
+    plt.close(fig)
+
+
 def main():
     ap = argparse.ArgumentParser(description=__doc__)
     ap.add_argument("--results", default="docs/results")
     a = ap.parse_args()
-    for f in (core, training, nn_bench, depth_study):
+    for f in (core, training, nn_bench, depth_study, rt_bench, capacity):
         f(a.results)
     return 0
 

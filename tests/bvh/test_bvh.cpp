@@ -369,3 +369,24 @@ TEST(PathTracer, BadOptionsAreErrors) {
   r.rgb = {0, 0, 0};
   EXPECT_THROW(write_png("/nonexistent-dir/x.png", r), InputError);
 }
+
+TEST(PathTracer, ViewsAreTheFilesCamerasElseAutomaticOnes) {
+  Scene s = koala();
+  std::vector<Camera> autos = scene_views(s);
+  ASSERT_EQ(autos.size(), 2u);
+  EXPECT_EQ(autos[0].name, "outside");
+  EXPECT_EQ(autos[1].name, "inside");
+  // The outside view looks at the box centre from outside the box.
+  Bounds b = s.mesh.bounds();
+  EXPECT_FALSE(b.contains(autos[0].eye));
+  Vec3 to_centre = glm::normalize(0.5f * (b.lo + b.hi) - autos[0].eye);
+  EXPECT_NEAR(glm::dot(to_centre, autos[0].forward), 1.0f, 1e-5f);
+  SceneCamera c;
+  c.name = "file";
+  c.eye = Vec3(1, 2, 3);
+  s.cameras.push_back(c);
+  std::vector<Camera> views = scene_views(s);
+  ASSERT_EQ(views.size(), 1u);
+  EXPECT_EQ(views[0].name, "file");
+  EXPECT_EQ(views[0].eye, Vec3(1, 2, 3));
+}

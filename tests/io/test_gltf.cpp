@@ -129,6 +129,24 @@ TEST(Gltf, AppliesNestedTransforms) {
   EXPECT_NEAR(s.mesh.positions[5].z, 10.0f, 1e-5);
 }
 
+TEST(Gltf, ReadsPerspectiveCamerasWithTheirNodeTransforms) {
+  // A camera node translated to (0, 0, 5) and turned 90 degrees about y: it looks down -x.
+  // (Children of the mesh node, which the scene lists.)
+  std::string nodes =
+      R"("nodes":[{"mesh":0,"children":[1,2]},)"
+      R"({"camera":0,"translation":[0,0,5],"rotation":[0,0.7071067811865476,0,0.7071067811865476]},)"
+      R"({"camera":1}])";
+  std::string cams = R"(,"cameras":[{"type":"perspective","name":"cam","perspective":{"yfov":0.5,"znear":0.1}},)"
+                     R"({"type":"orthographic","orthographic":{"xmag":1,"ymag":1,"znear":0,"zfar":1}}])";
+  Scene s = load_gltf(quad("camera", 5125, 4, nodes, cams));
+  ASSERT_EQ(s.cameras.size(), 1u) << "the orthographic camera is skipped";
+  EXPECT_EQ(s.cameras[0].name, "cam");
+  EXPECT_FLOAT_EQ(s.cameras[0].yfov, 0.5f);
+  EXPECT_NEAR(s.cameras[0].eye.z, 5.0f, 1e-5);
+  EXPECT_NEAR(s.cameras[0].forward.x, -1.0f, 1e-5);
+  EXPECT_NEAR(s.cameras[0].up.y, 1.0f, 1e-5);
+}
+
 TEST(Gltf, ZeroAreaTrianglesAreCountedAndDropped) {
   // Strip with a repeated vertex gives a zero-area triangle.
   Buf b;

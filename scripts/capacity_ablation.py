@@ -1,0 +1,104 @@
+#!/usr/bin/env python3
+# SPDX-License-Identifier: MIT
+"""Capacity ablation (issue 4, "model no more than a scene needs"): encoders from 8-bin / 8-wide to
+the paper's per-point 128-wide architecture, trained alike (trainer/configs/ablation/capacity_*.json:
+VVH, depth 3, batch 16, 300 steps, 3 training scenes, koala held out), then per model: parameters,
+training wall time, the held-out test cost against the greedy top tree (the trainer's last
+validation), the inference time of a top tree (median of 5 `nkd build` runs, program build
+excluded) and the final-tree cost on koala (populated with 200K points, expanded).
+
+    python3 scripts/capacity_ablation.py [--train] [--only NAME]
+
+--train (re)trains the models into build/ablation/ (about 1 min each for the compact ones here,
+longer for "paper"); without it the existing ones are measured. Writes
+docs/results/capacity_ablation.{json,md}; scripts/plot_results.py draws capacity_ablation.png."""
+import argparse
+import json
+import os
+import statistics
+import subprocess
+import sys
+
+ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+BIN = os.path.join(ROOT, "build", "bin")
+OUT = os.path.join(ROOT, "build", "ablation")
+RESULTS = os.path.join(ROOT, "docs", "results")
+VARIANTS = ["tiny", "small", "compact", "large", "paper"]
+SCENE = os.path.join(ROOT, "data", "koala_scan.glb")
+
+
+def parameter_count(enc):
+    """EncoderConfig::parameter_count (host/src/neural/config.cpp): one level's encoder."""
+    p, width = 0, 1
+    if enc["arch"] == "paper":
+        for w in enc["point_widths"]:
+            p, width = p + width * w + w, w
+    else:
+        width = enc["hist_bins"]
+    for w in enc["hidden"]:
+        p, width = p + width * w + w, w
+    return p + width + 1
+
+
+def run_json(cmd):
+    r = subprocess.run(cmd, capture_output=True, text=True, cwd=ROOT)
+    if r.returncode != 0:
+        sys.exit(f"failed: {' '.join(cmd)}\n{r.stderr}")
+    return json.loads(r.stdout)
+
+
+def main():
+    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    ap.add_argument("--train", action="store_true")
+    ap.add_argument("--only", default="")
+    a = ap.parse_args()
+    os.makedirs(OUT, exist_ok=True)
+    rows = []
+    for name in VARIANTS:
+        if a.only and name != a.only:
+            continue
+        cfg = os.path.join(ROOT, "trainer", "configs", "ablation", f"capacity_{name}.json")
+        model = os.path.join(OUT, f"capacity_{name}.nkdm")
+        if a.train or not os.path.exists(model):
+            print(f"training {name}", file=sys.stderr)
+            run_json([os.path.join(BIN, "nkd-train"), "--config", cfg, "--out", model, "--quiet", "--json"])
+        side = json.load(open(model + ".json"))
+        enc = side["config"]["model"]["encoder"]
+        depth = side["config"]["model"]["depth"]
+        infer, final = [], None
+        for _ in range(5):
+            j = run_json([os.path.join(BIN, "nkd"), "build", SCENE, "--task", "nn", "--builder", "neural", "--model",
+                          model, "--depth", str(depth), "--points", "200000", "--json"])
+            infer.append(j["neural"]["ms_inference"])
+            final = j["final"]["cost"]
+        g = run_json([os.path.join(BIN, "nkd"), "build", SCENE, "--task", "nn", "--builder", "greedy", "--depth",
+                      str(depth), "--points", "200000", "--json"])
+        last = side["validation"][-1]
+        rows.append({
+            "name": name, "encoder": enc, "depth": depth, "parameters": parameter_count(enc) * depth,
+            "steps": side["steps"], "train_wall_s": side["wall_s"],
+            "test_cost_ratio": last["ratio"], "test_cost": last["neural"], "test_cost_greedy": last["greedy"],
+            "ms_inference": statistics.median(infer), "final_cost": final, "final_cost_greedy_top": g["final"]["cost"],
+        })
+    with open(os.path.join(RESULTS, "capacity_ablation.json"), "w") as f:
+        json.dump({"scene": "data/koala_scan.glb", "rows": rows}, f, indent=1)
+    lines = ["# Capacity ablation", "",
+             "`python3 scripts/capacity_ablation.py --train` (this 2-core VM, PoCL CPU). Every encoder trained",
+             "alike: VVH, depth 3, batch 16, 300 steps, 3 training scenes; test = the held-out koala's clouds.",
+             "Cost ratio: neural top / greedy top on the test clouds (trainer validation at the last step).",
+             "Inference: the depth-3 top tree, median of 5 runs. Final: koala, 200K points, expanded.", "",
+             "| encoder | parameters (all levels) | train s | test cost / greedy | inference ms | final cost / greedy top |",
+             "|---|---|---|---|---|---|"]
+    for r in rows:
+        e = r["encoder"]
+        desc = (f"compact H={e['hist_bins']}, hidden {e['hidden']}" if e["arch"] == "compact"
+                else f"paper: per-point {e['point_widths']}, hidden {e['hidden']}")
+        lines.append(f"| {r['name']} ({desc}) | {r['parameters']:,} | {r['train_wall_s']:.0f} | {r['test_cost_ratio']:.4f} "
+                     f"| {r['ms_inference']:.2f} | {r['final_cost'] / r['final_cost_greedy_top']:.4f} |")
+    with open(os.path.join(RESULTS, "capacity_ablation.md"), "w") as f:
+        f.write("\n".join(lines) + "\n")
+    print("\n".join(lines))
+
+
+if __name__ == "__main__":
+    main()
