@@ -180,9 +180,12 @@ int main(int argc, char** argv) {
         RenderResult rb = render(mesh, views[vi], ro, trace_base);
         RenderResult rh = render(mesh, views[vi], ro, trace_hyb);
         render_check.push_back({{"view", views[vi].name}, {"identical", rb.rgb == rh.rgb}});
-        if (args.has("renders") && vi == 0) {
-          RenderResult small = rh;
-          write_png(args.str("renders", "") + "/" + e.file.substr(0, e.file.find('.')) + ".png", small);
+        if (args.has("renders")) {  // a small image per view through the hybrid, to look at
+          RenderOptions so;
+          so.width = 320, so.height = 180, so.paths_per_pixel = 4;
+          RenderResult small = render(mesh, views[vi], so, trace_hyb);
+          write_png(args.str("renders", "") + "/" + e.file.substr(0, e.file.find('.')) + "_" + views[vi].name + ".png",
+                    small);
         }
         for (RayWave& w : rb.waves) {
           auto& dst = w.bounce == 0 ? primary : diffuse;
@@ -203,7 +206,7 @@ int main(int argc, char** argv) {
       for (size_t i = 0; i < all.size(); ++i) differ += hh[i].tri != hb[i].tri || hh[i].t != hb[i].t;
       EmbreeAgreement a = compare_with_embree(mesh, embree, all, hh);
       js["check"] = {{"rays", a.rays},           {"hits", a.hits},         {"hit_miss_vs_embree", a.hit_miss},
-                     {"far_vs_embree", a.far},   {"ties_vs_embree", a.ties}, {"other_triangle_vs_embree", a.other_triangle},
+                     {"far_vs_embree", a.far}, {"far_strict_vs_embree", a.far_strict},   {"ties_vs_embree", a.ties}, {"other_triangle_vs_embree", a.other_triangle},
                      {"hybrid_vs_baseline_differ", differ}};
       hh.clear(), hb.clear();
 

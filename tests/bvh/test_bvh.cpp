@@ -390,3 +390,29 @@ TEST(PathTracer, ViewsAreTheFilesCamerasElseAutomaticOnes) {
   EXPECT_EQ(views[0].name, "file");
   EXPECT_EQ(views[0].eye, Vec3(1, 2, 3));
 }
+
+TEST(BvhTraverse, CoplanarDuplicatesGiveTheSameHitInEveryTree) {
+  // Every triangle twice, the copy with its vertices rotated: the same plane, distances equal or
+  // a rounding apart. Which one a ray reports must not depend on the tree (CAD and game levels
+  // are full of such faces).
+  Mesh mesh = test::random_triangles(1500, 17, 0.2f);
+  size_t n = mesh.triangle_count();
+  for (size_t i = 0; i < n; ++i) {
+    UVec3 t = mesh.triangles[i];
+    mesh.triangles.push_back(UVec3(t[1], t[2], t[0]));
+  }
+  std::vector<Ray> rays = random_rays(mesh, 4000, 5);
+  std::vector<Hit> ref(rays.size());
+  for (size_t i = 0; i < rays.size(); ++i) ref[i] = intersect_brute_force(mesh, rays[i]);
+  for (BvhQuality q : {BvhQuality::kMedium, BvhQuality::kHigh}) {
+    BvhBuildOptions o;
+    o.quality = q;
+    Bvh full = build_bvh_embree(mesh, o);
+    Bvh hyb = hybrid(mesh, q, 4);
+    for (const Bvh* b : {&full, &hyb}) {
+      std::vector<Hit> got;
+      BvhTracer(*b, mesh).intersect(rays, got);
+      expect_same_hits(got, ref);
+    }
+  }
+}

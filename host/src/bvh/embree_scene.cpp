@@ -99,7 +99,16 @@ EmbreeAgreement compare_with_embree(const Mesh& mesh, const EmbreeScene& embree,
       continue;
     }
     if (!e.hit()) continue;
-    if (std::fabs(e.t - o.t) > 1e-4f * std::max(std::fabs(e.t), 1e-30f)) ++a.far;
+    // Beyond 1e-4 relative, and beyond what float origins resolve at all (4 ulp of the largest
+    // origin coordinate over the direction's length): very short rays off a surface are otherwise
+    // counted for rounding that neither side can avoid (far_strict counts them too).
+    float dt = std::fabs(e.t - o.t);
+    if (dt > 1e-4f * std::fabs(e.t)) {
+      ++a.far_strict;
+      float omax = std::max(std::fabs(rays[i].org.x), std::max(std::fabs(rays[i].org.y), std::fabs(rays[i].org.z)));
+      float resolution = 4.0f * std::nextafter(omax, INFINITY) - 4.0f * omax;
+      if (dt > resolution / std::max(glm::length(rays[i].dir), 1e-30f)) ++a.far;
+    }
     if (e.tri != o.tri) {
       Hit mine;
       mine.t = rays[i].tfar;

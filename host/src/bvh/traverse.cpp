@@ -16,6 +16,11 @@ namespace {
 // rounding never loses a box the ray touches (flat boxes of axis-aligned triangles included).
 constexpr float kExitScale = 1.0f + 2.0f * (3.0f * 0x1.0p-24f) / (1.0f - 3.0f * 0x1.0p-24f);
 constexpr int kStackSize = 256;
+// Boxes are culled against the nearest hit so far widened by 2^-16 relative: a triangle hit at
+// (nearly) the same distance as the current best is still tested, whatever the rounding of its
+// box's entry distance. Exact ties then go to the smaller index in every tree alike, so the
+// hybrid and the baseline BVHs return the same hit (coplanar duplicates in CAD and game levels).
+constexpr float kCullScale = 1.0f + 0x1.0p-16f;
 
 struct RaySetup {
   Vec3 org, inv;
@@ -103,8 +108,9 @@ inline bool intersect_triangles4(const PackedTriangle4& g, const Vec3& org, cons
   int mask = _mm_movemask_ps(ok);
   if (!mask) return false;
   const __m128 tt = _mm_mul_ps(dot(nx, ny, nz, cx, cy, cz), sgn);
+  // A conservative filter on the far end; the exact decision is on t below (as intersect_triangle).
   ok = _mm_and_ps(ok, _mm_and_ps(_mm_cmplt_ps(_mm_mul_ps(abs_den, _mm_set1_ps(tnear)), tt),
-                                 _mm_cmple_ps(tt, _mm_mul_ps(abs_den, _mm_set1_ps(hit.t)))));
+                                 _mm_cmple_ps(tt, _mm_mul_ps(abs_den, _mm_set1_ps(hit.t * kCullScale)))));
   mask = _mm_movemask_ps(ok);
   if (!mask) return false;
   alignas(16) float t4[4], ad[4], u4[4], v4[4];
@@ -112,17 +118,20 @@ inline bool intersect_triangles4(const PackedTriangle4& g, const Vec3& org, cons
   _mm_store_ps(ad, abs_den);
   _mm_store_ps(u4, u);
   _mm_store_ps(v4, v);
+  bool any = false;
   for (int k = 0; k < 4; ++k) {
     if (!(mask & (1 << k))) continue;
     const float t = t4[k];
-    if (t > hit.t || (t == hit.t && g.id[k] >= hit.tri)) continue;
+    if (!(t <= hit.t)) continue;
+    any = true;
+    if (t == hit.t && g.id[k] >= hit.tri) continue;
     const float inv = 1.0f / ad[k];
     hit.t = t;
     hit.tri = g.id[k];
     hit.u = u4[k] * inv;
     hit.v = v4[k] * inv;
   }
-  return true;
+  return any;
 #else
   bool any = false;
   for (int k = 0; k < 4; ++k) {
@@ -224,7 +233,7 @@ Hit BvhTracer::traverse(const Ray& ray, TraversalStats* stats) const {
       ++n_nodes;
       const BvhNode& n = bvh_.nodes[cur.index];
       float t[4];
-      box_entries(n, s, ray.tnear, hit.t, t);
+      box_entries(n, s, ray.tnear, hit.t * kCullScale, t);
       // Visit order: k-d nodes by the direction's signs on their split axes (exact: the cells do
       // not overlap), BVH nodes by entry distance. The nearest is next, the rest go on the stack.
       int order[4], m = 0;
@@ -254,7 +263,7 @@ Hit BvhTracer::traverse(const Ray& ray, TraversalStats* stats) const {
     have = false;
     while (sp > 0) {
       const Entry& e = stack[--sp];
-      if (e.t > hit.t) continue;
+      if (e.t > hit.t * kCullScale) continue;
       cur = {e.index, e.count};
       have = true;
       break;

@@ -44,7 +44,7 @@ struct alignas(16) PackedTriangle4 {
   uint32_t id[4];
 };
 
-/// The one ray-triangle test. Updates `hit` when the triangle is hit in (tnear, hit.t] and is
+/// The one ray-triangle test. Updates `hit` when the triangle is hit at t in (tnear, hit.t] and is
 /// nearer, or equally near with a smaller id. Returns whether it was hit at all in that range.
 inline bool intersect_triangle(const PackedTriangle& tri, const Vec3& org, const Vec3& dir, float tnear,
                                Hit& hit) {
@@ -57,9 +57,12 @@ inline bool intersect_triangle(const PackedTriangle& tri, const Vec3& org, const
   const float v = glm::dot(r, tri.e1) * sgn;
   if (!(den != 0.0f && u >= 0.0f && v >= 0.0f && u + v <= abs_den)) return false;
   const float tt = glm::dot(tri.ng, c) * sgn;
-  if (!(abs_den * tnear < tt && tt <= abs_den * hit.t)) return false;
+  if (!(abs_den * tnear < tt)) return false;
+  // The far end is decided on t itself, not on tt <= abs_den * hit.t, so whether a triangle at the
+  // current best distance counts does not depend on the order the triangles are tested in.
   const float t = tt / abs_den;
-  if (t > hit.t || (t == hit.t && tri.id >= hit.tri)) return true;
+  if (!(t <= hit.t)) return false;
+  if (t == hit.t && tri.id >= hit.tri) return true;
   const float inv = 1.0f / abs_den;
   hit.t = t;
   hit.tri = tri.id;
