@@ -184,7 +184,9 @@ int main(int argc, char** argv) {
           RenderOptions so;
           so.width = 320, so.height = 180, so.paths_per_pixel = 4;
           RenderResult small = render(mesh, views[vi], so, trace_hyb);
-          write_png(args.str("renders", "") + "/" + e.file.substr(0, e.file.find('.')) + "_" + views[vi].name + ".png",
+          // An inside view of a closed object sees no sky at all: a black image, not written.
+          if (*std::max_element(small.rgb.begin(), small.rgb.end()) > 0.0f)
+            write_png(args.str("renders", "") + "/" + e.file.substr(0, e.file.find('.')) + "_" + views[vi].name + ".png",
                     small);
         }
         for (RayWave& w : rb.waves) {

@@ -2,15 +2,16 @@
 # SPDX-License-Identifier: MIT
 """Capacity ablation (issue 4, "model no more than a scene needs"): encoders from 8-bin / 8-wide to
 the paper's per-point 128-wide architecture, trained alike (trainer/configs/ablation/capacity_*.json:
-VVH, depth 3, batch 16, 300 steps, 3 training scenes, koala held out), then per model: parameters,
+VVH, depth 3, batch 16, 2,000 steps, 3 training scenes, koala held out), then per model: parameters,
 training wall time, the held-out test cost against the greedy top tree (the trainer's last
 validation), the inference time of a top tree (median of 5 `nkd build` runs, program build
 excluded) and the final-tree cost on koala (populated with 200K points, expanded).
 
     python3 scripts/capacity_ablation.py [--train] [--only NAME]
 
---train (re)trains the models into build/ablation/ (about 1 min each for the compact ones here,
-longer for "paper"); without it the existing ones are measured. Writes
+--train (re)trains the models into build/ablation/ (0.5-2 min each for the compact ones here);
+"paper" takes about 145 s per step, so it was trained with --only paper --train --paper-steps 2
+and is reported as such. Without --train the existing models are measured. Writes
 docs/results/capacity_ablation.{json,md}; scripts/plot_results.py draws capacity_ablation.png."""
 import argparse
 import json
@@ -51,6 +52,7 @@ def main():
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--train", action="store_true")
     ap.add_argument("--only", default="")
+    ap.add_argument("--paper-steps", type=int, default=0, help="train 'paper' for this many steps instead")
     a = ap.parse_args()
     os.makedirs(OUT, exist_ok=True)
     rows = []
@@ -61,7 +63,8 @@ def main():
         model = os.path.join(OUT, f"capacity_{name}.nkdm")
         if a.train or not os.path.exists(model):
             print(f"training {name}", file=sys.stderr)
-            run_json([os.path.join(BIN, "nkd-train"), "--config", cfg, "--out", model, "--quiet", "--json"])
+            extra = ["--steps", str(a.paper_steps)] if name == "paper" and a.paper_steps else []
+            run_json([os.path.join(BIN, "nkd-train"), "--config", cfg, "--out", model, "--quiet", "--json"] + extra)
         side = json.load(open(model + ".json"))
         enc = side["config"]["model"]["encoder"]
         depth = side["config"]["model"]["depth"]
@@ -80,21 +83,31 @@ def main():
             "test_cost_ratio": last["ratio"], "test_cost": last["neural"], "test_cost_greedy": last["greedy"],
             "ms_inference": statistics.median(infer), "final_cost": final, "final_cost_greedy_top": g["final"]["cost"],
         })
+    if a.only:  # keep the other rows of an earlier run
+        old = os.path.join(RESULTS, "capacity_ablation.json")
+        if os.path.exists(old):
+            keep = [r for r in json.load(open(old))["rows"] if r["name"] != a.only]
+            rows = sorted(keep + rows, key=lambda r: VARIANTS.index(r["name"]))
     with open(os.path.join(RESULTS, "capacity_ablation.json"), "w") as f:
         json.dump({"scene": "data/koala_scan.glb", "rows": rows}, f, indent=1)
     lines = ["# Capacity ablation", "",
              "`python3 scripts/capacity_ablation.py --train` (this 2-core VM, PoCL CPU). Every encoder trained",
-             "alike: VVH, depth 3, batch 16, 300 steps, 3 training scenes; test = the held-out koala's clouds.",
+             "alike: VVH, depth 3, batch 16, 2,000 steps, 3 training scenes; test = the held-out koala's clouds.",
              "Cost ratio: neural top / greedy top on the test clouds (trainer validation at the last step).",
              "Inference: the depth-3 top tree, median of 5 runs. Final: koala, 200K points, expanded.", "",
-             "| encoder | parameters (all levels) | train s | test cost / greedy | inference ms | final cost / greedy top |",
-             "|---|---|---|---|---|---|"]
+             "| encoder | parameters (all levels) | steps | train s | test cost / greedy | inference ms | final cost / greedy top |",
+             "|---|---|---|---|---|---|---|"]
     for r in rows:
         e = r["encoder"]
         desc = (f"compact H={e['hist_bins']}, hidden {e['hidden']}" if e["arch"] == "compact"
                 else f"paper: per-point {e['point_widths']}, hidden {e['hidden']}")
-        lines.append(f"| {r['name']} ({desc}) | {r['parameters']:,} | {r['train_wall_s']:.0f} | {r['test_cost_ratio']:.4f} "
+        lines.append(f"| {r['name']} ({desc}) | {r['parameters']:,} | {r['steps']} | {r['train_wall_s']:.0f} | {r['test_cost_ratio']:.4f} "
                      f"| {r['ms_inference']:.2f} | {r['final_cost'] / r['final_cost_greedy_top']:.4f} |")
+    for r in rows:
+        if r["steps"] < max(x["steps"] for x in rows):
+            lines.append(f"\n{r['name']}: trained for {r['steps']} steps only ({r['train_wall_s'] / r['steps']:.0f} s per step "
+                         "here, validation included): its cost columns are those of a barely trained model; its "
+                         "parameter count and inference time are what it would cost.")
     with open(os.path.join(RESULTS, "capacity_ablation.md"), "w") as f:
         f.write("\n".join(lines) + "\n")
     print("\n".join(lines))

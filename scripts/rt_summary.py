@@ -1,0 +1,80 @@
+#!/usr/bin/env python3
+# SPDX-License-Identifier: MIT
+"""Tables of the ray-tracing bench (docs/results/bench_rt.json, written by build/bin/nkd_bench_rt)
+as docs/results/bench_rt.md: per scene the hybrid/baseline ray-time ratios for both qualities
+(paper Fig. 5), SAH costs, builds in parts, the Embree anchor and the correctness check.
+    python3 scripts/rt_summary.py [--results docs/results]"""
+import argparse
+import json
+import os
+import statistics
+
+
+def main():
+    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    ap.add_argument("--results", default="docs/results")
+    a = ap.parse_args()
+    d = json.load(open(os.path.join(a.results, "bench_rt.json")))
+    sc = d["scenes"]
+    top = "neural" if "neural_high" in sc[0]["bvhs"] else "greedy"
+    c = d["config"]
+    out = ["# Ray tracing: hybrid BVHs against Embree", "",
+           f"`build/bin/nkd_bench_rt --model {c['model'] or '(none)'}` on this 2-core VM (Embree {d['machine']['embree']}). "
+           f"Rays: primary rays of both automatic views ({c['width']}x{c['height']}, {c['paths']} paths per pixel each) and "
+           "the diffuse rays of 4 cosine-weighted bounces from them; traced closest-hit on one thread, median of "
+           f"{c['repeats']} runs. Baseline: Embree's rtcBuildBVH over the whole scene, in our 4-wide layout; hybrid: "
+           f"the {top} top tree (depth {c['depth']}, 2048 triangle samples), exact clipping, every leaf built by rtcBuildBVH "
+           "at the same quality. Same traversal for both. Ratios < 1: the hybrid is faster.", "",
+           "## Ray time and SAH cost, hybrid / baseline", "",
+           f"| scene | triangles | high: primary | high: diffuse | high: SAH | medium: primary | medium: diffuse | medium: SAH | greedy top, high: primary / diffuse |",
+           "|---|---|---|---|---|---|---|---|---|"]
+    wins = {k: 0 for k in ("high_primary", "high_diffuse", "medium_primary", "medium_diffuse")}
+    for s in sc:
+        r = s["hybrid_over_baseline"]
+        h, m, g = r[f"{top}_high"], r[f"{top}_medium"], r["greedy_high"]
+        for q, v in (("high", h), ("medium", m)):
+            for kind in ("primary", "diffuse"):
+                wins[f"{q}_{kind}"] += v[kind] <= 1.0
+        out.append(f"| {s['scene']} | {s['triangles']:,} | {h['primary']:.3f} | {h['diffuse']:.3f} | {h['sah_cost']:.3f} "
+                   f"| {m['primary']:.3f} | {m['diffuse']:.3f} | {m['sah_cost']:.3f} | {g['primary']:.3f} / {g['diffuse']:.3f} |")
+    med = lambda q, k: statistics.median(s["hybrid_over_baseline"][f"{top}_{q}"][k] for s in sc)
+    out += ["", f"Medians: high {med('high', 'primary'):.3f} / {med('high', 'diffuse'):.3f}, medium "
+            f"{med('medium', 'primary'):.3f} / {med('medium', 'diffuse'):.3f} (primary / diffuse). Hybrid at or below "
+            f"the baseline: high primary {wins['high_primary']}/{len(sc)}, high diffuse {wins['high_diffuse']}/{len(sc)}, "
+            f"medium primary {wins['medium_primary']}/{len(sc)}, medium diffuse {wins['medium_diffuse']}/{len(sc)} scenes.",
+            "", "## Builds (ms, all threads) and references", "",
+            "| scene | baseline high | hybrid high = top + clip/distribute + leaf builds + assemble | duplication | baseline medium | hybrid medium | spatial-split refs (baseline high) |",
+            "|---|---|---|---|---|---|---|"]
+    for s in sc:
+        b = s["bvhs"]
+        hh = b[f"{top}_high"]
+        ms = hh["ms"]
+        out.append(f"| {s['scene']} | {b['full_high']['ms_build']:.0f} | {hh['ms_build']:.0f} = {ms['top']:.1f} + "
+                   f"{ms['distribute_clip']:.0f} + {ms['leaf_builds']:.0f} + {ms['assemble']:.0f} | "
+                   f"{100 * hh['duplication']:.2f} % | {b['full_medium']['ms_build']:.0f} | {b[f'{top}_medium']['ms_build']:.0f} | "
+                   f"{b['full_high']['spatial_split_refs']:,} |")
+    out += ["", "## Throughput against Embree and correctness", "",
+            "| scene | rays | ours (baseline high) M rays/s | Embree rtcIntersect1 M rays/s | ours / Embree time | hit/miss differ | distance differ (strict) | other triangle (ties) | hybrid = baseline | renders identical |",
+            "|---|---|---|---|---|---|---|---|---|---|"]
+    for s in sc:
+        n = s["rays"]["primary"] + s["rays"]["diffuse"]
+        b = s["bvhs"]["full_high"]
+        e = s["embree_rtcIntersect1"]
+        ours = n / (b["primary_ms"] + b["diffuse_ms"]) / 1e3
+        emb = n / (e["primary_ms"] + e["diffuse_ms"]) / 1e3
+        k = s["check"]
+        out.append(f"| {s['scene']} | {k['rays']:,} | {ours:.2f} | {emb:.2f} | {s['ours_over_embree_time']:.2f} | "
+                   f"{k['hit_miss_vs_embree']} | {k['far_vs_embree']} ({k.get('far_strict_vs_embree', k['far_vs_embree'])}) | "
+                   f"{k['other_triangle_vs_embree']} ({k['ties_vs_embree']}) | "
+                   f"{'yes' if k['hybrid_vs_baseline_differ'] == 0 else 'no: ' + str(k['hybrid_vs_baseline_differ'])} | "
+                   f"{'yes' if all(v['identical'] for v in s['render_identical']) else 'no'} |")
+    out += ["", "Distance differ: beyond 1e-4 relative and beyond the float resolution of the ray origin (strict: 1e-4 "
+            "relative alone; those are rays of a few 1e-5 scene units off a surface). Ties: Embree's triangle is hit at our "
+            "distance too (coplanar duplicates, shared edges)."]
+    with open(os.path.join(a.results, "bench_rt.md"), "w") as f:
+        f.write("\n".join(out) + "\n")
+    print("\n".join(out))
+
+
+if __name__ == "__main__":
+    main()
