@@ -42,7 +42,9 @@ const char* kUsage =
     "  query SCENE | --points-file pts.npy [--tree tree.nkdt] [--builder greedy|full] [--depth D]\n"
     "        [--points N] [--seed S] [--queries q.npy | --num-queries Q] (--k K | --radius R | --locate)\n"
     "        [--out-indices i.npy] [--out-dists d.npy] [--out-counts c.npy] [--squared] [--threads T] [--json]\n"
-    "  help                                      this text\n"
+    "  help                                      this text\n";
+
+const char* kUsageNotes =
     "build: the top tree (depth D on M samples) is populated with every primitive and its leaves\n"
     "expanded by the greedy builder; nn primitives are N area-weighted surface samples (default 1e6),\n"
     "rt primitives the triangles. 'full' is the greedy builder on all primitives (the baseline).\n"
@@ -61,7 +63,11 @@ const char* kUsage =
 void print_usage(FILE* f) {
   std::fputs(kUsage, f);
 #ifdef NKD_WITH_EMBREE
-  std::fputs(cli::kRtUsage, f);
+  std::fputs(cli::kRtCommands, f);
+#endif
+  std::fputs(kUsageNotes, f);
+#ifdef NKD_WITH_EMBREE
+  std::fputs(cli::kRtNotes, f);
 #endif
 }
 

@@ -19,13 +19,15 @@ using nlohmann::json;
 
 namespace nkd::cli {
 
-const char* kRtUsage =
+const char* kRtCommands =
     "  render SCENE [--out image.png] [--view N|NAME] [--width W] [--height H] [--paths P] [--bounces B]\n"
     "        [BVH options] [--threads T] [--json]\n"
     "  trace SCENE --rays rays.npy --out hits.npy [--out-tri tri.npy] [--any] [BVH options] [--threads T] [--json]\n"
     "BVH options: --builder neural|greedy|binned|oracle|full|embree (default neural) [--model M.nkdm]\n"
     "        [--inference greedy|recursive] [--device SELECTOR] [--depth D] [--samples M] [--seed S]\n"
-    "        [--quality high|medium] [--max-leaf K]\n"
+    "        [--quality high|medium] [--max-leaf K]\n";
+
+const char* kRtNotes =
     "render/trace: hybrids put a top k-d tree (neural from the SAH model, depth by the policy, or\n"
     "greedy/binned/oracle on M triangle samples) over leaves built by Embree's rtcBuildBVH at\n"
     "--quality (high: spatial splits; medium: binned SAH); 'full' is that Embree build over the whole\n"
