@@ -69,8 +69,8 @@ def main():
                    f"{'yes' if k['hybrid_vs_baseline_differ'] == 0 else 'no: ' + str(k['hybrid_vs_baseline_differ'])} | "
                    f"{'yes' if all(v['identical'] for v in s['render_identical']) else 'no'} |")
     out += ["", "Distance differ: beyond 1e-4 relative and beyond the float resolution of the ray origin (strict: 1e-4 "
-            "relative alone; those are rays of a few 1e-5 scene units off a surface). Ties: Embree's triangle is hit at our "
-            "distance too (coplanar duplicates, shared edges)."]
+            "relative alone; those are rays of a few 1e-5 scene units off a surface). Ties: both hits at the same point "
+            "within 1e-6 relative (rays through shared edges and vertices, coplanar duplicates)."]
     with open(os.path.join(a.results, "bench_rt.md"), "w") as f:
         f.write("\n".join(out) + "\n")
     print("\n".join(out))

@@ -113,7 +113,10 @@ EmbreeAgreement compare_with_embree(const Mesh& mesh, const EmbreeScene& embree,
       Hit mine;
       mine.t = rays[i].tfar;
       intersect_triangle(pack_triangle(mesh, e.tri), rays[i].org, rays[i].dir, rays[i].tnear, mine);
-      bool tie = mine.hit() && std::fabs(mine.t - o.t) <= 1e-6f * std::fabs(o.t);
+      // A tie: both hits at the same point (a ray through a shared edge or vertex, or coplanar
+      // faces), or Embree's triangle hit at our distance by our own test.
+      bool tie = std::fabs(e.t - o.t) <= 1e-6f * std::fabs(o.t) ||
+                 (mine.hit() && std::fabs(mine.t - o.t) <= 1e-6f * std::fabs(o.t));
       ++(tie ? a.ties : a.other_triangle);
     }
   }

@@ -30,8 +30,9 @@ class EmbreeScene {
 
 /// How our hits agree with rtcIntersect1 on the same rays: hit/miss disagreements, distances
 /// further apart than 1e-4 relative (far_strict) and also beyond the float resolution of the ray
-/// origin (far), and other triangles that are not ties (a tie: Embree's triangle, under our own
-/// test, is hit at our distance within 1e-6 relative).
+/// origin (far), and other triangles that are not ties (a tie: both hits within 1e-6 relative of
+/// each other, as for a ray through a shared edge, or Embree's triangle hit at our distance by
+/// our own test).
 struct EmbreeAgreement {
   size_t rays = 0, hits = 0, hit_miss = 0, far = 0, far_strict = 0, other_triangle = 0, ties = 0;
 };
