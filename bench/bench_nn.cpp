@@ -20,6 +20,7 @@
 #include <nlohmann/json.hpp>
 
 #include "args.h"
+#include "bench_common.h"
 #include "nkd/core/parallel.h"
 #include "nkd/core/timer.h"
 #include "nkd/geometry/sampling.h"
@@ -34,11 +35,6 @@ using namespace nkd;
 using json = nlohmann::json;
 
 namespace {
-
-double median(std::vector<double> v) {
-  std::sort(v.begin(), v.end());
-  return v.empty() ? 0 : v[v.size() / 2];
-}
 
 struct PointCloudAdaptor {
   const std::vector<Vec3>* p;
@@ -60,7 +56,7 @@ double time_batches(const std::vector<std::vector<Vec3>>& batches, Fn fn) {
     fn(q);
     ms.push_back(t.ms());
   }
-  return median(ms);
+  return bench::median(ms);
 }
 
 json tree_queries(const PointIndex& ix, const std::vector<std::vector<Vec3>>& batches, float r_world) {
@@ -90,23 +86,11 @@ int main(int argc, char** argv) {
     size_t n_queries = size_t(args.integer("queries", 100000, 100, 1 << 24));
     int batches = int(args.integer("batches", 3, 1, 100));
     int depth = int(args.integer("depth", 5, 1, 12));
-    std::vector<SceneEntry> scenes = read_scene_manifest(dir);
-    if (args.has("scene")) {
-      std::string only = args.str("scene", "");
-      scenes.erase(std::remove_if(scenes.begin(), scenes.end(), [&](const SceneEntry& e) { return e.file != only; }),
-                   scenes.end());
-      if (scenes.empty()) throw InvalidArgument("--scene " + only + ": not in " + dir + "/MANIFEST.tsv");
-    }
-    std::unique_ptr<NeuralCl> net;
-    double ms_infer = 0;
-    TopBuilder neural;
-    if (args.has("model")) {
-      NeuralModel m = load_model(args.str("model", ""), "nn");
-      net = std::make_unique<NeuralCl>(cl::Context::shared(), m.config);
-      net->set_params(m.params);
-      neural = neural_top_builder(*net, Inference::kGreedy, &ms_infer);
-      depth = std::min(depth, m.config.depth);
-    }
+    std::vector<SceneEntry> scenes = bench::selected_scenes(args, dir);
+    std::unique_ptr<bench::NeuralBench> nb = bench::neural_from_args(args, "nn");
+    TopBuilder neural = nb->top;
+    double& ms_infer = nb->ms_infer;
+    if (neural) depth = std::min(depth, nb->depth);
     json out;
     out["hybrid_top"] = args.has("model") ? "neural:" + args.str("model", "") : std::string("greedy");
     out["machine"] = {{"threads_available", thread_count()}, {"note", "queries timed on one thread"}};

@@ -23,6 +23,7 @@
 #include <nlohmann/json.hpp>
 
 #include "args.h"
+#include "bench_common.h"
 #include "nkd/bvh/embree_scene.h"
 #include "nkd/bvh/pipeline.h"
 #include "nkd/cl/context.h"
@@ -38,11 +39,6 @@ using json = nlohmann::json;
 
 namespace {
 
-double median(std::vector<double> v) {
-  std::sort(v.begin(), v.end());
-  return v.empty() ? 0 : v[v.size() / 2];
-}
-
 template <class Fn>
 double time_median(int repeats, Fn fn) {
   std::vector<double> ms;
@@ -51,7 +47,7 @@ double time_median(int repeats, Fn fn) {
     fn();
     ms.push_back(t.ms());
   }
-  return median(ms);
+  return bench::median(ms);
 }
 
 struct Variant {
@@ -104,23 +100,11 @@ int main(int argc, char** argv) {
     BvhBuildOptions bvh_opts;
     bvh_opts.max_leaf = uint32_t(args.integer("max-leaf", bvh_opts.max_leaf, 1, 32));
     bvh_opts.sah_block = uint32_t(args.integer("sah-block", bvh_opts.sah_block, 1, 16));
-    std::vector<SceneEntry> scenes = read_scene_manifest(dir);
-    if (args.has("scene")) {
-      std::string only = args.str("scene", "");
-      scenes.erase(std::remove_if(scenes.begin(), scenes.end(), [&](const SceneEntry& e) { return e.file != only; }),
-                   scenes.end());
-      if (scenes.empty()) throw InvalidArgument("--scene " + only + ": not in " + dir + "/MANIFEST.tsv");
-    }
-    std::unique_ptr<NeuralCl> net;
-    double ms_infer = 0;
-    TopBuilder neural;
-    if (args.has("model")) {
-      NeuralModel m = load_model(args.str("model", ""), "rt");
-      net = std::make_unique<NeuralCl>(cl::Context::shared(), m.config);
-      net->set_params(m.params);
-      neural = neural_top_builder(*net, Inference::kGreedy, &ms_infer);
-      depth = std::min(depth, m.config.depth);
-    }
+    std::vector<SceneEntry> scenes = bench::selected_scenes(args, dir);
+    std::unique_ptr<bench::NeuralBench> nb = bench::neural_from_args(args, "rt");
+    TopBuilder neural = nb->top;
+    double& ms_infer = nb->ms_infer;
+    if (neural) depth = std::min(depth, nb->depth);
     json out;
     out["machine"] = {{"threads_available", thread_count()},
                       {"note", "builds on all threads; rays traced on one thread"},

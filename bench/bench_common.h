@@ -1,0 +1,53 @@
+// SPDX-License-Identifier: MIT
+// What the plain-runner benches (nkd_bench_nn, nkd_bench_rt) share: the scenes to run (--scene
+// filters the manifest), the optional neural top from --model, and the median.
+#pragma once
+#include <algorithm>
+#include <memory>
+#include <string>
+#include <vector>
+
+#include "args.h"
+#include "nkd/cl/context.h"
+#include "nkd/core/error.h"
+#include "nkd/io/scenes.h"
+#include "nkd/neural/model.h"
+
+namespace nkd::bench {
+
+inline double median(std::vector<double> v) {
+  std::sort(v.begin(), v.end());
+  return v.empty() ? 0 : v[v.size() / 2];
+}
+
+/// The manifest's scenes of `dir`, or only --scene FILE (an InvalidArgument if it is not listed).
+inline std::vector<SceneEntry> selected_scenes(const cli::Args& args, const std::string& dir) {
+  std::vector<SceneEntry> scenes = read_scene_manifest(dir);
+  if (args.has("scene")) {
+    std::string only = args.str("scene", "");
+    scenes.erase(std::remove_if(scenes.begin(), scenes.end(), [&](const SceneEntry& e) { return e.file != only; }),
+                 scenes.end());
+    if (scenes.empty()) throw InvalidArgument("--scene " + only + ": not in " + dir + "/MANIFEST.tsv");
+  }
+  return scenes;
+}
+
+/// The neural top builder of --model (greedy inference) for `task`, or an empty builder.
+struct NeuralBench {
+  std::unique_ptr<NeuralCl> net;
+  TopBuilder top;
+  double ms_infer = 0;  ///< written by every call of `top`
+  int depth = 0;        ///< the model's depth
+};
+inline std::unique_ptr<NeuralBench> neural_from_args(const cli::Args& args, const std::string& task) {
+  auto nb = std::make_unique<NeuralBench>();
+  if (!args.has("model")) return nb;
+  NeuralModel m = load_model(args.str("model", ""), task);
+  nb->net = std::make_unique<NeuralCl>(cl::Context::shared(), m.config);
+  nb->net->set_params(m.params);
+  nb->top = neural_top_builder(*nb->net, Inference::kGreedy, &nb->ms_infer);
+  nb->depth = m.config.depth;
+  return nb;
+}
+
+}  // namespace nkd::bench
