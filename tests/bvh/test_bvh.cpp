@@ -70,6 +70,19 @@ void expect_same_hits(const std::vector<Hit>& a, const std::vector<Hit>& b) {
   EXPECT_EQ(diff, 0u) << "of " << a.size() << " rays";
 }
 
+// Calls fn(tracer) for the four trees every traversal test covers: Embree's whole-scene build
+// and the greedy-top hybrid, each at MEDIUM and HIGH quality.
+template <class Fn>
+void for_each_tree(const Mesh& mesh, Fn fn) {
+  for (BvhQuality q : {BvhQuality::kMedium, BvhQuality::kHigh}) {
+    BvhBuildOptions o;
+    o.quality = q;
+    Bvh full = build_bvh_embree(mesh, o);
+    Bvh hyb = hybrid(mesh, q, 4);
+    for (const Bvh* b : {&full, &hyb}) fn(BvhTracer(*b, mesh));
+  }
+}
+
 }  // namespace
 
 TEST(BvhEmbree, BaselineIsValidAndReferencesEveryTriangle) {
@@ -192,23 +205,16 @@ TEST(BvhTraverse, EqualsBruteForceBitForBit) {
   for (const Hit& h : ref) hits += h.hit();
   EXPECT_GT(hits, rays.size() / 10);
   EXPECT_LT(hits, rays.size());
-  for (BvhQuality q : {BvhQuality::kMedium, BvhQuality::kHigh}) {
-    BvhBuildOptions o;
-    o.quality = q;
-    Bvh full = build_bvh_embree(mesh, o);
-    Bvh hyb = hybrid(mesh, q, 4);
-    for (const Bvh* b : {&full, &hyb}) {
-      BvhTracer tr(*b, mesh);
-      std::vector<Hit> got;
-      tr.intersect(rays, got);
-      expect_same_hits(got, ref);
-      std::vector<uint8_t> occ;
-      tr.occluded(rays, occ);
-      size_t wrong = 0;
-      for (size_t i = 0; i < rays.size(); ++i) wrong += bool(occ[i]) != ref[i].hit();
-      EXPECT_EQ(wrong, 0u);
-    }
-  }
+  for_each_tree(mesh, [&](const BvhTracer& tr) {
+    std::vector<Hit> got;
+    tr.intersect(rays, got);
+    expect_same_hits(got, ref);
+    std::vector<uint8_t> occ;
+    tr.occluded(rays, occ);
+    size_t wrong = 0;
+    for (size_t i = 0; i < rays.size(); ++i) wrong += bool(occ[i]) != ref[i].hit();
+    EXPECT_EQ(wrong, 0u);
+  });
 }
 
 TEST(BvhTraverse, RespectsTnearAndTfar) {
@@ -404,15 +410,9 @@ TEST(BvhTraverse, CoplanarDuplicatesGiveTheSameHitInEveryTree) {
   std::vector<Ray> rays = random_rays(mesh, 4000, 5);
   std::vector<Hit> ref(rays.size());
   for (size_t i = 0; i < rays.size(); ++i) ref[i] = intersect_brute_force(mesh, rays[i]);
-  for (BvhQuality q : {BvhQuality::kMedium, BvhQuality::kHigh}) {
-    BvhBuildOptions o;
-    o.quality = q;
-    Bvh full = build_bvh_embree(mesh, o);
-    Bvh hyb = hybrid(mesh, q, 4);
-    for (const Bvh* b : {&full, &hyb}) {
-      std::vector<Hit> got;
-      BvhTracer(*b, mesh).intersect(rays, got);
-      expect_same_hits(got, ref);
-    }
-  }
+  for_each_tree(mesh, [&](const BvhTracer& tr) {
+    std::vector<Hit> got;
+    tr.intersect(rays, got);
+    expect_same_hits(got, ref);
+  });
 }
