@@ -3,7 +3,6 @@
 
 #include "nkd/core/error.h"
 #include "nkd/core/timer.h"
-#include "nkd/geometry/sampling.h"
 
 namespace nkd {
 
@@ -25,7 +24,7 @@ RtBuildReport build_rt(const Mesh& mesh, const RtBuildRequest& req, const TopBui
       BuildRequest b = make_request(Task::kRt, req.builder);
       builder = top_builder(b);
     }
-    std::vector<Vec3> samples = sample_triangles_uniform(mesh, req.samples, req.seed ^ 0x5eedull);  // as top_samples
+    std::vector<Vec3> samples = rt_top_samples(mesh, req.samples, req.seed);
     rep.ms_samples = t.ms();
     CostParams cp = default_cost(Task::kRt);
     cp.cost_traversal = req.bvh.cost_traversal;

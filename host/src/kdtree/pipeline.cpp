@@ -66,7 +66,11 @@ std::vector<Vec3> nn_primitives(const Scene& scene, const BuildRequest& req) {
 std::vector<Vec3> top_samples(const Scene& scene, const std::vector<Vec3>& nn_prims, const BuildRequest& req) {
   // nn: M of the N points uniformly (§4.1); rt: a triangle uniformly, then a point on it (§6.1).
   if (req.task == Task::kNn) return subsample(nn_prims, req.samples, req.seed ^ 0x5eedull);
-  return sample_triangles_uniform(scene.mesh, req.samples, req.seed ^ 0x5eedull);
+  return rt_top_samples(scene.mesh, req.samples, req.seed);
+}
+
+std::vector<Vec3> rt_top_samples(const Mesh& mesh, size_t samples, uint64_t seed) {
+  return sample_triangles_uniform(mesh, samples, seed ^ 0x5eedull);
 }
 
 namespace {

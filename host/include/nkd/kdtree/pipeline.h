@@ -71,5 +71,8 @@ BuildReport run_build_points(const std::vector<Vec3>& points, const BuildRequest
 std::vector<Vec3> nn_primitives(const Scene& scene, const BuildRequest& req);
 /// The M samples a top builder sees.
 std::vector<Vec3> top_samples(const Scene& scene, const std::vector<Vec3>& nn_prims, const BuildRequest& req);
+/// The rt task's M samples: a triangle uniformly, then a point on it (§6.1); what top_samples
+/// gives for rt, shared with the BVH pipeline.
+std::vector<Vec3> rt_top_samples(const Mesh& mesh, size_t samples, uint64_t seed);
 
 }  // namespace nkd
