@@ -3,6 +3,8 @@
 // (Eqs. 14-16), replacement count gradients (§5.3, Eqs. 18-19), the bound penalty (Eqs. 9-10).
 //   tree_cost_backward [B, N] (top-down):  grad_cost of the 6 children (=), grad_count leaf part (=)
 //   leaf_cost_backward [B, N] (level d):   grad_count = ci grad_cost (=)
+//   leaf_marginal_backward / point_marginal_backward [B, N] (bottom-up): per list entry, the
+//     marginal dL/d(point) in the node's expanded subtree (=), for the kMarginal count gradient
 //   split_backward     [B, N] (bottom-up): adds the weight numerators to the children's grad_box
 //     (+=, each child has one parent), writes grad_box of the node (=), grad_split and
 //     grad_lambda_local (=, the penalty's gradient included)
@@ -34,6 +36,39 @@ __kernel void leaf_cost_backward(const real ci, __global const real* grad_cost, 
   grad_count[i] = ci * grad_cost[i];
 }
 
+__kernel void leaf_marginal_backward(const uint N, const uint S, __global const uint* first, __global const uint* count,
+                                     __global const real* grad_count, __global real* marginal) {
+  const uint bn = get_global_id(0), b = bn / N;
+  __global real* out = marginal + (size_t)b * S + first[bn];
+  const real g = grad_count[bn];
+  for (uint j = 0; j < count[bn]; ++j) out[j] = g;
+}
+
+// A point's own count term plus its entries in the three children it went to (the children's
+// lists keep the parent's order, left part first: see propagate_forward).
+__kernel void point_marginal_backward(const uint N, const uint M, const uint S, __global const real* points,
+                                      __global const uint* list, __global const uint* first, __global const uint* count,
+                                      __global const real* split, __global const real* grad_count,
+                                      __global const uint* child_first, __global const real* child_marginal,
+                                      __global real* marginal) {
+  const uint bn = get_global_id(0), b = bn / N, n = bn % N;
+  const uint c = count[bn];
+  __global const uint* ids = list + (size_t)b * S + first[bn];
+  __global real* out = marginal + (size_t)b * S + first[bn];
+  __global const real* cm = child_marginal + (size_t)b * 3u * S;
+  const real g = grad_count[bn];
+  for (uint j = 0; j < c; ++j) out[j] = g;
+  for (uint a = 0; a < 3u; ++a) {
+    const uint cl = b * 6u * N + child_index(n, a, 0u);
+    uint at[2] = {child_first[cl], child_first[cl + 1u]};
+    const real s = split[bn * 3u + a];
+    for (uint j = 0; j < c; ++j) {
+      const uint side = points[((size_t)b * M + ids[j]) * 3u + a] < s ? 0u : 1u;
+      out[j] += cm[at[side]++];
+    }
+  }
+}
+
 inline real bound_penalty_grad(real x, real delta) {
   // Eq. 9: Huber(x) below 0, Huber(1 - x) above 1; dHuber(v) = v inside delta, else delta sign(v).
   if (x < (real)0) return fabs(x) <= delta ? x : -delta;
@@ -52,7 +87,9 @@ __kernel void split_backward(const uint N, const uint M, const uint S, const int
                              __global const uchar* clamped, __global const real* lambda_local,
                              __global const real* weight, __global const real* grad_cost,
                              __global const real* child_box, __global const real* child_cost,
-                             __global const real* child_grad_count, __global real* child_grad_box,
+                             __global const real* child_grad_count, __global const uint* child_list,
+                             __global const uint* child_first, __global const uint* child_count,
+                             __global const real* child_marginal, __global real* child_grad_box,
                              __global real* grad_box, __global real* grad_split, __global real* grad_lambda_local) {
   const uint bn = get_global_id(0), b = bn / N, n = bn % N;
   real gbox[6] = {0, 0, 0, 0, 0, 0};
@@ -97,7 +134,22 @@ __kernel void split_backward(const uint N, const uint M, const uint S, const int
     }
     // Replacement count gradient (§5.3): distance to the nearest coordinate that changes a count.
     const real s = split[i];
-    if (count_gradient) {
+    // count_gradient: 0 none, 1 the paper's, 2 marginal (CountGradient in config.h).
+    if (count_gradient == 2u && child_count[cl] && child_count[cr]) {
+      __global const uint* cids = child_list + (size_t)b * 3u * S;
+      __global const real* cm = child_marginal + (size_t)b * 3u * S;
+      const uint fl = child_first[cl], nl_all = child_count[cl], fr = child_first[cr], nr_all = child_count[cr];
+      real xl = -INFINITY, xr = INFINITY, ml = (real)0, mr = (real)0, nl = (real)0, nr = (real)0;
+      for (uint j = 0; j < nl_all; ++j) xl = fmax(xl, points[((size_t)b * M + cids[fl + j]) * 3u + a]);
+      for (uint j = 0; j < nr_all; ++j) xr = fmin(xr, points[((size_t)b * M + cids[fr + j]) * 3u + a]);
+      for (uint j = 0; j < nl_all; ++j)
+        if (points[((size_t)b * M + cids[fl + j]) * 3u + a] == xl) ml += cm[fl + j], nl += (real)1;
+      for (uint j = 0; j < nr_all; ++j)
+        if (points[((size_t)b * M + cids[fr + j]) * 3u + a] == xr) mr += cm[fr + j], nr += (real)1;
+      const real s = split[i];
+      const real rho = (real)0.5 * (nr / (xr - s + count_eps) + nl / (s - xl + count_eps));
+      gb += (ml / nl - mr / nr) * rho;
+    } else if (count_gradient) {
       real up = INFINITY, down = INFINITY;
       for (uint j = 0; j < c; ++j) {
         real p = points[((size_t)b * M + ids[j]) * 3u + a];

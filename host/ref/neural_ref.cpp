@@ -191,6 +191,12 @@ void count_gradients(const std::vector<double>& coords, double b, double e, doub
   d_right = down < kInf ? -nd / (down + e) : 0.0;
 }
 
+double crossing_gradient(double b, double e, double x_below, double n_below, double m_below, double x_above,
+                         double n_above, double m_above) {
+  double rho = 0.5 * (n_above / (x_above - b + e) + n_below / (b - x_below + e));
+  return (m_below - m_above) * rho;
+}
+
 ExpandedTree tree_forward(const NeuralConfig& cfg, const std::vector<std::array<double, 3>>& points, const Box& root,
                           const std::vector<std::vector<double>>& params,
                           const std::vector<std::vector<double>>* fixed_lambda) {
@@ -370,6 +376,26 @@ void tree_backward(const NeuralConfig& cfg, const std::vector<std::array<double,
   }
   Level& last = t.levels[size_t(d)];
   for (size_t n = 0; n < last.nodes; ++n) last.grad_count[n] = last.grad_cost[n] * ci;
+  // Marginals of the points bottom-up: a point's own count term plus its entries in the children
+  // it went to, one per axis (children's lists keep the parent's order, left part first).
+  last.marginal.assign(last.list.size(), 0.0);
+  for (size_t n = 0; n < last.nodes; ++n)
+    for (uint32_t j = 0; j < last.count[n]; ++j) last.marginal[last.first[n] + j] = last.grad_count[n];
+  for (int k = d - 1; k >= 0; --k) {
+    Level& L = t.levels[size_t(k)];
+    const Level& C = t.levels[size_t(k) + 1];
+    L.marginal.assign(L.list.size(), 0.0);
+    for (size_t n = 0; n < L.nodes; ++n) {
+      for (uint32_t j = 0; j < L.count[n]; ++j) L.marginal[L.first[n] + j] = L.grad_count[n];
+      for (int a = 0; a < 3; ++a) {
+        uint32_t at[2] = {C.first[child_index(n, a, 0)], C.first[child_index(n, a, 1)]};
+        for (uint32_t j = 0; j < L.count[n]; ++j) {
+          int side = points[L.list[L.first[n] + j]][size_t(a)] < L.split[n * 3 + size_t(a)] ? 0 : 1;
+          L.marginal[L.first[n] + j] += C.marginal[at[side]++];
+        }
+      }
+    }
+  }
 
   // Box and split gradients bottom-up: a child box is its parent's with one face at b, and
   // b = lo + lambda (hi - lo) (Eq. 14), so every split collects gradient from its whole subtree.
@@ -416,7 +442,18 @@ void tree_backward(const NeuralConfig& cfg, const std::vector<std::array<double,
             L.grad_box[n][q] += C.grad_box[cr][q];
         }
         // Replacement gradient of the children's counts (§5.3).
-        if (cfg.count_gradient) {
+        if (cfg.count_gradient == CountGradient::kMarginal && C.count[cl] && C.count[cr]) {
+          // The nearest points on either side: the largest coordinate left, the smallest right.
+          double xl = -kInf, xr = kInf, ml = 0, mr = 0, nl = 0, nr = 0;
+          for (uint32_t j = 0; j < C.count[cl]; ++j) xl = std::max(xl, points[C.list[C.first[cl] + j]][size_t(a)]);
+          for (uint32_t j = 0; j < C.count[cr]; ++j) xr = std::min(xr, points[C.list[C.first[cr] + j]][size_t(a)]);
+          for (uint32_t j = 0; j < C.count[cl]; ++j)
+            if (points[C.list[C.first[cl] + j]][size_t(a)] == xl) ml += C.marginal[C.first[cl] + j], nl += 1;
+          for (uint32_t j = 0; j < C.count[cr]; ++j)
+            if (points[C.list[C.first[cr] + j]][size_t(a)] == xr) mr += C.marginal[C.first[cr] + j], nr += 1;
+          gb += crossing_gradient(L.split[i], cfg.count_eps, xl, nl, ml / nl, xr, nr, mr / nr);
+        } else if (cfg.count_gradient != CountGradient::kNone) {
+          // The paper's form; also the marginal one's when a child is empty (one side only).
           for (uint32_t j = 0; j < L.count[n]; ++j) coords[j] = points[L.list[L.first[n] + j]][size_t(a)];
           double dl, dr;
           count_gradients(coords, L.split[i], cfg.count_eps, dl, dr);

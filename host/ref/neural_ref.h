@@ -51,6 +51,7 @@ struct Level {
   std::vector<std::array<double, 4>> option_cost;  ///< [N] leaf, x, y, z (inf when not an option)
   std::vector<std::array<double, 4>> weight;       ///< [N] soft-min weights of the options
   std::vector<double> grad_cost, grad_count;       ///< [N]
+  std::vector<double> marginal;  ///< [list] per list entry: dL/d(that point) in the node's expanded subtree
   std::vector<Box> grad_box;                       ///< [N]
   std::vector<double> grad_split;                  ///< [N, A] dL/db
   std::vector<double> grad_lambda_local;           ///< [N, A] dL/dlambda', penalty included
@@ -90,6 +91,13 @@ void node_measure_grad(const CostParams& c, const Box& b, double* g);
 /// from b up to the nearest coordinate >= b and n the points there; dN_R/db = -n' / (eps' + e)
 /// towards the nearest coordinate < b. Zero where no such point exists.
 void count_gradients(const std::vector<double>& coords, double b, double e, double& d_left, double& d_right);
+
+/// The kMarginal count gradient of one split (CountGradient): the nearest points below b (at
+/// x_below, n_below of them, mean marginal m_below in the left child) and above (x_above, n_above,
+/// m_above in the right child): (m_below - m_above) (n_above / (x_above - b + e) + n_below /
+/// (b - x_below + e)) / 2.
+double crossing_gradient(double b, double e, double x_below, double n_below, double m_below, double x_above,
+                         double n_above, double m_above);
 
 /// Adam (Kingma & Ba), in place; step t counts from 1.
 void adam_step(std::vector<double>& params, const std::vector<double>& grad, std::vector<double>& m,

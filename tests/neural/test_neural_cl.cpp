@@ -53,6 +53,8 @@ NeuralConfig config(CostKind kind, int depth, const std::string& arch) {
   c.cost.kind = kind;
   c.cost.radius = 1e-2;
   c.leaf_option = kind == CostKind::kSah;  // both settings covered
+  // Both count gradients covered: the paper's with the paper encoder, the marginal one otherwise.
+  c.count_gradient = arch == "paper" ? CountGradient::kPaper : CountGradient::kMarginal;
   if (arch == "paper") {
     c.encoder.arch = "paper";
     c.encoder.point_widths = {6, 5};
@@ -129,7 +131,7 @@ void compare(const NeuralConfig& cfg, bool fp64) {
   for (int k = 0; k <= cfg.depth; ++k) {
     LevelArrays a = net.level(k);
     std::string lvl = cfg.encoder.arch + (fp64 ? " fp64" : " fp32") + " level " + std::to_string(k);
-    std::vector<double> cost, gcost, gcount, gbox, box, split, lam, glam, gsplit, w;
+    std::vector<double> cost, gcost, gcount, gbox, box, split, lam, glam, gsplit, w, marg;
     std::vector<uint32_t> count;
     for (size_t b = 0; b < B; ++b) {
       const ref::Level& R = p.ref[b].levels[size_t(k)];
@@ -149,6 +151,7 @@ void compare(const NeuralConfig& cfg, bool fp64) {
           for (size_t o = 0; o < 4; ++o) w.push_back(R.weight[n][o]);
         }
       }
+      marg.insert(marg.end(), R.marginal.begin(), R.marginal.end());
       // Lists: the same ids in the same order (compact lists, stable partitions).
       if (fp64) {
         std::vector<uint32_t> ours(a.list.begin() + long(b * a.list_per_cloud), a.list.begin() + long((b + 1) * a.list_per_cloud));
@@ -163,6 +166,7 @@ void compare(const NeuralConfig& cfg, bool fp64) {
     expect_close(a.grad_cost, gcost, rtol, atol, lvl + " grad_cost");
     expect_close(a.grad_count, gcount, rtol, atol, lvl + " grad_count");
     expect_close(a.grad_box, gbox, fp64 ? rtol : 1e-2, fp64 ? atol : 1e-4, lvl + " grad_box");
+    if (cfg.count_gradient == CountGradient::kMarginal) expect_close(a.marginal, marg, rtol, atol, lvl + " marginal");
     if (k < cfg.depth) {
       expect_close(a.split, split, rtol, atol, lvl + " split");
       expect_close(a.lambda_local, lam, rtol, atol, lvl + " lambda_local");
@@ -227,7 +231,7 @@ TEST(NeuralCl, BackwardKernelsMatchFiniteDifferencesOfForwardKernels) {
   NKD_REQUIRE_DEVICE(true);
   NeuralConfig cfg = config(CostKind::kVvh, 3, "compact");
   cfg.softmin_t = 1e-9;  // hard min
-  cfg.count_gradient = false;
+  cfg.count_gradient = CountGradient::kNone;
   NeuralCl net(*ctx, cfg, true);
   std::vector<Cloud> clouds = {make_cloud(80, 5)};
   std::vector<Box6> roots = {bounds(clouds[0])};

@@ -82,7 +82,7 @@ NeuralConfig small_config(CostKind kind, int depth) {
   c.cost.kind = kind;
   c.cost.radius = 1e-2;
   c.softmin_t = 1e-9;  // hard min, so finite differences of the forward apply
-  c.count_gradient = false;
+  c.count_gradient = CountGradient::kNone;
   c.encoder.hist_bins = 8;
   c.encoder.hidden = {6, 5};
   return c;
@@ -220,6 +220,91 @@ TEST(TreeReference, ReplacementCountGradientClosedForm) {
   EXPECT_EQ(dl, 0.0);  // nothing above
   count_gradients(x, 0.05, 0.01, dl, dr);
   EXPECT_EQ(dr, 0.0);  // nothing below
+}
+
+TEST(TreeReference, CrossingGradientClosedForm) {
+  // Nearest points: one at 0.4 left (marginal 3), two at 0.7 right (marginal 1): moving b up
+  // moves a point from marginal 1 to 3 at density 2 / 0.21, moving it down one from 3 to 1 at 1 / 0.11.
+  EXPECT_NEAR(crossing_gradient(0.5, 0.01, 0.4, 1, 3.0, 0.7, 2, 1.0), 2.0 * 0.5 * (2 / 0.21 + 1 / 0.11), 1e-12);
+  EXPECT_EQ(crossing_gradient(0.5, 0.01, 0.4, 1, 2.0, 0.7, 2, 2.0), 0.0);  // same marginal: nothing to gain
+}
+
+// The marginal of a point (CountGradient::kMarginal) is what one more point there costs: with hard
+// min weights and the splits held, duplicating the point changes C(root) by exactly its marginal
+// wherever no node changes its chosen option.
+TEST(TreeReference, PointMarginalIsTheCostOfDuplicatingThePoint) {
+  for (CostKind kind : {CostKind::kSah, CostKind::kVvh}) {
+    NeuralConfig cfg = small_config(kind, 3);
+    cfg.count_gradient = CountGradient::kMarginal;
+    auto pts = cloud(64, 41);
+    Box root = bounds(pts);
+    std::mt19937_64 rng(43);
+    std::uniform_real_distribution<double> u(0.2, 0.8);
+    std::vector<std::vector<double>> lam(3);
+    for (int k = 0; k < 3; ++k) {
+      lam[size_t(k)].resize(level_nodes(k) * 3);
+      for (double& x : lam[size_t(k)]) x = u(rng);
+    }
+    ExpandedTree t = tree_forward(cfg, pts, root, {}, &lam);
+    tree_backward(cfg, pts, t, 1.0, 0.0, {}, nullptr);
+    auto choices = [](const ExpandedTree& e) {
+      std::vector<size_t> c;
+      for (size_t k = 0; k + 1 < e.levels.size(); ++k)
+        for (const auto& oc : e.levels[k].option_cost) c.push_back(size_t(std::min_element(oc.begin(), oc.end()) - oc.begin()));
+      return c;
+    };
+    const Level& L0 = t.levels[0];
+    size_t checked = 0;
+    for (uint32_t j = 0; j < L0.count[0]; ++j) {
+      auto more = pts;
+      more.push_back(pts[L0.list[j]]);
+      ExpandedTree t2 = tree_forward(cfg, more, root, {}, &lam);
+      if (choices(t2) != choices(t)) continue;
+      ++checked;
+      EXPECT_NEAR(t2.root_cost - t.root_cost, L0.marginal[j], 1e-9) << to_string(kind) << " point " << L0.list[j];
+    }
+    EXPECT_GE(checked, size_t(10)) << to_string(kind);  // most duplicates flip some option somewhere
+  }
+}
+
+// Why kMarginal is the default: the paper's count gradient lets no point cross a split above the
+// last level, and gradient descent on the split parameters of one cloud drifts back up from the
+// minimum it passes; with the marginal crossing term it settles lower (the same on the shared
+// scenes' samples at depth 4: docs/STATUS.md, issue 3).
+TEST(TreeReference, DescentWithTheMarginalCountGradientSettlesLower) {
+  auto pts = cloud(1024, 47);
+  Box root = bounds(pts);
+  auto descend = [&](CountGradient g, double& start) {
+    NeuralConfig cfg = small_config(CostKind::kSah, 3);
+    cfg.softmin_t = 1.0;
+    cfg.count_gradient = g;
+    std::vector<std::vector<double>> lam(3), m(3), v(3);
+    for (int k = 0; k < 3; ++k) lam[size_t(k)].assign(level_nodes(k) * 3, 0.5), m[size_t(k)] = v[size_t(k)] = lam[size_t(k)];
+    for (auto* x : {&m, &v})
+      for (auto& w : *x) std::fill(w.begin(), w.end(), 0.0);
+    double last = 0;
+    for (int it = 1; it <= 300; ++it) {
+      ExpandedTree t = tree_forward(cfg, pts, root, {}, &lam);
+      if (it == 1) start = t.normalised;
+      last = t.normalised;
+      tree_backward(cfg, pts, t, 1.0 / double(pts.size()), 0.0, {}, nullptr);
+      for (int k = 0; k < 3; ++k) {
+        std::vector<double> gr(lam[size_t(k)].size(), 0.0);
+        for (size_t i = 0; i < gr.size(); ++i) {
+          const Level& L = t.levels[size_t(k)];
+          if (L.count[i / 3]) gr[i] = L.grad_split[i] * (L.box[i / 3][3 + i % 3] - L.box[i / 3][i % 3]);
+        }
+        adam_step(lam[size_t(k)], gr, m[size_t(k)], v[size_t(k)], it, 1e-3);
+        for (double& x : lam[size_t(k)]) x = std::clamp(x, 0.0, 1.0);
+      }
+    }
+    return last;
+  };
+  double s1 = 0, s2 = 0;
+  double marginal = descend(CountGradient::kMarginal, s1), paper = descend(CountGradient::kPaper, s2);
+  std::printf("SAH depth 3, 1024 points: start %.5f, after 300 steps: marginal %.5f, paper %.5f\n", s1, marginal, paper);
+  EXPECT_LT(marginal, s1);
+  EXPECT_LT(marginal, paper);
 }
 
 TEST(TreeReference, OffsetsOutsideTheirNodeGetNoCostGradient) {

@@ -23,6 +23,15 @@ int EncoderConfig::summary_width() const {
   return hist_bins;
 }
 
+const char* to_string(CountGradient g) {
+  switch (g) {
+    case CountGradient::kNone: return "none";
+    case CountGradient::kPaper: return "paper";
+    case CountGradient::kMarginal: return "marginal";
+  }
+  return "?";
+}
+
 NeuralConfig NeuralConfig::paper_architecture() {
   NeuralConfig c;
   c.encoder.arch = "paper";
@@ -66,6 +75,16 @@ NeuralConfig neural_config_from_json(const std::string& text, const std::string&
     c.leaf_option = j.value("leaf_option", c.leaf_option);
     c.softmin_t = j.value("softmin_t", c.softmin_t);
     c.count_eps = j.value("count_eps", c.count_eps);
+    // Every file written before this field existed was trained with the paper's count gradient.
+    const std::string cg = j.value("count_gradient", std::string("paper"));
+    if (cg == "paper")
+      c.count_gradient = CountGradient::kPaper;
+    else if (cg == "marginal")
+      c.count_gradient = CountGradient::kMarginal;
+    else if (cg == "none")
+      c.count_gradient = CountGradient::kNone;
+    else
+      throw InvalidArgument("neural config: count_gradient '" + cg + "' (expected marginal, paper or none)");
     c.huber_delta = j.value("huber_delta", c.huber_delta);
     c.bound_weight = j.value("bound_weight", c.bound_weight);
     if (j.contains("encoder")) {
@@ -98,6 +117,7 @@ std::string neural_config_to_json(const NeuralConfig& c) {
                       {"leaf_option", c.leaf_option},
                       {"softmin_t", c.softmin_t},
                       {"count_eps", c.count_eps},
+                      {"count_gradient", to_string(c.count_gradient)},
                       {"huber_delta", c.huber_delta},
                       {"bound_weight", c.bound_weight},
                       {"encoder",

@@ -23,6 +23,7 @@ struct NeuralCl::Impl {
     size_t N = 0, S = 0;  // nodes, list entries per cloud
     Buffer box, count, first, list, tight, lambda_local, lambda_in, lambda, split, clamped, cost, option_cost, weight;
     Buffer grad_cost, grad_count, grad_box, grad_split, grad_lambda_local, penalty;
+    Buffer marginal;                      // [B, S] per list entry (kMarginal count gradient)
     Buffer features, point_rows;          // encoder inputs
     std::vector<Buffer> point_act, act;   // per layer outputs (per-point, then dense)
     Buffer pooled;                        // paper: mean over points [R, C]
@@ -78,6 +79,7 @@ struct NeuralCl::Impl {
     L.grad_cost = reals(c, BN);
     L.grad_count = reals(c, BN);
     L.grad_box = reals(c, BN * 6);
+    L.marginal = reals(c, Bc * S);
     if (!inner) return;
     L.tight = reals(c, BN * 6);
     for (Buffer* x : {&L.lambda_local, &L.lambda_in, &L.lambda, &L.split, &L.grad_split, &L.grad_lambda_local, &L.penalty})
@@ -535,17 +537,30 @@ void NeuralCl::backward(const std::vector<double>& grad_root, double bound_scale
   args(kl, R(ci), Ld.grad_cost, Ld.grad_count);
   ctx_.run(kl, B * Ld.N);
   ctx_.fill_zero(Ld.grad_box);
+  const bool marginal = cfg_.count_gradient == CountGradient::kMarginal;
+  if (marginal) {
+    cl_kernel km = ctx_.kernel("tree_backward.cl", "leaf_marginal_backward", m.opts);
+    args(km, u32(Ld.N), u32(Ld.S), Ld.first, Ld.count, Ld.grad_count, Ld.marginal);
+    ctx_.run(km, B * Ld.N);
+  }
   // Boxes, splits and encoders bottom-up.
   for (int k = d - 1; k >= 0; --k) {
     Impl::Level& L = m.lv[size_t(k)];
     Impl::Level& C = m.lv[size_t(k) + 1];
     const size_t rows = B * L.N * 3;
     double penalty_scale = m.used_fixed ? 0.0 : bound_scale * cfg_.bound_weight * (std::pow(2.0, d - k) - 1);
+    if (marginal) {
+      cl_kernel km = ctx_.kernel("tree_backward.cl", "point_marginal_backward", m.opts);
+      args(km, u32(L.N), u32(M), u32(L.S), m.points, L.list, L.first, L.count, L.split, L.grad_count, C.first, C.marginal,
+           L.marginal);
+      ctx_.run(km, B * L.N);
+    }
+    const uint32_t count_mode = cfg_.count_gradient == CountGradient::kNone ? 0 : marginal ? 2 : 1;
     cl_kernel ks = ctx_.kernel("tree_backward.cl", "split_backward", m.opts);
-    args(ks, u32(L.N), u32(M), u32(L.S), cl_int(kind), R(cfg_.cost.radius), u32(cfg_.count_gradient), R(cfg_.count_eps),
+    args(ks, u32(L.N), u32(M), u32(L.S), cl_int(kind), R(cfg_.cost.radius), u32(count_mode), R(cfg_.count_eps),
          R(penalty_scale), R(cfg_.huber_delta), m.points, L.list, L.first, L.count, L.box, L.tight, L.split, L.lambda,
-         L.clamped, L.lambda_local, L.weight, L.grad_cost, C.box, C.cost, C.grad_count, C.grad_box, L.grad_box, L.grad_split,
-         L.grad_lambda_local);
+         L.clamped, L.lambda_local, L.weight, L.grad_cost, C.box, C.cost, C.grad_count, C.list, C.first, C.count,
+         C.marginal, C.grad_box, L.grad_box, L.grad_split, L.grad_lambda_local);
     ctx_.run(ks, B * L.N);
     if (m.used_fixed) continue;
     // Encoder backward: dense layers last to first (grad wrt y = grad wrt lambda'), then the
@@ -631,6 +646,7 @@ LevelArrays NeuralCl::level(int k, bool full) {
   a.grad_cost = m.get(ctx_, L.grad_cost, BN);
   a.grad_count = m.get(ctx_, L.grad_count, BN);
   a.grad_box = m.get(ctx_, L.grad_box, BN * 6);
+  if (cfg_.count_gradient == CountGradient::kMarginal) a.marginal = m.get(ctx_, L.marginal, m.B * L.S);
   if (k < cfg_.depth) {
     a.tight = m.get(ctx_, L.tight, BN * 6);
     a.lambda_local = m.get(ctx_, L.lambda_local, BN * 3);

@@ -24,6 +24,19 @@ struct EncoderConfig {
   int summary_width() const;
 };
 
+/// Gradient of the piecewise-constant point counts with respect to a split (§5.3).
+/// kPaper: dN_L/db = n / (e + eps) towards the nearest point above b and dN_R/db = -n' / (e' + eps')
+/// towards the nearest below, each multiplied by its child's count gradient; below the last level
+/// that child gradient is zero for complete trees, so splits above it see no point crossing them.
+/// kMarginal (default): a point crossing the plane changes the cost by its marginal cost in the
+/// subtree it enters minus that in the subtree it leaves (dL/d(point) summed over the leaves of the
+/// expanded subtree that hold it, taken from the nearest point on either side), times one density
+/// rho = (n / (e + eps) + n' / (e' + eps')) / 2 shared by both sides (dN_L = -dN_R). At the last
+/// level the marginals are the children's count gradients, so it differs from kPaper only in the
+/// symmetric density there. kNone drops the count gradient (finite-difference tests).
+enum class CountGradient { kNone, kPaper, kMarginal };
+const char* to_string(CountGradient g);
+
 struct NeuralConfig {
   int depth = 5;                  ///< levels of the top tree (encoders), 1..7
   CostParams cost;                ///< SAH or VVH, ct, ci, r (normalised units)
@@ -32,7 +45,7 @@ struct NeuralConfig {
   double count_eps = 1e-3;        ///< e in dN/db = n / (eps + e), root units (§5.3)
   double huber_delta = 0.1;       ///< Eq. 9's Huber parameter
   double bound_weight = 1.0;      ///< extra factor on Eq. 10 (gamma = 2^(d-k) - 1 is applied inside)
-  bool count_gradient = true;     ///< false drops the replacement count gradient (finite-difference tests only)
+  CountGradient count_gradient = CountGradient::kMarginal;  ///< JSON "count_gradient"; absent: "paper" (older files)
   EncoderConfig encoder;
 
   static NeuralConfig paper_architecture();

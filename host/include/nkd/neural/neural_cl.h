@@ -25,6 +25,7 @@ struct LevelArrays {
   std::vector<uint32_t> count, first, list;
   std::vector<uint8_t> clamped;
   std::vector<double> grad_cost, grad_count, grad_box, grad_split, grad_lambda_local;
+  std::vector<double> marginal;  ///< [B, S] (kMarginal count gradient only)
 };
 
 struct LossParts {
