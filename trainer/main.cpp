@@ -20,18 +20,21 @@ using namespace nkd;
 namespace {
 const char* kUsage =
     "usage: nkd-train --config FILE [--scenes DIR] [--out model.nkdm] [--steps N] [--seed S]\n"
-    "                 [--checkpoint ck.nkdc] [--checkpoint-every K] [--resume ck.nkdc] [--log log.csv]\n"
-    "                 [--max-minutes T] [--lr X] [--device SELECTOR] [--fp64] [--quiet] [--json]\n"
+    "                 [--checkpoint ck.nkdc] [--checkpoint-every K] [--resume ck.nkdc | --init model.nkdm]\n"
+    "                 [--log log.csv]"
+    " [--max-minutes T] [--lr X] [--device SELECTOR] [--fp64] [--quiet] [--json]\n"
     "Builds the dataset (paper §6.1) from the config's scenes, trains with Adam on Eq. 11 and writes\n"
     "the model and MODEL.json (command, scenes, steps, wall time, validation). Progress on stderr,\n"
-    "a JSON summary on stdout with --json. Exit codes: 0 ok, 1 runtime error, 2 bad usage/config.\n";
+    "a JSON summary on stdout with --json. --init starts from a model's parameters (same task, depth,\n"
+    "cost and encoder as the config; fresh optimiser state), to fine-tune it.\n"
+    "Exit codes: 0 ok, 1 runtime error, 2 bad usage/config.\n";
 }
 
 int main(int argc, char** argv) {
   try {
     cli::Args args(argc, argv, 1, {"fp64", "quiet", "json", "help"},
                    {"config", "scenes", "out", "steps", "seed", "checkpoint", "checkpoint-every", "resume", "log",
-                    "max-minutes", "device", "lr"});
+                    "max-minutes", "device", "lr", "init"});
     if (args.flag("help")) {
       std::fputs(kUsage, stdout);
       return 0;
@@ -59,6 +62,26 @@ int main(int argc, char** argv) {
     opt.max_minutes = args.real("max-minutes", 0, 0, 1e6);
     opt.progress = !args.flag("quiet");
     std::string out = args.str("out", "");
+    if (args.has("init")) {
+      if (!opt.resume.empty()) throw cli::UsageError("--init and --resume exclude each other");
+      const std::string path = args.str("init", "");
+      NeuralModel m;
+      try {
+        m = load_model(path, cfg.task);
+      } catch (const InputError& e) {
+        std::fprintf(stderr, "nkd-train: error: %s\n", e.what());
+        return 2;
+      }
+      const NeuralConfig& a = m.config;
+      const NeuralConfig& b = cfg.model;
+      if (a.depth != b.depth || a.cost.kind != b.cost.kind || a.encoder.arch != b.encoder.arch ||
+          a.encoder.hist_bins != b.encoder.hist_bins || a.encoder.hidden != b.encoder.hidden ||
+          a.encoder.point_widths != b.encoder.point_widths) {
+        std::fprintf(stderr, "nkd-train: error: %s: model's depth, cost or encoder differ from the config's\n", path.c_str());
+        return 2;
+      }
+      opt.init = m.params;
+    }
 
     Timer t;
     train::Dataset ds = train::build_dataset(cfg, dir, opt.seed, opt.progress);

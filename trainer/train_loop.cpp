@@ -130,7 +130,7 @@ TrainResult run_training(const TrainConfig& cfg, const Dataset& ds, NeuralCl& ne
     start = c.step;
     res.loss = c.loss;
   } else {
-    net.set_params(init_params(cfg.model, opt.seed));
+    net.set_params(opt.init.empty() ? init_params(cfg.model, opt.seed) : opt.init);
   }
   std::vector<double> greedy = greedy_costs(ds.test, cfg.model);
   std::ofstream csv;

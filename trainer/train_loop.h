@@ -17,6 +17,8 @@ struct TrainOptions {
   std::string checkpoint;        ///< written every checkpoint_every steps and at the end ("" = none)
   int checkpoint_every = 100;
   std::string resume;            ///< checkpoint to continue from
+  /// Parameters to start from instead of init_params (--init MODEL: fine-tuning); fresh Adam state.
+  std::vector<std::vector<double>> init;
   std::string log_csv;
   double max_minutes = 0;        ///< stop early (and checkpoint) after this wall time; 0 = no limit
   bool progress = true;

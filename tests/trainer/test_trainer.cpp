@@ -1,6 +1,7 @@
 // SPDX-License-Identifier: MIT
 // nkd-train's library: a smoke run on a tiny dataset (the loss falls), checkpoints that round-trip
-// bit for bit, --resume that continues exactly as an uninterrupted run, and model files that are
+// bit for bit, --resume that continues exactly as an uninterrupted run, --init (fine-tuning) from
+// given parameters, and model files that are
 // truncated, of another version, for another task or holding NaN weights rejected with clear errors.
 #include <gtest/gtest.h>
 
@@ -126,6 +127,28 @@ TEST(Trainer, ResumeContinuesExactlyAsAnUninterruptedRun) {
   o3.resume = f.dir + "/resume.nkdc";
   o3.seed = 4;
   EXPECT_THROW(run_training(f.cfg, f.ds, c, o3), InputError);
+}
+
+TEST(Trainer, InitStartsFromTheGivenParameters) {
+  Fixture& f = fixture();
+  cl::Context* ctx = device();
+  if (!f.ok || !ctx) GTEST_SKIP() << "needs ../shared/scenes and an OpenCL device";
+  NeuralCl a(*ctx, f.cfg.model);
+  TrainResult ra = run_training(f.cfg, f.ds, a, quiet(4));
+  // Starting from the seed's own initial parameters is the uninterrupted run, bit for bit.
+  NeuralCl b(*ctx, f.cfg.model);
+  TrainOptions o = quiet(4);
+  o.init = init_params(f.cfg.model, o.seed);
+  TrainResult rb = run_training(f.cfg, f.ds, b, o);
+  EXPECT_EQ(b.params(), a.params());
+  EXPECT_EQ(rb.loss, ra.loss);
+  // Starting from trained parameters: the first step already sees them.
+  NeuralCl c(*ctx, f.cfg.model);
+  TrainOptions o2 = quiet(1);
+  o2.init = a.params();
+  TrainResult rc = run_training(f.cfg, f.ds, c, o2);
+  ASSERT_EQ(rc.loss.size(), 1u);
+  EXPECT_NE(rc.loss[0], ra.loss[0]);
 }
 
 TEST(ModelFile, RoundTripAndBadFilesGiveClearErrors) {
