@@ -16,3 +16,7 @@ if(TARGET nkd_rt)
   target_include_directories(nkd_bench_rt PRIVATE ${PROJECT_SOURCE_DIR}/host/cli)
   target_link_libraries(nkd_bench_rt PRIVATE nkd_rt nlohmann_json::nlohmann_json nkd_warnings)
 endif()
+
+add_executable(nkd_bench_descent bench_descent.cpp)
+target_include_directories(nkd_bench_descent PRIVATE ${PROJECT_SOURCE_DIR}/host/cli ${PROJECT_SOURCE_DIR}/host/ref)
+target_link_libraries(nkd_bench_descent PRIVATE nkd_ref nlohmann_json::nlohmann_json nkd_warnings)
