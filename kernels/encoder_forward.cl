@@ -9,17 +9,33 @@
 // Outputs are overwritten. One work-item per output element; no atomics: bit-reproducible.
 #include "nkd_common.clh"
 
-// Row r = (b*N + n)*3 + a. points [B, M, 3]; list [B, S]; first, count [B, N]; tight [B, N, 6].
-__kernel void encoder_summary_compact(const uint N, const uint M, const uint S, const uint H,
+inline real context_extent_ratio(real e, real ext) {
+  return clamp(log2((e + (real)1e-9) / (ext + (real)1e-9)), (real)-8, (real)8) / (real)8;
+}
+
+// Row r = (b*N + n)*3 + a. points [B, M, 3]; list [B, S]; first, count [B, N]; box, tight
+// [B, N, 6]. features [R, W]: the H histogram fractions, then (W = H + 4, EncoderConfig::context)
+// the empty space below / above the tight bounds and the other two box extents relative to this one.
+__kernel void encoder_summary_compact(const uint N, const uint M, const uint S, const uint H, const uint W,
                                       __global const real* points, __global const uint* list,
                                       __global const uint* first, __global const uint* count,
-                                      __global const real* tight, __global real* features) {
+                                      __global const real* box, __global const real* tight, __global real* features) {
   const uint r = get_global_id(0);
   const uint a = r % 3u, bn = r / 3u, b = bn / N;
-  __global real* out = features + (size_t)r * H;
-  for (uint h = 0; h < H; ++h) out[h] = (real)0;
+  __global real* out = features + (size_t)r * W;
+  for (uint h = 0; h < W; ++h) out[h] = (real)0;
   const uint c = count[bn];
   if (c == 0u) return;
+  if (W > H) {
+    __global const real* bx = box + bn * 6u;
+    const real ext = bx[3u + a] - bx[a];
+    const real r1 = context_extent_ratio(bx[3u + (a + 1u) % 3u] - bx[(a + 1u) % 3u], ext);
+    const real r2 = context_extent_ratio(bx[3u + (a + 2u) % 3u] - bx[(a + 2u) % 3u], ext);
+    out[H] = safe_div(tight[bn * 6u + a] - bx[a], ext);
+    out[H + 1u] = safe_div(bx[3u + a] - tight[bn * 6u + 3u + a], ext);
+    out[H + 2u] = fmin(r1, r2);
+    out[H + 3u] = fmax(r1, r2);
+  }
   const real lo = tight[bn * 6u + a], ext = tight[bn * 6u + 3u + a] - lo;
   __global const uint* ids = list + (size_t)b * S + first[bn];
   for (uint j = 0; j < c; ++j) {

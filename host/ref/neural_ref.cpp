@@ -60,8 +60,20 @@ void encoder_summary_compact(int bins, const std::vector<double>& t, double* out
   for (int k = 0; k < bins; ++k) out[k] /= double(t.size());
 }
 
+std::array<double, 4> context_inputs(const Box& box, const Box& tight, int axis) {
+  const size_t a = size_t(axis);
+  const double ext = box[3 + a] - box[a];
+  auto rel = [&](size_t b) {
+    double r = std::log2((box[3 + b] - box[b] + 1e-9) / (ext + 1e-9));
+    return std::clamp(r, -8.0, 8.0) / 8.0;
+  };
+  double r1 = rel((a + 1) % 3), r2 = rel((a + 2) % 3);
+  return {safe_div(tight[a] - box[a], ext), safe_div(box[3 + a] - tight[3 + a], ext), std::min(r1, r2), std::max(r1, r2)};
+}
+
 void encoder_forward(const EncoderConfig& c, const double* params, const std::vector<std::vector<double>>& rows,
-                     std::vector<double>& lambda_local, EncoderCache& cache) {
+                     std::vector<double>& lambda_local, EncoderCache& cache,
+                     const std::vector<std::array<double, 4>>* context) {
   std::vector<EncoderLayer> layers = encoder_layers(c);
   size_t R = rows.size();
   cache = EncoderCache();
@@ -90,8 +102,14 @@ void encoder_forward(const EncoderConfig& c, const double* params, const std::ve
     }
     cache.point_in.push_back(h);  // last per-point output, for the mean's backward
   } else {
-    x.assign(R * size_t(c.hist_bins), 0.0);
-    for (size_t r = 0; r < R; ++r) encoder_summary_compact(c.hist_bins, rows[r], &x[r * size_t(c.hist_bins)]);
+    const size_t w = size_t(c.summary_width()), H = size_t(c.hist_bins);
+    if (c.context && (!context || context->size() != R)) throw InvalidArgument("encoder: context inputs missing");
+    x.assign(R * w, 0.0);
+    for (size_t r = 0; r < R; ++r) {
+      encoder_summary_compact(c.hist_bins, rows[r], &x[r * w]);
+      if (c.context && !rows[r].empty())
+        for (size_t q = 0; q < 4; ++q) x[r * w + H + q] = (*context)[r][q];
+    }
   }
   for (; li < layers.size(); ++li) {
     cache.dense_in.push_back(x);
@@ -240,7 +258,11 @@ ExpandedTree tree_forward(const NeuralConfig& cfg, const std::vector<std::array<
           double lo = L.tight[n][size_t(a)], ext = L.tight[n][3 + size_t(a)] - lo;
           for (uint32_t j = 0; j < L.count[n]; ++j) row.push_back(safe_div(points[L.list[L.first[n] + j]][size_t(a)] - lo, ext));
         }
-      encoder_forward(cfg.encoder, params[size_t(k)].data(), rows, L.lambda_local, L.enc);
+      std::vector<std::array<double, 4>> context;
+      if (cfg.encoder.context)
+        for (size_t n = 0; n < N; ++n)
+          for (int a = 0; a < 3; ++a) context.push_back(context_inputs(L.box[n], L.tight[n], a));
+      encoder_forward(cfg.encoder, params[size_t(k)].data(), rows, L.lambda_local, L.enc, &context);
     }
     // Splits: lambda' -> b through the tight bounds (Eq. 7), clamped into the node box.
     L.lambda.assign(N * 3, 0.5);

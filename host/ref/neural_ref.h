@@ -28,9 +28,14 @@ struct EncoderCache {
 /// encoder: the H-bin histogram as fractions of the row's points (zeros for an empty row).
 void encoder_summary_compact(int bins, const std::vector<double>& t, double* out);
 
-/// lambda_local[r] = 0.5 + encoder(rows[r]) for every row (Eq. 7's lambda').
+/// EncoderConfig::context's 4 inputs of a row: node box, tight bounds of its points, axis.
+std::array<double, 4> context_inputs(const Box& box, const Box& tight, int axis);
+
+/// lambda_local[r] = 0.5 + encoder(rows[r]) for every row (Eq. 7's lambda'). `context` [R]: the
+/// rows' context inputs, required when c.context.
 void encoder_forward(const EncoderConfig& c, const double* params, const std::vector<std::vector<double>>& rows,
-                     std::vector<double>& lambda_local, EncoderCache& cache);
+                     std::vector<double>& lambda_local, EncoderCache& cache,
+                     const std::vector<std::array<double, 4>>* context = nullptr);
 /// grad_params += d(sum_r grad_lambda_local[r] lambda_local[r]) / d params.
 void encoder_backward(const EncoderConfig& c, const double* params, const EncoderCache& cache,
                       const std::vector<double>& grad_lambda_local, double* grad_params);

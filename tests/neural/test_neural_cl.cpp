@@ -62,6 +62,7 @@ NeuralConfig config(CostKind kind, int depth, const std::string& arch) {
   } else {
     c.encoder.hist_bins = 12;
     c.encoder.hidden = {9, 6};
+    c.encoder.context = kind == CostKind::kVvh;  // with and without the context inputs
   }
   return c;
 }

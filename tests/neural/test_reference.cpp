@@ -40,11 +40,13 @@ Box bounds(const std::vector<std::array<double, 3>>& p) {
   return b;
 }
 
+using Context = std::vector<std::array<double, 4>>;
+
 double encoder_loss(const EncoderConfig& c, const std::vector<double>& p, const std::vector<std::vector<double>>& rows,
-                    const std::vector<double>& w) {
+                    const std::vector<double>& w, const Context* ctx) {
   std::vector<double> out;
   EncoderCache cache;
-  encoder_forward(c, p.data(), rows, out, cache);
+  encoder_forward(c, p.data(), rows, out, cache, ctx);
   double s = 0;
   for (size_t r = 0; r < out.size(); ++r) s += w[r] * out[r];
   return s;
@@ -60,9 +62,13 @@ void check_encoder(const EncoderConfig& c) {
   std::vector<double> w(rows.size());
   for (double& x : w) x = u(rng) - 0.5;
   if (c.arch == "paper") w[2] = 0;  // the mean of no points is not defined; such rows are masked
+  Context ctx(rows.size());
+  for (auto& q : ctx)
+    for (double& x : q) x = u(rng) - 0.3;
+  const Context* cp = c.context ? &ctx : nullptr;
   std::vector<double> p = he_init(c, 5), grad(p.size(), 0.0), out;
   EncoderCache cache;
-  encoder_forward(c, p.data(), rows, out, cache);
+  encoder_forward(c, p.data(), rows, out, cache, cp);
   encoder_backward(c, p.data(), cache, w, grad.data());
   size_t bad = 0;
   for (size_t i = 0; i < p.size(); ++i) {
@@ -70,7 +76,7 @@ void check_encoder(const EncoderConfig& c) {
     std::vector<double> a = p, b = p;
     a[i] += h;
     b[i] -= h;
-    double fd = (encoder_loss(c, a, rows, w) - encoder_loss(c, b, rows, w)) / (2 * h);
+    double fd = (encoder_loss(c, a, rows, w, cp) - encoder_loss(c, b, rows, w, cp)) / (2 * h);
     if (!close(grad[i], fd) && bad++ < 5) ADD_FAILURE() << c.arch << " param " << i << ": " << grad[i] << " vs " << fd;
   }
   EXPECT_EQ(bad, 0u);
@@ -95,6 +101,31 @@ TEST(EncoderReference, CompactBackwardMatchesFiniteDifferences) {
   c.hist_bins = 8;
   c.hidden = {6, 5};
   check_encoder(c);
+}
+
+TEST(EncoderReference, CompactWithContextBackwardMatchesFiniteDifferences) {
+  EncoderConfig c;
+  c.hist_bins = 8;
+  c.hidden = {6, 5};
+  c.context = true;
+  EXPECT_EQ(c.summary_width(), 12);
+  check_encoder(c);
+}
+
+TEST(EncoderReference, ContextInputsClosedForm) {
+  // Box [0, 4] x [0, 1] x [0, 16], points in [1, 3] along x: a quarter of empty space each side;
+  // y is 1/4 of x (log2 -2 -> -0.25), z is 4x (log2 2 -> 0.25).
+  Box box{0, 0, 0, 4, 1, 16}, tight{1, 0.5, 2, 3, 1, 10};
+  auto x = context_inputs(box, tight, 0);
+  EXPECT_NEAR(x[0], 0.25, 1e-12);
+  EXPECT_NEAR(x[1], 0.25, 1e-12);
+  EXPECT_NEAR(x[2], -0.25, 1e-9);
+  EXPECT_NEAR(x[3], 0.25, 1e-9);
+  auto z = context_inputs(box, tight, 2);
+  EXPECT_NEAR(z[0], 2.0 / 16, 1e-12);
+  EXPECT_NEAR(z[1], 6.0 / 16, 1e-12);
+  EXPECT_NEAR(z[2], -0.5, 1e-9);   // y: log2(1/16) = -4
+  EXPECT_NEAR(z[3], -0.25, 1e-9);  // x: log2(4/16) = -2
 }
 
 TEST(EncoderReference, PaperBackwardMatchesFiniteDifferences) {

@@ -13,14 +13,14 @@ size_t EncoderConfig::parameter_count() const {
   if (arch == "paper")
     for (int w : point_widths) p += size_t(in) * size_t(w) + size_t(w), in = w;
   else
-    in = hist_bins;
+    in = summary_width();
   for (int w : hidden) p += size_t(in) * size_t(w) + size_t(w), in = w;
   return p + size_t(in) + 1;  // the last, linear layer to one output
 }
 
 int EncoderConfig::summary_width() const {
   if (arch == "paper") return point_widths.empty() ? 1 : point_widths.back();
-  return hist_bins;
+  return hist_bins + (context ? kContextInputs : 0);
 }
 
 const char* to_string(CountGradient g) {
@@ -51,6 +51,7 @@ void NeuralConfig::validate() const {
     bad("encoder.arch", "'" + encoder.arch + "' (expected compact or paper)");
   if (encoder.arch == "compact" && (encoder.hist_bins < 2 || encoder.hist_bins > 1024))
     bad("encoder.hist_bins", std::to_string(encoder.hist_bins) + " outside [2, 1024]");
+  if (encoder.arch == "paper" && encoder.context) bad("encoder.context", "is for the compact encoder only");
   if (encoder.arch == "paper" && encoder.point_widths.empty()) bad("encoder.point_widths", "empty for the paper architecture");
   for (int w : encoder.hidden)
     if (w < 1 || w > 4096) bad("encoder.hidden", std::to_string(w) + " outside [1, 4096]");
@@ -94,6 +95,7 @@ NeuralConfig neural_config_from_json(const std::string& text, const std::string&
       if (c.encoder.arch == "paper") c.encoder.point_widths = {128, 128, 128}, c.encoder.hidden = {128, 64};
       c.encoder.point_widths = e.value("point_widths", c.encoder.point_widths);
       c.encoder.hidden = e.value("hidden", c.encoder.hidden);
+      c.encoder.context = e.value("context", c.encoder.context);
     }
   } catch (const InvalidArgument& e) {
     throw InputError(path, e.what());
@@ -124,7 +126,8 @@ std::string neural_config_to_json(const NeuralConfig& c) {
                        {{"arch", c.encoder.arch},
                         {"hist_bins", c.encoder.hist_bins},
                         {"point_widths", c.encoder.point_widths},
-                        {"hidden", c.encoder.hidden}}}};
+                        {"hidden", c.encoder.hidden},
+                        {"context", c.encoder.context}}}};
   return j.dump(2);
 }
 
@@ -153,7 +156,7 @@ std::vector<EncoderLayer> encoder_layers(const EncoderConfig& c) {
   if (c.arch == "paper")
     for (int w : c.point_widths) add(w, true, true);
   else
-    in = c.hist_bins;
+    in = c.summary_width();
   for (int w : c.hidden) add(w, true, false);
   add(1, false, false);
   return out;

@@ -276,10 +276,11 @@ void NeuralCl::level_forward(int k, bool fixed, bool greedy) {
         ctx_.run(kpool, rows * Cw);
         x = &L.pooled;
       } else {
-        const size_t H = size_t(cfg_.encoder.hist_bins);
-        L.features = m.reals(ctx_, rows * H);
+        const size_t H = size_t(cfg_.encoder.hist_bins), W = size_t(cfg_.encoder.summary_width());
+        L.features = m.reals(ctx_, rows * W);
         cl_kernel ks = ctx_.kernel("encoder_forward.cl", "encoder_summary_compact", m.opts);
-        args(ks, u32(L.N), u32(M), u32(L.S), u32(H), m.points, L.list, L.first, L.count, L.tight, L.features);
+        args(ks, u32(L.N), u32(M), u32(L.S), u32(H), u32(W), m.points, L.list, L.first, L.count, L.box, L.tight,
+             L.features);
         ctx_.run(ks, rows);
         x = &L.features;
       }

@@ -18,6 +18,12 @@ struct EncoderConfig {
   int hist_bins = 32;                    ///< compact: histogram bins H
   std::vector<int> point_widths;         ///< paper: per-point widths after the input (128,128,128)
   std::vector<int> hidden = {32, 32};    ///< widths of the dense layers after the summary
+  /// compact: 4 more inputs per row after the histogram, what the histogram cannot see and the
+  /// greedy builder uses: the node box's empty space below and above the tight bounds along the
+  /// axis (fractions of the box extent), and the other two box extents relative to this one
+  /// (log2, clamped to [-8, 8], divided by 8; smaller first). JSON "context"; absent: false.
+  bool context = false;
+  static constexpr int kContextInputs = 4;
   /// Parameters of one encoder (weights and biases of every layer).
   size_t parameter_count() const;
   /// Input width of the first dense layer after the summary (H, or the last point width).
