@@ -49,13 +49,16 @@ class Kernels:
           self._buf(g), bm, bv, bp)
         return self._get(bp, p.shape), self._get(bm, p.shape), self._get(bv, p.shape)
 
-    def encoder_summary_compact(self, points, bins):
-        """One cloud, one node holding every point: rows for the 3 axes, histogram of the tight-normalised coordinates."""
+    def encoder_summary_compact(self, points, bins, box=None):
+        """One cloud, one node holding every point: rows for the 3 axes, histogram of the tight-normalised
+        coordinates; with a node box (lo x y z, hi x y z) also the 4 context inputs (EncoderConfig::context)."""
         m = len(points)
         lo, hi = points.min(0), points.max(0)
         tight = np.concatenate([lo, hi])[None, :]
-        feats = cl.Buffer(self.ctx, cl.mem_flags.READ_WRITE, 3 * bins * np.dtype(self.real).itemsize)
+        w = bins + (4 if box is not None else 0)
+        feats = cl.Buffer(self.ctx, cl.mem_flags.READ_WRITE, 3 * w * np.dtype(self.real).itemsize)
         k = cl.Kernel(self.program("encoder_forward.cl"), "encoder_summary_compact")
-        k(self.queue, (3,), None, np.uint32(1), np.uint32(m), np.uint32(m), np.uint32(bins), self._buf(points),
-          self._buf(np.arange(m), np.uint32), self._buf([0], np.uint32), self._buf([m], np.uint32), self._buf(tight), feats)
-        return self._get(feats, (3, bins))
+        k(self.queue, (3,), None, np.uint32(1), np.uint32(m), np.uint32(m), np.uint32(bins), np.uint32(w), self._buf(points),
+          self._buf(np.arange(m), np.uint32), self._buf([0], np.uint32), self._buf([m], np.uint32),
+          self._buf(tight if box is None else np.asarray(box)[None, :]), self._buf(tight), feats)
+        return self._get(feats, (3, w))

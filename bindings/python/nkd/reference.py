@@ -19,6 +19,14 @@ def encoder_summary_compact(t_rows, bins):
     return out
 
 
+def context_inputs(box, tight, axis):
+    """EncoderConfig::context: empty space below / above the tight bounds along the axis (fractions of the box
+    extent), the other two box extents relative to this one (log2 clamped to [-8, 8], / 8), smaller first."""
+    ext = box[3 + axis] - box[axis]
+    rel = [np.clip(np.log2((box[3 + b] - box[b] + 1e-9) / (ext + 1e-9)), -8, 8) / 8 for b in ((axis + 1) % 3, (axis + 2) % 3)]
+    return np.array([(tight[axis] - box[axis]) / ext, (box[3 + axis] - tight[3 + axis]) / ext, min(rel), max(rel)])
+
+
 def adam_step(p, g, m, v, t, lr, beta1=0.9, beta2=0.999, eps=1e-7):
     m = beta1 * m + (1 - beta1) * g
     v = beta2 * v + (1 - beta2) * g * g

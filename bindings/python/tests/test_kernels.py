@@ -41,3 +41,15 @@ def test_encoder_summary_matches_numpy(k):
     t = [(pts[:, a] - lo[a]) / (hi[a] - lo[a]) for a in range(3)]
     np.testing.assert_allclose(got, reference.encoder_summary_compact(t, 16), atol=1e-6)
     np.testing.assert_allclose(got.sum(1), 1.0, atol=1e-6)
+
+
+def test_encoder_context_inputs_match_numpy(k):
+    rng = np.random.default_rng(5)
+    pts = rng.random((200, 3)) * [1.0, 0.25, 3.0] + [0.5, 0.1, 0.0]
+    box = np.array([0.0, 0.0, -1.0, 2.0, 0.5, 4.0])
+    got = k.encoder_summary_compact(pts, 8, box)
+    tight = np.concatenate([pts.min(0), pts.max(0)])
+    assert got.shape == (3, 12)
+    for a in range(3):
+        np.testing.assert_allclose(got[a, 8:], reference.context_inputs(box, tight, a), rtol=1e-5, atol=1e-6)
+    np.testing.assert_allclose(got[:, :8].sum(1), 1.0, atol=1e-6)
