@@ -29,38 +29,6 @@ const char* kUsage =
     "paper vs marginal count gradient, against the greedy top tree. Defaults: depth 4, 400 iterations,\n"
     "lr 1e-3.\n";
 
-struct Run {
-  double best = 0, final = 0;
-};
-
-Run descend(const NeuralConfig& cfg, const std::vector<std::array<double, 3>>& pts, const ref::Box& root, int iters,
-            double lr) {
-  const int d = cfg.depth;
-  std::vector<std::vector<double>> lam(static_cast<size_t>(d)), m(lam.size()), v(lam.size());
-  for (int k = 0; k < d; ++k) {
-    lam[size_t(k)].assign(level_nodes(k) * 3, 0.5);
-    m[size_t(k)].assign(lam[size_t(k)].size(), 0.0);
-    v[size_t(k)] = m[size_t(k)];
-  }
-  Run r{INFINITY, 0};
-  for (int it = 1; it <= iters; ++it) {
-    ref::ExpandedTree t = ref::tree_forward(cfg, pts, root, {}, &lam);
-    r.best = std::min(r.best, t.normalised);
-    r.final = t.normalised;
-    if (it == iters) break;
-    ref::tree_backward(cfg, pts, t, 1.0 / (cfg.cost.cost_intersect * double(pts.size())), 0.0, {}, nullptr);
-    for (int k = 0; k < d; ++k) {
-      const ref::Level& L = t.levels[size_t(k)];
-      std::vector<double> g(lam[size_t(k)].size(), 0.0);
-      for (size_t i = 0; i < g.size(); ++i)
-        if (L.count[i / 3]) g[i] = L.grad_split[i] * (L.box[i / 3][3 + i % 3] - L.box[i / 3][i % 3]);
-      ref::adam_step(lam[size_t(k)], g, m[size_t(k)], v[size_t(k)], it, lr);
-      for (double& x : lam[size_t(k)]) x = std::clamp(x, 0.0, 1.0);
-    }
-  }
-  return r;
-}
-
 }  // namespace
 
 int main(int argc, char** argv) {
@@ -106,14 +74,14 @@ int main(int argc, char** argv) {
         const double greedy = tree_cost(build_greedy_points(p, ids, Bounds{lo, hi}, cm, g), cm, p.size()).normalised;
         const ref::Box root{lo.x, lo.y, lo.z, hi.x, hi.y, hi.z};
         cfg.count_gradient = CountGradient::kPaper;
-        Run paper = descend(cfg, pts, root, iters, lr);
+        ref::DescentResult paper = ref::descend_split_parameters(cfg, pts, root, iters, lr);
         cfg.count_gradient = CountGradient::kMarginal;
-        Run marginal = descend(cfg, pts, root, iters, lr);
+        ref::DescentResult marginal = ref::descend_split_parameters(cfg, pts, root, iters, lr);
         std::printf("| %s | %s | %.5f | %.3f | %.3f | %.3f | %.3f |\n", e.file.c_str(), task.c_str(), greedy,
-                    paper.best / greedy, paper.final / greedy, marginal.best / greedy, marginal.final / greedy);
+                    paper.best / greedy, paper.last / greedy, marginal.best / greedy, marginal.last / greedy);
         std::fflush(stdout);
         rows.push_back({{"scene", e.file}, {"task", task}, {"greedy", greedy}, {"paper_best", paper.best},
-                        {"paper_final", paper.final}, {"marginal_best", marginal.best}, {"marginal_final", marginal.final}});
+                        {"paper_final", paper.last}, {"marginal_best", marginal.best}, {"marginal_final", marginal.last}});
       }
     }
     if (args.has("json")) {

@@ -497,6 +497,36 @@ void tree_backward(const NeuralConfig& cfg, const std::vector<std::array<double,
   }
 }
 
+DescentResult descend_split_parameters(const NeuralConfig& cfg, const std::vector<std::array<double, 3>>& points,
+                                       const Box& root, int iters, double lr) {
+  const size_t d = size_t(cfg.depth);
+  std::vector<std::vector<double>> lam(d), m(d), v(d);
+  for (size_t k = 0; k < d; ++k) {
+    lam[k].assign(level_nodes(int(k)) * 3, 0.5);
+    m[k].assign(lam[k].size(), 0.0);
+    v[k] = m[k];
+  }
+  DescentResult r;
+  r.best = kInf;
+  for (int it = 1; it <= iters; ++it) {
+    ExpandedTree t = tree_forward(cfg, points, root, {}, &lam);
+    if (it == 1) r.start = t.normalised;
+    r.best = std::min(r.best, t.normalised);
+    r.last = t.normalised;
+    if (it == iters) break;
+    tree_backward(cfg, points, t, 1.0 / (cfg.cost.cost_intersect * double(points.size())), 0.0, {}, nullptr);
+    for (size_t k = 0; k < d; ++k) {
+      const Level& L = t.levels[k];
+      std::vector<double> g(lam[k].size(), 0.0);
+      for (size_t i = 0; i < g.size(); ++i)
+        if (L.count[i / 3]) g[i] = L.grad_split[i] * (L.box[i / 3][3 + i % 3] - L.box[i / 3][i % 3]);  // dC/dlambda
+      adam_step(lam[k], g, m[k], v[k], it, lr);
+      for (double& x : lam[k]) x = std::clamp(x, 0.0, 1.0);
+    }
+  }
+  return r;
+}
+
 void adam_step(std::vector<double>& params, const std::vector<double>& grad, std::vector<double>& m,
                std::vector<double>& v, int t, double lr, double beta1, double beta2, double eps) {
   double c1 = 1 - std::pow(beta1, t), c2 = 1 - std::pow(beta2, t);

@@ -104,6 +104,16 @@ void count_gradients(const std::vector<double>& coords, double b, double e, doub
 double crossing_gradient(double b, double e, double x_below, double n_below, double m_below, double x_above,
                          double n_above, double m_above);
 
+/// Gradient descent on the split parameters themselves (no encoder): every lambda of the expanded
+/// tree a free parameter (relative to its node box, 0.5 to start), Adam at `lr` on the normalised
+/// cost through tree_backward, `iters` forward passes. Diagnostic of the gradients
+/// (nkd_bench_descent, tests): start, lowest and last normalised cost.
+struct DescentResult {
+  double start = 0, best = 0, last = 0;
+};
+DescentResult descend_split_parameters(const NeuralConfig& cfg, const std::vector<std::array<double, 3>>& points,
+                                       const Box& root, int iters, double lr);
+
 /// Adam (Kingma & Ba), in place; step t counts from 1.
 void adam_step(std::vector<double>& params, const std::vector<double>& grad, std::vector<double>& m,
                std::vector<double>& v, int t, double lr, double beta1 = 0.9, double beta2 = 0.999, double eps = 1e-7);

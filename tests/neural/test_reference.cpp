@@ -305,37 +305,18 @@ TEST(TreeReference, PointMarginalIsTheCostOfDuplicatingThePoint) {
 TEST(TreeReference, DescentWithTheMarginalCountGradientSettlesLower) {
   auto pts = cloud(1024, 47);
   Box root = bounds(pts);
-  auto descend = [&](CountGradient g, double& start) {
+  auto descend = [&](CountGradient g) {
     NeuralConfig cfg = small_config(CostKind::kSah, 3);
     cfg.softmin_t = 1.0;
     cfg.count_gradient = g;
-    std::vector<std::vector<double>> lam(3), m(3), v(3);
-    for (int k = 0; k < 3; ++k) lam[size_t(k)].assign(level_nodes(k) * 3, 0.5), m[size_t(k)] = v[size_t(k)] = lam[size_t(k)];
-    for (auto* x : {&m, &v})
-      for (auto& w : *x) std::fill(w.begin(), w.end(), 0.0);
-    double last = 0;
-    for (int it = 1; it <= 300; ++it) {
-      ExpandedTree t = tree_forward(cfg, pts, root, {}, &lam);
-      if (it == 1) start = t.normalised;
-      last = t.normalised;
-      tree_backward(cfg, pts, t, 1.0 / double(pts.size()), 0.0, {}, nullptr);
-      for (int k = 0; k < 3; ++k) {
-        std::vector<double> gr(lam[size_t(k)].size(), 0.0);
-        for (size_t i = 0; i < gr.size(); ++i) {
-          const Level& L = t.levels[size_t(k)];
-          if (L.count[i / 3]) gr[i] = L.grad_split[i] * (L.box[i / 3][3 + i % 3] - L.box[i / 3][i % 3]);
-        }
-        adam_step(lam[size_t(k)], gr, m[size_t(k)], v[size_t(k)], it, 1e-3);
-        for (double& x : lam[size_t(k)]) x = std::clamp(x, 0.0, 1.0);
-      }
-    }
-    return last;
+    return descend_split_parameters(cfg, pts, root, 300, 1e-3);
   };
-  double s1 = 0, s2 = 0;
-  double marginal = descend(CountGradient::kMarginal, s1), paper = descend(CountGradient::kPaper, s2);
-  std::printf("SAH depth 3, 1024 points: start %.5f, after 300 steps: marginal %.5f, paper %.5f\n", s1, marginal, paper);
-  EXPECT_LT(marginal, s1);
-  EXPECT_LT(marginal, paper);
+  DescentResult marginal = descend(CountGradient::kMarginal), paper = descend(CountGradient::kPaper);
+  std::printf("SAH depth 3, 1024 points: start %.5f, after 300 steps: marginal %.5f, paper %.5f\n", marginal.start,
+              marginal.last, paper.last);
+  EXPECT_EQ(marginal.start, paper.start);
+  EXPECT_LT(marginal.last, marginal.start);
+  EXPECT_LT(marginal.last, paper.last);
 }
 
 TEST(TreeReference, OffsetsOutsideTheirNodeGetNoCostGradient) {
