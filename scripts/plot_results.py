@@ -67,9 +67,15 @@ def training(res):
         ax[0].set_xlabel("step")
         ax[0].set_ylabel("training loss (Eq. 11)")
         ax[0].set_yscale("log")
-        hist = os.path.join(d, f.replace(".csv", "_validation.json"))
-        meta = os.path.join("models", f.replace(".csv", ".nkdm.json"))
-        v = json.load(open(hist)) if os.path.exists(hist) else json.load(open(meta))["validation"] if os.path.exists(meta) else None
+        # The validation history: a full one beside the log, else the run's sidecar beside it or in models/.
+        v = None
+        for path, key in ((os.path.join(d, f.replace(".csv", "_validation.json")), None),
+                          (os.path.join(d, f.replace(".csv", ".json")), "validation"),
+                          (os.path.join("models", f.replace(".csv", ".nkdm.json")), "validation")):
+            if os.path.exists(path):
+                v = json.load(open(path))
+                v = v[key] if key else v
+                break
         if v:
             ax[1].plot([x["step"] for x in v], [x["ratio"] for x in v], marker="o")
             ax[1].axhline(1, color="gray", lw=0.5)

@@ -38,10 +38,11 @@ def main():
                 o.write(f"| {label} | (missing: {f}) | | | | |\n")
                 continue
             j = json.load(open(path))
-            v = j["validation"]
+            full = path.replace(".json", "_validation.json")  # a whole history kept beside a sidecar
+            v = json.load(open(full)) if os.path.exists(full) else j["validation"]
             best = min(v, key=lambda x: x["ratio"])
             wall = j.get("total_wall_min", j["wall_s"] / 60)
-            steps = j.get("steps")
+            steps = j.get("total_steps", j.get("steps"))
             o.write(f"| {label} | {steps} | {wall:.0f} | {v[-1]['ratio']:.3f} | {best['ratio']:.3f} | {best['step']} |\n")
     print(out)
 
