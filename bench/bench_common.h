@@ -32,12 +32,14 @@ inline std::vector<SceneEntry> selected_scenes(const cli::Args& args, const std:
   return scenes;
 }
 
-/// The neural top builder of --model (greedy inference) for `task`, or an empty builder.
+/// The neural top builder of --model for `task` (--inference, recursive by default as in nkd), or
+/// an empty builder.
 struct NeuralBench {
   std::unique_ptr<NeuralCl> net;
   TopBuilder top;
   double ms_infer = 0;  ///< written by every call of `top`
   int depth = 0;        ///< the model's depth
+  std::string inference;
 };
 inline std::unique_ptr<NeuralBench> neural_from_args(const cli::Args& args, const std::string& task) {
   auto nb = std::make_unique<NeuralBench>();
@@ -45,7 +47,8 @@ inline std::unique_ptr<NeuralBench> neural_from_args(const cli::Args& args, cons
   NeuralModel m = load_model(args.str("model", ""), task);
   nb->net = std::make_unique<NeuralCl>(cl::Context::shared(), m.config);
   nb->net->set_params(m.params);
-  nb->top = neural_top_builder(*nb->net, Inference::kGreedy, &nb->ms_infer);
+  nb->inference = args.str("inference", "recursive");
+  nb->top = neural_top_builder(*nb->net, parse_inference(nb->inference), &nb->ms_infer);
   nb->depth = m.config.depth;
   return nb;
 }

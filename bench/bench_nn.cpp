@@ -74,10 +74,10 @@ json tree_queries(const PointIndex& ix, const std::vector<std::vector<Vec3>>& ba
 int main(int argc, char** argv) {
   try {
     cli::Args args(argc, argv, 1, {"help"},
-                   {"scenes", "scene", "points", "queries", "batches", "depth", "json", "csv", "model"});
+                   {"scenes", "scene", "points", "queries", "batches", "depth", "json", "csv", "model", "inference"});
     if (args.flag("help")) {
       std::puts("nkd_bench_nn [--scenes DIR] [--scene FILE] [--points N] [--queries Q] [--batches B] [--depth D] "
-                "[--model nn.nkdm] [--json out.json] [--csv out.csv]\n"
+                "[--model nn.nkdm] [--inference recursive|greedy] [--json out.json] [--csv out.csv]\n"
                 "The hybrid tree's top is the greedy top tree, or the neural one with --model.");
       return 0;
     }
@@ -92,7 +92,8 @@ int main(int argc, char** argv) {
     double& ms_infer = nb->ms_infer;
     if (neural) depth = std::min(depth, nb->depth);
     json out;
-    out["hybrid_top"] = args.has("model") ? "neural:" + args.str("model", "") : std::string("greedy");
+    out["hybrid_top"] = args.has("model") ? "neural:" + args.str("model", "") + " (" + nb->inference + " inference)"
+                                          : std::string("greedy");
     out["machine"] = {{"threads_available", thread_count()}, {"note", "queries timed on one thread"}};
     out["config"] = {{"points", n_points}, {"queries", n_queries}, {"batches", batches}, {"depth", depth}};
     std::ofstream csv;

@@ -83,9 +83,10 @@ int main(int argc, char** argv) {
   try {
     cli::Args args(argc, argv, 1, {"help"},
                    {"scenes", "scene", "model", "depth", "width", "height", "paths", "repeats", "renders", "json",
-                    "csv", "max-leaf", "sah-block", "only-high"});
+                    "csv", "max-leaf", "sah-block", "only-high", "inference"});
     if (args.flag("help")) {
-      std::puts("nkd_bench_rt [--scenes DIR] [--scene FILE] [--model rt.nkdm] [--depth D] [--width W] [--height H]\n"
+      std::puts("nkd_bench_rt [--scenes DIR] [--scene FILE] [--model rt.nkdm] [--inference recursive|greedy] [--depth D]\n"
+                "             [--width W] [--height H]\n"
                 "             [--paths P] [--repeats R] [--renders DIR] [--max-leaf K] [--sah-block B]\n"
                 "             [--json out.json] [--csv out.csv]\n"
                 "Hybrid BVHs (neural top from --model, and the greedy top) against Embree's builds over the whole\n"
@@ -111,7 +112,7 @@ int main(int argc, char** argv) {
                       {"embree", embree_version()}};
     out["config"] = {{"width", width},       {"height", height},
                      {"paths", paths},       {"repeats", repeats},
-                     {"depth", depth},       {"model", args.str("model", "")},
+                     {"depth", depth},       {"model", args.str("model", "")}, {"inference", nb->inference},
                      {"max_leaf", bvh_opts.max_leaf}, {"sah_block", bvh_opts.sah_block}};
     std::ofstream csv;
     if (args.has("csv")) {

@@ -27,6 +27,7 @@ def write_md(a, model, meta, depth, rows):
                 f"{meta.get('total_steps', meta['steps'])} steps, {meta.get('total_wall_min', meta['wall_s'] / 60):.0f} min in all on this 2-core "
                 f"machine ({meta['device']}). Costs normalised (Eq. 4 / root as one leaf); 'top' on the 2048 samples, "
                 "'final' after populating with every primitive and expanding every leaf with the exact greedy builder. "
+                "Inference times are from one build per process (the first recursive one of a run includes kernel warm-up). "
                 "Held-out scenes (never in training) are marked *. The oracle columns are the depth-4 oracle from "
                 "core_builders.json (exact minimum of Eq. 4 over binned candidates on the same samples, populated and "
                 "expanded the same way)"
@@ -34,23 +35,24 @@ def write_md(a, model, meta, depth, rows):
                    f", one or more levels shallower than the model's {depth} (the oracle at depth 5 is out of reach here), "
                    "so not comparable in depth.\n\n"))
         o.write("| scene | top neural greedy inf. | top neural recursive inf. | top greedy | top oracle d4 | final neural greedy inf. | "
-                "final neural recursive inf. | final greedy top | final oracle d4 | final full greedy | neural (greedy inf.) / greedy top, final | "
-                "inference ms (greedy) |\n")
-        o.write("|---|---|---|---|---|---|---|---|---|---|---|---|\n")
+                "final neural recursive inf. | final greedy top | final oracle d4 | final full greedy | neural / greedy top, final, greedy inf. | "
+                "same, recursive inf. | inference ms greedy / recursive |\n")
+        o.write("|---|---|---|---|---|---|---|---|---|---|---|---|---|\n")
         ratios, rratios, oratios = [], [], []
         for r in rows:
             ng, nr, g, full = r["neural_greedy"], r["neural_recursive"], r["greedy"], r["full"]
             orc = r.get("oracle_d4", {}).get("top", {}).get("cost_samples", float("nan"))
             orf = r.get("oracle_d4", {}).get("final", {}).get("cost", float("nan"))
             if orf == orf:
-                oratios.append(ng["final"]["cost"] / orf)
+                oratios.append((ng["final"]["cost"] / orf, nr["final"]["cost"] / orf))
             q = ng["final"]["cost"] / g["final"]["cost"]
             ratios.append(q)
             rratios.append(nr["final"]["cost"] / g["final"]["cost"])
             o.write(f"| {r['scene']}{' *' if r['held_out'] else ''} | {ng['top']['cost_samples']:.5f} | "
                     f"{nr['top']['cost_samples']:.5f} | {g['top']['cost_samples']:.5f} | {orc:.5f} | "
                     f"{ng['final']['cost']:.5g} | {nr['final']['cost']:.5g} | {g['final']['cost']:.5g} | {orf:.5g} | "
-                    f"{full['final']['cost']:.5g} | {q:.4f} | {ng['neural']['ms_inference']:.1f} |\n")
+                    f"{full['final']['cost']:.5g} | {q:.4f} | {rratios[-1]:.4f} | {ng['neural']['ms_inference']:.1f} / "
+                    f"{nr['neural']['ms_inference']:.1f} |\n")
         mean, worst = sum(ratios) / len(ratios), max(ratios)
         rmean, rworst = sum(rratios) / len(rratios), max(rratios)
         o.write(f"\nFinal cost, neural / greedy top tree: greedy inference mean {mean:.4f}, worst {worst:.4f} "
@@ -58,11 +60,18 @@ def write_md(a, model, meta, depth, rows):
                 f"worst {rworst:.4f} (better on {sum(x < 1 for x in rratios)}). Target (issue 4): mean below 1 and never "
                 f"above 1.02: {'met' if mean < 1 and worst <= 1.02 else 'NOT met'} with greedy inference, "
                 f"{'met' if rmean < 1 and rworst <= 1.02 else 'NOT met'} with recursive inference.\n")
-        if oratios:
-            o.write(f"\nGap to the oracle (final cost, neural greedy inference / oracle depth 4): mean "
-                    f"{sum(oratios) / len(oratios):.4f}, range {min(oratios):.4f}-{max(oratios):.4f} "
-                    f"({sum(x < 1 for x in oratios)} of {len(oratios)} below 1: the oracle optimises the samples, "
-                    "not the final tree).\n")
+        for name, key in (("greedy", "neural_greedy"), ("recursive", "neural_recursive")):
+            x = [r[key]["final"]["cost"] / r["full"]["final"]["cost"] for r in rows]
+            o.write(f"\nAgainst the greedy builder on all primitives (the baseline tree), neural {name} inference: mean "
+                    f"{sum(x) / len(x):.4f}, range {min(x):.4f}-{max(x):.4f}, below 1 on {sum(v < 1 for v in x)} of {len(x)}.\n")
+        x = [r["greedy"]["final"]["cost"] / r["full"]["final"]["cost"] for r in rows]
+        o.write(f"\n(The greedy top on the same samples, same pipeline, against that baseline: mean {sum(x) / len(x):.4f}, "
+                f"range {min(x):.4f}-{max(x):.4f}.)\n")
+        for i, name in enumerate(("greedy", "recursive") if oratios else ()):
+            x = [q[i] for q in oratios]
+            o.write(f"\nGap to the oracle (final cost, neural {name} inference / oracle depth 4): mean "
+                    f"{sum(x) / len(x):.4f}, range {min(x):.4f}-{max(x):.4f} ({sum(v < 1 for v in x)} of {len(x)} "
+                    "below 1: the oracle optimises the samples, not the final tree).\n")
 
 
 def main():

@@ -37,13 +37,18 @@ struct NeuralTop {
 
 /// Reads --model, --inference, --device from `args`; the policy picks the depth for `primitives`
 /// unless `depth_override` >= 0. Prints the choice unless `quiet`.
+/// Recursive inference by default: the shipped models are trained on the recursive cost, and on
+/// the shared scenes their recursively inferred tops give cheaper final trees than greedy
+/// inference (docs/results/neural_nn.md, neural_rt.md) for 8-25 ms instead of 2-3 ms.
+constexpr const char* kDefaultInference = "recursive";
+
 inline std::unique_ptr<NeuralTop> make_neural_top(const Args& args, Task task, CostKind cost, size_t primitives,
                                                   int depth_override, bool quiet) {
   auto nt = std::make_unique<NeuralTop>();
   std::string path = args.str("model", default_model_path(task));
   Inference mode;
   try {
-    mode = parse_inference(args.str("inference", "greedy"));
+    mode = parse_inference(args.str("inference", kDefaultInference));
   } catch (const InvalidArgument& e) {
     throw UsageError(e.what());
   }
@@ -52,7 +57,7 @@ inline std::unique_ptr<NeuralTop> make_neural_top(const Args& args, Task task, C
     throw InputError(path, std::string("model trained for ") + to_string(model.config.cost.kind) + ", build asks " +
                                to_string(cost));
   nt->choice = choose_neural(task, primitives, model.config.depth, depth_override);
-  nt->info = {{"model", path}, {"inference", args.str("inference", "greedy")}, {"used", nt->choice.neural},
+  nt->info = {{"model", path}, {"inference", args.str("inference", kDefaultInference)}, {"used", nt->choice.neural},
               {"depth", nt->choice.depth}, {"reason", nt->choice.reason}};
   if (!quiet) std::printf("neural top        %s: %s\n", nt->choice.neural ? "yes" : "no", nt->choice.reason.c_str());
   if (nt->choice.neural) {

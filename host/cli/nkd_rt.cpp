@@ -24,7 +24,7 @@ const char* kRtCommands =
     "        [BVH options] [--threads T] [--json]\n"
     "  trace SCENE --rays rays.npy --out hits.npy [--out-tri tri.npy] [--any] [BVH options] [--threads T] [--json]\n"
     "BVH options: --builder neural|greedy|binned|oracle|full|embree (default neural) [--model M.nkdm]\n"
-    "        [--inference greedy|recursive] [--device SELECTOR] [--depth D] [--samples M] [--seed S]\n"
+    "        [--inference recursive|greedy] [--device SELECTOR] [--depth D] [--samples M] [--seed S]\n"
     "        [--quality high|medium] [--max-leaf K]\n";
 
 const char* kRtNotes =

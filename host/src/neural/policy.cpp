@@ -17,12 +17,17 @@ NeuralChoice choose_neural(Task task, size_t primitives, int model_depth, int de
     c.reason = "--depth " + std::to_string(depth_override) + (depth_override > model_depth ? " (capped at the model's depth " + std::to_string(model_depth) + ")" : "");
     return c;
   }
-  const size_t small = nn ? 100000 : 50000;
+  // docs/results/policy_study.md (nn, recursive inference): below about 300K points the hybrid
+  // with a neural top builds slower than the greedy builder on all points (its ~25 ms inference
+  // dominates) and its final cost is not reliably lower; from 300K on it builds as fast or faster.
+  // rt: 50K triangles, where the shared scenes start; not measured below that.
+  const size_t small = nn ? 300000 : 50000;
   if (primitives < small) {
     c.neural = false;
     c.depth = std::min(model_depth, cap);
     c.reason = std::to_string(primitives) + " primitives < " + std::to_string(small) +
-               ": a neural top does not pay for so few (greedy top instead)";
+               ": a neural top does not pay for so few (greedy top instead" +
+               (nn ? "; docs/results/policy_study.md)" : ")");
     return c;
   }
   c.depth = std::min(model_depth, cap);
