@@ -11,21 +11,13 @@ import argparse
 import json
 import os
 import platform
-import subprocess
 import sys
-import time
+
+from nkd_run import nkd_build
 
 
 def run(nkd, scene, task, builder, depth):
-    cmd = [nkd, "build", scene, "--task", task, "--builder", builder, "--json"]
-    if depth is not None:
-        cmd += ["--depth", str(depth)]
-    t = time.time()
-    out = subprocess.run(cmd, check=True, capture_output=True, text=True).stdout
-    rep = json.loads(out)
-    rep["command"] = " ".join(cmd)
-    rep["wall_s"] = time.time() - t
-    return rep
+    return nkd_build(nkd, [scene, "--task", task, "--builder", builder] + (["--depth", depth] if depth is not None else []))
 
 
 def main():

@@ -7,14 +7,14 @@ docs/results/depth_study.{json,md}; the depth policy of `nkd build --builder neu
 
   python3 scripts/depth_study.py [--nkd build/bin/nkd] [--scenes ../shared/scenes] [--out docs/results]
 """
-import argparse, json, os, subprocess, sys
+import argparse, json, os, sys
+
+from nkd_run import nkd_build
 
 
 def build(nkd, scene, task, builder, depth, samples=None):
-    cmd = [nkd, "build", scene, "--task", task, "--builder", builder, "--depth", str(depth), "--top-only", "--json"]
-    if samples:
-        cmd += ["--samples", str(samples)]
-    return json.loads(subprocess.run(cmd, check=True, capture_output=True, text=True).stdout)
+    return nkd_build(nkd, [scene, "--task", task, "--builder", builder, "--depth", depth, "--top-only"] +
+                     (["--samples", samples] if samples else []))
 
 
 def main():

@@ -9,15 +9,13 @@ Writes docs/results/neural_<task>.{json,md}.
 
   python3 scripts/neural_results.py --task nn [--model models/nn_vvh_d5.nkdm] [--nkd build/bin/nkd]
 """
-import argparse, json, os, subprocess, sys
+import argparse, json, os, sys
+
+from nkd_run import nkd_build
 
 
 def build(nkd, scene, task, builder, extra):
-    cmd = [nkd, "build", scene, "--task", task, "--builder", builder, "--json"] + extra
-    out = subprocess.run(cmd, check=True, capture_output=True, text=True).stdout
-    r = json.loads(out)
-    r["command"] = " ".join(cmd)
-    return r
+    return nkd_build(nkd, [scene, "--task", task, "--builder", builder] + extra)
 
 
 def write_md(a, model, meta, depth, rows):

@@ -8,14 +8,13 @@ run on a quiet machine, one process per build. Writes docs/results/policy_study.
 
   python3 scripts/policy_study.py [--scenes-list stanford_bunny.glb,koala_scan.glb] [--points 10000,30000,...]
 """
-import argparse, json, os, subprocess
+import argparse, json, os
+
+from nkd_run import nkd_build
 
 
 def build(nkd, scene, builder, n, extra):
-    cmd = [nkd, "build", scene, "--task", "nn", "--builder", builder, "--points", str(n), "--json"] + extra
-    r = json.loads(subprocess.run(cmd, check=True, capture_output=True, text=True).stdout)
-    r["command"] = " ".join(cmd)
-    return r
+    return nkd_build(nkd, [scene, "--task", "nn", "--builder", builder, "--points", n] + extra)
 
 
 def main():

@@ -7,9 +7,11 @@ same samples, and the greedy builder on all points. Writes docs/results/neural_s
 
   python3 scripts/synthetic_results.py [--model models/nn_vvh_d5.nkdm] [--points 1000000]
 """
-import argparse, json, os, subprocess, sys, tempfile
+import argparse, json, os, sys, tempfile
 
 import numpy as np
+
+from nkd_run import nkd_build
 
 
 def clouds(n, rng):
@@ -26,8 +28,7 @@ def clouds(n, rng):
 
 
 def build(nkd, path, builder, extra):
-    cmd = [nkd, "build", "--points-file", path, "--task", "nn", "--builder", builder, "--json"] + extra
-    return json.loads(subprocess.run(cmd, check=True, capture_output=True, text=True).stdout)
+    return nkd_build(nkd, ["--points-file", path, "--task", "nn", "--builder", builder] + extra)
 
 
 def write_md(out, model, depth, points, rows):
