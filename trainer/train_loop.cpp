@@ -176,7 +176,7 @@ TrainResult run_training(const TrainConfig& cfg, const Dataset& ds, NeuralCl& ne
     double ms = t.ms();
     res.loss.push_back(lp.total());
     size_t per_epoch = std::max<size_t>(1, n / B);
-    if (csv) csv << step + 1 << "," << size_t(step) / per_epoch << "," << lp.tree << "," << lp.bound << "," << gn << "," << cfg.lr << "," << ms << "\n";
+    if (csv) csv << step + 1 << "," << size_t(step) / per_epoch << "," << lp.tree << "," << lp.bound << "," << gn << "," << cfg.lr << "," << ms << "\n" << std::flush;  // a killed run keeps its log
     if ((step + 1) % cfg.eval_every == 0 || step + 1 == opt.steps) {
       last = validate(net, ds.test, cfg.model, &greedy);
       last.step = step + 1;
