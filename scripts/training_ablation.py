@@ -17,6 +17,8 @@ RUNS = [
     ("../../../models/rt_sah_d4.nkdm.json", "SAH depth 4, marginal gradient, context inputs (models/rt_sah_d4.nkdm)"),
     ("ablation_nn_vvh_d5_paper.json", "VVH depth 5, paper gradient (the model shipped before)"),
     ("../../../models/nn_vvh_d5.nkdm.json", "VVH depth 5: the one above fine-tuned with the marginal gradient (models/nn_vvh_d5.nkdm)"),
+    ("ablation_nn_vvh_d5_context.json", "VVH depth 5 from scratch, marginal gradient, context inputs (not shipped: "
+     "final trees docs/results/ablation_neural_nn_context.md)"),
 ]
 
 
