@@ -146,7 +146,6 @@ __kernel void split_backward(const uint N, const uint M, const uint S, const int
         if (points[((size_t)b * M + cids[fl + j]) * 3u + a] == xl) ml += cm[fl + j], nl += (real)1;
       for (uint j = 0; j < nr_all; ++j)
         if (points[((size_t)b * M + cids[fr + j]) * 3u + a] == xr) mr += cm[fr + j], nr += (real)1;
-      const real s = split[i];
       const real rho = (real)0.5 * (nr / (xr - s + count_eps) + nl / (s - xl + count_eps));
       gb += (ml / nl - mr / nr) * rho;
     } else if (count_gradient) {
