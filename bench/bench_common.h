@@ -47,7 +47,7 @@ inline std::unique_ptr<NeuralBench> neural_from_args(const cli::Args& args, cons
   NeuralModel m = load_model(args.str("model", ""), task);
   nb->net = std::make_unique<NeuralCl>(cl::Context::shared(), m.config);
   nb->net->set_params(m.params);
-  nb->inference = args.str("inference", "recursive");
+  nb->inference = args.str("inference", kDefaultInference);
   nb->top = neural_top_builder(*nb->net, parse_inference(nb->inference), &nb->ms_infer);
   nb->depth = m.config.depth;
   return nb;

@@ -76,8 +76,9 @@ int main(int argc, char** argv) {
       const NeuralConfig& b = cfg.model;
       if (a.depth != b.depth || a.cost.kind != b.cost.kind || a.encoder.arch != b.encoder.arch ||
           a.encoder.hist_bins != b.encoder.hist_bins || a.encoder.hidden != b.encoder.hidden ||
-          a.encoder.point_widths != b.encoder.point_widths) {
-        std::fprintf(stderr, "nkd-train: error: %s: model's depth, cost or encoder differ from the config's\n", path.c_str());
+          a.encoder.point_widths != b.encoder.point_widths || a.encoder.context != b.encoder.context) {
+        std::fprintf(stderr, "nkd-train: error: %s: model's depth, cost or encoder (architecture, bins, widths, "
+                     "context inputs) differ from the config's\n", path.c_str());
         return 2;
       }
       opt.init = m.params;

@@ -37,11 +37,6 @@ struct NeuralTop {
 
 /// Reads --model, --inference, --device from `args`; the policy picks the depth for `primitives`
 /// unless `depth_override` >= 0. Prints the choice unless `quiet`.
-/// Recursive inference by default: the shipped models are trained on the recursive cost, and on
-/// the shared scenes their recursively inferred tops give cheaper final trees than greedy
-/// inference (docs/results/neural_nn.md, neural_rt.md) for 8-25 ms instead of 2-3 ms.
-constexpr const char* kDefaultInference = "recursive";
-
 inline std::unique_ptr<NeuralTop> make_neural_top(const Args& args, Task task, CostKind cost, size_t primitives,
                                                   int depth_override, bool quiet) {
   auto nt = std::make_unique<NeuralTop>();

@@ -398,12 +398,13 @@ void tree_backward(const NeuralConfig& cfg, const std::vector<std::array<double,
   }
   Level& last = t.levels[size_t(d)];
   for (size_t n = 0; n < last.nodes; ++n) last.grad_count[n] = last.grad_cost[n] * ci;
-  // Marginals of the points bottom-up: a point's own count term plus its entries in the children
-  // it went to, one per axis (children's lists keep the parent's order, left part first).
-  last.marginal.assign(last.list.size(), 0.0);
-  for (size_t n = 0; n < last.nodes; ++n)
+  // Marginals of the points bottom-up (kMarginal only): a point's own count term plus its entries
+  // in the children it went to, one per axis (children's lists keep the parent's order, left first).
+  const bool marginal = cfg.count_gradient == CountGradient::kMarginal;
+  if (marginal) last.marginal.assign(last.list.size(), 0.0);
+  for (size_t n = 0; marginal && n < last.nodes; ++n)
     for (uint32_t j = 0; j < last.count[n]; ++j) last.marginal[last.first[n] + j] = last.grad_count[n];
-  for (int k = d - 1; k >= 0; --k) {
+  for (int k = d - 1; marginal && k >= 0; --k) {
     Level& L = t.levels[size_t(k)];
     const Level& C = t.levels[size_t(k) + 1];
     L.marginal.assign(L.list.size(), 0.0);
@@ -464,7 +465,7 @@ void tree_backward(const NeuralConfig& cfg, const std::vector<std::array<double,
             L.grad_box[n][q] += C.grad_box[cr][q];
         }
         // Replacement gradient of the children's counts (§5.3).
-        if (cfg.count_gradient == CountGradient::kMarginal && C.count[cl] && C.count[cr]) {
+        if (marginal && C.count[cl] && C.count[cr]) {
           // The nearest points on either side: the largest coordinate left, the smallest right.
           double xl = -kInf, xr = kInf, ml = 0, mr = 0, nl = 0, nr = 0;
           for (uint32_t j = 0; j < C.count[cl]; ++j) xl = std::max(xl, points[C.list[C.first[cl] + j]][size_t(a)]);

@@ -236,13 +236,7 @@ TEST(NeuralCl, BackwardKernelsMatchFiniteDifferencesOfForwardKernels) {
   NeuralCl net(*ctx, cfg, true);
   std::vector<Cloud> clouds = {make_cloud(80, 5)};
   std::vector<Box6> roots = {bounds(clouds[0])};
-  std::mt19937_64 rng(9);
-  std::uniform_real_distribution<double> u(0.25, 0.75);
-  std::vector<std::vector<double>> lam(3);
-  for (int k = 0; k < 3; ++k) {
-    lam[size_t(k)].resize(level_nodes(k) * 3);
-    for (double& x : lam[size_t(k)]) x = u(rng);
-  }
+  auto lam = test::random_lambdas(3, 0.25, 0.75, 9);
   net.forward(clouds, roots, &lam);
   net.backward({1.0}, 0.0);
   std::vector<LevelArrays> lv;

@@ -150,14 +150,7 @@ TEST_P(TreeReference, CostBackwardMatchesFiniteDifferencesInLambda) {
   cfg.leaf_option = leaf_option;
   auto pts = cloud(64, 11);
   Box root = bounds(pts);
-  // Splits inside their boxes, away from the clamp.
-  std::mt19937_64 rng(13);
-  std::uniform_real_distribution<double> u(0.2, 0.8);
-  std::vector<std::vector<double>> lam(static_cast<size_t>(depth));
-  for (int k = 0; k < depth; ++k) {
-    lam[size_t(k)].resize(level_nodes(k) * 3);
-    for (double& x : lam[size_t(k)]) x = u(rng);
-  }
+  auto lam = test::random_lambdas(depth, 0.2, 0.8, 13);  // splits inside their boxes, away from the clamp
   ExpandedTree t = tree_forward(cfg, pts, root, {}, &lam);
   tree_backward(cfg, pts, t, 1.0, 0.0, {}, nullptr);
   size_t checked = 0, bad = 0;
@@ -269,13 +262,7 @@ TEST(TreeReference, PointMarginalIsTheCostOfDuplicatingThePoint) {
     cfg.count_gradient = CountGradient::kMarginal;
     auto pts = cloud(64, 41);
     Box root = bounds(pts);
-    std::mt19937_64 rng(43);
-    std::uniform_real_distribution<double> u(0.2, 0.8);
-    std::vector<std::vector<double>> lam(3);
-    for (int k = 0; k < 3; ++k) {
-      lam[size_t(k)].resize(level_nodes(k) * 3);
-      for (double& x : lam[size_t(k)]) x = u(rng);
-    }
+    auto lam = test::random_lambdas(3, 0.2, 0.8, 43);
     ExpandedTree t = tree_forward(cfg, pts, root, {}, &lam);
     tree_backward(cfg, pts, t, 1.0, 0.0, {}, nullptr);
     auto choices = [](const ExpandedTree& e) {

@@ -66,6 +66,17 @@ cl::Context* opencl_device() {
   }
 }
 
+std::vector<std::vector<double>> random_lambdas(int depth, double lo, double hi, uint64_t seed) {
+  std::mt19937_64 rng(seed);
+  std::uniform_real_distribution<double> u(lo, hi);
+  std::vector<std::vector<double>> lam(static_cast<size_t>(depth));
+  for (int k = 0; k < depth; ++k) {
+    lam[size_t(k)].resize(level_nodes(k) * 3);
+    for (double& x : lam[size_t(k)]) x = u(rng);
+  }
+  return lam;
+}
+
 std::vector<double> encoder_test_params(const EncoderConfig& c, uint64_t seed, double last_scale, double bias_scale) {
   std::mt19937_64 rng(seed);
   std::vector<double> p(c.parameter_count());
