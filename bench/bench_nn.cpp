@@ -29,6 +29,7 @@
 #include "nkd/kdtree/build_greedy.h"
 #include "nkd/kdtree/pipeline.h"
 #include "nkd/neural/model.h"
+#include "nkd/neural/policy.h"
 #include "nkd/query/point_index.h"
 
 using namespace nkd;
@@ -74,11 +75,13 @@ json tree_queries(const PointIndex& ix, const std::vector<std::vector<Vec3>>& ba
 int main(int argc, char** argv) {
   try {
     cli::Args args(argc, argv, 1, {"help"},
-                   {"scenes", "scene", "points", "queries", "batches", "depth", "json", "csv", "model", "inference"});
+                   {"scenes", "scene", "points", "queries", "batches", "depth", "json", "csv", "model", "inference",
+                    "verify"});
     if (args.flag("help")) {
       std::puts("nkd_bench_nn [--scenes DIR] [--scene FILE] [--points N] [--queries Q] [--batches B] [--depth D] "
-                "[--model nn.nkdm] [--inference recursive|greedy] [--json out.json] [--csv out.csv]\n"
-                "The hybrid tree's top is the greedy top tree, or the neural one with --model.");
+                "[--model nn.nkdm] [--inference recursive|greedy] [--verify N] [--json out.json] [--csv out.csv]\n"
+                "The hybrid tree's top is the greedy top tree, or the neural one with --model, checked\n"
+                "against the greedy top on N points as nkd build does (default 32768 with --model; 0: off).");
       return 0;
     }
     std::string dir = args.str("scenes", shared_scenes_dir());
@@ -91,11 +94,13 @@ int main(int argc, char** argv) {
     TopBuilder neural = nb->top;
     double& ms_infer = nb->ms_infer;
     if (neural) depth = std::min(depth, nb->depth);
+    size_t verify = size_t(args.integer("verify", neural ? int64_t(kVerifyPointsNn) : 0, 0, 1ll << 31));
     json out;
     out["hybrid_top"] = args.has("model") ? "neural:" + args.str("model", "") + " (" + nb->inference + " inference)"
                                           : std::string("greedy");
     out["machine"] = {{"threads_available", thread_count()}, {"note", "queries timed on one thread"}};
-    out["config"] = {{"points", n_points}, {"queries", n_queries}, {"batches", batches}, {"depth", depth}};
+    out["config"] = {{"points", n_points}, {"queries", n_queries}, {"batches", batches}, {"depth", depth},
+                     {"verify", verify}};
     std::ofstream csv;
     if (args.has("csv")) {
       csv.open(args.str("csv", ""));
@@ -112,8 +117,10 @@ int main(int argc, char** argv) {
       req.nn_points = n_points;
       req.depth = depth;
       req.builder = neural ? "neural" : "greedy";
+      req.verify = verify;
       BuildReport hyb = run_build(scene, req, neural);
       req.builder = "full";
+      req.verify = 0;
       req.depth = -1;  // the greedy builder on all points, to full depth
       BuildRequest full_req = req;
       req.depth = depth;
@@ -128,8 +135,10 @@ int main(int argc, char** argv) {
       set_thread_count(1);
       PointIndex hix(hyb.tree, pts), fix(full.tree, pts);
       json qh = tree_queries(hix, qb, r_world), qf = tree_queries(fix, qb, r_world);
-      js["hybrid"] = {{"build_ms", {{"top", hyb.ms_top}, {"inference", neural ? ms_infer : 0.0}, {"populate", hyb.ms_populate},
-                                    {"expand", hyb.ms_expand}}},
+      js["hybrid"] = {{"build_ms", {{"top", hyb.ms_top}, {"inference", neural ? ms_infer : 0.0}, {"check", hyb.ms_verify},
+                                    {"populate", hyb.ms_populate}, {"expand", hyb.ms_expand}}},
+                      {"check", {{"points", verify}, {"cost_top", hyb.verify_cost_top},
+                                 {"cost_greedy_top", hyb.verify_cost_greedy}, {"replaced", hyb.verify_replaced}}},
                       {"cost", hyb.final_cost}, {"nodes", hyb.nodes}, {"queries", qh}};
       js["greedy"] = {{"build_ms", full.ms_expand}, {"cost", full.final_cost}, {"nodes", full.nodes}, {"queries", qf}};
       js["ratio_hybrid_over_greedy"] = {{"locate", qh["locate_ms"].get<double>() / qf["locate_ms"].get<double>()},
@@ -217,7 +226,7 @@ int main(int argc, char** argv) {
                    js["throughput_1nn_qps"]["hybrid"].get<double>(), js["throughput_1nn_qps"]["flann_exact"].get<double>(),
                    js["throughput_1nn_qps"]["nanoflann"].get<double>(), wrong);
       if (csv.is_open()) {
-        csv << e.file << ",hybrid," << hyb.ms_top + hyb.ms_populate + hyb.ms_expand << "," << hyb.final_cost << ","
+        csv << e.file << ",hybrid," << hyb.ms_build() << "," << hyb.final_cost << ","
             << qh["locate_ms"] << "," << qh["knn1_ms"] << "," << qh["radius_ms"] << "\n";
         csv << e.file << ",greedy," << full.ms_expand << "," << full.final_cost << "," << qf["locate_ms"] << ","
             << qf["knn1_ms"] << "," << qf["radius_ms"] << "\n";

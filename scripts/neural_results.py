@@ -4,7 +4,9 @@
 samples and the final cost (populated with every primitive, expanded by the exact greedy builder)
 for the neural top with greedy and with recursive inference, the greedy top tree on the same
 samples, and the greedy builder on all primitives, with inference and build times; the oracle
-(depth 4) comes from docs/results/core_builders.json. Also synthetic clouds the model never saw.
+(depth 4) comes from docs/results/core_builders.json. The neural columns are the model's own top
+(--verify 0); for nn also 'checked': nkd build's default, which keeps the model's top only where
+it is cheaper than the greedy top on 32768 of the points (populated and expanded).
 Writes docs/results/neural_<task>.{json,md}.
 
   python3 scripts/neural_results.py --task nn [--model models/nn_vvh_d5.nkdm] [--nkd build/bin/nkd]
@@ -62,6 +64,27 @@ def write_md(a, model, meta, depth, rows):
             x = [r[key]["final"]["cost"] / r["full"]["final"]["cost"] for r in rows]
             o.write(f"\nAgainst the greedy builder on all primitives (the baseline tree), neural {name} inference: mean "
                     f"{sum(x) / len(x):.4f}, range {min(x):.4f}-{max(x):.4f}, below 1 on {sum(v < 1 for v in x)} of {len(x)}.\n")
+        if all("neural_checked" in r for r in rows):
+            o.write("\nChecked (nkd build's default for nn): the model's top (recursive inference) against the greedy top "
+                    "on the same samples, both populated with 32768 of the points and expanded; the cheaper is kept.\n\n"
+                    "| scene | check: model top / greedy top on the subset | kept | final checked | checked / greedy top | "
+                    "model alone / greedy top | check ms |\n|---|---|---|---|---|---|---|\n")
+            c = []
+            for r in rows:
+                k, g = r["neural_checked"], r["greedy"]
+                c.append(k["final"]["cost"] / g["final"]["cost"])
+                v = k["verify"]
+                o.write(f"| {r['scene']}{' *' if r['held_out'] else ''} | {v['cost_top'] / v['cost_greedy_top']:.4f} | "
+                        f"{'greedy top' if v['replaced'] else 'model top'} | {k['final']['cost']:.5g} | {c[-1]:.4f} | "
+                        f"{r['neural_recursive']['final']['cost'] / g['final']['cost']:.4f} | {k['ms']['verify']:.0f} |\n")
+            cm, cw = sum(c) / len(c), max(c)
+            o.write(f"\nChecked final cost / greedy top: mean {cm:.4f}, worst {cw:.4f}, below 1 on {sum(x < 1 for x in c)} "
+                    f"of {len(c)}; the model's top kept on {sum(not r['neural_checked']['verify']['replaced'] for r in rows)}. "
+                    f"Target (mean below 1, never above 1.02): {'met' if cm < 1 and cw <= 1.02 else 'NOT met'} by the "
+                    "checked builder (the model alone: see above).\n")
+            x = [r["neural_checked"]["final"]["cost"] / r["full"]["final"]["cost"] for r in rows]
+            o.write(f"\nChecked against the greedy builder on all primitives: mean {sum(x) / len(x):.4f}, range "
+                    f"{min(x):.4f}-{max(x):.4f}, below 1 on {sum(v < 1 for v in x)} of {len(x)}.\n")
         x = [r["greedy"]["final"]["cost"] / r["full"]["final"]["cost"] for r in rows]
         o.write(f"\n(The greedy top on the same samples, same pipeline, against that baseline: mean {sum(x) / len(x):.4f}, "
                 f"range {min(x):.4f}-{max(x):.4f}.)\n")
@@ -101,11 +124,14 @@ def main():
     for f in files:
         path = os.path.join(a.scenes, f)
         d = ["--depth", str(depth)]
+        pure = d + ["--model", model] + (["--verify", "0"] if a.task == "nn" else [])
         r = {"scene": f, "held_out": f in test,
-             "neural_greedy": build(a.nkd, path, a.task, "neural", d + ["--model", model, "--inference", "greedy"]),
-             "neural_recursive": build(a.nkd, path, a.task, "neural", d + ["--model", model, "--inference", "recursive"]),
+             "neural_greedy": build(a.nkd, path, a.task, "neural", pure + ["--inference", "greedy"]),
+             "neural_recursive": build(a.nkd, path, a.task, "neural", pure + ["--inference", "recursive"]),
              "greedy": build(a.nkd, path, a.task, "greedy", d),
              "full": build(a.nkd, path, a.task, "full", [])}
+        if a.task == "nn":
+            r["neural_checked"] = build(a.nkd, path, a.task, "neural", d + ["--model", model, "--inference", "recursive"])
         if f in oracle:
             r["oracle_d4"] = oracle[f]
         rows.append(r)

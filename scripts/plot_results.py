@@ -95,7 +95,7 @@ def nn_bench(res):
     fig, ax = plt.subplots(1, 2, figsize=(12, 5))
     for s in sc:
         h, g = s["hybrid"], s["greedy"]
-        hb = h["build_ms"]["top"] + h["build_ms"]["populate"] + h["build_ms"]["expand"]
+        hb = h["build_ms"]["top"] + h["build_ms"].get("check", 0) + h["build_ms"]["populate"] + h["build_ms"]["expand"]
         ax[0].plot([g["build_ms"], hb], [g["queries"]["knn1_ms"], h["queries"]["knn1_ms"]], "-", color="gray", lw=0.5)
         ax[0].scatter([g["build_ms"]], [g["queries"]["knn1_ms"]], marker="^", color="C0")
         ax[0].scatter([hb], [h["queries"]["knn1_ms"]], marker="o", color="C1")

@@ -38,7 +38,7 @@ const char* kUsage =
     "        [--inference recursive|greedy] [--device SELECTOR] [--points-file pts.npy (nn, instead of SCENE)]\n"
     "        [--depth D] [--samples M] [--seed S] [--points N] [--bins K] [--oracle-bins K]\n"
     "        [--cost sah|vvh] [--ct X] [--ci X] [--radius R] [--complete] [--binned-expansion]\n"
-    "        [--top-only] [--out tree.nkdt] [--dump-json tree.json] [--json]\n"
+    "        [--top-only] [--verify N] [--out tree.nkdt] [--dump-json tree.json] [--json]\n"
     "  query SCENE | --points-file pts.npy [--tree tree.nkdt] [--builder greedy|full] [--depth D]\n"
     "        [--points N] [--seed S] [--queries q.npy | --num-queries Q] (--k K | --radius R | --locate)\n"
     "        [--out-indices i.npy] [--out-dists d.npy] [--out-counts c.npy] [--squared] [--threads T] [--json]\n"
@@ -51,7 +51,9 @@ const char* kUsageNotes =
     "Costs are normalised: Eq. 4 divided by the cost of the root as one leaf. Exit codes: 0 ok,\n"
     "1 runtime error, 2 bad usage. --builder neural infers the top recursively by default (the\n"
     "expanded tree's minimum; better final trees, 8-25 ms); --inference greedy descends only the\n"
-    "chosen nodes (2-3 ms).\n"
+    "chosen nodes (2-3 ms). An nn neural build checks its top against the greedy top on the same\n"
+    "samples by the cost of both on 32768 of the points (populated, expanded) and keeps the cheaper\n"
+    "(--verify N: on N points, 0: off; any nn top builder takes it).\n"
     "query: builds (or loads with --tree; it must be over the same points) a VVH tree and answers\n"
     "the queries exactly: --k K nearest neighbours (1..64; ties by distance, then index), --radius R\n"
     "(world units, closed ball d <= R) counts and indices, or --locate (population of the query's\n"
@@ -124,13 +126,16 @@ json report_json(const BuildReport& r) {
           {"final", {{"cost", r.final_cost}, {"cost_abs", r.final_cost_abs}, {"nodes", r.nodes}, {"leaves", r.leaves},
                      {"depth", r.depth}}},
           {"ms", {{"primitives", r.ms_primitives}, {"samples", r.ms_samples}, {"top", r.ms_top},
-                  {"populate", r.ms_populate}, {"expand", r.ms_expand}, {"build", r.ms_build()}}}};
+                  {"verify", r.ms_verify}, {"populate", r.ms_populate}, {"expand", r.ms_expand},
+                  {"build", r.ms_build()}}},
+          {"verify", {{"points", q.verify}, {"cost_top", r.verify_cost_top}, {"cost_greedy_top", r.verify_cost_greedy},
+                      {"replaced", r.verify_replaced}}}};
 }
 
 int cmd_build(int argc, char** argv) {
   cli::Args args(argc, argv, 2, {"json", "complete", "binned-expansion", "top-only"},
                  {"task", "builder", "depth", "samples", "seed", "points", "bins", "oracle-bins", "cost", "ct", "ci",
-                  "radius", "out", "dump-json", "model", "inference", "device", "points-file"});
+                  "radius", "out", "dump-json", "model", "inference", "device", "points-file", "verify"});
   const bool from_points = args.has("points-file");
   if (args.positional().size() != (from_points ? 0u : 1u))
     throw cli::UsageError("build: expected one scene file, or --points-file pts.npy (nn) instead");
@@ -183,6 +188,13 @@ int cmd_build(int argc, char** argv) {
     neural = cli::make_neural_top(args, task, req.cost.kind, prims, req.depth, args.flag("json"));
     req.depth = neural->choice.depth;
     top = neural->top;
+    // The check of the model's top against the greedy top (nn; off where the policy chose greedy).
+    if (task == Task::kNn && neural->choice.neural) req.verify = kVerifyPointsNn;
+  }
+  if (args.has("verify")) {
+    if (builder == "full" || task != Task::kNn)
+      throw cli::UsageError("build: --verify checks the top tree of an nn build (not with --builder full or --task rt)");
+    req.verify = size_t(args.integer("verify", 0, 0, 1ll << 31));
   }
   BuildReport r = from_points ? run_build_points(point_file, req, top) : run_build(scene, req, top);
   if (neural && neural->ctx && !neural->ctx->profile().empty()) neural->ctx->print_profile();
@@ -213,11 +225,15 @@ int cmd_build(int argc, char** argv) {
                 req.samples);
     std::printf("top cost          %.6g on samples, %.6g on all primitives (normalised)\n", r.top_cost_samples,
                 r.top_cost_all);
+    if (req.verify > 0)
+      std::printf("top check         on %zu points: this top %.6g, greedy top %.6g: %s\n",
+                  std::min(req.verify, r.primitives), r.verify_cost_top, r.verify_cost_greedy,
+                  r.verify_replaced ? "greedy top kept (cheaper)" : "this top kept");
   }
   std::printf("final cost        %.6g normalised (%.6g absolute)\n", r.final_cost, r.final_cost_abs);
   std::printf("final tree        %zu nodes, %zu leaves, depth %d\n", r.nodes, r.leaves, r.depth);
-  std::printf("build ms          top %.2f + populate %.2f + expand %.2f = %.2f (sampling %.2f not included)\n",
-              r.ms_top, r.ms_populate, r.ms_expand, r.ms_build(), r.ms_primitives + r.ms_samples);
+  std::printf("build ms          top %.2f + check %.2f + populate %.2f + expand %.2f = %.2f (sampling %.2f not included)\n",
+              r.ms_top, r.ms_verify, r.ms_populate, r.ms_expand, r.ms_build(), r.ms_primitives + r.ms_samples);
   return 0;
 }
 

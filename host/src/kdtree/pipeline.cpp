@@ -139,6 +139,24 @@ BuildReport build_impl(const Scene* scene_ptr, std::vector<Vec3> points, double 
   rep.top_leaves = top.leaf_count();
   rep.top_depth = top.depth();
 
+  // Optional check of the top tree against the greedy top on the same samples: both populated
+  // with a subset of the primitives and expanded, the cheaper kept (its costs are reported).
+  if (req.verify > 0) {
+    if (req.task != Task::kNn) throw InvalidArgument("build: verify is implemented for the nn task only");
+    t.reset();
+    std::vector<Vec3> subset = req.verify >= points.size() ? points : subsample(points, req.verify, req.seed ^ 0xc4ecull);
+    auto cost_on_subset = [&](const KdTree& candidate) {
+      KdTree tree = expand_leaves_points(populate_points(candidate, subset), subset, cm, expand);
+      return tree_cost(tree, cm, subset.size()).normalised;
+    };
+    KdTree greedy = top_builder(make_request(req.task, "greedy"))(samples, sbox, cm, depth);
+    rep.verify_cost_top = cost_on_subset(top);
+    rep.verify_cost_greedy = cost_on_subset(greedy);
+    rep.verify_replaced = rep.verify_cost_greedy < rep.verify_cost_top;
+    if (rep.verify_replaced) top = std::move(greedy);
+    rep.ms_verify = t.ms();
+  }
+
   // Populate with every primitive (the root box grows to the full scene), then expand.
   t.reset();
   KdTree populated = req.task == Task::kNn ? populate_points(top, points) : populate_triangles(top, scene.mesh);

@@ -37,6 +37,9 @@ struct BuildRequest {
   bool complete = false;           ///< force complete top trees
   bool exact_expansion = true;     ///< expand with exact (true) or binned greedy (false)
   bool expand = true;              ///< false: stop after populating the top tree (studies)
+  /// > 0 (nn only): check the top tree against the greedy top on the same samples by the cost of
+  /// both, populated with this many of the primitives and expanded; keep the cheaper one.
+  size_t verify = 0;
   CostParams cost;                 ///< set from the task by make_request
 };
 
@@ -50,8 +53,12 @@ struct BuildReport {
   size_t references = 0;
   size_t top_nodes = 0, top_leaves = 0, nodes = 0, leaves = 0;
   int top_depth = 0, depth = 0;
-  double ms_primitives = 0, ms_samples = 0, ms_top = 0, ms_populate = 0, ms_expand = 0;
-  double ms_build() const { return ms_top + ms_populate + ms_expand; }  ///< excluding sampling
+  /// With request.verify: the normalised cost of the built top and of the greedy top, each
+  /// populated with the verification subset and expanded, and whether the greedy one replaced it.
+  double verify_cost_top = 0, verify_cost_greedy = 0;
+  bool verify_replaced = false;
+  double ms_primitives = 0, ms_samples = 0, ms_top = 0, ms_verify = 0, ms_populate = 0, ms_expand = 0;
+  double ms_build() const { return ms_top + ms_verify + ms_populate + ms_expand; }  ///< excluding sampling
   KdTree tree;
   KdTree top;
 };

@@ -21,4 +21,11 @@ struct NeuralChoice {
 /// note that small populations do not pay (§6.1), not measured below the shared scenes' sizes.
 NeuralChoice choose_neural(Task task, size_t primitives, int model_depth, int depth_override);
 
+/// The neural nn builder checks its top tree against the greedy top on the same samples by the
+/// cost of both on this many of the points (populated and expanded; BuildRequest::verify) and
+/// keeps the cheaper: the model's top tree is used only where it pays. 32768 points predict the
+/// final-cost order of the two tops on the shared scenes and cost about 5-10 % of a 1M-point build
+/// (docs/results/neural_nn.md, the "checked" columns). 0 (--verify 0) turns the check off.
+constexpr size_t kVerifyPointsNn = 32768;
+
 }  // namespace nkd
