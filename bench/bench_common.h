@@ -3,6 +3,7 @@
 // filters the manifest), the optional neural top from --model, and the median.
 #pragma once
 #include <algorithm>
+#include <functional>
 #include <memory>
 #include <string>
 #include <vector>
@@ -10,6 +11,7 @@
 #include "args.h"
 #include "nkd/cl/context.h"
 #include "nkd/core/error.h"
+#include "nkd/core/timer.h"
 #include "nkd/io/scenes.h"
 #include "nkd/neural/model.h"
 
@@ -18,6 +20,27 @@ namespace nkd::bench {
 inline double median(std::vector<double> v) {
   std::sort(v.begin(), v.end());
   return v.empty() ? 0 : v[v.size() / 2];
+}
+
+/// Times every function once per round, starting each round one function further on, so that the
+/// drift of a shared machine falls on all of them alike: ms[function][round].
+inline std::vector<std::vector<double>> time_interleaved(int rounds, const std::vector<std::function<void(int)>>& fns) {
+  std::vector<std::vector<double>> ms(fns.size(), std::vector<double>(size_t(std::max(rounds, 0))));
+  for (int r = 0; r < rounds; ++r)
+    for (size_t k = 0; k < fns.size(); ++k) {
+      size_t f = (k + size_t(r)) % fns.size();
+      Timer t;
+      fns[f](r);
+      ms[f][size_t(r)] = t.ms();
+    }
+  return ms;
+}
+
+/// Median over rounds of a[r] / b[r]: a ratio taken within each round, then the median.
+inline double median_ratio(const std::vector<double>& a, const std::vector<double>& b) {
+  std::vector<double> q;
+  for (size_t r = 0; r < std::min(a.size(), b.size()); ++r) q.push_back(a[r] / b[r]);
+  return median(q);
 }
 
 /// The manifest's scenes of `dir`, or only --scene FILE (an InvalidArgument if it is not listed).

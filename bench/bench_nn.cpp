@@ -4,7 +4,8 @@
 // tree of depth D on M = 2048 samples, populated and expanded by the exact greedy VVH builder; the
 // greedy top stands in until the shipped neural model exists) and the greedy tree on all points:
 // build time in parts, VVH cost, and with one thread the times of point location, 1-NN and radius
-// r = 1e-4 (normalised units), as hybrid/greedy ratios taken in the same run (median over batches);
+// r = 1e-4 (normalised units), as hybrid/greedy ratios taken in the same run (both trees timed back
+// to back on each batch, the median of the per-batch ratios);
 // the radius sensitivity at 0.5/1/2/4 % of the diagonal; FLANN 1.9.2 (exact single kd-tree, and
 // randomized kd-trees with checks 16..256: recall against queries/s) and nanoflann as anchors.
 // Every 1-NN answer is checked against FLANN's exact one.
@@ -48,6 +49,30 @@ struct PointCloudAdaptor {
 };
 using NanoTree = nanoflann::KDTreeSingleIndexAdaptor<nanoflann::L2_Simple_Adaptor<float, PointCloudAdaptor>, PointCloudAdaptor, 3, uint32_t>;
 
+// Point location, 1-NN and radius r (world units) over every batch, the two trees timed back to
+// back on each batch (order alternating): median ms per tree and the median of the per-batch
+// hybrid/greedy ratios.
+json tree_queries(const PointIndex& hyb, const PointIndex& greedy, const std::vector<std::vector<Vec3>>& batches,
+                  float r_world) {
+  json jh, jg, ratio;
+  int rounds = int(batches.size());
+  auto both = [&](const char* name, auto query) {
+    auto ms = bench::time_interleaved(rounds, {[&](int b) { query(hyb, batches[size_t(b)]); },
+                                               [&](int b) { query(greedy, batches[size_t(b)]); }});
+    jh[std::string(name) + "_ms"] = bench::median(ms[0]);
+    jg[std::string(name) + "_ms"] = bench::median(ms[1]);
+    ratio[name] = bench::median_ratio(ms[0], ms[1]);
+  };
+  both("locate", [](const PointIndex& ix, const std::vector<Vec3>& q) { (void)ix.locate_batch(q); });
+  both("knn1", [](const PointIndex& ix, const std::vector<Vec3>& q) {
+    std::vector<uint32_t> idx;
+    std::vector<float> d2;
+    ix.knn_batch(q, 1, idx, d2);
+  });
+  both("radius", [&](const PointIndex& ix, const std::vector<Vec3>& q) { (void)ix.radius_count_batch(q, r_world); });
+  return {{"hybrid", jh}, {"greedy", jg}, {"ratio", ratio}};
+}
+
 // Times fn over each batch (ms), returns the median.
 template <class Fn>
 double time_batches(const std::vector<std::vector<Vec3>>& batches, Fn fn) {
@@ -58,16 +83,6 @@ double time_batches(const std::vector<std::vector<Vec3>>& batches, Fn fn) {
     ms.push_back(t.ms());
   }
   return bench::median(ms);
-}
-
-json tree_queries(const PointIndex& ix, const std::vector<std::vector<Vec3>>& batches, float r_world) {
-  json j;
-  j["locate_ms"] = time_batches(batches, [&](const std::vector<Vec3>& q) { (void)ix.locate_batch(q); });
-  std::vector<uint32_t> idx;
-  std::vector<float> d2;
-  j["knn1_ms"] = time_batches(batches, [&](const std::vector<Vec3>& q) { ix.knn_batch(q, 1, idx, d2); });
-  j["radius_ms"] = time_batches(batches, [&](const std::vector<Vec3>& q) { (void)ix.radius_count_batch(q, r_world); });
-  return j;
 }
 
 }  // namespace
@@ -87,7 +102,7 @@ int main(int argc, char** argv) {
     std::string dir = args.str("scenes", shared_scenes_dir());
     size_t n_points = size_t(args.integer("points", 1000000, 1000, 1 << 26));
     size_t n_queries = size_t(args.integer("queries", 100000, 100, 1 << 24));
-    int batches = int(args.integer("batches", 3, 1, 100));
+    int batches = int(args.integer("batches", 10, 1, 100));
     int depth = int(args.integer("depth", 5, 1, 12));
     std::vector<SceneEntry> scenes = bench::selected_scenes(args, dir);
     std::unique_ptr<bench::NeuralBench> nb = bench::neural_from_args(args, "nn");
@@ -134,26 +149,6 @@ int main(int argc, char** argv) {
 
       set_thread_count(1);
       PointIndex hix(hyb.tree, pts), fix(full.tree, pts);
-      json qh = tree_queries(hix, qb, r_world), qf = tree_queries(fix, qb, r_world);
-      js["hybrid"] = {{"build_ms", {{"top", hyb.ms_top}, {"inference", neural ? ms_infer : 0.0}, {"check", hyb.ms_verify},
-                                    {"populate", hyb.ms_populate}, {"expand", hyb.ms_expand}}},
-                      {"check", {{"points", verify}, {"cost_top", hyb.verify_cost_top},
-                                 {"cost_greedy_top", hyb.verify_cost_greedy}, {"replaced", hyb.verify_replaced}}},
-                      {"cost", hyb.final_cost}, {"nodes", hyb.nodes}, {"queries", qh}};
-      js["greedy"] = {{"build_ms", full.ms_expand}, {"cost", full.final_cost}, {"nodes", full.nodes}, {"queries", qf}};
-      js["ratio_hybrid_over_greedy"] = {{"locate", qh["locate_ms"].get<double>() / qf["locate_ms"].get<double>()},
-                                        {"knn1", qh["knn1_ms"].get<double>() / qf["knn1_ms"].get<double>()},
-                                        {"radius", qh["radius_ms"].get<double>() / qf["radius_ms"].get<double>()}};
-      // Radius sensitivity on the first 10K queries of batch 0 (counts grow fast with r).
-      std::vector<std::vector<Vec3>> small{std::vector<Vec3>(qb[0].begin(), qb[0].begin() + std::min<size_t>(10000, n_queries))};
-      json sens = json::array();
-      for (double pct : {0.5, 1.0, 2.0, 4.0}) {
-        float r = float(pct / 100 * diag);
-        double th = time_batches(small, [&](const std::vector<Vec3>& q) { (void)hix.radius_count_batch(q, r); });
-        double tf = time_batches(small, [&](const std::vector<Vec3>& q) { (void)fix.radius_count_batch(q, r); });
-        sens.push_back({{"radius_pct_diag", pct}, {"hybrid_ms", th}, {"greedy_ms", tf}, {"ratio", th / tf}});
-      }
-      js["radius_sensitivity"] = sens;
 
       // FLANN exact single kd-tree and nanoflann, one thread, same points and queries.
       flann::Matrix<float> data(&pts[0].x, pts.size(), 3);
@@ -171,34 +166,76 @@ int main(int argc, char** argv) {
         sp.cores = 1;
         index.knnSearch(mq, mi, md, 1, sp);
       };
-      double fl_ms = time_batches(qb, [&](const std::vector<Vec3>& q) { flann_knn(q, fl, flann::FLANN_CHECKS_UNLIMITED); });
-      // Exactness: our 1-NN distance equals FLANN's exact one on batch 0.
-      std::vector<uint32_t> idx;
-      std::vector<float> d2;
-      hix.knn_batch(qb[0], 1, idx, d2);
-      flann_knn(qb[0], fl, flann::FLANN_CHECKS_UNLIMITED);
-      size_t wrong = 0;
-      for (size_t i = 0; i < n_queries; ++i) wrong += std::abs(d2[i] - fd[i]) > 1e-6f * std::max(d2[i], fd[i]);
-      std::vector<float> exact_d = d2;
-
       PointCloudAdaptor cloud{&pts};
       t.reset();
       NanoTree nano(3, cloud, nanoflann::KDTreeSingleIndexAdaptorParams(10));
       nano.buildIndex();
       double nano_build = t.ms();
-      double nano_ms = time_batches(qb, [&](const std::vector<Vec3>& q) {
-        for (size_t i = 0; i < q.size(); ++i) {
-          uint32_t id;
-          float d;
-          nanoflann::KNNResultSet<float, uint32_t> rs(1);
-          rs.init(&id, &d);
-          nano.findNeighbors(rs, &q[i].x, nanoflann::SearchParams());
-          fi[i] = int(id);
+
+      // Point location and radius: hybrid and greedy back to back per batch; 1-NN: hybrid,
+      // greedy, FLANN and nanoflann in turn on each batch.
+      json tq = tree_queries(hix, fix, qb, r_world);
+      json qh = tq["hybrid"], qf = tq["greedy"];
+      std::vector<uint32_t> idx;
+      std::vector<float> d2;
+      auto ms1 = bench::time_interleaved(batches, {
+          [&](int b) { hix.knn_batch(qb[size_t(b)], 1, idx, d2); },
+          [&](int b) { fix.knn_batch(qb[size_t(b)], 1, idx, d2); },
+          [&](int b) { flann_knn(qb[size_t(b)], fl, flann::FLANN_CHECKS_UNLIMITED); },
+          [&](int b) {
+            const std::vector<Vec3>& q = qb[size_t(b)];
+            for (size_t i = 0; i < q.size(); ++i) {
+              uint32_t id;
+              float d;
+              nanoflann::KNNResultSet<float, uint32_t> rs(1);
+              rs.init(&id, &d);
+              nano.findNeighbors(rs, &q[i].x, nanoflann::SearchParams());
+              fi[i] = int(id);
+            }
+          }});
+      qh["knn1_ms"] = bench::median(ms1[0]);
+      qf["knn1_ms"] = bench::median(ms1[1]);
+      tq["ratio"]["knn1"] = bench::median_ratio(ms1[0], ms1[1]);
+      double fl_ms = bench::median(ms1[2]), nano_ms = bench::median(ms1[3]);
+      js["hybrid"] = {{"build_ms", {{"top", hyb.ms_top}, {"inference", neural ? ms_infer : 0.0}, {"check", hyb.ms_verify},
+                                    {"populate", hyb.ms_populate}, {"expand", hyb.ms_expand}}},
+                      {"check", {{"points", verify}, {"cost_top", hyb.verify_cost_top},
+                                 {"cost_greedy_top", hyb.verify_cost_greedy}, {"replaced", hyb.verify_replaced}}},
+                      {"cost", hyb.final_cost}, {"nodes", hyb.nodes}, {"queries", qh}};
+      js["greedy"] = {{"build_ms", full.ms_expand}, {"cost", full.final_cost}, {"nodes", full.nodes}, {"queries", qf}};
+      js["ratio_hybrid_over_greedy"] = tq["ratio"];  // medians of per-batch ratios
+      js["ratio_1nn_time_over_flann"] = {{"hybrid", bench::median_ratio(ms1[0], ms1[2])},
+                                         {"greedy", bench::median_ratio(ms1[1], ms1[2])}};
+      js["ratio_1nn_time_over_nanoflann"] = {{"hybrid", bench::median_ratio(ms1[0], ms1[3])},
+                                             {"greedy", bench::median_ratio(ms1[1], ms1[3])}};
+      // Radius sensitivity on the first 10K queries of batch 0 (counts grow fast with r), 5 rounds.
+      std::vector<Vec3> small(qb[0].begin(), qb[0].begin() + std::min<size_t>(10000, n_queries));
+      json sens = json::array();
+      for (double pct : {0.5, 1.0, 2.0, 4.0}) {
+        float r = float(pct / 100 * diag);
+        auto ms = bench::time_interleaved(5, {[&](int) { (void)hix.radius_count_batch(small, r); },
+                                              [&](int) { (void)fix.radius_count_batch(small, r); }});
+        sens.push_back({{"radius_pct_diag", pct}, {"hybrid_ms", bench::median(ms[0])}, {"greedy_ms", bench::median(ms[1])},
+                        {"ratio", bench::median_ratio(ms[0], ms[1])}});
+      }
+      js["radius_sensitivity"] = sens;
+
+      // Exactness: both trees' 1-NN distances equal FLANN's exact ones on every batch (a different
+      // index at an equal distance is a tie); batch 0's answers are the recall reference below.
+      size_t wrong = 0;
+      for (int b = batches - 1; b >= 0; --b) {
+        flann_knn(qb[size_t(b)], fl, flann::FLANN_CHECKS_UNLIMITED);
+        for (const PointIndex* ix : {&fix, &hix}) {
+          ix->knn_batch(qb[size_t(b)], 1, idx, d2);
+          for (size_t i = 0; i < n_queries; ++i) wrong += std::abs(d2[i] - fd[i]) > 1e-6f * std::max(d2[i], fd[i]);
         }
-      });
+      }
+      std::vector<float> exact_d = d2;  // the hybrid's on batch 0
+
       js["flann_exact"] = {{"build_ms", fl_build}, {"knn1_ms", fl_ms}};
       js["nanoflann"] = {{"build_ms", nano_build}, {"knn1_ms", nano_ms}};
-      js["ours_vs_flann_1nn_mismatches"] = wrong;
+      js["ours_vs_flann_1nn_mismatches"] = wrong;  // over both trees and every batch
+      js["ours_vs_flann_1nn_checked"] = 2 * size_t(batches) * n_queries;
       js["throughput_1nn_qps"] = {{"hybrid", n_queries / qh["knn1_ms"].get<double>() * 1e3},
                                   {"greedy", n_queries / qf["knn1_ms"].get<double>() * 1e3},
                                   {"flann_exact", n_queries / fl_ms * 1e3},

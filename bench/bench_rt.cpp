@@ -6,8 +6,8 @@
 //    and MEDIUM (binned SAH) quality; build time in parts, SAH cost, references, duplication.
 //  - rays: primary rays of both automatic views (W x H x P each) and the diffuse rays of 4
 //    cosine-weighted bounces from them (the path tracer's waves), traced closest-hit on one thread
-//    through every BVH with the same traversal; median of R repeats; hybrid/baseline ratios
-//    taken in this run. Embree's own scene and rtcIntersect1 over the same rays: the anchor.
+//    through every BVH with the same traversal; R repeats, each through every BVH in turn (the
+//    start rotating); medians of the times and of the per-repeat hybrid/baseline ratios. Embree's own scene and rtcIntersect1 over the same rays: the anchor.
 //  - correctness: every ray's hybrid (HIGH) hit against rtcIntersect1 (hit/miss, distance 1e-4
 //    relative, same triangle but for ties), hybrid hits equal to the baseline's bit for bit, and
 //    the hybrid and baseline render the same image.
@@ -38,17 +38,6 @@ using namespace nkd;
 using json = nlohmann::json;
 
 namespace {
-
-template <class Fn>
-double time_median(int repeats, Fn fn) {
-  std::vector<double> ms;
-  for (int r = 0; r < repeats; ++r) {
-    Timer t;
-    fn();
-    ms.push_back(t.ms());
-  }
-  return bench::median(ms);
-}
 
 struct Variant {
   std::string name;  // full_high, neural_high, greedy_high, ...
@@ -197,13 +186,26 @@ int main(int argc, char** argv) {
                      {"hybrid_vs_baseline_differ", differ}};
       hh.clear(), hb.clear();
 
-      // Timing, one thread, same rays for everyone.
+      // Timing, one thread, same rays for everyone: each repeat traces both ray sets through every
+      // BVH and through Embree, starting one further on each time; ratios are taken per repeat.
       json jv;
       std::vector<Hit> hits;
+      std::vector<std::function<void(int)>> runs;
       for (Variant& v : vs) {
+        runs.push_back([&](int) { v.tracer->intersect(primary, hits, 1); });
+        runs.push_back([&](int) { v.tracer->intersect(diffuse, hits, 1); });
+      }
+      Hit one;
+      for (const std::vector<Ray>* rays : {&primary, &diffuse})
+        runs.push_back([&, rays](int) {
+          for (const Ray& r : *rays) one = embree.intersect(r);
+        });
+      auto ms = bench::time_interleaved(repeats, runs);
+      for (size_t k = 0; k < vs.size(); ++k) {
+        const Variant& v = vs[k];
         json j = build_json(v.rep);
-        j["primary_ms"] = time_median(repeats, [&] { v.tracer->intersect(primary, hits, 1); });
-        j["diffuse_ms"] = time_median(repeats, [&] { v.tracer->intersect(diffuse, hits, 1); });
+        j["primary_ms"] = bench::median(ms[2 * k]);
+        j["diffuse_ms"] = bench::median(ms[2 * k + 1]);
         jv[v.name] = j;
         if (csv)
           csv << e.file << "," << v.rep.request.builder << "," << to_string(v.rep.request.bvh.quality) << ","
@@ -211,29 +213,35 @@ int main(int argc, char** argv) {
               << "," << j["primary_ms"].get<double>() << "," << j["diffuse_ms"].get<double>() << "," << primary.size()
               << "," << diffuse.size() << "\n";
       }
-      auto embree_ms = [&](const std::vector<Ray>& rays) {
-        return time_median(repeats, [&] {
-          for (const Ray& r : rays) hits.front() = embree.intersect(r);
-        });
-      };
-      hits.resize(1);
-      js["embree_rtcIntersect1"] = {{"primary_ms", embree_ms(primary)}, {"diffuse_ms", embree_ms(diffuse)}};
+      size_t ke = 2 * vs.size();
+      js["embree_rtcIntersect1"] = {{"primary_ms", bench::median(ms[ke])}, {"diffuse_ms", bench::median(ms[ke + 1])}};
       js["bvhs"] = jv;
+      auto index_of = [&](const std::string& name) {
+        for (size_t k = 0; k < vs.size(); ++k)
+          if (vs[k].name == name) return k;
+        return vs.size();
+      };
       json ratios;
       for (const char* q : {"high", "medium"})
         for (const char* top : {"neural", "greedy"}) {
           std::string h = std::string(top) + "_" + q, b = std::string("full_") + q;
-          if (!jv.contains(h)) continue;
-          ratios[h] = {{"primary", jv[h]["primary_ms"].get<double>() / jv[b]["primary_ms"].get<double>()},
-                       {"diffuse", jv[h]["diffuse_ms"].get<double>() / jv[b]["diffuse_ms"].get<double>()},
+          size_t kh = index_of(h), kb = index_of(b);
+          if (kh == vs.size() || kb == vs.size()) continue;
+          ratios[h] = {{"primary", bench::median_ratio(ms[2 * kh], ms[2 * kb])},
+                       {"diffuse", bench::median_ratio(ms[2 * kh + 1], ms[2 * kb + 1])},
                        {"sah_cost", jv[h]["sah_cost"].get<double>() / jv[b]["sah_cost"].get<double>()}};
         }
       js["hybrid_over_baseline"] = ratios;
-      double ours = jv["full_high"]["primary_ms"].get<double>() + jv["full_high"]["diffuse_ms"].get<double>();
-      double emb = js["embree_rtcIntersect1"]["primary_ms"].get<double>() + js["embree_rtcIntersect1"]["diffuse_ms"].get<double>();
-      js["ours_over_embree_time"] = ours / emb;
+      size_t kf = index_of("full_high");
+      std::vector<double> ours_t, emb_t;
+      for (int r = 0; r < repeats; ++r) {
+        ours_t.push_back(ms[2 * kf][size_t(r)] + ms[2 * kf + 1][size_t(r)]);
+        emb_t.push_back(ms[ke][size_t(r)] + ms[ke + 1][size_t(r)]);
+      }
+      js["ours_over_embree_time"] = bench::median_ratio(ours_t, emb_t);
       std::fprintf(stderr, "%s: %s\n", e.file.c_str(), ratios.dump().c_str());
-      std::fprintf(stderr, "%s: check %s, ours/embree time %.2f\n", e.file.c_str(), js["check"].dump().c_str(), ours / emb);
+      std::fprintf(stderr, "%s: check %s, ours/embree time %.2f\n", e.file.c_str(), js["check"].dump().c_str(),
+                   js["ours_over_embree_time"].get<double>());
       out["scenes"].push_back(js);
       if (args.has("json")) {  // written after every scene, so a long run leaves its results
         std::ofstream f(args.str("json", ""));
