@@ -2,6 +2,7 @@
 // nkd-train: trains a neural top-tree model from a config (trainer/configs/*.json) on the shared
 // scenes and writes a .nkdm model with a sidecar JSON. Exit codes: 0 ok, 1 runtime error, 2 bad
 // usage or config.
+#include <csignal>
 #include <cstdio>
 #include <fstream>
 #include <iostream>
@@ -18,6 +19,14 @@
 using namespace nkd;
 
 namespace {
+// SIGINT / SIGTERM: the loop stops after the step in progress and the run ends as with
+// --max-minutes (checkpoint, model, summary); a second signal ends the process at once.
+volatile std::sig_atomic_t g_stop = 0;
+extern "C" void on_stop_signal(int sig) {
+  g_stop = 1;
+  std::signal(sig, SIG_DFL);
+}
+
 const char* kUsage =
     "usage: nkd-train --config FILE [--scenes DIR] [--out model.nkdm] [--steps N] [--seed S]\n"
     "                 [--checkpoint ck.nkdc] [--checkpoint-every K] [--resume ck.nkdc | --init model.nkdm]\n"
@@ -26,7 +35,9 @@ const char* kUsage =
     "Builds the dataset (paper §6.1) from the config's scenes, trains with Adam on Eq. 11 and writes\n"
     "the model and MODEL.json (command, scenes, steps, wall time, validation). Progress on stderr,\n"
     "a JSON summary on stdout with --json. --init starts from a model's parameters (same task, depth,\n"
-    "cost and encoder as the config; fresh optimiser state), to fine-tune it.\n"
+    "cost and encoder as the config; fresh optimiser state), to fine-tune it. Ctrl-C (SIGINT) or\n"
+    "SIGTERM stops after the current step and writes the checkpoint, model and summary as\n"
+    "--max-minutes does; a second one ends the process at once.\n"
     "Exit codes: 0 ok, 1 runtime error, 2 bad usage/config.\n";
 }
 
@@ -61,6 +72,7 @@ int main(int argc, char** argv) {
     opt.log_csv = args.str("log", "");
     opt.max_minutes = args.real("max-minutes", 0, 0, 1e6);
     opt.progress = !args.flag("quiet");
+    opt.stop = [] { return g_stop != 0; };
     std::string out = args.str("out", "");
     if (args.has("init")) {
       if (!opt.resume.empty()) throw cli::UsageError("--init and --resume exclude each other");
@@ -92,6 +104,8 @@ int main(int argc, char** argv) {
       std::fprintf(stderr, "nkd-train: %zu training / %zu test clouds, device %s, %zu parameters per level\n",
                    ds.train.clouds.size(), ds.test.clouds.size(), ctx.info().name.c_str(), cfg.model.encoder.parameter_count());
     NeuralCl net(ctx, cfg.model, args.flag("fp64"));
+    std::signal(SIGINT, on_stop_signal);
+    std::signal(SIGTERM, on_stop_signal);
     train::TrainResult r = train::run_training(cfg, ds, net, opt);
     if (!ctx.profile().empty()) ctx.print_profile();
 

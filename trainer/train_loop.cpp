@@ -192,7 +192,7 @@ TrainResult run_training(const TrainConfig& cfg, const Dataset& ds, NeuralCl& ne
       if (last.step) std::fprintf(stderr, " val %.4f = %.3fx greedy", last.neural, last.ratio());
       std::fflush(stderr);
     }
-    if (opt.max_minutes > 0 && wall.ms() > opt.max_minutes * 60e3) {
+    if ((opt.max_minutes > 0 && wall.ms() > opt.max_minutes * 60e3) || (opt.stop && opt.stop())) {
       res.stopped_early = step + 1 < opt.steps;
       ++step;
       break;

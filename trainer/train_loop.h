@@ -3,6 +3,7 @@
 // greedy top tree on the same test clouds, a progress line with ETA on stderr, a CSV log
 // (step,epoch,loss_tree,loss_bound,grad_norm,lr,ms_per_step), checkpoints and exact --resume.
 #pragma once
+#include <functional>
 #include <string>
 #include <vector>
 
@@ -21,6 +22,9 @@ struct TrainOptions {
   std::vector<std::vector<double>> init;
   std::string log_csv;
   double max_minutes = 0;        ///< stop early (and checkpoint) after this wall time; 0 = no limit
+  /// Asked after every step; true stops the run there as max_minutes does (checkpoint, result).
+  /// nkd-train sets it from SIGINT / SIGTERM, so Ctrl-C keeps the steps done.
+  std::function<bool()> stop;
   bool progress = true;
 };
 

@@ -129,6 +129,32 @@ TEST(Trainer, ResumeContinuesExactlyAsAnUninterruptedRun) {
   EXPECT_THROW(run_training(f.cfg, f.ds, c, o3), InputError);
 }
 
+TEST(Trainer, StopHookEndsTheRunWithACheckpointThatResumesExactly) {
+  Fixture& f = fixture();
+  cl::Context* ctx = device();
+  if (!f.ok || !ctx) GTEST_SKIP() << "needs ../shared/scenes and an OpenCL device";
+  NeuralCl a(*ctx, f.cfg.model);
+  TrainResult ra = run_training(f.cfg, f.ds, a, quiet(6));
+
+  NeuralCl b(*ctx, f.cfg.model);
+  TrainOptions o = quiet(6);
+  o.checkpoint = f.dir + "/stopped.nkdc";
+  o.checkpoint_every = 100;  // only the stop writes one
+  int asked = 0;
+  o.stop = [&] { return ++asked == 2; };  // as if Ctrl-C came during step 2
+  TrainResult rb = run_training(f.cfg, f.ds, b, o);
+  EXPECT_TRUE(rb.stopped_early);
+  EXPECT_EQ(rb.steps_done, 2);
+  EXPECT_EQ(rb.loss.size(), 2u);
+  EXPECT_EQ(load_checkpoint(o.checkpoint).step, 2);
+  NeuralCl c(*ctx, f.cfg.model);
+  TrainOptions o2 = quiet(6);
+  o2.resume = o.checkpoint;
+  run_training(f.cfg, f.ds, c, o2);
+  EXPECT_EQ(c.params(), a.params()) << "2 steps, stopped, then resumed to 6 must equal 6 uninterrupted";
+  (void)ra;
+}
+
 TEST(Trainer, InitStartsFromTheGivenParameters) {
   Fixture& f = fixture();
   cl::Context* ctx = device();
