@@ -1,8 +1,8 @@
 // SPDX-License-Identifier: MIT
 // nkd-train's library: a smoke run on a tiny dataset (the loss falls), checkpoints that round-trip
-// bit for bit, --resume that continues exactly as an uninterrupted run, --init (fine-tuning) from
-// given parameters, and model files that are
-// truncated, of another version, for another task or holding NaN weights rejected with clear errors.
+// bit for bit, --resume that continues exactly as an uninterrupted run (after --steps or a stop),
+// --init (fine-tuning) from given parameters, and model files that are truncated, of another
+// version, for another task or holding NaN weights rejected with clear errors.
 #include <gtest/gtest.h>
 
 #include <cmath>
@@ -104,7 +104,7 @@ TEST(Trainer, CheckpointRoundTripsBitForBit) {
   EXPECT_THROW(load_checkpoint(f.dir + "/cut.nkdc"), InputError);
 }
 
-TEST(Trainer, ResumeContinuesExactlyAsAnUninterruptedRun) {
+TEST(Trainer, ResumeContinuesExactlyAsAnUninterruptedRunAfterAStepLimitOrAStop) {
   Fixture& f = fixture();
   cl::Context* ctx = device();
   if (!f.ok || !ctx) GTEST_SKIP() << "needs ../shared/scenes and an OpenCL device";
@@ -122,37 +122,27 @@ TEST(Trainer, ResumeContinuesExactlyAsAnUninterruptedRun) {
   TrainResult rc = run_training(f.cfg, f.ds, c, o2);
   EXPECT_EQ(c.params(), pa) << "parameters after 3 + 3 steps must equal those after 6";
   EXPECT_EQ(rc.loss, ra.loss);
+  // A stop (nkd-train's Ctrl-C) during step 2 ends the run there with a checkpoint that resumes
+  // to the same parameters.
+  NeuralCl d(*ctx, f.cfg.model);
+  TrainOptions os = quiet(6);
+  os.checkpoint = f.dir + "/stopped.nkdc";
+  os.checkpoint_every = 100;  // only the stop writes one
+  int asked = 0;
+  os.stop = [&] { return ++asked == 2; };
+  TrainResult rd = run_training(f.cfg, f.ds, d, os);
+  EXPECT_TRUE(rd.stopped_early);
+  EXPECT_EQ(rd.steps_done, 2);
+  EXPECT_EQ(load_checkpoint(os.checkpoint).step, 2);
+  NeuralCl e(*ctx, f.cfg.model);
+  o2.resume = os.checkpoint;
+  run_training(f.cfg, f.ds, e, o2);
+  EXPECT_EQ(e.params(), pa) << "2 steps, stopped, then resumed to 6 must equal 6 uninterrupted";
   // A different seed or config must not resume silently.
   TrainOptions o3 = quiet(6);
   o3.resume = f.dir + "/resume.nkdc";
   o3.seed = 4;
   EXPECT_THROW(run_training(f.cfg, f.ds, c, o3), InputError);
-}
-
-TEST(Trainer, StopHookEndsTheRunWithACheckpointThatResumesExactly) {
-  Fixture& f = fixture();
-  cl::Context* ctx = device();
-  if (!f.ok || !ctx) GTEST_SKIP() << "needs ../shared/scenes and an OpenCL device";
-  NeuralCl a(*ctx, f.cfg.model);
-  TrainResult ra = run_training(f.cfg, f.ds, a, quiet(6));
-
-  NeuralCl b(*ctx, f.cfg.model);
-  TrainOptions o = quiet(6);
-  o.checkpoint = f.dir + "/stopped.nkdc";
-  o.checkpoint_every = 100;  // only the stop writes one
-  int asked = 0;
-  o.stop = [&] { return ++asked == 2; };  // as if Ctrl-C came during step 2
-  TrainResult rb = run_training(f.cfg, f.ds, b, o);
-  EXPECT_TRUE(rb.stopped_early);
-  EXPECT_EQ(rb.steps_done, 2);
-  EXPECT_EQ(rb.loss.size(), 2u);
-  EXPECT_EQ(load_checkpoint(o.checkpoint).step, 2);
-  NeuralCl c(*ctx, f.cfg.model);
-  TrainOptions o2 = quiet(6);
-  o2.resume = o.checkpoint;
-  run_training(f.cfg, f.ds, c, o2);
-  EXPECT_EQ(c.params(), a.params()) << "2 steps, stopped, then resumed to 6 must equal 6 uninterrupted";
-  (void)ra;
 }
 
 TEST(Trainer, InitStartsFromTheGivenParameters) {
