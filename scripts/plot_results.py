@@ -224,11 +224,59 @@ def capacity(res):
     plt.close(fig)
 
 
+def neural(res):
+    """Per scene, the final cost of each top over the greedy top's (same samples, same pipeline),
+    and that ratio against the time of building the top (inference, or the greedy top)."""
+    for task in ("nn", "rt"):
+        p = os.path.join(res, f"neural_{task}.json")
+        if not os.path.exists(p):
+            continue
+        d = json.load(open(p))
+        rows = d["rows"]
+        kinds = [("neural_greedy", "neural, greedy inference"), ("neural_recursive", "neural, recursive inference")]
+        if all("neural_checked" in r for r in rows):
+            kinds.append(("neural_checked", "neural recursive, checked (nkd default)"))
+        kinds += [("full", "greedy builder on all primitives")]
+        fig, ax = plt.subplots(1, 2, figsize=(14, 4.8), gridspec_kw={"width_ratios": [2, 1]})
+        w = 0.8 / (len(kinds) + 1)
+        xs = range(len(rows))
+        for k, (key, label) in enumerate(kinds):
+            ys = [r[key]["final"]["cost"] / r["greedy"]["final"]["cost"] for r in rows]
+            ax[0].bar([x + k * w for x in xs], ys, w, label=label)
+        orc = [r.get("oracle_d4", {}).get("final", {}).get("cost", float("nan")) / r["greedy"]["final"]["cost"] for r in rows]
+        ax[0].bar([x + len(kinds) * w for x in xs], orc, w, label="oracle top d4", color="gray")
+        ax[0].set_xticks([x + 0.4 - w / 2 for x in xs])
+        ax[0].set_xticklabels([short(r["scene"]) + (" *" if r["held_out"] else "") for r in rows], rotation=35,
+                              ha="right", fontsize=8)
+        ax[0].axhline(1, color="black", lw=0.8)
+        ax[0].axhline(1.02, color="red", lw=0.8, ls="--", label="issue 4 bound (1.02)")
+        lo = min(min(min(r[k]["final"]["cost"] / r["greedy"]["final"]["cost"] for r in rows) for k, _ in kinds),
+                 min((x for x in orc if x == x), default=1.0))
+        ax[0].set_ylim(min(0.9, lo - 0.02), 1.15)
+        ax[0].set_ylabel("final cost / greedy-top final cost")
+        ax[0].legend(fontsize=7, ncol=2)
+        ax[0].set_title(f"{task} ({'VVH' if task == 'nn' else 'SAH'}, depth {d['depth']}), * held out")
+        for key, label, mark in (("neural_greedy", "greedy inference", "o"), ("neural_recursive", "recursive inference", "s")):
+            ax[1].scatter([r[key]["neural"]["ms_inference"] for r in rows],
+                          [r[key]["final"]["cost"] / r["greedy"]["final"]["cost"] for r in rows], marker=mark, label=label)
+        ax[1].scatter([r["greedy"]["ms"]["top"] for r in rows], [1.0] * len(rows), marker="^", label="greedy top")
+        ax[1].set_xscale("log")
+        ax[1].axhline(1, color="black", lw=0.8)
+        ax[1].set_xlabel("top-tree build [ms] (inference, or the greedy top)")
+        ax[1].set_ylabel("final cost / greedy-top final cost")
+        ax[1].legend(fontsize=7)
+        ax[1].set_title("cost against top build time")
+        fig.suptitle(f"Neural top trees, {d['model']} ({MACHINE})")
+        fig.tight_layout()
+        fig.savefig(os.path.join(res, f"neural_{task}.png"), dpi=110)
+        plt.close(fig)
+
+
 def main():
     ap = argparse.ArgumentParser(description=__doc__)
     ap.add_argument("--results", default="docs/results")
     a = ap.parse_args()
-    for f in (core, training, nn_bench, depth_study, rt_bench, capacity):
+    for f in (core, training, nn_bench, depth_study, rt_bench, capacity, neural):
         f(a.results)
     return 0
 
