@@ -17,18 +17,26 @@
 
 namespace nkd::bench {
 
+/// The median (the mean of the middle two for an even count).
 inline double median(std::vector<double> v) {
+  if (v.empty()) return 0;
   std::sort(v.begin(), v.end());
-  return v.empty() ? 0 : v[v.size() / 2];
+  size_t h = v.size() / 2;
+  return v.size() % 2 ? v[h] : 0.5 * (v[h - 1] + v[h]);
 }
 
 /// Times every function once per round, starting each round one function further on, so that the
-/// drift of a shared machine falls on all of them alike: ms[function][round].
-inline std::vector<std::vector<double>> time_interleaved(int rounds, const std::vector<std::function<void(int)>>& fns) {
+/// drift of a shared machine falls on all of them alike: ms[function][round]. With `warm`, each
+/// timed call follows an untimed call of the same function, so every timing starts from that
+/// function's own cache state (without it, a call that follows the other tree's runs colder; with
+/// two functions the rotation would run one of them twice in a row every other round).
+inline std::vector<std::vector<double>> time_interleaved(int rounds, const std::vector<std::function<void(int)>>& fns,
+                                                         bool warm = false) {
   std::vector<std::vector<double>> ms(fns.size(), std::vector<double>(size_t(std::max(rounds, 0))));
   for (int r = 0; r < rounds; ++r)
     for (size_t k = 0; k < fns.size(); ++k) {
       size_t f = (k + size_t(r)) % fns.size();
+      if (warm) fns[f](r);
       Timer t;
       fns[f](r);
       ms[f][size_t(r)] = t.ms();

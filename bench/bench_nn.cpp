@@ -5,7 +5,8 @@
 // greedy top stands in until the shipped neural model exists) and the greedy tree on all points:
 // build time in parts, VVH cost, and with one thread the times of point location, 1-NN and radius
 // r = 1e-4 (normalised units), as hybrid/greedy ratios taken in the same run (both trees timed back
-// to back on each batch, the median of the per-batch ratios);
+// to back on each batch, each after an untimed warm-up run on it; the median of the per-batch
+// ratios);
 // the radius sensitivity at 0.5/1/2/4 % of the diagonal; FLANN 1.9.2 (exact single kd-tree, and
 // randomized kd-trees with checks 16..256: recall against queries/s) and nanoflann as anchors.
 // Every 1-NN answer is checked against FLANN's exact one.
@@ -58,7 +59,8 @@ json tree_queries(const PointIndex& hyb, const PointIndex& greedy, const std::ve
   int rounds = int(batches.size());
   auto both = [&](const char* name, auto query) {
     auto ms = bench::time_interleaved(rounds, {[&](int b) { query(hyb, batches[size_t(b)]); },
-                                               [&](int b) { query(greedy, batches[size_t(b)]); }});
+                                               [&](int b) { query(greedy, batches[size_t(b)]); }},
+                                      true);
     jh[std::string(name) + "_ms"] = bench::median(ms[0]);
     jg[std::string(name) + "_ms"] = bench::median(ms[1]);
     ratio[name] = bench::median_ratio(ms[0], ms[1]);
@@ -192,7 +194,8 @@ int main(int argc, char** argv) {
               nano.findNeighbors(rs, &q[i].x, nanoflann::SearchParams());
               fi[i] = int(id);
             }
-          }});
+          }},
+          true);
       qh["knn1_ms"] = bench::median(ms1[0]);
       qf["knn1_ms"] = bench::median(ms1[1]);
       tq["ratio"]["knn1"] = bench::median_ratio(ms1[0], ms1[1]);
@@ -214,7 +217,8 @@ int main(int argc, char** argv) {
       for (double pct : {0.5, 1.0, 2.0, 4.0}) {
         float r = float(pct / 100 * diag);
         auto ms = bench::time_interleaved(5, {[&](int) { (void)hix.radius_count_batch(small, r); },
-                                              [&](int) { (void)fix.radius_count_batch(small, r); }});
+                                              [&](int) { (void)fix.radius_count_batch(small, r); }},
+                                    true);
         sens.push_back({{"radius_pct_diag", pct}, {"hybrid_ms", bench::median(ms[0])}, {"greedy_ms", bench::median(ms[1])},
                         {"ratio", bench::median_ratio(ms[0], ms[1])}});
       }
