@@ -227,11 +227,11 @@ def capacity(res):
 def neural(res):
     """Per scene, the final cost of each top over the greedy top's (same samples, same pipeline),
     and that ratio against the time of building the top (inference, or the greedy top)."""
-    for task in ("nn", "rt"):
-        p = os.path.join(res, f"neural_{task}.json")
-        if not os.path.exists(p):
+    for name in sorted(os.listdir(res)):
+        if not (name.startswith("neural_nn") or name.startswith("neural_rt")) or not name.endswith(".json"):
             continue
-        d = json.load(open(p))
+        d = json.load(open(os.path.join(res, name)))
+        task = d["task"]
         rows = d["rows"]
         kinds = [("neural_greedy", "neural, greedy inference"), ("neural_recursive", "neural, recursive inference")]
         if all("neural_checked" in r for r in rows):
@@ -268,7 +268,7 @@ def neural(res):
         ax[1].set_title("cost against top build time")
         fig.suptitle(f"Neural top trees, {d['model']} ({MACHINE})")
         fig.tight_layout()
-        fig.savefig(os.path.join(res, f"neural_{task}.png"), dpi=110)
+        fig.savefig(os.path.join(res, name.replace(".json", ".png")), dpi=110)
         plt.close(fig)
 
 
