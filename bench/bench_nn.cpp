@@ -180,26 +180,38 @@ int main(int argc, char** argv) {
       json qh = tq["hybrid"], qf = tq["greedy"];
       std::vector<uint32_t> idx;
       std::vector<float> d2;
+      // Our batches search in spatial (Morton) order, sorting inside the timed call; FLANN and
+      // nanoflann are timed on the input order and, for a like-for-like comparison, on the batch
+      // already in that order (their sort not timed).
+      std::vector<std::vector<Vec3>> qs_sorted;
+      for (const auto& q : qb) {
+        std::vector<Vec3> s;
+        for (uint32_t i : spatial_order(q, hyb.tree.bounds)) s.push_back(q[i]);
+        qs_sorted.push_back(std::move(s));
+      }
+      auto nano_knn = [&](const std::vector<Vec3>& q) {
+        for (size_t i = 0; i < q.size(); ++i) {
+          uint32_t id;
+          float d;
+          nanoflann::KNNResultSet<float, uint32_t> rs(1);
+          rs.init(&id, &d);
+          nano.findNeighbors(rs, &q[i].x, nanoflann::SearchParams());
+          fi[i] = int(id);
+        }
+      };
       auto ms1 = bench::time_interleaved(batches, {
           [&](int b) { hix.knn_batch(qb[size_t(b)], 1, idx, d2); },
           [&](int b) { fix.knn_batch(qb[size_t(b)], 1, idx, d2); },
           [&](int b) { flann_knn(qb[size_t(b)], fl, flann::FLANN_CHECKS_UNLIMITED); },
-          [&](int b) {
-            const std::vector<Vec3>& q = qb[size_t(b)];
-            for (size_t i = 0; i < q.size(); ++i) {
-              uint32_t id;
-              float d;
-              nanoflann::KNNResultSet<float, uint32_t> rs(1);
-              rs.init(&id, &d);
-              nano.findNeighbors(rs, &q[i].x, nanoflann::SearchParams());
-              fi[i] = int(id);
-            }
-          }},
+          [&](int b) { nano_knn(qb[size_t(b)]); },
+          [&](int b) { flann_knn(qs_sorted[size_t(b)], fl, flann::FLANN_CHECKS_UNLIMITED); },
+          [&](int b) { nano_knn(qs_sorted[size_t(b)]); }},
           true);
       qh["knn1_ms"] = bench::median(ms1[0]);
       qf["knn1_ms"] = bench::median(ms1[1]);
       tq["ratio"]["knn1"] = bench::median_ratio(ms1[0], ms1[1]);
       double fl_ms = bench::median(ms1[2]), nano_ms = bench::median(ms1[3]);
+      double fl_sorted_ms = bench::median(ms1[4]), nano_sorted_ms = bench::median(ms1[5]);
       js["hybrid"] = {{"build_ms", {{"top", hyb.ms_top}, {"inference", neural ? ms_infer : 0.0}, {"check", hyb.ms_verify},
                                     {"populate", hyb.ms_populate}, {"expand", hyb.ms_expand}}},
                       {"check", {{"points", verify}, {"cost_top", hyb.verify_cost_top},
@@ -211,6 +223,10 @@ int main(int argc, char** argv) {
                                          {"greedy", bench::median_ratio(ms1[1], ms1[2])}};
       js["ratio_1nn_time_over_nanoflann"] = {{"hybrid", bench::median_ratio(ms1[0], ms1[3])},
                                              {"greedy", bench::median_ratio(ms1[1], ms1[3])}};
+      js["ratio_1nn_time_over_flann_same_order"] = {{"hybrid", bench::median_ratio(ms1[0], ms1[4])},
+                                                    {"greedy", bench::median_ratio(ms1[1], ms1[4])}};
+      js["ratio_1nn_time_over_nanoflann_same_order"] = {{"hybrid", bench::median_ratio(ms1[0], ms1[5])},
+                                                        {"greedy", bench::median_ratio(ms1[1], ms1[5])}};
       // Radius sensitivity on the first 10K queries of batch 0 (counts grow fast with r), 5 rounds.
       std::vector<Vec3> small(qb[0].begin(), qb[0].begin() + std::min<size_t>(10000, n_queries));
       json sens = json::array();
@@ -236,14 +252,16 @@ int main(int argc, char** argv) {
       }
       std::vector<float> exact_d = d2;  // the hybrid's on batch 0
 
-      js["flann_exact"] = {{"build_ms", fl_build}, {"knn1_ms", fl_ms}};
-      js["nanoflann"] = {{"build_ms", nano_build}, {"knn1_ms", nano_ms}};
+      js["flann_exact"] = {{"build_ms", fl_build}, {"knn1_ms", fl_ms}, {"knn1_ms_same_order", fl_sorted_ms}};
+      js["nanoflann"] = {{"build_ms", nano_build}, {"knn1_ms", nano_ms}, {"knn1_ms_same_order", nano_sorted_ms}};
       js["ours_vs_flann_1nn_mismatches"] = wrong;  // over both trees and every batch
       js["ours_vs_flann_1nn_checked"] = 2 * size_t(batches) * n_queries;
       js["throughput_1nn_qps"] = {{"hybrid", n_queries / qh["knn1_ms"].get<double>() * 1e3},
                                   {"greedy", n_queries / qf["knn1_ms"].get<double>() * 1e3},
                                   {"flann_exact", n_queries / fl_ms * 1e3},
-                                  {"nanoflann", n_queries / nano_ms * 1e3}};
+                                  {"nanoflann", n_queries / nano_ms * 1e3},
+                                  {"flann_exact_same_order", n_queries / fl_sorted_ms * 1e3},
+                                  {"nanoflann_same_order", n_queries / nano_sorted_ms * 1e3}};
       // FLANN randomized kd-trees (4 trees): recall@1 against queries per second.
       t.reset();
       flann::Index<flann::L2_Simple<float>> rnd(data, flann::KDTreeIndexParams(4));
@@ -261,10 +279,11 @@ int main(int argc, char** argv) {
       // Threaded 1-NN for the hybrid tree.
       js["hybrid"]["queries"]["knn1_ms_all_threads"] =
           time_batches(qb, [&](const std::vector<Vec3>& q) { hix.knn_batch(q, 1, idx, d2); });
-      std::fprintf(stderr, "%s: hybrid/greedy locate %.3f knn1 %.3f radius %.3f; 1-NN q/s hybrid %.3g flann %.3g nanoflann %.3g; mismatches %zu\n",
+      std::fprintf(stderr, "%s: hybrid/greedy locate %.3f knn1 %.3f radius %.3f; 1-NN q/s hybrid %.3g flann %.3g (same order %.3g) nanoflann %.3g; mismatches %zu\n",
                    e.file.c_str(), js["ratio_hybrid_over_greedy"]["locate"].get<double>(),
                    js["ratio_hybrid_over_greedy"]["knn1"].get<double>(), js["ratio_hybrid_over_greedy"]["radius"].get<double>(),
                    js["throughput_1nn_qps"]["hybrid"].get<double>(), js["throughput_1nn_qps"]["flann_exact"].get<double>(),
+                   js["throughput_1nn_qps"]["flann_exact_same_order"].get<double>(),
                    js["throughput_1nn_qps"]["nanoflann"].get<double>(), wrong);
       if (csv.is_open()) {
         csv << e.file << ",hybrid," << hyb.ms_build() << "," << hyb.final_cost << ","

@@ -1,8 +1,12 @@
 // SPDX-License-Identifier: MIT
 // Point queries: k nearest neighbours equal to FLANN's exact search (KDTreeSingleIndex, unlimited
 // checks) and to brute force, on trees from every builder (full greedy, greedy top + expansion,
-// binned); radius counts equal to brute force; point location returns the leaf's population.
+// binned); radius counts equal to brute force; point location returns the leaf's population;
+// batches (searched in spatial order) answer as single queries do.
 #include <gtest/gtest.h>
+
+#include <algorithm>
+#include <cmath>
 
 #include <flann/flann.hpp>
 #include <nanoflann.hpp>
@@ -205,4 +209,43 @@ TEST(PointIndex, RejectsBadInput) {
   KdTree tri = t;
   tri.kind = PrimKind::kTriangles;
   EXPECT_THROW(PointIndex(tri, pts), InvalidArgument);
+}
+
+TEST(PointIndex, SpatialOrderIsAPermutationAndBatchesAnswerAsSingleQueries) {
+  auto pts = test::clustered_points(20000, 17);
+  auto qs = test::random_points(6000, 18);  // above the size from which batches search in spatial order
+  qs[10] = Vec3(std::nanf(""), 0.0f, 0.0f);  // no position: ordered as a point on a face, answered as before
+  qs[11] = Vec3(1e30f, -1e30f, 5.0f);        // far outside the box
+  PointIndex ix(build_greedy_points(pts, vvh(), GreedyOptions()), pts);
+  std::vector<uint32_t> order = spatial_order(qs, ix.tree().bounds);
+  std::vector<uint32_t> sorted = order;
+  std::sort(sorted.begin(), sorted.end());
+  for (size_t i = 0; i < sorted.size(); ++i) ASSERT_EQ(sorted[i], i);
+  EXPECT_NE(order, sorted) << "random queries should be reordered";
+  EXPECT_EQ(order, spatial_order(qs, ix.tree().bounds));
+  // Neighbours in the order are near in space: the mean step is far below that of the input order.
+  double step_sorted = 0, step_input = 0;
+  for (size_t i = 13; i + 1 < qs.size(); ++i) {
+    if (order[i] < 12 || order[i - 1] < 12) continue;
+    step_sorted += glm::length(qs[order[i]] - qs[order[i - 1]]);
+    step_input += glm::length(qs[i] - qs[i - 1]);
+  }
+  EXPECT_LT(step_sorted, 0.2 * step_input);
+
+  std::vector<uint32_t> idx;
+  std::vector<float> d2;
+  ix.knn_batch(qs, 3, idx, d2);
+  std::vector<uint32_t> counts = ix.radius_count_batch(qs, 0.05f), located = ix.locate_batch(qs);
+  Neighbor nb[kMaxK];
+  for (size_t i = 0; i < qs.size(); ++i) {
+    size_t n = ix.knn(qs[i], 3, nb);
+    for (size_t j = 0; j < 3; ++j) {
+      ASSERT_EQ(idx[i * 3 + j], j < n ? nb[j].index : UINT32_MAX) << "query " << i;
+      if (j < n) {
+        ASSERT_EQ(d2[i * 3 + j], nb[j].dist2) << "query " << i;
+      }
+    }
+    ASSERT_EQ(counts[i], ix.radius_count(qs[i], 0.05f)) << "query " << i;
+    ASSERT_EQ(located[i], ix.locate(qs[i])) << "query " << i;
+  }
 }

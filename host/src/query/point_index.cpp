@@ -220,11 +220,62 @@ void PointIndex::radius_search(const Vec3& q, float r, std::vector<Neighbor>& ou
   std::sort(out.begin(), out.end());
 }
 
+std::vector<uint32_t> spatial_order(const std::vector<Vec3>& qs, const Bounds& box) {
+  // 10 bits per axis of the position in the box (clamped; NaN and outside points go to a face),
+  // interleaved into a 30-bit Morton code above the query's index: one sort of 64-bit keys.
+  // Sorted by three stable counting passes of 10 bits (LSD radix), so ties keep index order.
+  Vec3 scale = box.is_empty() ? Vec3(0.0f) : 1024.0f / glm::max(box.extent(), Vec3(1e-30f));
+  const size_t n = qs.size();
+  std::vector<uint32_t> code(n), order(n), tmp(n);
+  for (size_t i = 0; i < n; ++i) {
+    uint32_t x[3];
+    for (int a = 0; a < 3; ++a) {
+      float u = (qs[i][a] - box.lo[a]) * scale[a];
+      x[a] = uint32_t(std::min(1023.0f, std::max(0.0f, u)));  // max(0, NaN) is 0
+    }
+    uint32_t c = 0;
+    for (int bit = 9; bit >= 0; --bit)
+      for (int a = 0; a < 3; ++a) c = (c << 1) | ((x[a] >> bit) & 1u);
+    code[i] = c;
+    order[i] = uint32_t(i);
+  }
+  std::vector<uint32_t> count(1025);
+  for (int pass = 0; pass < 3; ++pass) {
+    const int shift = 10 * pass;
+    std::fill(count.begin(), count.end(), 0u);
+    for (size_t i = 0; i < n; ++i) ++count[((code[order[i]] >> shift) & 1023u) + 1];
+    for (size_t d = 1; d < count.size(); ++d) count[d] += count[d - 1];
+    for (size_t i = 0; i < n; ++i) tmp[count[(code[order[i]] >> shift) & 1023u]++] = order[i];
+    order.swap(tmp);
+  }
+  return order;
+}
+
+namespace {
+// Runs fn(i, query i) for every query, threaded, in the queries' spatial order when the batch is large
+// enough to gain from it (neighbouring queries touch the same nodes and points, which then come
+// from the cache: about 2x for 100K incoherent queries on 1M points here). Results go to index i.
+template <class Fn>
+void for_each_query(const std::vector<Vec3>& qs, const Bounds& box, Fn fn) {
+  constexpr size_t kSortFrom = 4096;
+  if (qs.size() < kSortFrom || qs.size() > UINT32_MAX) {
+    parallel_for(qs.size(), kGrain, [&](size_t b, size_t e) {
+      for (size_t i = b; i < e; ++i) fn(i, qs[i]);
+    });
+    return;
+  }
+  std::vector<uint32_t> order = spatial_order(qs, box);
+  std::vector<Vec3> sorted(qs.size());  // gathered once: the searches then read them in sequence
+  for (size_t j = 0; j < qs.size(); ++j) sorted[j] = qs[order[j]];
+  parallel_for(qs.size(), kGrain, [&](size_t b, size_t e) {
+    for (size_t j = b; j < e; ++j) fn(size_t(order[j]), sorted[j]);
+  });
+}
+}  // namespace
+
 std::vector<uint32_t> PointIndex::locate_batch(const std::vector<Vec3>& qs) const {
   std::vector<uint32_t> out(qs.size());
-  parallel_for(qs.size(), kGrain, [&](size_t b, size_t e) {
-    for (size_t i = b; i < e; ++i) out[i] = locate(qs[i]);
-  });
+  for_each_query(qs, tree_.bounds, [&](size_t i, const Vec3& q) { out[i] = locate(q); });
   return out;
 }
 
@@ -233,23 +284,19 @@ void PointIndex::knn_batch(const std::vector<Vec3>& qs, int k, std::vector<uint3
   if (k < 1 || k > kMaxK) throw InvalidArgument("knn: k = " + std::to_string(k) + " outside [1, 64]");
   index.assign(qs.size() * size_t(k), UINT32_MAX);
   dist2.assign(qs.size() * size_t(k), kInfF);
-  parallel_for(qs.size(), kGrain, [&](size_t b, size_t e) {
+  for_each_query(qs, tree_.bounds, [&](size_t i, const Vec3& q) {
     Neighbor nb[kMaxK];
-    for (size_t i = b; i < e; ++i) {
-      size_t n = knn(qs[i], k, nb);
-      for (size_t j = 0; j < n; ++j) {
-        index[i * size_t(k) + j] = nb[j].index;
-        dist2[i * size_t(k) + j] = nb[j].dist2;
-      }
+    size_t n = knn(q, k, nb);
+    for (size_t j = 0; j < n; ++j) {
+      index[i * size_t(k) + j] = nb[j].index;
+      dist2[i * size_t(k) + j] = nb[j].dist2;
     }
   });
 }
 
 std::vector<uint32_t> PointIndex::radius_count_batch(const std::vector<Vec3>& qs, float r) const {
   std::vector<uint32_t> out(qs.size());
-  parallel_for(qs.size(), kGrain, [&](size_t b, size_t e) {
-    for (size_t i = b; i < e; ++i) out[i] = uint32_t(radius_count(qs[i], r));
-  });
+  for_each_query(qs, tree_.bounds, [&](size_t i, const Vec3& q) { out[i] = uint32_t(radius_count(q, r)); });
   return out;
 }
 

@@ -11,6 +11,7 @@
 #include <cstdint>
 #include <vector>
 
+#include "nkd/core/bbox.h"
 #include "nkd/kdtree/kdtree.h"
 
 namespace nkd {
@@ -39,7 +40,9 @@ class PointIndex {
   /// Those points, ascending by (dist2, index).
   void radius_search(const Vec3& q, float r, std::vector<Neighbor>& out) const;
 
-  // Batches, threaded over queries (NKD_THREADS); results in query order.
+  // Batches, threaded over queries (NKD_THREADS); results in query order. Batches of 4096 queries
+  // or more are searched in spatial (Morton) order, which is about 2x faster for incoherent
+  // queries; the answers do not depend on the order.
   std::vector<uint32_t> locate_batch(const std::vector<Vec3>& qs) const;
   /// Row-major qs.size() x k; rows with fewer than k points (N < k) are padded with index
   /// UINT32_MAX and dist2 +inf.
@@ -61,6 +64,10 @@ class PointIndex {
   std::vector<Vec3> pts_;     // points in leaf order
   std::vector<uint32_t> ids_; // original index of pts_[i]
 };
+
+/// The queries' indices in Morton order of their position in `box` (10 bits per axis; ties by
+/// index): the order the batch searches use, for giving another library the same order.
+std::vector<uint32_t> spatial_order(const std::vector<Vec3>& qs, const Bounds& box);
 
 /// Brute-force references (tests, checks): same distance formula and ordering.
 size_t brute_force_knn(const std::vector<Vec3>& points, const Vec3& q, int k, Neighbor* out);
