@@ -92,7 +92,7 @@ def nn_bench(res):
     if not os.path.exists(p):
         return
     sc = json.load(open(p))["scenes"]
-    fig, ax = plt.subplots(1, 2, figsize=(12, 5))
+    fig, ax = plt.subplots(1, 3, figsize=(18, 5), gridspec_kw={"width_ratios": [1, 1, 1.3]})
     for s in sc:
         h, g = s["hybrid"], s["greedy"]
         hb = h["build_ms"]["top"] + h["build_ms"].get("check", 0) + h["build_ms"]["populate"] + h["build_ms"]["expand"]
@@ -118,6 +118,22 @@ def nn_bench(res):
     ax[1].set_ylabel("recall@1")
     ax[1].set_title("Recall against throughput: FLANN randomized (lines), exact: ours o, FLANN x, nanoflann +")
     ax[1].title.set_fontsize(8)
+    # Exact 1-NN throughput per scene; ours sorts each batch spatially inside the timed call, the
+    # others are timed on the input order and on ours (their sort untimed).
+    kinds = [("hybrid", "ours, hybrid tree (batch in spatial order)"), ("greedy", "ours, greedy tree"),
+             ("flann_exact", "FLANN exact, input order"), ("flann_exact_same_order", "FLANN exact, our order"),
+             ("nanoflann", "nanoflann, input order"), ("nanoflann_same_order", "nanoflann, our order")]
+    kinds = [k for k in kinds if all(k[0] in s["throughput_1nn_qps"] for s in sc)]
+    w = 0.8 / len(kinds)
+    for k, (key, label) in enumerate(kinds):
+        ax[2].bar([i + k * w for i in range(len(sc))], [s["throughput_1nn_qps"][key] / 1e6 for s in sc], w, label=label)
+    ax[2].set_xticks([i + 0.4 - w / 2 for i in range(len(sc))])
+    ax[2].set_xticklabels([short(s["scene"]) for s in sc], rotation=35, ha="right", fontsize=7)
+    ax[2].set_ylabel("exact 1-NN, M queries/s, one thread")
+    ax[2].set_title("Exact 1-NN throughput (median of batches)")
+    top = max(s["throughput_1nn_qps"][k] for s in sc for k, _ in kinds) / 1e6
+    ax[2].set_ylim(0, top * 1.4)
+    ax[2].legend(fontsize=7, ncol=2, loc="upper center")
     fig.suptitle(f"Nearest neighbours, 1M surface samples per scene ({MACHINE})")
     fig.tight_layout()
     fig.savefig(os.path.join(res, "nn_queries.png"), dpi=110)
