@@ -222,8 +222,8 @@ void PointIndex::radius_search(const Vec3& q, float r, std::vector<Neighbor>& ou
 
 std::vector<uint32_t> spatial_order(const std::vector<Vec3>& qs, const Bounds& box) {
   // 10 bits per axis of the position in the box (clamped; NaN and outside points go to a face),
-  // interleaved into a 30-bit Morton code above the query's index: one sort of 64-bit keys.
-  // Sorted by three stable counting passes of 10 bits (LSD radix), so ties keep index order.
+  // interleaved into a 30-bit Morton code, sorted by three stable counting passes of 10 bits (LSD
+  // radix), so equal codes keep index order.
   Vec3 scale = box.is_empty() ? Vec3(0.0f) : 1024.0f / glm::max(box.extent(), Vec3(1e-30f));
   const size_t n = qs.size();
   std::vector<uint32_t> code(n), order(n), tmp(n);
