@@ -71,7 +71,7 @@ def main():
         infer, final = [], None
         for _ in range(5):
             j = run_json([os.path.join(BIN, "nkd"), "build", SCENE, "--task", "nn", "--builder", "neural", "--model",
-                          model, "--depth", str(depth), "--points", "200000", "--json"])
+                          model, "--depth", str(depth), "--points", "200000", "--verify", "0", "--json"])
             infer.append(j["neural"]["ms_inference"])
             final = j["final"]["cost"]
         g = run_json([os.path.join(BIN, "nkd"), "build", SCENE, "--task", "nn", "--builder", "greedy", "--depth",
@@ -93,8 +93,10 @@ def main():
     lines = ["# Capacity ablation", "",
              "`python3 scripts/capacity_ablation.py --train` (this 2-core VM, PoCL CPU). Every encoder trained",
              "alike: VVH, depth 3, batch 16, 2,000 steps, 3 training scenes; test = the held-out koala's clouds.",
+             "Count gradient: the configs' (tiny to large: marginal, rerun 2026-12-15; paper: the paper's, 2 steps).",
              "Cost ratio: neural top / greedy top on the test clouds (trainer validation at the last step).",
-             "Inference: the depth-3 top tree, median of 5 runs. Final: koala, 200K points, expanded.", "",
+             "Inference: the depth-3 top tree (recursive, nkd's default), median of 5 runs. Final: koala, 200K points, expanded (the model's",
+             "top alone, --verify 0).", "",
              "| encoder | parameters (all levels) | steps | train s | test cost / greedy | inference ms | final cost / greedy top |",
              "|---|---|---|---|---|---|---|"]
     for r in rows:
