@@ -234,6 +234,7 @@ def capacity(res):
     ax[0].set_ylabel("held-out test cost / greedy top")
     ax[0].legend(fontsize=8)
     ax[1].set_ylabel("inference of the top tree [ms]")
+    ax[1].set_yscale("log")
     fig.suptitle(f"Capacity ablation: VVH, depth 3, equal training ({MACHINE})")
     fig.tight_layout()
     fig.savefig(os.path.join(res, "capacity_ablation.png"), dpi=110)
