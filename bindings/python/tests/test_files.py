@@ -1,6 +1,8 @@
 # SPDX-License-Identifier: MIT
 """The nkd command line's files checked with numpy: a built tree is a valid tree over its points,
-and `nkd query`'s .npy answers equal numpy brute force (distances and (distance, index) order)."""
+and `nkd query`'s .npy answers equal numpy brute force (distances and (distance, index) order),
+for small batches and for batches searched in spatial order; the top check's flag."""
+import json
 import os
 import subprocess
 
@@ -20,10 +22,11 @@ def workdir(tmp_path_factory):
     return tmp_path_factory.mktemp("nkd")
 
 
-def test_query_answers_equal_numpy_brute_force(workdir):
+@pytest.mark.parametrize("queries", [200, 5000])  # 5000: a batch searched in spatial order
+def test_query_answers_equal_numpy_brute_force(workdir, queries):
     rng = np.random.default_rng(5)
     pts = np.round(rng.random((3000, 3)) * 40).astype(np.float32) / 40  # ties on purpose
-    qs = rng.random((200, 3)).astype(np.float32)
+    qs = rng.random((queries, 3)).astype(np.float32)
     np.save(workdir / "p.npy", pts)
     np.save(workdir / "q.npy", qs)
     subprocess.run([NKD, "query", "--points-file", str(workdir / "p.npy"), "--queries", str(workdir / "q.npy"), "--k", "5",
@@ -43,6 +46,18 @@ def test_built_tree_is_valid(workdir):
     header, nodes, idx = files.read_tree(out)
     assert header["version"] == 1 and header["kind"] == 0
     files.check_tree(nodes, idx, 20000)
+
+
+def test_build_checks_the_top_and_refuses_bad_verify_flags(workdir):
+    scene = os.path.join(os.path.dirname(__file__), "..", "..", "..", "data", "koala_scan.glb")
+    base = [NKD, "build", scene, "--task", "nn", "--builder", "greedy", "--points", "20000"]
+    r = subprocess.run(base + ["--verify", "4000", "--json"], check=True, capture_output=True, text=True)
+    v = json.loads(r.stdout)["verify"]
+    # The greedy top checked against itself: equal costs, kept.
+    assert v["points"] == 4000 and v["cost_top"] == v["cost_greedy_top"] > 0 and not v["replaced"]
+    for bad in (["--verify", "-1"], ["--verify", "x"], ["--verify", "10", "--task", "rt"]):
+        r = subprocess.run(base + bad, capture_output=True, text=True)
+        assert r.returncode == 2 and "verify" in r.stderr, bad
 
 
 def test_bad_point_file_is_a_clear_error(workdir):
