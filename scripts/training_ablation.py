@@ -19,6 +19,11 @@ RUNS = [
     ("../../../models/nn_vvh_d5.nkdm.json", "VVH depth 5: the one above fine-tuned with the marginal gradient (models/nn_vvh_d5.nkdm)"),
     ("ablation_nn_vvh_d5_context.json", "VVH depth 5 from scratch, marginal gradient, context inputs (not shipped: "
      "final trees docs/results/ablation_neural_nn_context.md)"),
+    ("ablation_nn_vvh_d5_small.json", "VVH depth 5 from scratch, marginal gradient, small encoder: 16 bins, 16-16 "
+     "(561 parameters per level, a quarter of the shipped one's; models/ablation/nn_vvh_d5_small.nkdm, final trees "
+     "docs/results/neural_nn_ablation_small.md)"),
+    ("../../../models/rt_sah_d6.nkdm.json", "SAH depth 6 from scratch, marginal gradient, context inputs, batch 16 "
+     "(models/rt_sah_d6.nkdm; final trees docs/results/neural_rt_d6.md)"),
 ]
 
 
