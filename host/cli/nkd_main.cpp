@@ -41,7 +41,8 @@ const char* kUsage =
     "        [--top-only] [--verify N] [--out tree.nkdt] [--dump-json tree.json] [--json]\n"
     "  query SCENE | --points-file pts.npy [--tree tree.nkdt] [--builder greedy|full] [--depth D]\n"
     "        [--points N] [--seed S] [--queries q.npy | --num-queries Q] (--k K | --radius R | --locate)\n"
-    "        [--out-indices i.npy] [--out-dists d.npy] [--out-counts c.npy] [--squared] [--threads T] [--json]\n"
+    "        [--out-indices i.npy] [--out-dists d.npy] [--out-counts c.npy] [--squared] [--threads T]\n"
+    "        [--order spatial|input] [--json]\n"
     "  help                                      this text\n";
 
 const char* kUsageNotes =
@@ -63,7 +64,8 @@ const char* kUsageNotes =
     "with -1 / inf when N < k); radius: counts int64 (Q, 1) in --out-counts and the indices of all\n"
     "queries concatenated, each query's ascending by (distance, index), int64 (total, 1); locate:\n"
     "populations int64 (Q, 1). Batches of 4096 queries or more are searched in the queries' spatial\n"
-    "(Morton) order, which does not change any answer and runs incoherent queries about 2x faster.\n";
+    "(Morton) order, which does not change any answer and runs incoherent queries about 2x faster;\n"
+    "--order input searches them as given (for queries that are coherent already).\n";
 
 void print_usage(FILE* f) {
   std::fputs(kUsage, f);
@@ -241,7 +243,7 @@ int cmd_build(int argc, char** argv) {
 int cmd_query(int argc, char** argv) {
   cli::Args args(argc, argv, 2, {"json", "squared", "locate"},
                  {"points-file", "tree", "builder", "depth", "points", "seed", "queries", "num-queries", "k", "radius",
-                  "out-indices", "out-dists", "out-counts", "threads"});
+                  "out-indices", "out-dists", "out-counts", "threads", "order"});
   bool from_file = args.has("points-file");
   if (from_file == (args.positional().size() == 1) || args.positional().size() > 1)
     throw cli::UsageError("query: give one scene file or --points-file, not both");
@@ -253,6 +255,12 @@ int cmd_query(int argc, char** argv) {
   if (builder != "greedy" && builder != "full") throw cli::UsageError("query: --builder must be greedy or full");
   if (args.has("threads")) set_thread_count(int(args.integer("threads", 0, 1, 1024)));
   uint64_t seed = uint64_t(args.integer("seed", 1, 0, 1ll << 62));
+  QueryOrder order;
+  try {
+    order = parse_query_order(args.str("order", "spatial"));
+  } catch (const InvalidArgument& e) {
+    throw cli::UsageError(std::string("query: --order: ") + e.what());
+  }
 
   Timer t;
   std::vector<Vec3> points;
@@ -301,11 +309,12 @@ int cmd_query(int argc, char** argv) {
   j["points"] = {{"source", source}, {"count", points.size()}};
   j["queries"] = nq;
   j["threads"] = thread_count();
+  j["order"] = to_string(order);
   j["build"] = build;
   t.reset();
   auto out_path = [&](const char* key) { return args.has(key) ? args.str(key, "") : std::string(); };
   if (args.flag("locate")) {
-    std::vector<uint32_t> pop = index.locate_batch(queries);
+    std::vector<uint32_t> pop = index.locate_batch(queries, order);
     double ms = t.ms();
     j["mode"] = "locate";
     double mean = 0;
@@ -315,7 +324,7 @@ int cmd_query(int argc, char** argv) {
     if (!out_path("out-counts").empty())
       save_npy_int64(out_path("out-counts"), std::vector<int64_t>(pop.begin(), pop.end()), nq, 1);
   } else if (args.has("radius")) {
-    std::vector<uint32_t> counts = index.radius_count_batch(queries, radius);
+    std::vector<uint32_t> counts = index.radius_count_batch(queries, radius, order);
     double ms = t.ms();
     j["mode"] = "radius";
     j["radius"] = radius;
@@ -338,7 +347,7 @@ int cmd_query(int argc, char** argv) {
   } else {
     std::vector<uint32_t> idx;
     std::vector<float> d2;
-    index.knn_batch(queries, k, idx, d2);
+    index.knn_batch(queries, k, idx, d2, order);
     double ms = t.ms();
     j["mode"] = "knn";
     j["k"] = k;

@@ -223,6 +223,24 @@ TEST(PointIndex, SpatialOrderIsAPermutationAndBatchesAnswerAsSingleQueries) {
   for (size_t i = 0; i < sorted.size(); ++i) ASSERT_EQ(sorted[i], i);
   EXPECT_NE(order, sorted) << "random queries should be reordered";
   EXPECT_EQ(order, spatial_order(qs, ix.tree().bounds));
+  // The documented order, computed the plain way: a 30-bit Morton code (x highest, 10 bits per
+  // axis of the clamped position in the box) bit by bit, then a stable sort by code.
+  {
+    const Bounds& box = ix.tree().bounds;
+    std::vector<uint32_t> code(qs.size()), ref(qs.size());
+    for (size_t i = 0; i < qs.size(); ++i) {
+      uint32_t x[3];
+      for (int a = 0; a < 3; ++a) {
+        float u = (qs[i][a] - box.lo[a]) * (1024.0f / box.extent()[a]);
+        x[a] = uint32_t(std::min(1023.0f, std::max(0.0f, u)));
+      }
+      for (int bit = 9; bit >= 0; --bit)
+        for (int a = 0; a < 3; ++a) code[i] = (code[i] << 1) | ((x[a] >> bit) & 1u);
+      ref[i] = uint32_t(i);
+    }
+    std::stable_sort(ref.begin(), ref.end(), [&](uint32_t a, uint32_t b) { return code[a] < code[b]; });
+    EXPECT_EQ(order, ref);
+  }
   // Neighbours in the order are near in space: the mean step is far below that of the input order.
   double step_sorted = 0, step_input = 0;
   for (size_t i = 13; i + 1 < qs.size(); ++i) {
@@ -236,6 +254,17 @@ TEST(PointIndex, SpatialOrderIsAPermutationAndBatchesAnswerAsSingleQueries) {
   std::vector<float> d2;
   ix.knn_batch(qs, 3, idx, d2);
   std::vector<uint32_t> counts = ix.radius_count_batch(qs, 0.05f), located = ix.locate_batch(qs);
+  // The input order gives the same answers.
+  std::vector<uint32_t> idx_in;
+  std::vector<float> d2_in;
+  ix.knn_batch(qs, 3, idx_in, d2_in, QueryOrder::kInput);
+  EXPECT_EQ(idx_in, idx);
+  EXPECT_EQ(d2_in, d2);
+  EXPECT_EQ(ix.radius_count_batch(qs, 0.05f, QueryOrder::kInput), counts);
+  EXPECT_EQ(ix.locate_batch(qs, QueryOrder::kInput), located);
+  EXPECT_EQ(parse_query_order("input"), QueryOrder::kInput);
+  EXPECT_EQ(parse_query_order(to_string(QueryOrder::kSpatial)), QueryOrder::kSpatial);
+  EXPECT_THROW(parse_query_order("morton"), InvalidArgument);
   Neighbor nb[kMaxK];
   for (size_t i = 0; i < qs.size(); ++i) {
     size_t n = ix.knn(qs[i], 3, nb);

@@ -1,7 +1,7 @@
 # SPDX-License-Identifier: MIT
 """The nkd command line's files checked with numpy: a built tree is a valid tree over its points,
 and `nkd query`'s .npy answers equal numpy brute force (distances and (distance, index) order),
-for small batches and for batches searched in spatial order; the top check's flag."""
+for small batches and for batches searched in spatial order or as given; the top check's flag."""
 import json
 import os
 import subprocess
@@ -22,16 +22,18 @@ def workdir(tmp_path_factory):
     return tmp_path_factory.mktemp("nkd")
 
 
-@pytest.mark.parametrize("queries", [200, 5000])  # 5000: a batch searched in spatial order
-def test_query_answers_equal_numpy_brute_force(workdir, queries):
+@pytest.mark.parametrize("queries,order", [(200, "spatial"), (5000, "spatial"), (5000, "input")])
+def test_query_answers_equal_numpy_brute_force(workdir, queries, order):
+    # 5000 queries: a batch searched in spatial order unless --order input
     rng = np.random.default_rng(5)
     pts = np.round(rng.random((3000, 3)) * 40).astype(np.float32) / 40  # ties on purpose
     qs = rng.random((queries, 3)).astype(np.float32)
     np.save(workdir / "p.npy", pts)
     np.save(workdir / "q.npy", qs)
-    subprocess.run([NKD, "query", "--points-file", str(workdir / "p.npy"), "--queries", str(workdir / "q.npy"), "--k", "5",
-                    "--out-indices", str(workdir / "i.npy"), "--out-dists", str(workdir / "d.npy"), "--squared"],
-                   check=True, capture_output=True)
+    r = subprocess.run([NKD, "query", "--points-file", str(workdir / "p.npy"), "--queries", str(workdir / "q.npy"),
+                        "--k", "5", "--out-indices", str(workdir / "i.npy"), "--out-dists", str(workdir / "d.npy"),
+                        "--squared", "--order", order, "--json"], check=True, capture_output=True, text=True)
+    assert json.loads(r.stdout)["order"] == order
     idx, d2 = np.load(workdir / "i.npy"), np.load(workdir / "d.npy")
     want_i, want_d = reference.knn_brute_force(pts, qs, 5)
     np.testing.assert_array_equal(d2, want_d)
@@ -58,6 +60,13 @@ def test_build_checks_the_top_and_refuses_bad_verify_flags(workdir):
     for bad in (["--verify", "-1"], ["--verify", "x"], ["--verify", "10", "--task", "rt"]):
         r = subprocess.run(base + bad, capture_output=True, text=True)
         assert r.returncode == 2 and "verify" in r.stderr, bad
+
+
+def test_bad_query_order_is_a_usage_error(workdir):
+    np.save(workdir / "p2.npy", np.zeros((10, 3), dtype=np.float32))
+    r = subprocess.run([NKD, "query", "--points-file", str(workdir / "p2.npy"), "--order", "morton"],
+                       capture_output=True, text=True)
+    assert r.returncode == 2 and "--order" in r.stderr and "morton" in r.stderr
 
 
 def test_bad_point_file_is_a_clear_error(workdir):

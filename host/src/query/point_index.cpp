@@ -18,6 +18,11 @@ constexpr float kInfF = std::numeric_limits<float>::infinity();
 constexpr float kBoundSlack = 1.0f - 8 * std::numeric_limits<float>::epsilon();
 constexpr size_t kGrain = 512;
 
+// A point's coordinates indexed by axis as a load, not through glm's operator[] (a switch on the
+// axis: data-dependent branches on every level of a descent; 7-25 % of point location time here).
+static_assert(sizeof(Vec3) == 3 * sizeof(float), "Vec3 is three packed floats");
+inline const float* axes(const Vec3& p) { return &p.x; }
+
 // The k best so far, ascending by (dist2, index), in a small sorted array.
 struct KBest {
   Neighbor* out;
@@ -91,10 +96,19 @@ PointIndex::PointIndex(const KdTree& tree, const std::vector<Vec3>& points) : tr
   }
 }
 
+QueryOrder parse_query_order(const std::string& s) {
+  if (s == "spatial") return QueryOrder::kSpatial;
+  if (s == "input") return QueryOrder::kInput;
+  throw InvalidArgument("unknown query order '" + s + "' (expected spatial or input)");
+}
+
+const char* to_string(QueryOrder o) { return o == QueryOrder::kSpatial ? "spatial" : "input"; }
+
 uint32_t PointIndex::locate(const Vec3& q) const {
   const KdNode* nodes = tree_.nodes.data();
+  const float* qa = axes(q);
   uint32_t i = 0;
-  while (!nodes[i].is_leaf()) i = q[int(nodes[i].axis)] < nodes[i].split ? i + 1 : nodes[i].right();
+  while (!nodes[i].is_leaf()) i = qa[nodes[i].axis] < nodes[i].split ? i + 1 : nodes[i].right();
   return nodes[i].count();
 }
 
@@ -121,7 +135,7 @@ struct NearestOne {
     while (!nodes[i].is_leaf()) {
       const KdNode& nd = nodes[i];
       const int a = int(nd.axis);
-      const float diff = q[a] - nd.split;
+      const float diff = axes(q)[a] - nd.split;
       const uint32_t near_child = diff < 0 ? i + 1 : nd.right();
       const uint32_t far_child = diff < 0 ? nd.right() : i + 1;
       const float old = off[a];
@@ -183,7 +197,7 @@ void PointIndex::traverse(const Vec3& q, Bound&& bound, Leaf&& leaf) const {
     while (!nodes[i].is_leaf()) {
       const KdNode& nd = nodes[i];
       int a = int(nd.axis);
-      float diff = q[a] - nd.split;
+      float diff = axes(q)[a] - nd.split;
       uint32_t near_child = diff < 0 ? i + 1 : nd.right();
       uint32_t far_child = diff < 0 ? nd.right() : i + 1;
       float rd = it.rd - it.off[a] * it.off[a] + diff * diff;
@@ -220,34 +234,48 @@ void PointIndex::radius_search(const Vec3& q, float r, std::vector<Neighbor>& ou
   std::sort(out.begin(), out.end());
 }
 
+namespace {
+// The 10 low bits of x moved to every third bit (bit i to bit 3i).
+inline uint32_t spread_bits10(uint32_t x) {
+  x &= 0x3ffu;
+  x = (x | (x << 16)) & 0x030000ffu;
+  x = (x | (x << 8)) & 0x0300f00fu;
+  x = (x | (x << 4)) & 0x030c30c3u;
+  x = (x | (x << 2)) & 0x09249249u;
+  return x;
+}
+}  // namespace
+
 std::vector<uint32_t> spatial_order(const std::vector<Vec3>& qs, const Bounds& box) {
   // 10 bits per axis of the position in the box (clamped; NaN and outside points go to a face),
-  // interleaved into a 30-bit Morton code, sorted by three stable counting passes of 10 bits (LSD
-  // radix), so equal codes keep index order.
+  // interleaved into a 30-bit Morton code (x highest); keys (code << 32 | index) sorted by two
+  // stable counting passes over the code's 15-bit halves (LSD radix), so equal codes keep index
+  // order (1.1 ms for 100K queries here; three 10-bit passes over codes read through the index
+  // array took 2.1).
   Vec3 scale = box.is_empty() ? Vec3(0.0f) : 1024.0f / glm::max(box.extent(), Vec3(1e-30f));
   const size_t n = qs.size();
-  std::vector<uint32_t> code(n), order(n), tmp(n);
+  constexpr uint32_t kDigits = 1u << 15;
+  std::vector<uint64_t> key(n), tmp(n);
+  std::vector<uint32_t> count(2 * (kDigits + 1), 0u);
+  uint32_t* count_lo = count.data();
+  uint32_t* count_hi = count.data() + kDigits + 1;
   for (size_t i = 0; i < n; ++i) {
     uint32_t x[3];
     for (int a = 0; a < 3; ++a) {
       float u = (qs[i][a] - box.lo[a]) * scale[a];
       x[a] = uint32_t(std::min(1023.0f, std::max(0.0f, u)));  // max(0, NaN) is 0
     }
-    uint32_t c = 0;
-    for (int bit = 9; bit >= 0; --bit)
-      for (int a = 0; a < 3; ++a) c = (c << 1) | ((x[a] >> bit) & 1u);
-    code[i] = c;
-    order[i] = uint32_t(i);
+    uint32_t c = (spread_bits10(x[0]) << 2) | (spread_bits10(x[1]) << 1) | spread_bits10(x[2]);
+    key[i] = (uint64_t(c) << 32) | i;
+    ++count_lo[(c & (kDigits - 1)) + 1];
+    ++count_hi[(c >> 15) + 1];
   }
-  std::vector<uint32_t> count(1025);
-  for (int pass = 0; pass < 3; ++pass) {
-    const int shift = 10 * pass;
-    std::fill(count.begin(), count.end(), 0u);
-    for (size_t i = 0; i < n; ++i) ++count[((code[order[i]] >> shift) & 1023u) + 1];
-    for (size_t d = 1; d < count.size(); ++d) count[d] += count[d - 1];
-    for (size_t i = 0; i < n; ++i) tmp[count[(code[order[i]] >> shift) & 1023u]++] = order[i];
-    order.swap(tmp);
-  }
+  for (uint32_t* c : {count_lo, count_hi})
+    for (uint32_t d = 1; d <= kDigits; ++d) c[d] += c[d - 1];
+  for (size_t i = 0; i < n; ++i) tmp[count_lo[(key[i] >> 32) & (kDigits - 1)]++] = key[i];
+  for (size_t i = 0; i < n; ++i) key[count_hi[(tmp[i] >> 47) & (kDigits - 1)]++] = tmp[i];
+  std::vector<uint32_t> order(n);
+  for (size_t i = 0; i < n; ++i) order[i] = uint32_t(key[i]);
   return order;
 }
 
@@ -256,9 +284,9 @@ namespace {
 // enough to gain from it (neighbouring queries touch the same nodes and points, which then come
 // from the cache: about 2x for 100K incoherent queries on 1M points here). Results go to index i.
 template <class Fn>
-void for_each_query(const std::vector<Vec3>& qs, const Bounds& box, Fn fn) {
+void for_each_query(const std::vector<Vec3>& qs, const Bounds& box, QueryOrder order_kind, Fn fn) {
   constexpr size_t kSortFrom = 4096;
-  if (qs.size() < kSortFrom || qs.size() > UINT32_MAX) {
+  if (order_kind == QueryOrder::kInput || qs.size() < kSortFrom || qs.size() > UINT32_MAX) {
     parallel_for(qs.size(), kGrain, [&](size_t b, size_t e) {
       for (size_t i = b; i < e; ++i) fn(i, qs[i]);
     });
@@ -273,18 +301,18 @@ void for_each_query(const std::vector<Vec3>& qs, const Bounds& box, Fn fn) {
 }
 }  // namespace
 
-std::vector<uint32_t> PointIndex::locate_batch(const std::vector<Vec3>& qs) const {
+std::vector<uint32_t> PointIndex::locate_batch(const std::vector<Vec3>& qs, QueryOrder order) const {
   std::vector<uint32_t> out(qs.size());
-  for_each_query(qs, tree_.bounds, [&](size_t i, const Vec3& q) { out[i] = locate(q); });
+  for_each_query(qs, tree_.bounds, order, [&](size_t i, const Vec3& q) { out[i] = locate(q); });
   return out;
 }
 
 void PointIndex::knn_batch(const std::vector<Vec3>& qs, int k, std::vector<uint32_t>& index,
-                           std::vector<float>& dist2) const {
+                           std::vector<float>& dist2, QueryOrder order) const {
   if (k < 1 || k > kMaxK) throw InvalidArgument("knn: k = " + std::to_string(k) + " outside [1, 64]");
   index.assign(qs.size() * size_t(k), UINT32_MAX);
   dist2.assign(qs.size() * size_t(k), kInfF);
-  for_each_query(qs, tree_.bounds, [&](size_t i, const Vec3& q) {
+  for_each_query(qs, tree_.bounds, order, [&](size_t i, const Vec3& q) {
     Neighbor nb[kMaxK];
     size_t n = knn(q, k, nb);
     for (size_t j = 0; j < n; ++j) {
@@ -294,9 +322,9 @@ void PointIndex::knn_batch(const std::vector<Vec3>& qs, int k, std::vector<uint3
   });
 }
 
-std::vector<uint32_t> PointIndex::radius_count_batch(const std::vector<Vec3>& qs, float r) const {
+std::vector<uint32_t> PointIndex::radius_count_batch(const std::vector<Vec3>& qs, float r, QueryOrder order) const {
   std::vector<uint32_t> out(qs.size());
-  for_each_query(qs, tree_.bounds, [&](size_t i, const Vec3& q) { out[i] = uint32_t(radius_count(q, r)); });
+  for_each_query(qs, tree_.bounds, order, [&](size_t i, const Vec3& q) { out[i] = uint32_t(radius_count(q, r)); });
   return out;
 }
 

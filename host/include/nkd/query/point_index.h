@@ -9,6 +9,7 @@
 // are deterministic and independent of the tree. Radius search is the closed ball: d^2 <= r^2.
 #pragma once
 #include <cstdint>
+#include <string>
 #include <vector>
 
 #include "nkd/core/bbox.h"
@@ -25,6 +26,14 @@ struct Neighbor {
 
 constexpr int kMaxK = 64;
 
+/// Order in which a batch is searched (answers never depend on it). kSpatial: batches of 4096
+/// queries or more in the Morton order of the queries (sorted inside the call, about 1 ms per
+/// 100K queries), about 2x faster for incoherent queries; kInput: as given, for callers whose
+/// queries are coherent already (or who sort them themselves).
+enum class QueryOrder { kSpatial, kInput };
+QueryOrder parse_query_order(const std::string& s);
+const char* to_string(QueryOrder o);
+
 class PointIndex {
  public:
   /// Keeps a copy of the points in leaf order for locality. Throws InvalidArgument when the tree is
@@ -40,14 +49,16 @@ class PointIndex {
   /// Those points, ascending by (dist2, index).
   void radius_search(const Vec3& q, float r, std::vector<Neighbor>& out) const;
 
-  // Batches, threaded over queries (NKD_THREADS); results in query order. Batches of 4096 queries
-  // or more are searched in spatial (Morton) order, which is about 2x faster for incoherent
-  // queries; the answers do not depend on the order.
-  std::vector<uint32_t> locate_batch(const std::vector<Vec3>& qs) const;
+  // Batches, threaded over queries (NKD_THREADS); results in query order. By default batches of
+  // 4096 queries or more are searched in spatial (Morton) order (QueryOrder); the answers do not
+  // depend on the order.
+  std::vector<uint32_t> locate_batch(const std::vector<Vec3>& qs, QueryOrder order = QueryOrder::kSpatial) const;
   /// Row-major qs.size() x k; rows with fewer than k points (N < k) are padded with index
   /// UINT32_MAX and dist2 +inf.
-  void knn_batch(const std::vector<Vec3>& qs, int k, std::vector<uint32_t>& index, std::vector<float>& dist2) const;
-  std::vector<uint32_t> radius_count_batch(const std::vector<Vec3>& qs, float r) const;
+  void knn_batch(const std::vector<Vec3>& qs, int k, std::vector<uint32_t>& index, std::vector<float>& dist2,
+                 QueryOrder order = QueryOrder::kSpatial) const;
+  std::vector<uint32_t> radius_count_batch(const std::vector<Vec3>& qs, float r,
+                                           QueryOrder order = QueryOrder::kSpatial) const;
 
   size_t size() const { return pts_.size(); }
   const KdTree& tree() const { return tree_; }
