@@ -20,3 +20,7 @@ endif()
 add_executable(nkd_bench_descent bench_descent.cpp)
 target_include_directories(nkd_bench_descent PRIVATE ${PROJECT_SOURCE_DIR}/host/cli ${PROJECT_SOURCE_DIR}/host/ref)
 target_link_libraries(nkd_bench_descent PRIVATE nkd_ref nlohmann_json::nlohmann_json nkd_warnings)
+
+add_executable(nkd_bench_paths bench_paths.cpp)
+target_include_directories(nkd_bench_paths PRIVATE ${PROJECT_SOURCE_DIR}/host/cli)
+target_link_libraries(nkd_bench_paths PRIVATE nkd_core nlohmann_json::nlohmann_json nkd_warnings)

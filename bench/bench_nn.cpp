@@ -1,13 +1,15 @@
 // SPDX-License-Identifier: MIT
 // Nearest-neighbour bench (issue 5, paper §6.3 scaled to this machine). Per scene: N area-weighted
 // surface samples, B batches of Q surface query points (other seeds). For the hybrid tree (top
-// tree of depth D on M = 2048 samples, populated and expanded by the exact greedy VVH builder; the
-// greedy top stands in until the shipped neural model exists) and the greedy tree on all points:
-// build time in parts, VVH cost, and with one thread the times of point location, 1-NN and radius
-// r = 1e-4 (normalised units), as hybrid/greedy ratios taken in the same run (both trees timed back
-// to back on each batch, each after an untimed warm-up run on it; the median of the per-batch
-// ratios);
-// the radius sensitivity at 0.5/1/2/4 % of the diagonal; FLANN 1.9.2 (exact single kd-tree, and
+// tree of depth D on M = 2048 samples, neural with --model, else greedy, populated and expanded by
+// the exact greedy VVH builder) and the greedy tree on all points: build time in parts, VVH cost,
+// and with one thread the times of point location, 1-NN and radius r = 1e-4 (normalised units), as
+// hybrid/greedy ratios taken in the same run (both trees timed back to back on each batch, each
+// after an untimed warm-up run on it; the median of the per-batch ratios), with the queries in
+// spatial order (the batch API's default) and as generated (the paper's setting: the spatial
+// order's coherence depends on how the planes sit on its grid, which is not the tree's cost);
+// the radius sensitivity at 0.5/1/2/4 % of the diagonal (trees built for each radius, as the paper
+// does, and the trees built for 1e-4); FLANN 1.9.2 (exact single kd-tree, and
 // randomized kd-trees with checks 16..256: recall against queries/s) and nanoflann as anchors.
 // Every 1-NN answer is checked against FLANN's exact one.
 //
@@ -50,29 +52,33 @@ struct PointCloudAdaptor {
 };
 using NanoTree = nanoflann::KDTreeSingleIndexAdaptor<nanoflann::L2_Simple_Adaptor<float, PointCloudAdaptor>, PointCloudAdaptor, 3, uint32_t>;
 
-// Point location, 1-NN and radius r (world units) over every batch, the two trees timed back to
-// back on each batch (order alternating): median ms per tree and the median of the per-batch
-// hybrid/greedy ratios.
+// Point location and radius r (world units) over every batch, the two trees timed back to back on
+// each batch (start rotating), each in both query orders (spatial: the batch API's default, which
+// sorts; input: as generated, the paper's setting): median ms per tree and order, and the medians
+// of the per-batch hybrid/greedy ratios per order.
 json tree_queries(const PointIndex& hyb, const PointIndex& greedy, const std::vector<std::vector<Vec3>>& batches,
                   float r_world) {
-  json jh, jg, ratio;
+  json jh, jg, ratio, ratio_input;
   int rounds = int(batches.size());
+  // One order at a time: mixing them in one rotation put an input-order run (which touches the
+  // whole tree at random) before some spatial-order runs and not others, and moved the spatial
+  // ratios by up to 8 % (a discarded run).
   auto both = [&](const char* name, auto query) {
-    auto ms = bench::time_interleaved(rounds, {[&](int b) { query(hyb, batches[size_t(b)]); },
-                                               [&](int b) { query(greedy, batches[size_t(b)]); }},
-                                      true);
-    jh[std::string(name) + "_ms"] = bench::median(ms[0]);
-    jg[std::string(name) + "_ms"] = bench::median(ms[1]);
-    ratio[name] = bench::median_ratio(ms[0], ms[1]);
+    for (QueryOrder o : {QueryOrder::kSpatial, QueryOrder::kInput}) {
+      auto ms = bench::time_interleaved(rounds, {[&](int b) { query(hyb, batches[size_t(b)], o); },
+                                                 [&](int b) { query(greedy, batches[size_t(b)], o); }},
+                                        true);
+      std::string suffix = o == QueryOrder::kSpatial ? "_ms" : "_ms_input_order";
+      jh[name + suffix] = bench::median(ms[0]);
+      jg[name + suffix] = bench::median(ms[1]);
+      (o == QueryOrder::kSpatial ? ratio : ratio_input)[name] = bench::median_ratio(ms[0], ms[1]);
+    }
   };
-  both("locate", [](const PointIndex& ix, const std::vector<Vec3>& q) { (void)ix.locate_batch(q); });
-  both("knn1", [](const PointIndex& ix, const std::vector<Vec3>& q) {
-    std::vector<uint32_t> idx;
-    std::vector<float> d2;
-    ix.knn_batch(q, 1, idx, d2);
+  both("locate", [](const PointIndex& ix, const std::vector<Vec3>& q, QueryOrder o) { (void)ix.locate_batch(q, o); });
+  both("radius", [&](const PointIndex& ix, const std::vector<Vec3>& q, QueryOrder o) {
+    (void)ix.radius_count_batch(q, r_world, o);
   });
-  both("radius", [&](const PointIndex& ix, const std::vector<Vec3>& q) { (void)ix.radius_count_batch(q, r_world); });
-  return {{"hybrid", jh}, {"greedy", jg}, {"ratio", ratio}};
+  return {{"hybrid", jh}, {"greedy", jg}, {"ratio", ratio}, {"ratio_input_order", ratio_input}};
 }
 
 // Times fn over each batch (ms), returns the median.
@@ -174,8 +180,8 @@ int main(int argc, char** argv) {
       nano.buildIndex();
       double nano_build = t.ms();
 
-      // Point location and radius: hybrid and greedy back to back per batch; 1-NN: hybrid,
-      // greedy, FLANN and nanoflann in turn on each batch.
+      // Point location and radius: hybrid and greedy back to back per batch, one order at a time;
+      // 1-NN: both trees, FLANN and nanoflann, one order at a time (below).
       json tq = tree_queries(hix, fix, qb, r_world);
       json qh = tq["hybrid"], qf = tq["greedy"];
       std::vector<uint32_t> idx;
@@ -199,19 +205,29 @@ int main(int argc, char** argv) {
           fi[i] = int(id);
         }
       };
-      auto ms1 = bench::time_interleaved(batches, {
+      // Two rotations, one per order, so that coherent and incoherent runs do not precede each
+      // other: the trees (batch in spatial order, sorted inside the call), FLANN and nanoflann on
+      // our order; then all four on the queries as given (ours with QueryOrder::kInput).
+      auto coh = bench::time_interleaved(batches, {
           [&](int b) { hix.knn_batch(qb[size_t(b)], 1, idx, d2); },
           [&](int b) { fix.knn_batch(qb[size_t(b)], 1, idx, d2); },
-          [&](int b) { flann_knn(qb[size_t(b)], fl, flann::FLANN_CHECKS_UNLIMITED); },
-          [&](int b) { nano_knn(qb[size_t(b)]); },
           [&](int b) { flann_knn(qs_sorted[size_t(b)], fl, flann::FLANN_CHECKS_UNLIMITED); },
           [&](int b) { nano_knn(qs_sorted[size_t(b)]); }},
           true);
-      qh["knn1_ms"] = bench::median(ms1[0]);
-      qf["knn1_ms"] = bench::median(ms1[1]);
-      tq["ratio"]["knn1"] = bench::median_ratio(ms1[0], ms1[1]);
-      double fl_ms = bench::median(ms1[2]), nano_ms = bench::median(ms1[3]);
-      double fl_sorted_ms = bench::median(ms1[4]), nano_sorted_ms = bench::median(ms1[5]);
+      auto inc = bench::time_interleaved(batches, {
+          [&](int b) { hix.knn_batch(qb[size_t(b)], 1, idx, d2, QueryOrder::kInput); },
+          [&](int b) { fix.knn_batch(qb[size_t(b)], 1, idx, d2, QueryOrder::kInput); },
+          [&](int b) { flann_knn(qb[size_t(b)], fl, flann::FLANN_CHECKS_UNLIMITED); },
+          [&](int b) { nano_knn(qb[size_t(b)]); }},
+          true);
+      qh["knn1_ms"] = bench::median(coh[0]);
+      qf["knn1_ms"] = bench::median(coh[1]);
+      qh["knn1_ms_input_order"] = bench::median(inc[0]);
+      qf["knn1_ms_input_order"] = bench::median(inc[1]);
+      tq["ratio"]["knn1"] = bench::median_ratio(coh[0], coh[1]);
+      tq["ratio_input_order"]["knn1"] = bench::median_ratio(inc[0], inc[1]);
+      double fl_ms = bench::median(inc[2]), nano_ms = bench::median(inc[3]);
+      double fl_sorted_ms = bench::median(coh[2]), nano_sorted_ms = bench::median(coh[3]);
       js["hybrid"] = {{"build_ms", {{"top", hyb.ms_top}, {"inference", neural ? ms_infer : 0.0}, {"check", hyb.ms_verify},
                                     {"populate", hyb.ms_populate}, {"expand", hyb.ms_expand}}},
                       {"check", {{"points", verify}, {"cost_top", hyb.verify_cost_top},
@@ -219,24 +235,62 @@ int main(int argc, char** argv) {
                       {"cost", hyb.final_cost}, {"nodes", hyb.nodes}, {"queries", qh}};
       js["greedy"] = {{"build_ms", full.ms_expand}, {"cost", full.final_cost}, {"nodes", full.nodes}, {"queries", qf}};
       js["ratio_hybrid_over_greedy"] = tq["ratio"];  // medians of per-batch ratios
-      js["ratio_1nn_time_over_flann"] = {{"hybrid", bench::median_ratio(ms1[0], ms1[2])},
-                                         {"greedy", bench::median_ratio(ms1[1], ms1[2])}};
-      js["ratio_1nn_time_over_nanoflann"] = {{"hybrid", bench::median_ratio(ms1[0], ms1[3])},
-                                             {"greedy", bench::median_ratio(ms1[1], ms1[3])}};
-      js["ratio_1nn_time_over_flann_same_order"] = {{"hybrid", bench::median_ratio(ms1[0], ms1[4])},
-                                                    {"greedy", bench::median_ratio(ms1[1], ms1[4])}};
-      js["ratio_1nn_time_over_nanoflann_same_order"] = {{"hybrid", bench::median_ratio(ms1[0], ms1[5])},
-                                                        {"greedy", bench::median_ratio(ms1[1], ms1[5])}};
-      // Radius sensitivity on the first 10K queries of batch 0 (counts grow fast with r), 5 rounds.
+      js["ratio_hybrid_over_greedy_input_order"] = tq["ratio_input_order"];
+      // Ours as the API runs it (sorting) against the others on the queries as given: the same
+      // batch, timed in the two rotations.
+      js["ratio_1nn_time_over_flann"] = {{"hybrid", bench::median_ratio(coh[0], inc[2])},
+                                         {"greedy", bench::median_ratio(coh[1], inc[2])}};
+      js["ratio_1nn_time_over_nanoflann"] = {{"hybrid", bench::median_ratio(coh[0], inc[3])},
+                                             {"greedy", bench::median_ratio(coh[1], inc[3])}};
+      // Neither side sorts: our search on the queries as given against FLANN and nanoflann on them.
+      js["ratio_1nn_time_over_flann_input_order"] = {{"hybrid", bench::median_ratio(inc[0], inc[2])},
+                                                     {"greedy", bench::median_ratio(inc[1], inc[2])}};
+      js["ratio_1nn_time_over_nanoflann_input_order"] = {{"hybrid", bench::median_ratio(inc[0], inc[3])},
+                                                         {"greedy", bench::median_ratio(inc[1], inc[3])}};
+      js["ratio_1nn_time_over_flann_same_order"] = {{"hybrid", bench::median_ratio(coh[0], coh[2])},
+                                                    {"greedy", bench::median_ratio(coh[1], coh[2])}};
+      js["ratio_1nn_time_over_nanoflann_same_order"] = {{"hybrid", bench::median_ratio(coh[0], coh[3])},
+                                                        {"greedy", bench::median_ratio(coh[1], coh[3])}};
+      // Radius sensitivity (paper §6.3) on the first 10K queries of batch 0 (counts grow fast with
+      // r), 5 rounds: as the paper does it, the greedy tree and the hybrid's expansion are built for
+      // the radius at hand while the model was trained at r = 1e-4. The hybrid here is the model's
+      // top without the check (the question is how the model does at other radii); the trees
+      // built for 1e-4 (the hybrid with its check) are timed beside them. All four trees must give
+      // the same counts.
       std::vector<Vec3> small(qb[0].begin(), qb[0].begin() + std::min<size_t>(10000, n_queries));
       json sens = json::array();
       for (double pct : {0.5, 1.0, 2.0, 4.0}) {
         float r = float(pct / 100 * diag);
-        auto ms = bench::time_interleaved(5, {[&](int) { (void)hix.radius_count_batch(small, r); },
+        BuildRequest rq = req;
+        rq.builder = neural ? "neural" : "greedy";
+        rq.verify = 0;
+        rq.cost.radius = double(r) / double(world.max_extent());  // normalised root units
+        BuildReport hyb_r = run_build(scene, rq, neural);
+        rq.builder = "full";
+        rq.depth = -1;
+        BuildReport full_r = run_build(scene, rq);
+        PointIndex hix_r(hyb_r.tree, pts), fix_r(full_r.tree, pts);
+        auto ms = bench::time_interleaved(5, {[&](int) { (void)hix_r.radius_count_batch(small, r); },
+                                              [&](int) { (void)fix_r.radius_count_batch(small, r); },
+                                              [&](int) { (void)hix.radius_count_batch(small, r); },
                                               [&](int) { (void)fix.radius_count_batch(small, r); }},
-                                    true);
-        sens.push_back({{"radius_pct_diag", pct}, {"hybrid_ms", bench::median(ms[0])}, {"greedy_ms", bench::median(ms[1])},
-                        {"ratio", bench::median_ratio(ms[0], ms[1])}});
+                                          true);
+        std::vector<uint32_t> counts = fix.radius_count_batch(small, r);
+        bool same = counts == hix.radius_count_batch(small, r) && counts == hix_r.radius_count_batch(small, r) &&
+                    counts == fix_r.radius_count_batch(small, r);
+        double mean_count = 0;
+        for (uint32_t c : counts) mean_count += c;
+        sens.push_back({{"radius_pct_diag", pct},
+                        {"mean_count", mean_count / double(counts.size())},
+                        {"counts_equal", same},
+                        {"hybrid_ms", bench::median(ms[0])},
+                        {"greedy_ms", bench::median(ms[1])},
+                        {"ratio", bench::median_ratio(ms[0], ms[1])},
+                        {"hybrid_cost", hyb_r.final_cost},
+                        {"greedy_cost", full_r.final_cost},
+                        {"trees_at_1e-4", {{"hybrid_ms", bench::median(ms[2])}, {"greedy_ms", bench::median(ms[3])},
+                                           {"ratio", bench::median_ratio(ms[2], ms[3])}}}});
+        if (!same) std::fprintf(stderr, "%s: radius counts differ between trees at %.1f %% of the diagonal\n", e.file.c_str(), pct);
       }
       js["radius_sensitivity"] = sens;
 
@@ -258,6 +312,8 @@ int main(int argc, char** argv) {
       js["ours_vs_flann_1nn_checked"] = 2 * size_t(batches) * n_queries;
       js["throughput_1nn_qps"] = {{"hybrid", n_queries / qh["knn1_ms"].get<double>() * 1e3},
                                   {"greedy", n_queries / qf["knn1_ms"].get<double>() * 1e3},
+                                  {"hybrid_input_order", n_queries / qh["knn1_ms_input_order"].get<double>() * 1e3},
+                                  {"greedy_input_order", n_queries / qf["knn1_ms_input_order"].get<double>() * 1e3},
                                   {"flann_exact", n_queries / fl_ms * 1e3},
                                   {"nanoflann", n_queries / nano_ms * 1e3},
                                   {"flann_exact_same_order", n_queries / fl_sorted_ms * 1e3},
@@ -279,9 +335,13 @@ int main(int argc, char** argv) {
       // Threaded 1-NN for the hybrid tree.
       js["hybrid"]["queries"]["knn1_ms_all_threads"] =
           time_batches(qb, [&](const std::vector<Vec3>& q) { hix.knn_batch(q, 1, idx, d2); });
-      std::fprintf(stderr, "%s: hybrid/greedy locate %.3f knn1 %.3f radius %.3f; 1-NN q/s hybrid %.3g flann %.3g (same order %.3g) nanoflann %.3g; mismatches %zu\n",
+      std::fprintf(stderr, "%s: hybrid/greedy (input order) locate %.3f (%.3f) knn1 %.3f (%.3f) radius %.3f (%.3f); 1-NN q/s hybrid %.3g flann %.3g (same order %.3g) nanoflann %.3g; mismatches %zu\n",
                    e.file.c_str(), js["ratio_hybrid_over_greedy"]["locate"].get<double>(),
-                   js["ratio_hybrid_over_greedy"]["knn1"].get<double>(), js["ratio_hybrid_over_greedy"]["radius"].get<double>(),
+                   js["ratio_hybrid_over_greedy_input_order"]["locate"].get<double>(),
+                   js["ratio_hybrid_over_greedy"]["knn1"].get<double>(),
+                   js["ratio_hybrid_over_greedy_input_order"]["knn1"].get<double>(),
+                   js["ratio_hybrid_over_greedy"]["radius"].get<double>(),
+                   js["ratio_hybrid_over_greedy_input_order"]["radius"].get<double>(),
                    js["throughput_1nn_qps"]["hybrid"].get<double>(), js["throughput_1nn_qps"]["flann_exact"].get<double>(),
                    js["throughput_1nn_qps"]["flann_exact_same_order"].get<double>(),
                    js["throughput_1nn_qps"]["nanoflann"].get<double>(), wrong);

@@ -120,7 +120,8 @@ def nn_bench(res):
     ax[1].title.set_fontsize(8)
     # Exact 1-NN throughput per scene; ours sorts each batch spatially inside the timed call, the
     # others are timed on the input order and on ours (their sort untimed).
-    kinds = [("hybrid", "ours, hybrid tree (batch in spatial order)"), ("greedy", "ours, greedy tree"),
+    kinds = [("hybrid", "ours, hybrid tree (batch in spatial order)"), ("hybrid_input_order", "ours, hybrid tree, unsorted"),
+             ("greedy", "ours, greedy tree"),
              ("flann_exact", "FLANN exact, input order"), ("flann_exact_same_order", "FLANN exact, our order"),
              ("nanoflann", "nanoflann, input order"), ("nanoflann_same_order", "nanoflann, our order")]
     kinds = [k for k in kinds if all(k[0] in s["throughput_1nn_qps"] for s in sc)]
@@ -137,6 +138,29 @@ def nn_bench(res):
     fig.suptitle(f"Nearest neighbours, 1M surface samples per scene ({MACHINE})")
     fig.tight_layout()
     fig.savefig(os.path.join(res, "nn_queries.png"), dpi=110)
+    plt.close(fig)
+    # Paper Fig. 4: query time of the hybrid relative to the greedy tree, per scene and query kind.
+    orders = [("ratio_hybrid_over_greedy", "spatial order")]
+    if all("ratio_hybrid_over_greedy_input_order" in s for s in sc):
+        orders.append(("ratio_hybrid_over_greedy_input_order", "input order"))
+    fig, axes = plt.subplots(1, len(orders), figsize=(7 * len(orders), 4.5), squeeze=False)
+    for ax, (key, title) in zip(axes[0], orders):
+        for k, (q, label) in enumerate([("locate", "point location"), ("knn1", "1-NN"), ("radius", "radius r = 1e-4")]):
+            ax.bar([i + k * 0.27 for i in range(len(sc))], [s[key][q] - 1 for s in sc], 0.27, bottom=1.0, label=label)
+        ax.axhline(1.0, color="red", lw=1)
+        ax.set_xticks([i + 0.27 for i in range(len(sc))])
+        ax.set_xticklabels([short(s["scene"]) for s in sc], rotation=35, ha="right", fontsize=7)
+        lo = min(s[key][q] for s in sc for q in ("locate", "knn1", "radius"))
+        hi = max(s[key][q] for s in sc for q in ("locate", "knn1", "radius"))
+        ax.set_ylim(min(0.9, lo - 0.02), max(1.1, hi + 0.02))
+        ax.set_ylabel("hybrid / greedy time (median of batches)")
+        ax.set_title(f"Queries in {title}")
+        ax.legend(fontsize=7)
+    c = json.load(open(p))["config"]
+    fig.suptitle(f"Hybrid against the greedy k-d tree (below 1: hybrid faster), {c['points']:,} points, "
+                 f"{c['batches']} batches of {c['queries']:,} queries, one thread ({MACHINE})")
+    fig.tight_layout()
+    fig.savefig(os.path.join(res, "nn_hybrid_vs_greedy.png"), dpi=110)
     plt.close(fig)
 
 
