@@ -3,8 +3,11 @@
 // filters the manifest), the optional neural top from --model, and the median.
 #pragma once
 #include <algorithm>
+#include <cstdio>
+#include <fstream>
 #include <functional>
 #include <memory>
+#include <nlohmann/json.hpp>
 #include <string>
 #include <vector>
 
@@ -82,6 +85,32 @@ inline std::unique_ptr<NeuralBench> neural_from_args(const cli::Args& args, cons
   nb->top = neural_top_builder(*nb->net, parse_inference(nb->inference), &nb->ms_infer);
   nb->depth = m.config.depth;
   return nb;
+}
+
+/// Writes `out` to the --json file (an InputError naming it when it cannot be written), or to stdout.
+inline void write_json(const cli::Args& args, const nlohmann::json& out) {
+  std::string text = out.dump(1);
+  if (!args.has("json")) {
+    std::puts(text.c_str());
+    return;
+  }
+  const std::string path = args.str("json", "");
+  std::ofstream f(path);
+  if (!(f << text << "\n")) throw InputError(path, "cannot write the results");
+}
+
+/// A bench's main: bad flags exit 2, any other error 1, each reported with the bench's name.
+template <class Body>
+int run_main(const char* name, Body&& body) {
+  try {
+    return body();
+  } catch (const cli::UsageError& e) {
+    std::fprintf(stderr, "%s: error: %s\n", name, e.what());
+    return 2;
+  } catch (const std::exception& e) {
+    std::fprintf(stderr, "%s: error: %s\n", name, e.what());
+    return 1;
+  }
 }
 
 }  // namespace nkd::bench

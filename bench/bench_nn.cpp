@@ -96,7 +96,7 @@ double time_batches(const std::vector<std::vector<Vec3>>& batches, Fn fn) {
 }  // namespace
 
 int main(int argc, char** argv) {
-  try {
+  return bench::run_main("nkd_bench_nn", [&] {
     cli::Args args(argc, argv, 1, {"help"},
                    {"scenes", "scene", "points", "queries", "batches", "depth", "json", "csv", "model", "inference",
                     "verify"});
@@ -353,18 +353,7 @@ int main(int argc, char** argv) {
       }
       out["scenes"].push_back(js);
     }
-    std::string text = out.dump(1);
-    if (args.has("json")) {
-      std::ofstream(args.str("json", "")) << text << "\n";
-    } else {
-      std::puts(text.c_str());
-    }
+    bench::write_json(args, out);
     return 0;
-  } catch (const cli::UsageError& e) {
-    std::fprintf(stderr, "nkd_bench_nn: error: %s\n", e.what());
-    return 2;
-  } catch (const std::exception& e) {
-    std::fprintf(stderr, "nkd_bench_nn: error: %s\n", e.what());
-    return 1;
-  }
+  });
 }

@@ -59,7 +59,7 @@ json path_stats(const KdTree& t, const std::vector<Vec3>& qs, const std::vector<
 }  // namespace
 
 int main(int argc, char** argv) {
-  try {
+  return bench::run_main("nkd_bench_paths", [&] {
     cli::Args args(argc, argv, 1, {"help"}, {"scenes", "scene", "points", "queries", "model", "inference", "json"});
     if (args.flag("help")) {
       std::puts("nkd_bench_paths [--scenes DIR] [--scene FILE] [--points N] [--queries Q] [--model nn.nkdm] "
@@ -96,18 +96,7 @@ int main(int argc, char** argv) {
               {"hybrid_top_replaced_by_check", hyb.verify_replaced}};
       out["scenes"].push_back(js);
     }
-    std::string text = out.dump(1);
-    if (args.has("json")) {
-      std::ofstream(args.str("json", "")) << text << "\n";
-    } else {
-      std::puts(text.c_str());
-    }
+    bench::write_json(args, out);
     return 0;
-  } catch (const cli::UsageError& e) {
-    std::fprintf(stderr, "nkd_bench_paths: error: %s\n", e.what());
-    return 2;
-  } catch (const std::exception& e) {
-    std::fprintf(stderr, "nkd_bench_paths: error: %s\n", e.what());
-    return 1;
-  }
+  });
 }

@@ -7,7 +7,9 @@
 //  - rays: primary rays of both automatic views (W x H x P each) and the diffuse rays of 4
 //    cosine-weighted bounces from them (the path tracer's waves), traced closest-hit on one thread
 //    through every BVH with the same traversal; R repeats, each through every BVH in turn (the
-//    start rotating); medians of the times and of the per-repeat hybrid/baseline ratios. Embree's own scene and rtcIntersect1 over the same rays: the anchor.
+//    start rotating); medians of the times and of the per-repeat hybrid/baseline ratios; the work
+//    per ray behind them (nodes entered, leaves, triangles tested; deterministic). Embree's own
+//    scene and rtcIntersect1 over the same rays: the anchor.
 //  - correctness: every ray's hybrid (HIGH) hit against rtcIntersect1 (hit/miss, distance 1e-4
 //    relative, same triangle but for ties), hybrid hits equal to the baseline's bit for bit, and
 //    the hybrid and baseline render the same image.
@@ -17,6 +19,7 @@
 //                [--json out.json] [--csv out.csv]
 #include <algorithm>
 #include <cstdio>
+#include <utility>
 #include <fstream>
 #include <iostream>
 #include <memory>
@@ -206,6 +209,16 @@ int main(int argc, char** argv) {
         json j = build_json(v.rep);
         j["primary_ms"] = bench::median(ms[2 * k]);
         j["diffuse_ms"] = bench::median(ms[2 * k + 1]);
+        // The work behind the times (deterministic): per ray, inner nodes entered, leaves and
+        // triangles tested (a 4-wide test counts its real triangles).
+        for (const auto& [kind, rays] : {std::pair<const char*, const std::vector<Ray>*>{"primary", &primary},
+                                         {"diffuse", &diffuse}}) {
+          TraversalStats st;
+          for (const Ray& r : *rays) (void)v.tracer->intersect(r, &st);
+          double n = double(std::max<uint64_t>(st.rays, 1));
+          j["work_per_ray"][kind] = {{"nodes", double(st.nodes) / n}, {"leaves", double(st.leaves) / n},
+                                     {"triangles", double(st.triangles) / n}};
+        }
         jv[v.name] = j;
         if (csv)
           csv << e.file << "," << v.rep.request.builder << "," << to_string(v.rep.request.bvh.quality) << ","
@@ -230,6 +243,10 @@ int main(int argc, char** argv) {
           ratios[h] = {{"primary", bench::median_ratio(ms[2 * kh], ms[2 * kb])},
                        {"diffuse", bench::median_ratio(ms[2 * kh + 1], ms[2 * kb + 1])},
                        {"sah_cost", jv[h]["sah_cost"].get<double>() / jv[b]["sah_cost"].get<double>()}};
+          for (const char* kind : {"primary", "diffuse"})
+            for (const char* w : {"nodes", "triangles"})
+              ratios[h][std::string(w) + "_" + kind] = jv[h]["work_per_ray"][kind][w].get<double>() /
+                                                       jv[b]["work_per_ray"][kind][w].get<double>();
         }
       js["hybrid_over_baseline"] = ratios;
       size_t kf = index_of("full_high");

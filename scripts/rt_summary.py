@@ -42,7 +42,24 @@ def main():
             f"{med('medium', 'primary'):.3f} / {med('medium', 'diffuse'):.3f} (primary / diffuse). Hybrid at or below "
             f"the baseline: high primary {wins['high_primary']}/{len(sc)}, high diffuse {wins['high_diffuse']}/{len(sc)}, "
             f"medium primary {wins['medium_primary']}/{len(sc)}, medium diffuse {wins['medium_diffuse']}/{len(sc)} scenes.",
-            "", "## Builds (ms, all threads) and references", "",
+            ""]
+    if "nodes_primary" in sc[0]["hybrid_over_baseline"][f"{top}_high"]:
+        out += ["## Work per ray behind the times, hybrid / baseline (deterministic)", "",
+                "Inner nodes entered (each a 4-wide box test) and triangles tested (in 4-wide groups) per ray, "
+                "hybrid over baseline; beside them the time ratios of the first table.", "",
+                "| scene | high primary: nodes / triangles / time | high diffuse: nodes / triangles / time | medium primary: nodes / triangles / time | medium diffuse: nodes / triangles / time | baseline high, per primary ray: nodes, triangles |",
+                "|---|---|---|---|---|---|"]
+        for s in sc:
+            r = s["hybrid_over_baseline"]
+            cells = []
+            for q in ("high", "medium"):
+                for kind in ("primary", "diffuse"):
+                    v = r[f"{top}_{q}"]
+                    cells.append(f"{v['nodes_' + kind]:.3f} / {v['triangles_' + kind]:.3f} / {v[kind]:.3f}")
+            w = s["bvhs"]["full_high"]["work_per_ray"]["primary"]
+            out.append(f"| {s['scene']} | " + " | ".join(cells) + f" | {w['nodes']:.1f}, {w['triangles']:.1f} |")
+        out.append("")
+    out += ["## Builds (ms, all threads) and references", "",
             "| scene | baseline high | hybrid high = top + clip/distribute + leaf builds + assemble | duplication | baseline medium | hybrid medium | spatial-split refs (baseline high) |",
             "|---|---|---|---|---|---|---|"]
     for s in sc:
