@@ -196,6 +196,30 @@ TEST(BvhHybrid, ClippedBoundsAreTighterThanBoxIntersection) {
   EXPECT_EQ(bvh.kd_nodes, 1u);
 }
 
+TEST(BvhTraverse, AHitInTheNearKdCellCullsTheFarOne) {
+  // Two walls, one in each cell of a k-d split at x = 1. A ray along +x from the left hits the near
+  // wall and must not test the far cell's triangles; from the right, the other way round.
+  Mesh mesh;
+  mesh.positions = {{0.5f, -1, -1}, {0.5f, 1, -1}, {0.5f, 0, 1}, {1.5f, -1, -1}, {1.5f, 1, -1}, {1.5f, 0, 1}};
+  mesh.triangles = {{0, 1, 2}, {3, 4, 5}};
+  KdTree top;
+  top.bounds = mesh.bounds();
+  top.nodes = {KdNode{1.0f, 0, 2, 0}, KdNode{0, KdNode::kLeaf, 0, 0}, KdNode{0, KdNode::kLeaf, 0, 0}};
+  Bvh bvh = bvh_from_kdtree(top, mesh, BvhBuildOptions{}, nullptr);
+  ASSERT_EQ(bvh.kd_nodes, 1u);
+  BvhTracer tr(bvh, mesh);
+  for (float dir : {1.0f, -1.0f}) {
+    Ray ray;
+    ray.org = Vec3(dir > 0 ? -1.0f : 3.0f, 0.0f, 0.0f);
+    ray.dir = Vec3(dir, 0.0f, 0.0f);
+    TraversalStats st;
+    Hit h = tr.intersect(ray, &st);
+    ASSERT_TRUE(h.hit());
+    EXPECT_EQ(h.tri, dir > 0 ? 0u : 1u);
+    EXPECT_EQ(st.triangles, 1u) << "the far cell was tested";
+  }
+}
+
 TEST(BvhTraverse, EqualsBruteForceBitForBit) {
   Mesh mesh = test::random_triangles(3000, 5, 0.15f);
   std::vector<Ray> rays = random_rays(mesh, 3000, 9);

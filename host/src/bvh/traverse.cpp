@@ -234,25 +234,18 @@ Hit BvhTracer::traverse(const Ray& ray, TraversalStats* stats) const {
       const BvhNode& n = bvh_.nodes[cur.index];
       float t[4];
       box_entries(n, s, ray.tnear, hit.t * kCullScale, t);
-      // Visit order: k-d nodes by the direction's signs on their split axes (exact: the cells do
-      // not overlap), BVH nodes by entry distance. The nearest is next, the rest go on the stack.
+      // Visit order: by entry distance, the nearest next, the rest on the stack. For the cells of
+      // a k-d node (kind kKd: they do not overlap) that is their order along the ray, so a hit in
+      // a near cell culls the far ones when they are popped: the early stop of §6.4. Ordering
+      // k-d nodes by the direction's signs instead (exact too) was 7-16 % slower on hybrid
+      // primary rays here: the branch on the node kind mispredicts where a ray leaves the top.
       int order[4], m = 0;
-      if (n.kind == BvhNode::kKd) {
-        int first = s.neg[n.kd_axis[0]];
-        for (int h : {first, 1 - first}) {
-          int a = n.kd_axis[1 + h];
-          int sub = a < 3 ? s.neg[a] : 0;
-          for (int c : {2 * h + sub, 2 * h + 1 - sub})
-            if (t[c] != inf) order[m++] = c;
+      for (int c = 0; c < 4; ++c)
+        if (t[c] != inf) {
+          int k = m++;
+          for (; k > 0 && t[order[k - 1]] > t[c]; --k) order[k] = order[k - 1];
+          order[k] = c;
         }
-      } else {
-        for (int c = 0; c < 4; ++c)
-          if (t[c] != inf) {
-            int k = m++;
-            for (; k > 0 && t[order[k - 1]] > t[c]; --k) order[k] = order[k - 1];
-            order[k] = c;
-          }
-      }
       if (m > 0) {
         for (int k = m - 1; k > 0; --k) stack[sp++] = {n.child[order[k]], n.count[order[k]], t[order[k]]};
         cur = n.ref(order[0]);

@@ -29,7 +29,8 @@ struct BvhRef {
 /// the converted k-d top: slots 0-1 are the cells left of the split on kd_axis[0], slots 2-3 the
 /// cells right of it, each pair split again on kd_axis[1] / kd_axis[2] (or, when that half is not
 /// split, the half itself in the pair's first slot and kd_axis 3). The cells do not overlap, so a
-/// ray visits them in the order of its direction's signs on those axes, which is exact.
+/// ray visiting them by entry distance (as every node) meets them in their order along it, and a
+/// hit in a near cell culls the far ones.
 struct alignas(64) BvhNode {
   static constexpr int kWidth = 4;
   static constexpr uint8_t kBvh = 0, kKd = 1, kNoAxis = 3;
