@@ -6,18 +6,15 @@ build/bin/nkd_bench_nn) as docs/results/bench_nn.md: per scene the hybrid/greedy
 radius sensitivity (paper §6.3), FLANN's randomized trees, and the builds in parts.
     python3 scripts/nn_summary.py [--results docs/results] [--suffix _repeat]
 (--suffix: bench_nn{suffix}.json -> bench_nn{suffix}.md, for a repeat run of the same command.)"""
-import argparse
 import json
 import os
 import statistics
 
+import bench_summary
+
 
 def main():
-    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
-    ap.add_argument("--results", default="docs/results")
-    ap.add_argument("--suffix", default="")
-    a = ap.parse_args()
-    d = json.load(open(os.path.join(a.results, f"bench_nn{a.suffix}.json")))
+    a, d = bench_summary.load(__doc__, "bench_nn")
     sc = d["scenes"]
     c = d["config"]
     n = len(sc)
@@ -151,9 +148,7 @@ def main():
         out.append(f"| {s['scene']} | {s['greedy']['build_ms']:.0f} | {tot:.0f} = {b['top']:.1f} + {b['check']:.0f} + "
                    f"{b['populate']:.0f} + {b['expand']:.0f} | {tot / s['greedy']['build_ms']:.3f} |")
     out += ["", "Top: the neural top tree (its inference) or the greedy top on 2048 samples."]
-    with open(os.path.join(a.results, f"bench_nn{a.suffix}.md"), "w") as f:
-        f.write("\n".join(out) + "\n")
-    print("\n".join(out))
+    bench_summary.write(a, "bench_nn", out)
 
 
 if __name__ == "__main__":

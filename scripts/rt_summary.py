@@ -5,18 +5,13 @@ as docs/results/bench_rt.md: per scene the hybrid/baseline ray-time ratios for b
 (paper Fig. 5), SAH costs, builds in parts, the Embree anchor and the correctness check.
     python3 scripts/rt_summary.py [--results docs/results] [--suffix _repeat]
 (--suffix: bench_rt{suffix}.json -> bench_rt{suffix}.md, for a repeat run of the same command.)"""
-import argparse
-import json
-import os
 import statistics
+
+import bench_summary
 
 
 def main():
-    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
-    ap.add_argument("--results", default="docs/results")
-    ap.add_argument("--suffix", default="")
-    a = ap.parse_args()
-    d = json.load(open(os.path.join(a.results, f"bench_rt{a.suffix}.json")))
+    a, d = bench_summary.load(__doc__, "bench_rt")
     sc = d["scenes"]
     top = "neural" if "neural_high" in sc[0]["bvhs"] else "greedy"
     c = d["config"]
@@ -90,9 +85,7 @@ def main():
     out += ["", "Distance differ: beyond 1e-4 relative and beyond the float resolution of the ray origin (strict: 1e-4 "
             "relative alone; those are rays of a few 1e-5 scene units off a surface). Ties: both hits at the same point "
             "within 1e-6 relative (rays through shared edges and vertices, coplanar duplicates)."]
-    with open(os.path.join(a.results, f"bench_rt{a.suffix}.md"), "w") as f:
-        f.write("\n".join(out) + "\n")
-    print("\n".join(out))
+    bench_summary.write(a, "bench_rt", out)
 
 
 if __name__ == "__main__":
