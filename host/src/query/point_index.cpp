@@ -252,6 +252,7 @@ std::vector<uint32_t> spatial_order(const std::vector<Vec3>& qs, const Bounds& b
   // stable counting passes over the code's 15-bit halves (LSD radix), so equal codes keep index
   // order (1.1 ms for 100K queries here; three 10-bit passes over codes read through the index
   // array took 2.1).
+  if (qs.size() > UINT32_MAX) throw InvalidArgument("spatial_order: more than 2^32 - 1 queries");
   Vec3 scale = box.is_empty() ? Vec3(0.0f) : 1024.0f / glm::max(box.extent(), Vec3(1e-30f));
   const size_t n = qs.size();
   constexpr uint32_t kDigits = 1u << 15;

@@ -77,7 +77,8 @@ class PointIndex {
 };
 
 /// The queries' indices in Morton order of their position in `box` (10 bits per axis; ties by
-/// index): the order the batch searches use, for giving another library the same order.
+/// index): the order the batch searches use, for giving another library the same order. At most
+/// 2^32 - 1 queries (InvalidArgument beyond).
 std::vector<uint32_t> spatial_order(const std::vector<Vec3>& qs, const Bounds& box);
 
 /// Brute-force references (tests, checks): same distance formula and ordering.
