@@ -3,6 +3,7 @@
 
 #include <algorithm>
 #include <cmath>
+#include <cstddef>
 #if defined(__SSE2__)
 #include <emmintrin.h>
 #endif
@@ -25,6 +26,9 @@ constexpr float kCullScale = 1.0f + 0x1.0p-16f;
 struct RaySetup {
   Vec3 org, inv;
   int neg[3];  // 1 where the direction is negative: the near slab is the box's hi side
+  // Per axis, where a node's near and far slab planes start among its box floats (lo_x, hi_x,
+  // lo_y, ... in fours): picking them by the direction's sign replaces a min and a max per axis.
+  int near_at[3], far_at[3];
   explicit RaySetup(const Ray& r) : org(r.org) {
     for (int a = 0; a < 3; ++a) {
       float d = r.dir[a];
@@ -32,26 +36,31 @@ struct RaySetup {
       if (std::fabs(d) < 1e-30f) d = std::copysign(1e-30f, d);
       inv[a] = 1.0f / d;
       neg[a] = inv[a] < 0.0f;
+      near_at[a] = 8 * a + 4 * neg[a];
+      far_at[a] = 8 * a + 4 * (1 - neg[a]);
     }
   }
 };
+static_assert(offsetof(BvhNode, hi_x) == 16 && offsetof(BvhNode, lo_y) == 32 && offsetof(BvhNode, hi_z) == 80,
+              "the box floats of a node are lo_x, hi_x, lo_y, hi_y, lo_z, hi_z in fours");
 
 // Entry distances of the four slots of n (+inf where the ray misses the box within [tnear, tfar],
 // and for empty slots, whose all +inf boxes no ray enters). One aligned load per axis and side.
 inline void box_entries(const BvhNode& n, const RaySetup& s, float tnear, float tfar, float t[4]) {
 #if defined(__SSE2__)
+  // The near and far planes by the direction's signs: the same values min and max of both would
+  // give (for a negative direction the hi plane is met first), with two fewer operations per axis.
+  const float* box = n.lo_x;
   const __m128 ox = _mm_set1_ps(s.org.x), oy = _mm_set1_ps(s.org.y), oz = _mm_set1_ps(s.org.z);
   const __m128 ix = _mm_set1_ps(s.inv.x), iy = _mm_set1_ps(s.inv.y), iz = _mm_set1_ps(s.inv.z);
-  const __m128 ax = _mm_mul_ps(_mm_sub_ps(_mm_load_ps(n.lo_x), ox), ix);
-  const __m128 bx = _mm_mul_ps(_mm_sub_ps(_mm_load_ps(n.hi_x), ox), ix);
-  const __m128 ay = _mm_mul_ps(_mm_sub_ps(_mm_load_ps(n.lo_y), oy), iy);
-  const __m128 by = _mm_mul_ps(_mm_sub_ps(_mm_load_ps(n.hi_y), oy), iy);
-  const __m128 az = _mm_mul_ps(_mm_sub_ps(_mm_load_ps(n.lo_z), oz), iz);
-  const __m128 bz = _mm_mul_ps(_mm_sub_ps(_mm_load_ps(n.hi_z), oz), iz);
-  const __m128 near = _mm_max_ps(_mm_max_ps(_mm_min_ps(ax, bx), _mm_min_ps(ay, by)),
-                                 _mm_max_ps(_mm_min_ps(az, bz), _mm_set1_ps(tnear)));
-  const __m128 far = _mm_mul_ps(_mm_min_ps(_mm_min_ps(_mm_max_ps(ax, bx), _mm_max_ps(ay, by)),
-                                           _mm_min_ps(_mm_max_ps(az, bz), _mm_set1_ps(tfar))),
+  const __m128 nx = _mm_mul_ps(_mm_sub_ps(_mm_load_ps(box + s.near_at[0]), ox), ix);
+  const __m128 fx = _mm_mul_ps(_mm_sub_ps(_mm_load_ps(box + s.far_at[0]), ox), ix);
+  const __m128 ny = _mm_mul_ps(_mm_sub_ps(_mm_load_ps(box + s.near_at[1]), oy), iy);
+  const __m128 fy = _mm_mul_ps(_mm_sub_ps(_mm_load_ps(box + s.far_at[1]), oy), iy);
+  const __m128 nz = _mm_mul_ps(_mm_sub_ps(_mm_load_ps(box + s.near_at[2]), oz), iz);
+  const __m128 fz = _mm_mul_ps(_mm_sub_ps(_mm_load_ps(box + s.far_at[2]), oz), iz);
+  const __m128 near = _mm_max_ps(_mm_max_ps(nx, ny), _mm_max_ps(nz, _mm_set1_ps(tnear)));
+  const __m128 far = _mm_mul_ps(_mm_min_ps(_mm_min_ps(fx, fy), _mm_min_ps(fz, _mm_set1_ps(tfar))),
                                 _mm_set1_ps(kExitScale));
   const __m128 hit = _mm_cmple_ps(near, far);
   _mm_storeu_ps(t, _mm_or_ps(_mm_and_ps(hit, near),
