@@ -53,6 +53,7 @@ def main():
     ap.add_argument("--train", action="store_true")
     ap.add_argument("--only", default="")
     ap.add_argument("--paper-steps", type=int, default=0, help="train 'paper' for this many steps instead")
+    ap.add_argument("--paper-minutes", type=float, default=0, help="stop training 'paper' after this many minutes")
     a = ap.parse_args()
     os.makedirs(OUT, exist_ok=True)
     rows = []
@@ -64,6 +65,8 @@ def main():
         if a.train or not os.path.exists(model):
             print(f"training {name}", file=sys.stderr)
             extra = ["--steps", str(a.paper_steps)] if name == "paper" and a.paper_steps else []
+            if name == "paper" and a.paper_minutes:
+                extra += ["--max-minutes", str(a.paper_minutes)]
             run_json([os.path.join(BIN, "nkd-train"), "--config", cfg, "--out", model, "--quiet", "--json"] + extra)
         side = json.load(open(model + ".json"))
         enc = side["config"]["model"]["encoder"]

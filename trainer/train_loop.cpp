@@ -194,6 +194,11 @@ TrainResult run_training(const TrainConfig& cfg, const Dataset& ds, NeuralCl& ne
     }
     if ((opt.max_minutes > 0 && wall.ms() > opt.max_minutes * 60e3) || (opt.stop && opt.stop())) {
       res.stopped_early = step + 1 < opt.steps;
+      if (last.step != step + 1) {  // a stopped run reports the validation of what it stopped with
+        last = validate(net, ds.test, cfg.model, &greedy);
+        last.step = step + 1;
+        res.validation.push_back(last);
+      }
       ++step;
       break;
     }

@@ -134,6 +134,9 @@ TEST(Trainer, ResumeContinuesExactlyAsAnUninterruptedRunAfterAStepLimitOrAStop) 
   EXPECT_TRUE(rd.stopped_early);
   EXPECT_EQ(rd.steps_done, 2);
   EXPECT_EQ(load_checkpoint(os.checkpoint).step, 2);
+  ASSERT_FALSE(rd.validation.empty()) << "a stopped run validates what it stopped with";
+  EXPECT_EQ(rd.validation.back().step, 2);  // eval_every is 4: this one is the stop's
+  EXPECT_GT(rd.validation.back().neural, 0.0);
   NeuralCl e(*ctx, f.cfg.model);
   o2.resume = os.checkpoint;
   run_training(f.cfg, f.ds, e, o2);
