@@ -10,8 +10,9 @@ excluded) and the final-tree cost on koala (populated with 200K points, expanded
     python3 scripts/capacity_ablation.py [--train] [--only NAME]
 
 --train (re)trains the models into build/ablation/ (0.5-2 min each for the compact ones here);
-"paper" takes about 145 s per step, so it was trained with --only paper --train --paper-steps 2
-and is reported as such. Without --train the existing models are measured. Writes
+"paper" takes minutes per step, so it is trained with --only paper --train --paper-minutes 32
+(a time budget; --paper-steps N for a step count) and reported as such. Without --train the
+existing models are measured. Writes
 docs/results/capacity_ablation.{json,md}; scripts/plot_results.py draws capacity_ablation.png."""
 import argparse
 import json
@@ -96,7 +97,8 @@ def main():
     lines = ["# Capacity ablation", "",
              "`python3 scripts/capacity_ablation.py --train` (this 2-core VM, PoCL CPU). Every encoder trained",
              "alike: VVH, depth 3, batch 16, 2,000 steps, 3 training scenes; test = the held-out koala's clouds.",
-             "Count gradient: the configs' (tiny to large: marginal, rerun 2026-12-15; paper: the paper's, 2 steps).",
+             "Count gradient: marginal for all (tiny to large rerun 2026-12-15; paper: the same config, stopped by a",
+             "time budget, `--only paper --train --paper-minutes 32`, 2026-12-15; before that it had run 2 steps).",
              "Cost ratio: neural top / greedy top on the test clouds (trainer validation at the last step).",
              "Inference: the depth-3 top tree (recursive, nkd's default), median of 5 runs. Final: koala, 200K points, expanded (the model's",
              "top alone, --verify 0).", "",
@@ -110,8 +112,10 @@ def main():
                      f"| {r['ms_inference']:.2f} | {r['final_cost'] / r['final_cost_greedy_top']:.4f} |")
     for r in rows:
         if r["steps"] < max(x["steps"] for x in rows):
-            lines.append(f"\n{r['name']}: trained for {r['steps']} steps only ({r['train_wall_s'] / r['steps']:.0f} s per step "
-                         "here, validation included): its cost columns are those of a barely trained model; its "
+            lines.append(f"\n{r['name']}: trained for {r['steps']} steps only in {r['train_wall_s'] / 60:.0f} min "
+                         f"({r['train_wall_s'] / r['steps']:.0f} s per step here, validation included) against "
+                         f"{max(x['steps'] for x in rows):,} steps in 0.5-2 min for the others: its cost columns are those "
+                         "of a model this CPU can train in half an hour, not of the architecture's capacity; its "
                          "parameter count and inference time are what it would cost.")
     with open(os.path.join(RESULTS, "capacity_ablation.md"), "w") as f:
         f.write("\n".join(lines) + "\n")

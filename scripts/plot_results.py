@@ -245,10 +245,12 @@ def capacity(res):
     if not os.path.exists(p):
         return
     rows = json.load(open(p))["rows"]
+    most = max(r["steps"] for r in rows)
     fig, ax = plt.subplots(1, 2, figsize=(11, 4))
     for r in rows:
+        label = r["name"] if r["steps"] == most else f"{r['name']} ({r['steps']} steps, {r['train_wall_s'] / 60:.0f} min)"
         ax[0].scatter([r["parameters"]], [r["test_cost_ratio"]], s=30)
-        ax[0].annotate(r["name"], (r["parameters"], r["test_cost_ratio"]), fontsize=8)
+        ax[0].annotate(label, (r["parameters"], r["test_cost_ratio"]), fontsize=8, ha="right" if r["steps"] != most else "left")
         ax[1].scatter([r["parameters"]], [r["ms_inference"]], s=30)
         ax[1].annotate(r["name"], (r["parameters"], r["ms_inference"]), fontsize=8)
     for a in ax:
@@ -259,7 +261,7 @@ def capacity(res):
     ax[0].legend(fontsize=8)
     ax[1].set_ylabel("inference of the top tree [ms]")
     ax[1].set_yscale("log")
-    fig.suptitle(f"Capacity ablation: VVH, depth 3, equal training ({MACHINE})")
+    fig.suptitle(f"Capacity ablation: VVH, depth 3, {most:,} steps each unless marked ({MACHINE})")
     fig.tight_layout()
     fig.savefig(os.path.join(res, "capacity_ablation.png"), dpi=110)
     plt.close(fig)
