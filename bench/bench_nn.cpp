@@ -236,21 +236,20 @@ int main(int argc, char** argv) {
       js["greedy"] = {{"build_ms", full.ms_expand}, {"cost", full.final_cost}, {"nodes", full.nodes}, {"queries", qf}};
       js["ratio_hybrid_over_greedy"] = tq["ratio"];  // medians of per-batch ratios
       js["ratio_hybrid_over_greedy_input_order"] = tq["ratio_input_order"];
+      // Per-batch time ratios of both trees against one anchor's times.
+      auto trees_over = [](const std::vector<double>& h, const std::vector<double>& g, const std::vector<double>& base) {
+        return json{{"hybrid", bench::median_ratio(h, base)}, {"greedy", bench::median_ratio(g, base)}};
+      };
       // Ours as the API runs it (sorting) against the others on the queries as given: the same
       // batch, timed in the two rotations.
-      js["ratio_1nn_time_over_flann"] = {{"hybrid", bench::median_ratio(coh[0], inc[2])},
-                                         {"greedy", bench::median_ratio(coh[1], inc[2])}};
-      js["ratio_1nn_time_over_nanoflann"] = {{"hybrid", bench::median_ratio(coh[0], inc[3])},
-                                             {"greedy", bench::median_ratio(coh[1], inc[3])}};
+      js["ratio_1nn_time_over_flann"] = trees_over(coh[0], coh[1], inc[2]);
+      js["ratio_1nn_time_over_nanoflann"] = trees_over(coh[0], coh[1], inc[3]);
       // Neither side sorts: our search on the queries as given against FLANN and nanoflann on them.
-      js["ratio_1nn_time_over_flann_input_order"] = {{"hybrid", bench::median_ratio(inc[0], inc[2])},
-                                                     {"greedy", bench::median_ratio(inc[1], inc[2])}};
-      js["ratio_1nn_time_over_nanoflann_input_order"] = {{"hybrid", bench::median_ratio(inc[0], inc[3])},
-                                                         {"greedy", bench::median_ratio(inc[1], inc[3])}};
-      js["ratio_1nn_time_over_flann_same_order"] = {{"hybrid", bench::median_ratio(coh[0], coh[2])},
-                                                    {"greedy", bench::median_ratio(coh[1], coh[2])}};
-      js["ratio_1nn_time_over_nanoflann_same_order"] = {{"hybrid", bench::median_ratio(coh[0], coh[3])},
-                                                        {"greedy", bench::median_ratio(coh[1], coh[3])}};
+      js["ratio_1nn_time_over_flann_input_order"] = trees_over(inc[0], inc[1], inc[2]);
+      js["ratio_1nn_time_over_nanoflann_input_order"] = trees_over(inc[0], inc[1], inc[3]);
+      // Like for like: FLANN and nanoflann given the queries in our order (their sort not timed).
+      js["ratio_1nn_time_over_flann_same_order"] = trees_over(coh[0], coh[1], coh[2]);
+      js["ratio_1nn_time_over_nanoflann_same_order"] = trees_over(coh[0], coh[1], coh[3]);
       // Radius sensitivity (paper §6.3) on the first 10K queries of batch 0 (counts grow fast with
       // r), 5 rounds: as the paper does it, the greedy tree and the hybrid's expansion are built for
       // the radius at hand while the model was trained at r = 1e-4. The hybrid here is the model's

@@ -19,10 +19,10 @@
 //                [--json out.json] [--csv out.csv]
 #include <algorithm>
 #include <cstdio>
-#include <utility>
 #include <fstream>
 #include <iostream>
 #include <memory>
+#include <utility>
 #include <nlohmann/json.hpp>
 
 #include "args.h"

@@ -2,7 +2,8 @@
 // Point queries: k nearest neighbours equal to FLANN's exact search (KDTreeSingleIndex, unlimited
 // checks) and to brute force, on trees from every builder (full greedy, greedy top + expansion,
 // binned); radius counts equal to brute force; point location returns the leaf's population;
-// batches (searched in spatial order) answer as single queries do.
+// batches answer as single queries do, searched in spatial order or as given; the spatial order
+// equals a plain Morton sort.
 #include <gtest/gtest.h>
 
 #include <algorithm>

@@ -281,9 +281,10 @@ std::vector<uint32_t> spatial_order(const std::vector<Vec3>& qs, const Bounds& b
 }
 
 namespace {
-// Runs fn(i, query i) for every query, threaded, in the queries' spatial order when the batch is large
-// enough to gain from it (neighbouring queries touch the same nodes and points, which then come
-// from the cache: about 2x for 100K incoherent queries on 1M points here). Results go to index i.
+// Runs fn(i, query i) for every query, threaded. With QueryOrder::kSpatial and a batch large enough
+// to gain from it, in the queries' spatial order (neighbouring queries touch the same nodes and
+// points, which then come from the cache: about 2x for 100K incoherent queries on 1M points here);
+// with kInput as given. Results go to index i either way.
 template <class Fn>
 void for_each_query(const std::vector<Vec3>& qs, const Bounds& box, QueryOrder order_kind, Fn fn) {
   constexpr size_t kSortFrom = 4096;
