@@ -20,6 +20,39 @@ def build(nkd, scene, task, builder, extra):
     return nkd_build(nkd, [scene, "--task", task, "--builder", builder] + extra)
 
 
+def write_split(o, rows):
+    """Why a cheaper top need not give a cheaper final tree: Eq. 4 split where the top ends."""
+    o.write("\nWhere the top's cost and the final cost part (recursive inference against the greedy top; `final_split` in "
+            "nkd build's JSON). Both costs share the top's inner nodes (ct, weighted by their measure); the top tree counts "
+            "each leaf as ci n, the final tree the cost of the subtree that replaced it. 'per primitive' is that subtree's cost "
+            "over ci n, per top leaf: the top's objective takes it as 1 everywhere.\n\n"
+            "| scene | neural / greedy top: top on samples | top on all points | final | final's expanded part | "
+            "top inner nodes' share of the final cost (neural / greedy top) | per primitive, neural top: min-max (spread) |\n"
+            "|---|---|---|---|---|---|---|\n")
+    flips, top_share, same = [], [], 0
+    for r in rows:
+        n, g = r["neural_recursive"], r["greedy"]
+        ns, gs = n["final_split"], g["final_split"]
+        q_all = n["top"]["cost_all"] / g["top"]["cost_all"]
+        q_fin = n["final"]["cost"] / g["final"]["cost"]
+        if (q_all < 1) != (q_fin < 1):
+            flips.append(f"{r['scene'].removesuffix('.glb')} {q_all:.3f} -> {q_fin:.3f}")
+        top_share.append(ns["top_inner"] / n["top"]["cost_all"])
+        same += (n["top"]["cost_samples"] < g["top"]["cost_samples"]) == (q_all < 1)
+        pp = ns["per_primitive"]
+        o.write(f"| {r['scene']}{' *' if r['held_out'] else ''} | {n['top']['cost_samples'] / g['top']['cost_samples']:.4f} | "
+                f"{q_all:.4f} | {q_fin:.4f} | {ns['expanded'] / gs['expanded']:.4f} | "
+                f"{ns['top_inner'] / n['final']['cost']:.2f} / {gs['top_inner'] / g['final']['cost']:.2f} | "
+                f"{pp['min']:.2e}-{pp['max']:.2e} ({pp['max'] / pp['min']:.1f}x) |\n")
+    o.write(f"\nThe top cost on all points and the final cost rank the two tops alike on {len(rows) - len(flips)} of "
+            f"{len(rows)} scenes; on the others the ranking flips, in both directions ({'; '.join(flips)}). In the top's "
+            f"own cost the inner nodes weigh {100 * min(top_share):.3f}-{100 * max(top_share):.3f} % (every leaf at ci n "
+            "dominates it), in the final cost they weigh the share in the table, and each leaf's real cost per point spreads "
+            "over the factor in the last column, which the objective takes as 1: the paper's leaf cost (Eq. 5-6) ranks tops "
+            "by their leaves' count and measure, not by what expansion makes of them. The samples are not the problem: the "
+            f"top costs on all points rank the two tops as on the samples on {same} of {len(rows)} scenes.\n")
+
+
 def write_md(a, model, meta, depth, rows):
     with open(os.path.join(a.out, f"neural_{a.task}{a.suffix}.md"), "w") as o:
         o.write(f"# Neural top trees ({a.task}, {model}, depth {depth})\n\n"
@@ -89,6 +122,8 @@ def write_md(a, model, meta, depth, rows):
         x = [r["greedy"]["final"]["cost"] / r["full"]["final"]["cost"] for r in rows]
         o.write(f"\n(The greedy top on the same samples, same pipeline, against that baseline: mean {sum(x) / len(x):.4f}, "
                 f"range {min(x):.4f}-{max(x):.4f}.)\n")
+        if all("final_split" in r["neural_recursive"] and "final_split" in r["greedy"] for r in rows):
+            write_split(o, rows)
         for i, name in enumerate(("greedy", "recursive") if oratios else ()):
             x = [q[i] for q in oratios]
             o.write(f"\nGap to the oracle (final cost, neural {name} inference / oracle depth 4): mean "

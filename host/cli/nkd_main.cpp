@@ -1,6 +1,7 @@
 // SPDX-License-Identifier: MIT
 // nkd: the command line. Subcommands: info, build, query, and with Embree render and trace
 // (nkd_rt.cpp). Every figure printed is also available as JSON on stdout with --json.
+#include <algorithm>
 #include <cmath>
 #include <cstdio>
 #include <fstream>
@@ -113,8 +114,22 @@ int cmd_info(int argc, char** argv) {
   return 0;
 }
 
+// The final cost split where the top ends (cost.h TopCostSplit), normalised like the costs.
+json final_split_json(const BuildReport& r) {
+  const TopCostSplit& s = r.final_split;
+  double n = r.request.cost.cost_intersect * double(r.primitives);
+  std::vector<double> e = s.per_primitive;
+  std::sort(e.begin(), e.end());
+  auto at = [&](double q) { return e.empty() ? 0.0 : e[size_t(q * double(e.size() - 1) + 0.5)]; };
+  return {{"top_inner", s.inner / n},
+          {"expanded", s.expanded / n},
+          {"top_leaves_as_leaves", s.as_leaves / n},
+          {"per_primitive", {{"leaves", e.size()}, {"min", at(0)}, {"median", at(0.5)}, {"max", at(1)}}}};
+}
+
 json report_json(const BuildReport& r) {
   const BuildRequest& q = r.request;
+  json split = q.builder != "full" && q.expand ? final_split_json(r) : json();
   return {{"task", to_string(q.task)},
           {"builder", q.builder},
           {"cost", {{"kind", to_string(q.cost.kind)}, {"ct", q.cost.cost_traversal}, {"ci", q.cost.cost_intersect},
@@ -128,6 +143,7 @@ json report_json(const BuildReport& r) {
                    {"leaves", r.top_leaves}, {"depth", r.top_depth}}},
           {"final", {{"cost", r.final_cost}, {"cost_abs", r.final_cost_abs}, {"nodes", r.nodes}, {"leaves", r.leaves},
                      {"depth", r.depth}}},
+          {"final_split", split},
           {"ms", {{"primitives", r.ms_primitives}, {"samples", r.ms_samples}, {"top", r.ms_top},
                   {"verify", r.ms_verify}, {"populate", r.ms_populate}, {"expand", r.ms_expand},
                   {"build", r.ms_build()}}},
@@ -235,6 +251,14 @@ int cmd_build(int argc, char** argv) {
   }
   std::printf("final cost        %.6g normalised (%.6g absolute)\n", r.final_cost, r.final_cost_abs);
   std::printf("final tree        %zu nodes, %zu leaves, depth %d\n", r.nodes, r.leaves, r.depth);
+  if (builder != "full" && req.expand) {
+    json fs = final_split_json(r);
+    std::printf("final cost parts  top's inner nodes %.6g + expanded leaves %.6g (the top counts them as %.6g); "
+                "per primitive %.3g-%.3g of ci over %zu leaves\n",
+                fs["top_inner"].get<double>(), fs["expanded"].get<double>(), fs["top_leaves_as_leaves"].get<double>(),
+                fs["per_primitive"]["min"].get<double>(), fs["per_primitive"]["max"].get<double>(),
+                fs["per_primitive"]["leaves"].get<size_t>());
+  }
   std::printf("build ms          top %.2f + check %.2f + populate %.2f + expand %.2f = %.2f (sampling %.2f not included)\n",
               r.ms_top, r.ms_verify, r.ms_populate, r.ms_expand, r.ms_build(), r.ms_primitives + r.ms_samples);
   return 0;

@@ -1,6 +1,8 @@
 // SPDX-License-Identifier: MIT
 #include "nkd/kdtree/cost.h"
 
+#include <functional>
+
 #include "nkd/core/error.h"
 #include "nkd/kdtree/populate.h"
 
@@ -36,10 +38,7 @@ AxisSplitCost::AxisSplitCost(const CostModel& cm, const Bounds& box, int axis)
   ci_over_m_ = ci_ / m;
 }
 
-TreeCost tree_cost(const KdTree& tree, const CostModel& cm, size_t n) {
-  TreeCost out;
-  out.primitives = n;
-  if (tree.nodes.empty()) return out;
+std::vector<double> node_costs(const KdTree& tree, const CostModel& cm) {
   auto boxes = tree.node_bounds();
   std::vector<double> c(tree.nodes.size(), 0.0);
   // Reverse pre-order visits children before parents.
@@ -47,7 +46,6 @@ TreeCost tree_cost(const KdTree& tree, const CostModel& cm, size_t n) {
     const KdNode& nd = tree.nodes[k];
     if (nd.is_leaf()) {
       c[k] = cm.leaf_cost(nd.count());
-      out.references += nd.count();
       continue;
     }
     double m = cm.measure(boxes[k]);
@@ -55,7 +53,16 @@ TreeCost tree_cost(const KdTree& tree, const CostModel& cm, size_t n) {
     double wr = measure_ratio(cm.measure(boxes[nd.right()]), m);
     c[k] = cm.params.cost_traversal + wl * c[k + 1] + wr * c[nd.right()];
   }
-  out.cost = c[0];
+  return c;
+}
+
+TreeCost tree_cost(const KdTree& tree, const CostModel& cm, size_t n) {
+  TreeCost out;
+  out.primitives = n;
+  if (tree.nodes.empty()) return out;
+  for (const KdNode& nd : tree.nodes)
+    if (nd.is_leaf()) out.references += nd.count();
+  out.cost = node_costs(tree, cm)[0];
   double root_leaf = cm.leaf_cost(double(n));
   out.normalised = root_leaf > 0 ? out.cost / root_leaf : 0.0;
   return out;
@@ -69,6 +76,40 @@ TreeCost tree_cost_with_points(const KdTree& tree, const CostModel& cm, const st
 TreeCost tree_cost_with_mesh(const KdTree& tree, const CostModel& cm, const Mesh& mesh) {
   KdTree t = populate_triangles(tree, mesh);
   return tree_cost(t, cm, mesh.triangle_count());
+}
+
+TopCostSplit split_at_top(const KdTree& tree, const KdTree& top, const CostModel& cm) {
+  if (tree.nodes.empty() || top.nodes.empty()) throw InvalidArgument("split_at_top: empty tree");
+  const std::vector<double> c = node_costs(tree, cm);
+  const std::vector<Bounds> boxes = tree.node_bounds();
+  std::vector<uint32_t> refs(tree.nodes.size(), 0);  // references under each node
+  for (size_t k = tree.nodes.size(); k-- > 0;) {
+    const KdNode& nd = tree.nodes[k];
+    refs[k] = nd.is_leaf() ? nd.count() : refs[k + 1] + refs[nd.right()];
+  }
+  TopCostSplit out;
+  const double ci = cm.params.cost_intersect, ct = cm.params.cost_traversal;
+  // Walk both in pre-order; the top is a few levels deep, so recursion is fine.
+  std::function<void(uint32_t, uint32_t, double)> walk = [&](uint32_t i, uint32_t j, double w) {
+    const KdNode& t = top.nodes[i];
+    const KdNode& e = tree.nodes[j];
+    if (t.is_leaf()) {
+      if (tree.kind == PrimKind::kPoints && refs[j] != t.count())
+        throw InvalidArgument("split_at_top: a top leaf's count differs from its subtree's");
+      out.expanded += w * c[j];
+      out.as_leaves += w * ci * t.count();
+      if (t.count() > 0) out.per_primitive.push_back(c[j] / (ci * t.count()));
+      return;
+    }
+    if (e.is_leaf() || e.axis != t.axis || e.split != t.split)
+      throw InvalidArgument("split_at_top: the tree does not start with the top tree's splits");
+    out.inner += w * ct;
+    double m = cm.measure(boxes[j]);
+    walk(i + 1, j + 1, w * measure_ratio(cm.measure(boxes[j + 1]), m));
+    walk(t.right(), e.right(), w * measure_ratio(cm.measure(boxes[e.right()]), m));
+  };
+  walk(0, 0, 1.0);
+  return out;
 }
 
 }  // namespace nkd

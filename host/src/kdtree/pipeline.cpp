@@ -167,6 +167,7 @@ BuildReport build_impl(const Scene* scene_ptr, std::vector<Vec3> points, double 
                 : req.task == Task::kNn ? expand_leaves_points(populated, points, cm, expand)
                                         : expand_leaves_triangles(populated, scene.mesh, cm, expand);
   rep.ms_expand = t.ms();
+  if (req.expand) rep.final_split = split_at_top(tree, populated, cm);
   rep.top = std::move(populated);
   finish(std::move(tree));
   return rep;

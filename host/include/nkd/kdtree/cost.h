@@ -80,4 +80,27 @@ TreeCost tree_cost_with_points(const KdTree& tree, const CostModel& cm, const st
 /// Same for triangles, each counted in every leaf its node-clipped bounds reach.
 TreeCost tree_cost_with_mesh(const KdTree& tree, const CostModel& cm, const Mesh& mesh);
 
+/// C(node) of Eq. 4 for every node of `tree` from its own leaf counts (C[0] = tree_cost's cost).
+std::vector<double> node_costs(const KdTree& tree, const CostModel& cm);
+
+/// Eq. 4 of an expanded tree split where its top tree ends, every term weighted by the product of
+/// the measure ratios on its path from the root: the top's inner nodes (ct each) and, per top leaf,
+/// the cost of the subtree that replaced it, beside what the top tree's own cost counts for that
+/// leaf (ci n, the leaf cost of Eq. 5-6). So inner + expanded is the expanded tree's cost and
+/// inner + as_leaves the populated top's: the top-tree objective and the final cost share the first
+/// term and differ in the second.
+struct TopCostSplit {
+  double inner = 0;      ///< sum over the top's inner nodes of w * ct
+  double expanded = 0;   ///< sum over the top's leaves of w * C(subtree)
+  double as_leaves = 0;  ///< sum over the top's leaves of w * ci * n
+  /// Per non-empty top leaf in pre-order: C(subtree) / (ci n), the expanded cost per primitive
+  /// relative to the leaf cost the top tree counts (1: the leaf was not split).
+  std::vector<double> per_primitive;
+};
+
+/// `tree` must be `top` (populated) with leaves replaced by subtrees, as expand_leaves_* returns:
+/// the same splits at the top's inner nodes and, for points, a top leaf's count equal to its
+/// subtree's references (triangles may straddle further down). Throws InvalidArgument otherwise.
+TopCostSplit split_at_top(const KdTree& tree, const KdTree& top, const CostModel& cm);
+
 }  // namespace nkd

@@ -57,6 +57,9 @@ struct BuildReport {
   /// populated with the verification subset and expanded, and whether the greedy one replaced it.
   double verify_cost_top = 0, verify_cost_greedy = 0;
   bool verify_replaced = false;
+  /// The final cost split where the top ends (cost.h; absolute, divide by ci N to normalise),
+  /// for hybrid builds that expand.
+  TopCostSplit final_split;
   double ms_primitives = 0, ms_samples = 0, ms_top = 0, ms_verify = 0, ms_populate = 0, ms_expand = 0;
   double ms_build() const { return ms_top + ms_verify + ms_populate + ms_expand; }  ///< excluding sampling
   KdTree tree;

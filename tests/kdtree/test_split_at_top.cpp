@@ -1,0 +1,77 @@
+// SPDX-License-Identifier: MIT
+// The final cost split where the top tree ends (split_at_top, BuildReport::final_split): its parts
+// add up to the expanded tree's cost and to the populated top's, for points and triangles.
+#include <gtest/gtest.h>
+
+#include "nkd/core/error.h"
+#include "nkd/geometry/sampling.h"
+#include "nkd/kdtree/pipeline.h"
+#include "test_support.h"
+
+using namespace nkd;
+
+namespace {
+size_t nonempty_leaves(const KdTree& t) {
+  size_t n = 0;
+  for (const KdNode& nd : t.nodes) n += nd.is_leaf() && nd.count() > 0;
+  return n;
+}
+}  // namespace
+
+TEST(SplitAtTop, PartsAddUpToTheExpandedAndTheTopCostForPoints) {
+  std::vector<Vec3> pts = sample_surface_area_weighted(test::random_triangles(300, 9, 0.05f), 20000, 4);
+  BuildRequest req = make_request(Task::kNn, "greedy");
+  req.depth = 4;
+  BuildReport r = run_build_points(pts, req);
+  CostModel cm(req.cost, r.tree.bounds);
+  const TopCostSplit& s = r.final_split;
+  double final_cost = tree_cost(r.tree, cm, pts.size()).cost, top_cost = tree_cost(r.top, cm, pts.size()).cost;
+  EXPECT_NEAR(s.inner + s.expanded, final_cost, 1e-9 * final_cost);
+  EXPECT_NEAR(s.inner + s.as_leaves, top_cost, 1e-9 * top_cost);
+  EXPECT_NEAR((s.inner + s.expanded) / (req.cost.cost_intersect * pts.size()), r.final_cost, 1e-12);
+  ASSERT_EQ(s.per_primitive.size(), nonempty_leaves(r.top));
+  // 20000 points in 16 leaves: every leaf is split further, so each costs less than as a leaf.
+  for (double e : s.per_primitive) EXPECT_LT(e, 1.0);
+  EXPECT_LT(s.expanded, s.as_leaves);
+}
+
+TEST(SplitAtTop, AnUnexpandedTreeCostsItsLeavesAsLeaves) {
+  BuildRequest req = make_request(Task::kNn, "greedy");
+  req.depth = 3;
+  BuildReport r = run_build_points(test::clustered_points(5000, 2), req);
+  CostModel cm(req.cost, r.top.bounds);
+  TopCostSplit s = split_at_top(r.top, r.top, cm);
+  EXPECT_DOUBLE_EQ(s.expanded, s.as_leaves);
+  for (double e : s.per_primitive) EXPECT_DOUBLE_EQ(e, 1.0);
+  req.expand = false;  // stopped after populating: no split reported
+  EXPECT_TRUE(run_build_points(test::clustered_points(5000, 2), req).final_split.per_primitive.empty());
+}
+
+TEST(SplitAtTop, TrianglesMayStraddleBelowTheTop) {
+  Scene scene;
+  scene.mesh = test::random_triangles(2000, 3, 0.08f);
+  BuildRequest req = make_request(Task::kRt, "greedy");
+  req.depth = 3;
+  BuildReport r = run_build(scene, req);
+  CostModel cm(req.cost, r.tree.bounds);
+  double final_cost = tree_cost(r.tree, cm, scene.mesh.triangle_count()).cost;
+  EXPECT_NEAR(r.final_split.inner + r.final_split.expanded, final_cost, 1e-9 * final_cost);
+  EXPECT_EQ(r.final_split.per_primitive.size(), nonempty_leaves(r.top));
+}
+
+TEST(SplitAtTop, RefusesATreeThatDoesNotStartWithTheTop) {
+  BuildRequest req = make_request(Task::kNn, "greedy");
+  req.depth = 3;
+  BuildReport r = run_build_points(test::clustered_points(5000, 2), req);
+  CostModel cm(req.cost, r.tree.bounds);
+  KdTree moved = r.top;
+  moved.nodes[0].split = 0.5f * (moved.nodes[0].split + moved.bounds.lo[moved.nodes[0].axis]);
+  EXPECT_THROW(split_at_top(r.tree, moved, cm), InvalidArgument);
+  KdTree recounted = r.top;
+  for (KdNode& nd : recounted.nodes)
+    if (nd.is_leaf() && nd.count() > 0) {
+      nd.b -= 1;
+      break;
+    }
+  EXPECT_THROW(split_at_top(r.tree, recounted, cm), InvalidArgument);
+}
