@@ -4,6 +4,9 @@
 //   dense_backward_params: grad_w += x^T (grad_y * act'), grad_b += sum_r (grad_y * act')
 //                          (accumulated, +=, so levels and batches can be summed; zeroed by the host)
 //   mean_pool_backward:    grad_x[p] = grad_y[row(p)] / count     [P, C]   (overwritten)
+//   relu_backward:         grad_y * act' once per layer, so the tiled kernels below (and
+//                          dense_forward_tiled for grad_x = grad_y W^T) need no mask
+//   transpose:             W [I, O] -> W^T [O, I]
 // One work-item per output element, loops in a fixed order: bit-reproducible, no atomics.
 #include "nkd_common.clh"
 
@@ -101,4 +104,55 @@ __kernel void dense_backward_params_reduce(const uint I, const uint O, const uin
     grad_w[p] += s;
   else
     grad_b[p - I * O] += s;
+}
+
+// g * ReLU'(y), ReLU'(0) = 0 as the reference. One work-item per element.
+__kernel void relu_backward(__global const real* y, __global const real* grad_y, __global real* grad_masked) {
+  const size_t gid = get_global_id(0);
+  grad_masked[gid] = y[gid] > (real)0 ? grad_y[gid] : (real)0;
+}
+
+// W [I, O] -> WT [O, I]. One work-item per element of WT.
+__kernel void transpose(const uint I, const uint O, __global const real* w, __global real* wt) {
+  const size_t gid = get_global_id(0);
+  const uint o = (uint)(gid / I), i = (uint)(gid % I);
+  wt[gid] = w[(size_t)i * O + o];
+}
+
+// dense_backward_params_partial in register tiles, for O a multiple of 16 and a gradient already
+// masked (relu_backward): per block of `block` rows, T = ceil(I/4) * O/16 work-items each sum
+// x[r, i] g[r, o] for 4 inputs and 16 outputs, then O/16 more sum g[r, o] for the biases; rows in
+// order from 0, as the untiled kernel, into the same `partial` layout [blocks, I*O + O].
+__kernel void dense_backward_params_partial_tiled(const uint R, const uint I, const uint O, const uint block,
+                                                  __global const real* x, __global const real* grad,
+                                                  __global real* partial) {
+  const size_t gid = get_global_id(0);
+  const uint chunks = O / 16u, itiles = (I + 3u) / 4u, T = itiles * chunks + chunks;
+  const uint t = (uint)(gid % T);
+  const size_t blk = gid / T;
+  const size_t r0 = blk * block, r1 = min((size_t)R, r0 + block);
+  __global real* out = partial + blk * (size_t)(I * O + O);
+  if (t >= itiles * chunks) {
+    const uint oc = t - itiles * chunks;
+    real16 s = (real16)0;
+    for (size_t r = r0; r < r1; ++r) s += vload16(0, grad + r * O + 16u * oc);
+    vstore16(s, 0, out + I * O + 16u * oc);
+    return;
+  }
+  const uint it = t / chunks, oc = t % chunks, i0 = 4u * it;
+  // Inputs past I repeat the last one (summed, never stored).
+  const uint i1 = min(i0 + 1u, I - 1u), i2 = min(i0 + 2u, I - 1u), i3 = min(i0 + 3u, I - 1u);
+  real16 s0 = (real16)0, s1 = (real16)0, s2 = (real16)0, s3 = (real16)0;
+  for (size_t r = r0; r < r1; ++r) {
+    const real16 g = vload16(0, grad + r * O + 16u * oc);
+    __global const real* xr = x + r * I;
+    s0 += xr[i0] * g;
+    s1 += xr[i1] * g;
+    s2 += xr[i2] * g;
+    s3 += xr[i3] * g;
+  }
+  vstore16(s0, 0, out + (size_t)i0 * O + 16u * oc);
+  if (i0 + 1u < I) vstore16(s1, 0, out + (size_t)i1 * O + 16u * oc);
+  if (i0 + 2u < I) vstore16(s2, 0, out + (size_t)i2 * O + 16u * oc);
+  if (i0 + 3u < I) vstore16(s3, 0, out + (size_t)i3 * O + 16u * oc);
 }

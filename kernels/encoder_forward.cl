@@ -4,7 +4,8 @@
 //     fractions [R, H] (compact architecture)
 //   encoder_point_input:     the same coordinates as 1 + t in [1, 2], one per point [P, 1]
 //     (paper architecture; point p of row (b, n, a) sits at (b*3 + a)*S + first[b, n] + j)
-//   dense_forward:           y = act(x W + bias), [R, I] -> [R, O]
+//   dense_forward:           y = act(x W + bias), [R, I] -> [R, O]; dense_forward_tiled the same
+//                            in register tiles (O a multiple of 16)
 //   mean_pool_forward:       mean over each row's points [P, C] -> [R, C] (0 for empty rows)
 // Outputs are overwritten. One work-item per output element; no atomics: bit-reproducible.
 #include "nkd_common.clh"
@@ -70,6 +71,41 @@ __kernel void dense_forward(const uint I, const uint O, const uint relu, __globa
   __global const real* xr = x + r * I;
   for (uint i = 0; i < I; ++i) s += xr[i] * w[(size_t)i * O + o];
   y[gid] = relu ? fmax(s, (real)0) : s;
+}
+
+// dense_forward in register tiles, for O a multiple of 16: one work-item per (block of 4 rows,
+// 16 outputs); each weight vector is loaded once for the 4 rows. Every output is the bias (0
+// without has_bias: bias is then not read) plus x[i] w[i, o] summed over i in order, as in
+// dense_forward. Also the input gradient of a layer, as grad_y times W transposed.
+__kernel void dense_forward_tiled(const uint R, const uint I, const uint O, const uint relu, const uint has_bias,
+                                  __global const real* x, __global const real* w, __global const real* bias,
+                                  __global real* y) {
+  const size_t gid = get_global_id(0);
+  const uint chunks = O / 16u, oc = (uint)(gid % chunks);
+  const size_t r0 = (gid / chunks) * 4u;
+  // Rows past R repeat the last row (read, never stored), so the loop has no branches.
+  const size_t r1 = min(r0 + 1u, (size_t)R - 1u), r2 = min(r0 + 2u, (size_t)R - 1u), r3 = min(r0 + 3u, (size_t)R - 1u);
+  __global const real *x0 = x + r0 * I, *x1 = x + r1 * I, *x2 = x + r2 * I, *x3 = x + r3 * I;
+  __global const real* wc = w + 16u * oc;
+  const real16 b = has_bias ? vload16(oc, bias) : (real16)0;
+  real16 s0 = b, s1 = b, s2 = b, s3 = b;
+  for (uint i = 0; i < I; ++i) {
+    const real16 wv = vload16(0, wc + (size_t)i * O);
+    s0 += x0[i] * wv;
+    s1 += x1[i] * wv;
+    s2 += x2[i] * wv;
+    s3 += x3[i] * wv;
+  }
+  if (relu) {
+    s0 = fmax(s0, (real16)0);
+    s1 = fmax(s1, (real16)0);
+    s2 = fmax(s2, (real16)0);
+    s3 = fmax(s3, (real16)0);
+  }
+  vstore16(s0, 0, y + r0 * O + 16u * oc);
+  if (r0 + 1u < R) vstore16(s1, 0, y + r1 * O + 16u * oc);
+  if (r0 + 2u < R) vstore16(s2, 0, y + r2 * O + 16u * oc);
+  if (r0 + 3u < R) vstore16(s3, 0, y + r3 * O + 16u * oc);
 }
 
 // One work-item per (row, channel). Row (b, n, a)'s points: (b*3 + a)*S + first[b, n], count[b, n].

@@ -47,7 +47,10 @@ Box6 bounds(const Cloud& p) {
   return b;
 }
 
-NeuralConfig config(CostKind kind, int depth, const std::string& arch) {
+// `wide`: layer widths that are multiples of 16, so the register-tiled dense kernels run
+// (dense_forward_tiled, dense_backward_params_partial_tiled, the transposed input gradient);
+// otherwise the untiled ones.
+NeuralConfig config(CostKind kind, int depth, const std::string& arch, bool wide = false) {
   NeuralConfig c;
   c.depth = depth;
   c.cost.kind = kind;
@@ -57,11 +60,11 @@ NeuralConfig config(CostKind kind, int depth, const std::string& arch) {
   c.count_gradient = arch == "paper" ? CountGradient::kPaper : CountGradient::kMarginal;
   if (arch == "paper") {
     c.encoder.arch = "paper";
-    c.encoder.point_widths = {6, 5};
-    c.encoder.hidden = {7, 4};
+    c.encoder.point_widths = wide ? std::vector<int>{16, 32} : std::vector<int>{6, 5};
+    c.encoder.hidden = wide ? std::vector<int>{16} : std::vector<int>{7, 4};
   } else {
-    c.encoder.hist_bins = 12;
-    c.encoder.hidden = {9, 6};
+    c.encoder.hist_bins = wide ? 16 : 12;
+    c.encoder.hidden = wide ? std::vector<int>{32, 16} : std::vector<int>{9, 6};
     c.encoder.context = kind == CostKind::kVvh;  // with and without the context inputs
   }
   return c;
@@ -211,21 +214,21 @@ TEST(NeuralCl, BuildErrorsCarryTheLog) {
   EXPECT_THROW(cl::Context("no-such-device-xyz"), InvalidArgument);
 }
 
-class NeuralClVsReference : public ::testing::TestWithParam<std::tuple<CostKind, std::string, bool>> {};
+class NeuralClVsReference : public ::testing::TestWithParam<std::tuple<CostKind, std::string, bool, bool>> {};
 
 TEST_P(NeuralClVsReference, ForwardAndBackwardMatch) {
-  auto [kind, arch, fp64] = GetParam();
+  auto [kind, arch, fp64, wide] = GetParam();
   NKD_REQUIRE_DEVICE(fp64);
-  compare(config(kind, arch == "paper" ? 2 : 3, arch), fp64);
+  compare(config(kind, arch == "paper" ? 2 : 3, arch, wide), fp64);
 }
 
 INSTANTIATE_TEST_SUITE_P(All, NeuralClVsReference,
                          ::testing::Combine(::testing::Values(CostKind::kSah, CostKind::kVvh),
                                             ::testing::Values(std::string("compact"), std::string("paper")),
-                                            ::testing::Bool()),
+                                            ::testing::Bool(), ::testing::Bool()),
                          [](const auto& i) {
                            return std::string(to_string(std::get<0>(i.param))) + "_" + std::get<1>(i.param) +
-                                  (std::get<2>(i.param) ? "_fp64" : "_fp32");
+                                  (std::get<2>(i.param) ? "_fp64" : "_fp32") + (std::get<3>(i.param) ? "_tiled" : "");
                          });
 
 TEST(NeuralCl, BackwardKernelsMatchFiniteDifferencesOfForwardKernels) {

@@ -256,9 +256,16 @@ void NeuralCl::level_forward(int k, bool fixed, bool greedy) {
       auto dense = [&](size_t li_, const Buffer& in, size_t n, std::vector<Buffer>& outs) -> const Buffer& {
         const EncoderLayer& El = m.layers[li_];
         outs.push_back(m.reals(ctx_, n * size_t(El.out)));
-        cl_kernel kd = ctx_.kernel("encoder_forward.cl", "dense_forward", m.opts);
-        args(kd, u32(El.in), u32(El.out), u32(El.relu), in, m.w[size_t(k)][li_], m.b[size_t(k)][li_], outs.back());
-        ctx_.run(kd, n * size_t(El.out));
+        if (El.out % 16 == 0) {
+          cl_kernel kd = ctx_.kernel("encoder_forward.cl", "dense_forward_tiled", m.opts);
+          args(kd, u32(n), u32(El.in), u32(El.out), u32(El.relu), u32(1), in, m.w[size_t(k)][li_], m.b[size_t(k)][li_],
+               outs.back());
+          ctx_.run(kd, (n + 3) / 4 * size_t(El.out / 16));
+        } else {
+          cl_kernel kd = ctx_.kernel("encoder_forward.cl", "dense_forward", m.opts);
+          args(kd, u32(El.in), u32(El.out), u32(El.relu), in, m.w[size_t(k)][li_], m.b[size_t(k)][li_], outs.back());
+          ctx_.run(kd, n * size_t(El.out));
+        }
         return outs.back();
       };
       if (cfg_.encoder.arch == "paper") {
@@ -504,25 +511,59 @@ void NeuralCl::backward(const std::vector<double>& grad_root, double bound_scale
   const int kind = cfg_.cost.kind == CostKind::kSah ? 0 : 1;
   auto R = [&](double v) { return RealArg{v, rs}; };
   m.put(ctx_, m.lv[0].grad_cost, grad_root);
-  // Parameter gradients of one dense layer: one pass for few rows, a blocked two-stage sum for many.
-  auto params_backward = [&](size_t rows, const EncoderLayer& El, const Buffer& x, const Buffer& y, const Buffer& gy,
-                             const Buffer& gw, const Buffer& gbias) {
-    const size_t P = size_t(El.in * El.out + El.out), block = 256;
+  // One dense layer backward: the gradient masked by the ReLU once (relu_backward), the parameter
+  // gradients (one pass for few rows, a blocked two-stage sum for many, in register tiles where
+  // the width allows) and, unless `grad_x` is null, the input gradient grad_y W^T (tiled: W
+  // transposed, then dense_forward_tiled). Summation orders are fixed: bit-reproducible.
+  auto dense_backward = [&](size_t rows, const EncoderLayer& El, const Buffer& x, const Buffer& y, const Buffer& gy,
+                            const Buffer& w, const Buffer& gw, const Buffer& gbias, Buffer* grad_x) {
+    const size_t I = size_t(El.in), O = size_t(El.out), P = I * O + O, block = 256;
+    const Buffer* g = &gy;
+    Buffer masked;
+    if (El.relu) {
+      masked = m.reals(ctx_, rows * O);
+      cl_kernel kr = ctx_.kernel("encoder_backward.cl", "relu_backward", m.opts);
+      args(kr, y, gy, masked);
+      ctx_.run(kr, rows * O);
+      g = &masked;
+    }
     if (rows <= 4 * block) {
       cl_kernel kp = ctx_.kernel("encoder_backward.cl", "dense_backward_params", m.opts);
-      args(kp, u32(rows), u32(El.in), u32(El.out), u32(El.relu), x, y, gy, gw, gbias);
+      args(kp, u32(rows), u32(I), u32(O), u32(0), x, y, *g, gw, gbias);
       ctx_.run(kp, P);
-      return;
+    } else {
+      const size_t blocks = (rows + block - 1) / block;
+      Buffer partial = m.reals(ctx_, blocks * P);
+      if (O % 16 == 0) {
+        cl_kernel k1 = ctx_.kernel("encoder_backward.cl", "dense_backward_params_partial_tiled", m.opts);
+        args(k1, u32(rows), u32(I), u32(O), u32(block), x, *g, partial);
+        ctx_.run(k1, blocks * ((I + 3) / 4 * (O / 16) + O / 16));
+      } else {
+        cl_kernel k1 = ctx_.kernel("encoder_backward.cl", "dense_backward_params_partial", m.opts);
+        args(k1, u32(rows), u32(I), u32(O), u32(0), u32(block), x, y, *g, partial);
+        ctx_.run(k1, blocks * P);
+      }
+      cl_kernel k2 = ctx_.kernel("encoder_backward.cl", "dense_backward_params_reduce", m.opts);
+      args(k2, u32(I), u32(O), u32(blocks), partial, gw, gbias);
+      ctx_.run(k2, P);
+      ctx_.finish();  // `partial` is released when this returns
     }
-    const size_t blocks = (rows + block - 1) / block;
-    Buffer partial = m.reals(ctx_, blocks * P);
-    cl_kernel k1 = ctx_.kernel("encoder_backward.cl", "dense_backward_params_partial", m.opts);
-    args(k1, u32(rows), u32(El.in), u32(El.out), u32(El.relu), u32(block), x, y, gy, partial);
-    ctx_.run(k1, blocks * P);
-    cl_kernel k2 = ctx_.kernel("encoder_backward.cl", "dense_backward_params_reduce", m.opts);
-    args(k2, u32(El.in), u32(El.out), u32(blocks), partial, gw, gbias);
-    ctx_.run(k2, P);
-    ctx_.finish();  // `partial` is released when this returns
+    if (!grad_x) return;
+    *grad_x = m.reals(ctx_, rows * I);
+    if (I % 16 == 0) {
+      Buffer wt = m.reals(ctx_, I * O);
+      cl_kernel kt = ctx_.kernel("encoder_backward.cl", "transpose", m.opts);
+      args(kt, u32(I), u32(O), w, wt);
+      ctx_.run(kt, I * O);
+      cl_kernel kd = ctx_.kernel("encoder_forward.cl", "dense_forward_tiled", m.opts);
+      args(kd, u32(rows), u32(O), u32(I), u32(0), u32(0), *g, wt, wt, *grad_x);
+      ctx_.run(kd, (rows + 3) / 4 * (I / 16));
+    } else {
+      cl_kernel ki = ctx_.kernel("encoder_backward.cl", "dense_backward_input", m.opts);
+      args(ki, u32(I), u32(O), u32(0), y, *g, w, *grad_x);
+      ctx_.run(ki, rows * I);
+    }
+    ctx_.finish();  // `masked` and `wt` are released when this returns
   };
   // dL/dC top-down.
   for (int k = 0; k < d; ++k) {
@@ -574,12 +615,11 @@ void NeuralCl::backward(const std::vector<double>& grad_root, double bound_scale
       const EncoderLayer& El = m.layers[li];
       const Buffer& x = li == first_dense ? (cfg_.encoder.arch == "paper" ? L.pooled : L.features) : L.act[li - first_dense - 1];
       const Buffer& y = L.act[li - first_dense];
-      params_backward(rows, El, x, y, g_cur, m.gw[size_t(k)][li], m.gb[size_t(k)][li]);
-      if (li == first_dense && cfg_.encoder.arch != "paper") break;  // no gradient into the histogram
-      Buffer g_in = m.reals(ctx_, rows * size_t(El.in));
-      cl_kernel ki = ctx_.kernel("encoder_backward.cl", "dense_backward_input", m.opts);
-      args(ki, u32(El.in), u32(El.out), u32(El.relu), y, g_cur, m.w[size_t(k)][li], g_in);
-      ctx_.run(ki, rows * size_t(El.in));
+      const bool last = li == first_dense && cfg_.encoder.arch != "paper";  // no gradient into the histogram
+      Buffer g_in;
+      dense_backward(rows, El, x, y, g_cur, m.w[size_t(k)][li], m.gw[size_t(k)][li], m.gb[size_t(k)][li],
+                     last ? nullptr : &g_in);
+      if (last) break;
       g_cur = std::move(g_in);
     }
     if (cfg_.encoder.arch == "paper") {
@@ -592,12 +632,10 @@ void NeuralCl::backward(const std::vector<double>& grad_root, double bound_scale
         const EncoderLayer& El = m.layers[li];
         const Buffer& x = li == 0 ? L.point_rows : L.point_act[li - 1];
         const Buffer& y = L.point_act[li];
-        params_backward(P, El, x, y, gp, m.gw[size_t(k)][li], m.gb[size_t(k)][li]);
+        Buffer g_in;
+        dense_backward(P, El, x, y, gp, m.w[size_t(k)][li], m.gw[size_t(k)][li], m.gb[size_t(k)][li],
+                       li == 0 ? nullptr : &g_in);
         if (li == 0) break;
-        Buffer g_in = m.reals(ctx_, P * size_t(El.in));
-        cl_kernel ki = ctx_.kernel("encoder_backward.cl", "dense_backward_input", m.opts);
-        args(ki, u32(El.in), u32(El.out), u32(El.relu), y, gp, m.w[size_t(k)][li], g_in);
-        ctx_.run(ki, P * size_t(El.in));
         gp = std::move(g_in);
       }
     }
