@@ -12,6 +12,14 @@ import matplotlib.pyplot as plt
 MACHINE = "2-core Xeon VM, PoCL 3.1 CPU device"
 
 
+def save_figure(fig, res, name, title):
+    """Titles the figure (the machine is in every title), lays it out and writes res/name as PNG."""
+    fig.suptitle(title)
+    fig.tight_layout()
+    fig.savefig(os.path.join(res, name), dpi=110)
+    plt.close(fig)
+
+
 def short(s):
     return s.replace(".glb", "").replace("_terrain", "").replace("iceland_", "ice_")
 
@@ -40,10 +48,7 @@ def core(res):
         ax.set_title(f"{task}: {'VVH' if task == 'nn' else 'SAH'} cost against build time")
         ax.axhline(1, color="gray", lw=0.5)
         ax.legend(fontsize=8)
-    fig.suptitle(f"Core builders on the 10 shared scenes ({MACHINE})")
-    fig.tight_layout()
-    fig.savefig(os.path.join(res, "core_cost_vs_build.png"), dpi=110)
-    plt.close(fig)
+    save_figure(fig, res, "core_cost_vs_build.png", f"Core builders on the 10 shared scenes ({MACHINE})")
 
 
 def training(res):
@@ -81,10 +86,8 @@ def training(res):
             ax[1].axhline(1, color="gray", lw=0.5)
             ax[1].set_xlabel("step")
             ax[1].set_ylabel("test cost: neural / greedy top tree")
-        fig.suptitle(f"Training {f.replace('.csv', '')} ({MACHINE})")
-        fig.tight_layout()
-        fig.savefig(os.path.join(res, f"training_{f.replace('.csv', '')}.png"), dpi=110)
-        plt.close(fig)
+        stem = f.replace(".csv", "")
+        save_figure(fig, res, f"training_{stem}.png", f"Training {stem} ({MACHINE})")
 
 
 def nn_bench(res):
@@ -135,10 +138,7 @@ def nn_bench(res):
     top = max(s["throughput_1nn_qps"][k] for s in sc for k, _ in kinds) / 1e6
     ax[2].set_ylim(0, top * 1.4)
     ax[2].legend(fontsize=7, ncol=2, loc="upper center")
-    fig.suptitle(f"Nearest neighbours, 1M surface samples per scene ({MACHINE})")
-    fig.tight_layout()
-    fig.savefig(os.path.join(res, "nn_queries.png"), dpi=110)
-    plt.close(fig)
+    save_figure(fig, res, "nn_queries.png", f"Nearest neighbours, 1M surface samples per scene ({MACHINE})")
     # Paper Fig. 4: query time of the hybrid relative to the greedy tree, per scene and query kind.
     orders = [("ratio_hybrid_over_greedy", "spatial order")]
     if all("ratio_hybrid_over_greedy_input_order" in s for s in sc):
@@ -157,11 +157,9 @@ def nn_bench(res):
         ax.set_title(f"Queries in {title}")
         ax.legend(fontsize=7)
     c = json.load(open(p))["config"]
-    fig.suptitle(f"Hybrid against the greedy k-d tree (below 1: hybrid faster), {c['points']:,} points, "
-                 f"{c['batches']} batches of {c['queries']:,} queries, one thread ({MACHINE})")
-    fig.tight_layout()
-    fig.savefig(os.path.join(res, "nn_hybrid_vs_greedy.png"), dpi=110)
-    plt.close(fig)
+    save_figure(fig, res, "nn_hybrid_vs_greedy.png",
+                f"Hybrid against the greedy k-d tree (below 1: hybrid faster), {c['points']:,} points, "
+                f"{c['batches']} batches of {c['queries']:,} queries, one thread ({MACHINE})")
 
 
 def depth_study(res):
@@ -182,10 +180,8 @@ def depth_study(res):
         ax.set_ylabel("mean cost / mean cost on all primitives")
         ax.set_title(f"{task} ({'VVH' if task == 'nn' else 'SAH'})")
         ax.legend(fontsize=8)
-    fig.suptitle(f"Fig. 3 on the shared scenes: greedy top trees from samples ({MACHINE})")
-    fig.tight_layout()
-    fig.savefig(os.path.join(res, "depth_study.png"), dpi=110)
-    plt.close(fig)
+    save_figure(fig, res, "depth_study.png",
+                f"Fig. 3 on the shared scenes: greedy top trees from samples ({MACHINE})")
 
 
 def rt_bench(res):
@@ -234,10 +230,7 @@ def rt_bench(res):
     ax[2].set_ylabel("M rays / s, one thread (primary + diffuse)")
     ax[2].set_title("Throughput against Embree", fontsize=9)
     ax[2].legend(fontsize=7)
-    fig.suptitle(f"Ray tracing ({MACHINE})")
-    fig.tight_layout()
-    fig.savefig(os.path.join(res, "rt_rays.png"), dpi=110)
-    plt.close(fig)
+    save_figure(fig, res, "rt_rays.png", f"Ray tracing ({MACHINE})")
 
 
 def capacity(res):
@@ -247,9 +240,15 @@ def capacity(res):
     rows = json.load(open(p))["rows"]
     most = max(r["steps"] for r in rows)
     fig, ax = plt.subplots(1, 2, figsize=(11, 4))
-    for r in rows:
+    for i, r in enumerate(rows):
         label = r["name"] if r["steps"] == most else f"{r['name']} ({r['steps']} steps, {r['train_wall_s'] / 60:.0f} min)"
-        ax[0].scatter([r["parameters"]], [r["test_cost_ratio"]], s=30)
+        c = f"C{i}"
+        ax[0].scatter([r["parameters"]], [r["test_cost_ratio"]], s=30, color=c, label="last step" if i == 0 else None)
+        at200 = r.get("test_cost_ratio_200")
+        if at200:
+            ax[0].scatter([r["parameters"]], [at200], s=30, facecolors="none", edgecolors=c,
+                          label="step 200 (equal steps)" if i == 0 else None)
+            ax[0].plot([r["parameters"]] * 2, [at200, r["test_cost_ratio"]], color=c, lw=0.8)
         ax[0].annotate(label, (r["parameters"], r["test_cost_ratio"]), fontsize=8, ha="right" if r["steps"] != most else "left")
         ax[1].scatter([r["parameters"]], [r["ms_inference"]], s=30)
         ax[1].annotate(r["name"], (r["parameters"], r["ms_inference"]), fontsize=8)
@@ -261,10 +260,8 @@ def capacity(res):
     ax[0].legend(fontsize=8)
     ax[1].set_ylabel("inference of the top tree [ms]")
     ax[1].set_yscale("log")
-    fig.suptitle(f"Capacity ablation: VVH, depth 3, {most:,} steps each unless marked ({MACHINE})")
-    fig.tight_layout()
-    fig.savefig(os.path.join(res, "capacity_ablation.png"), dpi=110)
-    plt.close(fig)
+    save_figure(fig, res, "capacity_ablation.png",
+                f"Capacity ablation: VVH, depth 3, {most:,} steps each unless marked ({MACHINE})")
 
 
 def neural(res):
@@ -309,10 +306,7 @@ def neural(res):
         ax[1].set_ylabel("final cost / greedy-top final cost")
         ax[1].legend(fontsize=7)
         ax[1].set_title("cost against top build time")
-        fig.suptitle(f"Neural top trees, {d['model']} ({MACHINE})")
-        fig.tight_layout()
-        fig.savefig(os.path.join(res, name.replace(".json", ".png")), dpi=110)
-        plt.close(fig)
+        save_figure(fig, res, name.replace(".json", ".png"), f"Neural top trees, {d['model']} ({MACHINE})")
 
 
 def main():
