@@ -85,6 +85,7 @@ def main():
             "name": name, "encoder": enc, "depth": depth, "parameters": parameter_count(enc) * depth,
             "steps": side["steps"], "train_wall_s": side["wall_s"],
             "test_cost_ratio": last["ratio"], "test_cost": last["neural"], "test_cost_greedy": last["greedy"],
+            "test_cost_ratio_200": next((v["ratio"] for v in side["validation"] if v["step"] == 200), None),
             "ms_inference": statistics.median(infer), "final_cost": final, "final_cost_greedy_top": g["final"]["cost"],
         })
     if a.only:  # keep the other rows of an earlier run
@@ -94,28 +95,32 @@ def main():
             rows = sorted(keep + rows, key=lambda r: VARIANTS.index(r["name"]))
     with open(os.path.join(RESULTS, "capacity_ablation.json"), "w") as f:
         json.dump({"scene": "data/koala_scan.glb", "rows": rows}, f, indent=1)
+    most = max(r["steps"] for r in rows)
     lines = ["# Capacity ablation", "",
-             "`python3 scripts/capacity_ablation.py --train` (this 2-core VM, PoCL CPU). Every encoder trained",
-             "alike: VVH, depth 3, batch 16, 2,000 steps, 3 training scenes; test = the held-out koala's clouds.",
-             "Count gradient: marginal for all (tiny to large rerun 2026-12-15; paper: the same config, stopped by a",
-             "time budget, `--only paper --train --paper-minutes 32`, 2026-12-15; before that it had run 2 steps).",
-             "Cost ratio: neural top / greedy top on the test clouds (trainer validation at the last step).",
-             "Inference: the depth-3 top tree (recursive, nkd's default), median of 5 runs. Final: koala, 200K points, expanded (the model's",
-             "top alone, --verify 0).", "",
-             "| encoder | parameters (all levels) | steps | train s | test cost / greedy | inference ms | final cost / greedy top |",
-             "|---|---|---|---|---|---|---|"]
+             "`python3 scripts/capacity_ablation.py [--train]` (this 2-core VM, PoCL CPU). Every encoder trained alike",
+             "(trainer/configs/ablation/capacity_*.json): VVH, depth 3, batch 16, lr 2e-3, marginal count gradient, 3",
+             f"training scenes, up to {most:,} steps; test = the held-out koala's clouds. 'paper' is stopped by a time",
+             "budget (`--only paper --train --paper-minutes N`). Cost ratio: neural top / greedy top on the test clouds,",
+             "from the trainer's validation (every 200 steps and at the last step; between evaluations it moves by about",
+             "0.02, so differences below that are noise). Inference: the depth-3 top tree (recursive, nkd's default),",
+             "median of 5 runs. Final: koala, 200K points, expanded (the model's top alone, --verify 0).", "",
+             "| encoder | parameters (all levels) | steps | train s | s per step | test cost / greedy, step 200 | "
+             "test cost / greedy, last step | inference ms | final cost / greedy top |",
+             "|---|---|---|---|---|---|---|---|---|"]
     for r in rows:
         e = r["encoder"]
         desc = (f"compact H={e['hist_bins']}, hidden {e['hidden']}" if e["arch"] == "compact"
                 else f"paper: per-point {e['point_widths']}, hidden {e['hidden']}")
-        lines.append(f"| {r['name']} ({desc}) | {r['parameters']:,} | {r['steps']} | {r['train_wall_s']:.0f} | {r['test_cost_ratio']:.4f} "
+        at200 = r.get("test_cost_ratio_200")
+        lines.append(f"| {r['name']} ({desc}) | {r['parameters']:,} | {r['steps']} | {r['train_wall_s']:.0f} | "
+                     f"{r['train_wall_s'] / r['steps']:.2f} | {'%.4f' % at200 if at200 else '-'} | {r['test_cost_ratio']:.4f} "
                      f"| {r['ms_inference']:.2f} | {r['final_cost'] / r['final_cost_greedy_top']:.4f} |")
     for r in rows:
-        if r["steps"] < max(x["steps"] for x in rows):
-            lines.append(f"\n{r['name']}: trained for {r['steps']} steps only in {r['train_wall_s'] / 60:.0f} min "
-                         f"({r['train_wall_s'] / r['steps']:.0f} s per step here, validation included) against "
-                         f"{max(x['steps'] for x in rows):,} steps in 0.5-2 min for the others: its cost columns are those "
-                         "of a model this CPU can train in half an hour, not of the architecture's capacity; its "
+        if r["steps"] < most:
+            lines.append(f"\n{r['name']}: {r['steps']} steps in {r['train_wall_s'] / 60:.0f} min ({r['train_wall_s'] / r['steps']:.1f} s "
+                         f"per step here, validation included) against {most:,} in 0.5-2 min for the others: compare it at "
+                         "step 200 (the column for equal steps); its last-step cost is that of a model this CPU trains in "
+                         f"{r['train_wall_s'] / 60:.0f} minutes, not of the architecture's capacity at convergence; its "
                          "parameter count and inference time are what it would cost.")
     with open(os.path.join(RESULTS, "capacity_ablation.md"), "w") as f:
         f.write("\n".join(lines) + "\n")

@@ -548,20 +548,22 @@ void NeuralCl::backward(const std::vector<double>& grad_root, double bound_scale
       ctx_.run(k2, P);
       ctx_.finish();  // `partial` is released when this returns
     }
-    if (!grad_x) return;
-    *grad_x = m.reals(ctx_, rows * I);
-    if (I % 16 == 0) {
-      Buffer wt = m.reals(ctx_, I * O);
-      cl_kernel kt = ctx_.kernel("encoder_backward.cl", "transpose", m.opts);
-      args(kt, u32(I), u32(O), w, wt);
-      ctx_.run(kt, I * O);
-      cl_kernel kd = ctx_.kernel("encoder_forward.cl", "dense_forward_tiled", m.opts);
-      args(kd, u32(rows), u32(O), u32(I), u32(0), u32(0), *g, wt, wt, *grad_x);
-      ctx_.run(kd, (rows + 3) / 4 * (I / 16));
-    } else {
-      cl_kernel ki = ctx_.kernel("encoder_backward.cl", "dense_backward_input", m.opts);
-      args(ki, u32(I), u32(O), u32(0), y, *g, w, *grad_x);
-      ctx_.run(ki, rows * I);
+    Buffer wt;
+    if (grad_x) {
+      *grad_x = m.reals(ctx_, rows * I);
+      if (I % 16 == 0) {
+        wt = m.reals(ctx_, I * O);
+        cl_kernel kt = ctx_.kernel("encoder_backward.cl", "transpose", m.opts);
+        args(kt, u32(I), u32(O), w, wt);
+        ctx_.run(kt, I * O);
+        cl_kernel kd = ctx_.kernel("encoder_forward.cl", "dense_forward_tiled", m.opts);
+        args(kd, u32(rows), u32(O), u32(I), u32(0), u32(0), *g, wt, wt, *grad_x);  // no bias: not read
+        ctx_.run(kd, (rows + 3) / 4 * (I / 16));
+      } else {
+        cl_kernel ki = ctx_.kernel("encoder_backward.cl", "dense_backward_input", m.opts);
+        args(ki, u32(I), u32(O), u32(0), y, *g, w, *grad_x);
+        ctx_.run(ki, rows * I);
+      }
     }
     ctx_.finish();  // `masked` and `wt` are released when this returns
   };
