@@ -117,14 +117,16 @@ int cmd_info(int argc, char** argv) {
 // The final cost split where the top ends (cost.h TopCostSplit), normalised like the costs.
 json final_split_json(const BuildReport& r) {
   const TopCostSplit& s = r.final_split;
-  double n = r.request.cost.cost_intersect * double(r.primitives);
+  const double n = r.request.cost.cost_intersect * double(r.primitives), inv = n > 0 ? 1.0 / n : 0.0;
   std::vector<double> e = s.per_primitive;
   std::sort(e.begin(), e.end());
-  auto at = [&](double q) { return e.empty() ? 0.0 : e[size_t(q * double(e.size() - 1) + 0.5)]; };
-  return {{"top_inner", s.inner / n},
-          {"expanded", s.expanded / n},
-          {"top_leaves_as_leaves", s.as_leaves / n},
-          {"per_primitive", {{"leaves", e.size()}, {"min", at(0)}, {"median", at(0.5)}, {"max", at(1)}}}};
+  const size_t h = e.size() / 2;
+  double median = e.empty() ? 0.0 : e.size() % 2 ? e[h] : 0.5 * (e[h - 1] + e[h]);
+  return {{"top_inner", s.inner * inv},
+          {"expanded", s.expanded * inv},
+          {"top_leaves_as_leaves", s.as_leaves * inv},
+          {"per_primitive", {{"leaves", e.size()}, {"min", e.empty() ? 0.0 : e.front()}, {"median", median},
+                             {"max", e.empty() ? 0.0 : e.back()}}}};
 }
 
 json report_json(const BuildReport& r) {

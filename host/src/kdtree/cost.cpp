@@ -98,7 +98,7 @@ TopCostSplit split_at_top(const KdTree& tree, const KdTree& top, const CostModel
         throw InvalidArgument("split_at_top: a top leaf's count differs from its subtree's");
       out.expanded += w * c[j];
       out.as_leaves += w * ci * t.count();
-      if (t.count() > 0) out.per_primitive.push_back(c[j] / (ci * t.count()));
+      if (t.count() > 0 && ci > 0) out.per_primitive.push_back(c[j] / (ci * t.count()));
       return;
     }
     if (e.is_leaf() || e.axis != t.axis || e.split != t.split)

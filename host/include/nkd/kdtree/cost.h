@@ -94,7 +94,7 @@ struct TopCostSplit {
   double expanded = 0;   ///< sum over the top's leaves of w * C(subtree)
   double as_leaves = 0;  ///< sum over the top's leaves of w * ci * n
   /// Per non-empty top leaf in pre-order: C(subtree) / (ci n), the expanded cost per primitive
-  /// relative to the leaf cost the top tree counts (1: the leaf was not split).
+  /// relative to the leaf cost the top tree counts (1: the leaf was not split; empty if ci = 0).
   std::vector<double> per_primitive;
 };
 
