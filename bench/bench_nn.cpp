@@ -108,8 +108,7 @@ int main(int argc, char** argv) {
       return 0;
     }
     std::string dir = args.str("scenes", shared_scenes_dir());
-    size_t n_points = size_t(args.integer("points", 1000000, 1000, 1 << 26));
-    size_t n_queries = size_t(args.integer("queries", 100000, 100, 1 << 24));
+    const auto [n_points, n_queries] = bench::nn_sizes(args);
     int batches = int(args.integer("batches", 10, 1, 100));
     int depth = int(args.integer("depth", 5, 1, 12));
     std::vector<SceneEntry> scenes = bench::selected_scenes(args, dir);
