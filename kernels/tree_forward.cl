@@ -3,6 +3,7 @@
 //   node_tight_bounds  [B, N]:    tight bounds of each node's points               -> tight [B, N, 6]
 //   split_forward      [B, N, A]: lambda' (or a given lambda) -> b clamped into the box (Eqs. 7, 14)
 //   propagate_forward  [B, N, A]: child boxes (Eqs. 15-16), counts and compact point lists
+//   propagate_count_forward:      the same without the lists (last level of an inference)
 //   leaf_cost_forward  [B, N]:    level d: C = ci n
 //   tree_cost_forward  [B, N]:    C = min(leaf?, ct + wL C(L) + wR C(R) per axis), soft-min weights
 // Layouts: points [B, M, 3]; list [B, S] (S = 3^k M ids per cloud); box [B, N, 6]; first, count
@@ -74,6 +75,30 @@ __kernel void propagate_forward(const uint N, const uint M, const uint S, __glob
   for (uint j = 0; j < c; ++j)
     if (!(points[((size_t)b * M + ids[j]) * 3u + a] < s)) out[w++] = ids[j];
   child_count[cr] = w - child_first[cr];
+}
+
+// propagate_forward for the last level of an inference: child boxes, counts and firsts as
+// propagate_forward writes them, no lists (nothing reads them there); one pass.
+__kernel void propagate_count_forward(const uint N, const uint M, const uint S, __global const real* points,
+                                      __global const uint* list, __global const uint* first,
+                                      __global const uint* count, __global const real* box,
+                                      __global const real* split, __global real* child_box,
+                                      __global uint* child_first, __global uint* child_count) {
+  const uint i = get_global_id(0), bn = i / 3u, a = i % 3u, b = bn / N, n = bn % N;
+  const real s = split[i];
+  const uint cl = b * 6u * N + child_index(n, a, 0u), cr = cl + 1u;
+  for (int q = 0; q < 6; ++q) child_box[cl * 6u + q] = child_box[cr * 6u + q] = box[bn * 6u + q];
+  child_box[cl * 6u + 3u + a] = s;
+  child_box[cr * 6u + a] = s;
+  const uint c = count[bn];
+  __global const uint* ids = list + (size_t)b * S + first[bn];
+  uint left = 0;
+  for (uint j = 0; j < c; ++j) left += points[((size_t)b * M + ids[j]) * 3u + a] < s ? 1u : 0u;
+  const uint base = 3u * first[bn] + a * c;
+  child_first[cl] = base;
+  child_count[cl] = left;
+  child_first[cr] = base + left;
+  child_count[cr] = c - left;
 }
 
 __kernel void leaf_cost_forward(const real ci, __global const uint* count, __global real* cost) {

@@ -26,7 +26,7 @@ def write_split(o, rows):
             "nkd build's JSON). Both costs share the top's inner nodes (ct, weighted by their measure); the top tree counts "
             "each leaf as ci n, the final tree the cost of the subtree that replaced it. 'per primitive' is that subtree's cost "
             "over ci n, per top leaf: the top's objective takes it as 1 everywhere.\n\n"
-            "| scene | neural / greedy top: top on samples | top on all points | final | final's expanded part | "
+            "| scene | neural / greedy top: top on samples | top on all primitives | final | final's expanded part | "
             "top inner nodes' share of the final cost (neural / greedy top) | per primitive, neural top: min-max (spread) |\n"
             "|---|---|---|---|---|---|---|\n")
     flips, top_share, same = [], [], 0
@@ -44,13 +44,13 @@ def write_split(o, rows):
                 f"{q_all:.4f} | {q_fin:.4f} | {ns['expanded'] / gs['expanded']:.4f} | "
                 f"{ns['top_inner'] / n['final']['cost']:.2f} / {gs['top_inner'] / g['final']['cost']:.2f} | "
                 f"{pp['min']:.2e}-{pp['max']:.2e} ({pp['max'] / pp['min']:.1f}x) |\n")
-    o.write(f"\nThe top cost on all points and the final cost rank the two tops alike on {len(rows) - len(flips)} of "
+    o.write(f"\nThe top cost on all primitives and the final cost rank the two tops alike on {len(rows) - len(flips)} of "
             f"{len(rows)} scenes; on the others the ranking flips, in both directions ({'; '.join(flips)}). In the top's "
             f"own cost the inner nodes weigh {100 * min(top_share):.3f}-{100 * max(top_share):.3f} % (every leaf at ci n "
-            "dominates it), in the final cost they weigh the share in the table, and each leaf's real cost per point spreads "
+            "dominates it), in the final cost they weigh the share in the table, and each leaf's real cost per primitive spreads "
             "over the factor in the last column, which the objective takes as 1: the paper's leaf cost (Eq. 5-6) ranks tops "
             "by their leaves' count and measure, not by what expansion makes of them. The samples are not the problem: the "
-            f"top costs on all points rank the two tops as on the samples on {same} of {len(rows)} scenes.\n")
+            f"top costs on all primitives rank the two tops as on the samples on {same} of {len(rows)} scenes.\n")
 
 
 def write_md(a, model, meta, depth, rows):

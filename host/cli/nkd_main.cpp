@@ -52,7 +52,7 @@ const char* kUsageNotes =
     "rt primitives the triangles. 'full' is the greedy builder on all primitives (the baseline).\n"
     "Costs are normalised: Eq. 4 divided by the cost of the root as one leaf. Exit codes: 0 ok,\n"
     "1 runtime error, 2 bad usage. --builder neural infers the top recursively by default (the\n"
-    "expanded tree's minimum; better final trees, 8-25 ms); --inference greedy descends only the\n"
+    "expanded tree's minimum; better final trees, 5-14 ms); --inference greedy descends only the\n"
     "chosen nodes (2-3 ms). An nn neural build checks its top against the greedy top on the same\n"
     "samples by the cost of both on 32768 of the points (populated, expanded) and keeps the cheaper\n"
     "(--verify N: on N points, 0: off; any nn top builder takes it).\n"

@@ -110,3 +110,32 @@ TEST(Inference, DegenerateCloudsGiveValidTrees) {
   EXPECT_THROW(infer_top_tree(net, {}, Bounds(), Inference::kGreedy, 2), InvalidArgument);
   EXPECT_THROW(infer_top_tree(net, clouds[1], bounds_of(clouds[1]), Inference::kGreedy, 9), InvalidArgument);
 }
+
+TEST(Inference, TheInferenceForwardEqualsTheTrainingForward) {
+  cl::Context* ctx = device();
+  if (!ctx) GTEST_SKIP() << "no OpenCL device";
+  for (bool fp64 : {false, true}) {
+    if (fp64 && !ctx->info().fp64) continue;
+    NeuralConfig c = cfg(true);
+    NeuralCl net(*ctx, c, fp64);
+    net.set_params(init_params(c, 8));
+    Cloud cloud;
+    for (const Vec3& p : test::clustered_points(1000, 9)) cloud.push_back({p.x, p.y, p.z});
+    Box6 root{0, 0, 0, 1, 1, 1};
+    LossParts lp = net.forward({cloud}, {root});
+    std::vector<LevelArrays> train;
+    for (int k = 0; k <= c.depth; ++k) train.push_back(net.level(k, false));
+    double normalised = net.forward_inference(cloud, root);
+    EXPECT_EQ(normalised, lp.normalised[0]);
+    for (int k = 0; k <= c.depth; ++k) {
+      LevelArrays a = net.level(k, false);
+      EXPECT_EQ(a.count, train[size_t(k)].count) << "level " << k;
+      EXPECT_EQ(a.box, train[size_t(k)].box) << "level " << k;
+      EXPECT_EQ(a.split, train[size_t(k)].split) << "level " << k;
+      EXPECT_EQ(a.option_cost, train[size_t(k)].option_cost) << "level " << k;
+    }
+    // Nothing to differentiate and no last-level lists after it.
+    EXPECT_THROW(net.backward(), InvalidArgument);
+    EXPECT_THROW(net.level(c.depth, true), InvalidArgument);
+  }
+}

@@ -131,7 +131,7 @@ KdTree infer_top_tree(NeuralCl& net, const std::vector<Vec3>& samples, const Bou
     clamp_splits();
     return t;
   }
-  net.forward({cloud}, {root});
+  net.forward_inference(cloud, root);
   std::vector<LevelArrays> lv;
   for (int k = 0; k <= depth; ++k) lv.push_back(net.level(k, false));
   const double ct = cfg.cost.cost_traversal, ci = cfg.cost.cost_intersect;

@@ -38,6 +38,7 @@ struct NeuralCl::Impl {
   Buffer points;
   size_t B = 0, M = 0;
   bool have_forward = false, used_fixed = false;
+  bool backward_ready = false;  ///< the last forward was a training forward (lists, penalty)
   std::vector<double> root_cost;
 
   Buffer reals(cl::Context& c, size_t n) { return c.alloc(n * rs); }
@@ -235,7 +236,7 @@ void NeuralCl::zero_grads() {
 
 // One inner level of the forward pass on m.lv[k] -> m.lv[k + 1] (whose arrays must exist): tight
 // bounds, the encoder (unless `fixed`: lambda_in holds the splits), splits, propagation.
-void NeuralCl::level_forward(int k, bool fixed, bool greedy) {
+void NeuralCl::level_forward(int k, bool fixed, bool greedy, bool lists) {
   Impl& m = *impl_;
   const size_t B = m.B, M = m.M;
   Impl::Level& L = greedy ? m.gin[size_t(k)] : m.lv[size_t(k)];
@@ -300,13 +301,29 @@ void NeuralCl::level_forward(int k, bool fixed, bool greedy) {
     cl_kernel ksp = ctx_.kernel("tree_forward.cl", "split_forward", m.opts);
     args(ksp, u32(fixed ? 1 : 0), L.box, L.tight, L.count, L.lambda_local, L.lambda_in, L.split, L.lambda, L.clamped);
     ctx_.run(ksp, rows);
-    cl_kernel kpr = ctx_.kernel("tree_forward.cl", "propagate_forward", m.opts);
-    args(kpr, u32(L.N), u32(M), u32(L.S), m.points, L.list, L.first, L.count, L.box, L.split, C.box, C.first, C.count, C.list);
-    ctx_.run(kpr, rows);
+    if (lists) {
+      cl_kernel kpr = ctx_.kernel("tree_forward.cl", "propagate_forward", m.opts);
+      args(kpr, u32(L.N), u32(M), u32(L.S), m.points, L.list, L.first, L.count, L.box, L.split, C.box, C.first, C.count,
+           C.list);
+      ctx_.run(kpr, rows);
+    } else {
+      cl_kernel kpr = ctx_.kernel("tree_forward.cl", "propagate_count_forward", m.opts);
+      args(kpr, u32(L.N), u32(M), u32(L.S), m.points, L.list, L.first, L.count, L.box, L.split, C.box, C.first, C.count);
+      ctx_.run(kpr, rows);
+    }
 }
 
 LossParts NeuralCl::forward(const std::vector<Cloud>& clouds, const std::vector<Box6>& roots,
                             const std::vector<std::vector<double>>* fixed_lambda) {
+  return forward_impl(clouds, roots, fixed_lambda, true);
+}
+
+double NeuralCl::forward_inference(const Cloud& cloud, const Box6& root) {
+  return forward_impl({cloud}, {root}, nullptr, false).normalised[0];
+}
+
+LossParts NeuralCl::forward_impl(const std::vector<Cloud>& clouds, const std::vector<Box6>& roots,
+                                 const std::vector<std::vector<double>>* fixed_lambda, bool training) {
   Timer timer;
   Impl& m = *impl_;
   const int d = cfg_.depth;
@@ -357,9 +374,9 @@ LossParts NeuralCl::forward(const std::vector<Cloud>& clouds, const std::vector<
         std::copy((*fixed_lambda)[size_t(k)].begin(), (*fixed_lambda)[size_t(k)].end(), lam.begin() + long(b * L.N * 3));
       m.put(ctx_, L.lambda_in, lam);
     }
-    level_forward(k, fixed_lambda != nullptr);
+    level_forward(k, fixed_lambda != nullptr, false, training || k + 1 < d);
     // Bound penalty (Eq. 10) of this level.
-    if (!fixed_lambda) {
+    if (!fixed_lambda && training) {
       cl_kernel kb = ctx_.kernel("loss.cl", "bound_penalty_forward", m.opts);
       args(kb, R(cfg_.bound_weight * (std::pow(2.0, d - k) - 1)), R(cfg_.huber_delta), L.count, L.lambda_local, L.penalty);
       ctx_.run(kb, rows);
@@ -388,12 +405,13 @@ LossParts NeuralCl::forward(const std::vector<Cloud>& clouds, const std::vector<
     lp.normalised.push_back(nc);
     lp.tree += nc * nc / double(B);
   }
-  if (!fixed_lambda)
+  if (!fixed_lambda && training)
     for (int k = 0; k < d; ++k) {
       auto pen = m.get(ctx_, m.lv[size_t(k)].penalty, B * m.lv[size_t(k)].N * 3);
       for (double p : pen) lp.bound += p / double(B);
     }
   m.have_forward = true;
+  m.backward_ready = training;
   ms_forward = timer.ms();
   return lp;
 }
@@ -483,14 +501,14 @@ std::vector<std::vector<GreedyNode>> NeuralCl::infer_greedy(const Cloud& cloud, 
     first.swap(nfirst);
     list.swap(nlist);
   }
-  m.have_forward = false;  // no backward after inference
+  m.have_forward = m.backward_ready = false;  // no backward after inference
   ms_forward = timer.ms();
   return out;
 }
 
 void NeuralCl::backward() {
   Impl& m = *impl_;
-  if (!m.have_forward) throw InvalidArgument("neural: backward before forward");
+  if (!m.backward_ready) throw InvalidArgument("neural: backward needs a training forward before it");
   std::vector<double> g(m.B);
   const double ci = cfg_.cost.cost_intersect;
   for (size_t b = 0; b < m.B; ++b) {
@@ -503,7 +521,7 @@ void NeuralCl::backward() {
 void NeuralCl::backward(const std::vector<double>& grad_root, double bound_scale) {
   Timer timer;
   Impl& m = *impl_;
-  if (!m.have_forward) throw InvalidArgument("neural: backward before forward");
+  if (!m.backward_ready) throw InvalidArgument("neural: backward needs a training forward before it");
   if (grad_root.size() != m.B) throw InvalidArgument("neural: one root gradient per cloud");
   const int d = cfg_.depth;
   const size_t B = m.B, M = m.M, rs = m.rs;
@@ -666,7 +684,8 @@ void NeuralCl::adam(double lr, int t, double beta1, double beta2, double eps) {
 
 LevelArrays NeuralCl::level(int k, bool full) {
   Impl& m = *impl_;
-  if (!m.have_forward || k < 0 || k > cfg_.depth) throw InvalidArgument("neural: no level " + std::to_string(k));
+  if (!(full ? m.backward_ready : m.have_forward) || k < 0 || k > cfg_.depth)
+    throw InvalidArgument("neural: no level " + std::to_string(k) + (full ? " with every array" : ""));
   Impl::Level& L = m.lv[size_t(k)];
   LevelArrays a;
   size_t BN = m.B * L.N;

@@ -19,7 +19,8 @@ NeuralChoice choose_neural(Task task, size_t primitives, int model_depth, int de
   }
   // docs/results/policy_study.md (nn, recursive inference): below about 300K points the hybrid
   // with a neural top builds slower than the greedy builder on all points (its ~25 ms inference
-  // dominates) and its final cost is not reliably lower; from 300K on it builds as fast or faster.
+  // then, ~12 ms since, dominates) and its final cost is not reliably lower; from 300K on it builds
+  // as fast or faster. Not remeasured with the faster inference.
   // rt: 50K triangles, where the shared scenes start; not measured below that.
   const size_t small = nn ? 300000 : 50000;
   if (primitives < small) {

@@ -65,6 +65,10 @@ class NeuralCl {
   /// With fixed_lambda ([d][N*A], shared by the batch) the splits ignore the encoders (tests).
   LossParts forward(const std::vector<Cloud>& clouds, const std::vector<Box6>& roots,
                     const std::vector<std::vector<double>>* fixed_lambda = nullptr);
+  /// The forward of inference: the same costs, options and splits as forward() for one cloud
+  /// (root normalised cost returned), without the bound penalty and without the last level's point
+  /// lists (its counts and boxes only). backward() and level(k, full = true) refuse to follow it.
+  double forward_inference(const Cloud& cloud, const Box6& root);
   /// Backward of the loss of the last forward (Eq. 11, batch mean); parameter gradients are
   /// accumulated (+=) until zero_grads(). count_gradient / softmin come from the config.
   void backward();
@@ -84,7 +88,9 @@ class NeuralCl {
   double ms_setup = 0;
 
  private:
-  void level_forward(int k, bool fixed, bool greedy = false);
+  void level_forward(int k, bool fixed, bool greedy = false, bool lists = true);
+  LossParts forward_impl(const std::vector<Cloud>& clouds, const std::vector<Box6>& roots,
+                         const std::vector<std::vector<double>>* fixed_lambda, bool training);
   enum class Which { kParams, kGrads, kM, kV };
   std::vector<std::vector<double>> gather(Which which);
   void scatter(Which which, const std::vector<std::vector<double>>& p);
