@@ -49,6 +49,18 @@ __kernel void split_forward(const uint use_lambda, __global const real* box, __g
   lambda[i] = ext > NKD_SAFE_EPS ? (s - lo) / ext : (real)0.5;
 }
 
+// Work-item i = (b, n, a): writes the boxes of the two children of node bn on axis a (the node's
+// box cut at its split) and returns the left child's index.
+inline uint child_boxes(const uint N, const uint i, __global const real* box, __global const real* split,
+                        __global real* child_box) {
+  const uint bn = i / 3u, a = i % 3u, b = bn / N, n = bn % N;
+  const uint cl = b * 6u * N + child_index(n, a, 0u), cr = cl + 1u;
+  for (int q = 0; q < 6; ++q) child_box[cl * 6u + q] = child_box[cr * 6u + q] = box[bn * 6u + q];
+  child_box[cl * 6u + 3u + a] = split[i];
+  child_box[cr * 6u + a] = split[i];
+  return cl;
+}
+
 // The two children of node bn on axis a take one block of the parent's size at
 // 3 first + a count (left part first, stable order); a point on the plane goes right.
 __kernel void propagate_forward(const uint N, const uint M, const uint S, __global const real* points,
@@ -56,12 +68,9 @@ __kernel void propagate_forward(const uint N, const uint M, const uint S, __glob
                                 __global const uint* count, __global const real* box, __global const real* split,
                                 __global real* child_box, __global uint* child_first, __global uint* child_count,
                                 __global uint* child_list) {
-  const uint i = get_global_id(0), bn = i / 3u, a = i % 3u, b = bn / N, n = bn % N;
+  const uint i = get_global_id(0), bn = i / 3u, a = i % 3u, b = bn / N;
   const real s = split[i];
-  const uint cl = b * 6u * N + child_index(n, a, 0u), cr = cl + 1u;
-  for (int q = 0; q < 6; ++q) child_box[cl * 6u + q] = child_box[cr * 6u + q] = box[bn * 6u + q];
-  child_box[cl * 6u + 3u + a] = s;
-  child_box[cr * 6u + a] = s;
+  const uint cl = child_boxes(N, i, box, split, child_box), cr = cl + 1u;
   const uint c = count[bn];
   __global const uint* ids = list + (size_t)b * S + first[bn];
   const uint base = 3u * first[bn] + a * c;
@@ -84,12 +93,9 @@ __kernel void propagate_count_forward(const uint N, const uint M, const uint S, 
                                       __global const uint* count, __global const real* box,
                                       __global const real* split, __global real* child_box,
                                       __global uint* child_first, __global uint* child_count) {
-  const uint i = get_global_id(0), bn = i / 3u, a = i % 3u, b = bn / N, n = bn % N;
+  const uint i = get_global_id(0), bn = i / 3u, a = i % 3u, b = bn / N;
   const real s = split[i];
-  const uint cl = b * 6u * N + child_index(n, a, 0u), cr = cl + 1u;
-  for (int q = 0; q < 6; ++q) child_box[cl * 6u + q] = child_box[cr * 6u + q] = box[bn * 6u + q];
-  child_box[cl * 6u + 3u + a] = s;
-  child_box[cr * 6u + a] = s;
+  const uint cl = child_boxes(N, i, box, split, child_box), cr = cl + 1u;
   const uint c = count[bn];
   __global const uint* ids = list + (size_t)b * S + first[bn];
   uint left = 0;
