@@ -41,6 +41,18 @@ class Kernels:
           self._buf(b), y)
         return self._get(y, (rows, o))
 
+    def dense_forward_tiled(self, x, w, b, relu):
+        """The register-tiled dense layer (4 rows x 16 outputs a work-item); the width must be a multiple of 16."""
+        rows, i = x.shape
+        o = w.shape[1]
+        if o % 16:
+            raise ValueError(f"dense_forward_tiled: {o} outputs, not a multiple of 16")
+        y = cl.Buffer(self.ctx, cl.mem_flags.READ_WRITE, rows * o * np.dtype(self.real).itemsize)
+        k = cl.Kernel(self.program("encoder_forward.cl"), "dense_forward_tiled")
+        k(self.queue, ((rows + 3) // 4 * (o // 16),), None, np.uint32(rows), np.uint32(i), np.uint32(o), np.uint32(relu),
+          np.uint32(1), self._buf(x), self._buf(w), self._buf(b), y)
+        return self._get(y, (rows, o))
+
     def adam_step(self, p, g, m, v, t, lr, beta1=0.9, beta2=0.999, eps=1e-7):
         r = self.real
         bp, bm, bv = self._buf(p), self._buf(m), self._buf(v)

@@ -23,6 +23,17 @@ def test_dense_forward_matches_numpy(k):
         np.testing.assert_allclose(k.dense_forward(x, w, b, relu), reference.dense_forward(x, w, b, relu), rtol=1e-5, atol=1e-5)
 
 
+def test_dense_forward_tiled_matches_numpy_and_the_untiled_kernel(k):
+    rng = np.random.default_rng(4)
+    x, w, b = rng.normal(size=(49, 20)), rng.normal(size=(20, 32)), rng.normal(size=32)  # 49 rows: a partial tile
+    for relu in (0, 1):
+        tiled = k.dense_forward_tiled(x, w, b, relu)
+        np.testing.assert_allclose(tiled, reference.dense_forward(x, w, b, relu), rtol=1e-5, atol=1e-5)
+        np.testing.assert_allclose(tiled, k.dense_forward(x, w, b, relu), rtol=1e-6, atol=1e-6)
+    with pytest.raises(ValueError):
+        k.dense_forward_tiled(x, w[:, :30], b[:30], 0)
+
+
 def test_adam_step_matches_numpy(k):
     rng = np.random.default_rng(2)
     p, g = rng.normal(size=100), rng.normal(size=100)
