@@ -18,9 +18,9 @@ NeuralChoice choose_neural(Task task, size_t primitives, int model_depth, int de
     return c;
   }
   // docs/results/policy_study.md (nn, recursive inference): below about 300K points the hybrid
-  // with a neural top builds slower than the greedy builder on all points (its ~25 ms inference
-  // then, ~12 ms since, dominates) and its final cost is not reliably lower; from 300K on it builds
-  // as fast or faster. Not remeasured with the faster inference.
+  // with a neural top (checked, the default) builds slower than the greedy builder on all points
+  // (inference and check dominate) and its final cost is not reliably lower; from 300K on the
+  // model's top alone builds faster, the checked one from 1M (rerun with the 11-14 ms inference).
   // rt: 50K triangles, where the shared scenes start; not measured below that.
   const size_t small = nn ? 300000 : 50000;
   if (primitives < small) {
