@@ -115,10 +115,12 @@ def main():
         lines.append(f"| {r['name']} ({desc}) | {r['parameters']:,} | {r['steps']} | {r['train_wall_s']:.0f} | "
                      f"{r['train_wall_s'] / r['steps']:.2f} | {'%.4f' % at200 if at200 else '-'} | {r['test_cost_ratio']:.4f} "
                      f"| {r['ms_inference']:.2f} | {r['final_cost'] / r['final_cost_greedy_top']:.4f} |")
+    full = [r["train_wall_s"] / 60 for r in rows if r["steps"] == most]
     for r in rows:
         if r["steps"] < most:
             lines.append(f"\n{r['name']}: {r['steps']} steps in {r['train_wall_s'] / 60:.0f} min ({r['train_wall_s'] / r['steps']:.1f} s "
-                         f"per step here, validation included) against {most:,} in 0.5-2 min for the others: compare it at "
+                         f"per step here, validation included) against {most:,} in {min(full):.1f}-{max(full):.1f} min for "
+                         "the others: compare it at "
                          "step 200 (the column for equal steps); its last-step cost is that of a model this CPU trains in "
                          f"{r['train_wall_s'] / 60:.0f} minutes, not of the architecture's capacity at convergence; its "
                          "parameter count and inference time are what it would cost.")

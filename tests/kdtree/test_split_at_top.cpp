@@ -33,6 +33,15 @@ TEST(SplitAtTop, PartsAddUpToTheExpandedAndTheTopCostForPoints) {
   // 20000 points in 16 leaves: every leaf is split further, so each costs less than as a leaf.
   for (double e : s.per_primitive) EXPECT_LT(e, 1.0);
   EXPECT_LT(s.expanded, s.as_leaves);
+  // The node costs tree_cost returns give the same split; another tree's are refused.
+  std::vector<double> costs;
+  tree_cost(r.tree, cm, pts.size(), &costs);
+  TopCostSplit again = split_at_top(r.tree, r.top, cm, &costs);
+  EXPECT_EQ(again.inner, s.inner);
+  EXPECT_EQ(again.expanded, s.expanded);
+  EXPECT_EQ(again.per_primitive, s.per_primitive);
+  costs.pop_back();
+  EXPECT_THROW(split_at_top(r.tree, r.top, cm, &costs), InvalidArgument);
 }
 
 TEST(SplitAtTop, AnUnexpandedTreeCostsItsLeavesAsLeaves) {

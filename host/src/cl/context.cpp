@@ -319,16 +319,15 @@ void Context::copy(const Buffer& src, const Buffer& dst, size_t bytes) {
   NKD_CL_CHECK(clEnqueueCopyBuffer(queue_, src.get(), dst.get(), 0, 0, bytes, 0, nullptr, nullptr));
 }
 
-void Context::run(cl_kernel k, size_t global, size_t local) {
+void Context::run(cl_kernel k, size_t global) {
   if (global == 0) return;
-  const size_t* lp = local ? &local : nullptr;
   if (!profiling_) {
-    NKD_CL_CHECK(clEnqueueNDRangeKernel(queue_, k, 1, nullptr, &global, lp, 0, nullptr, nullptr));
+    NKD_CL_CHECK(clEnqueueNDRangeKernel(queue_, k, 1, nullptr, &global, nullptr, 0, nullptr, nullptr));
     return;
   }
   NKD_CL_CHECK(clFinish(queue_));
   auto t0 = std::chrono::steady_clock::now();
-  NKD_CL_CHECK(clEnqueueNDRangeKernel(queue_, k, 1, nullptr, &global, lp, 0, nullptr, nullptr));
+  NKD_CL_CHECK(clEnqueueNDRangeKernel(queue_, k, 1, nullptr, &global, nullptr, 0, nullptr, nullptr));
   NKD_CL_CHECK(clFinish(queue_));
   char name[256] = {0};
   clGetKernelInfo(k, CL_KERNEL_FUNCTION_NAME, sizeof name - 1, name, nullptr);

@@ -56,13 +56,15 @@ std::vector<double> node_costs(const KdTree& tree, const CostModel& cm) {
   return c;
 }
 
-TreeCost tree_cost(const KdTree& tree, const CostModel& cm, size_t n) {
+TreeCost tree_cost(const KdTree& tree, const CostModel& cm, size_t n, std::vector<double>* node_costs_out) {
   TreeCost out;
   out.primitives = n;
   if (tree.nodes.empty()) return out;
   for (const KdNode& nd : tree.nodes)
     if (nd.is_leaf()) out.references += nd.count();
-  out.cost = node_costs(tree, cm)[0];
+  std::vector<double> c = node_costs(tree, cm);
+  out.cost = c[0];
+  if (node_costs_out) *node_costs_out = std::move(c);
   double root_leaf = cm.leaf_cost(double(n));
   out.normalised = root_leaf > 0 ? out.cost / root_leaf : 0.0;
   return out;
@@ -78,10 +80,13 @@ TreeCost tree_cost_with_mesh(const KdTree& tree, const CostModel& cm, const Mesh
   return tree_cost(t, cm, mesh.triangle_count());
 }
 
-TopCostSplit split_at_top(const KdTree& tree, const KdTree& top, const CostModel& cm) {
+TopCostSplit split_at_top(const KdTree& tree, const KdTree& top, const CostModel& cm,
+                          const std::vector<double>* costs) {
   if (tree.nodes.empty() || top.nodes.empty()) throw InvalidArgument("split_at_top: empty tree");
-  const std::vector<double> c = node_costs(tree, cm);
-  const std::vector<Bounds> boxes = tree.node_bounds();
+  if (costs && costs->size() != tree.nodes.size()) throw InvalidArgument("split_at_top: node costs of another tree");
+  std::vector<double> own;
+  if (!costs) own = node_costs(tree, cm);
+  const std::vector<double>& c = costs ? *costs : own;
   std::vector<uint32_t> refs(tree.nodes.size(), 0);  // references under each node
   for (size_t k = tree.nodes.size(); k-- > 0;) {
     const KdNode& nd = tree.nodes[k];
@@ -89,8 +94,10 @@ TopCostSplit split_at_top(const KdTree& tree, const KdTree& top, const CostModel
   }
   TopCostSplit out;
   const double ci = cm.params.cost_intersect, ct = cm.params.cost_traversal;
-  // Walk both in pre-order; the top is a few levels deep, so recursion is fine.
-  std::function<void(uint32_t, uint32_t, double)> walk = [&](uint32_t i, uint32_t j, double w) {
+  // Walk both in pre-order with the node boxes as node_bounds() derives them (only the top's
+  // nodes are visited); the top is a few levels deep, so recursion is fine.
+  std::function<void(uint32_t, uint32_t, const Bounds&, double)> walk = [&](uint32_t i, uint32_t j, const Bounds& box,
+                                                                            double w) {
     const KdNode& t = top.nodes[i];
     const KdNode& e = tree.nodes[j];
     if (t.is_leaf()) {
@@ -104,11 +111,12 @@ TopCostSplit split_at_top(const KdTree& tree, const KdTree& top, const CostModel
     if (e.is_leaf() || e.axis != t.axis || e.split != t.split)
       throw InvalidArgument("split_at_top: the tree does not start with the top tree's splits");
     out.inner += w * ct;
-    double m = cm.measure(boxes[j]);
-    walk(i + 1, j + 1, w * measure_ratio(cm.measure(boxes[j + 1]), m));
-    walk(t.right(), e.right(), w * measure_ratio(cm.measure(boxes[e.right()]), m));
+    const Bounds l = box.left_of(int(e.axis), e.split), r = box.right_of(int(e.axis), e.split);
+    const double m = cm.measure(box);
+    walk(i + 1, j + 1, l, w * measure_ratio(cm.measure(l), m));
+    walk(t.right(), e.right(), r, w * measure_ratio(cm.measure(r), m));
   };
-  walk(0, 0, 1.0);
+  walk(0, 0, tree.bounds, 1.0);
   return out;
 }
 

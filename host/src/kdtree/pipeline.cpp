@@ -95,8 +95,9 @@ BuildReport build_impl(const Scene* scene_ptr, std::vector<Vec3> points, double 
   expand.search = req.exact_expansion ? SplitSearch::kExact : SplitSearch::kBinned;
   expand.bins = req.bins;
 
+  std::vector<double> costs;  // C(node) of the final tree, for the split at the top
   auto finish = [&](KdTree tree) {
-    TreeCost tc = tree_cost(tree, cm, rep.primitives);
+    TreeCost tc = tree_cost(tree, cm, rep.primitives, &costs);
     rep.final_cost = tc.normalised;
     rep.final_cost_abs = tc.cost;
     rep.references = tc.references;
@@ -167,9 +168,9 @@ BuildReport build_impl(const Scene* scene_ptr, std::vector<Vec3> points, double 
                 : req.task == Task::kNn ? expand_leaves_points(populated, points, cm, expand)
                                         : expand_leaves_triangles(populated, scene.mesh, cm, expand);
   rep.ms_expand = t.ms();
-  if (req.expand) rep.final_split = split_at_top(tree, populated, cm);
   rep.top = std::move(populated);
   finish(std::move(tree));
+  if (req.expand) rep.final_split = split_at_top(rep.tree, rep.top, cm, &costs);
   return rep;
 }
 }  // namespace

@@ -100,7 +100,7 @@ class Context {
   /// Device-side copy of `bytes` from src to dst.
   void copy(const Buffer& src, const Buffer& dst, size_t bytes);
   /// Enqueues `k` over `global` work-items (local size chosen by the runtime).
-  void run(cl_kernel k, size_t global, size_t local = 0);
+  void run(cl_kernel k, size_t global);
   void finish();
   /// With NKD_CL_PROFILE=1 every run() waits and its wall time is summed per kernel name.
   const std::map<std::string, double>& profile() const { return profile_ms_; }

@@ -70,8 +70,9 @@ struct TreeCost {
   size_t references = 0;  ///< primitive references in leaves (> N when triangles straddle)
 };
 
-/// Cost of `tree` from its own leaf counts; `n` is the number of distinct primitives.
-TreeCost tree_cost(const KdTree& tree, const CostModel& cm, size_t n);
+/// Cost of `tree` from its own leaf counts; `n` is the number of distinct primitives. With
+/// `node_costs_out`, also C(node) of every node (what node_costs() returns), for split_at_top.
+TreeCost tree_cost(const KdTree& tree, const CostModel& cm, size_t n, std::vector<double>* node_costs_out = nullptr);
 
 /// Cost of the structure of `tree` with `points` distributed through it (they need not be the
 /// points it was built on: this is how a top tree built on samples is scored on every point).
@@ -101,6 +102,9 @@ struct TopCostSplit {
 /// `tree` must be `top` (populated) with leaves replaced by subtrees, as expand_leaves_* returns:
 /// the same splits at the top's inner nodes and, for points, a top leaf's count equal to its
 /// subtree's references (triangles may straddle further down). Throws InvalidArgument otherwise.
-TopCostSplit split_at_top(const KdTree& tree, const KdTree& top, const CostModel& cm);
+/// `costs`: the tree's node_costs() where the caller has them already (tree_cost can return them),
+/// so the bottom-up pass over a large tree runs once.
+TopCostSplit split_at_top(const KdTree& tree, const KdTree& top, const CostModel& cm,
+                          const std::vector<double>* costs = nullptr);
 
 }  // namespace nkd
