@@ -103,8 +103,8 @@ int main(int argc, char** argv) {
     if (args.flag("help")) {
       std::puts("nkd_bench_nn [--scenes DIR] [--scene FILE] [--points N] [--queries Q] [--batches B] [--depth D] "
                 "[--model nn.nkdm] [--inference recursive|greedy] [--verify N] [--json out.json] [--csv out.csv]\n"
-                "The hybrid tree's top is the greedy top tree, or the neural one with --model, checked\n"
-                "against the greedy top on N points as nkd build does (default 32768 with --model; 0: off).");
+                "The hybrid tree's top is the greedy top tree, or the neural one with --model, checked and\n"
+                "pruned on N points as nkd build does (default 8192 with --model; 0: off).");
       return 0;
     }
     std::string dir = args.str("scenes", shared_scenes_dir());
@@ -229,8 +229,9 @@ int main(int argc, char** argv) {
       double fl_sorted_ms = bench::median(coh[2]), nano_sorted_ms = bench::median(coh[3]);
       js["hybrid"] = {{"build_ms", {{"top", hyb.ms_top}, {"inference", neural ? ms_infer : 0.0}, {"check", hyb.ms_verify},
                                     {"populate", hyb.ms_populate}, {"expand", hyb.ms_expand}}},
-                      {"check", {{"points", verify}, {"cost_top", hyb.verify_cost_top},
-                                 {"cost_greedy_top", hyb.verify_cost_greedy}, {"replaced", hyb.verify_replaced}}},
+                      {"check", {{"points", verify}, {"cost_top", hyb.verify_cost_top}, {"cost_kept", hyb.verify_cost},
+                                 {"cost_greedy", hyb.verify_cost_greedy}, {"pruned", hyb.verify_pruned},
+                                 {"replaced", hyb.verify_replaced}}},
                       {"cost", hyb.final_cost}, {"nodes", hyb.nodes}, {"queries", qh}};
       js["greedy"] = {{"build_ms", full.ms_expand}, {"cost", full.final_cost}, {"nodes", full.nodes}, {"queries", qf}};
       js["ratio_hybrid_over_greedy"] = tq["ratio"];  // medians of per-batch ratios

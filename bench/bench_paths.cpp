@@ -5,12 +5,20 @@
 // (a point location visits that many inner nodes), and, with the queries in the batch searches'
 // spatial (Morton) order, the mean length of the path a query shares with the one before it and
 // the mean of the rest: the new nodes per query, the part of a descent that neither the cache nor
-// the branch predictor has just seen. Deterministic; not a timing.
+// the branch predictor has just seen. And the work of a search on each tree's own leaves, the
+// tree's property that a time measures with noise: per query, the nodes an exact 1-NN search
+// visits and the points it measures (depth-first, nearer child first, the far child skipped by
+// the incremental box distance), and the same for a radius search at the VVH's r (a node is
+// visited where its box is within r of the query: what the VVH counts, for queries uniform in
+// volume rather than on the surfaces). Deterministic; not a timing.
 //
 //   nkd_bench_paths [--scenes DIR] [--scene FILE] [--points N] [--queries Q] [--model nn.nkdm]
 //                   [--json out.json]
+#include <algorithm>
 #include <cstdio>
 #include <fstream>
+#include <limits>
+#include <stdexcept>
 #include <nlohmann/json.hpp>
 
 #include "args.h"
@@ -56,6 +64,74 @@ json path_stats(const KdTree& t, const std::vector<Vec3>& qs, const std::vector<
           {"spatial_order_new_nodes", (depth + n - shared) / n}};
 }
 
+// Nodes visited and points measured by searches on the tree's own leaves (no bucket collapse).
+struct Work {
+  const KdTree& t;
+  const std::vector<Vec3>& pts;
+  double visits = 0, tests = 0;
+
+  // Exact 1-NN; `off` holds the query's offset from the node box per axis, `rd` its squared sum.
+  void nn(uint32_t i, const Vec3& q, Vec3 off, float rd, float& best) {
+    ++visits;
+    const KdNode& n = t.nodes[i];
+    if (n.is_leaf()) {
+      for (uint32_t k = n.first(); k < n.first() + n.count(); ++k) {
+        ++tests;
+        Vec3 d = pts[t.prim_indices[k]] - q;
+        best = std::min(best, d.x * d.x + d.y * d.y + d.z * d.z);
+      }
+      return;
+    }
+    int a = int(n.axis);
+    float diff = q[a] - n.split;
+    uint32_t near = diff < 0 ? i + 1 : n.right(), far = diff < 0 ? n.right() : i + 1;
+    nn(near, q, off, rd, best);
+    float rd_far = rd - off[a] * off[a] + diff * diff;
+    if (rd_far < best) {
+      off[a] = diff;
+      nn(far, q, off, rd_far, best);
+    }
+  }
+  // Radius: every node whose box is within r (squared: r2) of the query.
+  void radius(uint32_t i, const Vec3& q, Vec3 off, float rd, float r2) {
+    ++visits;
+    const KdNode& n = t.nodes[i];
+    if (n.is_leaf()) {
+      tests += n.count();
+      return;
+    }
+    int a = int(n.axis);
+    float diff = q[a] - n.split;
+    uint32_t near = diff < 0 ? i + 1 : n.right(), far = diff < 0 ? n.right() : i + 1;
+    radius(near, q, off, rd, r2);
+    float rd_far = rd - off[a] * off[a] + diff * diff;
+    if (rd_far <= r2) {
+      off[a] = diff;
+      radius(far, q, off, rd_far, r2);
+    }
+  }
+};
+
+// The counting searches are checked against nkd's own (PointIndex): the same 1-NN distance, and
+// at least the points it counts within r measured.
+json search_work(const KdTree& t, const std::vector<Vec3>& pts, const std::vector<Vec3>& qs, float r) {
+  Work nn{t, pts}, rad{t, pts};
+  PointIndex index(t, pts);
+  for (const Vec3& q : qs) {
+    float best = std::numeric_limits<float>::infinity();
+    nn.nn(0, q, Vec3(0.0f), 0.0f, best);
+    double before = rad.tests;
+    rad.radius(0, q, Vec3(0.0f), 0.0f, r * r);
+    Neighbor want;
+    index.knn(q, 1, &want);
+    if (best != want.dist2 || rad.tests - before < double(index.radius_count(q, r)))
+      throw std::runtime_error("nkd_bench_paths: a counting search disagrees with PointIndex");
+  }
+  double n = double(qs.size());
+  return {{"knn1_nodes", nn.visits / n}, {"knn1_points", nn.tests / n}, {"radius_nodes", rad.visits / n},
+          {"radius_points", rad.tests / n}};
+}
+
 }  // namespace
 
 int main(int argc, char** argv) {
@@ -91,8 +167,13 @@ int main(int argc, char** argv) {
       BuildReport full = run_build(scene, full_req);
       std::vector<Vec3> qs = sample_surface_area_weighted(scene.mesh, n_queries, 1000);  // nkd_bench_nn's batch 0
       std::vector<uint32_t> order = spatial_order(qs, full.tree.bounds);
-      json js{{"scene", e.file}, {"hybrid", path_stats(hyb.tree, qs, order)}, {"greedy", path_stats(full.tree, qs, order)},
-              {"hybrid_top_replaced_by_check", hyb.verify_replaced}};
+      std::vector<Vec3> pts = sample_surface_area_weighted(scene.mesh, n_points, req.seed);  // the trees' points
+      const float r = float(CostModel(req.cost, full.tree.bounds).radius_world);
+      json hj = path_stats(hyb.tree, qs, order), gj = path_stats(full.tree, qs, order);
+      hj["work"] = search_work(hyb.tree, pts, qs, r);
+      gj["work"] = search_work(full.tree, pts, qs, r);
+      json js{{"scene", e.file}, {"hybrid", hj}, {"greedy", gj}, {"radius", r},
+              {"hybrid_top_replaced_by_check", hyb.verify_replaced}, {"hybrid_top_pruned", hyb.verify_pruned}};
       out["scenes"].push_back(js);
     }
     bench::write_json(args, out);

@@ -5,8 +5,9 @@ samples and the final cost (populated with every primitive, expanded by the exac
 for the neural top with greedy and with recursive inference, the greedy top tree on the same
 samples, and the greedy builder on all primitives, with inference and build times; the oracle
 (depth 4) comes from docs/results/core_builders.json. The neural columns are the model's own top
-(--verify 0); for nn also 'checked': nkd build's default, which keeps the model's top only where
-it is cheaper than the greedy top on 32768 of the points (populated and expanded).
+(--verify 0); for nn also 'checked': nkd build's default, which prunes the model's top on 8192 of
+the points (a split is kept only where it costs less, populated and expanded, than the greedy
+builder's subtree from its node), and the greedy top checked the same way.
 Writes docs/results/neural_<task><suffix>.{json,md}.
 
   python3 scripts/neural_results.py --task nn [--model models/nn_vvh_d5.nkdm] [--nkd build/bin/nkd]
@@ -98,27 +99,38 @@ def write_md(a, model, meta, depth, rows):
             x = [r[key]["final"]["cost"] / r["full"]["final"]["cost"] for r in rows]
             o.write(f"\nAgainst the greedy builder on all primitives (the baseline tree), neural {name} inference: mean "
                     f"{sum(x) / len(x):.4f}, range {min(x):.4f}-{max(x):.4f}, below 1 on {sum(v < 1 for v in x)} of {len(x)}.\n")
-        if all("neural_checked" in r for r in rows):
-            o.write("\nChecked (nkd build's default for nn): the model's top (recursive inference) against the greedy top "
-                    "on the same samples, both populated with 32768 of the points and expanded; the cheaper is kept.\n\n"
-                    "| scene | check: model top / greedy top on the subset | kept | final checked | checked / greedy top | "
-                    "model alone / greedy top | check ms |\n|---|---|---|---|---|---|---|\n")
-            c = []
+        if all("neural_checked" in r and "greedy_checked" in r for r in rows):
+            pts = rows[0]["neural_checked"]["verify"]["points"]
+            o.write(f"\nChecked (nkd build's default for nn): the model's top (recursive inference) pruned on {pts} of the "
+                    "points: bottom-up, each split is kept only where it costs less, populated and expanded, than the greedy "
+                    "builder's subtree from its node (the node then becomes a leaf of the top; the root pruned is the greedy "
+                    "builder's tree). 'on the subset' are the check's own estimates; the rest are final costs on all "
+                    "points. The last two columns prune the greedy top on the same samples the same way: what the check "
+                    "makes of a top that is not the model's.\n\n"
+                    "| scene | on the subset: model top, pruned / greedy builder | nodes pruned | final checked | "
+                    "checked / full greedy | checked / greedy top | model alone / full greedy | greedy top checked / "
+                    "full greedy | check ms |\n|---|---|---|---|---|---|---|---|---|\n")
+            c, cf, gf = [], [], []
             for r in rows:
-                k, g = r["neural_checked"], r["greedy"]
-                c.append(k["final"]["cost"] / g["final"]["cost"])
+                k, g, f, gk = r["neural_checked"], r["greedy"], r["full"], r["greedy_checked"]
                 v = k["verify"]
-                o.write(f"| {r['scene']}{' *' if r['held_out'] else ''} | {v['cost_top'] / v['cost_greedy_top']:.4f} | "
-                        f"{'greedy top' if v['replaced'] else 'model top'} | {k['final']['cost']:.5g} | {c[-1]:.4f} | "
-                        f"{r['neural_recursive']['final']['cost'] / g['final']['cost']:.4f} | {k['ms']['verify']:.0f} |\n")
+                c.append(k["final"]["cost"] / g["final"]["cost"])
+                cf.append(k["final"]["cost"] / f["final"]["cost"])
+                gf.append(gk["final"]["cost"] / f["final"]["cost"])
+                pruned = "root (greedy builder)" if v["replaced"] else str(v["pruned"])
+                o.write(f"| {r['scene']}{' *' if r['held_out'] else ''} | {v['cost_top'] / v['cost_greedy']:.4f}, "
+                        f"{v['cost_kept'] / v['cost_greedy']:.4f} | {pruned} | {k['final']['cost']:.5g} | {cf[-1]:.4f} | "
+                        f"{c[-1]:.4f} | {r['neural_recursive']['final']['cost'] / f['final']['cost']:.4f} | {gf[-1]:.4f} | "
+                        f"{k['ms']['verify']:.0f} |\n")
             cm, cw = sum(c) / len(c), max(c)
             o.write(f"\nChecked final cost / greedy top: mean {cm:.4f}, worst {cw:.4f}, below 1 on {sum(x < 1 for x in c)} "
-                    f"of {len(c)}; the model's top kept on {sum(not r['neural_checked']['verify']['replaced'] for r in rows)}. "
-                    f"Target (mean below 1, never above 1.02): {'met' if cm < 1 and cw <= 1.02 else 'NOT met'} by the "
-                    "checked builder (the model alone: see above).\n")
-            x = [r["neural_checked"]["final"]["cost"] / r["full"]["final"]["cost"] for r in rows]
-            o.write(f"\nChecked against the greedy builder on all primitives: mean {sum(x) / len(x):.4f}, range "
-                    f"{min(x):.4f}-{max(x):.4f}, below 1 on {sum(v < 1 for v in x)} of {len(x)}.\n")
+                    f"of {len(c)}. Target (mean below 1, never above 1.02): {'met' if cm < 1 and cw <= 1.02 else 'NOT met'} "
+                    "by the checked builder (the model alone: see above).\n")
+            o.write(f"\nChecked against the greedy builder on all primitives: mean {sum(cf) / len(cf):.4f}, range "
+                    f"{min(cf):.4f}-{max(cf):.4f}, below 1 on {sum(v < 1 for v in cf)} of {len(cf)}. The greedy top checked "
+                    f"the same way: mean {sum(gf) / len(gf):.4f}, range {min(gf):.4f}-{max(gf):.4f}, below 1 on "
+                    f"{sum(v < 1 for v in gf)}; the checked model top is cheaper than the checked greedy top on "
+                    f"{sum(a < b for a, b in zip(cf, gf))} of {len(cf)}.\n")
         x = [r["greedy"]["final"]["cost"] / r["full"]["final"]["cost"] for r in rows]
         o.write(f"\n(The greedy top on the same samples, same pipeline, against that baseline: mean {sum(x) / len(x):.4f}, "
                 f"range {min(x):.4f}-{max(x):.4f}.)\n")
@@ -169,6 +181,7 @@ def main():
              "full": build(a.nkd, path, a.task, "full", [])}
         if a.task == "nn":
             r["neural_checked"] = build(a.nkd, path, a.task, "neural", d + ["--model", model, "--inference", "recursive"])
+            r["greedy_checked"] = build(a.nkd, path, a.task, "greedy", d + ["--verify", str(r["neural_checked"]["verify"]["points"])])
         if f in oracle:
             r["oracle_d4"] = oracle[f]
         rows.append(r)

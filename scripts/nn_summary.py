@@ -19,8 +19,11 @@ def main():
     c = d["config"]
     n = len(sc)
     out = ["# Nearest neighbours: hybrid k-d trees against the greedy tree, FLANN and nanoflann", "",
-           f"`build/bin/nkd_bench_nn` on this 2-core VM, hybrid top: {d['hybrid_top']}, checked against the greedy "
-           f"top on {c['verify']:,} points as `nkd build` does (0: no check). Per scene {c['points']:,} area-weighted "
+           f"`build/bin/nkd_bench_nn` on this 2-core VM, hybrid top: {d['hybrid_top']}, checked on {c['verify']:,} "
+           "points as `nkd build` does (0: no check; " + ("pruned: a split of the top kept only where it costs less, "
+           "populated and expanded, than the greedy builder's subtree from its node)." if "pruned" in sc[0]["hybrid"]["check"]
+           else "this run's check was the former one: the model's top against the greedy top on the same samples, the "
+           "cheaper kept).") + f" Per scene {c['points']:,} area-weighted "
            f"surface samples and {c['batches']} batches of {c['queries']:,} surface queries; one thread; every time a "
            "median over the batches, every ratio the median of the per-batch ratios (the trees, and for 1-NN FLANN "
            "and nanoflann, timed back to back on each batch after an untimed warm-up run, the start rotating). "
@@ -29,7 +32,7 @@ def main():
            "Each query kind timed with the queries in spatial order (the batch API's default: Morton order, sorted "
            "inside the call) and as generated (input order, the paper's setting). The spatial order's coherence "
            "depends on where the split planes sit on its grid as well as on the tree's cost.", "",
-           "| scene | triangles | VVH cost | top kept | point location: spatial / input | 1-NN: spatial / input | radius r = 1e-4: spatial / input |",
+           "| scene | triangles | VVH cost | top | point location: spatial / input | 1-NN: spatial / input | radius r = 1e-4: spatial / input |",
            "|---|---|---|---|---|---|---|"]
     kinds = ("locate", "knn1", "radius")
     wins = {(k, o): 0 for k in kinds for o in ("", "_input_order")}
@@ -44,7 +47,12 @@ def main():
             wins[(k, "")] += r[k] < 1
             wins[(k, "_input_order")] += ri.get(k, 1) < 1
         chk = s["hybrid"]["check"]
-        kept = "-" if not chk["points"] else ("greedy" if chk["replaced"] else "model")
+        if not chk["points"]:
+            kept = "-"
+        elif "pruned" in chk:  # the check prunes the top (prune.h)
+            kept = "root: greedy tree" if chk["replaced"] else f"model, {chk['pruned']} pruned"
+        else:  # results of the former check against the greedy top
+            kept = "greedy" if chk["replaced"] else "model"
         cell = lambda k: f"{r[k]:.3f} / {ri[k]:.3f}" if k in ri else f"{r[k]:.3f}"
         out.append(f"| {s['scene']} | {s['triangles']:,} | {cost:.3f} | {kept} | {cell('locate')} | {cell('knn1')} | "
                    f"{cell('radius')} |")
@@ -133,6 +141,30 @@ def main():
                        f"{h['spatial_order_new_nodes']:.2f} / {g['spatial_order_new_nodes']:.2f} | "
                        f"{h['spatial_order_new_nodes'] / g['spatial_order_new_nodes']:.3f} | "
                        f"{r['locate']:.3f} / {ri.get('locate', float('nan')):.3f} |")
+        if all("work" in x["hybrid"] for x in pj.values()):
+            out += ["", "Search work on each tree's own leaves (the same bench, counted, checked against nkd's search): "
+                    "per query, nodes visited and points measured by an exact 1-NN search and by a radius search at "
+                    "the VVH's r (every node whose box is within r of the query: what the VVH cost counts, but for "
+                    "queries on the surfaces instead of uniform in the volume), hybrid / greedy, beside the VVH cost "
+                    "and the time ratios above (input order).", "",
+                    "| scene | VVH cost | 1-NN nodes | 1-NN points | 1-NN time | radius nodes | radius points | radius time |",
+                    "|---|---|---|---|---|---|---|---|"]
+            wr = {k: [] for k in ("knn1_nodes", "knn1_points", "radius_nodes", "radius_points")}
+            for s in sc:
+                x = pj.get(s["scene"])
+                if not x:
+                    continue
+                h, g = x["hybrid"]["work"], x["greedy"]["work"]
+                ri = s.get("ratio_hybrid_over_greedy_input_order", {})
+                for k in wr:
+                    wr[k].append(h[k] / g[k])
+                out.append(f"| {s['scene']} | {s['hybrid']['cost'] / s['greedy']['cost']:.3f} | "
+                           f"{wr['knn1_nodes'][-1]:.3f} | {wr['knn1_points'][-1]:.3f} | {ri.get('knn1', float('nan')):.3f} | "
+                           f"{wr['radius_nodes'][-1]:.3f} | {wr['radius_points'][-1]:.3f} | "
+                           f"{ri.get('radius', float('nan')):.3f} |")
+            out += ["", "Medians, hybrid / greedy: " + ", ".join(
+                f"{k.replace('_', ' ')} {statistics.median(v):.3f} (below 1 on {sum(y < 1 for y in v)}/{len(v)})"
+                for k, v in wr.items()) + "."]
     out += ["", "## FLANN randomized kd-trees (4 trees): recall@1 against queries/s", "",
             "| scene | " + " | ".join(f"checks {x['checks']}" for x in sc[0]["flann_randomized_4trees"][1:]) +
             " | hybrid, exact |", "|---|" + "---|" * len(sc[0]["flann_randomized_4trees"])]

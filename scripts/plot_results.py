@@ -275,7 +275,11 @@ def neural(res):
         rows = d["rows"]
         kinds = [("neural_greedy", "neural, greedy inference"), ("neural_recursive", "neural, recursive inference")]
         if all("neural_checked" in r for r in rows):
-            kinds.append(("neural_checked", "neural recursive, checked (nkd default)"))
+            pruned = all("pruned" in r["neural_checked"]["verify"] for r in rows)  # else the former check
+            kinds.append(("neural_checked", "neural recursive, checked: pruned (nkd default)" if pruned
+                          else "neural recursive, checked against the greedy top (former check)"))
+        if all("greedy_checked" in r for r in rows):
+            kinds.append(("greedy_checked", "greedy top, checked the same way"))
         kinds += [("full", "greedy builder on all primitives")]
         fig, ax = plt.subplots(1, 2, figsize=(14, 4.8), gridspec_kw={"width_ratios": [2, 1]})
         w = 0.8 / (len(kinds) + 1)
@@ -299,10 +303,14 @@ def neural(res):
         for key, label, mark in (("neural_greedy", "greedy inference", "o"), ("neural_recursive", "recursive inference", "s")):
             ax[1].scatter([r[key]["neural"]["ms_inference"] for r in rows],
                           [r[key]["final"]["cost"] / r["greedy"]["final"]["cost"] for r in rows], marker=mark, label=label)
+        if all("neural_checked" in r for r in rows):
+            ax[1].scatter([r["neural_checked"]["neural"]["ms_inference"] + r["neural_checked"]["ms"]["verify"] for r in rows],
+                          [r["neural_checked"]["final"]["cost"] / r["greedy"]["final"]["cost"] for r in rows], marker="D",
+                          label="recursive inference + check")
         ax[1].scatter([r["greedy"]["ms"]["top"] for r in rows], [1.0] * len(rows), marker="^", label="greedy top")
         ax[1].set_xscale("log")
         ax[1].axhline(1, color="black", lw=0.8)
-        ax[1].set_xlabel("top-tree build [ms] (inference, or the greedy top)")
+        ax[1].set_xlabel("top-tree build [ms] (inference and check, or the greedy top)")
         ax[1].set_ylabel("final cost / greedy-top final cost")
         ax[1].legend(fontsize=7)
         ax[1].set_title("cost against top build time")

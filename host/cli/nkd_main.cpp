@@ -53,9 +53,10 @@ const char* kUsageNotes =
     "Costs are normalised: Eq. 4 divided by the cost of the root as one leaf. Exit codes: 0 ok,\n"
     "1 runtime error, 2 bad usage. --builder neural infers the top recursively by default (the\n"
     "expanded tree's minimum; better final trees, 5-14 ms); --inference greedy descends only the\n"
-    "chosen nodes (2-3 ms). An nn neural build checks its top against the greedy top on the same\n"
-    "samples by the cost of both on 32768 of the points (populated, expanded) and keeps the cheaper\n"
-    "(--verify N: on N points, 0: off; any nn top builder takes it).\n"
+    "chosen nodes (2-3 ms). An nn neural build checks its top on 8192 of the points: a split of\n"
+    "the top is kept only where it costs less, expanded, than the greedy builder's subtree from its\n"
+    "node, else the node becomes a leaf of the top (--verify N: on N points, 0: off; any nn top\n"
+    "builder takes it).\n"
     "query: builds (or loads with --tree; it must be over the same points) a VVH tree and answers\n"
     "the queries exactly: --k K nearest neighbours (1..64; ties by distance, then index), --radius R\n"
     "(world units, closed ball d <= R) counts and indices, or --locate (population of the query's\n"
@@ -149,7 +150,8 @@ json report_json(const BuildReport& r) {
           {"ms", {{"primitives", r.ms_primitives}, {"samples", r.ms_samples}, {"top", r.ms_top},
                   {"verify", r.ms_verify}, {"populate", r.ms_populate}, {"expand", r.ms_expand},
                   {"build", r.ms_build()}}},
-          {"verify", {{"points", q.verify}, {"cost_top", r.verify_cost_top}, {"cost_greedy_top", r.verify_cost_greedy},
+          {"verify", {{"points", q.verify}, {"cost_top", r.verify_cost_top}, {"cost_kept", r.verify_cost},
+                      {"cost_greedy", r.verify_cost_greedy}, {"pruned", r.verify_pruned},
                       {"replaced", r.verify_replaced}}}};
 }
 
@@ -247,9 +249,10 @@ int cmd_build(int argc, char** argv) {
     std::printf("top cost          %.6g on samples, %.6g on all primitives (normalised)\n", r.top_cost_samples,
                 r.top_cost_all);
     if (req.verify > 0)
-      std::printf("top check         on %zu points: this top %.6g, greedy top %.6g: %s\n",
-                  std::min(req.verify, r.primitives), r.verify_cost_top, r.verify_cost_greedy,
-                  r.verify_replaced ? "greedy top kept (cheaper)" : "this top kept");
+      std::printf("top check         on %zu points, expanded: this top %.6g, pruned %.6g (%zu inner nodes to "
+                  "leaves%s), greedy builder %.6g\n",
+                  std::min(req.verify, r.primitives), r.verify_cost_top, r.verify_cost, r.verify_pruned,
+                  r.verify_replaced ? ": the root, the greedy builder's tree" : "", r.verify_cost_greedy);
   }
   std::printf("final cost        %.6g normalised (%.6g absolute)\n", r.final_cost, r.final_cost_abs);
   std::printf("final tree        %zu nodes, %zu leaves, depth %d\n", r.nodes, r.leaves, r.depth);

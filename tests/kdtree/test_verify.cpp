@@ -1,13 +1,18 @@
 // SPDX-License-Identifier: MIT
-// The top-tree check of the pipeline (BuildRequest::verify): a top worse than the greedy top on
-// the same samples is replaced by it, a better or equal one is kept, both costs are reported.
+// The top-tree check (prune.h, BuildRequest::verify): pruning a top tree on the cost it leads to.
+// The reported costs are those of the expanded trees, the kept top is the cheapest of all the
+// prunings of the given one (checked by enumerating them), ties keep the split, and the pipeline's
+// check on every point gives that minimum as the final tree.
 #include <gtest/gtest.h>
 
+#include <algorithm>
 #include <functional>
 
 #include "nkd/core/error.h"
 #include "nkd/geometry/sampling.h"
 #include "nkd/kdtree/pipeline.h"
+#include "nkd/kdtree/populate.h"
+#include "nkd/kdtree/prune.h"
 #include "test_support.h"
 
 using namespace nkd;
@@ -42,38 +47,147 @@ bool same_nodes(const KdTree& x, const KdTree& y) {
   }
   return x.prim_indices == y.prim_indices;
 }
-std::vector<Vec3> cloud() { return sample_surface_area_weighted(test::random_triangles(500, 5, 0.05f), 30000, 3); }
+std::vector<Vec3> cloud(size_t n = 30000) {
+  return sample_surface_area_weighted(test::random_triangles(500, 5, 0.05f), n, 3);
+}
+CostModel vvh(const std::vector<Vec3>& pts) { return CostModel(default_cost(Task::kNn), bounds_of(pts)); }
+// The normalised cost of `top` populated with `pts` and expanded, as the pipeline does it.
+double expanded_cost(const KdTree& top, const std::vector<Vec3>& pts, const CostModel& cm) {
+  KdTree t = expand_leaves_points(populate_points(top, pts), pts, cm, GreedyOptions{});
+  return tree_cost(t, cm, pts.size()).normalised;
+}
+// The greedy top on a subsample of `pts` (what the pipeline's greedy builder makes of 2048 samples).
+KdTree sample_top(const std::vector<Vec3>& pts, const CostModel& cm, int depth) {
+  std::vector<Vec3> s = subsample(pts, 2048, 11);
+  return top_builder(make_request(Task::kNn, "greedy"))(s, bounds_of(s), cm, depth);
+}
+// Every pruning of `top`: per inner node, a leaf or its split with any pruning of both children.
+std::vector<std::vector<char>> all_prunings(const KdTree& top, uint32_t i = 0) {
+  std::vector<char> none(top.nodes.size(), 0);
+  if (top.nodes[i].is_leaf()) return {none};
+  std::vector<char> here = none;
+  here[i] = 1;
+  std::vector<std::vector<char>> out{here};
+  for (const auto& l : all_prunings(top, i + 1))
+    for (const auto& r : all_prunings(top, top.nodes[i].right())) {
+      std::vector<char> m(top.nodes.size());
+      for (size_t k = 0; k < m.size(); ++k) m[k] = l[k] | r[k];
+      out.push_back(m);
+    }
+  return out;
+}
 }  // namespace
 
-TEST(Verify, ReplacesAWorseTopByTheGreedyTop) {
-  BuildRequest r = make_request(Task::kNn, "greedy");
-  r.depth = 4;
-  BuildReport greedy = run_build_points(cloud(), r);
-  r.verify = 8000;
-  BuildReport checked = run_build_points(cloud(), r, skewed_top);
-  EXPECT_TRUE(checked.verify_replaced);
-  EXPECT_GT(checked.verify_cost_top, checked.verify_cost_greedy);
-  EXPECT_TRUE(same_nodes(checked.tree, greedy.tree));  // the greedy top's pipeline, bit for bit
-  EXPECT_EQ(checked.final_cost, greedy.final_cost);
-  r.verify = 0;
-  BuildReport unchecked = run_build_points(cloud(), r, skewed_top);
-  EXPECT_FALSE(unchecked.verify_replaced);
-  EXPECT_GT(unchecked.final_cost, greedy.final_cost);
+TEST(Prune, CostsAreThoseOfTheExpandedTrees) {
+  std::vector<Vec3> pts = cloud(20000);
+  CostModel cm = vvh(pts);
+  KdTree top = sample_top(pts, cm, 4);
+  PrunedTop p = prune_top_points(top, pts, cm, GreedyOptions{});
+  EXPECT_NEAR(p.cost, expanded_cost(p.top, pts, cm), 1e-12 * p.cost);
+  EXPECT_NEAR(p.cost_unpruned, expanded_cost(top, pts, cm), 1e-12 * p.cost);
+  std::vector<uint32_t> ids(pts.size());
+  for (size_t i = 0; i < ids.size(); ++i) ids[i] = uint32_t(i);
+  KdTree greedy = build_greedy_points(pts, ids, bounds_of(pts), cm, GreedyOptions{});
+  EXPECT_NEAR(p.cost_greedy, tree_cost(greedy, cm, pts.size()).normalised, 1e-12 * p.cost);
+  EXPECT_LE(p.cost, p.cost_unpruned);
+  EXPECT_LE(p.cost, p.cost_greedy);
+  // The kept top is populated with the points and keeps the given top's splits from the root.
+  EXPECT_EQ(check_structure(p.top), "");
+  EXPECT_EQ(p.top.prim_indices.size(), pts.size());
+  EXPECT_LE(p.top.nodes.size(), top.nodes.size());
 }
 
-TEST(Verify, KeepsATopNoWorseThanTheGreedyTop) {
+TEST(Prune, KeepsTheCheapestOfAllPrunings) {
+  std::vector<Vec3> pts = cloud(6000);
+  CostModel cm = vvh(pts);
+  for (int variant = 0; variant < 2; ++variant) {
+    KdTree top = variant == 0 ? sample_top(pts, cm, 3) : skewed_top(pts, bounds_of(pts), cm, 3);
+    PrunedTop p = prune_top_points(top, pts, cm, GreedyOptions{});
+    std::vector<std::vector<char>> all = all_prunings(top);
+    ASSERT_EQ(all.size(), 26u);  // a complete depth-3 top: 1 + (1 + (1 + 1)^2)^2
+    std::vector<double> costs;
+    for (const auto& m : all) costs.push_back(expanded_cost(prune_at(top, m), pts, cm));
+    double best = *std::min_element(costs.begin(), costs.end());
+    EXPECT_NEAR(p.cost, best, 1e-12 * best) << variant;
+    // The kept top is one of the cheapest (several tie where a split equals the greedy one).
+    bool found = false;
+    for (size_t k = 0; k < all.size(); ++k)
+      found |= costs[k] <= best * (1 + 1e-12) && same_nodes(p.top, populate_points(prune_at(top, all[k]), pts));
+    EXPECT_TRUE(found) << variant;
+    if (variant == 1) {  // the skewed splits pay nowhere
+      EXPECT_GT(p.pruned, 0u);
+      EXPECT_LT(p.cost, p.cost_unpruned);
+    }
+  }
+}
+
+TEST(Prune, TheGreedyBuildersOwnTopIsKeptWhole) {
+  // The top four levels of the greedy builder's tree on the same points: below every node the
+  // greedy subtree starts with the same split, so each comparison is a tie and the split stays.
+  std::vector<Vec3> pts = cloud(20000);
+  CostModel cm = vvh(pts);
+  std::vector<uint32_t> ids(pts.size());
+  for (size_t i = 0; i < ids.size(); ++i) ids[i] = uint32_t(i);
+  GreedyOptions o;
+  o.max_depth = 4;
+  KdTree top = build_greedy_points(pts, ids, bounds_of(pts), cm, o);
+  PrunedTop p = prune_top_points(top, pts, cm, GreedyOptions{});
+  EXPECT_EQ(p.pruned, 0u);
+  EXPECT_EQ(p.top.nodes.size(), top.nodes.size());
+  EXPECT_NEAR(p.cost, p.cost_greedy, 1e-12 * p.cost);
+  EXPECT_NEAR(p.cost, p.cost_unpruned, 1e-12 * p.cost);
+}
+
+TEST(Prune, RefusesBadInput) {
+  std::vector<Vec3> pts = cloud(1000);
+  CostModel cm = vvh(pts);
+  EXPECT_THROW(prune_top_points(KdTree{}, pts, cm, GreedyOptions{}), InvalidArgument);
+  KdTree tri = single_leaf_tree(bounds_of(pts), PrimKind::kTriangles, 0);
+  EXPECT_THROW(prune_top_points(tri, pts, cm, GreedyOptions{}), InvalidArgument);
+  EXPECT_THROW(prune_at(tri, {}), InvalidArgument);
+}
+
+TEST(Verify, ACheckedBuildPrunesAPoorTop) {
   BuildRequest r = make_request(Task::kNn, "greedy");
   r.depth = 4;
   r.verify = 8000;
-  BuildReport checked = run_build_points(cloud(), r);  // the greedy top checked against itself
-  EXPECT_FALSE(checked.verify_replaced);
-  EXPECT_EQ(checked.verify_cost_top, checked.verify_cost_greedy);
-  EXPECT_GT(checked.verify_cost_top, 0);
+  BuildReport checked = run_build_points(cloud(), r, skewed_top);
+  EXPECT_GT(checked.verify_pruned, 0u);
+  EXPECT_LT(checked.verify_cost, checked.verify_cost_top);
+  EXPECT_LE(checked.verify_cost, checked.verify_cost_greedy);
+  r.verify = 0;
+  BuildReport unchecked = run_build_points(cloud(), r, skewed_top);
+  EXPECT_EQ(unchecked.verify_pruned, 0u);
+  EXPECT_GT(unchecked.final_cost, checked.final_cost);
+}
+
+TEST(Verify, TheCheckOnEveryPointIsTheFinalCost) {
+  BuildRequest r = make_request(Task::kNn, "greedy");
+  r.depth = 4;
   r.verify = 1u << 30;  // more than there are points: all of them
   BuildReport all = run_build_points(cloud(), r);
+  EXPECT_NEAR(all.verify_cost, all.final_cost, 1e-12 * all.final_cost);
   r.verify = 0;
   BuildReport plain = run_build_points(cloud(), r);
-  EXPECT_DOUBLE_EQ(all.verify_cost_top, plain.final_cost);  // the check on every point is the final tree
+  EXPECT_NEAR(all.verify_cost_top, plain.final_cost, 1e-12 * plain.final_cost);
+  EXPECT_LE(all.final_cost, plain.final_cost);
+  BuildReport full = run_build_points(cloud(), make_request(Task::kNn, "full"));
+  EXPECT_NEAR(all.verify_cost_greedy, full.final_cost, 1e-12 * full.final_cost);
+  EXPECT_LE(all.final_cost, full.final_cost);
+}
+
+TEST(Verify, ARootPrunedIsTheGreedyBuildersTree) {
+  // A one-split top at 1/64 of x: the greedy builder alone is cheaper, so the root is pruned and
+  // the pipeline builds the greedy builder's tree on all points, bit for bit.
+  BuildRequest r = make_request(Task::kNn, "greedy");
+  r.depth = 1;
+  r.verify = 1u << 30;
+  BuildReport checked = run_build_points(cloud(), r, skewed_top);
+  ASSERT_TRUE(checked.verify_replaced);
+  EXPECT_EQ(checked.verify_pruned, 1u);
+  BuildReport full = run_build_points(cloud(), make_request(Task::kNn, "full"));
+  EXPECT_TRUE(same_nodes(checked.tree, full.tree));
+  EXPECT_EQ(checked.final_cost, full.final_cost);
 }
 
 TEST(Verify, RtIsRefused) {

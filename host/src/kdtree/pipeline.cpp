@@ -6,6 +6,7 @@
 #include "nkd/geometry/sampling.h"
 #include "nkd/kdtree/build_oracle.h"
 #include "nkd/kdtree/populate.h"
+#include "nkd/kdtree/prune.h"
 
 namespace nkd {
 
@@ -140,21 +141,20 @@ BuildReport build_impl(const Scene* scene_ptr, std::vector<Vec3> points, double 
   rep.top_leaves = top.leaf_count();
   rep.top_depth = top.depth();
 
-  // Optional check of the top tree against the greedy top on the same samples: both populated
-  // with a subset of the primitives and expanded, the cheaper kept (its costs are reported).
+  // Optional check of the top tree on the cost it leads to (prune.h): on a subset of the
+  // primitives, every split of the top is kept only where it costs less, expanded, than handing
+  // its node to the greedy builder.
   if (req.verify > 0) {
     if (req.task != Task::kNn) throw InvalidArgument("build: verify is implemented for the nn task only");
     t.reset();
     std::vector<Vec3> subset = req.verify >= points.size() ? points : subsample(points, req.verify, req.seed ^ 0xc4ecull);
-    auto cost_on_subset = [&](const KdTree& candidate) {
-      KdTree tree = expand_leaves_points(populate_points(candidate, subset), subset, cm, expand);
-      return tree_cost(tree, cm, subset.size()).normalised;
-    };
-    KdTree greedy = top_builder(make_request(req.task, "greedy"))(samples, sbox, cm, depth);
-    rep.verify_cost_top = cost_on_subset(top);
-    rep.verify_cost_greedy = cost_on_subset(greedy);
-    rep.verify_replaced = rep.verify_cost_greedy < rep.verify_cost_top;
-    if (rep.verify_replaced) top = std::move(greedy);
+    PrunedTop pruned = prune_top_points(top, subset, cm, expand);
+    rep.verify_cost_top = pruned.cost_unpruned;
+    rep.verify_cost = pruned.cost;
+    rep.verify_cost_greedy = pruned.cost_greedy;
+    rep.verify_pruned = pruned.pruned;
+    rep.verify_replaced = pruned.top.nodes.size() == 1 && !top.nodes[0].is_leaf();
+    top = std::move(pruned.top);
     rep.ms_verify = t.ms();
   }
 

@@ -37,8 +37,8 @@ struct BuildRequest {
   bool complete = false;           ///< force complete top trees
   bool exact_expansion = true;     ///< expand with exact (true) or binned greedy (false)
   bool expand = true;              ///< false: stop after populating the top tree (studies)
-  /// > 0 (nn only): check the top tree against the greedy top on the same samples by the cost of
-  /// both, populated with this many of the primitives and expanded; keep the cheaper one.
+  /// > 0 (nn only): check the top tree on this many of the primitives and prune it where its
+  /// splits cost more, expanded, than the greedy builder's subtree from the same node (prune.h).
   size_t verify = 0;
   CostParams cost;                 ///< set from the task by make_request
 };
@@ -53,9 +53,11 @@ struct BuildReport {
   size_t references = 0;
   size_t top_nodes = 0, top_leaves = 0, nodes = 0, leaves = 0;
   int top_depth = 0, depth = 0;
-  /// With request.verify: the normalised cost of the built top and of the greedy top, each
-  /// populated with the verification subset and expanded, and whether the greedy one replaced it.
-  double verify_cost_top = 0, verify_cost_greedy = 0;
+  /// With request.verify, normalised costs on the verification subset, expanded: of the top as
+  /// built, of the pruned top that is kept, of the greedy builder alone (the root pruned); the
+  /// number of inner nodes pruned into leaves, and whether that was the root (the greedy tree).
+  double verify_cost_top = 0, verify_cost = 0, verify_cost_greedy = 0;
+  size_t verify_pruned = 0;
   bool verify_replaced = false;
   /// The final cost split where the top ends (cost.h; absolute, divide by ci N to normalise),
   /// for hybrid builds that expand.

@@ -21,11 +21,11 @@ struct NeuralChoice {
 /// note that small populations do not pay (§6.1), not measured below the shared scenes' sizes.
 NeuralChoice choose_neural(Task task, size_t primitives, int model_depth, int depth_override);
 
-/// The neural nn builder checks its top tree against the greedy top on the same samples by the
-/// cost of both on this many of the points (populated and expanded; BuildRequest::verify) and
-/// keeps the cheaper: the model's top tree is used only where it pays. 32768 points predict the
-/// final-cost order of the two tops on the shared scenes and cost about 5-10 % of a 1M-point build
-/// (docs/results/neural_nn.md, the "checked" columns). 0 (--verify 0) turns the check off.
-constexpr size_t kVerifyPointsNn = 32768;
+/// The neural nn builder checks its top tree on this many of the points (BuildRequest::verify,
+/// prune.h): each split is kept only where it costs less, populated and expanded, than the greedy
+/// builder's subtree from its node. 8192 points choose as well as 16384-65536 on the shared
+/// scenes (final cost over the greedy builder's, mean 0.955 against 0.954-0.957) and cost about
+/// 30 ms of a 1M-point build (docs/results/check_study.md). 0 (--verify 0) turns the check off.
+constexpr size_t kVerifyPointsNn = 8192;
 
 }  // namespace nkd

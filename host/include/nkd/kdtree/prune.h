@@ -1,0 +1,34 @@
+// SPDX-License-Identifier: MIT
+// Pruning a top tree on the cost it leads to: the top's objective (Eq. 4 with every leaf at ci n)
+// does not rank top trees as their expanded trees do (docs/results/neural_nn.md), so each split
+// of a top tree is judged by what follows it: the cost of the top's split there with its best
+// children below, against the greedy builder's subtree from that node on (the node as a top leaf,
+// expanded). Bottom-up, the cheaper is kept at every node; pruning the root gives the greedy
+// builder's tree. Judged on a subset of the primitives, as BuildRequest::verify is.
+#pragma once
+#include <vector>
+
+#include "nkd/kdtree/build_greedy.h"
+#include "nkd/kdtree/cost.h"
+
+namespace nkd {
+
+struct PrunedTop {
+  KdTree top;               ///< the kept splits, leaves populated with the points
+  double cost = 0;          ///< normalised Eq. 4 of `top` expanded on the points (the minimum found)
+  double cost_unpruned = 0; ///< the same for the given top tree, unpruned
+  double cost_greedy = 0;   ///< the same for the root pruned: the greedy builder on the points
+  size_t pruned = 0;        ///< inner nodes of the given top that became leaves (outermost only)
+};
+
+/// `top` with every node marked in `leaf` (one flag per node) made a leaf, the nodes below it
+/// dropped; pre-order kept, leaves empty (populate_points fills them).
+KdTree prune_at(const KdTree& top, const std::vector<char>& leaf);
+
+/// Prunes `top` (any tree of the point layout; its leaves are ignored) against greedy expansion
+/// on `points`, expanded with `expand` as expand_leaves_points does: expanding the returned top
+/// on the same points gives a tree of exactly `cost` (up to rounding). Ties keep the split.
+PrunedTop prune_top_points(const KdTree& top, const std::vector<Vec3>& points, const CostModel& cm,
+                           const GreedyOptions& expand);
+
+}  // namespace nkd

@@ -1,0 +1,110 @@
+// SPDX-License-Identifier: MIT
+#include "nkd/kdtree/prune.h"
+
+#include <algorithm>
+#include <functional>
+
+#include "nkd/core/error.h"
+#include "nkd/core/parallel.h"
+#include "nkd/kdtree/populate.h"
+
+namespace nkd {
+KdTree prune_at(const KdTree& top, const std::vector<char>& leaf) {
+  if (leaf.size() != top.nodes.size()) throw InvalidArgument("prune: one flag per node is needed");
+  KdTree t;
+  t.bounds = top.bounds;
+  t.kind = top.kind;
+  std::function<void(uint32_t)> emit = [&](uint32_t i) {
+    const KdNode& nd = top.nodes[i];
+    if (nd.is_leaf() || leaf[i]) {
+      t.nodes.emplace_back();
+      return;
+    }
+    size_t at = t.nodes.size();
+    t.nodes.push_back(nd);
+    emit(i + 1);
+    t.nodes[at].a = uint32_t(t.nodes.size());
+    emit(nd.right());
+  };
+  emit(0);
+  return t;
+}
+
+PrunedTop prune_top_points(const KdTree& top, const std::vector<Vec3>& points, const CostModel& cm,
+                           const GreedyOptions& expand) {
+  if (top.nodes.empty()) throw InvalidArgument("prune: empty top tree");
+  if (top.kind != PrimKind::kPoints) throw InvalidArgument("prune: a top tree over points is needed");
+  const KdTree pop = populate_points(top, points);
+  const size_t n = pop.nodes.size();
+  const auto boxes = pop.node_bounds();
+  const auto depths = pop.node_depths();
+  // A node's points: the leaves below it are contiguous in pre-order, and so are their ranges.
+  std::vector<uint32_t> first(n), count(n);
+  for (size_t k = n; k-- > 0;) {
+    const KdNode& nd = pop.nodes[k];
+    if (nd.is_leaf()) {
+      first[k] = nd.first();
+      count[k] = nd.count();
+    } else {
+      first[k] = first[k + 1];
+      count[k] = count[k + 1] + count[nd.right()];
+    }
+  }
+  // C(node) of the greedy subtree from every node, in the node's own units (Eq. 4 relative to its
+  // measure), built as expand_leaves_points builds a leaf: the node's ids ascending (populate's
+  // order), its box, max depth reduced by its depth. The biggest first, for the threads' balance.
+  std::vector<size_t> order(n);
+  for (size_t i = 0; i < n; ++i) order[i] = i;
+  std::stable_sort(order.begin(), order.end(), [&](size_t a, size_t b) { return count[a] > count[b]; });
+  std::vector<double> greedy(n, 0.0);
+  parallel_for_dynamic(n, 1, [&](size_t b, size_t e) {
+    for (size_t k = b; k < e; ++k) {
+      size_t i = order[k];
+      std::vector<uint32_t> ids(pop.prim_indices.begin() + first[i], pop.prim_indices.begin() + first[i] + count[i]);
+      std::sort(ids.begin(), ids.end());
+      GreedyOptions o = expand;
+      o.max_depth = std::max(0, expand.max_depth - depths[i]);
+      KdTree sub = build_greedy_points(points, ids, boxes[i], cm, o);
+      greedy[i] = node_costs(sub, cm)[0];
+    }
+  });
+  // Bottom-up: best[i] = min(greedy from i, ct + wl best[l] + wr best[r]), and the same without
+  // pruning for the report.
+  std::vector<double> best(n), kept(n);
+  std::vector<char> prune(n, 0);
+  const double ct = cm.params.cost_traversal;
+  for (size_t k = n; k-- > 0;) {
+    const KdNode& nd = pop.nodes[k];
+    if (nd.is_leaf()) {
+      best[k] = kept[k] = greedy[k];
+      continue;
+    }
+    const double m = cm.measure(boxes[k]);
+    const double wl = measure_ratio(cm.measure(boxes[k + 1]), m), wr = measure_ratio(cm.measure(boxes[nd.right()]), m);
+    const double split = ct + wl * best[k + 1] + wr * best[nd.right()];
+    kept[k] = ct + wl * kept[k + 1] + wr * kept[nd.right()];
+    prune[k] = greedy[k] < split;
+    best[k] = prune[k] ? greedy[k] : split;
+  }
+  PrunedTop out;
+  out.top = populate_points(prune_at(top, prune), points);
+  std::function<void(uint32_t)> count_pruned = [&](uint32_t i) {  // the outermost pruned nodes
+    const KdNode& nd = pop.nodes[i];
+    if (nd.is_leaf()) return;
+    if (prune[i]) {
+      ++out.pruned;
+      return;
+    }
+    count_pruned(i + 1);
+    count_pruned(nd.right());
+  };
+  count_pruned(0);
+  const double root_leaf = cm.leaf_cost(double(points.size()));
+  auto normalised = [&](double c) { return root_leaf > 0 ? c / root_leaf : 0.0; };
+  out.cost = normalised(best[0]);
+  out.cost_unpruned = normalised(kept[0]);
+  out.cost_greedy = normalised(greedy[0]);
+  return out;
+}
+
+}  // namespace nkd
