@@ -143,6 +143,7 @@ json report_json(const BuildReport& r) {
           {"primitives", r.primitives},
           {"references", r.references},
           {"top", {{"cost_samples", r.top_cost_samples}, {"cost_all", r.top_cost_all}, {"nodes", r.top_nodes},
+                   {"kept_nodes", r.kept_top_nodes},
                    {"leaves", r.top_leaves}, {"depth", r.top_depth}}},
           {"final", {{"cost", r.final_cost}, {"cost_abs", r.final_cost_abs}, {"nodes", r.nodes}, {"leaves", r.leaves},
                      {"depth", r.depth}}},
@@ -246,13 +247,14 @@ int cmd_build(int argc, char** argv) {
   if (builder != "full") {
     std::printf("top tree          depth %d, %zu nodes, %zu leaves, M = %zu\n", r.top_depth, r.top_nodes, r.top_leaves,
                 req.samples);
-    std::printf("top cost          %.6g on samples, %.6g on all primitives (normalised)\n", r.top_cost_samples,
-                r.top_cost_all);
     if (req.verify > 0)
       std::printf("top check         on %zu points, expanded: this top %.6g, pruned %.6g (%zu inner nodes to "
-                  "leaves%s), greedy builder %.6g\n",
+                  "leaves%s, %zu nodes kept), greedy builder %.6g\n",
                   std::min(req.verify, r.primitives), r.verify_cost_top, r.verify_cost, r.verify_pruned,
-                  r.verify_replaced ? ": the root, the greedy builder's tree" : "", r.verify_cost_greedy);
+                  r.verify_replaced ? ": the root, the greedy builder's tree" : "", r.kept_top_nodes,
+                  r.verify_cost_greedy);
+    std::printf("top cost          %.6g on samples, %.6g on all primitives%s (normalised)\n", r.top_cost_samples,
+                r.top_cost_all, r.verify_pruned > 0 ? " (the kept top)" : "");
   }
   std::printf("final cost        %.6g normalised (%.6g absolute)\n", r.final_cost, r.final_cost_abs);
   std::printf("final tree        %zu nodes, %zu leaves, depth %d\n", r.nodes, r.leaves, r.depth);

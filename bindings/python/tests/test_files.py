@@ -54,10 +54,13 @@ def test_build_checks_the_top_and_refuses_bad_verify_flags(workdir):
     scene = os.path.join(os.path.dirname(__file__), "..", "..", "..", "data", "koala_scan.glb")
     base = [NKD, "build", scene, "--task", "nn", "--builder", "greedy", "--points", "20000"]
     r = subprocess.run(base + ["--verify", "4000", "--json"], check=True, capture_output=True, text=True)
-    v = json.loads(r.stdout)["verify"]
+    report = json.loads(r.stdout)
+    v, top = report["verify"], report["top"]
     # The greedy top pruned on 4000 of the points: no dearer than it or the greedy builder alone.
     assert v["points"] == 4000 and 0 < v["cost_kept"] <= min(v["cost_top"], v["cost_greedy"])
     assert v["pruned"] >= 0 and v["replaced"] == (v["cost_kept"] == v["cost_greedy"] and v["pruned"] == 1)
+    # Each pruned subtree of k >= 1 inner nodes leaves 2k nodes out of the kept top.
+    assert top["kept_nodes"] <= top["nodes"] - 2 * v["pruned"] and top["kept_nodes"] % 2 == 1
     for bad in (["--verify", "-1"], ["--verify", "x"], ["--verify", "10", "--task", "rt"]):
         r = subprocess.run(base + bad, capture_output=True, text=True)
         assert r.returncode == 2 and "verify" in r.stderr, bad

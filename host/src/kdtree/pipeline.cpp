@@ -163,6 +163,7 @@ BuildReport build_impl(const Scene* scene_ptr, std::vector<Vec3> points, double 
   KdTree populated = req.task == Task::kNn ? populate_points(top, points) : populate_triangles(top, scene.mesh);
   rep.ms_populate = t.ms();
   rep.top_cost_all = tree_cost(populated, cm, rep.primitives).normalised;
+  rep.kept_top_nodes = populated.nodes.size();
   t.reset();
   KdTree tree = !req.expand ? populated
                 : req.task == Task::kNn ? expand_leaves_points(populated, points, cm, expand)

@@ -47,11 +47,12 @@ struct BuildReport {
   BuildRequest request;
   size_t primitives = 0;
   double top_cost_samples = 0;     ///< normalised cost of the top tree on the M samples
-  double top_cost_all = 0;         ///< normalised cost of the top tree populated with all primitives
+  double top_cost_all = 0;         ///< normalised cost of the top tree kept (after the check) populated with all primitives
   double final_cost = 0;           ///< normalised cost of the expanded tree
   double final_cost_abs = 0;
   size_t references = 0;
-  size_t top_nodes = 0, top_leaves = 0, nodes = 0, leaves = 0;
+  size_t top_nodes = 0, top_leaves = 0, nodes = 0, leaves = 0;  ///< top_*: the top tree as built, before the check
+  size_t kept_top_nodes = 0;       ///< nodes of the top tree kept (fewer where the check pruned it)
   int top_depth = 0, depth = 0;
   /// With request.verify, normalised costs on the verification subset, expanded: of the top as
   /// built, of the pruned top that is kept, of the greedy builder alone (the root pruned); the
