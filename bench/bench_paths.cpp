@@ -64,64 +64,51 @@ json path_stats(const KdTree& t, const std::vector<Vec3>& qs, const std::vector<
           {"spatial_order_new_nodes", (depth + n - shared) / n}};
 }
 
-// Nodes visited and points measured by searches on the tree's own leaves (no bucket collapse).
+// Nodes visited and points in the leaves reached by searches on the tree's own leaves (no bucket
+// collapse): depth first, nearer child first, the far child entered where reach(its squared box
+// distance) holds; `off` is the query's offset from the node box per axis, `rd` its squared sum.
 struct Work {
   const KdTree& t;
-  const std::vector<Vec3>& pts;
   double visits = 0, tests = 0;
 
-  // Exact 1-NN; `off` holds the query's offset from the node box per axis, `rd` its squared sum.
-  void nn(uint32_t i, const Vec3& q, Vec3 off, float rd, float& best) {
-    ++visits;
-    const KdNode& n = t.nodes[i];
-    if (n.is_leaf()) {
-      for (uint32_t k = n.first(); k < n.first() + n.count(); ++k) {
-        ++tests;
-        Vec3 d = pts[t.prim_indices[k]] - q;
-        best = std::min(best, d.x * d.x + d.y * d.y + d.z * d.z);
-      }
-      return;
-    }
-    int a = int(n.axis);
-    float diff = q[a] - n.split;
-    uint32_t near = diff < 0 ? i + 1 : n.right(), far = diff < 0 ? n.right() : i + 1;
-    nn(near, q, off, rd, best);
-    float rd_far = rd - off[a] * off[a] + diff * diff;
-    if (rd_far < best) {
-      off[a] = diff;
-      nn(far, q, off, rd_far, best);
-    }
-  }
-  // Radius: every node whose box is within r (squared: r2) of the query.
-  void radius(uint32_t i, const Vec3& q, Vec3 off, float rd, float r2) {
+  template <class Reach, class Leaf>
+  void visit(uint32_t i, const Vec3& q, Vec3 off, float rd, const Reach& reach, const Leaf& leaf) {
     ++visits;
     const KdNode& n = t.nodes[i];
     if (n.is_leaf()) {
       tests += n.count();
+      leaf(n);
       return;
     }
     int a = int(n.axis);
     float diff = q[a] - n.split;
     uint32_t near = diff < 0 ? i + 1 : n.right(), far = diff < 0 ? n.right() : i + 1;
-    radius(near, q, off, rd, r2);
+    visit(near, q, off, rd, reach, leaf);
     float rd_far = rd - off[a] * off[a] + diff * diff;
-    if (rd_far <= r2) {
+    if (reach(rd_far)) {
       off[a] = diff;
-      radius(far, q, off, rd_far, r2);
+      visit(far, q, off, rd_far, reach, leaf);
     }
   }
 };
 
-// The counting searches are checked against nkd's own (PointIndex): the same 1-NN distance, and
-// at least the points it counts within r measured.
+// Exact 1-NN (every point of a reached leaf measured) and radius search at r (every node whose
+// box is within r), checked against nkd's own (PointIndex): the same 1-NN distance, and at least
+// the points it counts within r reached.
 json search_work(const KdTree& t, const std::vector<Vec3>& pts, const std::vector<Vec3>& qs, float r) {
-  Work nn{t, pts}, rad{t, pts};
+  Work nn{t}, rad{t};
   PointIndex index(t, pts);
+  const float r2 = r * r;
   for (const Vec3& q : qs) {
     float best = std::numeric_limits<float>::infinity();
-    nn.nn(0, q, Vec3(0.0f), 0.0f, best);
+    nn.visit(0, q, Vec3(0.0f), 0.0f, [&](float d) { return d < best; }, [&](const KdNode& n) {
+      for (uint32_t k = n.first(); k < n.first() + n.count(); ++k) {
+        Vec3 d = pts[t.prim_indices[k]] - q;
+        best = std::min(best, d.x * d.x + d.y * d.y + d.z * d.z);
+      }
+    });
     double before = rad.tests;
-    rad.radius(0, q, Vec3(0.0f), 0.0f, r * r);
+    rad.visit(0, q, Vec3(0.0f), 0.0f, [&](float d) { return d <= r2; }, [](const KdNode&) {});
     Neighbor want;
     index.knn(q, 1, &want);
     if (best != want.dist2 || rad.tests - before < double(index.radius_count(q, r)))
