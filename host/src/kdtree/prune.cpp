@@ -9,6 +9,7 @@
 #include "nkd/kdtree/populate.h"
 
 namespace nkd {
+
 KdTree prune_at(const KdTree& top, const std::vector<char>& leaf) {
   if (leaf.size() != top.nodes.size()) throw InvalidArgument("prune: one flag per node is needed");
   KdTree t;
