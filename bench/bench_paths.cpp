@@ -23,6 +23,7 @@
 
 #include "args.h"
 #include "bench_common.h"
+#include "nkd/core/rng.h"
 #include "nkd/geometry/sampling.h"
 #include "nkd/io/gltf.h"
 #include "nkd/kdtree/pipeline.h"
@@ -155,10 +156,25 @@ int main(int argc, char** argv) {
       std::vector<Vec3> qs = sample_surface_area_weighted(scene.mesh, n_queries, 1000);  // nkd_bench_nn's batch 0
       std::vector<uint32_t> order = spatial_order(qs, full.tree.bounds);
       std::vector<Vec3> pts = sample_surface_area_weighted(scene.mesh, n_points, req.seed);  // the trees' points
-      const float r = float(CostModel(req.cost, full.tree.bounds).radius_world);
+      const float r = float(CostModel(req.cost, full.tree.bounds).radius_world);  // the VVH's r, world units
       json hj = path_stats(hyb.tree, qs, order), gj = path_stats(full.tree, qs, order);
       hj["work"] = search_work(hyb.tree, pts, qs, r);
       gj["work"] = search_work(full.tree, pts, qs, r);
+      // The VVH's own model of a search (vvh_query_work), normalised like the cost: over queries
+      // uniform in the root box expanded by r (its mean is the VVH cost) and over the surface queries.
+      const CostModel cm(req.cost, full.tree.bounds);
+      std::vector<Vec3> uniform(qs.size());
+      Rng rng(4242);
+      const Vec3 lo = full.tree.bounds.lo - Vec3(r), ext = full.tree.bounds.hi - full.tree.bounds.lo + Vec3(2 * r);
+      for (Vec3& u : uniform) u = lo + Vec3(float(rng.uniform()), float(rng.uniform()), float(rng.uniform())) * ext;
+      for (auto [tree, j] : {std::pair<const KdTree*, json*>{&hyb.tree, &hj}, {&full.tree, &gj}}) {
+        double su = 0, ss = 0;
+        for (const Vec3& u : uniform) su += vvh_query_work(*tree, cm, u);
+        for (const Vec3& q : qs) ss += vvh_query_work(*tree, cm, q);
+        const double norm = cm.leaf_cost(double(pts.size())) * double(qs.size());
+        (*j)["work"]["vvh_uniform"] = su / norm;
+        (*j)["work"]["vvh_surface"] = ss / norm;
+      }
       json js{{"scene", e.file}, {"hybrid", hj}, {"greedy", gj}, {"radius", r},
               {"hybrid_top_replaced_by_check", hyb.verify_replaced}, {"hybrid_top_pruned", hyb.verify_pruned}};
       out["scenes"].push_back(js);

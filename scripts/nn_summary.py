@@ -147,9 +147,15 @@ def main():
                     "the VVH's r (every node whose box is within r of the query: what the VVH cost counts, but for "
                     "queries on the surfaces instead of uniform in the volume), hybrid / greedy, beside the VVH cost "
                     "and the time ratios above (input order).", "",
-                    "| scene | VVH cost | 1-NN nodes | 1-NN points | 1-NN time | radius nodes | radius points | radius time |",
-                    "|---|---|---|---|---|---|---|---|"]
-            wr = {k: [] for k in ("knn1_nodes", "knn1_points", "radius_nodes", "radius_points")}
+                    "The two 'VVH work' columns are the VVH's own model of a search (`vvh_query_work`: ct per inner node "
+                    "and ci per point of each leaf whose box expanded by r holds the query) averaged over 100K queries "
+                    "uniform in the root box expanded by r (its mean is the VVH cost: the column checks that) and over "
+                    "the surface queries: what the cost the trees minimise predicts for the queries that are timed.", "",
+                    "| scene | VVH cost | VVH work, uniform queries | VVH work, surface queries | 1-NN nodes | 1-NN points | "
+                    "1-NN time | radius nodes | radius points | radius time |",
+                    "|---|---|---|---|---|---|---|---|---|---|"]
+            wr = {k: [] for k in ("vvh_uniform", "vvh_surface", "knn1_nodes", "knn1_points", "radius_nodes",
+                                  "radius_points")}
             for s in sc:
                 x = pj.get(s["scene"])
                 if not x:
@@ -159,7 +165,7 @@ def main():
                 for k in wr:
                     wr[k].append(h[k] / g[k])
                 out.append(f"| {s['scene']} | {s['hybrid']['cost'] / s['greedy']['cost']:.3f} | "
-                           f"{wr['knn1_nodes'][-1]:.3f} | {wr['knn1_points'][-1]:.3f} | {ri.get('knn1', float('nan')):.3f} | "
+                           f"{wr['vvh_uniform'][-1]:.3f} | {wr['vvh_surface'][-1]:.3f} | {wr['knn1_nodes'][-1]:.3f} | {wr['knn1_points'][-1]:.3f} | {ri.get('knn1', float('nan')):.3f} | "
                            f"{wr['radius_nodes'][-1]:.3f} | {wr['radius_points'][-1]:.3f} | "
                            f"{ri.get('radius', float('nan')):.3f} |")
             out += ["", "Medians, hybrid / greedy: " + ", ".join(

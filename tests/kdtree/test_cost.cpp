@@ -1,7 +1,10 @@
 // SPDX-License-Identifier: MIT
-// Eq. 4 with SAH (Eq. 5) and VVH (Eq. 6) on hand-built trees, against values worked out by hand.
+// Eq. 4 with SAH (Eq. 5) and VVH (Eq. 6) on hand-built trees, against values worked out by hand;
+// the VVH against the sampled work of uniform queries.
 #include <gtest/gtest.h>
 
+#include "nkd/core/rng.h"
+#include "nkd/kdtree/build_greedy.h"
 #include "nkd/kdtree/cost.h"
 #include "nkd/kdtree/populate.h"
 
@@ -102,4 +105,29 @@ TEST(TreeCost, DegenerateParentGivesUnitWeights) {
   KdTree t = one_split(0.5f, 1, 1);
   t.bounds = {Vec3(0.5f), Vec3(0.5f)};
   EXPECT_NEAR(tree_cost(t, CostModel(params(CostKind::kSah), t.bounds), 2).cost, 1.2 + 2, 1e-9);
+}
+
+TEST(TreeCost, VvhIsTheMeanWorkOfUniformQueries) {
+  // Eq. 4 with VVH weights is the expected work of a query uniform in the root box expanded by r
+  // (ct per inner node, ci per point of each leaf whose expanded box holds it): sampled here on a
+  // greedy tree, with an r large enough that the expanded boxes overlap a lot.
+  std::vector<Vec3> pts;
+  Rng rng(5);
+  for (int i = 0; i < 4000; ++i)
+    pts.push_back(Vec3(float(rng.uniform()), float(rng.uniform() * rng.uniform()), float(0.3 * rng.uniform())));
+  for (double radius : {1e-4, 0.02}) {
+    CostModel cm(params(CostKind::kVvh, radius), bounds_of(pts));
+    KdTree t = build_greedy_points(pts, cm.params, GreedyOptions{});
+    const double want = tree_cost(t, cm, pts.size()).cost;
+    const Vec3 lo = t.bounds.lo - Vec3(float(cm.radius_world)), ext = t.bounds.hi - t.bounds.lo + Vec3(float(2 * cm.radius_world));
+    double sum = 0;
+    const int n = 200000;
+    for (int k = 0; k < n; ++k) {
+      Vec3 q = lo + Vec3(float(rng.uniform()), float(rng.uniform()), float(rng.uniform())) * ext;
+      sum += vvh_query_work(t, cm, q);
+    }
+    EXPECT_NEAR(sum / n, want, 0.005 * want) << radius;
+  }
+  CostModel cm(params(CostKind::kVvh, 0.0), bounds_of(pts));
+  EXPECT_EQ(vvh_query_work(KdTree{}, cm, Vec3(0)), 0.0);
 }

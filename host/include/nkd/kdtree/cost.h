@@ -84,6 +84,12 @@ TreeCost tree_cost_with_mesh(const KdTree& tree, const CostModel& cm, const Mesh
 /// C(node) of Eq. 4 for every node of `tree` from its own leaf counts (C[0] = tree_cost's cost).
 std::vector<double> node_costs(const KdTree& tree, const CostModel& cm);
 
+/// Work of one query at q under the VVH's model of a search (Eq. 6, kind kVvh): ct for every inner
+/// node and ci per primitive for every leaf whose box, expanded by r on every side, contains q.
+/// The VVH cost C(root) is its mean over q uniform in the root box expanded by r (tested by
+/// sampling), so its mean over other queries says what the cost predicts for them (nkd_bench_paths).
+double vvh_query_work(const KdTree& tree, const CostModel& cm, const Vec3& q);
+
 /// Eq. 4 of an expanded tree split where its top tree ends, every term weighted by the product of
 /// the measure ratios on its path from the root: the top's inner nodes (ct each) and, per top leaf,
 /// the cost of the subtree that replaced it, beside what the top tree's own cost counts for that
