@@ -3,6 +3,7 @@
 // the VVH against the sampled work of uniform queries.
 #include <gtest/gtest.h>
 
+#include "nkd/core/error.h"
 #include "nkd/core/rng.h"
 #include "nkd/kdtree/build_greedy.h"
 #include "nkd/kdtree/cost.h"
@@ -130,4 +131,5 @@ TEST(TreeCost, VvhIsTheMeanWorkOfUniformQueries) {
   }
   CostModel cm(params(CostKind::kVvh, 0.0), bounds_of(pts));
   EXPECT_EQ(vvh_query_work(KdTree{}, cm, Vec3(0)), 0.0);
+  EXPECT_THROW(vvh_query_work(KdTree{}, CostModel(params(CostKind::kSah), bounds_of(pts)), Vec3(0)), InvalidArgument);
 }

@@ -81,6 +81,7 @@ TreeCost tree_cost_with_mesh(const KdTree& tree, const CostModel& cm, const Mesh
 }
 
 double vvh_query_work(const KdTree& tree, const CostModel& cm, const Vec3& q) {
+  if (cm.params.kind != CostKind::kVvh) throw InvalidArgument("vvh_query_work: a VVH cost model is needed");
   if (tree.nodes.empty()) return 0.0;
   const float r = float(cm.radius_world);
   double work = 0;
