@@ -131,6 +131,12 @@ def write_md(a, model, meta, depth, rows):
                     f"the same way: mean {sum(gf) / len(gf):.4f}, range {min(gf):.4f}-{max(gf):.4f}, below 1 on "
                     f"{sum(v < 1 for v in gf)}; the checked model top is cheaper than the checked greedy top on "
                     f"{sum(a < b for a, b in zip(cf, gf))} of {len(cf)}.\n")
+            if all("neural_greedy_checked" in r for r in rows):
+                x = [r["neural_greedy_checked"]["final"]["cost"] / r["full"]["final"]["cost"] for r in rows]
+                ms = sorted(r["neural_greedy_checked"]["neural"]["ms_inference"] for r in rows)
+                o.write(f"\nThe same check after greedy inference (the fast descent, {ms[0]:.1f}-{ms[-1]:.1f} ms): against the "
+                        f"greedy builder on all primitives mean {sum(x) / len(x):.4f}, range {min(x):.4f}-{max(x):.4f}, below 1 "
+                        f"on {sum(v < 1 for v in x)} of {len(x)}; recursive inference's extra time buys the difference.\n")
         x = [r["greedy"]["final"]["cost"] / r["full"]["final"]["cost"] for r in rows]
         o.write(f"\n(The greedy top on the same samples, same pipeline, against that baseline: mean {sum(x) / len(x):.4f}, "
                 f"range {min(x):.4f}-{max(x):.4f}.)\n")
@@ -182,6 +188,7 @@ def main():
         if a.task == "nn":
             r["neural_checked"] = build(a.nkd, path, a.task, "neural", d + ["--model", model, "--inference", "recursive"])
             r["greedy_checked"] = build(a.nkd, path, a.task, "greedy", d + ["--verify", str(r["neural_checked"]["verify"]["points"])])
+            r["neural_greedy_checked"] = build(a.nkd, path, a.task, "neural", d + ["--model", model, "--inference", "greedy"])
         if f in oracle:
             r["oracle_d4"] = oracle[f]
         rows.append(r)
