@@ -156,13 +156,13 @@ int main(int argc, char** argv) {
       std::vector<Vec3> qs = sample_surface_area_weighted(scene.mesh, n_queries, 1000);  // nkd_bench_nn's batch 0
       std::vector<uint32_t> order = spatial_order(qs, full.tree.bounds);
       std::vector<Vec3> pts = sample_surface_area_weighted(scene.mesh, n_points, req.seed);  // the trees' points
-      const float r = float(CostModel(req.cost, full.tree.bounds).radius_world);  // the VVH's r, world units
+      const CostModel cm(req.cost, full.tree.bounds);
+      const float r = float(cm.radius_world);  // the VVH's r, world units
       json hj = path_stats(hyb.tree, qs, order), gj = path_stats(full.tree, qs, order);
       hj["work"] = search_work(hyb.tree, pts, qs, r);
       gj["work"] = search_work(full.tree, pts, qs, r);
       // The VVH's own model of a search (vvh_query_work), normalised like the cost: over queries
       // uniform in the root box expanded by r (its mean is the VVH cost) and over the surface queries.
-      const CostModel cm(req.cost, full.tree.bounds);
       std::vector<Vec3> uniform(qs.size());
       Rng rng(4242);
       const Vec3 lo = full.tree.bounds.lo - Vec3(r), ext = full.tree.bounds.hi - full.tree.bounds.lo + Vec3(2 * r);

@@ -80,30 +80,23 @@ TreeCost tree_cost_with_mesh(const KdTree& tree, const CostModel& cm, const Mesh
   return tree_cost(t, cm, mesh.triangle_count());
 }
 
+namespace {
+// vvh_query_work below node i. The root's expanded box is taken as given (the caller's queries
+// lie in it); a child's is its parent's cut at split + r (left) and split - r (right).
+double query_work_below(const KdTree& t, const CostModel& cm, float r, const Vec3& q, uint32_t i) {
+  const KdNode& n = t.nodes[i];
+  if (n.is_leaf()) return cm.params.cost_intersect * n.count();
+  const float x = q[int(n.axis)];
+  double w = cm.params.cost_traversal;
+  if (x < n.split + r) w += query_work_below(t, cm, r, q, i + 1);
+  if (x >= n.split - r) w += query_work_below(t, cm, r, q, n.right());
+  return w;
+}
+}  // namespace
+
 double vvh_query_work(const KdTree& tree, const CostModel& cm, const Vec3& q) {
   if (cm.params.kind != CostKind::kVvh) throw InvalidArgument("vvh_query_work: a VVH cost model is needed");
-  if (tree.nodes.empty()) return 0.0;
-  const float r = float(cm.radius_world);
-  double work = 0;
-  uint32_t stack[128];
-  int top = 0;
-  stack[top++] = 0;
-  // The root's expanded box is taken as given (the caller's queries lie in it); a child's is its
-  // parent's cut at split + r (left) and split - r (right) on the split axis.
-  while (top > 0) {
-    const KdNode& n = tree.nodes[stack[--top]];
-    if (n.is_leaf()) {
-      work += cm.params.cost_intersect * n.count();
-      continue;
-    }
-    work += cm.params.cost_traversal;
-    const uint32_t i = uint32_t(&n - tree.nodes.data());
-    const float x = q[int(n.axis)];
-    if (top + 2 > 128) throw InvalidArgument("vvh_query_work: tree deeper than 127 levels");
-    if (x >= n.split - r) stack[top++] = n.right();
-    if (x < n.split + r) stack[top++] = i + 1;
-  }
-  return work;
+  return tree.nodes.empty() ? 0.0 : query_work_below(tree, cm, float(cm.radius_world), q, 0);
 }
 
 TopCostSplit split_at_top(const KdTree& tree, const KdTree& top, const CostModel& cm,
