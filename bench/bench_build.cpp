@@ -10,6 +10,7 @@
 #include <memory>
 #include <string>
 
+#include "nkd/cl/context.h"
 #include "nkd/core/error.h"
 #include "nkd/core/parallel.h"
 #include "nkd/geometry/sampling.h"
@@ -17,6 +18,7 @@
 #include "nkd/io/scenes.h"
 #include "nkd/kdtree/build_greedy.h"
 #include "nkd/kdtree/build_oracle.h"
+#include "nkd/neural/model.h"
 
 namespace {
 using namespace nkd;
@@ -118,6 +120,33 @@ void BM_Oracle(benchmark::State& st) {
 BENCHMARK(BM_Oracle)->Args({2, 0})->Args({3, 0})->Args({4, 0})->Args({2, 1})->Args({3, 1})->Args({4, 1})
     ->Unit(benchmark::kMillisecond)->UseRealTime()->Iterations(1);
 
+// Neural inference of a top tree from M = 2048 samples with a shipped model (issue 3: "a few
+// milliseconds"): range(0) = 0 nn_vvh_d5, 1 rt_sah_d4; range(1) = 0 recursive, 1 greedy.
+void BM_NeuralInference(benchmark::State& st) {
+  static std::vector<Vec3> samples = subsample(points_1m(), 2048, 7);
+  const char* name = st.range(0) ? "models/rt_sah_d4.nkdm" : "models/nn_vvh_d5.nkdm";
+  static std::map<std::string, std::unique_ptr<NeuralCl>> nets;
+  auto& net = nets[name];
+  NeuralModel m = load_model(std::string(NKD_SOURCE_DIR) + "/" + name);
+  if (!net) net = std::make_unique<NeuralCl>(cl::Context::shared(), m.config);
+  net->set_params(m.params);
+  Inference mode = st.range(1) ? Inference::kGreedy : Inference::kRecursive;
+  Bounds box = bounds_of(samples);
+  KdTree t;
+  double forward = 0;
+  for (auto _ : st) {
+    t = infer_top_tree(*net, samples, box, mode, m.config.depth);
+    benchmark::DoNotOptimize(t.nodes.data());
+    forward += net->ms_forward;
+  }
+  st.counters["nodes"] = double(t.nodes.size());
+  // Recursive: the forward pass over the expanded tree (the rest reads it back and extracts the tree).
+  if (mode == Inference::kRecursive) st.counters["forward_ms"] = forward / double(st.iterations());
+  st.SetLabel(std::string(name) + (st.range(1) ? " greedy" : " recursive"));
+}
+BENCHMARK(BM_NeuralInference)->Args({0, 0})->Args({0, 1})->Args({1, 0})->Args({1, 1})
+    ->Unit(benchmark::kMillisecond)->UseRealTime()->MinTime(1.0);
+
 }  // namespace
 
 int main(int argc, char** argv) {
@@ -127,5 +156,6 @@ int main(int argc, char** argv) {
   benchmark::AddCustomContext("triangle_scene", "cessna_c172p.glb (NKD_BENCH_TRI_SCENE)");
   benchmark::RunSpecifiedBenchmarks();
   benchmark::Shutdown();
+  if (std::getenv("NKD_CL_PROFILE")) nkd::cl::Context::shared().print_profile();
   return 0;
 }

@@ -39,9 +39,10 @@ __kernel void encoder_summary_compact(const uint N, const uint M, const uint S, 
   }
   const real lo = tight[bn * 6u + a], ext = tight[bn * 6u + 3u + a] - lo;
   __global const uint* ids = list + (size_t)b * S + first[bn];
+  __global const real* pa = points + (size_t)b * M * 3u + a;  // coordinate a of point 0
   for (uint j = 0; j < c; ++j) {
-    real t = safe_div(points[((size_t)b * M + ids[j]) * 3u + a] - lo, ext);
-    int k = clamp((int)floor(t * (real)H), 0, (int)H - 1);
+    real t = safe_div(pa[(size_t)ids[j] * 3u] - lo, ext);
+    int k = clamp((int)(t * (real)H), 0, (int)H - 1);  // truncation: the same bin as floor after the clamp
     out[k] += (real)1;
   }
   for (uint h = 0; h < H; ++h) out[h] /= (real)c;

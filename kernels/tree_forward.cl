@@ -63,6 +63,7 @@ inline uint child_boxes(const uint N, const uint i, __global const real* box, __
 
 // The two children of node bn on axis a take one block of the parent's size at
 // 3 first + a count (left part first, stable order); a point on the plane goes right.
+// Counting the left part first lets one pass write both parts.
 __kernel void propagate_forward(const uint N, const uint M, const uint S, __global const real* points,
                                 __global const uint* list, __global const uint* first,
                                 __global const uint* count, __global const real* box, __global const real* split,
@@ -73,17 +74,23 @@ __kernel void propagate_forward(const uint N, const uint M, const uint S, __glob
   const uint cl = child_boxes(N, i, box, split, child_box), cr = cl + 1u;
   const uint c = count[bn];
   __global const uint* ids = list + (size_t)b * S + first[bn];
+  __global const real* pa = points + (size_t)b * M * 3u + a;  // coordinate a of point 0
+  uint left = 0;
+  for (uint j = 0; j < c; ++j) left += pa[(size_t)ids[j] * 3u] < s ? 1u : 0u;
   const uint base = 3u * first[bn] + a * c;
   __global uint* out = child_list + (size_t)b * 3u * S;
-  uint w = base;
-  for (uint j = 0; j < c; ++j)
-    if (points[((size_t)b * M + ids[j]) * 3u + a] < s) out[w++] = ids[j];
+  uint wl = base, wr = base + left;
+  for (uint j = 0; j < c; ++j) {
+    const uint id = ids[j];
+    if (pa[(size_t)id * 3u] < s)
+      out[wl++] = id;
+    else
+      out[wr++] = id;
+  }
   child_first[cl] = base;
-  child_count[cl] = w - base;
-  child_first[cr] = w;
-  for (uint j = 0; j < c; ++j)
-    if (!(points[((size_t)b * M + ids[j]) * 3u + a] < s)) out[w++] = ids[j];
-  child_count[cr] = w - child_first[cr];
+  child_count[cl] = left;
+  child_first[cr] = base + left;
+  child_count[cr] = c - left;
 }
 
 // propagate_forward for the last level of an inference: child boxes, counts and firsts as
@@ -98,8 +105,9 @@ __kernel void propagate_count_forward(const uint N, const uint M, const uint S, 
   const uint cl = child_boxes(N, i, box, split, child_box), cr = cl + 1u;
   const uint c = count[bn];
   __global const uint* ids = list + (size_t)b * S + first[bn];
+  __global const real* pa = points + (size_t)b * M * 3u + a;
   uint left = 0;
-  for (uint j = 0; j < c; ++j) left += points[((size_t)b * M + ids[j]) * 3u + a] < s ? 1u : 0u;
+  for (uint j = 0; j < c; ++j) left += pa[(size_t)ids[j] * 3u] < s ? 1u : 0u;
   const uint base = 3u * first[bn] + a * c;
   child_first[cl] = base;
   child_count[cl] = left;

@@ -132,8 +132,10 @@ KdTree infer_top_tree(NeuralCl& net, const std::vector<Vec3>& samples, const Bou
     return t;
   }
   net.forward_inference(cloud, root);
+  // The recursive choice reads the inner levels only; the greedy one the children's boxes too.
+  const bool recursive = mode == Inference::kRecursive && depth == cfg.depth;
   std::vector<LevelArrays> lv;
-  for (int k = 0; k <= depth; ++k) lv.push_back(net.level(k, false));
+  for (int k = 0; k <= depth; ++k) lv.push_back(recursive && k == depth ? LevelArrays() : net.level(k, false));
   const double ct = cfg.cost.cost_traversal, ci = cfg.cost.cost_intersect;
   CostParams cp = cfg.cost;
 
@@ -141,7 +143,7 @@ KdTree infer_top_tree(NeuralCl& net, const std::vector<Vec3>& samples, const Bou
     const LevelArrays& L = lv[size_t(k)];
     int axis = -1;
     if (k < depth && L.count[n] > 0) {
-      if (mode == Inference::kRecursive && depth == cfg.depth) {
+      if (recursive) {
         // Recursive: the option of the minimum (first of equals), as the forward chose it.
         size_t best = 0;
         for (size_t o = 1; o < 4; ++o)
