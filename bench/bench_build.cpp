@@ -1,6 +1,9 @@
 // SPDX-License-Identifier: MIT
-// Build-time benchmarks of the core builders (issue 2, item 9). Run:
+// Build-time benchmarks of the core builders (issue 2, item 9) and of neural inference with the
+// shipped models (issue 3). Run:
 //   build/bin/nkd_bench_build --benchmark_out=bench_build.json --benchmark_out_format=json
+//   build/bin/nkd_bench_build --benchmark_filter=NeuralInference --benchmark_repetitions=5
+// NKD_CL_PROFILE=1 prints the kernels' summed wall times at the end.
 // Scenes come from $NKD_SCENES or ../shared/scenes; NKD_BENCH_POINT_SCENE / NKD_BENCH_TRI_SCENE
 // pick the files (default: the Stanford bunny for 1M surface samples, the Cessna for triangles).
 #include <benchmark/benchmark.h>
@@ -13,6 +16,7 @@
 #include "nkd/cl/context.h"
 #include "nkd/core/error.h"
 #include "nkd/core/parallel.h"
+#include "nkd/core/timer.h"
 #include "nkd/geometry/sampling.h"
 #include "nkd/io/gltf.h"
 #include "nkd/io/scenes.h"
@@ -126,12 +130,21 @@ void BM_NeuralInference(benchmark::State& st) {
   static std::vector<Vec3> samples = subsample(points_1m(), 2048, 7);
   const char* name = st.range(0) ? "models/rt_sah_d4.nkdm" : "models/nn_vvh_d5.nkdm";
   static std::map<std::string, std::unique_ptr<NeuralCl>> nets;
+  static std::map<std::string, double> first_call;
   auto& net = nets[name];
   NeuralModel m = load_model(std::string(NKD_SOURCE_DIR) + "/" + name);
-  if (!net) net = std::make_unique<NeuralCl>(cl::Context::shared(), m.config);
+  if (!net) net = std::make_unique<NeuralCl>(cl::Context::shared(), m.config);  // builds the programs
   net->set_params(m.params);
   Inference mode = st.range(1) ? Inference::kGreedy : Inference::kRecursive;
   Bounds box = bounds_of(samples);
+  // The first call of a mode in the process also creates its kernels and has the runtime set up
+  // each launch shape (nkd build makes one call per process).
+  const std::string key = std::string(name) + (st.range(1) ? " greedy" : " recursive");
+  if (!first_call.count(key)) {
+    Timer t0;
+    infer_top_tree(*net, samples, box, mode, m.config.depth);
+    first_call[key] = t0.ms();
+  }
   KdTree t;
   double forward = 0;
   for (auto _ : st) {
@@ -140,6 +153,7 @@ void BM_NeuralInference(benchmark::State& st) {
     forward += net->ms_forward;
   }
   st.counters["nodes"] = double(t.nodes.size());
+  st.counters["first_call_ms"] = first_call[key];
   // Recursive: the forward pass over the expanded tree (the rest reads it back and extracts the tree).
   if (mode == Inference::kRecursive) st.counters["forward_ms"] = forward / double(st.iterations());
   st.SetLabel(std::string(name) + (st.range(1) ? " greedy" : " recursive"));

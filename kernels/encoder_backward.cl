@@ -1,51 +1,39 @@
 // SPDX-License-Identifier: MIT
 // encoder_*_backward: gradients of encoder_forward.cl's layers.
-//   dense_backward_input:  grad_x = (grad_y * act') W^T           [R, I]   (overwritten, =)
-//   dense_backward_params: grad_w += x^T (grad_y * act'), grad_b += sum_r (grad_y * act')
+//   dense_backward_input:  grad_x = grad_y W^T                    [R, I]   (overwritten, =)
+//   dense_backward_params: grad_w += x^T grad_y, grad_b += sum_r grad_y
 //                          (accumulated, +=, so levels and batches can be summed; zeroed by the host)
+//   (grad_y is the layer's output gradient, already masked by relu_backward for a ReLU layer)
 //   mean_pool_backward:    grad_x[p] = grad_y[row(p)] / count     [P, C]   (overwritten)
-//   relu_backward:         grad_y * act' once per layer, so the tiled kernels below (and
-//                          dense_forward_tiled for grad_x = grad_y W^T) need no mask
+//   relu_backward:         grad_y * act' once per layer, so no dense kernel (nor
+//                          dense_forward_tiled for grad_x = grad_y W^T) needs the mask
 //   transpose:             W [I, O] -> W^T [O, I]
 // One work-item per output element, loops in a fixed order: bit-reproducible, no atomics.
 #include "nkd_common.clh"
 
-__kernel void dense_backward_input(const uint I, const uint O, const uint relu, __global const real* y,
-                                   __global const real* grad_y, __global const real* w, __global real* grad_x) {
+__kernel void dense_backward_input(const uint I, const uint O, __global const real* grad_y, __global const real* w,
+                                   __global real* grad_x) {
   const size_t gid = get_global_id(0);
   const uint i = (uint)(gid % I);
   const size_t r = gid / I;
   real s = (real)0;
-  for (uint o = 0; o < O; ++o) {
-    real g = grad_y[r * O + o];
-    if (relu && y[r * O + o] <= (real)0) g = (real)0;  // ReLU'(0) = 0, as the reference
-    s += g * w[(size_t)i * O + o];
-  }
+  for (uint o = 0; o < O; ++o) s += grad_y[r * O + o] * w[(size_t)i * O + o];
   grad_x[gid] = s;
 }
 
 // One work-item per parameter: (i, o) for i < I, then the O biases.
-__kernel void dense_backward_params(const uint R, const uint I, const uint O, const uint relu,
-                                    __global const real* x, __global const real* y, __global const real* grad_y,
-                                    __global real* grad_w, __global real* grad_b) {
+__kernel void dense_backward_params(const uint R, const uint I, const uint O, __global const real* x,
+                                    __global const real* grad_y, __global real* grad_w, __global real* grad_b) {
   const uint gid = get_global_id(0);
   if (gid < I * O) {
     const uint i = gid / O, o = gid % O;
     real s = (real)0;
-    for (uint r = 0; r < R; ++r) {
-      real g = grad_y[(size_t)r * O + o];
-      if (relu && y[(size_t)r * O + o] <= (real)0) g = (real)0;
-      s += x[(size_t)r * I + i] * g;
-    }
+    for (uint r = 0; r < R; ++r) s += x[(size_t)r * I + i] * grad_y[(size_t)r * O + o];
     grad_w[gid] += s;
   } else {
     const uint o = gid - I * O;
     real s = (real)0;
-    for (uint r = 0; r < R; ++r) {
-      real g = grad_y[(size_t)r * O + o];
-      if (relu && y[(size_t)r * O + o] <= (real)0) g = (real)0;
-      s += g;
-    }
+    for (uint r = 0; r < R; ++r) s += grad_y[(size_t)r * O + o];
     grad_b[o] += s;
   }
 }
@@ -66,9 +54,9 @@ __kernel void mean_pool_backward(const uint N, const uint S, const uint C, __glo
 // of `block` rows per parameter (one work-item per (block, parameter), parameters fastest) into
 // `partial` [blocks, I*O + O] (overwritten); stage 2 adds the blocks in order (+= into the
 // gradients). Fixed summation order: bit-reproducible, no atomics.
-__kernel void dense_backward_params_partial(const uint R, const uint I, const uint O, const uint relu,
-                                            const uint block, __global const real* x, __global const real* y,
-                                            __global const real* grad_y, __global real* partial) {
+__kernel void dense_backward_params_partial(const uint R, const uint I, const uint O, const uint block,
+                                            __global const real* x, __global const real* grad_y,
+                                            __global real* partial) {
   const size_t gid = get_global_id(0);
   const uint P = I * O + O;
   const uint p = (uint)(gid % P);
@@ -77,18 +65,10 @@ __kernel void dense_backward_params_partial(const uint R, const uint I, const ui
   real s = (real)0;
   if (p < I * O) {
     const uint i = p / O, o = p % O;
-    for (size_t r = r0; r < r1; ++r) {
-      real g = grad_y[r * O + o];
-      if (relu && y[r * O + o] <= (real)0) g = (real)0;
-      s += x[r * I + i] * g;
-    }
+    for (size_t r = r0; r < r1; ++r) s += x[r * I + i] * grad_y[r * O + o];
   } else {
     const uint o = p - I * O;
-    for (size_t r = r0; r < r1; ++r) {
-      real g = grad_y[r * O + o];
-      if (relu && y[r * O + o] <= (real)0) g = (real)0;
-      s += g;
-    }
+    for (size_t r = r0; r < r1; ++r) s += grad_y[r * O + o];
   }
   partial[gid] = s;
 }

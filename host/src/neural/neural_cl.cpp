@@ -547,7 +547,7 @@ void NeuralCl::backward(const std::vector<double>& grad_root, double bound_scale
     }
     if (rows <= 4 * block) {
       cl_kernel kp = ctx_.kernel("encoder_backward.cl", "dense_backward_params", m.opts);
-      args(kp, u32(rows), u32(I), u32(O), u32(0), x, y, *g, gw, gbias);
+      args(kp, u32(rows), u32(I), u32(O), x, *g, gw, gbias);
       ctx_.run(kp, P);
     } else {
       const size_t blocks = (rows + block - 1) / block;
@@ -558,7 +558,7 @@ void NeuralCl::backward(const std::vector<double>& grad_root, double bound_scale
         ctx_.run(k1, blocks * ((I + 3) / 4 * (O / 16) + O / 16));
       } else {
         cl_kernel k1 = ctx_.kernel("encoder_backward.cl", "dense_backward_params_partial", m.opts);
-        args(k1, u32(rows), u32(I), u32(O), u32(0), u32(block), x, y, *g, partial);
+        args(k1, u32(rows), u32(I), u32(O), u32(block), x, *g, partial);
         ctx_.run(k1, blocks * P);
       }
       cl_kernel k2 = ctx_.kernel("encoder_backward.cl", "dense_backward_params_reduce", m.opts);
@@ -579,7 +579,7 @@ void NeuralCl::backward(const std::vector<double>& grad_root, double bound_scale
         ctx_.run(kd, (rows + 3) / 4 * (I / 16));
       } else {
         cl_kernel ki = ctx_.kernel("encoder_backward.cl", "dense_backward_input", m.opts);
-        args(ki, u32(I), u32(O), u32(0), y, *g, w, *grad_x);
+        args(ki, u32(I), u32(O), *g, w, *grad_x);
         ctx_.run(ki, rows * I);
       }
     }
