@@ -57,15 +57,26 @@ __kernel void point_marginal_backward(const uint N, const uint M, const uint S, 
   __global real* out = marginal + (size_t)b * S + first[bn];
   __global const real* cm = child_marginal + (size_t)b * 3u * S;
   const real g = grad_count[bn];
-  for (uint j = 0; j < c; ++j) out[j] = g;
+  // The next entry of each child per axis; the sum in the order g, then axes 0, 1, 2.
+  uint kl[3], kr[3];
+  real s[3];
   for (uint a = 0; a < 3u; ++a) {
     const uint cl = b * 6u * N + child_index(n, a, 0u);
-    uint at[2] = {child_first[cl], child_first[cl + 1u]};
-    const real s = split[bn * 3u + a];
-    for (uint j = 0; j < c; ++j) {
-      const uint side = points[((size_t)b * M + ids[j]) * 3u + a] < s ? 0u : 1u;
-      out[j] += cm[at[side]++];
+    kl[a] = child_first[cl];
+    kr[a] = child_first[cl + 1u];
+    s[a] = split[bn * 3u + a];
+  }
+  __global const real* pb = points + (size_t)b * M * 3u;
+  for (uint j = 0; j < c; ++j) {
+    __global const real* p = pb + (size_t)ids[j] * 3u;
+    real v = g;
+    for (uint a = 0; a < 3u; ++a) {
+      const uint left = p[a] < s[a] ? 1u : 0u;
+      v += cm[left ? kl[a] : kr[a]];
+      kl[a] += left;
+      kr[a] += 1u - left;
     }
+    out[j] = v;
   }
 }
 
@@ -139,13 +150,20 @@ __kernel void split_backward(const uint N, const uint M, const uint S, const int
       __global const uint* cids = child_list + (size_t)b * 3u * S;
       __global const real* cm = child_marginal + (size_t)b * 3u * S;
       const uint fl = child_first[cl], nl_all = child_count[cl], fr = child_first[cr], nr_all = child_count[cr];
+      __global const real* pa = points + (size_t)b * M * 3u + a;  // coordinate a of point 0
+      // One pass per child: the extreme coordinate and the marginals of the points at it, summed
+      // in list order (restarted at each new extreme: the same sum as a second pass would give).
       real xl = -INFINITY, xr = INFINITY, ml = (real)0, mr = (real)0, nl = (real)0, nr = (real)0;
-      for (uint j = 0; j < nl_all; ++j) xl = fmax(xl, points[((size_t)b * M + cids[fl + j]) * 3u + a]);
-      for (uint j = 0; j < nr_all; ++j) xr = fmin(xr, points[((size_t)b * M + cids[fr + j]) * 3u + a]);
-      for (uint j = 0; j < nl_all; ++j)
-        if (points[((size_t)b * M + cids[fl + j]) * 3u + a] == xl) ml += cm[fl + j], nl += (real)1;
-      for (uint j = 0; j < nr_all; ++j)
-        if (points[((size_t)b * M + cids[fr + j]) * 3u + a] == xr) mr += cm[fr + j], nr += (real)1;
+      for (uint j = 0; j < nl_all; ++j) {
+        const real p = pa[(size_t)cids[fl + j] * 3u];
+        if (p > xl) xl = p, ml = (real)0, nl = (real)0;
+        if (p == xl) ml += cm[fl + j], nl += (real)1;
+      }
+      for (uint j = 0; j < nr_all; ++j) {
+        const real p = pa[(size_t)cids[fr + j] * 3u];
+        if (p < xr) xr = p, mr = (real)0, nr = (real)0;
+        if (p == xr) mr += cm[fr + j], nr += (real)1;
+      }
       const real rho = (real)0.5 * (nr / (xr - s + count_eps) + nl / (s - xl + count_eps));
       gb += (ml / nl - mr / nr) * rho;
     } else if (count_gradient) {
