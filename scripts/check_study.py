@@ -2,11 +2,11 @@
 # SPDX-License-Identifier: MIT
 """How many points the nn build's check needs (BuildRequest::verify, prune.h): per shared scene,
 the final VVH cost of the neural hybrid (models/nn_vvh_d5.nkdm, recursive inference, 1M points)
-with its top pruned on 8192, 16384, 32768 and 65536 of the points, and unchecked (--verify 0),
+with its top pruned on 2048 to 65536 of the points, and unchecked (--verify 0),
 against the greedy builder on all points; with the check's time and the nodes it pruned.
 Writes docs/results/check_study.{json,md}.
 
-  python3 scripts/check_study.py [--sizes 8192,16384,32768,65536] [--model models/nn_vvh_d5.nkdm]
+  python3 scripts/check_study.py [--sizes 2048,4096,8192,16384,32768,65536] [--model models/nn_vvh_d5.nkdm]
 """
 import argparse, json, os, statistics
 
@@ -18,7 +18,7 @@ def main():
     ap.add_argument("--nkd", default="build/bin/nkd")
     ap.add_argument("--model", default="models/nn_vvh_d5.nkdm")
     ap.add_argument("--scenes", default=os.environ.get("NKD_SCENES", "../shared/scenes"))
-    ap.add_argument("--sizes", default="8192,16384,32768,65536")
+    ap.add_argument("--sizes", default="2048,4096,8192,16384,32768,65536")
     ap.add_argument("--out", default="docs/results")
     a = ap.parse_args()
     sizes = [int(x) for x in a.sizes.split(",")]
