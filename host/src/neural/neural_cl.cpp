@@ -449,22 +449,29 @@ std::vector<std::vector<GreedyNode>> NeuralCl::infer_greedy(const Cloud& cloud, 
   std::vector<std::vector<GreedyNode>> out;
   for (int k = 0; k < depth; ++k) {
     const size_t N = count.size();
+    // The level is padded with empty nodes to 2^k, so every cloud launches the kernels over the
+    // same sizes (PoCL compiles each new launch size once, about 0.5 s); an empty node's outputs
+    // are empty children, and nothing reads them.
+    const size_t Np = size_t(1) << k;
+    box.resize(Np * 6, 0.0);
+    count.resize(Np, 0);
+    first.resize(Np, uint32_t(list.size()));
     Impl::Level& L = m.gin[size_t(k)];
     Impl::Level& C = m.gout[size_t(k)];
-    L.N = N;
-    C.N = 6 * N;
+    L.N = Np;
+    C.N = 6 * Np;
     // Asynchronous transfers, one wait per level: PoCL's per-command latency dominates here.
-    std::vector<char> box_dev = m.pack(box), split_dev(N * 3 * m.rs), cbox_dev(6 * N * 6 * m.rs);
+    std::vector<char> box_dev = m.pack(box), split_dev(Np * 3 * m.rs), cbox_dev(6 * Np * 6 * m.rs);
     ctx_.write(L.box, box_dev.data(), box_dev.size(), 0, true);
-    ctx_.write(L.count, count.data(), N * 4, 0, true);
-    ctx_.write(L.first, first.data(), N * 4, 0, true);
-    ctx_.write(L.list, list.data(), M * 4, 0, true);
+    ctx_.write(L.count, count.data(), Np * 4, 0, true);
+    ctx_.write(L.first, first.data(), Np * 4, 0, true);
+    ctx_.write(L.list, list.data(), list.size() * 4, 0, true);  // fewer than M once leaves are chosen
     level_forward(k, false, true);
-    std::vector<uint32_t> ccount(6 * N), cfirst(6 * N), clist(3 * M);
+    std::vector<uint32_t> ccount(6 * Np), cfirst(6 * Np), clist(3 * M);
     ctx_.read(L.split, split_dev.data(), split_dev.size(), 0, true);
     ctx_.read(C.box, cbox_dev.data(), cbox_dev.size(), 0, true);
-    ctx_.read(C.count, ccount.data(), 6 * N * 4, 0, true);
-    ctx_.read(C.first, cfirst.data(), 6 * N * 4, 0, true);
+    ctx_.read(C.count, ccount.data(), 6 * Np * 4, 0, true);
+    ctx_.read(C.first, cfirst.data(), 6 * Np * 4, 0, true);
     ctx_.read(C.list, clist.data(), 3 * M * 4, 0, true);
     ctx_.finish();
     std::vector<double> split = m.unpack(split_dev), cbox = m.unpack(cbox_dev);
