@@ -146,7 +146,7 @@ std::vector<Found> all_devices() {
       NKD_CL_CHECK(clGetDeviceInfo(ds[d], CL_DEVICE_MAX_WORK_GROUP_SIZE, sizeof(size_t), &f.info.max_work_group, nullptr));
       cl_device_type type = 0;
       NKD_CL_CHECK(clGetDeviceInfo(ds[d], CL_DEVICE_TYPE, sizeof type, &type, nullptr));
-      f.cpu = (type & CL_DEVICE_TYPE_CPU) != 0;
+      f.cpu = f.info.cpu = (type & CL_DEVICE_TYPE_CPU) != 0;
       out.push_back(f);
     }
   }
@@ -319,15 +319,16 @@ void Context::copy(const Buffer& src, const Buffer& dst, size_t bytes) {
   NKD_CL_CHECK(clEnqueueCopyBuffer(queue_, src.get(), dst.get(), 0, 0, bytes, 0, nullptr, nullptr));
 }
 
-void Context::run(cl_kernel k, size_t global) {
+void Context::run(cl_kernel k, size_t global, size_t local) {
   if (global == 0) return;
+  const size_t* lp = local ? &local : nullptr;
   if (!profiling_) {
-    NKD_CL_CHECK(clEnqueueNDRangeKernel(queue_, k, 1, nullptr, &global, nullptr, 0, nullptr, nullptr));
+    NKD_CL_CHECK(clEnqueueNDRangeKernel(queue_, k, 1, nullptr, &global, lp, 0, nullptr, nullptr));
     return;
   }
   NKD_CL_CHECK(clFinish(queue_));
   auto t0 = std::chrono::steady_clock::now();
-  NKD_CL_CHECK(clEnqueueNDRangeKernel(queue_, k, 1, nullptr, &global, nullptr, 0, nullptr, nullptr));
+  NKD_CL_CHECK(clEnqueueNDRangeKernel(queue_, k, 1, nullptr, &global, lp, 0, nullptr, nullptr));
   NKD_CL_CHECK(clFinish(queue_));
   char name[256] = {0};
   clGetKernelInfo(k, CL_KERNEL_FUNCTION_NAME, sizeof name - 1, name, nullptr);

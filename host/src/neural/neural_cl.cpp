@@ -234,6 +234,8 @@ void NeuralCl::zero_grads() {
     for (auto& x : lvl) ctx_.fill_zero(x);
 }
 
+void NeuralCl::launch(cl_kernel k, size_t global) { ctx_.run(k, global, local_); }
+
 // One inner level of the forward pass on m.lv[k] -> m.lv[k + 1] (whose arrays must exist): tight
 // bounds, the encoder (unless `fixed`: lambda_in holds the splits), splits, propagation.
 void NeuralCl::level_forward(int k, bool fixed, bool greedy, bool lists) {
@@ -247,7 +249,7 @@ void NeuralCl::level_forward(int k, bool fixed, bool greedy, bool lists) {
     // Tight bounds, then the encoder on every (node, axis) row.
     cl_kernel kt = ctx_.kernel("tree_forward.cl", "node_tight_bounds", m.opts);
     args(kt, u32(L.N), u32(M), u32(L.S), m.points, L.list, L.first, L.count, L.tight);
-    ctx_.run(kt, BN);
+    launch(kt, BN);
     if (!fixed) {
       const Buffer* x = nullptr;
       size_t li = 0;
@@ -261,11 +263,11 @@ void NeuralCl::level_forward(int k, bool fixed, bool greedy, bool lists) {
           cl_kernel kd = ctx_.kernel("encoder_forward.cl", "dense_forward_tiled", m.opts);
           args(kd, u32(n), u32(El.in), u32(El.out), u32(El.relu), u32(1), in, m.w[size_t(k)][li_], m.b[size_t(k)][li_],
                outs.back());
-          ctx_.run(kd, (n + 3) / 4 * size_t(El.out / 16));
+          launch(kd, (n + 3) / 4 * size_t(El.out / 16));
         } else {
           cl_kernel kd = ctx_.kernel("encoder_forward.cl", "dense_forward", m.opts);
           args(kd, u32(El.in), u32(El.out), u32(El.relu), in, m.w[size_t(k)][li_], m.b[size_t(k)][li_], outs.back());
-          ctx_.run(kd, n * size_t(El.out));
+          launch(kd, n * size_t(El.out));
         }
         return outs.back();
       };
@@ -274,14 +276,14 @@ void NeuralCl::level_forward(int k, bool fixed, bool greedy, bool lists) {
         L.point_rows = m.reals(ctx_, P);
         cl_kernel kp = ctx_.kernel("encoder_forward.cl", "encoder_point_input", m.opts);
         args(kp, u32(L.N), u32(M), u32(L.S), m.points, L.list, L.first, L.count, L.tight, L.point_rows);
-        ctx_.run(kp, rows);
+        launch(kp, rows);
         x = &L.point_rows;
         for (; li < m.layers.size() && m.layers[li].per_point; ++li) x = &dense(li, *x, P, L.point_act);
         size_t Cw = size_t(cfg_.encoder.summary_width());
         L.pooled = m.reals(ctx_, rows * Cw);
         cl_kernel kpool = ctx_.kernel("encoder_forward.cl", "mean_pool_forward", m.opts);
         args(kpool, u32(L.N), u32(L.S), u32(Cw), L.first, L.count, *x, L.pooled);
-        ctx_.run(kpool, rows * Cw);
+        launch(kpool, rows * Cw);
         x = &L.pooled;
       } else {
         const size_t H = size_t(cfg_.encoder.hist_bins), W = size_t(cfg_.encoder.summary_width());
@@ -289,27 +291,27 @@ void NeuralCl::level_forward(int k, bool fixed, bool greedy, bool lists) {
         cl_kernel ks = ctx_.kernel("encoder_forward.cl", "encoder_summary_compact", m.opts);
         args(ks, u32(L.N), u32(M), u32(L.S), u32(H), u32(W), m.points, L.list, L.first, L.count, L.box, L.tight,
              L.features);
-        ctx_.run(ks, rows);
+        launch(ks, rows);
         x = &L.features;
       }
       for (; li < m.layers.size(); ++li) x = &dense(li, *x, rows, L.act);
       cl_kernel ko = ctx_.kernel("encoder_forward.cl", "encoder_output_forward", m.opts);
       args(ko, *x, L.lambda_local);
-      ctx_.run(ko, rows);
+      launch(ko, rows);
     }
     // Splits, then the children: boxes, counts and lists.
     cl_kernel ksp = ctx_.kernel("tree_forward.cl", "split_forward", m.opts);
     args(ksp, u32(fixed ? 1 : 0), L.box, L.tight, L.count, L.lambda_local, L.lambda_in, L.split, L.lambda, L.clamped);
-    ctx_.run(ksp, rows);
+    launch(ksp, rows);
     if (lists) {
       cl_kernel kpr = ctx_.kernel("tree_forward.cl", "propagate_forward", m.opts);
       args(kpr, u32(L.N), u32(M), u32(L.S), m.points, L.list, L.first, L.count, L.box, L.split, C.box, C.first, C.count,
            C.list);
-      ctx_.run(kpr, rows);
+      launch(kpr, rows);
     } else {
       cl_kernel kpr = ctx_.kernel("tree_forward.cl", "propagate_count_forward", m.opts);
       args(kpr, u32(L.N), u32(M), u32(L.S), m.points, L.list, L.first, L.count, L.box, L.split, C.box, C.first, C.count);
-      ctx_.run(kpr, rows);
+      launch(kpr, rows);
     }
 }
 
@@ -328,6 +330,7 @@ LossParts NeuralCl::forward_impl(const std::vector<Cloud>& clouds, const std::ve
   Impl& m = *impl_;
   const int d = cfg_.depth;
   if (clouds.empty() || clouds.size() != roots.size()) throw InvalidArgument("neural: need one root box per cloud");
+  local_ = !training && ctx_.info().cpu ? 1 : 0;
   m.B = clouds.size();
   m.M = clouds[0].size();
   if (m.M == 0) throw InvalidArgument("neural: empty cloud");
@@ -379,7 +382,7 @@ LossParts NeuralCl::forward_impl(const std::vector<Cloud>& clouds, const std::ve
     if (!fixed_lambda && training) {
       cl_kernel kb = ctx_.kernel("loss.cl", "bound_penalty_forward", m.opts);
       args(kb, R(cfg_.bound_weight * (std::pow(2.0, d - k) - 1)), R(cfg_.huber_delta), L.count, L.lambda_local, L.penalty);
-      ctx_.run(kb, rows);
+      launch(kb, rows);
     }
   }
   // Cost bottom-up.
@@ -387,7 +390,7 @@ LossParts NeuralCl::forward_impl(const std::vector<Cloud>& clouds, const std::ve
     Impl::Level& Ld = m.lv[size_t(d)];
     cl_kernel kl = ctx_.kernel("tree_forward.cl", "leaf_cost_forward", m.opts);
     args(kl, R(ci), Ld.count, Ld.cost);
-    ctx_.run(kl, B * Ld.N);
+    launch(kl, B * Ld.N);
   }
   for (int k = d - 1; k >= 0; --k) {
     Impl::Level& L = m.lv[size_t(k)];
@@ -395,7 +398,7 @@ LossParts NeuralCl::forward_impl(const std::vector<Cloud>& clouds, const std::ve
     cl_kernel kc = ctx_.kernel("tree_forward.cl", "tree_cost_forward", m.opts);
     args(kc, u32(L.N), cl_int(kind), R(cfg_.cost.radius), R(ct), R(ci), u32(cfg_.leaf_option), R(cfg_.softmin_t), L.count,
          L.box, C.box, C.cost, L.option_cost, L.weight, L.cost);
-    ctx_.run(kc, B * L.N);
+    launch(kc, B * L.N);
   }
   // Loss: root costs and the penalty sum.
   LossParts lp;
@@ -421,6 +424,7 @@ std::vector<std::vector<GreedyNode>> NeuralCl::infer_greedy(const Cloud& cloud, 
   Impl& m = *impl_;
   if (depth < 1 || depth > cfg_.depth) throw InvalidArgument("neural: greedy inference depth " + std::to_string(depth));
   if (cloud.empty()) throw InvalidArgument("neural: empty cloud");
+  local_ = ctx_.info().cpu ? 1 : 0;
   const size_t M = cloud.size();
   const double ct = cfg_.cost.cost_traversal, ci = cfg_.cost.cost_intersect;
   m.B = 1;

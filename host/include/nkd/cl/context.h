@@ -46,6 +46,7 @@ class ClBuildError : public Error {
 struct DeviceInfo {
   std::string platform, name, version, c_version;
   bool fp64 = false;
+  bool cpu = false;  ///< CL_DEVICE_TYPE_CPU
   size_t max_work_group = 0;
 };
 
@@ -99,8 +100,8 @@ class Context {
   void fill_zero(const Buffer& b);
   /// Device-side copy of `bytes` from src to dst.
   void copy(const Buffer& src, const Buffer& dst, size_t bytes);
-  /// Enqueues `k` over `global` work-items (local size chosen by the runtime).
-  void run(cl_kernel k, size_t global);
+  /// Enqueues `k` over `global` work-items in work-groups of `local` (0: chosen by the runtime).
+  void run(cl_kernel k, size_t global, size_t local = 0);
   void finish();
   /// With NKD_CL_PROFILE=1 every run() waits and its wall time is summed per kernel name.
   const std::map<std::string, double>& profile() const { return profile_ms_; }

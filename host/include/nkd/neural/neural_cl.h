@@ -89,6 +89,12 @@ class NeuralCl {
 
  private:
   void level_forward(int k, bool fixed, bool greedy = false, bool lists = true);
+  /// The forward passes' launches: in work-groups of one work-item for inference on a CPU device
+  /// (PoCL then builds one work-group function per kernel instead of one per launch size, and
+  /// does not vectorise the per-node point loops across work-items: kernels/README.md), of the
+  /// runtime's choice otherwise.
+  void launch(cl_kernel k, size_t global);
+  size_t local_ = 0;
   LossParts forward_impl(const std::vector<Cloud>& clouds, const std::vector<Box6>& roots,
                          const std::vector<std::vector<double>>* fixed_lambda, bool training);
   enum class Which { kParams, kGrads, kM, kV };
