@@ -267,6 +267,48 @@ TEST(NeuralCl, BackwardKernelsMatchFiniteDifferencesOfForwardKernels) {
   EXPECT_GT(checked, 10u);
 }
 
+// The inference forward (no lists on the last level: propagate_count_forward; one-work-item
+// launches on a CPU device) against the reference directly: counts, boxes, splits, options.
+TEST(NeuralCl, InferenceForwardMatchesReference) {
+  NKD_REQUIRE_DEVICE(false);
+  for (bool fp64 : {false, true}) {
+    if (fp64 && !ctx->info().fp64) continue;
+    for (CostKind kind : {CostKind::kSah, CostKind::kVvh}) {
+      NeuralConfig cfg = config(kind, 3, "compact");
+      std::vector<std::vector<double>> params;
+      for (int k = 0; k < cfg.depth; ++k) params.push_back(init(cfg.encoder, 21 + uint64_t(k)));
+      Cloud cloud = make_cloud(200, 31);
+      Box6 root = bounds(cloud);
+      ref::ExpandedTree r = ref::tree_forward(cfg, cloud, root, params);
+      NeuralCl net(*ctx, cfg, fp64);
+      net.set_params(params);
+      const double rtol = fp64 ? 1e-9 : 2e-3, atol = fp64 ? 1e-12 : 1e-5;
+      EXPECT_NEAR(net.forward_inference(cloud, root), r.normalised, rtol * r.normalised);
+      for (int k = 0; k <= cfg.depth; ++k) {
+        const ref::Level& R = r.levels[size_t(k)];
+        LevelArrays a = net.level(k, false);
+        std::string lvl = std::string(to_string(kind)) + (fp64 ? " fp64" : " fp32") + " level " + std::to_string(k);
+        std::vector<double> box, split, option;
+        for (size_t n = 0; n < R.nodes; ++n) {
+          for (size_t q = 0; q < 6; ++q) box.push_back(R.box[n][q]);
+          if (k < cfg.depth) {
+            for (size_t ax = 0; ax < 3; ++ax) split.push_back(R.split[n * 3 + ax]);
+            for (size_t o = 0; o < 4; ++o) option.push_back(R.option_cost[n][o]);
+          }
+        }
+        if (fp64) {
+          EXPECT_EQ(a.count, R.count) << lvl;
+        }
+        expect_close(a.box, box, rtol, atol, lvl + " box");
+        if (k < cfg.depth) {
+          expect_close(a.split, split, rtol, atol, lvl + " split");
+          expect_close(a.option_cost, option, rtol, atol * 10, lvl + " option cost");
+        }
+      }
+    }
+  }
+}
+
 TEST(NeuralCl, AdamMatchesReference) {
   NKD_REQUIRE_DEVICE(true);
   NeuralConfig cfg = config(CostKind::kSah, 1, "compact");

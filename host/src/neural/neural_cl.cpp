@@ -454,8 +454,9 @@ std::vector<std::vector<GreedyNode>> NeuralCl::infer_greedy(const Cloud& cloud, 
   for (int k = 0; k < depth; ++k) {
     const size_t N = count.size();
     // The level is padded with empty nodes to 2^k, so every cloud launches the kernels over the
-    // same sizes (PoCL compiles each new launch size once, about 0.5 s); an empty node's outputs
-    // are empty children, and nothing reads them.
+    // same sizes: where the runtime picks the work-group size (any device but a CPU, see launch())
+    // a new launch size can mean a new compile (on PoCL about 0.5 s). An empty node's outputs are
+    // empty children, and nothing reads them.
     const size_t Np = size_t(1) << k;
     box.resize(Np * 6, 0.0);
     count.resize(Np, 0);
