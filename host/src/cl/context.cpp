@@ -118,7 +118,6 @@ struct Found {
   std::string id;
   cl_device_id device;
   DeviceInfo info;
-  bool cpu;
 };
 
 std::vector<Found> all_devices() {
@@ -146,7 +145,7 @@ std::vector<Found> all_devices() {
       NKD_CL_CHECK(clGetDeviceInfo(ds[d], CL_DEVICE_MAX_WORK_GROUP_SIZE, sizeof(size_t), &f.info.max_work_group, nullptr));
       cl_device_type type = 0;
       NKD_CL_CHECK(clGetDeviceInfo(ds[d], CL_DEVICE_TYPE, sizeof type, &type, nullptr));
-      f.cpu = f.info.cpu = (type & CL_DEVICE_TYPE_CPU) != 0;
+      f.info.cpu = (type & CL_DEVICE_TYPE_CPU) != 0;
       out.push_back(f);
     }
   }
@@ -197,7 +196,7 @@ Context::Context(const std::string& selector_in) {
   const Found* pick = nullptr;
   if (selector.empty()) {
     for (const Found& f : devs)
-      if (f.cpu && !pick) pick = &f;
+      if (f.info.cpu && !pick) pick = &f;
     if (!pick) pick = &devs[0];
   } else {
     for (const Found& f : devs)
