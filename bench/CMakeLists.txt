@@ -24,3 +24,10 @@ target_link_libraries(nkd_bench_descent PRIVATE nkd_ref nlohmann_json::nlohmann_
 add_executable(nkd_bench_paths bench_paths.cpp)
 target_include_directories(nkd_bench_paths PRIVATE ${PROJECT_SOURCE_DIR}/host/cli)
 target_link_libraries(nkd_bench_paths PRIVATE nkd_core nlohmann_json::nlohmann_json nkd_warnings)
+
+if(NKD_WITH_FLANN)
+  add_executable(nkd_bench_peers bench_peers.cpp)
+  target_include_directories(nkd_bench_peers PRIVATE ${PROJECT_SOURCE_DIR}/host/cli)
+  target_link_libraries(nkd_bench_peers PRIVATE nkd_core flann::flann_cpp nanoflann::nanoflann nlohmann_json::nlohmann_json
+                        nkd_warnings)
+endif()

@@ -76,6 +76,32 @@ void greedy_points(benchmark::State& st, CostKind kind) {
   st.counters[kind == CostKind::kSah ? "sah_cost" : "vvh_cost"] = tree_cost(t, CostModel(c, bounds_of(pts)), pts.size()).normalised;
   st.SetLabel(st.range(0) ? "binned" : "exact");
 }
+// Bucketed VVH tree over 1M surface samples, the nn default: range(0) the split search (0 exact,
+// 1 binned, 2 fast), range(1) the bucket size, range(2) the threads.
+void BM_BucketVvhPoints(benchmark::State& st) {
+  const auto& pts = points_1m();
+  GreedyOptions o;
+  o.search = st.range(0) == 0 ? SplitSearch::kExact : st.range(0) == 1 ? SplitSearch::kBinned : SplitSearch::kFast;
+  o.min_leaf = uint32_t(st.range(1));
+  set_thread_count(int(st.range(2)));
+  CostParams c;
+  KdTree t;
+  for (auto _ : st) {
+    t = build_greedy_points(pts, c, o);
+    benchmark::DoNotOptimize(t.nodes.data());
+  }
+  report_tree(st, t, pts.size());
+  set_thread_count(0);
+  st.counters["vvh_cost"] = tree_cost(t, CostModel(c, bounds_of(pts)), pts.size()).normalised;
+  st.SetLabel(st.range(0) == 0 ? "exact" : st.range(0) == 1 ? "binned" : "fast");
+}
+BENCHMARK(BM_BucketVvhPoints)
+    ->ArgsProduct({{0, 1, 2}, {16}, {1, 2}})
+    ->ArgsProduct({{2}, {8, 32}, {2}})
+    ->Unit(benchmark::kMillisecond)
+    ->UseRealTime()
+    ->Iterations(5);
+
 void BM_GreedyVvhPoints(benchmark::State& st) { greedy_points(st, CostKind::kVvh); }
 void BM_GreedySahPoints(benchmark::State& st) { greedy_points(st, CostKind::kSah); }
 BENCHMARK(BM_GreedyVvhPoints)->Arg(0)->Arg(12)->Arg(32)->Arg(64)->Arg(256)->Unit(benchmark::kMillisecond)

@@ -9,6 +9,7 @@
 #include <vector>
 
 #include "nkd/core/error.h"
+#include "nkd/kdtree/build_greedy.h"
 
 namespace nkd::cli {
 
@@ -78,5 +79,13 @@ class Args {
   std::map<std::string, std::string> values_;
   std::vector<std::string> positional_;
 };
+
+/// --expansion: fast | exact | binned (build_greedy.h SplitSearch).
+inline SplitSearch parse_split_search(const std::string& s) {
+  if (s == "fast") return SplitSearch::kFast;
+  if (s == "exact") return SplitSearch::kExact;
+  if (s == "binned") return SplitSearch::kBinned;
+  throw UsageError("--expansion: unknown split search '" + s + "' (expected fast, exact or binned)");
+}
 
 }  // namespace nkd::cli

@@ -38,7 +38,7 @@ const char* kUsage =
     "  build SCENE --task nn|rt --builder greedy|binned|oracle|full|neural [--model M.nkdm]\n"
     "        [--inference recursive|greedy] [--device SELECTOR] [--points-file pts.npy (nn, instead of SCENE)]\n"
     "        [--depth D] [--samples M] [--seed S] [--points N] [--bins K] [--oracle-bins K]\n"
-    "        [--cost sah|vvh] [--ct X] [--ci X] [--radius R] [--complete] [--binned-expansion]\n"
+    "        [--cost sah|vvh] [--ct X] [--ci X] [--radius R] [--complete] [--expansion fast|exact|binned] [--bucket B]\n"
     "        [--top-only] [--verify N] [--out tree.nkdt] [--dump-json tree.json] [--json]\n"
     "  query SCENE | --points-file pts.npy [--tree tree.nkdt] [--builder greedy|full] [--depth D]\n"
     "        [--points N] [--seed S] [--queries q.npy | --num-queries Q] (--k K | --radius R | --locate)\n"
@@ -158,7 +158,7 @@ json report_json(const BuildReport& r) {
 
 int cmd_build(int argc, char** argv) {
   cli::Args args(argc, argv, 2, {"json", "complete", "binned-expansion", "top-only"},
-                 {"task", "builder", "depth", "samples", "seed", "points", "bins", "oracle-bins", "cost", "ct", "ci",
+                 {"expansion", "bucket", "task", "builder", "depth", "samples", "seed", "points", "bins", "oracle-bins", "cost", "ct", "ci",
                   "radius", "out", "dump-json", "model", "inference", "device", "points-file", "verify"});
   const bool from_points = args.has("points-file");
   if (args.positional().size() != (from_points ? 0u : 1u))
@@ -181,7 +181,8 @@ int cmd_build(int argc, char** argv) {
   req.bins = int(args.integer("bins", 32, 12, 256));
   req.oracle_bins = int(args.integer("oracle-bins", 16, 4, 64));
   req.complete = args.flag("complete");
-  req.exact_expansion = !args.flag("binned-expansion");
+  req.expansion = cli::parse_split_search(args.str("expansion", args.flag("binned-expansion") ? "binned" : "fast"));
+  req.bucket = uint32_t(args.integer("bucket", kDefaultBucket, 1, 4096));
   req.expand = !args.flag("top-only");
   if (args.has("cost")) {
     try {
@@ -274,7 +275,7 @@ int cmd_build(int argc, char** argv) {
 int cmd_query(int argc, char** argv) {
   cli::Args args(argc, argv, 2, {"json", "squared", "locate"},
                  {"points-file", "tree", "builder", "depth", "points", "seed", "queries", "num-queries", "k", "radius",
-                  "out-indices", "out-dists", "out-counts", "threads", "order"});
+                  "out-indices", "out-dists", "out-counts", "threads", "order", "expansion", "bucket"});
   bool from_file = args.has("points-file");
   if (from_file == (args.positional().size() == 1) || args.positional().size() > 1)
     throw cli::UsageError("query: give one scene file or --points-file, not both");
@@ -319,6 +320,8 @@ int cmd_query(int argc, char** argv) {
     BuildRequest req = make_request(Task::kNn, builder);
     req.depth = int(args.integer("depth", -1, -1, 16));
     req.seed = seed;
+    req.expansion = cli::parse_split_search(args.str("expansion", "fast"));
+    req.bucket = uint32_t(args.integer("bucket", kDefaultBucket, 1, 4096));
     BuildReport r = run_build_points(points, req);
     build = {{"builder", builder}, {"cost", r.final_cost}, {"nodes", r.nodes}, {"depth", r.depth},
              {"ms", {{"top", r.ms_top}, {"populate", r.ms_populate}, {"expand", r.ms_expand}}}};

@@ -128,7 +128,7 @@ TEST(GreedyBuilder, FastPointBuildersEqualListBuilder) {
 
 TEST(GreedyBuilder, EveryTreeIsValid) {
   for (CostKind k : {CostKind::kSah, CostKind::kVvh})
-    for (SplitSearch s : {SplitSearch::kExact, SplitSearch::kBinned}) {
+    for (SplitSearch s : {SplitSearch::kExact, SplitSearch::kBinned, SplitSearch::kFast}) {
       auto pts = test::clustered_points(5000, 7);
       GreedyOptions o;
       o.search = s;
@@ -136,6 +136,44 @@ TEST(GreedyBuilder, EveryTreeIsValid) {
       EXPECT_EQ(check_point_tree(t, pts), "");
       EXPECT_GT(t.leaf_count(), 1u);
     }
+}
+
+// The fast search on large inputs: sampled nodes, the two-buffer partition and forks all run.
+TEST(FastBuilder, LargeTreesAreValidBucketedAndIndependentOfThreads) {
+  auto pts = test::clustered_points(300000, 21);
+  GreedyOptions o;
+  o.search = SplitSearch::kFast;
+  o.min_leaf = kDefaultBucket;
+  set_thread_count(1);
+  KdTree one = build_greedy_points(pts, cost_of(CostKind::kVvh), o);
+  set_thread_count(2);
+  KdTree two = build_greedy_points(pts, cost_of(CostKind::kVvh), o);
+  set_thread_count(0);
+  expect_same_tree(one, two);
+  EXPECT_EQ(check_point_tree(one, pts), "");
+  // Nodes of at most the bucket are leaves, so no leaf's parent holds kDefaultBucket or fewer.
+  std::vector<uint32_t> count(one.nodes.size(), 0);
+  for (size_t i = one.nodes.size(); i-- > 0;)
+    count[i] = one.nodes[i].is_leaf() ? one.nodes[i].count() : count[i + 1] + count[one.nodes[i].right()];
+  for (size_t i = 0; i < one.nodes.size(); ++i)
+    if (!one.nodes[i].is_leaf()) {
+      EXPECT_GT(count[i], kDefaultBucket) << "node " << i;
+    }
+}
+
+// Its cost stays near the exact sweeps' (measured 0.79-1.05x on the shared scenes' samples).
+TEST(FastBuilder, CostWithinTenPercentOfExactSweeps) {
+  for (uint64_t seed : {3u, 4u}) {
+    auto pts = test::clustered_points(100000, seed);
+    GreedyOptions fast, exact;
+    fast.search = SplitSearch::kFast;
+    fast.min_leaf = exact.min_leaf = kDefaultBucket;
+    KdTree a = build_greedy_points(pts, cost_of(CostKind::kVvh), fast);
+    KdTree b = build_greedy_points(pts, cost_of(CostKind::kVvh), exact);
+    CostModel cm(cost_of(CostKind::kVvh), bounds_of(pts));
+    double ca = tree_cost(a, cm, pts.size()).cost, cb = tree_cost(b, cm, pts.size()).cost;
+    EXPECT_LT(ca, 1.10 * cb) << "seed " << seed;
+  }
 }
 
 TEST(GreedyBuilder, SplitsOnlyWhenItPays) {
@@ -178,7 +216,7 @@ TEST(GreedyBuilder, DepthAndLeafSizeLimits) {
 
 TEST(GreedyBuilder, TrianglesCoverEveryTriangleAndLeafBoxesTouchTheirTriangles) {
   Mesh m = test::random_triangles(3000, 11, 0.08f);
-  for (SplitSearch s : {SplitSearch::kExact, SplitSearch::kBinned}) {
+  for (SplitSearch s : {SplitSearch::kExact, SplitSearch::kBinned, SplitSearch::kFast}) {
     GreedyOptions o;
     o.search = s;
     KdTree t = build_greedy_triangles(m, cost_of(CostKind::kSah), o);

@@ -15,7 +15,7 @@ void all_builders_valid(const std::vector<Vec3>& pts) {
   for (CostKind k : {CostKind::kSah, CostKind::kVvh}) {
     CostParams c;
     c.kind = k;
-    for (SplitSearch s : {SplitSearch::kExact, SplitSearch::kBinned}) {
+    for (SplitSearch s : {SplitSearch::kExact, SplitSearch::kBinned, SplitSearch::kFast}) {
       for (bool complete : {false, true}) {
         GreedyOptions o;
         o.search = s;

@@ -120,9 +120,16 @@ TEST(PointIndex, KnnEqualsFlannExactOnEveryBuilder) {
   FlannExact fl(pts);
   GreedyOptions binned;
   binned.search = SplitSearch::kBinned;
+  GreedyOptions fast;
+  fast.search = SplitSearch::kFast;
+  fast.min_leaf = kDefaultBucket;
+  GreedyOptions bucketed;
+  bucketed.min_leaf = kDefaultBucket;
   std::pair<const char*, KdTree> trees[] = {{"full greedy", build_greedy_points(pts, vvh(), GreedyOptions())},
                                             {"hybrid", hybrid_tree(pts)},
-                                            {"binned", build_greedy_points(pts, vvh(), binned)}};
+                                            {"binned", build_greedy_points(pts, vvh(), binned)},
+                                            {"fast bucketed", build_greedy_points(pts, vvh(), fast)},
+                                            {"exact bucketed", build_greedy_points(pts, vvh(), bucketed)}};
   for (auto& [name, t] : trees) {
     EXPECT_EQ(test::check_point_tree(t, pts), "") << name;
     PointIndex ix(t, pts);

@@ -43,7 +43,7 @@ struct BestSplit {
 
 void check_options(const GreedyOptions& opt) {
   if (opt.max_depth < 0) throw InvalidArgument("greedy builder: negative max_depth " + std::to_string(opt.max_depth));
-  if (opt.search == SplitSearch::kBinned && (opt.bins < 2 || opt.bins > kMaxBins))
+  if (opt.search != SplitSearch::kExact && (opt.bins < 2 || opt.bins > kMaxBins))
     throw InvalidArgument("greedy builder: bins " + std::to_string(opt.bins) + " outside [2, 256]");
 }
 
@@ -198,12 +198,18 @@ void offer_bins(BestSplit& best, int a, const AxisBins& ab, const uint32_t* cmin
 // offer_bins for points (cmin = cmax = count) visiting only the occupied bins, found from a bit
 // mask: the same offers in the same order (j = 1, j = c and c + 1 for every occupied bin c, j = k),
 // in O(occupied) instead of O(bins); most nodes of a deep tree hold a handful of points.
+// With `scale` != 1 the counts are of a sample of n of `total` points: each offer scales them.
 void offer_bins_occupied(BestSplit& best, int a, const AxisBins& ab, const uint32_t* count, const uint64_t* occupied,
-                         size_t n) {
+                         size_t n, double scale = 1.0, size_t total = 0) {
   size_t nl = 0, last = 0;  // boundaries offered so far are <= last
   auto offer = [&](size_t j) {
     if (j <= last || j > ab.k) return;
-    best.offer(a, ab.bound(j), nl, n - nl);
+    if (scale == 1.0) {
+      best.offer(a, ab.bound(j), nl, n - nl);
+    } else {
+      const size_t l = std::min(total, size_t(double(nl) * scale + 0.5));
+      best.offer(a, ab.bound(j), l, total - l);
+    }
     last = j;
   };
   for (size_t w = 0; w * 64 <= ab.k; ++w)
@@ -287,6 +293,168 @@ class BinnedPointBuilder {
   const CostModel& cm_;
   const GreedyOptions& opt_;
   std::vector<Entry> e_;
+};
+
+// ---------------------------------------------------------------------------------------------
+// Fast point builder (SplitSearch::kFast): float32 SoA coordinates ping-ponged between two
+// buffers level by level (a node's points sit in one buffer, its children's in the other), each
+// node binned over the tight bounds of its own points (computed by its parent's partition), with
+// the two empty-space cuts at those bounds offered exactly. A node of more than kSampleAbove points
+// bins a strided sample of about kSampleTarget of them (counts scaled); the partition that follows
+// is exact. Nodes below kAllAxesAbove points bin their widest axis only. No per-node allocation;
+// subtrees fork as in the other builders.
+class FastPointBuilder {
+ public:
+  static constexpr size_t kSampleAbove = 1 << 15;
+  static constexpr size_t kSampleTarget = 1 << 13;
+  static constexpr size_t kAllAxesAbove = 1 << 16;
+
+  FastPointBuilder(const std::vector<Vec3>& pts, const CostModel& cm, const GreedyOptions& opt)
+      : p_(pts), cm_(cm), opt_(opt) {}
+
+  KdTree run(const std::vector<uint32_t>& ids, const Bounds& box) {
+    const size_t n = ids.size();
+    for (Soa& s : buf_) {
+      for (auto& c : s.c) c.resize(n);
+      s.id.resize(n);
+    }
+    for (size_t i = 0; i < n; ++i) {
+      const Vec3& q = p_[ids[i]];
+      buf_[0].c[0][i] = q.x, buf_[0].c[1][i] = q.y, buf_[0].c[2][i] = q.z;
+      buf_[0].id[i] = ids[i];
+    }
+    out_.resize(n);
+    KdTree t;
+    t.bounds = box;
+    t.kind = PrimKind::kPoints;
+    t.nodes.reserve(n / std::max<size_t>(1, opt_.min_leaf) * 2 + 16);
+    build(0, n, box, tight_bounds(buf_[0], 0, n), 0, 0, t.nodes);
+    t.prim_indices = std::move(out_);
+    return t;
+  }
+
+ private:
+  struct Soa {
+    std::vector<float> c[3];
+    std::vector<uint32_t> id;
+  };
+
+  // Tight bounds of [b, e) of one buffer: one min/max pass per axis over contiguous floats, in
+  // eight independent lanes so the compiler vectorises it (no NaN here: inputs are validated).
+  static Bounds tight_bounds(const Soa& s, size_t b, size_t e) {
+    constexpr size_t kLanes = 8;
+    Bounds t;
+    for (int a = 0; a < 3; ++a) {
+      const float* v = s.c[a].data();
+      float lo[kLanes], hi[kLanes];
+      std::fill(lo, lo + kLanes, INFINITY);
+      std::fill(hi, hi + kLanes, -INFINITY);
+      size_t i = b;
+      for (; i + kLanes <= e; i += kLanes)
+        for (size_t j = 0; j < kLanes; ++j) {
+          lo[j] = v[i + j] < lo[j] ? v[i + j] : lo[j];
+          hi[j] = v[i + j] > hi[j] ? v[i + j] : hi[j];
+        }
+      for (; i < e; ++i) lo[0] = std::min(lo[0], v[i]), hi[0] = std::max(hi[0], v[i]);
+      t.lo[a] = *std::min_element(lo, lo + kLanes);
+      t.hi[a] = *std::max_element(hi, hi + kLanes);
+    }
+    return t;
+  }
+
+  SplitChoice best_split(size_t b, size_t e, const Bounds& box, const Bounds& tight, int src) const {
+    BestSplit best(box, cm_);
+    const size_t n = e - b;
+    const size_t stride = n > kSampleAbove ? n / kSampleTarget : 1;
+    const size_t ns = (n + stride - 1) / stride;
+    const double scale = double(n) / double(ns);
+    const Soa& s = buf_[src];
+    // Below kAllAxesAbove points only the widest axis of the tight bounds is binned (every axis
+    // keeps its two empty-space cuts): 2-3x less work there, and final VVH costs 0.79-1.05x the
+    // exact sweeps' on the shared scenes (docs/results/fast_builder.md).
+    int widest = 0;
+    for (int a = 1; a < 3; ++a)
+      if (tight.hi[a] - tight.lo[a] > tight.hi[widest] - tight.lo[widest]) widest = a;
+    // Fewer bins than points/2 resolve nothing more; a few bins remain for tiny nodes.
+    const int bins = std::clamp(int(std::min<size_t>(n / 2, size_t(opt_.bins))), 4, std::max(4, opt_.bins));
+    for (int a = 0; a < 3; ++a) {
+      const float lo = tight.lo[a], hi = tight.hi[a];
+      best.offer(a, lo, 0, n);  // empty space below the points: every point goes right
+      const AxisBins ab(tight, a, bins);
+      if (ab.k && (n >= kAllAxesAbove || a == widest)) {
+        // Two interleaved histograms: consecutive points of a partitioned range often share a
+        // bin, and one array would serialise those increments through memory.
+        uint32_t count[2][kMaxBins];
+        uint64_t occupied[kMaxBins / 64] = {};
+        std::fill(count[0], count[0] + ab.k + 1, 0u);
+        std::fill(count[1], count[1] + ab.k + 1, 0u);
+        const float* v = s.c[a].data();
+        // The bin in float arithmetic, not exact against the float boundaries (bin_of): a count off
+        // by a point near a boundary moves a candidate's estimated cost, never the partition.
+        const float l = float(ab.l), sc = float(ab.scale), top = float(ab.k);
+        auto bin = [&](float x) { return size_t(std::min(top, std::max(0.0f, (x - l) * sc))); };
+        size_t i = b;
+        for (; i + stride < e; i += 2 * stride) ++count[0][bin(v[i])], ++count[1][bin(v[i + stride])];
+        if (i < e) ++count[0][bin(v[i])];
+        for (size_t g = 0; g <= ab.k; ++g) {
+          count[0][g] += count[1][g];
+          if (count[0][g]) occupied[g >> 6] |= uint64_t(1) << (g & 63);
+        }
+        offer_bins_occupied(best, a, ab, count[0], occupied, ns, stride > 1 ? scale : 1.0, n);
+      }
+      best.offer(a, next_up(hi), n, 0);  // empty space above: every point goes left
+    }
+    return best.best;
+  }
+
+  // Partitions [b, e) of buffer src at the split into buffer 1 - src: left part from b up, right
+  // part from e down (its order reversed: no counting pass). Returns the first right index.
+  size_t partition(size_t b, size_t e, const SplitChoice& sp, int src) {
+    const Soa& s = buf_[src];
+    Soa& d = buf_[1 - src];
+    const float* key = s.c[sp.axis].data();
+    const float pos = sp.pos;
+    size_t l = b, r = e;
+    for (size_t i = b; i < e; ++i) {
+      const bool left = key[i] < pos;
+      const size_t at = left ? l : r - 1;
+      l += left;
+      r -= !left;
+      d.c[0][at] = s.c[0][i], d.c[1][at] = s.c[1][i], d.c[2][at] = s.c[2][i];
+      d.id[at] = s.id[i];
+    }
+    NKD_CHECK(l == r) << "fast partition mismatch";
+    return l;
+  }
+
+  void leaf(size_t b, size_t e, int src, std::vector<KdNode>& nodes) {
+    std::copy(buf_[src].id.begin() + long(b), buf_[src].id.begin() + long(e), out_.begin() + long(b));
+    nodes.push_back(make_leaf(b, e - b));
+  }
+
+  void build(size_t b, size_t e, const Bounds& box, const Bounds& tight, int depth, int src,
+             std::vector<KdNode>& nodes) {
+    const size_t n = e - b;
+    if (stop_here(opt_, cm_, n, depth)) return leaf(b, e, src, nodes);
+    SplitChoice s = best_split(b, e, box, tight, src);
+    if (!split_pays(opt_, cm_, s, n)) return leaf(b, e, src, nodes);
+    const size_t m = partition(b, e, s, src);
+    const int dst = 1 - src;
+    const Bounds lt = tight_bounds(buf_[dst], b, m), rt = tight_bounds(buf_[dst], m, e);
+    const size_t at = nodes.size();
+    nodes.push_back(make_inner(s.axis, s.pos));
+    const Bounds lb = box.left_of(s.axis, s.pos), rb = box.right_of(s.axis, s.pos);
+    build_children(
+        n > kForkMin, TreeOut{nodes, nullptr}, at,
+        [&](TreeOut o) { build(b, m, lb, lt, depth + 1, dst, o.nodes); },
+        [&](TreeOut o) { build(m, e, rb, rt, depth + 1, dst, o.nodes); });
+  }
+
+  const std::vector<Vec3>& p_;
+  const CostModel& cm_;
+  const GreedyOptions& opt_;
+  Soa buf_[2];
+  std::vector<uint32_t> out_;  // prim_indices, written at the leaves
 };
 
 // ---------------------------------------------------------------------------------------------
@@ -442,7 +610,7 @@ class ListBuilder {
     };
     if (stop_here(opt_, cm_, n, depth)) return leaf();
     if (!mesh_) prim_bounds(ids, box, lo, hi);
-    SplitChoice s = opt_.search == SplitSearch::kBinned ? best_split_binned(lo, hi, box, cm_, opt_.bins)
+    SplitChoice s = opt_.search != SplitSearch::kExact ? best_split_binned(lo, hi, box, cm_, opt_.bins)
                                                         : best_split_exact(lo, hi, box, cm_);
     if (!split_pays(opt_, cm_, s, n)) return leaf();
 
@@ -577,6 +745,7 @@ KdTree build_greedy_points(const std::vector<Vec3>& points, const std::vector<ui
   check_options(opt);
   if (opt.search == SplitSearch::kExact && opt.presorted) return PresortedPointBuilder(points, cm, opt).run(ids, box);
   if (opt.search == SplitSearch::kBinned && opt.presorted) return BinnedPointBuilder(points, cm, opt).run(ids, box);
+  if (opt.search == SplitSearch::kFast) return FastPointBuilder(points, cm, opt).run(ids, box);
   return ListBuilder(&points, nullptr, cm, opt).run(ids, box);
 }
 
@@ -609,7 +778,8 @@ KdTree expand_leaves(const KdTree& top, const GreedyOptions& opt, BuildLeaf buil
   for (size_t i = 0; i < top.nodes.size(); ++i)
     if (top.nodes[i].is_leaf()) leaves.push_back(i);
   std::vector<KdTree> subs(leaves.size());
-  parallel_for(leaves.size(), 1, [&](size_t b, size_t e) {
+  // Leaves differ in size by orders of magnitude: threads take them one at a time.
+  parallel_for_dynamic(leaves.size(), 1, [&](size_t b, size_t e) {
     for (size_t k = b; k < e; ++k) {
       const KdNode& l = top.nodes[leaves[k]];
       std::vector<uint32_t> ids(top.prim_indices.begin() + l.first(), top.prim_indices.begin() + l.first() + l.count());

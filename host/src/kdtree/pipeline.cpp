@@ -1,6 +1,8 @@
 // SPDX-License-Identifier: MIT
 #include "nkd/kdtree/pipeline.h"
 
+#include <algorithm>
+
 #include "nkd/core/error.h"
 #include "nkd/core/timer.h"
 #include "nkd/geometry/sampling.h"
@@ -93,7 +95,8 @@ BuildReport build_impl(const Scene* scene_ptr, std::vector<Vec3> points, double 
   Bounds world = req.task == Task::kNn ? bounds_of(points) : scene.mesh.bounds();
   CostModel cm(req.cost, world);
   GreedyOptions expand;
-  expand.search = req.exact_expansion ? SplitSearch::kExact : SplitSearch::kBinned;
+  expand.search = req.task == Task::kRt && req.expansion == SplitSearch::kFast ? SplitSearch::kExact : req.expansion;
+  if (req.task == Task::kNn) expand.min_leaf = std::max<uint32_t>(1, req.bucket);
   expand.bins = req.bins;
 
   std::vector<double> costs;  // C(node) of the final tree, for the split at the top

@@ -17,7 +17,14 @@
 
 namespace nkd {
 
-enum class SplitSearch { kExact, kBinned };
+/// kExact: every candidate (presorted sweeps); kBinned: `bins` bins over the node box; kFast (points
+/// only; triangles fall back to kBinned): `bins` bins over the tight bounds of the node's points,
+/// their two empty-space cuts exactly, and a strided sample of the points in nodes above 32K points.
+enum class SplitSearch { kExact, kBinned, kFast };
+
+/// The bucket size of nearest-neighbour trees: a node of at most this many points is a leaf, whose
+/// points a query scans (chosen by measurement, docs/results/bucket_study.md).
+constexpr uint32_t kDefaultBucket = 16;
 
 struct GreedyOptions {
   SplitSearch search = SplitSearch::kExact;

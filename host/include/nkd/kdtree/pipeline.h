@@ -35,7 +35,11 @@ struct BuildRequest {
   int bins = 32;                   ///< binned top builder
   int oracle_bins = 16;
   bool complete = false;           ///< force complete top trees
-  bool exact_expansion = true;     ///< expand with exact (true) or binned greedy (false)
+  /// How the greedy builder expands the top's leaves (and builds "full"): kFast by default for
+  /// points; triangles use the exact events unless kBinned is asked for.
+  SplitSearch expansion = SplitSearch::kFast;
+  /// nn task: nodes of at most this many points are leaves (bucket scan); rt leaves are split to 1.
+  uint32_t bucket = kDefaultBucket;
   bool expand = true;              ///< false: stop after populating the top tree (studies)
   /// > 0 (nn only): check the top tree on this many of the primitives and prune it where its
   /// splits cost more, expanded, than the greedy builder's subtree from the same node (prune.h).
