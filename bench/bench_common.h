@@ -88,7 +88,7 @@ inline std::unique_ptr<NeuralBench> neural_from_args(const cli::Args& args, cons
   auto nb = std::make_unique<NeuralBench>();
   if (!args.has("model")) return nb;
   NeuralModel m = load_model(args.str("model", ""), task);
-  nb->net = std::make_unique<NeuralCl>(cl::Context::shared(), m.config);
+  nb->net = std::make_unique<NeuralCl>(cl::Context::shared(), m.config, false, NeuralCl::Programs::kInference);
   nb->net->set_params(m.params);
   nb->inference = args.str("inference", kDefaultInference);
   nb->top = neural_top_builder(*nb->net, parse_inference(nb->inference), &nb->ms_infer);

@@ -57,7 +57,7 @@ inline std::unique_ptr<NeuralTop> make_neural_top(const Args& args, Task task, C
   if (!quiet) std::printf("neural top        %s: %s\n", nt->choice.neural ? "yes" : "no", nt->choice.reason.c_str());
   if (nt->choice.neural) {
     nt->ctx = std::make_unique<cl::Context>(args.str("device", ""));
-    nt->net = std::make_unique<NeuralCl>(*nt->ctx, model.config);
+    nt->net = std::make_unique<NeuralCl>(*nt->ctx, model.config, false, NeuralCl::Programs::kInference);
     nt->net->set_params(model.params);
     nt->top = neural_top_builder(*nt->net, mode, &nt->ms_infer);
     nt->info["device"] = nt->ctx->info().name;

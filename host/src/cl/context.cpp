@@ -6,9 +6,13 @@
 #include <cctype>
 #include <cstdio>
 #include <cstdlib>
+#include <cstring>
+#include <filesystem>
 #include <fstream>
 #include <mutex>
 #include <sstream>
+
+#include <unistd.h>
 
 #include "nkd/cl/kernel_sources.h"
 
@@ -140,6 +144,7 @@ std::vector<Found> all_devices() {
       f.info.platform = platform_string(ps[p]);
       f.info.name = device_string(ds[d], CL_DEVICE_NAME);
       f.info.version = device_string(ds[d], CL_DEVICE_VERSION);
+      f.info.driver = device_string(ds[d], CL_DRIVER_VERSION);
       f.info.c_version = device_string(ds[d], CL_DEVICE_OPENCL_C_VERSION);
       f.info.fp64 = device_string(ds[d], CL_DEVICE_EXTENSIONS).find("cl_khr_fp64") != std::string::npos;
       NKD_CL_CHECK(clGetDeviceInfo(ds[d], CL_DEVICE_MAX_WORK_GROUP_SIZE, sizeof(size_t), &f.info.max_work_group, nullptr));
@@ -262,16 +267,112 @@ std::string Context::source_of(const std::string& file) const {
   return out;
 }
 
+namespace {
+
+// 64-bit FNV-1a; two seeds give the 128-bit cache key, one the checksum of a cached binary.
+// File: "NKDCLBI1", u64 size, the device binary, u64 checksum.
+uint64_t fnv1a(const std::string& s, uint64_t h) {
+  for (unsigned char c : s) h = (h ^ c) * 0x100000001b3ull;
+  return h;
+}
+
+constexpr char kCacheMagic[8] = {'N', 'K', 'D', 'C', 'L', 'B', 'I', '1'};
+
+}  // namespace
+
+std::string program_cache_dir() {
+  if (const char* d = std::getenv("NKD_CL_CACHE_DIR")) return std::string(d) == "off" ? std::string() : std::string(d);
+  if (const char* x = std::getenv("XDG_CACHE_HOME"); x && *x) return std::string(x) + "/nkd/cl";
+  if (const char* h = std::getenv("HOME"); h && *h) return std::string(h) + "/.cache/nkd/cl";
+  return {};
+}
+
+std::string Context::cache_path(const std::string& source, const std::string& opts) const {
+  const std::string dir = program_cache_dir();
+  if (dir.empty()) return {};
+  // The key: device, driver, the full source (headers inlined) and the build options.
+  const std::string key = info_.platform + "\n" + info_.name + "\n" + info_.version + "\n" + info_.driver + "\n" + opts +
+                          "\n" + source;
+  char name[40];
+  std::snprintf(name, sizeof name, "%016llx%016llx", static_cast<unsigned long long>(fnv1a(key, 0xcbf29ce484222325ull)),
+                static_cast<unsigned long long>(fnv1a(key, 0x84222325cbf29ce4ull)));
+  return dir + "/" + name + ".clbin";
+}
+
+cl_program Context::program_from_cache(const std::string& path, const std::string& opts) {
+  std::ifstream in(path, std::ios::binary);
+  if (!in) return nullptr;
+  char magic[8];
+  uint64_t n = 0;
+  if (!in.read(magic, 8) || std::memcmp(magic, kCacheMagic, 8) != 0 || !in.read(reinterpret_cast<char*>(&n), 8) ||
+      n == 0 || n > (uint64_t(1) << 31))
+    return nullptr;
+  std::vector<unsigned char> bin(n);
+  uint64_t sum = 0;
+  if (!in.read(reinterpret_cast<char*>(bin.data()), std::streamsize(n)) || !in.read(reinterpret_cast<char*>(&sum), 8) ||
+      in.peek() != EOF)
+    return nullptr;
+  // A damaged binary never reaches the driver (whose loader need not survive one).
+  if (sum != fnv1a(std::string(bin.begin(), bin.end()), 0xcbf29ce484222325ull)) return nullptr;
+  const unsigned char* bp = bin.data();
+  size_t len = bin.size();
+  cl_int status = CL_SUCCESS, st = CL_SUCCESS;
+  cl_program prog = clCreateProgramWithBinary(ctx_, 1, &device_, &len, &bp, &status, &st);
+  if (st != CL_SUCCESS || status != CL_SUCCESS) {
+    if (prog) clReleaseProgram(prog);
+    return nullptr;
+  }
+  if (clBuildProgram(prog, 1, &device_, opts.c_str(), nullptr, nullptr) != CL_SUCCESS) {
+    clReleaseProgram(prog);
+    return nullptr;  // a stale or damaged binary: rebuilt from source and rewritten
+  }
+  return prog;
+}
+
+void Context::program_to_cache(cl_program prog, const std::string& path) const {
+  size_t n = 0;
+  if (clGetProgramInfo(prog, CL_PROGRAM_BINARY_SIZES, sizeof n, &n, nullptr) != CL_SUCCESS || n == 0) return;
+  std::vector<unsigned char> bin(n);
+  unsigned char* bp = bin.data();
+  if (clGetProgramInfo(prog, CL_PROGRAM_BINARIES, sizeof bp, &bp, nullptr) != CL_SUCCESS) return;
+  // Written to a temporary file and renamed, so a reader never sees half a binary; a cache that
+  // cannot be written only costs the next process a compile.
+  std::error_code ec;
+  std::filesystem::create_directories(std::filesystem::path(path).parent_path(), ec);
+  const std::string tmp = path + ".tmp" + std::to_string(::getpid());
+  {
+    std::ofstream out(tmp, std::ios::binary | std::ios::trunc);
+    const uint64_t len = n;
+    out.write(kCacheMagic, 8);
+    out.write(reinterpret_cast<const char*>(&len), 8);
+    out.write(reinterpret_cast<const char*>(bin.data()), std::streamsize(n));
+    const uint64_t sum = fnv1a(std::string(bin.begin(), bin.end()), 0xcbf29ce484222325ull);
+    out.write(reinterpret_cast<const char*>(&sum), 8);
+    if (!out) {
+      std::filesystem::remove(tmp, ec);
+      return;
+    }
+  }
+  std::filesystem::rename(tmp, path, ec);
+  if (ec) std::filesystem::remove(tmp, ec);
+}
+
 cl_program Context::program(const std::string& file, const std::string& options) {
   std::string key = file + "|" + options;
   if (auto it = programs_.find(key); it != programs_.end()) return it->second;
   std::string src = source_of(file);
+  std::string opts = "-cl-std=CL1.2 " + options;
+  const std::string cached = cache_path(src, opts);
+  if (!cached.empty())
+    if (cl_program prog = program_from_cache(cached, opts)) {
+      ++cache_hits_;
+      return programs_[key] = prog;
+    }
   const char* p = src.c_str();
   size_t len = src.size();
   cl_int st = CL_SUCCESS;
   cl_program prog = clCreateProgramWithSource(ctx_, 1, &p, &len, &st);
   NKD_CL_CHECK(st);
-  std::string opts = "-cl-std=CL1.2 " + options;
   st = clBuildProgram(prog, 1, &device_, opts.c_str(), nullptr, nullptr);
   if (st != CL_SUCCESS) {
     size_t n = 0;
@@ -281,6 +382,8 @@ cl_program Context::program(const std::string& file, const std::string& options)
     clReleaseProgram(prog);
     throw ClBuildError(file, opts, log);
   }
+  ++cache_misses_;
+  if (!cached.empty()) program_to_cache(prog, cached);
   programs_[key] = prog;
   return prog;
 }

@@ -145,7 +145,7 @@ void args(cl_kernel k, const T&... a) {
 }
 }  // namespace
 
-NeuralCl::NeuralCl(cl::Context& ctx, const NeuralConfig& cfg, bool fp64)
+NeuralCl::NeuralCl(cl::Context& ctx, const NeuralConfig& cfg, bool fp64, Programs programs)
     : impl_(std::make_unique<Impl>()), ctx_(ctx), cfg_(cfg), fp64_(fp64) {
   cfg_.validate();
   if (fp64 && !ctx.info().fp64) throw InvalidArgument("OpenCL device '" + ctx.info().name + "' has no cl_khr_fp64");
@@ -173,8 +173,10 @@ NeuralCl::NeuralCl(cl::Context& ctx, const NeuralConfig& cfg, bool fp64)
         ctx.fill_zero(*x);
   // Build the programs now (PoCL compiles or loads its cache), so no timed call pays for it.
   Timer t;
-  for (const char* f : {"encoder_forward.cl", "encoder_backward.cl", "tree_forward.cl", "tree_backward.cl", "loss.cl", "adam.cl"})
+  for (const char* f : {"encoder_forward.cl", "tree_forward.cl", "encoder_backward.cl", "tree_backward.cl", "loss.cl", "adam.cl"}) {
+    if (programs == Programs::kInference && std::string(f) == "encoder_backward.cl") break;
     ctx.program(f, m.opts);
+  }
   ms_setup = t.ms();
 }
 

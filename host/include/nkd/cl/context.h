@@ -44,11 +44,15 @@ class ClBuildError : public Error {
   } while (0)
 
 struct DeviceInfo {
-  std::string platform, name, version, c_version;
+  std::string platform, name, version, c_version, driver;
   bool fp64 = false;
   bool cpu = false;  ///< CL_DEVICE_TYPE_CPU
   size_t max_work_group = 0;
 };
+
+/// Where compiled programs are kept, keyed by device, driver, source and options:
+/// $NKD_CL_CACHE_DIR ("off": no cache), else $XDG_CACHE_HOME/nkd/cl, else ~/.cache/nkd/cl.
+std::string program_cache_dir();
 
 /// Devices as "platform index:device index" with their names, for --list-devices and errors.
 std::vector<std::pair<std::string, DeviceInfo>> list_devices();
@@ -90,8 +94,12 @@ class Context {
 
   /// Kernel `name` from program `file` built with `options` (cached per file and options).
   cl_kernel kernel(const std::string& file, const std::string& name, const std::string& options = "");
-  /// Builds `file` with `options` (throws ClBuildError with the log); cached.
+  /// Builds `file` with `options` (throws ClBuildError with the log); cached in the context, and
+  /// on disk as the device's binary (program_cache_dir()), so later processes build from binary.
   cl_program program(const std::string& file, const std::string& options = "");
+  /// Programs this context built from the on-disk cache, and from source.
+  int cache_hits() const { return cache_hits_; }
+  int cache_misses() const { return cache_misses_; }
 
   Buffer alloc(size_t bytes) { return Buffer(ctx_, bytes); }
   /// Blocking unless `async`: then `data` must stay valid until finish().
@@ -111,6 +119,10 @@ class Context {
   std::map<std::string, double> profile_ms_;
   bool profiling_ = false;
   std::string source_of(const std::string& file) const;
+  std::string cache_path(const std::string& source, const std::string& opts) const;
+  cl_program program_from_cache(const std::string& path, const std::string& opts);
+  void program_to_cache(cl_program prog, const std::string& path) const;
+  int cache_hits_ = 0, cache_misses_ = 0;
   DeviceInfo info_;
   cl_device_id device_ = nullptr;
   cl_context ctx_ = nullptr;

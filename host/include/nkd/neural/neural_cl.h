@@ -45,7 +45,10 @@ struct GreedyNode {
 class NeuralCl {
  public:
   /// fp64: build the kernels with -DNKD_REAL_DOUBLE (the device must report cl_khr_fp64).
-  NeuralCl(cl::Context& ctx, const NeuralConfig& cfg, bool fp64 = false);
+  /// Which programs the constructor builds: kInference only the forward ones (encoder_forward.cl,
+  /// tree_forward.cl); the others then build on first use.
+  enum class Programs { kAll, kInference };
+  NeuralCl(cl::Context& ctx, const NeuralConfig& cfg, bool fp64 = false, Programs programs = Programs::kAll);
   ~NeuralCl();
 
   const NeuralConfig& config() const { return cfg_; }
