@@ -11,7 +11,7 @@
 //
 //   nkd_bench_peers (--points-file P.npy --queries-file Q.npy | --scene FILE.glb [--points N])
 //                   [--name NAME] [--queries 100000,1000000] [--rounds R] [--model nn.nkdm]
-//                   [--tools a,b,...] [--threads T] [--json out.json]
+//                   [--tools a,b,...] [--threads T] [--dump-dir DIR] [--json out.json]
 #include <algorithm>
 #include <cstdio>
 #include <flann/flann.hpp>
@@ -79,7 +79,7 @@ int main(int argc, char** argv) {
   return bench::run_main("nkd_bench_peers", [&] {
     cli::Args args(argc, argv, 1, {"help"},
                    {"points-file", "queries-file", "scene", "points", "name", "queries", "rounds", "model", "tools",
-                    "threads", "json", "inference"});
+                    "threads", "json", "inference", "dump-dir"});
     if (args.flag("help")) {
       std::puts("nkd_bench_peers (--points-file P.npy --queries-file Q.npy | --scene FILE [--points N]) [--name NAME]\n"
                 "  [--queries 100000,1000000] [--rounds R] [--model nn.nkdm] [--tools LIST] [--threads T] [--json F]\n"
@@ -100,6 +100,12 @@ int main(int argc, char** argv) {
       pts = sample_surface_area_weighted(scene.mesh, size_t(args.integer("points", 1000000, 1, 1ll << 31)), 1);
       queries = sample_surface_area_weighted(scene.mesh, *std::max_element(sizes.begin(), sizes.end()), 1000);
       name = args.str("name", args.str("scene", ""));
+    }
+    if (args.has("dump-dir")) {
+      // The same points and queries for the Python peers (bench/bench_peers.py).
+      auto flat = [](const std::vector<Vec3>& v) { return std::vector<float>(&v[0].x, &v[0].x + 3 * v.size()); };
+      save_npy_float32(args.str("dump-dir", "") + "/points.npy", flat(pts), pts.size(), 3);
+      save_npy_float32(args.str("dump-dir", "") + "/queries.npy", flat(queries), queries.size(), 3);
     }
     for (size_t q : sizes)
       if (q > queries.size()) throw InvalidArgument("--queries " + std::to_string(q) + ": the query file has " +

@@ -4,6 +4,7 @@
 #pragma once
 #include <cstdio>
 #include <fstream>
+#include <future>
 #include <memory>
 #include <nlohmann/json.hpp>
 #include <string>
@@ -35,10 +36,19 @@ struct NeuralTop {
   double ms_infer = 0;   ///< written by every call of `top`
 };
 
+/// Starts creating the OpenCL context of --device on another thread, to overlap the runtime's
+/// start-up (about 20 ms for PoCL) with loading the scene or the points.
+inline std::future<std::unique_ptr<cl::Context>> start_context(const Args& args) {
+  std::string selector = args.str("device", "");
+  return std::async(std::launch::async, [selector] { return std::make_unique<cl::Context>(selector); });
+}
+
 /// Reads --model, --inference, --device from `args`; the policy picks the depth for `primitives`
-/// unless `depth_override` >= 0. Prints the choice unless `quiet`.
+/// unless `depth_override` >= 0. Prints the choice unless `quiet`. `pending`: a context started
+/// by start_context (its errors surface here).
 inline std::unique_ptr<NeuralTop> make_neural_top(const Args& args, Task task, CostKind cost, size_t primitives,
-                                                  int depth_override, bool quiet) {
+                                                  int depth_override, bool quiet,
+                                                  std::future<std::unique_ptr<cl::Context>>* pending = nullptr) {
   auto nt = std::make_unique<NeuralTop>();
   std::string path = args.str("model", default_model_path(task));
   Inference mode;
@@ -56,7 +66,7 @@ inline std::unique_ptr<NeuralTop> make_neural_top(const Args& args, Task task, C
               {"depth", nt->choice.depth}, {"reason", nt->choice.reason}};
   if (!quiet) std::printf("neural top        %s: %s\n", nt->choice.neural ? "yes" : "no", nt->choice.reason.c_str());
   if (nt->choice.neural) {
-    nt->ctx = std::make_unique<cl::Context>(args.str("device", ""));
+    nt->ctx = pending && pending->valid() ? pending->get() : std::make_unique<cl::Context>(args.str("device", ""));
     nt->net = std::make_unique<NeuralCl>(*nt->ctx, model.config, false, NeuralCl::Programs::kInference);
     nt->net->set_params(model.params);
     nt->top = neural_top_builder(*nt->net, mode, &nt->ms_infer);

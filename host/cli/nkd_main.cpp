@@ -40,7 +40,9 @@ const char* kUsage =
     "        [--depth D] [--samples M] [--seed S] [--points N] [--bins K] [--oracle-bins K]\n"
     "        [--cost sah|vvh] [--ct X] [--ci X] [--radius R] [--complete] [--expansion fast|exact|binned] [--bucket B]\n"
     "        [--top-only] [--verify N] [--out tree.nkdt] [--dump-json tree.json] [--json]\n"
-    "  query SCENE | --points-file pts.npy [--tree tree.nkdt] [--builder greedy|full] [--depth D]\n"
+    "  query SCENE | --points-file pts.npy [--tree tree.nkdt] [--builder neural|greedy|binned|full]\n"
+    "        [--model M.nkdm] [--inference recursive|greedy] [--verify N] [--depth D] [--expansion fast|exact|binned]\n"
+    "        [--bucket B]\n"
     "        [--points N] [--seed S] [--queries q.npy | --num-queries Q] (--k K | --radius R | --locate)\n"
     "        [--out-indices i.npy] [--out-dists d.npy] [--out-counts c.npy] [--squared] [--threads T]\n"
     "        [--order spatial|input] [--json]\n"
@@ -57,7 +59,8 @@ const char* kUsageNotes =
     "build checks its top on 8192 of the points: a split of the top is kept only where it costs\n"
     "less, expanded, than the greedy builder's subtree from its node, else the node becomes a leaf\n"
     "of the top (--verify N: on N points, 0: off; any nn top builder takes it).\n"
-    "query: builds (or loads with --tree; it must be over the same points) a VVH tree and answers\n"
+    "query: builds (default: the neural hybrid, as build does; or loads with --tree, over the same points)\n"
+    "a VVH tree and answers\n"
     "the queries exactly: --k K nearest neighbours (1..64; ties by distance, then index), --radius R\n"
     "(world units, closed ball d <= R) counts and indices, or --locate (population of the query's\n"
     "leaf). Points: N area-weighted samples of SCENE (seed S) or a float32 (N, 3) .npy file;\n"
@@ -195,6 +198,8 @@ int cmd_build(int argc, char** argv) {
   req.cost.cost_intersect = args.real("ci", req.cost.cost_intersect, 1e-9, 1e6);
   req.cost.radius = args.real("radius", req.cost.radius, 0, 1);
 
+  std::future<std::unique_ptr<cl::Context>> pending;  // the OpenCL runtime starts while the input loads
+  if (builder == "neural") pending = cli::start_context(args);
   Scene scene;
   std::vector<Vec3> point_file;
   if (from_points) {
@@ -208,9 +213,10 @@ int cmd_build(int argc, char** argv) {
   // The neural top: a trained model on the OpenCL device, depth by the policy unless --depth.
   std::unique_ptr<cli::NeuralTop> neural;
   TopBuilder top;
+  Timer setup;
   if (builder == "neural") {
     size_t prims = task == Task::kNn ? req.nn_points : scene.mesh.triangle_count();
-    neural = cli::make_neural_top(args, task, req.cost.kind, prims, req.depth, args.flag("json"));
+    neural = cli::make_neural_top(args, task, req.cost.kind, prims, req.depth, args.flag("json"), &pending);
     req.depth = neural->choice.depth;
     top = neural->top;
     // The check of the model's top against the greedy top (nn; off where the policy chose greedy).
@@ -221,6 +227,7 @@ int cmd_build(int argc, char** argv) {
       throw cli::UsageError("build: --verify checks the top tree of an nn build (not with --builder full or --task rt)");
     req.verify = size_t(args.integer("verify", 0, 0, 1ll << 31));
   }
+  const double ms_setup = setup.ms();  // OpenCL context, model, program build (from the cache when warm)
   BuildReport r = from_points ? run_build_points(point_file, req, top) : run_build(scene, req, top);
   if (neural && neural->ctx && !neural->ctx->profile().empty()) neural->ctx->print_profile();
   if (args.has("out")) save_tree(r.tree, args.str("out", ""));
@@ -233,6 +240,9 @@ int cmd_build(int argc, char** argv) {
   }
   json j = report_json(r);
   j["scene"] = scene.path;
+  // What a caller pays for the tree: the set-up (device, model, programs) and the build parts.
+  j["ms"]["setup"] = ms_setup;
+  j["ms"]["build_with_setup"] = ms_setup + r.ms_build();
   if (neural) {
     neural->info["ms_inference"] = neural->ms_infer;
     j["neural"] = neural->info;
@@ -267,15 +277,18 @@ int cmd_build(int argc, char** argv) {
                 fs["per_primitive"]["min"].get<double>(), fs["per_primitive"]["max"].get<double>(),
                 fs["per_primitive"]["leaves"].get<size_t>());
   }
-  std::printf("build ms          top %.2f + check %.2f + populate %.2f + expand %.2f = %.2f (sampling %.2f not included)\n",
-              r.ms_top, r.ms_verify, r.ms_populate, r.ms_expand, r.ms_build(), r.ms_primitives + r.ms_samples);
+  std::printf("build ms          set-up %.2f + top %.2f + check %.2f + populate %.2f + expand %.2f = %.2f (sampling %.2f "
+              "not included)\n",
+              ms_setup, r.ms_top, r.ms_verify, r.ms_populate, r.ms_expand, ms_setup + r.ms_build(),
+              r.ms_primitives + r.ms_samples);
   return 0;
 }
 
 int cmd_query(int argc, char** argv) {
   cli::Args args(argc, argv, 2, {"json", "squared", "locate"},
                  {"points-file", "tree", "builder", "depth", "points", "seed", "queries", "num-queries", "k", "radius",
-                  "out-indices", "out-dists", "out-counts", "threads", "order", "expansion", "bucket"});
+                  "out-indices", "out-dists", "out-counts", "threads", "order", "expansion", "bucket", "model",
+                  "inference", "device", "verify"});
   bool from_file = args.has("points-file");
   if (from_file == (args.positional().size() == 1) || args.positional().size() > 1)
     throw cli::UsageError("query: give one scene file or --points-file, not both");
@@ -283,8 +296,9 @@ int cmd_query(int argc, char** argv) {
   if (modes > 1) throw cli::UsageError("query: choose one of --k, --radius, --locate");
   int k = int(args.integer("k", 1, 1, kMaxK));
   float radius = float(args.real("radius", 0, 0, 1e30));
-  std::string builder = args.str("builder", "greedy");
-  if (builder != "greedy" && builder != "full") throw cli::UsageError("query: --builder must be greedy or full");
+  std::string builder = args.str("builder", "neural");
+  if (builder != "greedy" && builder != "binned" && builder != "full" && builder != "neural")
+    throw cli::UsageError("query: --builder must be neural, greedy, binned or full");
   if (args.has("threads")) set_thread_count(int(args.integer("threads", 0, 1, 1024)));
   uint64_t seed = uint64_t(args.integer("seed", 1, 0, 1ll << 62));
   QueryOrder order;
@@ -295,6 +309,10 @@ int cmd_query(int argc, char** argv) {
   }
 
   Timer t;
+  // The OpenCL runtime starts while the points load (a neural build needs it; a declined model
+  // leaves it unused).
+  std::future<std::unique_ptr<cl::Context>> pending;
+  if (builder == "neural" && !args.has("tree")) pending = cli::start_context(args);
   std::vector<Vec3> points;
   Scene scene;
   std::string source;
@@ -317,14 +335,31 @@ int cmd_query(int argc, char** argv) {
       throw InputError(args.str("tree", ""), "tree holds " + std::to_string(tree.prim_indices.size()) +
                                                  " point references, the point set has " + std::to_string(points.size()));
   } else {
-    BuildRequest req = make_request(Task::kNn, builder);
+    BuildRequest req = make_request(Task::kNn, builder == "neural" ? "greedy" : builder);
     req.depth = int(args.integer("depth", -1, -1, 16));
     req.seed = seed;
     req.expansion = cli::parse_split_search(args.str("expansion", "fast"));
     req.bucket = uint32_t(args.integer("bucket", kDefaultBucket, 1, 4096));
-    BuildReport r = run_build_points(points, req);
-    build = {{"builder", builder}, {"cost", r.final_cost}, {"nodes", r.nodes}, {"depth", r.depth},
-             {"ms", {{"top", r.ms_top}, {"populate", r.ms_populate}, {"expand", r.ms_expand}}}};
+    // The neural top as nkd build sets it up: the model, the policy's depth, the check.
+    std::unique_ptr<cli::NeuralTop> neural;
+    TopBuilder top;
+    if (builder == "neural") {
+      neural = cli::make_neural_top(args, Task::kNn, req.cost.kind, points.size(), req.depth, true, &pending);
+      req.depth = neural->choice.depth;
+      top = neural->top;
+      if (neural->choice.neural) req.verify = kVerifyPointsNn;
+    }
+    if (args.has("verify")) req.verify = size_t(args.integer("verify", 0, 0, 1ll << 31));
+    const double ms_setup = t.ms();
+    BuildReport r = run_build_points(points, req, top);
+    build = {{"builder", builder},
+             {"cost", r.final_cost},
+             {"nodes", r.nodes},
+             {"leaves", r.leaves},
+             {"depth", r.depth},
+             {"ms", {{"setup", ms_setup}, {"top", r.ms_top}, {"check", r.ms_verify}, {"populate", r.ms_populate},
+                     {"expand", r.ms_expand}}}};
+    if (neural) build["neural"] = neural->info;
     tree = std::move(r.tree);
   }
   double ms_build = t.ms();

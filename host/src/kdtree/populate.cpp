@@ -25,24 +25,46 @@ KdTree with_leaf_lists(const KdTree& tree, const std::vector<std::vector<uint32_
 }  // namespace
 
 uint32_t locate_leaf(const KdTree& tree, const Vec3& p) {
+  // The coordinate as a load (glm's operator[] is a switch on the axis, a branch per level).
+  static_assert(sizeof(Vec3) == 3 * sizeof(float), "Vec3 is three packed floats");
+  const float* c = &p.x;
+  const KdNode* nodes = tree.nodes.data();
   uint32_t i = 0;
-  while (!tree.nodes[i].is_leaf()) {
-    const KdNode& n = tree.nodes[i];
-    i = p[int(n.axis)] < n.split ? i + 1 : n.right();
-  }
+  while (!nodes[i].is_leaf()) i = c[nodes[i].axis] < nodes[i].split ? i + 1 : nodes[i].right();
   return i;
 }
 
 KdTree populate_points(const KdTree& tree, const std::vector<Vec3>& points) {
-  std::vector<uint32_t> leaf_of(points.size());
-  parallel_for(points.size(), 1 << 14, [&](size_t b, size_t e) {
-    for (size_t i = b; i < e; ++i) leaf_of[i] = locate_leaf(tree, points[i]);
+  // A stable counting sort by leaf, in fixed chunks: per-chunk counts, then each chunk scatters
+  // from its own offsets, so every leaf lists its points ascending whatever the thread count.
+  const size_t n = points.size(), nodes = tree.nodes.size();
+  const size_t chunks = std::max<size_t>(1, std::min<size_t>(64, n >> 15));
+  std::vector<uint32_t> leaf_of(n);
+  std::vector<std::vector<uint32_t>> count(chunks, std::vector<uint32_t>(nodes, 0));
+  parallel_for(chunks, 1, [&](size_t c0, size_t c1) {
+    for (size_t c = c0; c < c1; ++c)
+      for (size_t i = n * c / chunks, e = n * (c + 1) / chunks; i < e; ++i) ++count[c][leaf_of[i] = locate_leaf(tree, points[i])];
   });
-  std::vector<std::vector<uint32_t>> lists(tree.nodes.size());
-  for (size_t i = 0; i < points.size(); ++i) lists[leaf_of[i]].push_back(uint32_t(i));
-  KdTree out = with_leaf_lists(tree, lists);
+  KdTree out = tree;
+  out.prim_indices.resize(n);
+  uint32_t at = 0;
+  for (size_t i = 0; i < nodes; ++i) {
+    if (!out.nodes[i].is_leaf()) continue;
+    out.nodes[i].a = at;
+    for (size_t c = 0; c < chunks; ++c) {
+      const uint32_t k = count[c][i];
+      count[c][i] = at;  // the chunk's first slot in this leaf
+      at += k;
+    }
+    out.nodes[i].b = at - out.nodes[i].a;
+  }
+  parallel_for(chunks, 1, [&](size_t c0, size_t c1) {
+    for (size_t c = c0; c < c1; ++c)
+      for (size_t i = n * c / chunks, e = n * (c + 1) / chunks; i < e; ++i)
+        out.prim_indices[count[c][leaf_of[i]]++] = uint32_t(i);
+  });
   // Points outside the original root box (a top tree built on samples) widen it.
-  for (const Vec3& p : points) out.bounds.grow(p);
+  out.bounds.grow(bounds_of(points));
   return out;
 }
 
