@@ -39,6 +39,8 @@ using json = nlohmann::json;
 
 namespace {
 
+bool neural_used_ = false;  // whether the policy let the default build use the model
+
 struct PeerCloud {
   const std::vector<Vec3>* p;
   size_t kdtree_get_point_count() const { return p->size(); }
@@ -124,11 +126,13 @@ int main(int argc, char** argv) {
       t.build = [&, tname, builder, search, neural] {
         BuildRequest req = make_request(Task::kNn, builder);
         req.expansion = search;
-        if (neural) {
-          req.depth = nb->depth;
-          req.verify = kVerifyPointsNn;
-        }
-        BuildReport r = run_build_points(pts, req, neural ? nb->top : TopBuilder());
+        // The default as nkd runs it: the policy's choice of depth and of a neural top at all.
+        const NeuralChoice choice = neural ? choose_neural(Task::kNn, pts.size(), nb->depth, -1) : NeuralChoice();
+        const bool use_model = neural && choice.neural;
+        if (neural) req.depth = choice.depth;
+        if (use_model) req.verify = kVerifyPointsNn;
+        BuildReport r = run_build_points(pts, req, use_model ? nb->top : TopBuilder());
+        neural_used_ = neural ? use_model : neural_used_;
         index[tname] = std::make_unique<PointIndex>(r.tree, pts);
         r.tree = KdTree();
         report[tname] = std::move(r);
@@ -140,7 +144,8 @@ int main(int argc, char** argv) {
         const BuildReport& r = report[tname];
         return json{{"cost", r.final_cost}, {"nodes", r.nodes}, {"leaves", r.leaves},
                     {"ms_parts", {{"top", r.ms_top}, {"check", r.ms_verify}, {"populate", r.ms_populate},
-                                  {"expand", r.ms_expand}}}};
+                                  {"expand", r.ms_expand}}},
+                    {"top_depth", r.top_depth}, {"neural_used", tname == "neural" ? json(neural_used_) : json()}};
       };
       tools.push_back(t);
     };

@@ -317,11 +317,74 @@ def neural(res):
         save_figure(fig, res, name.replace(".json", ".png"), f"Neural top trees, {d['model']} ({MACHINE})")
 
 
+
+PEER_STYLE = {"nkd_neural": ("o", "C0", "nkd default (neural hybrid)"), "nkd_greedy": ("v", "C9", "nkd greedy hybrid"),
+              "nkd_full": ("s", "C2", "nkd greedy, all points (fast)"),
+              "nkd_full_exact": ("D", "C7", "nkd greedy, exact sweeps"), "nkd_binned": ("P", "C8", "nkd binned"),
+              "pykdtree": ("^", "C1", "pykdtree"), "scipy_ckdtree": ("<", "C4", "scipy cKDTree"),
+              "flann": (">", "C3", "FLANN single tree"), "nanoflann": ("X", "C5", "nanoflann")}
+
+
+def peers(res, suffix=""):
+    """Build time against 1-NN time per scene family (Pareto), and build time against N (log-log)."""
+    p = os.path.join(res, f"peers{suffix}.json")
+    if not os.path.exists(p):
+        return
+    d = json.load(open(p))
+    sets = d["sets"]
+    fams = []
+    for s in sets:
+        f = "synthetic" if s["family"].startswith("synthetic") else "shared scenes (1M surface samples)"
+        if f not in fams:
+            fams.append(f)
+    fig, axes = plt.subplots(1, len(fams) + 1, figsize=(6 * (len(fams) + 1), 5.2))
+    q = "100000"
+    for ax, fam in zip(axes, fams):
+        for tool, (mark, col, label) in PEER_STYLE.items():
+            xs, ys = [], []
+            for s in sets:
+                in_fam = s["family"].startswith("synthetic") == (fam == "synthetic")
+                if in_fam and tool in s["tools"] and (fam != "synthetic" or s["points"] == 1000000):
+                    xs.append(s["tools"][tool]["build_ms"])
+                    ys.append(s["tools"][tool]["knn1_ms"][q])
+            if xs:
+                ax.scatter(xs, ys, marker=mark, color=col, label=label, alpha=0.8)
+        ax.set_xscale("log")
+        ax.set_yscale("log")
+        ax.set_xlabel("build time [ms]")
+        ax.set_ylabel("100K exact 1-NN queries [ms]")
+        ax.set_title(fam + ("" if fam != "synthetic" else " (1M points)") + ": lower left is better", fontsize=10)
+        ax.grid(True, which="both", lw=0.3)
+    axes[0].legend(fontsize=7)
+    # Build time against N for the synthetic sets, with least-squares slopes in log-log.
+    ax = axes[-1]
+    import math
+    for tool, (mark, col, label) in PEER_STYLE.items():
+        for kind, ls in (("uniform", "-"), ("clustered", "--")):
+            pts = sorted((s["points"], s["tools"][tool]["build_ms"]) for s in sets
+                         if s["family"] == f"synthetic {kind}" and tool in s["tools"])
+            if len(pts) < 2:
+                continue
+            lx = [math.log10(n) for n, _ in pts]
+            ly = [math.log10(max(ms, 1e-3)) for _, ms in pts]
+            mx, my = sum(lx) / len(lx), sum(ly) / len(ly)
+            slope = sum((x - mx) * (y - my) for x, y in zip(lx, ly)) / sum((x - mx) ** 2 for x in lx)
+            ax.plot([n for n, _ in pts], [ms for _, ms in pts], ls, marker=mark, color=col, ms=4,
+                    label=f"{label} {kind} (slope {slope:.2f})" if tool in ("nkd_neural", "nkd_full", "pykdtree", "flann", "nanoflann", "scipy_ckdtree") else None)
+    ax.set_xscale("log")
+    ax.set_yscale("log")
+    ax.set_xlabel("points")
+    ax.set_ylabel("build time [ms]")
+    ax.set_title("build time against point count (synthetic)", fontsize=10)
+    ax.grid(True, which="both", lw=0.3)
+    ax.legend(fontsize=6)
+    save_figure(fig, res, f"peers{suffix}.png", f"nkd against pykdtree, cKDTree, FLANN, nanoflann ({d['machine']})")
+
 def main():
     ap = argparse.ArgumentParser(description=__doc__)
     ap.add_argument("--results", default="docs/results")
     a = ap.parse_args()
-    for f in (core, training, nn_bench, depth_study, rt_bench, capacity, neural):
+    for f in (core, training, nn_bench, depth_study, rt_bench, capacity, neural, peers):
         f(a.results)
     return 0
 

@@ -38,7 +38,7 @@ const char* kUsage =
     "  build SCENE --task nn|rt --builder greedy|binned|oracle|full|neural [--model M.nkdm]\n"
     "        [--inference recursive|greedy] [--device SELECTOR] [--points-file pts.npy (nn, instead of SCENE)]\n"
     "        [--depth D] [--samples M] [--seed S] [--points N] [--bins K] [--oracle-bins K]\n"
-    "        [--cost sah|vvh] [--ct X] [--ci X] [--radius R] [--complete] [--expansion fast|exact|binned] [--bucket B]\n"
+    "        [--cost sah|vvh] [--ct X] [--ci X] [--radius R] [--complete] [--expansion fast|exact|binned] [--bucket B] [--profile]\n"
     "        [--top-only] [--verify N] [--out tree.nkdt] [--dump-json tree.json] [--json]\n"
     "  query SCENE | --points-file pts.npy [--tree tree.nkdt] [--builder neural|greedy|binned|full]\n"
     "        [--model M.nkdm] [--inference recursive|greedy] [--verify N] [--depth D] [--expansion fast|exact|binned]\n"
@@ -160,7 +160,7 @@ json report_json(const BuildReport& r) {
 }
 
 int cmd_build(int argc, char** argv) {
-  cli::Args args(argc, argv, 2, {"json", "complete", "binned-expansion", "top-only"},
+  cli::Args args(argc, argv, 2, {"json", "complete", "binned-expansion", "top-only", "profile"},
                  {"expansion", "bucket", "task", "builder", "depth", "samples", "seed", "points", "bins", "oracle-bins", "cost", "ct", "ci",
                   "radius", "out", "dump-json", "model", "inference", "device", "points-file", "verify"});
   const bool from_points = args.has("points-file");
@@ -227,6 +227,8 @@ int cmd_build(int argc, char** argv) {
       throw cli::UsageError("build: --verify checks the top tree of an nn build (not with --builder full or --task rt)");
     req.verify = size_t(args.integer("verify", 0, 0, 1ll << 31));
   }
+  BuildProfile profile;
+  if (args.flag("profile")) req.profile = &profile;
   const double ms_setup = setup.ms();  // OpenCL context, model, program build (from the cache when warm)
   BuildReport r = from_points ? run_build_points(point_file, req, top) : run_build(scene, req, top);
   if (neural && neural->ctx && !neural->ctx->profile().empty()) neural->ctx->print_profile();
@@ -247,9 +249,24 @@ int cmd_build(int argc, char** argv) {
     neural->info["ms_inference"] = neural->ms_infer;
     j["neural"] = neural->info;
   }
+  json prof = json::array();
+  if (req.profile) {
+    for (int l = 0; l < BuildProfile::kLevels; ++l)
+      if (profile.nodes[l])
+        prof.push_back({{"level", l}, {"nodes", profile.nodes[l].load()}, {"points", profile.points[l].load()},
+                        {"ms_search", double(profile.ns_search[l]) * 1e-6},
+                        {"ms_partition", double(profile.ns_partition[l]) * 1e-6}});
+    j["profile"] = prof;
+  }
   if (args.flag("json")) {
     std::cout << j.dump(2) << "\n";
     return 0;
+  }
+  if (req.profile) {
+    std::printf("profile (fast expansion, thread time summed per level)\n  level    nodes     points  search ms  partition ms\n");
+    for (const json& l : prof)
+      std::printf("  %5d %8zu %10zu %10.2f %13.2f\n", l["level"].get<int>(), l["nodes"].get<size_t>(),
+                  l["points"].get<size_t>(), l["ms_search"].get<double>(), l["ms_partition"].get<double>());
   }
   std::printf("scene             %s\n", scene.path.c_str());
   std::printf("task / builder    %s / %s (%s, ct %.3g, ci %.3g, r %.3g)\n", to_string(task), builder.c_str(),

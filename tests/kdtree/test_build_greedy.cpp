@@ -161,6 +161,59 @@ TEST(FastBuilder, LargeTreesAreValidBucketedAndIndependentOfThreads) {
     }
 }
 
+// The bucketed exact tree is the one-point-per-leaf tree with every subtree of at most B points
+// collapsed into a leaf (what the search used to do after the build): the same splits above, the
+// same points in each leaf. So its query times are the old search tree's.
+TEST(Bucket, ExactBucketedTreeIsTheUnbucketedTreeCollapsed) {
+  auto pts = test::clustered_points(20000, 17);
+  GreedyOptions one, bucket;
+  bucket.min_leaf = kDefaultBucket;
+  KdTree a = build_greedy_points(pts, cost_of(CostKind::kVvh), one);
+  KdTree b = build_greedy_points(pts, cost_of(CostKind::kVvh), bucket);
+  std::vector<uint32_t> size(a.nodes.size(), 0);
+  for (size_t i = a.nodes.size(); i-- > 0;)
+    size[i] = a.nodes[i].is_leaf() ? a.nodes[i].count() : size[i + 1] + size[a.nodes[i].right()];
+  // Walk both in pre-order; a's subtree collapses where it holds at most the bucket.
+  size_t j = 0;
+  std::vector<uint32_t> stack = {0};
+  std::vector<uint32_t> ids_a, ids_b;
+  while (!stack.empty()) {
+    uint32_t i = stack.back();
+    stack.pop_back();
+    ASSERT_LT(j, b.nodes.size());
+    const KdNode& nb = b.nodes[j++];
+    if (a.nodes[i].is_leaf() || size[i] <= kDefaultBucket) {
+      ASSERT_TRUE(nb.is_leaf()) << "node " << i;
+      ASSERT_EQ(nb.count(), size[i]);
+      // The leaf's points: a's subtree range against b's leaf range, as sets.
+      uint32_t lo = UINT32_MAX, hi = 0;
+      std::vector<uint32_t> st = {i};
+      while (!st.empty()) {
+        uint32_t k = st.back();
+        st.pop_back();
+        if (a.nodes[k].is_leaf()) {
+          if (a.nodes[k].count()) lo = std::min(lo, a.nodes[k].first()), hi = std::max(hi, a.nodes[k].first() + a.nodes[k].count());
+        } else {
+          st.push_back(a.nodes[k].right());
+          st.push_back(k + 1);
+        }
+      }
+      ids_a.assign(a.prim_indices.begin() + (size[i] ? lo : 0), a.prim_indices.begin() + (size[i] ? hi : 0));
+      ids_b.assign(b.prim_indices.begin() + nb.first(), b.prim_indices.begin() + nb.first() + nb.count());
+      std::sort(ids_a.begin(), ids_a.end());
+      std::sort(ids_b.begin(), ids_b.end());
+      ASSERT_EQ(ids_a, ids_b) << "node " << i;
+      continue;
+    }
+    ASSERT_FALSE(nb.is_leaf()) << "node " << i;
+    EXPECT_EQ(nb.axis, a.nodes[i].axis);
+    EXPECT_EQ(nb.split, a.nodes[i].split);
+    stack.push_back(a.nodes[i].right());
+    stack.push_back(i + 1);
+  }
+  EXPECT_EQ(j, b.nodes.size());
+}
+
 // Its cost stays near the exact sweeps' (measured 0.79-1.05x on the shared scenes' samples).
 TEST(FastBuilder, CostWithinTenPercentOfExactSweeps) {
   for (uint64_t seed : {3u, 4u}) {

@@ -6,6 +6,7 @@
 
 #include <algorithm>
 #include <atomic>
+#include <chrono>
 #include <cmath>
 #include <numeric>
 
@@ -436,11 +437,22 @@ class FastPointBuilder {
              std::vector<KdNode>& nodes) {
     const size_t n = e - b;
     if (stop_here(opt_, cm_, n, depth)) return leaf(b, e, src, nodes);
+    BuildProfile* prof = opt_.profile && depth < BuildProfile::kLevels ? opt_.profile : nullptr;
+    const auto t0 = prof ? std::chrono::steady_clock::now() : std::chrono::steady_clock::time_point();
     SplitChoice s = best_split(b, e, box, tight, src);
+    const auto t1 = prof ? std::chrono::steady_clock::now() : t0;
+    if (prof) {
+      prof->nodes[depth] += 1;
+      prof->points[depth] += n;
+      prof->ns_search[depth] += uint64_t(std::chrono::duration_cast<std::chrono::nanoseconds>(t1 - t0).count());
+    }
     if (!split_pays(opt_, cm_, s, n)) return leaf(b, e, src, nodes);
     const size_t m = partition(b, e, s, src);
     const int dst = 1 - src;
     const Bounds lt = tight_bounds(buf_[dst], b, m), rt = tight_bounds(buf_[dst], m, e);
+    if (prof)
+      prof->ns_partition[depth] +=
+          uint64_t(std::chrono::duration_cast<std::chrono::nanoseconds>(std::chrono::steady_clock::now() - t1).count());
     const size_t at = nodes.size();
     nodes.push_back(make_inner(s.axis, s.pos));
     const Bounds lb = box.left_of(s.axis, s.pos), rb = box.right_of(s.axis, s.pos);

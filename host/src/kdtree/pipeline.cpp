@@ -97,6 +97,7 @@ BuildReport build_impl(const Scene* scene_ptr, std::vector<Vec3> points, double 
   GreedyOptions expand;
   expand.search = req.task == Task::kRt && req.expansion == SplitSearch::kFast ? SplitSearch::kExact : req.expansion;
   if (req.task == Task::kNn) expand.min_leaf = std::max<uint32_t>(1, req.bucket);
+  expand.profile = req.profile;
   expand.bins = req.bins;
 
   std::vector<double> costs;  // C(node) of the final tree, for the split at the top
@@ -151,7 +152,9 @@ BuildReport build_impl(const Scene* scene_ptr, std::vector<Vec3> points, double 
     if (req.task != Task::kNn) throw InvalidArgument("build: verify is implemented for the nn task only");
     t.reset();
     std::vector<Vec3> subset = req.verify >= points.size() ? points : subsample(points, req.verify, req.seed ^ 0xc4ecull);
-    PrunedTop pruned = prune_top_points(top, subset, cm, expand);
+    GreedyOptions check = expand;
+    check.profile = nullptr;  // the profile is of the final tree's build
+    PrunedTop pruned = prune_top_points(top, subset, cm, check);
     rep.verify_cost_top = pruned.cost_unpruned;
     rep.verify_cost = pruned.cost;
     rep.verify_cost_greedy = pruned.cost_greedy;

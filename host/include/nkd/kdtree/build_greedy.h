@@ -10,6 +10,7 @@
 // A top-tree mode stops at a given depth and can force complete trees. Subtrees build in parallel;
 // the result never depends on the thread count.
 #pragma once
+#include <atomic>
 #include <cstdint>
 #include <vector>
 
@@ -26,8 +27,18 @@ enum class SplitSearch { kExact, kBinned, kFast };
 /// points a query scans (chosen by measurement, docs/results/bucket_study.md).
 constexpr uint32_t kDefaultBucket = 16;
 
+/// Where a fast build spends its time, per level (SplitSearch::kFast only): nodes, points, and
+/// the summed thread time of the split search (histograms and candidates) and of the partition
+/// (with the children's tight bounds). Filled when GreedyOptions::profile points at one; adding
+/// to it from several builds (the per-leaf expansion) sums them.
+struct BuildProfile {
+  static constexpr int kLevels = 64;
+  std::atomic<uint64_t> nodes[kLevels] = {}, points[kLevels] = {}, ns_search[kLevels] = {}, ns_partition[kLevels] = {};
+};
+
 struct GreedyOptions {
   SplitSearch search = SplitSearch::kExact;
+  BuildProfile* profile = nullptr;  ///< kFast: per-level time and counts, when set
   int bins = 32;              ///< binned search: bins per axis (12..256)
   int max_depth = 48;         ///< no leaf below this depth
   uint32_t min_leaf = 1;      ///< a node with at most this many primitives is a leaf

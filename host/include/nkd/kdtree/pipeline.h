@@ -40,6 +40,7 @@ struct BuildRequest {
   SplitSearch expansion = SplitSearch::kFast;
   /// nn task: nodes of at most this many points are leaves (bucket scan); rt leaves are split to 1.
   uint32_t bucket = kDefaultBucket;
+  BuildProfile* profile = nullptr;  ///< fast expansion: per-level time (build_greedy.h)
   bool expand = true;              ///< false: stop after populating the top tree (studies)
   /// > 0 (nn only): check the top tree on this many of the primitives and prune it where its
   /// splits cost more, expanded, than the greedy builder's subtree from the same node (prune.h).
