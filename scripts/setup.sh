@@ -31,6 +31,11 @@ if ! "$build/venv/bin/python3" -c "import numpy, pyopencl, pytest, matplotlib" 2
   fi
 fi
 
+# Bench referees only (bench/bench_peers.py): pykdtree and scipy's cKDTree; never needed by a test.
+if [ -x "$build/venv/bin/python3" ] && ! "$build/venv/bin/python3" -c "import pykdtree, scipy" 2>/dev/null; then
+  "$build/venv/bin/pip" install -q pykdtree scipy || echo "setup: warning: pykdtree/scipy not installed (bench_peers.py needs them)" >&2
+fi
+
 # shellcheck disable=SC2086
 cmake -S . -B "$build" -DCMAKE_BUILD_TYPE=Release ${NKD_CMAKE_ARGS:-} >/dev/null
 cmake --build "$build" -j "$(nproc)"

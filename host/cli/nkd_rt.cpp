@@ -75,8 +75,14 @@ std::unique_ptr<Backend> make_backend(const Args& args, const Scene& scene, bool
     throw UsageError("unknown builder '" + b + "' (expected neural, greedy, binned, oracle, full or embree)");
   if (args.has("threads")) set_thread_count(int(args.integer("threads", 0, 1, 1024)));
   if (b == "embree") {
-    be->embree = std::make_unique<EmbreeScene>(scene.mesh);
-    be->info = {{"builder", b}, {"ms_build", be->embree->build_ms()}};
+    BvhQuality q;
+    try {
+      q = parse_bvh_quality(args.str("quality", "high"));
+    } catch (const InvalidArgument& e) {
+      throw UsageError(e.what());
+    }
+    be->embree = std::make_unique<EmbreeScene>(scene.mesh, q);
+    be->info = {{"builder", b}, {"quality", to_string(q)}, {"ms_build", be->embree->build_ms()}};
     return be;
   }
   RtBuildRequest req;
@@ -128,7 +134,7 @@ std::unique_ptr<Backend> make_backend(const Args& args, const Scene& scene, bool
 
 void print_backend(const json& i) {
   std::printf("bvh               %s", i["builder"].get<std::string>().c_str());
-  if (i.contains("quality"))
+  if (i.contains("sah_cost"))
     std::printf(" (%s quality, SAH cost %.5g, %zu nodes, %zu references, depth %d)", i["quality"].get<std::string>().c_str(),
                 i["sah_cost"].get<double>(), i["nodes"].get<size_t>(), i["references"].get<size_t>(), i["depth"].get<int>());
   std::printf("\nbuild ms          %.2f", i["ms_build"].get<double>());

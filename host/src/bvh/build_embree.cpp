@@ -75,34 +75,48 @@ void* create_leaf(RTCThreadLocalAllocator alloc, const RTCBuildPrimitive* prims,
 // stay conservative. (The exact polygon clip is for the top tree's cells, build_from_kdtree.cpp.)
 void split_primitive(const RTCBuildPrimitive* p, unsigned int dim, float pos, RTCBounds* left, RTCBounds* right,
                      void* user) {
+  // Plain float arrays indexed by axis (glm's operator[] is a switch per access, and this runs for
+  // every reference at every bin boundary: most of a HIGH build). Same operations, same order, as
+  // the vector form, so the bounds are the same to the bit.
   const Mesh& mesh = *static_cast<Context*>(user)->mesh;
   const int d = int(dim);
   const UVec3 t = mesh.triangles[p->primID];
-  const Vec3 v[3] = {mesh.positions[t[0]], mesh.positions[t[1]], mesh.positions[t[2]]};
-  Vec3 lo[2] = {Vec3(INFINITY), Vec3(INFINITY)}, hi[2] = {Vec3(-INFINITY), Vec3(-INFINITY)};
+  const float* v[3] = {&mesh.positions[t[0]].x, &mesh.positions[t[1]].x, &mesh.positions[t[2]].x};
+  float lo[2][3], hi[2][3];
+  for (int s = 0; s < 2; ++s)
+    for (int k = 0; k < 3; ++k) lo[s][k] = INFINITY, hi[s][k] = -INFINITY;
+  auto grow = [&](int s, const float* x) {
+    for (int k = 0; k < 3; ++k) lo[s][k] = std::min(lo[s][k], x[k]), hi[s][k] = std::max(hi[s][k], x[k]);
+  };
   for (int i = 0; i < 3; ++i) {
-    const Vec3& a = v[i];
-    const Vec3& b = v[i == 2 ? 0 : i + 1];
-    if (a[d] <= pos) lo[0] = glm::min(lo[0], a), hi[0] = glm::max(hi[0], a);
-    if (a[d] >= pos) lo[1] = glm::min(lo[1], a), hi[1] = glm::max(hi[1], a);
+    const float* a = v[i];
+    const float* b = v[i == 2 ? 0 : i + 1];
+    if (a[d] <= pos) grow(0, a);
+    if (a[d] >= pos) grow(1, a);
     if ((a[d] < pos && b[d] > pos) || (a[d] > pos && b[d] < pos)) {
-      Vec3 x = a + ((pos - a[d]) / (b[d] - a[d])) * (b - a);
-      Vec3 slack = (glm::abs(a) + glm::abs(b)) * 0x1.0p-21f;
-      x[d] = pos;
-      slack[d] = 0.0f;
-      for (int s = 0; s < 2; ++s) lo[s] = glm::min(lo[s], x - slack), hi[s] = glm::max(hi[s], x + slack);
+      const float f = (pos - a[d]) / (b[d] - a[d]);
+      float xl[3], xh[3];
+      for (int k = 0; k < 3; ++k) {
+        const float x = k == d ? pos : a[k] + f * (b[k] - a[k]);
+        const float slack = k == d ? 0.0f : (std::abs(a[k]) + std::abs(b[k])) * 0x1.0p-21f;
+        xl[k] = x - slack, xh[k] = x + slack;
+      }
+      for (int s = 0; s < 2; ++s)
+        for (int k = 0; k < 3; ++k) lo[s][k] = std::min(lo[s][k], xl[k]), hi[s][k] = std::max(hi[s][k], xh[k]);
     }
   }
-  const Vec3 blo(p->lower_x, p->lower_y, p->lower_z), bhi(p->upper_x, p->upper_y, p->upper_z);
+  const float blo[3] = {p->lower_x, p->lower_y, p->lower_z}, bhi[3] = {p->upper_x, p->upper_y, p->upper_z};
   RTCBounds* out[2] = {left, right};
   for (int s = 0; s < 2; ++s) {
-    Vec3 clo = blo, chi = bhi;  // the box cut at the plane
+    float clo[3] = {blo[0], blo[1], blo[2]}, chi[3] = {bhi[0], bhi[1], bhi[2]};  // the box cut at the plane
     (s == 0 ? chi : clo)[d] = pos;
-    Vec3 rlo = glm::max(clo, lo[s]), rhi = glm::min(chi, hi[s]);
+    float rlo[3], rhi[3];
+    for (int k = 0; k < 3; ++k) rlo[k] = std::max(clo[k], lo[s][k]), rhi[k] = std::min(chi[k], hi[s][k]);
     // The triangle only touches this side (or rounding emptied it): keep the cut box.
-    if (rlo.x > rhi.x || rlo.y > rhi.y || rlo.z > rhi.z) rlo = clo, rhi = chi;
-    out[s]->lower_x = rlo.x, out[s]->lower_y = rlo.y, out[s]->lower_z = rlo.z;
-    out[s]->upper_x = rhi.x, out[s]->upper_y = rhi.y, out[s]->upper_z = rhi.z;
+    if (rlo[0] > rhi[0] || rlo[1] > rhi[1] || rlo[2] > rhi[2])
+      for (int k = 0; k < 3; ++k) rlo[k] = clo[k], rhi[k] = chi[k];
+    out[s]->lower_x = rlo[0], out[s]->lower_y = rlo[1], out[s]->lower_z = rlo[2];
+    out[s]->upper_x = rhi[0], out[s]->upper_y = rhi[1], out[s]->upper_z = rhi[2];
     out[s]->align0 = out[s]->align1 = 0;
   }
 }

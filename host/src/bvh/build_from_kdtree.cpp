@@ -112,6 +112,7 @@ Bvh bvh_from_kdtree(const KdTree& top, const Mesh& mesh, const BvhBuildOptions& 
   for (uint32_t i : leaves) rep.references += prims[i].size();
 
   // Per-leaf builds, independent and in parallel: threads take the next leaf as they free up.
+  // (One leaf at a time measured the same: Embree's builder already uses every thread.)
   t.reset();
   std::vector<Bvh> leaf_bvh(pop.nodes.size());
   parallel_for_dynamic(leaves.size(), 1, [&](size_t b, size_t e) {

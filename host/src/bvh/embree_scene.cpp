@@ -19,11 +19,14 @@ struct EmbreeScene::Impl {
   }
 };
 
-EmbreeScene::EmbreeScene(const Mesh& mesh) : impl_(new Impl) {
+EmbreeScene::EmbreeScene(const Mesh& mesh, BvhQuality quality) : impl_(new Impl) {
+  RTCDevice device = embree_device();  // start-up outside the timed build, as for our builds
   Timer t;
-  RTCDevice device = embree_device();
   impl_->scene = rtcNewScene(device);
+  const RTCBuildQuality q = quality == BvhQuality::kHigh ? RTC_BUILD_QUALITY_HIGH : RTC_BUILD_QUALITY_MEDIUM;
+  rtcSetSceneBuildQuality(impl_->scene, q);
   RTCGeometry geom = rtcNewGeometry(device, RTC_GEOMETRY_TYPE_TRIANGLE);
+  rtcSetGeometryBuildQuality(geom, q);
   auto* v = static_cast<float*>(rtcSetNewGeometryBuffer(geom, RTC_BUFFER_TYPE_VERTEX, 0, RTC_FORMAT_FLOAT3,
                                                         3 * sizeof(float), mesh.positions.size()));
   auto* ix = static_cast<uint32_t*>(rtcSetNewGeometryBuffer(geom, RTC_BUFFER_TYPE_INDEX, 0, RTC_FORMAT_UINT3,

@@ -1,6 +1,8 @@
 // SPDX-License-Identifier: MIT
 #include "nkd/bvh/pipeline.h"
 
+#include "embree_device.h"
+
 #include "nkd/core/error.h"
 #include "nkd/core/timer.h"
 
@@ -11,6 +13,7 @@ RtBuildReport build_rt(const Mesh& mesh, const RtBuildRequest& req, const TopBui
   RtBuildReport rep;
   rep.request = req;
   rep.triangles = mesh.triangle_count();
+  embree_device();  // Embree's start-up (its thread pool) is the process's, not the build's
   Timer t;
   if (req.builder == "full") {
     rep.bvh = build_bvh_embree(mesh, req.bvh, &rep.full);

@@ -5,6 +5,7 @@
 #include <memory>
 #include <vector>
 
+#include "nkd/bvh/build_embree.h"
 #include "nkd/bvh/traverse.h"
 #include "nkd/geometry/mesh.h"
 
@@ -12,8 +13,9 @@ namespace nkd {
 
 class EmbreeScene {
  public:
-  /// Builds an Embree scene of the mesh's triangles (one geometry, primID = triangle index).
-  explicit EmbreeScene(const Mesh& mesh);
+  /// Builds an Embree scene of the mesh's triangles (one geometry, primID = triangle index) at
+  /// Embree's build quality `quality` (rtcSetSceneBuildQuality; HIGH adds spatial splits).
+  explicit EmbreeScene(const Mesh& mesh, BvhQuality quality = BvhQuality::kMedium);
   ~EmbreeScene();
   EmbreeScene(const EmbreeScene&) = delete;
   EmbreeScene& operator=(const EmbreeScene&) = delete;
