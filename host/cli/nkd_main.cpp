@@ -204,7 +204,9 @@ int cmd_build(int argc, char** argv) {
   std::vector<Vec3> point_file;
   if (from_points) {
     if (task != Task::kNn) throw cli::UsageError("build: --points-file builds nn trees only");
-    point_file = load_npy_points(args.str("points-file", ""));
+    std::string note;
+    point_file = load_npy_points(args.str("points-file", ""), &note);
+    if (!note.empty()) std::fprintf(stderr, "nkd: note: %s: %s\n", args.str("points-file", "").c_str(), note.c_str());
     scene.path = args.str("points-file", "");
     req.nn_points = point_file.size();
   } else {
@@ -335,7 +337,9 @@ int cmd_query(int argc, char** argv) {
   std::string source;
   if (from_file) {
     source = args.str("points-file", "");
-    points = load_npy_points(source);
+    std::string note;
+    points = load_npy_points(source, &note);
+    if (!note.empty()) std::fprintf(stderr, "nkd: note: %s: %s\n", source.c_str(), note.c_str());
   } else {
     source = args.positional()[0];
     scene = load_gltf(source);
@@ -384,7 +388,9 @@ int cmd_query(int argc, char** argv) {
 
   std::vector<Vec3> queries;
   if (args.has("queries")) {
-    queries = load_npy_points(args.str("queries", ""));
+    std::string note;
+    queries = load_npy_points(args.str("queries", ""), &note);
+    if (!note.empty()) std::fprintf(stderr, "nkd: note: %s: %s\n", args.str("queries", "").c_str(), note.c_str());
   } else {
     size_t q = size_t(args.integer("num-queries", 100000, 1, 1ll << 31));
     queries = from_file ? subsample(points, std::min(q, points.size()), seed + 1000)

@@ -178,20 +178,20 @@ TEST(Gltf, BrokenFilesGiveClearErrors) {
     std::ifstream f(good, std::ios::binary);
     std::string bytes((std::istreambuf_iterator<char>(f)), {});
     test::write_text(d + "/truncated.glb", bytes.substr(0, bytes.size() / 2));
-    expect_error(d + "/truncated.glb", "malformed glTF");
+    expect_error(d + "/truncated.glb", "malformed GLB: header says");
   }
   test::write_text(d + "/missing_buffer.gltf",
                    R"({"asset":{"version":"2.0"},"nodes":[{"mesh":0}],"scenes":[{"nodes":[0]}],"meshes":[{"primitives":[{"attributes":{"POSITION":0}}]}],)"
                    R"("buffers":[{"byteLength":36,"uri":"nowhere.bin"}],"bufferViews":[{"buffer":0,"byteLength":36}],)"
                    R"("accessors":[{"bufferView":0,"componentType":5126,"count":3,"type":"VEC3"}]})");
-  expect_error(d + "/missing_buffer.gltf", "malformed glTF");
+  expect_error(d + "/missing_buffer.gltf", "buffer 0: uri 'nowhere.bin' is not a readable file");
   expect_error(quad("draco", 5125, 4, "", R"(,"extensionsUsed":["KHR_draco_mesh_compression"],"extensionsRequired":["KHR_draco_mesh_compression"])"),
                "KHR_draco_mesh_compression");
   expect_error(quad("meshopt", 5125, 4, "", R"(,"extensionsRequired":["EXT_meshopt_compression"])"),
                "EXT_meshopt_compression");
   expect_error(quad("nan", 5125, 4, "", "", 0, std::nanf("")), "NaN/Inf");
   expect_error(quad("inf", 5125, 4, "", "", 0, INFINITY), "first: vertex 1");
-  expect_error(quad("cycle", 5125, 4, R"("nodes":[{"mesh":0,"children":[0]}])"), "cycle");
+  expect_error(quad("cycle", 5125, 4, R"("nodes":[{"mesh":0,"children":[0]}])"), "its own child (a cycle)");
 }
 
 TEST(Gltf, RejectsNonFloatPositionsAndBadIndices) {
@@ -234,4 +234,198 @@ TEST(Gltf, LoadsEverySharedSceneWithItsManifestCount) {
     ++scenes;
   }
   EXPECT_GE(scenes, 10);
+}
+
+// ---------------------------------------------------------------------------------------------
+// Hostile files (issue 19): every one ends in an InputError naming the file and the problem,
+// never a crash, a hang or an allocation sized by a lying count.
+
+namespace {
+std::string glb_bytes(const std::string& path) {
+  std::ifstream f(path, std::ios::binary);
+  return std::string((std::istreambuf_iterator<char>(f)), {});
+}
+void put_u32(std::string& b, size_t at, uint32_t v) { std::memcpy(&b[at], &v, 4); }
+uint32_t get_u32(const std::string& b, size_t at) {
+  uint32_t v;
+  std::memcpy(&v, &b[at], 4);
+  return v;
+}
+// The quad's JSON with `from` replaced by `to` (padded with spaces to keep the chunk length).
+std::string edit_json(const std::string& name, const std::string& from, const std::string& to) {
+  std::string b = glb_bytes(quad(name + "_src"));
+  const uint32_t jlen = get_u32(b, 12);
+  std::string json = b.substr(20, jlen);
+  size_t at = json.find(from);
+  EXPECT_NE(at, std::string::npos) << from;
+  json.replace(at, from.size(), to);
+  std::string out = b.substr(0, 20) + json + std::string((4 - json.size() % 4) % 4, ' ') + b.substr(20 + jlen);
+  put_u32(out, 12, uint32_t((json.size() + 3) / 4 * 4));
+  put_u32(out, 8, uint32_t(out.size()));
+  std::string path = test::temp_dir() + "/" + name + ".glb";
+  test::write_text(path, out);
+  return path;
+}
+}  // namespace
+
+TEST(GltfHostile, EveryTruncationIsAnErrorNotACrash) {
+  const std::string good = glb_bytes(quad("trunc_src"));
+  const std::string path = test::temp_dir() + "/trunc.glb";
+  for (size_t n = 0; n < good.size(); ++n) {
+    test::write_text(path, good.substr(0, n));
+    std::string e = error_of(path);
+    EXPECT_NE(e.find(path), std::string::npos) << "cut at " << n << ": " << e;
+  }
+}
+
+TEST(GltfHostile, LyingContainerLengths) {
+  const std::string good = glb_bytes(quad("len_src"));
+  const std::string d = test::temp_dir();
+  struct Case {
+    const char* name;
+    size_t at;
+    uint32_t value;
+    const char* fragment;
+  } cases[] = {{"big_total", 8, 0xfffffff0u, "header says"},
+               {"small_total", 8, 12, "below 20"},
+               {"big_json", 12, 0xfffffff0u, "JSON chunk of"},
+               {"zero_json", 12, 0, "JSON chunk of 0"},
+               {"json_type", 16, 0x12345678u, "not JSON"},
+               {"version", 4, 1, "version 1"}};
+  for (const Case& c : cases) {
+    std::string b = good;
+    put_u32(b, c.at, c.value);
+    test::write_text(d + "/" + c.name + ".glb", b);
+    expect_error(d + "/" + c.name + ".glb", c.fragment);
+  }
+  // The BIN chunk: its length past the file, its header cut off, a wrong type.
+  const size_t bin = 20 + get_u32(good, 12);
+  std::string b = good;
+  put_u32(b, bin, 0x7ffffff0u);
+  test::write_text(d + "/big_bin.glb", b);
+  expect_error(d + "/big_bin.glb", "BIN chunk of");
+  b = good;
+  put_u32(b, bin + 4, 0x11111111u);
+  test::write_text(d + "/bin_type.glb", b);
+  expect_error(d + "/bin_type.glb", "is not BIN");
+  b = good.substr(0, bin + 4);
+  put_u32(b, 8, uint32_t(b.size()));
+  test::write_text(d + "/bin_header.glb", b);
+  expect_error(d + "/bin_header.glb", "BIN chunk header");
+}
+
+TEST(GltfHostile, WrappedOffsetsAndCountsAreCaughtWithoutOverflow) {
+  // Accessor and buffer-view offsets and counts near 2^64 / 2^32: the sums wrap if computed
+  // naively (the old check did), so each is checked in steps.
+  expect_error(edit_json("acc_count", R"("count":4,"type":"VEC3")", R"("count":200000000,"type":"VEC3")"),
+               "elements of stride");
+  expect_error(edit_json("acc_offset", R"("componentType":5126,"count":4)",
+                         R"("byteOffset":18446744073709551600,"componentType":5126,"count":4)"),
+               "accessor 0");
+  expect_error(edit_json("bv_offset", R"("bufferViews":[{"buffer":0,"byteOffset":0)",
+                         R"("bufferViews":[{"buffer":0,"byteOffset":18446744073709551600)"),
+               "past its buffer");
+  expect_error(edit_json("bv_length", R"("byteLength":48)", R"("byteLength":4294967295)"), "past its buffer");
+  expect_error(edit_json("stride", R"("byteLength":48})", R"("byteLength":48,"byteStride":4294967295})"),
+               "byteStride");
+  expect_error(edit_json("buf_length", R"("buffers":[{"byteLength":)", R"("buffers":[{"byteLength":999999999,"x":)"),
+               "exceeds the");
+}
+
+TEST(GltfHostile, NodeGraphsThatAreNotForests) {
+  expect_error(quad("self", 5125, 4, R"("nodes":[{"mesh":0,"children":[0]}])"), "its own child");
+  expect_error(quad("two_cycle", 5125, 4, R"("nodes":[{"mesh":0,"children":[1]},{"children":[0]}])"),
+               "is not a root");
+  // A DAG: node 1 shared by two parents (walked path by path it doubles per level).
+  expect_error(quad("dag", 5125, 4, R"("nodes":[{"children":[1,2]},{"mesh":0,"children":[2]},{"mesh":0}])"),
+               "has two parents");
+  expect_error(quad("child_range", 5125, 4, R"("nodes":[{"mesh":0,"children":[7]}])"), "child 7 out of range");
+  expect_error(quad("root_range", 5125, 4, R"("nodes":[{"mesh":0}],"scenes":[{"nodes":[3]}])"), "out of range");
+  expect_error(quad("root_twice", 5125, 4, R"("nodes":[{"mesh":0}],"scenes":[{"nodes":[0,0]}])"), "listed twice");
+  expect_error(quad("mesh_range", 5125, 4, R"("nodes":[{"mesh":5}])"), "mesh 5 out of range");
+}
+
+TEST(GltfHostile, DeepChainLoadsWithoutRecursion) {
+  // 200,000 nested nodes, the mesh at the bottom: legal glTF; the walk uses no call stack.
+  std::ostringstream n;
+  const int depth = 200000;
+  n << R"("nodes":[)";
+  for (int i = 0; i < depth; ++i) n << (i ? "," : "") << R"({"children":[)" << i + 1 << "]}";
+  n << R"(,{"mesh":0}])";
+  Scene s = load_gltf(quad("deep_chain", 5125, 4, n.str()));
+  EXPECT_EQ(s.mesh.triangle_count(), 2u);
+}
+
+TEST(GltfHostile, DeepJsonAndHugeInstancingAreRefused) {
+  std::string deep = std::string(100000, '[') + std::string(100000, ']');
+  expect_error(quad("deep_json", 5125, 4, "", R"(,"extras":)" + deep), "nested deeper than");
+  // 300,000 instances of a mesh of 1,024 primitives over the quad's accessors: a 4 MB file that
+  // names 614M triangles. Refused from the counts, before any vertex is allocated.
+  std::ostringstream nodes, roots, prims;
+  nodes << R"("nodes":[)";
+  roots << R"("scenes":[{"nodes":[)";
+  for (int i = 0; i < 300000; ++i) nodes << (i ? "," : "") << R"({"mesh":0})", roots << (i ? "," : "") << i;
+  for (int i = 0; i < 1024; ++i) prims << (i ? "," : "") << R"({"attributes":{"POSITION":0},"indices":1})";
+  std::string path = edit_json("instances", R"("scenes":[{"nodes":[0]}],"nodes":[{"mesh":0}],)",
+                               roots.str() + "]}]," + nodes.str() + "],");
+  std::string b = glb_bytes(path);
+  path = edit_json("instances2", R"("scenes":[{"nodes":[0]}],"nodes":[{"mesh":0}],)",
+                   roots.str() + "]}]," + nodes.str() + "],");
+  // Point mesh 0 at 1,024 primitives.
+  std::string e;
+  {
+    std::string p2 = test::temp_dir() + "/instances3.glb";
+    std::string src = glb_bytes(path);
+    const uint32_t jlen = get_u32(src, 12);
+    std::string json = src.substr(20, jlen);
+    size_t at = json.find(R"("meshes":[{"primitives":[)");
+    ASSERT_NE(at, std::string::npos);
+    size_t close = json.find("]}]", at);
+    json.replace(at, close - at, std::string(R"("meshes":[{"primitives":[)") + prims.str());
+    std::string out = src.substr(0, 20) + json + std::string((4 - json.size() % 4) % 4, ' ') + src.substr(20 + jlen);
+    put_u32(out, 12, uint32_t((json.size() + 3) / 4 * 4));
+    put_u32(out, 8, uint32_t(out.size()));
+    test::write_text(p2, out);
+    expect_error(p2, "mesh instances exceed");
+  }
+  (void)b;
+  (void)e;
+}
+
+TEST(GltfHostile, BadBuffersAndUris) {
+  const std::string d = test::temp_dir();
+  const std::string head =
+      R"({"asset":{"version":"2.0"},"nodes":[{"mesh":0}],"scenes":[{"nodes":[0]}],"meshes":[{"primitives":[{"attributes":{"POSITION":0}}]}],)"
+      R"("bufferViews":[{"buffer":0,"byteLength":36}],"accessors":[{"bufferView":0,"componentType":5126,"count":3,"type":"VEC3"}],)";
+  test::write_text(d + "/uri_dot.gltf", head + R"("buffers":[{"byteLength":36,"uri":"."}]})");
+  expect_error(d + "/uri_dot.gltf", "is not a readable file");
+  test::write_text(d + "/uri_dev.gltf", head + R"("buffers":[{"byteLength":36,"uri":"/dev/zero"}]})");
+  expect_error(d + "/uri_dev.gltf", "is not a readable file");
+  test::write_text(d + "/short.bin", std::string(12, '\0'));
+  test::write_text(d + "/uri_short.gltf", head + R"("buffers":[{"byteLength":36,"uri":"short.bin"}]})");
+  expect_error(d + "/uri_short.gltf", "has 12 bytes, byteLength says 36");
+  test::write_text(d + "/no_uri.gltf", head + R"("buffers":[{"byteLength":36}]})");
+  expect_error(d + "/no_uri.gltf", "no uri");
+  test::write_text(d + "/neg_len.gltf", head + R"("buffers":[{"byteLength":-5,"uri":"short.bin"}]})");
+  expect_error(d + "/neg_len.gltf", "byteLength missing or not a non-negative integer");
+  test::write_text(d + "/buffers_obj.gltf", head + R"("buffers":{"a":1}})");
+  expect_error(d + "/buffers_obj.gltf", "'buffers' is not an array");
+  test::write_text(d + "/array.gltf", "[1,2,3]");
+  expect_error(d + "/array.gltf", "not an object");
+  test::write_text(d + "/empty.gltf", "");
+  expect_error(d + "/empty.gltf", "empty file");
+  std::filesystem::create_directories(d + "/folder.glb");
+  expect_error(d + "/folder.glb", "not a regular file");
+  test::write_text(d + "/png.glb", std::string("\x89PNG\r\n\x1a\n", 8) + std::string(100, 'x'));
+  expect_error(d + "/png.glb", "not a GLB");
+}
+
+TEST(GltfHostile, BadTransformsAndModes) {
+  // A zero matrix collapses every triangle; a NaN matrix makes every vertex NaN.
+  expect_error(quad("zero_matrix", 5125, 4, R"("nodes":[{"mesh":0,"matrix":[0,0,0,0,0,0,0,0,0,0,0,0,0,0,0,0]}])"),
+               "no usable triangles");
+  expect_error(quad("zero_scale", 5125, 4, R"("nodes":[{"mesh":0,"scale":[0,0,0]}])"), "no usable triangles");
+  expect_error(quad("huge_scale", 5125, 4, R"("nodes":[{"mesh":0,"scale":[1e300,1e300,1e300]}])"), "NaN/Inf");
+  expect_error(quad("points_mode", 5125, 0), "no usable triangles");
+  expect_error(quad("bad_mode", 5125, 99), "no usable triangles");
 }

@@ -2,6 +2,8 @@
 // .npy points in and results out: round trip, and clear errors naming the file for bad input.
 #include <gtest/gtest.h>
 
+#include <filesystem>
+
 #include <cmath>
 #include <fstream>
 
@@ -49,14 +51,19 @@ TEST(Npy, BadFilesGiveClearErrors) {
   expect_error(d + "/missing.npy", "cannot open");
   test::write_text(d + "/magic.npy", "not numpy at all");
   expect_error(d + "/magic.npy", "bad magic");
-  test::write_text(d + "/f8.npy", raw_npy("{'descr': '<f8', 'fortran_order': False, 'shape': (2, 3), }", 48));
-  expect_error(d + "/f8.npy", "dtype <f8");
+  test::write_text(d + "/i4.npy", raw_npy("{'descr': '<i4', 'fortran_order': False, 'shape': (2, 3), }", 24));
+  expect_error(d + "/i4.npy", "dtype <i4");
   test::write_text(d + "/shape.npy", raw_npy("{'descr': '<f4', 'fortran_order': False, 'shape': (2, 4), }", 32));
   expect_error(d + "/shape.npy", "is not (N, 3)");
-  test::write_text(d + "/fort.npy", raw_npy("{'descr': '<f4', 'fortran_order': True, 'shape': (2, 3), }", 24));
-  expect_error(d + "/fort.npy", "fortran");
   test::write_text(d + "/short.npy", raw_npy("{'descr': '<f4', 'fortran_order': False, 'shape': (5, 3), }", 24));
   expect_error(d + "/short.npy", "size mismatch");
+  // A shape claiming far more rows than the file holds, and dimensions too long to be sizes.
+  test::write_text(d + "/wrap.npy", raw_npy("{'descr': '<f4', 'fortran_order': False, 'shape': (999999999999999, 3), }", 24));
+  expect_error(d + "/wrap.npy", "size mismatch");
+  test::write_text(d + "/digits.npy", raw_npy("{'descr': '<f4', 'fortran_order': False, 'shape': (123456789012345678901234567890, 3), }", 24));
+  expect_error(d + "/digits.npy", "not a plausible size");
+  std::filesystem::create_directories(d + "/dir.npy");
+  expect_error(d + "/dir.npy", "is a folder");
   test::write_text(d + "/empty.npy", raw_npy("{'descr': '<f4', 'fortran_order': False, 'shape': (0, 3), }", 0));
   expect_error(d + "/empty.npy", "no rows");
   auto pts = test::random_points(10, 4);
@@ -64,6 +71,28 @@ TEST(Npy, BadFilesGiveClearErrors) {
   pts[7].z = INFINITY;
   save_npy_points(d + "/nan.npy", pts);
   expect_error(d + "/nan.npy", "2 rows with NaN/Inf values (first at row 3)");
+}
+
+TEST(Npy, Float64AndFortranOrderAreConvertedAndSaidSo) {
+  std::string d = test::temp_dir();
+  // (2, 3): rows (1, 2, 3) and (4, 5, 6).
+  std::vector<double> c_order = {1, 2, 3, 4, 5, 6}, f_order = {1, 4, 2, 5, 3, 6};
+  std::string note;
+  test::write_text(d + "/f8.npy", raw_npy("{'descr': '<f8', 'fortran_order': False, 'shape': (2, 3), }", 0) +
+                                      std::string(reinterpret_cast<const char*>(c_order.data()), 48));
+  EXPECT_EQ(load_npy_float32(d + "/f8.npy", 3, &note), (std::vector<float>{1, 2, 3, 4, 5, 6}));
+  EXPECT_NE(note.find("float64 converted to float32"), std::string::npos) << note;
+  test::write_text(d + "/f8f.npy", raw_npy("{'descr': '<f8', 'fortran_order': True, 'shape': (2, 3), }", 0) +
+                                       std::string(reinterpret_cast<const char*>(f_order.data()), 48));
+  EXPECT_EQ(load_npy_float32(d + "/f8f.npy", 3, &note), (std::vector<float>{1, 2, 3, 4, 5, 6}));
+  EXPECT_NE(note.find("Fortran order converted"), std::string::npos) << note;
+  std::vector<double> big = {1, 2, 3, 1e300, 5, 6};
+  test::write_text(d + "/f8big.npy", raw_npy("{'descr': '<f8', 'fortran_order': False, 'shape': (2, 3), }", 0) +
+                                         std::string(reinterpret_cast<const char*>(big.data()), 48));
+  expect_error(d + "/f8big.npy", "beyond float32's range");
+  save_npy_points(d + "/plain.npy", {Vec3(1, 2, 3)});
+  load_npy_points(d + "/plain.npy", &note);
+  EXPECT_EQ(note, "");
 }
 
 TEST(Npy, RayFilesHaveSixColumns) {

@@ -8,8 +8,11 @@
 #include <tiny_gltf.h>
 
 #include <cmath>
-#include <fstream>
+#include <cstdio>
 #include <cstring>
+#include <filesystem>
+#include <fstream>
+#include <nlohmann/json.hpp>
 #include <glm/gtc/matrix_transform.hpp>
 #include <glm/gtc/quaternion.hpp>
 #include <glm/gtc/type_ptr.hpp>
@@ -18,6 +21,12 @@
 
 namespace nkd {
 namespace {
+
+// Limits on what a file may make us allocate (indices are 32-bit; 3 GiB of vertices).
+constexpr size_t kMaxVertices = size_t(1) << 28, kMaxTriangles = size_t(1) << 28;
+// JSON limits checked before any parser runs (tinygltf's and nlohmann's parsers recurse).
+constexpr size_t kMaxJsonDepth = 128, kMaxJsonBytes = size_t(256) << 20;
+constexpr uint64_t kMaxFileBytes = uint64_t(3) << 30;  // tinygltf takes sizes as unsigned int
 
 // Images are not needed: accept any image without decoding it.
 bool skip_image(tinygltf::Image*, const int, std::string*, std::string*, int, int,
@@ -46,34 +55,88 @@ class Loader {
       : path_(path), model_(model), scene_(scene) {}
 
   void run() {
+    // glTF node graphs are forests: every node has at most one parent, and a scene lists roots.
+    // Checked first, so the walk below visits each node once (no cycle, no exponential DAG).
+    const size_t nn = model_.nodes.size();
+    std::vector<int> parent(nn, -1);
+    for (size_t i = 0; i < nn; ++i)
+      for (int c : model_.nodes[i].children) {
+        if (c < 0 || size_t(c) >= nn)
+          fail("node " + std::to_string(i) + ": child " + std::to_string(c) + " out of range (" + std::to_string(nn) +
+               " nodes)");
+        if (size_t(c) == i) fail("node " + std::to_string(i) + " is its own child (a cycle)");
+        if (parent[size_t(c)] >= 0)
+          fail("node " + std::to_string(c) + " has two parents (nodes " + std::to_string(parent[size_t(c)]) + " and " +
+               std::to_string(i) + "): node graphs must be trees");
+        parent[size_t(c)] = int(i);
+      }
     std::vector<int> roots;
     if (!model_.scenes.empty()) {
       int s = model_.defaultScene >= 0 ? model_.defaultScene : 0;
       if (s >= int(model_.scenes.size())) fail("defaultScene " + std::to_string(s) + " out of range");
       roots = model_.scenes[size_t(s)].nodes;
+      std::vector<char> listed(nn, 0);
+      for (int r : roots) {
+        if (r < 0 || size_t(r) >= nn)
+          fail("scene " + std::to_string(s) + ": node " + std::to_string(r) + " out of range (" + std::to_string(nn) +
+               " nodes)");
+        if (parent[size_t(r)] >= 0)
+          fail("scene " + std::to_string(s) + ": node " + std::to_string(r) + " is not a root (child of node " +
+               std::to_string(parent[size_t(r)]) + ")");
+        if (listed[size_t(r)]++) fail("scene " + std::to_string(s) + ": node " + std::to_string(r) + " listed twice");
+      }
     } else {
       // No scenes: every node that is nobody's child is a root.
-      std::vector<bool> child(model_.nodes.size(), false);
-      for (const auto& n : model_.nodes)
-        for (int c : n.children)
-          if (c >= 0 && size_t(c) < child.size()) child[size_t(c)] = true;
-      for (size_t i = 0; i < model_.nodes.size(); ++i)
-        if (!child[i]) roots.push_back(int(i));
+      for (size_t i = 0; i < nn; ++i)
+        if (parent[i] < 0) roots.push_back(int(i));
     }
-    for (int r : roots) visit(r, glm::dmat4(1.0), 0);
+    check_instanced_size(roots);
+    // Depth-first with an explicit stack: a chain of a million nodes needs no call stack. A node
+    // on a cycle has a parent, so no root reaches it and it is never visited.
+    std::vector<std::pair<int, glm::dmat4>> stack;
+    for (size_t k = roots.size(); k-- > 0;) stack.emplace_back(roots[k], glm::dmat4(1.0));
+    while (!stack.empty()) {
+      auto [index, parent_world] = stack.back();
+      stack.pop_back();
+      const tinygltf::Node& node = model_.nodes[size_t(index)];
+      const glm::dmat4 world = parent_world * local_transform(node);
+      visit(index, node, world);
+      for (size_t k = node.children.size(); k-- > 0;) stack.emplace_back(node.children[k], world);
+    }
   }
 
  private:
   [[noreturn]] void fail(const std::string& what) const { throw InputError(path_, what); }
 
-  void visit(int node_index, const glm::dmat4& parent, int depth) {
-    if (node_index < 0 || size_t(node_index) >= model_.nodes.size())
-      fail("node " + std::to_string(node_index) + " out of range (" +
-           std::to_string(model_.nodes.size()) + " nodes)");
-    // glTF node graphs are trees; a depth beyond the node count means a cycle.
-    if (size_t(depth) > model_.nodes.size()) fail("node hierarchy has a cycle");
-    const tinygltf::Node& node = model_.nodes[size_t(node_index)];
-    glm::dmat4 world = parent * local_transform(node);
+  // Instancing multiplies geometry: a small file can name billions of triangles. The totals
+  // over every instance are counted from the accessors first, and refused before anything is
+  // allocated (indices must also fit 32 bits).
+  void check_instanced_size(const std::vector<int>& roots) const {
+    uint64_t vertices = 0, indices = 0, instances = 0;
+    std::vector<int> stack(roots.rbegin(), roots.rend());
+    auto count_of = [&](int accessor) -> uint64_t {
+      return accessor >= 0 && size_t(accessor) < model_.accessors.size() ? model_.accessors[size_t(accessor)].count : 0;
+    };
+    while (!stack.empty()) {
+      const tinygltf::Node& node = model_.nodes[size_t(stack.back())];
+      stack.pop_back();
+      if (node.mesh >= 0 && size_t(node.mesh) < model_.meshes.size()) {
+        ++instances;
+        for (const auto& prim : model_.meshes[size_t(node.mesh)].primitives) {
+          auto it = prim.attributes.find("POSITION");
+          const uint64_t nv = it == prim.attributes.end() ? 0 : count_of(it->second);
+          vertices += nv;
+          indices += prim.indices >= 0 ? count_of(prim.indices) : nv;
+        }
+        if (vertices > kMaxVertices || indices > 3 * uint64_t(kMaxTriangles))
+          fail("the scene's " + std::to_string(instances) + "+ mesh instances exceed " + std::to_string(kMaxVertices) +
+               " vertices or " + std::to_string(kMaxTriangles) + " triangles");
+      }
+      for (auto c = node.children.rbegin(); c != node.children.rend(); ++c) stack.push_back(*c);
+    }
+  }
+
+  void visit(int node_index, const tinygltf::Node& node, const glm::dmat4& world) {
     if (node.mesh >= 0) {
       if (size_t(node.mesh) >= model_.meshes.size())
         fail("node " + std::to_string(node_index) + ": mesh " + std::to_string(node.mesh) + " out of range");
@@ -96,7 +159,6 @@ class Loader {
       for (int a = 0; a < 3; ++a) ok = ok && std::isfinite(c.eye[a]) && std::isfinite(c.forward[a]) && std::isfinite(c.up[a]);
       if (ok) scene_.cameras.push_back(c);
     }
-    for (int c : node.children) visit(c, world, depth + 1);
   }
 
   // Byte pointer to element i of an accessor, with every range checked against the buffer.
@@ -119,11 +181,26 @@ class Loader {
     v.count = acc.count;
     v.stride = bv.byteStride ? bv.byteStride : elem_size;
     if (v.stride < elem_size) fail(where + ": byte stride " + std::to_string(v.stride) + " below element size");
-    size_t start = bv.byteOffset + acc.byteOffset;
-    size_t need = acc.count == 0 ? 0 : acc.byteOffset + (acc.count - 1) * v.stride + elem_size;
-    if (need > bv.byteLength || bv.byteOffset + bv.byteLength > buf.data.size())
-      fail(where + ": accessor " + std::to_string(accessor_index) + " reads past its buffer (" +
-           std::to_string(buf.data.size()) + " bytes, missing or truncated buffer?)");
+    // Every range in overflow-safe steps: the view inside its buffer, then the accessor's first
+    // byte and its last element inside the view (no sum or product that can wrap).
+    const size_t size = buf.data.size();
+    auto past = [&](const std::string& what) {
+      fail(where + ": accessor " + std::to_string(accessor_index) + " " + what + " (buffer " + std::to_string(bv.buffer) +
+           " has " + std::to_string(size) + " bytes; missing or truncated buffer?)");
+    };
+    if (bv.byteOffset > size || bv.byteLength > size - bv.byteOffset)
+      past("uses buffer view " + std::to_string(acc.bufferView) + " at byte " + std::to_string(bv.byteOffset) +
+           " + " + std::to_string(bv.byteLength) + ", past its buffer");
+    if (acc.count > 0) {
+      if (acc.byteOffset > bv.byteLength || elem_size > bv.byteLength - acc.byteOffset)
+        past("starts at byte " + std::to_string(acc.byteOffset) + " of a " + std::to_string(bv.byteLength) +
+             "-byte view");
+      const size_t room = bv.byteLength - acc.byteOffset - elem_size;  // bytes after the first element
+      if (acc.count - 1 > room / v.stride)
+        past("reads " + std::to_string(acc.count) + " elements of stride " + std::to_string(v.stride) +
+             " past the end of its " + std::to_string(bv.byteLength) + "-byte view");
+    }
+    const size_t start = bv.byteOffset + (acc.count > 0 ? acc.byteOffset : 0);
     v.base = buf.data.data() + start;
     return v;
   }
@@ -145,8 +222,8 @@ class Loader {
     if (pacc.normalized) fail(where + ": normalized POSITION is not supported");
     View pv = view_of(it->second, where + " POSITION", 12);
 
+    const size_t base = scene_.mesh.positions.size();
     // Transformed positions, appended to the scene.
-    size_t base = scene_.mesh.positions.size();
     for (size_t i = 0; i < pv.count; ++i) {
       float xyz[3];
       std::memcpy(xyz, pv.base + i * pv.stride, 12);
@@ -210,27 +287,144 @@ bool ends_with(const std::string& s, const std::string& suffix) {
   return s.size() >= suffix.size() && s.compare(s.size() - suffix.size(), suffix.size(), suffix) == 0;
 }
 
+// Nesting depth of a JSON text outside strings; the first byte offset where it passes `limit`,
+// or npos.
+size_t json_too_deep(const char* text, size_t n, size_t limit) {
+  size_t depth = 0;
+  bool in_string = false;
+  for (size_t i = 0; i < n; ++i) {
+    const char c = text[i];
+    if (in_string) {
+      if (c == '\\') ++i;  // skip the escaped character
+      else if (c == '"') in_string = false;
+    } else if (c == '"') {
+      in_string = true;
+    } else if (c == '[' || c == '{') {
+      if (++depth > limit) return i;
+    } else if ((c == ']' || c == '}') && depth > 0) {
+      --depth;
+    }
+  }
+  return std::string::npos;
+}
+
+uint32_t read_u32(const unsigned char* p) {
+  uint32_t v;
+  std::memcpy(&v, p, 4);  // GLB is little-endian, as every platform this builds on
+  return v;
+}
+
+// The GLB container (header, JSON chunk, optional BIN chunk), checked before tinygltf sees it:
+// its own BIN bound check leaves out the chunk header. Returns the JSON chunk.
+std::string glb_json(const std::string& path, const std::vector<unsigned char>& f, size_t* bin_length) {
+  auto bad = [&](const std::string& what) { throw InputError(path, "malformed GLB: " + what); };
+  if (f.size() < 20) bad("file of " + std::to_string(f.size()) + " bytes, shorter than the 20-byte header");
+  const uint32_t version = read_u32(&f[4]), length = read_u32(&f[8]);
+  if (version != 2) bad("version " + std::to_string(version) + " (expected 2)");
+  if (length > f.size())
+    bad("header says " + std::to_string(length) + " bytes, the file has " + std::to_string(f.size()));
+  if (length < 20) bad("header length " + std::to_string(length) + " below 20");
+  const uint64_t json_len = read_u32(&f[12]), json_type = read_u32(&f[16]);
+  if (json_type != 0x4E4F534Au) bad("first chunk is not JSON (type 0x" + [&] {
+      char h[16];
+      std::snprintf(h, sizeof h, "%08x", unsigned(json_type));
+      return std::string(h);
+    }() + ")");
+  if (json_len == 0 || 20 + json_len > length)
+    bad("JSON chunk of " + std::to_string(json_len) + " bytes at byte 20 does not fit in " + std::to_string(length));
+  *bin_length = 0;
+  const uint64_t next = 20 + json_len;
+  if (next < length) {
+    if (next + 8 > length) bad("BIN chunk header at byte " + std::to_string(next) + " is truncated");
+    const uint64_t bin_len = read_u32(&f[next]), bin_type = read_u32(&f[next + 4]);
+    if (bin_type != 0x004E4942u) bad("second chunk at byte " + std::to_string(next) + " is not BIN");
+    if (next + 8 + bin_len > length)
+      bad("BIN chunk of " + std::to_string(bin_len) + " bytes at byte " + std::to_string(next + 8) + " runs past the " +
+          std::to_string(length) + "-byte file");
+    *bin_length = size_t(bin_len);
+  }
+  return std::string(reinterpret_cast<const char*>(&f[20]), size_t(json_len));
+}
+
+// Buffers as the JSON states them, checked before tinygltf loads them: an external URI must name
+// a regular file of at least byteLength bytes (not a folder, a device or a missing file), a GLB's
+// buffer without URI must fit the BIN chunk.
+void check_buffers(const std::string& path, const std::string& json_text, bool glb, size_t bin_length) {
+  nlohmann::json j;
+  try {
+    j = nlohmann::json::parse(json_text);
+  } catch (const std::exception& e) {
+    throw InputError(path, std::string("malformed glTF JSON (") + e.what() + ")");
+  }
+  if (!j.is_object()) throw InputError(path, "malformed glTF: the JSON is not an object");
+  if (!j.contains("buffers")) return;
+  if (!j["buffers"].is_array()) throw InputError(path, "malformed glTF: 'buffers' is not an array");
+  const std::filesystem::path dir = std::filesystem::path(path).parent_path();
+  for (size_t i = 0; i < j["buffers"].size(); ++i) {
+    const nlohmann::json& b = j["buffers"][i];
+    const std::string where = "buffer " + std::to_string(i);
+    if (!b.is_object() || !b.contains("byteLength") || !b["byteLength"].is_number_unsigned())
+      throw InputError(path, where + ": byteLength missing or not a non-negative integer");
+    const uint64_t len = b["byteLength"].get<uint64_t>();
+    if (!b.contains("uri")) {
+      if (!glb || i != 0) throw InputError(path, where + ": no uri (only a GLB's first buffer may omit it)");
+      if (len > bin_length)
+        throw InputError(path, where + ": byteLength " + std::to_string(len) + " exceeds the " +
+                                   std::to_string(bin_length) + "-byte BIN chunk");
+      continue;
+    }
+    if (!b["uri"].is_string()) throw InputError(path, where + ": uri is not a string");
+    const std::string uri = b["uri"].get<std::string>();
+    if (uri.rfind("data:", 0) == 0) continue;  // embedded; tinygltf decodes and checks it
+    const std::filesystem::path file = dir / uri;
+    std::error_code ec;
+    if (uri.empty() || !std::filesystem::is_regular_file(file, ec))
+      throw InputError(path, where + ": uri '" + uri + "' is not a readable file (" + file.string() + ")");
+    const uint64_t have = std::filesystem::file_size(file, ec);
+    if (ec || have < len)
+      throw InputError(path, where + ": '" + uri + "' has " + std::to_string(have) + " bytes, byteLength says " +
+                                 std::to_string(len));
+  }
+}
+
 }  // namespace
 
 Scene load_gltf(const std::string& path) {
+  std::error_code ec;
+  if (!std::filesystem::exists(path, ec)) throw InputError(path, "cannot open file (no such file)");
+  if (!std::filesystem::is_regular_file(path, ec)) throw InputError(path, "not a regular file (a folder or a device?)");
+  const uint64_t fsize = std::filesystem::file_size(path, ec);
+  if (ec) throw InputError(path, "cannot read the file size");
+  if (fsize > kMaxFileBytes) throw InputError(path, "file of " + std::to_string(fsize) + " bytes is above the 3 GiB limit");
+  std::vector<unsigned char> bytes(fsize);
   {
     std::ifstream f(path, std::ios::binary);
-    if (!f) throw InputError(path, "cannot open file");
+    if (!f || (fsize && !f.read(reinterpret_cast<char*>(bytes.data()), std::streamsize(fsize))))
+      throw InputError(path, "cannot open file");
   }
+  if (bytes.empty()) throw InputError(path, "empty file");
+  // Decide by content, not extension: a GLB starts with the magic "glTF".
+  const bool binary = bytes.size() >= 4 && std::memcmp(bytes.data(), "glTF", 4) == 0;
+  if (!binary && ends_with(path, ".glb")) throw InputError(path, "not a GLB file (no glTF magic)");
+  size_t bin_length = 0;
+  const std::string json_text =
+      binary ? glb_json(path, bytes, &bin_length) : std::string(bytes.begin(), bytes.end());
+  if (json_text.size() > kMaxJsonBytes)
+    throw InputError(path, "JSON of " + std::to_string(json_text.size()) + " bytes is above the 256 MiB limit");
+  const size_t deep = json_too_deep(json_text.data(), json_text.size(), kMaxJsonDepth);
+  if (deep != std::string::npos)
+    throw InputError(path, "JSON nested deeper than " + std::to_string(kMaxJsonDepth) + " levels (at byte " +
+                               std::to_string(deep) + " of the JSON)");
+  check_buffers(path, json_text, binary, bin_length);
+
   tinygltf::TinyGLTF loader;
   loader.SetImageLoader(skip_image, nullptr);
   tinygltf::Model model;
   std::string err, warn;
-  // Decide by content, not extension: a GLB starts with the magic "glTF".
-  char magic[4] = {0, 0, 0, 0};
-  {
-    std::ifstream f(path, std::ios::binary);
-    f.read(magic, 4);
-  }
-  bool binary = std::string(magic, 4) == "glTF";
-  if (!binary && ends_with(path, ".glb")) throw InputError(path, "not a GLB file (no glTF magic)");
-  bool ok = binary ? loader.LoadBinaryFromFile(&model, &err, &warn, path)
-                   : loader.LoadASCIIFromFile(&model, &err, &warn, path);
+  const std::string base_dir = std::filesystem::path(path).parent_path().string();
+  bool ok = binary ? loader.LoadBinaryFromMemory(&model, &err, &warn, bytes.data(), unsigned(bytes.size()), base_dir)
+                   : loader.LoadASCIIFromString(&model, &err, &warn, json_text.data(), unsigned(json_text.size()),
+                                                base_dir);
   if (!ok) {
     while (!err.empty() && (err.back() == '\n' || err.back() == '\r')) err.pop_back();
     throw InputError(path, "malformed glTF (" + (err.empty() ? std::string("parse failed") : err) + ")");

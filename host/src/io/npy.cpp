@@ -3,6 +3,7 @@
 
 #include <cmath>
 #include <cstring>
+#include <filesystem>
 #include <fstream>
 #include <regex>
 
@@ -30,18 +31,21 @@ void write_npy(const std::string& path, const char* descr, const void* data, siz
 
 }  // namespace
 
-std::vector<float> load_npy_float32(const std::string& path, size_t cols_expected) {
+std::vector<float> load_npy_float32(const std::string& path, size_t cols_expected, std::string* conversion) {
+  if (conversion) conversion->clear();
+  std::error_code ec;
+  if (std::filesystem::is_directory(path, ec)) throw InputError(path, "is a folder, not a .npy file");
   std::ifstream f(path, std::ios::binary | std::ios::ate);
   if (!f) throw InputError(path, "cannot open file");
-  uint64_t size = uint64_t(f.tellg());
+  const uint64_t size = uint64_t(f.tellg());
   f.seekg(0);
   char magic[8];
   if (size < 10 || !f.read(magic, 8) || std::memcmp(magic, "\x93NUMPY", 6) != 0)
     throw InputError(path, "not a .npy file (bad magic)");
-  int major = static_cast<unsigned char>(magic[6]);
+  const int major = static_cast<unsigned char>(magic[6]);
   uint32_t hlen = 0;
   if (major == 1) {
-    uint16_t h16;
+    uint16_t h16 = 0;
     f.read(reinterpret_cast<char*>(&h16), 2);
     hlen = h16;
   } else if (major == 2 || major == 3) {
@@ -49,33 +53,65 @@ std::vector<float> load_npy_float32(const std::string& path, size_t cols_expecte
   } else {
     throw InputError(path, ".npy format version " + std::to_string(major) + " not supported");
   }
-  uint64_t data_at = uint64_t(f.tellg()) + hlen;
-  if (!f || data_at > size) throw InputError(path, "truncated .npy header");
+  // The header length is checked against the file before anything is allocated from it.
+  const uint64_t data_at = uint64_t(f.tellg()) + hlen;
+  if (!f || data_at > size) throw InputError(path, "truncated .npy header (" + std::to_string(hlen) + " bytes claimed)");
+  if (hlen > 65536) throw InputError(path, ".npy header of " + std::to_string(hlen) + " bytes (more than 64 KiB)");
   std::string header(hlen, '\0');
   f.read(header.data(), hlen);
   std::smatch m;
   if (!std::regex_search(header, m, std::regex("'descr'\\s*:\\s*'([^']*)'")))
     throw InputError(path, "no dtype in .npy header");
-  std::string descr = m[1];
-  if (descr != "<f4" && descr != "=f4")
-    throw InputError(path, "dtype " + descr + " not supported (expected float32, '<f4')");
-  if (std::regex_search(header, std::regex("'fortran_order'\\s*:\\s*True")))
-    throw InputError(path, "fortran-ordered arrays not supported (save with np.ascontiguousarray)");
+  const std::string descr = m[1];
+  const bool f64 = descr == "<f8" || descr == "=f8";
+  if (descr != "<f4" && descr != "=f4" && !f64)
+    throw InputError(path, "dtype " + descr + " not supported (expected float32 '<f4' or float64 '<f8')");
+  const bool fortran = std::regex_search(header, std::regex("'fortran_order'\\s*:\\s*True"));
   if (!std::regex_search(header, m, std::regex("'shape'\\s*:\\s*\\(\\s*(\\d+)\\s*,\\s*(\\d+)\\s*,?\\s*\\)")))
     throw InputError(path, "shape must be (N, " + std::to_string(cols_expected) + ")");
-  uint64_t rows = std::stoull(m[1]), cols = std::stoull(m[2]);
+  // Dimensions parsed without std::stoull (which throws its own text on 30-digit numbers).
+  auto dim = [&](const std::string& digits) {
+    if (digits.size() > 15) throw InputError(path, "shape dimension " + digits + " is not a plausible size");
+    return uint64_t(std::stoull(digits));
+  };
+  const uint64_t rows = dim(m[1]), cols = dim(m[2]);
   const std::string want = "(N, " + std::to_string(cols_expected) + ")";
   if (cols != cols_expected)
     throw InputError(path, "shape (" + std::to_string(rows) + ", " + std::to_string(cols) + ") is not " + want);
   if (rows == 0) throw InputError(path, "no rows (shape (0, " + std::to_string(cols) + "))");
-  uint64_t bytes = rows * cols * 4;
-  if (size - data_at != bytes)
-    throw InputError(path, "size mismatch: shape says " + std::to_string(bytes) + " data bytes, file has " +
-                               std::to_string(size - data_at));
-  std::vector<float> v(rows * cols);
+  const uint64_t item = f64 ? 8 : 4;
+  // Compared by division, so no product of the claimed dimensions can wrap.
+  if ((size - data_at) / (cols * item) != rows || (size - data_at) % (cols * item) != 0)
+    throw InputError(path, "size mismatch: shape (" + std::to_string(rows) + ", " + std::to_string(cols) + ") of " +
+                               descr + " needs " + std::to_string(rows) + " x " + std::to_string(cols * item) +
+                               " data bytes, the file has " + std::to_string(size - data_at));
+  const size_t n = size_t(rows * cols);
+  std::vector<float> v(n);
   f.seekg(std::streamoff(data_at));
-  f.read(reinterpret_cast<char*>(v.data()), std::streamsize(bytes));
-  if (!f) throw InputError(path, "read failed");
+  if (f64) {
+    std::vector<double> d(n);
+    f.read(reinterpret_cast<char*>(d.data()), std::streamsize(n * 8));
+    if (!f) throw InputError(path, "read failed");
+    size_t beyond = 0;
+    for (size_t i = 0; i < n; ++i) {
+      v[i] = float(d[i]);
+      beyond += std::isfinite(d[i]) && !std::isfinite(v[i]);
+    }
+    if (beyond)
+      throw InputError(path, std::to_string(beyond) + " float64 values beyond float32's range (|x| > 3.4e38)");
+    if (conversion) *conversion = "float64 converted to float32 (rounded to nearest)";
+  } else {
+    f.read(reinterpret_cast<char*>(v.data()), std::streamsize(n * 4));
+    if (!f) throw InputError(path, "read failed");
+  }
+  if (fortran) {
+    // Column-major on disk: transpose into the row-major layout the callers use.
+    std::vector<float> t(n);
+    for (size_t r = 0; r < rows; ++r)
+      for (size_t c = 0; c < cols; ++c) t[r * cols + c] = v[c * rows + r];
+    v.swap(t);
+    if (conversion) *conversion += std::string(conversion->empty() ? "" : "; ") + "Fortran order converted to C order";
+  }
   size_t bad = 0, first = 0;
   for (size_t r = 0; r < rows; ++r)
     for (size_t c = 0; c < cols; ++c)
@@ -87,8 +123,8 @@ std::vector<float> load_npy_float32(const std::string& path, size_t cols_expecte
   return v;
 }
 
-std::vector<Vec3> load_npy_points(const std::string& path) {
-  std::vector<float> v = load_npy_float32(path, 3);
+std::vector<Vec3> load_npy_points(const std::string& path, std::string* conversion) {
+  std::vector<float> v = load_npy_float32(path, 3, conversion);
   std::vector<Vec3> pts(v.size() / 3);
   for (size_t i = 0; i < pts.size(); ++i) pts[i] = Vec3(v[3 * i], v[3 * i + 1], v[3 * i + 2]);
   return pts;
