@@ -37,3 +37,10 @@ set_tests_properties(python_bindings PROPERTIES LABELS python SKIP_RETURN_CODE 7
 if(TARGET nkd_rt)
   nkd_test_suite(bvh cpu nkd_rt)
 endif()
+
+# Bad command lines and files against the nkd binary (issue 19): clear errors, no crash or hang.
+find_package(Python3 COMPONENTS Interpreter)
+if(TARGET nkd AND Python3_Interpreter_FOUND)
+  add_test(NAME cli_bad_inputs COMMAND ${Python3_EXECUTABLE} ${PROJECT_SOURCE_DIR}/tests/cli/bad_inputs.py $<TARGET_FILE:nkd>)
+  set_tests_properties(cli_bad_inputs PROPERTIES LABELS cpu TIMEOUT 600)
+endif()

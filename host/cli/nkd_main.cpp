@@ -18,6 +18,7 @@
 #include "nkd/core/parallel.h"
 #include "nkd/core/timer.h"
 #include "nkd/geometry/sampling.h"
+#include "nkd/io/file.h"
 #include "nkd/io/gltf.h"
 #include "nkd/io/npy.h"
 #include "nkd/io/tree_file.h"
@@ -40,7 +41,7 @@ const char* kUsage =
     "        [--depth D] [--samples M] [--seed S] [--points N] [--bins K] [--oracle-bins K]\n"
     "        [--cost sah|vvh] [--ct X] [--ci X] [--radius R] [--complete] [--expansion fast|exact|binned] [--bucket B] [--profile]\n"
     "        [--top-only] [--verify N] [--out tree.nkdt] [--dump-json tree.json] [--json]\n"
-    "  query SCENE | --points-file pts.npy [--tree tree.nkdt] [--builder neural|greedy|binned|full]\n"
+    "  query SCENE | --points-file pts.npy [--tree tree.nkdt [--trust-tree]] [--builder neural|greedy|binned|full]\n"
     "        [--model M.nkdm] [--inference recursive|greedy] [--verify N] [--depth D] [--expansion fast|exact|binned]\n"
     "        [--bucket B]\n"
     "        [--points N] [--seed S] [--queries q.npy | --num-queries Q] (--k K | --radius R | --locate)\n"
@@ -166,6 +167,12 @@ int cmd_build(int argc, char** argv) {
   const bool from_points = args.has("points-file");
   if (args.positional().size() != (from_points ? 0u : 1u))
     throw cli::UsageError("build: expected one scene file, or --points-file pts.npy (nn) instead");
+  {
+    const std::vector<std::string> inputs = {from_points ? args.str("points-file", "") : args.positional()[0],
+                                             args.str("model", "")};
+    for (const char* flag : {"out", "dump-json"})
+      if (args.has(flag)) check_not_an_input(args.str(flag, ""), inputs, std::string("--") + flag);
+  }
   if (!args.has("task")) throw cli::UsageError("build: --task nn|rt is required");
   Task task;
   try {
@@ -206,6 +213,8 @@ int cmd_build(int argc, char** argv) {
     if (task != Task::kNn) throw cli::UsageError("build: --points-file builds nn trees only");
     std::string note;
     point_file = load_npy_points(args.str("points-file", ""), &note);
+    validate_points(point_file, args.str("points-file", ""));
+    validate_point_extent(bounds_of(point_file), args.str("points-file", ""));
     if (!note.empty()) std::fprintf(stderr, "nkd: note: %s: %s\n", args.str("points-file", "").c_str(), note.c_str());
     scene.path = args.str("points-file", "");
     req.nn_points = point_file.size();
@@ -231,17 +240,12 @@ int cmd_build(int argc, char** argv) {
   }
   BuildProfile profile;
   if (args.flag("profile")) req.profile = &profile;
+  req.fingerprint = args.has("out");
   const double ms_setup = setup.ms();  // OpenCL context, model, program build (from the cache when warm)
   BuildReport r = from_points ? run_build_points(point_file, req, top) : run_build(scene, req, top);
   if (neural && neural->ctx && !neural->ctx->profile().empty()) neural->ctx->print_profile();
-  if (args.has("out")) save_tree(r.tree, args.str("out", ""));
-  if (args.has("dump-json")) {
-    FILE* f = std::fopen(args.str("dump-json", "").c_str(), "w");
-    if (!f) throw InputError(args.str("dump-json", ""), "cannot open for writing");
-    std::string text = tree_to_json(r.tree);
-    std::fwrite(text.data(), 1, text.size(), f);
-    std::fclose(f);
-  }
+  if (args.has("out")) save_tree(r.tree, args.str("out", ""), r.fingerprint);
+  if (args.has("dump-json")) write_file_atomic(args.str("dump-json", ""), tree_to_json(r.tree));
   json j = report_json(r);
   j["scene"] = scene.path;
   // What a caller pays for the tree: the set-up (device, model, programs) and the build parts.
@@ -304,7 +308,7 @@ int cmd_build(int argc, char** argv) {
 }
 
 int cmd_query(int argc, char** argv) {
-  cli::Args args(argc, argv, 2, {"json", "squared", "locate"},
+  cli::Args args(argc, argv, 2, {"json", "squared", "locate", "trust-tree"},
                  {"points-file", "tree", "builder", "depth", "points", "seed", "queries", "num-queries", "k", "radius",
                   "out-indices", "out-dists", "out-counts", "threads", "order", "expansion", "bucket", "model",
                   "inference", "device", "verify"});
@@ -327,6 +331,12 @@ int cmd_query(int argc, char** argv) {
     throw cli::UsageError(std::string("query: --order: ") + e.what());
   }
 
+  {
+    const std::vector<std::string> inputs = {from_file ? args.str("points-file", "") : args.positional()[0],
+                                             args.str("queries", ""), args.str("tree", ""), args.str("model", "")};
+    for (const char* flag : {"out-indices", "out-dists", "out-counts"})
+      if (args.has(flag)) check_not_an_input(args.str(flag, ""), inputs, std::string("--") + flag);
+  }
   Timer t;
   // The OpenCL runtime starts while the points load (a neural build needs it; a declined model
   // leaves it unused).
@@ -339,6 +349,8 @@ int cmd_query(int argc, char** argv) {
     source = args.str("points-file", "");
     std::string note;
     points = load_npy_points(source, &note);
+    validate_points(points, source);
+    validate_point_extent(bounds_of(points), source);
     if (!note.empty()) std::fprintf(stderr, "nkd: note: %s: %s\n", source.c_str(), note.c_str());
   } else {
     source = args.positional()[0];
@@ -350,11 +362,13 @@ int cmd_query(int argc, char** argv) {
   KdTree tree;
   json build;
   if (args.has("tree")) {
-    tree = load_tree(args.str("tree", ""));
+    PrimFingerprint fp;
+    tree = load_tree(args.str("tree", ""), &fp);
     build["loaded"] = args.str("tree", "");
-    if (tree.prim_indices.size() != points.size())
-      throw InputError(args.str("tree", ""), "tree holds " + std::to_string(tree.prim_indices.size()) +
-                                                 " point references, the point set has " + std::to_string(points.size()));
+    if (tree.kind != PrimKind::kPoints) throw InputError(args.str("tree", ""), "not a point tree (a ray-tracing tree?)");
+    if (!args.flag("trust-tree")) check_tree_fingerprint(args.str("tree", ""), fp, fingerprint_points(points), source);
+    const std::string problem = check_point_indices(tree, points.size());
+    if (!problem.empty()) throw InputError(args.str("tree", ""), problem);
   } else {
     BuildRequest req = make_request(Task::kNn, builder == "neural" ? "greedy" : builder);
     req.depth = int(args.integer("depth", -1, -1, 16));
@@ -384,12 +398,14 @@ int cmd_query(int argc, char** argv) {
     tree = std::move(r.tree);
   }
   double ms_build = t.ms();
+  validate_points(points, source);  // a loaded tree skips the build's own check
   PointIndex index(tree, points);
 
   std::vector<Vec3> queries;
   if (args.has("queries")) {
     std::string note;
     queries = load_npy_points(args.str("queries", ""), &note);
+    validate_points(queries, args.str("queries", ""));
     if (!note.empty()) std::fprintf(stderr, "nkd: note: %s: %s\n", args.str("queries", "").c_str(), note.c_str());
   } else {
     size_t q = size_t(args.integer("num-queries", 100000, 1, 1ll << 31));

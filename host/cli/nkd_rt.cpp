@@ -14,6 +14,8 @@
 #include "nkd/io/gltf.h"
 #include "nkd/io/npy.h"
 #include "nkd/render/path_tracer.h"
+#include "nkd/io/file.h"
+#include "nkd/geometry/mesh.h"
 
 using nlohmann::json;
 
@@ -153,6 +155,7 @@ int cmd_render(int argc, char** argv) {
   opts.insert({"out", "view", "width", "height", "paths", "bounces"});
   Args args(argc, argv, 2, {"json"}, opts);
   if (args.positional().size() != 1) throw UsageError("render: expected one scene file");
+  check_not_an_input(args.str("out", "render.png"), {args.positional()[0], args.str("model", "")}, "--out");
   Scene scene = load_gltf(args.positional()[0]);
   RenderOptions ro;
   ro.width = int(args.integer("width", ro.width, 1, 16384));
@@ -209,17 +212,26 @@ int cmd_trace(int argc, char** argv) {
   if (args.positional().size() != 1) throw UsageError("trace: expected one scene file");
   if (!args.has("rays")) throw UsageError("trace: --rays rays.npy is required");
   if (!args.has("out")) throw UsageError("trace: --out hits.npy is required");
-  std::string out = args.str("out", ""), out_tri = args.str("out-tri", "");
-  if (out_tri.empty()) {
-    size_t dot = out.size() >= 4 && out.compare(out.size() - 4, 4, ".npy") == 0 ? out.size() - 4 : out.size();
-    out_tri = out.substr(0, dot) + "_tri.npy";
-  }
-  Scene scene = load_gltf(args.positional()[0]);
+  // As numpy's save does, a name without .npy gets the extension.
+  auto with_npy = [](std::string p) { return p.size() >= 4 && p.compare(p.size() - 4, 4, ".npy") == 0 ? p : p + ".npy"; };
+  std::string out = with_npy(args.str("out", "")), out_tri = args.has("out-tri") ? with_npy(args.str("out-tri", "")) : "";
+  if (out_tri.empty()) out_tri = out.substr(0, out.size() - 4) + "_tri.npy";
   std::string rays_path = args.str("rays", "");
-  std::vector<float> raw = load_npy_float32(rays_path, 6);
+  for (const auto& [o, flag] : {std::pair<std::string, std::string>{out, "--out"}, {out_tri, "--out-tri"}})
+    check_not_an_input(o, {args.positional()[0], rays_path, args.str("model", "")}, flag);
+  if (out == out_tri) throw UsageError("trace: --out and --out-tri name the same file");
+  Scene scene = load_gltf(args.positional()[0]);
+  std::string note;
+  std::vector<float> raw = load_npy_float32(rays_path, 6, &note);
+  if (!note.empty()) std::fprintf(stderr, "nkd: note: %s: %s\n", rays_path.c_str(), note.c_str());
   std::vector<Ray> rays(raw.size() / 6);
   size_t zero_dir = 0;
   for (size_t i = 0; i < rays.size(); ++i) {
+    // Embree asserts on rays beyond about 1.8e18; refused here with the row.
+    for (int k = 0; k < 6; ++k)
+      if (std::abs(raw[6 * i + size_t(k)]) > kMaxCoordinate)
+        throw InputError(rays_path, "row " + std::to_string(i) + ": ray component " + std::to_string(k) +
+                                        " beyond +-1e18 (Embree's and float32 distances' range)");
     rays[i].org = Vec3(raw[6 * i], raw[6 * i + 1], raw[6 * i + 2]);
     rays[i].dir = Vec3(raw[6 * i + 3], raw[6 * i + 4], raw[6 * i + 5]);
     if (rays[i].dir == Vec3(0.0f) && zero_dir++ == 0)

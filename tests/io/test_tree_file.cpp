@@ -2,6 +2,8 @@
 // .nkdt round trip and bad tree files.
 #include <gtest/gtest.h>
 
+#include <cmath>
+
 #include <cstring>
 #include <fstream>
 #include <iterator>
@@ -33,6 +35,31 @@ TEST(TreeFile, JsonDumpHasEveryNode) {
   EXPECT_NE(j.find("nkd-tree-json"), std::string::npos);
 }
 
+TEST(TreeFile, RecordsWhatItWasBuiltOverAndRefusesOtherPoints) {
+  std::string d = test::temp_dir();
+  auto pts = test::random_points(500, 8);
+  KdTree t = build_greedy_points(pts, CostParams(), GreedyOptions());
+  save_tree(t, d + "/fp.nkdt", fingerprint_points(pts));
+  PrimFingerprint fp;
+  load_tree(d + "/fp.nkdt", &fp);
+  EXPECT_TRUE(fp == fingerprint_points(pts));
+  check_tree_fingerprint(d + "/fp.nkdt", fp, fingerprint_points(pts), "pts");
+  // The same points permuted, one point moved by an ulp, one point fewer: all refused.
+  auto perm = pts;
+  std::swap(perm[0], perm[1]);
+  auto moved = pts;
+  moved[7].x = std::nextafter(moved[7].x, 2.0f);
+  auto fewer = pts;
+  fewer.pop_back();
+  for (const auto* other : {&perm, &moved, &fewer})
+    EXPECT_THROW(check_tree_fingerprint(d + "/fp.nkdt", fp, fingerprint_points(*other), "other"), InputError);
+  // A file without a fingerprint cannot be checked: refused unless the caller trusts it.
+  save_tree(t, d + "/nofp.nkdt");
+  load_tree(d + "/nofp.nkdt", &fp);
+  EXPECT_FALSE(fp.recorded());
+  EXPECT_THROW(check_tree_fingerprint(d + "/nofp.nkdt", fp, fingerprint_points(pts), "pts"), InputError);
+}
+
 TEST(TreeFile, BadFilesGiveClearErrors) {
   std::string d = test::temp_dir();
   auto pts = test::random_points(200, 3);
@@ -60,10 +87,20 @@ TEST(TreeFile, BadFilesGiveClearErrors) {
   std::string ver = bytes;
   ver[4] = 9;
   expect("version.nkdt", ver, "version 9 not supported");
-  // Corrupt the right-child index of the root (bytes 56 + 8..11) to point at itself.
+  // Corrupt the right-child index of the root (bytes 96 + 8..11: after the header and the
+  // fingerprint) to point at itself.
   std::string bad = bytes;
   uint32_t zero = 0;
-  std::memcpy(&bad[56 + 8], &zero, 4);
+  std::memcpy(&bad[96 + 8], &zero, 4);
   expect("structure.nkdt", bad, "invalid tree");
+  // A duplicated index (two leaves share a point, another is in none) and one out of range.
+  const size_t idx_at = 96 + 16 * t.nodes.size();
+  std::string dup = bytes;
+  std::memcpy(&dup[idx_at], &dup[idx_at + 4], 4);
+  expect("duplicate.nkdt", dup, "referenced twice");
+  std::string range = bytes;
+  uint32_t big = 5000;
+  std::memcpy(&range[idx_at], &big, 4);
+  expect("range.nkdt", range, "references point 5000");
   EXPECT_THROW(load_tree(d + "/nope.nkdt"), InputError);
 }

@@ -14,13 +14,22 @@ def read_tree(path):
     if data[:4] != b"NKDT":
         raise ValueError(f"{path}: not an nkd tree file")
     version, kind, _ = struct.unpack_from("<III", data, 4)
+    if version not in (1, 2):
+        raise ValueError(f"{path}: tree file version {version} not supported")
     bounds = struct.unpack_from("<6f", data, 16)
     nodes, indices = struct.unpack_from("<QQ", data, 40)
-    if len(data) != 56 + 16 * nodes + 4 * indices:
+    head = 56 if version == 1 else 96  # version 2: the fingerprint of the primitives follows
+    if len(data) != head + 16 * nodes + 4 * indices:
         raise ValueError(f"{path}: size mismatch")
-    n = np.frombuffer(data, NODE, nodes, 56)
-    idx = np.frombuffer(data, "<u4", indices, 56 + 16 * nodes)
-    return {"version": version, "kind": kind, "bounds": bounds}, n, idx
+    header = {"version": version, "kind": kind, "bounds": bounds}
+    if version == 2:
+        count, = struct.unpack_from("<Q", data, 56)
+        lo, hi = struct.unpack_from("<3f", data, 64), struct.unpack_from("<3f", data, 76)
+        fhash, = struct.unpack_from("<Q", data, 88)
+        header["fingerprint"] = {"count": count, "lo": lo, "hi": hi, "hash": fhash}
+    n = np.frombuffer(data, NODE, nodes, head)
+    idx = np.frombuffer(data, "<u4", indices, head + 16 * nodes)
+    return header, n, idx
 
 
 def read_model(path):

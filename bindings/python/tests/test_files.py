@@ -46,7 +46,8 @@ def test_built_tree_is_valid(workdir):
     subprocess.run([NKD, "build", scene, "--task", "nn", "--builder", "greedy", "--points", "20000", "--out", str(out)],
                    check=True, capture_output=True)
     header, nodes, idx = files.read_tree(out)
-    assert header["version"] == 1 and header["kind"] == 0
+    assert header["version"] == 2 and header["kind"] == 0
+    assert header["fingerprint"]["count"] == 20000 and header["fingerprint"]["hash"] != 0
     files.check_tree(nodes, idx, 20000)
 
 

@@ -6,24 +6,19 @@
 #include <fstream>
 
 #include "nkd/core/error.h"
+#include "nkd/io/file.h"
 
 namespace nkd {
 
 void write_json_blob(const std::string& path, const char (&magic)[4], uint32_t version, const std::string& json,
                      const std::vector<const std::vector<double>*>& arrays) {
-  std::string tmp = path + ".tmp";
-  {
-    std::ofstream f(tmp, std::ios::binary);
-    if (!f) throw InputError(path, "cannot open for writing");
-    uint32_t len = uint32_t(json.size());
-    f.write(magic, 4);
-    f.write(reinterpret_cast<const char*>(&version), 4);
-    f.write(reinterpret_cast<const char*>(&len), 4);
-    f.write(json.data(), std::streamsize(json.size()));
-    for (const std::vector<double>* a : arrays) f.write(reinterpret_cast<const char*>(a->data()), std::streamsize(a->size() * 8));
-    if (!f) throw InputError(path, "write failed");
-  }
-  if (std::rename(tmp.c_str(), path.c_str()) != 0) throw InputError(path, "cannot rename " + tmp + " into place");
+  uint32_t len = uint32_t(json.size());
+  std::string out(magic, 4);
+  out.append(reinterpret_cast<const char*>(&version), 4);
+  out.append(reinterpret_cast<const char*>(&len), 4);
+  out += json;
+  for (const std::vector<double>* a : arrays) out.append(reinterpret_cast<const char*>(a->data()), a->size() * 8);
+  write_file_atomic(path, out);
 }
 
 JsonBlob read_json_blob(const std::string& path, const char (&magic)[4], uint32_t version, const std::string& what) {

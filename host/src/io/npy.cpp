@@ -8,13 +8,12 @@
 #include <regex>
 
 #include "nkd/core/error.h"
+#include "nkd/io/file.h"
 
 namespace nkd {
 namespace {
 
 void write_npy(const std::string& path, const char* descr, const void* data, size_t bytes, size_t rows, size_t cols) {
-  std::ofstream f(path, std::ios::binary);
-  if (!f) throw InputError(path, "cannot open for writing");
   std::string header = "{'descr': '" + std::string(descr) + "', 'fortran_order': False, 'shape': (" +
                        std::to_string(rows) + ", " + std::to_string(cols) + "), }";
   // Magic (6) + version (2) + length (2) + header, padded with spaces to a multiple of 64, '\n'.
@@ -22,11 +21,11 @@ void write_npy(const std::string& path, const char* descr, const void* data, siz
   header.append((64 - total % 64) % 64, ' ');
   header.push_back('\n');
   uint16_t len = uint16_t(header.size());
-  f.write("\x93NUMPY\x01\x00", 8);
-  f.write(reinterpret_cast<const char*>(&len), 2);
-  f.write(header.data(), std::streamsize(header.size()));
-  f.write(static_cast<const char*>(data), std::streamsize(bytes));
-  if (!f) throw InputError(path, "write failed");
+  std::string out("\x93NUMPY\x01\x00", 8);
+  out.append(reinterpret_cast<const char*>(&len), 2);
+  out += header;
+  out.append(static_cast<const char*>(data), bytes);
+  write_file_atomic(path, out);
 }
 
 }  // namespace

@@ -1,9 +1,14 @@
 // SPDX-License-Identifier: MIT
 #include "nkd/kdtree/kdtree.h"
 
+#include <cstdio>
+#include <cstring>
+
 #include <algorithm>
 #include <cmath>
 #include <sstream>
+
+#include "nkd/geometry/mesh.h"
 
 namespace nkd {
 
@@ -88,6 +93,79 @@ KdTree single_leaf_tree(const Bounds& bounds, PrimKind kind, size_t n) {
   t.prim_indices.resize(n);
   for (size_t i = 0; i < n; ++i) t.prim_indices[i] = uint32_t(i);
   return t;
+}
+
+}  // namespace nkd
+
+namespace nkd {
+
+namespace {
+// Words of 8 bytes through a multiply-xor mix (fast enough to hash 12 MB in a few ms).
+uint64_t mix_bytes(const void* data, size_t bytes, uint64_t h) {
+  const unsigned char* p = static_cast<const unsigned char*>(data);
+  size_t i = 0;
+  for (; i + 8 <= bytes; i += 8) {
+    uint64_t w;
+    std::memcpy(&w, p + i, 8);
+    h = (h ^ w) * 0x9e3779b97f4a7c15ull;
+    h ^= h >> 29;
+  }
+  for (; i < bytes; ++i) h = (h ^ p[i]) * 0x100000001b3ull;
+  return h;
+}
+}  // namespace
+
+bool PrimFingerprint::operator==(const PrimFingerprint& o) const {
+  return count == o.count && hash == o.hash && std::memcmp(lo, o.lo, sizeof lo) == 0 &&
+         std::memcmp(hi, o.hi, sizeof hi) == 0;
+}
+
+std::string PrimFingerprint::describe() const {
+  char b[200];
+  std::snprintf(b, sizeof b, "%llu primitives in [%g %g %g, %g %g %g], hash %016llx",
+                static_cast<unsigned long long>(count), double(lo[0]), double(lo[1]), double(lo[2]), double(hi[0]),
+                double(hi[1]), double(hi[2]), static_cast<unsigned long long>(hash));
+  return b;
+}
+
+PrimFingerprint fingerprint_points(const std::vector<Vec3>& points) {
+  PrimFingerprint f;
+  f.count = points.size();
+  Bounds b = bounds_of(points);
+  for (int a = 0; a < 3; ++a) f.lo[a] = points.empty() ? 0 : b.lo[a], f.hi[a] = points.empty() ? 0 : b.hi[a];
+  f.hash = mix_bytes(points.data(), points.size() * sizeof(Vec3), 0xcbf29ce484222325ull ^ points.size());
+  if (f.hash == 0) f.hash = 1;  // 0 means "not recorded"
+  return f;
+}
+
+PrimFingerprint fingerprint_mesh(const Mesh& mesh) {
+  PrimFingerprint f;
+  f.count = mesh.triangle_count();
+  Bounds b = mesh.bounds();
+  for (int a = 0; a < 3; ++a) f.lo[a] = f.count ? b.lo[a] : 0, f.hi[a] = f.count ? b.hi[a] : 0;
+  uint64_t h = mix_bytes(mesh.positions.data(), mesh.positions.size() * sizeof(Vec3), 0x84222325cbf29ce4ull ^ f.count);
+  f.hash = mix_bytes(mesh.triangles.data(), mesh.triangles.size() * sizeof(mesh.triangles[0]), h);
+  if (f.hash == 0) f.hash = 1;
+  return f;
+}
+
+std::string check_point_indices(const KdTree& tree, size_t n) {
+  if (tree.prim_indices.size() != n)
+    return "the tree holds " + std::to_string(tree.prim_indices.size()) + " point references, the point set has " +
+           std::to_string(n);
+  std::vector<uint8_t> seen(n, 0);
+  for (size_t i = 0; i < tree.nodes.size(); ++i) {
+    const KdNode& l = tree.nodes[i];
+    if (!l.is_leaf()) continue;
+    for (uint32_t k = l.first(); k < l.first() + l.count(); ++k) {
+      const uint32_t id = tree.prim_indices[k];
+      if (id >= n) return "leaf " + std::to_string(i) + " references point " + std::to_string(id) + " of " + std::to_string(n);
+      if (seen[id]++) return "point " + std::to_string(id) + " is referenced twice (leaf " + std::to_string(i) + ")";
+    }
+  }
+  for (size_t id = 0; id < n; ++id)
+    if (!seen[id]) return "point " + std::to_string(id) + " is in no leaf (leaves overlap or leave gaps)";
+  return {};
 }
 
 }  // namespace nkd

@@ -93,6 +93,7 @@ BuildReport build_impl(const Scene* scene_ptr, std::vector<Vec3> points, double 
   rep.ms_primitives = ms_primitives;
   rep.primitives = req.task == Task::kNn ? points.size() : scene.mesh.triangle_count();
   Bounds world = req.task == Task::kNn ? bounds_of(points) : scene.mesh.bounds();
+  if (req.fingerprint) rep.fingerprint = req.task == Task::kNn ? fingerprint_points(points) : fingerprint_mesh(scene.mesh);
   CostModel cm(req.cost, world);
   GreedyOptions expand;
   expand.search = req.task == Task::kRt && req.expansion == SplitSearch::kFast ? SplitSearch::kExact : req.expansion;
@@ -192,6 +193,7 @@ BuildReport run_build(const Scene& scene, const BuildRequest& req, const TopBuil
 BuildReport run_build_points(const std::vector<Vec3>& points, const BuildRequest& req, const TopBuilder& top_override) {
   if (req.task != Task::kNn) throw InvalidArgument("build: a point set builds nearest-neighbour (nn) trees only");
   validate_points(points, "<points>");
+  validate_point_extent(bounds_of(points), "<points>");
   return build_impl(nullptr, points, 0.0, req, top_override);
 }
 

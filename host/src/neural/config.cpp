@@ -47,6 +47,10 @@ void NeuralConfig::validate() const {
   if (!(count_eps > 0)) bad("count_eps", "must be positive");
   if (!(huber_delta > 0)) bad("huber_delta", "must be positive");
   if (!(bound_weight >= 0)) bad("bound_weight", "must be >= 0");
+  // The cost constants: a negative or non-finite radius or cost makes every cost meaningless.
+  if (!(cost.radius >= 0 && cost.radius <= 1)) bad("radius", std::to_string(cost.radius) + " outside [0, 1] (normalised units)");
+  if (!(cost.cost_traversal >= 0 && cost.cost_traversal < 1e6)) bad("ct", std::to_string(cost.cost_traversal) + " outside [0, 1e6)");
+  if (!(cost.cost_intersect > 0 && cost.cost_intersect < 1e6)) bad("ci", std::to_string(cost.cost_intersect) + " outside (0, 1e6)");
   if (encoder.arch != "compact" && encoder.arch != "paper")
     bad("encoder.arch", "'" + encoder.arch + "' (expected compact or paper)");
   if (encoder.arch == "compact" && (encoder.hist_bins < 2 || encoder.hist_bins > 1024))

@@ -5,6 +5,7 @@
 #include <cmath>
 
 #include "nkd/core/error.h"
+#include "nkd/io/file.h"
 #include "nkd/core/parallel.h"
 #include "nkd/core/rng.h"
 #include "nkd/core/timer.h"
@@ -194,8 +195,12 @@ void write_png(const std::string& path, const RenderResult& r) {
     float v = std::pow(std::clamp(r.rgb[i], 0.0f, 1.0f), 1.0f / 2.2f);
     px[i] = (unsigned char)std::lround(v * 255.0f);
   }
-  if (!stbi_write_png(path.c_str(), r.width, r.height, 3, px.data(), r.width * 3))
-    throw InputError(path, "cannot write PNG");
+  // Encoded in memory, then written atomically (a failed write is an error, never a torn file).
+  std::string bytes;
+  auto append = [](void* ctx, void* data, int size) { static_cast<std::string*>(ctx)->append(static_cast<char*>(data), size_t(size)); };
+  if (!stbi_write_png_to_func(append, &bytes, r.width, r.height, 3, px.data(), r.width * 3))
+    throw InputError(path, "cannot encode PNG");
+  write_file_atomic(path, bytes);
 }
 
 }  // namespace nkd

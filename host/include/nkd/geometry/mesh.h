@@ -36,10 +36,22 @@ struct MeshReport {
   size_t non_triangle_skipped = 0;  ///< primitives of mode points/lines, skipped
 };
 
-/// Throws InputError(path) naming the count and first index of non-finite coordinates.
+/// Coordinates beyond this magnitude are refused: squared differences of float32 coordinates stay
+/// finite up to it ((2e18)^2 < FLT_MAX), and Embree asserts on rays and boxes past about 1.8e18.
+constexpr float kMaxCoordinate = 1e18f;
+/// A non-degenerate point set must span at least this much (largest extent): below it, squared
+/// distances between neighbours fall below float32's normal range.
+constexpr double kMinExtent = 1e-15;
+
+/// Throws InputError(path) naming the count and first index of non-finite coordinates, or of
+/// coordinates beyond kMaxCoordinate.
 void validate_points(const std::vector<Vec3>& points, const std::string& path);
 
-/// Drops zero-area triangles in place and counts them; non-finite vertices are an InputError.
+/// Throws InputError(path) when a point set's box spans more than 0 but less than kMinExtent.
+void validate_point_extent(const Bounds& box, const std::string& path);
+
+/// Drops zero-area triangles in place and counts them; non-finite vertices, or vertices beyond
+/// kMaxCoordinate, are an InputError.
 void validate_mesh(Mesh& mesh, const std::string& path, MeshReport& report);
 
 }  // namespace nkd

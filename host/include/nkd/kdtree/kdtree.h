@@ -52,6 +52,25 @@ struct KdTree {
 /// finite splits inside their node boxes. Returns an empty string when valid, else the first problem.
 std::string check_structure(const KdTree& tree);
 
+/// What a tree was built over, recorded in .nkdt files so a tree is never used with other
+/// primitives: their count, bounds and a 64-bit hash of their coordinates (points) or of the
+/// vertex coordinates and indices (triangles). count = hash = 0: not recorded.
+struct PrimFingerprint {
+  uint64_t count = 0;
+  float lo[3] = {0, 0, 0}, hi[3] = {0, 0, 0};
+  uint64_t hash = 0;
+  bool recorded() const { return count != 0 || hash != 0; }
+  bool operator==(const PrimFingerprint& o) const;
+  std::string describe() const;  ///< "N primitives in [lo, hi], hash H"
+};
+PrimFingerprint fingerprint_points(const std::vector<Vec3>& points);
+struct Mesh;
+PrimFingerprint fingerprint_mesh(const Mesh& mesh);
+
+/// Checks a point tree against the point set it claims: every index exactly once (leaves
+/// disjoint and complete) and n points. Returns the first problem, or an empty string.
+std::string check_point_indices(const KdTree& tree, size_t n);
+
 /// A single leaf holding primitives 0..n-1.
 KdTree single_leaf_tree(const Bounds& bounds, PrimKind kind, size_t n);
 

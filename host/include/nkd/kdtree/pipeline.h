@@ -41,6 +41,7 @@ struct BuildRequest {
   /// nn task: nodes of at most this many points are leaves (bucket scan); rt leaves are split to 1.
   uint32_t bucket = kDefaultBucket;
   BuildProfile* profile = nullptr;  ///< fast expansion: per-level time (build_greedy.h)
+  bool fingerprint = false;         ///< fill BuildReport::fingerprint (for a .nkdt file)
   bool expand = true;              ///< false: stop after populating the top tree (studies)
   /// > 0 (nn only): check the top tree on this many of the primitives and prune it where its
   /// splits cost more, expanded, than the greedy builder's subtree from the same node (prune.h).
@@ -68,6 +69,7 @@ struct BuildReport {
   /// The final cost split where the top ends (cost.h; absolute, divide by ci N to normalise),
   /// for hybrid builds that expand.
   TopCostSplit final_split;
+  PrimFingerprint fingerprint;     ///< with request.fingerprint: what the tree is built over
   double ms_primitives = 0, ms_samples = 0, ms_top = 0, ms_verify = 0, ms_populate = 0, ms_expand = 0;
   double ms_build() const { return ms_top + ms_verify + ms_populate + ms_expand; }  ///< excluding sampling
   KdTree tree;
