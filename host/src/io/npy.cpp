@@ -5,7 +5,6 @@
 #include <cstring>
 #include <filesystem>
 #include <fstream>
-#include <regex>
 
 #include "nkd/core/error.h"
 #include "nkd/io/file.h"
@@ -58,22 +57,55 @@ std::vector<float> load_npy_float32(const std::string& path, size_t cols_expecte
   if (hlen > 65536) throw InputError(path, ".npy header of " + std::to_string(hlen) + " bytes (more than 64 KiB)");
   std::string header(hlen, '\0');
   f.read(header.data(), hlen);
-  std::smatch m;
-  if (!std::regex_search(header, m, std::regex("'descr'\\s*:\\s*'([^']*)'")))
-    throw InputError(path, "no dtype in .npy header");
-  const std::string descr = m[1];
+  // The header dict, scanned by hand (no regex: it is untrusted and read per file): the value
+  // after each key, spaces skipped.
+  auto skip = [&](size_t at) {
+    while (at < header.size() && (header[at] == ' ' || header[at] == '\t')) ++at;
+    return at;
+  };
+  auto value_of = [&](const std::string& key) -> size_t {
+    size_t at = header.find(key);
+    if (at == std::string::npos) return at;
+    at = skip(at + key.size());
+    return at < header.size() && header[at] == ':' ? skip(at + 1) : std::string::npos;
+  };
+  auto digits_at = [&](size_t& at) {
+    const size_t from = at;
+    while (at < header.size() && header[at] >= '0' && header[at] <= '9') ++at;
+    return header.substr(from, at - from);
+  };
+  size_t at = value_of("'descr'");
+  const size_t close = at == std::string::npos || header[at] != '\'' ? std::string::npos : header.find('\'', at + 1);
+  if (close == std::string::npos) throw InputError(path, "no dtype in .npy header");
+  const std::string descr = header.substr(at + 1, close - at - 1);
   const bool f64 = descr == "<f8" || descr == "=f8";
   if (descr != "<f4" && descr != "=f4" && !f64)
     throw InputError(path, "dtype " + descr + " not supported (expected float32 '<f4' or float64 '<f8')");
-  const bool fortran = std::regex_search(header, std::regex("'fortran_order'\\s*:\\s*True"));
-  if (!std::regex_search(header, m, std::regex("'shape'\\s*:\\s*\\(\\s*(\\d+)\\s*,\\s*(\\d+)\\s*,?\\s*\\)")))
-    throw InputError(path, "shape must be (N, " + std::to_string(cols_expected) + ")");
-  // Dimensions parsed without std::stoull (which throws its own text on 30-digit numbers).
+  at = value_of("'fortran_order'");
+  const bool fortran = at != std::string::npos && header.compare(at, 4, "True") == 0;
+  std::string d1, d2;
+  at = value_of("'shape'");
+  bool shape_ok = at != std::string::npos && header[at] == '(';
+  if (shape_ok) {
+    at = skip(at + 1);
+    d1 = digits_at(at);
+    at = skip(at);
+    shape_ok = !d1.empty() && at < header.size() && header[at] == ',';
+  }
+  if (shape_ok) {
+    at = skip(at + 1);
+    d2 = digits_at(at);
+    at = skip(at);
+    if (at < header.size() && header[at] == ',') at = skip(at + 1);
+    shape_ok = !d2.empty() && at < header.size() && header[at] == ')';
+  }
+  if (!shape_ok) throw InputError(path, "shape must be (N, " + std::to_string(cols_expected) + ")");
+  // Dimensions parsed only when short enough (std::stoull throws its own text on 30 digits).
   auto dim = [&](const std::string& digits) {
     if (digits.size() > 15) throw InputError(path, "shape dimension " + digits + " is not a plausible size");
     return uint64_t(std::stoull(digits));
   };
-  const uint64_t rows = dim(m[1]), cols = dim(m[2]);
+  const uint64_t rows = dim(d1), cols = dim(d2);
   const std::string want = "(N, " + std::to_string(cols_expected) + ")";
   if (cols != cols_expected)
     throw InputError(path, "shape (" + std::to_string(rows) + ", " + std::to_string(cols) + ") is not " + want);

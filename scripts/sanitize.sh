@@ -1,0 +1,17 @@
+#!/usr/bin/env bash
+# SPDX-License-Identifier: MIT
+# Builds the C++ test suites and the nkd binary with AddressSanitizer and UBSan (NKD_SANITIZE,
+# leak detection on) and runs every ctest entry but the Python one (label python: it runs the
+# system's pyopencl, none of this build); any report fails the run. The OpenCL suites run too
+# (PoCL's CPU device works under ASan here). Usage: scripts/sanitize.sh [build dir, default build-asan]
+set -euo pipefail
+cd "$(dirname "$0")/.."
+b=${1:-build-asan}
+cmake -S . -B "$b" -DCMAKE_BUILD_TYPE=RelWithDebInfo -DNKD_SANITIZE=ON -DNKD_BUILD_BENCH=OFF >/dev/null
+cmake --build "$b" -j "$(nproc)"
+cd "$b"
+echo "sanitize: excluded (label python):" >&2
+ctest -N -L python | grep -E "Test +#" | sed 's/^/  /' >&2 || true
+export ASAN_OPTIONS=detect_leaks=1:abort_on_error=0:strict_string_checks=1
+export UBSAN_OPTIONS=print_stacktrace=1:halt_on_error=1
+ctest --output-on-failure -j "$(nproc)" -LE python --timeout 1800
