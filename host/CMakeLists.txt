@@ -1,4 +1,5 @@
 # SPDX-License-Identifier: MIT
+include(GNUInstallDirs)
 file(GLOB_RECURSE NKD_CORE_SOURCES CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/src/*.cpp)
 # Ray tracing (BVH, Embree, path tracer) is its own library: it needs Embree.
 list(FILTER NKD_CORE_SOURCES EXCLUDE REGEX "/src/(bvh|render)/")
@@ -6,18 +7,21 @@ file(GLOB NKD_KERNEL_FILES CONFIGURE_DEPENDS ${PROJECT_SOURCE_DIR}/kernels/*.cl 
 nkd_embed_kernels(${CMAKE_CURRENT_BINARY_DIR}/nkd_kernel_sources.cpp ${NKD_KERNEL_FILES})
 add_library(nkd_core STATIC ${NKD_CORE_SOURCES} ${CMAKE_CURRENT_BINARY_DIR}/nkd_kernel_sources.cpp)
 add_library(nkd::core ALIAS nkd_core)
-target_include_directories(nkd_core PUBLIC ${CMAKE_CURRENT_SOURCE_DIR}/include)
+target_include_directories(nkd_core PUBLIC $<BUILD_INTERFACE:${CMAKE_CURRENT_SOURCE_DIR}/include>
+                                           $<INSTALL_INTERFACE:${CMAKE_INSTALL_INCLUDEDIR}>)
 target_compile_features(nkd_core PUBLIC cxx_std_17)
 target_compile_definitions(nkd_core PUBLIC CL_TARGET_OPENCL_VERSION=120)
-target_link_libraries(nkd_core PUBLIC glm::glm Threads::Threads OpenCL::OpenCL OpenCL::Headers PRIVATE TinyGLTF::TinyGLTF nlohmann_json::nlohmann_json nkd_warnings)
+target_link_libraries(nkd_core PUBLIC glm::glm Threads::Threads OpenCL::OpenCL OpenCL::Headers
+                      PRIVATE TinyGLTF::TinyGLTF nlohmann_json::nlohmann_json $<BUILD_INTERFACE:nkd_warnings>)
 target_include_directories(nkd_core SYSTEM PRIVATE /usr/include/stb)
-target_compile_definitions(nkd_core PRIVATE NKD_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
+target_compile_definitions(nkd_core PRIVATE NKD_SOURCE_DIR="${PROJECT_SOURCE_DIR}"
+                           NKD_DATA_DIR="${CMAKE_INSTALL_FULL_DATADIR}/nkd")
 
 if(NKD_WITH_EMBREE)
   file(GLOB NKD_RT_SOURCES CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/src/bvh/*.cpp ${CMAKE_CURRENT_SOURCE_DIR}/src/render/*.cpp)
   add_library(nkd_rt STATIC ${NKD_RT_SOURCES})
   add_library(nkd::rt ALIAS nkd_rt)
-  target_link_libraries(nkd_rt PUBLIC nkd_core PRIVATE embree nkd_warnings)
+  target_link_libraries(nkd_rt PUBLIC nkd_core PRIVATE embree $<BUILD_INTERFACE:nkd_warnings>)
   target_include_directories(nkd_rt SYSTEM PRIVATE /usr/include/stb)
 endif()
 
@@ -27,7 +31,7 @@ if(NKD_WITH_EMBREE)
   target_link_libraries(nkd PRIVATE nkd_rt)
   target_compile_definitions(nkd PRIVATE NKD_WITH_EMBREE=1)
 endif()
-target_compile_definitions(nkd PRIVATE NKD_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
+target_compile_definitions(nkd PRIVATE NKD_SOURCE_DIR="${PROJECT_SOURCE_DIR}" NKD_DATA_DIR="${CMAKE_INSTALL_FULL_DATADIR}/nkd")
 
 # CPU reference of every kernel (plain loops, double), used by the tests and the trainer's checks.
 file(GLOB NKD_REF_SOURCES CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/ref/*.cpp)

@@ -17,15 +17,8 @@
 
 namespace nkd::cli {
 
-/// models/<task default>.nkdm next to the working directory or the source tree.
-inline std::string default_model_path(Task task) {
-  std::string name = task == Task::kNn ? "models/nn_vvh_d5.nkdm" : "models/rt_sah_d4.nkdm";
-  for (const std::string& base : {std::string("."), std::string(NKD_SOURCE_DIR)}) {
-    std::ifstream f(base + "/" + name);
-    if (f) return base + "/" + name;
-  }
-  return name;
-}
+/// The shipped model of the task (neural/model.h bundled_model_path).
+inline std::string default_model_path(Task task) { return bundled_model_path(to_string(task)); }
 
 struct NeuralTop {
   std::unique_ptr<cl::Context> ctx;

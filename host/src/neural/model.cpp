@@ -2,7 +2,9 @@
 #include "nkd/neural/model.h"
 
 #include <cmath>
+#include <cstdlib>
 #include <cstring>
+#include <filesystem>
 #include <fstream>
 #include <functional>
 #include <nlohmann/json.hpp>
@@ -190,6 +192,33 @@ TopBuilder neural_top_builder(NeuralCl& net, Inference mode, double* ms_infer) {
     if (ms_infer) *ms_infer = t.ms();
     return tree;
   };
+}
+
+}  // namespace nkd
+
+namespace nkd {
+
+std::string bundled_model_path(const std::string& task) {
+#ifndef NKD_SOURCE_DIR
+#define NKD_SOURCE_DIR "."
+#endif
+#ifndef NKD_DATA_DIR
+#define NKD_DATA_DIR "/usr/local/share/nkd"
+#endif
+  const std::string name = task == "rt" ? "rt_sah_d4.nkdm" : "nn_vvh_d5.nkdm";
+  std::vector<std::string> dirs;
+  if (const char* d = std::getenv("NKD_MODEL_DIR")) dirs.push_back(d);
+  dirs.push_back("./models");
+  // An installed program's own share/nkd, wherever the prefix was moved to.
+  std::error_code ec;
+  const std::filesystem::path exe = std::filesystem::read_symlink("/proc/self/exe", ec);
+  if (!ec) dirs.push_back((exe.parent_path().parent_path() / "share" / "nkd" / "models").string());
+  for (const char* d : {NKD_SOURCE_DIR "/models", NKD_DATA_DIR "/models"}) dirs.push_back(d);
+  for (const std::string& d : dirs) {
+    std::ifstream f(d + "/" + name);
+    if (f) return d + "/" + name;
+  }
+  return "models/" + name;
 }
 
 }  // namespace nkd

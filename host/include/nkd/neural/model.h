@@ -32,6 +32,11 @@ void save_model(const NeuralModel& m, const std::string& path);
 /// Throws InputError naming the file and the problem. `expect_task` ("" = any) must match.
 NeuralModel load_model(const std::string& path, const std::string& expect_task = "");
 
+/// The shipped model of a task ("nn": nn_vvh_d5.nkdm, "rt": rt_sah_d4.nkdm), from the first of
+/// $NKD_MODEL_DIR, ./models, the running program's ../share/nkd/models, the source tree's
+/// models/ and the configured install prefix's share/nkd/models that holds it (the bare relative path when none does, so the error names it).
+std::string bundled_model_path(const std::string& task);
+
 enum class Inference { kGreedy, kRecursive };
 Inference parse_inference(const std::string& s);
 /// The default of nkd and the benches: recursive, since the shipped models are trained on the
