@@ -5,10 +5,13 @@ target_link_libraries(nkd_bench_build PRIVATE nkd_core benchmark::benchmark nkd_
 target_compile_definitions(nkd_bench_build PRIVATE NKD_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
 
 if(NKD_WITH_FLANN)
-  add_executable(nkd_bench_nn bench_nn.cpp)
-  target_include_directories(nkd_bench_nn PRIVATE ${PROJECT_SOURCE_DIR}/host/cli)
-  target_link_libraries(nkd_bench_nn PRIVATE nkd_core flann::flann_cpp nanoflann::nanoflann nlohmann_json::nlohmann_json
-                        nkd_warnings)
+  # Nearest neighbours against FLANN and nanoflann: the per-scene bench and the peers bench.
+  foreach(b nn peers)
+    add_executable(nkd_bench_${b} bench_${b}.cpp)
+    target_include_directories(nkd_bench_${b} PRIVATE ${PROJECT_SOURCE_DIR}/host/cli)
+    target_link_libraries(nkd_bench_${b} PRIVATE nkd_core flann::flann_cpp nanoflann::nanoflann
+                          nlohmann_json::nlohmann_json nkd_warnings)
+  endforeach()
 endif()
 
 if(TARGET nkd_rt)
@@ -24,10 +27,3 @@ target_link_libraries(nkd_bench_descent PRIVATE nkd_ref nlohmann_json::nlohmann_
 add_executable(nkd_bench_paths bench_paths.cpp)
 target_include_directories(nkd_bench_paths PRIVATE ${PROJECT_SOURCE_DIR}/host/cli)
 target_link_libraries(nkd_bench_paths PRIVATE nkd_core nlohmann_json::nlohmann_json nkd_warnings)
-
-if(NKD_WITH_FLANN)
-  add_executable(nkd_bench_peers bench_peers.cpp)
-  target_include_directories(nkd_bench_peers PRIVATE ${PROJECT_SOURCE_DIR}/host/cli)
-  target_link_libraries(nkd_bench_peers PRIVATE nkd_core flann::flann_cpp nanoflann::nanoflann nlohmann_json::nlohmann_json
-                        nkd_warnings)
-endif()

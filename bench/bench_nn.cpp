@@ -20,11 +20,11 @@
 #include <cstdio>
 #include <flann/flann.hpp>
 #include <fstream>
-#include <nanoflann.hpp>
 #include <nlohmann/json.hpp>
 
 #include "args.h"
 #include "bench_common.h"
+#include "nanoflann_cloud.h"
 #include "nkd/core/parallel.h"
 #include "nkd/core/timer.h"
 #include "nkd/geometry/sampling.h"
@@ -41,16 +41,8 @@ using json = nlohmann::json;
 
 namespace {
 
-struct PointCloudAdaptor {
-  const std::vector<Vec3>* p;
-  size_t kdtree_get_point_count() const { return p->size(); }
-  float kdtree_get_pt(size_t i, size_t d) const { return (*p)[i][int(d)]; }
-  template <class B>
-  bool kdtree_get_bbox(B&) const {
-    return false;
-  }
-};
-using NanoTree = nanoflann::KDTreeSingleIndexAdaptor<nanoflann::L2_Simple_Adaptor<float, PointCloudAdaptor>, PointCloudAdaptor, 3, uint32_t>;
+using bench::PointCloudAdaptor;
+using bench::NanoTree;
 
 // Point location and radius r (world units) over every batch, the two trees timed back to back on
 // each batch (start rotating), each in both query orders (spatial: the batch API's default, which

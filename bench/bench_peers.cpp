@@ -17,12 +17,12 @@
 #include <flann/flann.hpp>
 #include <functional>
 #include <memory>
-#include <nanoflann.hpp>
 #include <nlohmann/json.hpp>
 #include <sstream>
 
 #include "args.h"
 #include "bench_common.h"
+#include "nanoflann_cloud.h"
 #include "nkd/core/parallel.h"
 #include "nkd/core/timer.h"
 #include "nkd/geometry/sampling.h"
@@ -41,16 +41,8 @@ namespace {
 
 bool neural_used_ = false;  // whether the policy let the default build use the model
 
-struct PeerCloud {
-  const std::vector<Vec3>* p;
-  size_t kdtree_get_point_count() const { return p->size(); }
-  float kdtree_get_pt(size_t i, size_t d) const { return (*p)[i][int(d)]; }
-  template <class B>
-  bool kdtree_get_bbox(B&) const {
-    return false;
-  }
-};
-using NanoTree = nanoflann::KDTreeSingleIndexAdaptor<nanoflann::L2_Simple_Adaptor<float, PeerCloud>, PeerCloud, 3, uint32_t>;
+using bench::PointCloudAdaptor;
+using bench::NanoTree;
 using FlannIndex = flann::Index<flann::L2_Simple<float>>;
 
 // One tool: build() makes its index from the points, knn1() answers a batch into (index, dist2).
@@ -151,7 +143,7 @@ int main(int argc, char** argv) {
     };
     std::unique_ptr<FlannIndex> fl;
     std::unique_ptr<NanoTree> nano;
-    PeerCloud cloud{&pts};
+    PointCloudAdaptor cloud{&pts};
     flann::Matrix<float> data(&pts[0].x, pts.size(), 3);
     for (const std::string& t : split_list(tool_list)) {
       if (t == "neural") {

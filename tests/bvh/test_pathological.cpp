@@ -216,8 +216,9 @@ TEST(Pathological, EveryGeometryIsRefusedClearlyOrBuildsValidTreesWithExactAnswe
         embree_wrong += !agrees(e, ref);
       }
       // Open defect, kept visible: rays of length ~2e6 into a 1e6:1 box of thin triangles. Our float
-      // test (Moller-Trumbore on precomputed edges, as Embree's, without FMA) is wrong on about
-      // 1.7 % of them where Embree is on 0.05 %; the bound below is the measured one, not 0.
+      // test (Moller-Trumbore on precomputed edges, as Embree's) built for baseline x86-64 is wrong
+      // on about 1.7 % of them where Embree (with FMA) is on 0.05 %; built with FMA
+      // (-march=x86-64-v3) ours is wrong on none. The bound below is the measured one, not 0.
       const bool known_defect = std::string(c.name) == "a 1e6:1 box";
       EXPECT_LE(ours_wrong, known_defect ? rays.size() / 40 : embree_wrong + rays.size() / 1000)
           << builder << ": " << disagree << " rays disagree with Embree; against the double-precision referee ours "
