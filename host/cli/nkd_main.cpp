@@ -8,6 +8,7 @@
 #include <memory>
 #include <iostream>
 #include <nlohmann/json.hpp>
+#include <sstream>
 
 #include "args.h"
 #include "neural_top.h"
@@ -60,9 +61,9 @@ const char* kUsageNotes =
     "build checks its top on 8192 of the points: a split of the top is kept only where it costs\n"
     "less, expanded, than the greedy builder's subtree from its node, else the node becomes a leaf\n"
     "of the top (--verify N: on N points, 0: off; any nn top builder takes it).\n"
-    "query: builds (default: the neural hybrid, as build does; or loads with --tree, over the same points)\n"
-    "a VVH tree and answers\n"
-    "the queries exactly: --k K nearest neighbours (1..64; ties by distance, then index), --radius R\n"
+    "query: builds a VVH tree (default: the neural hybrid, as build does) or loads one with --tree\n"
+    "(built over the same points: its fingerprint is checked) and answers the queries exactly:\n"
+    "--k K nearest neighbours (1..64; ties by distance, then index), --radius R\n"
     "(world units, closed ball d <= R) counts and indices, or --locate (population of the query's\n"
     "leaf). Points: N area-weighted samples of SCENE (seed S) or a float32 (N, 3) .npy file;\n"
     "queries: a float32 (Q, 3) .npy file or Q surface samples (seed S + 1000). Outputs (.npy):\n"
@@ -82,6 +83,46 @@ void print_usage(FILE* f) {
 #ifdef NKD_WITH_EMBREE
   std::fputs(cli::kRtNotes, f);
 #endif
+}
+
+// `nkd COMMAND --help`: that command's usage lines (and the BVH options for render and trace),
+// then its paragraph of the notes (a paragraph starts with "label:", label naming commands by /).
+void print_command_usage(FILE* f, const std::string& cmd) {
+  std::string commands = kUsage, notes = kUsageNotes;
+#ifdef NKD_WITH_EMBREE
+  commands += cli::kRtCommands;
+  notes += cli::kRtNotes;
+#endif
+  auto lines = [](const std::string& text) {
+    std::vector<std::string> out;
+    std::istringstream in(text);
+    for (std::string l; std::getline(in, l);) out.push_back(l);
+    return out;
+  };
+  std::fprintf(f, "usage: nkd %s [options]\n", cmd.c_str());
+  // A command's lines, and for render and trace the BVH options block: a first line and its
+  // continuation lines (indented by 8).
+  const bool rt = cmd == "render" || cmd == "trace";
+  bool in_block = false;
+  for (const std::string& l : lines(commands)) {
+    if (l.rfind("  " + cmd + " ", 0) == 0 || (rt && l.rfind("BVH options", 0) == 0))
+      in_block = true;
+    else if (l.rfind("        ", 0) != 0)
+      in_block = false;
+    if (in_block) std::fprintf(f, "%s\n", l.c_str());
+  }
+  bool in_note = false;
+  for (const std::string& l : lines(notes)) {
+    const size_t colon = l.find(':');
+    const std::string label = colon == std::string::npos ? "" : l.substr(0, colon);
+    const bool starts = !label.empty() && label.find_first_not_of("abcdefghijklmnopqrstuvwxyz/") == std::string::npos;
+    if (starts) {
+      in_note = false;
+      std::istringstream parts(label);
+      for (std::string part; std::getline(parts, part, '/');) in_note = in_note || part == cmd;
+    }
+    if (in_note) std::fprintf(f, "%s\n", l.c_str());
+  }
 }
 
 json bounds_json(const Bounds& b) {
@@ -506,7 +547,8 @@ int main(int argc, char** argv) {
     }
     for (int i = 2; i < argc; ++i)
       if (std::string(argv[i]) == "--help" || std::string(argv[i]) == "-h") {
-        print_usage(stdout);
+        const bool known = cmd == "info" || cmd == "build" || cmd == "query" || cmd == "render" || cmd == "trace";
+        known ? print_command_usage(stdout, cmd) : print_usage(stdout);
         return 0;
       }
     if (cmd == "info") return cmd_info(argc, argv);

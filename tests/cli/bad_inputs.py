@@ -145,6 +145,12 @@ def main():
         else:
             passed += 1
             print(f"ok   {name}: {r.stderr.strip().splitlines()[0][:150] if r.stderr.strip() else ''}")
+    # And the help a user asks for: `nkd COMMAND --help` is that command's, not the global one.
+    for cmd in ("info", "build", "query", "render", "trace"):
+        r = subprocess.run([nkd, cmd, "--help"], capture_output=True, text=True, timeout=60)
+        ok = r.returncode == 0 and r.stdout.startswith(f"usage: nkd {cmd} ") and "commands:" not in r.stdout
+        passed, failed = passed + ok, failed + (not ok)
+        print(("ok   " if ok else "FAIL ") + f"{cmd} --help: {r.stdout.splitlines()[0] if r.stdout else r.stderr[:100]}")
     shutil.rmtree(tmp, ignore_errors=True)
     print(f"{passed} passed, {failed} failed")
     return 1 if failed else 0
