@@ -36,6 +36,10 @@ add_test(NAME python_bindings COMMAND ${PROJECT_SOURCE_DIR}/scripts/python_tests
 set_tests_properties(python_bindings PROPERTIES LABELS python SKIP_RETURN_CODE 77 TIMEOUT 600)
 if(TARGET nkd_rt)
   nkd_test_suite(bvh cpu nkd_rt)
+  # The rays again on the portable (unfused) triangle test, which FMA machines otherwise skip.
+  add_test(NAME bvh_without_fma COMMAND nkd_tests_bvh
+           --gtest_filter=BvhTraverse.*:Pathological.*:BvhEmbreeScene.HitsEqualEmbreesOnTheDefaultScene:PathTracer.*)
+  set_tests_properties(bvh_without_fma PROPERTIES LABELS cpu ENVIRONMENT NKD_NO_FMA=1 WORKING_DIRECTORY ${PROJECT_SOURCE_DIR})
 endif()
 
 # Bad command lines and files against the nkd binary (issue 19): clear errors, no crash or hang.

@@ -215,11 +215,11 @@ TEST(Pathological, EveryGeometryIsRefusedClearlyOrBuildsValidTreesWithExactAnswe
         ours_wrong += !agrees(hits[i], ref);
         embree_wrong += !agrees(e, ref);
       }
-      // Open defect, kept visible: rays of length ~2e6 into a 1e6:1 box of thin triangles. Our float
-      // test (Moller-Trumbore on precomputed edges, as Embree's) built for baseline x86-64 is wrong
-      // on about 1.7 % of them where Embree (with FMA) is on 0.05 %; built with FMA
-      // (-march=x86-64-v3) ours is wrong on none. The bound below is the measured one, not 0.
-      const bool known_defect = std::string(c.name) == "a 1e6:1 box";
+      // Without FMA (NKD_NO_FMA, or a CPU without it) the float test is a known defect on rays of
+      // length ~2e6 into a 1e6:1 box of thin triangles: wrong on about 1.7 % of them where Embree
+      // is on 0.05 %; the bound there is the measured one. The fused test (fma_path()) is held to
+      // Embree's error everywhere.
+      const bool known_defect = !fma_path() && std::string(c.name) == "a 1e6:1 box";
       EXPECT_LE(ours_wrong, known_defect ? rays.size() / 40 : embree_wrong + rays.size() / 1000)
           << builder << ": " << disagree << " rays disagree with Embree; against the double-precision referee ours "
           << ours_wrong << " wrong, Embree's " << embree_wrong;

@@ -4,8 +4,13 @@
 #include <algorithm>
 #include <cmath>
 #include <cstddef>
+#include <cstdlib>
+#include <string>
 #if defined(__SSE2__)
 #include <emmintrin.h>
+#if defined(__x86_64__) && defined(__GNUC__)
+#include <immintrin.h>
+#endif
 #endif
 
 #include "nkd/core/parallel.h"
@@ -154,6 +159,115 @@ inline bool intersect_triangles4(const PackedTriangle4& g, const Vec3& org, cons
 #endif
 }
 
+#if defined(__x86_64__) && defined(__GNUC__)
+#define NKD_HAVE_FMA_PATH 1
+// The same test with fused multiply-adds, for CPUs that have them (chosen at run time, fma_path()):
+// each difference of products in the cross product, and each dot product, rounds once per fused
+// step instead of twice, which keeps long rays (|c| and |dir| ~ 1e6) from cancelling into wrong
+// hits (tests/bvh/test_pathological.cpp). The scalar and the 4-wide versions fuse the same
+// operations in the same order, so they give the same bits.
+#define NKD_FMA __attribute__((target("fma")))
+NKD_FMA inline float dot_fma(float ax, float ay, float az, float bx, float by, float bz) {
+  return std::fma(az, bz, std::fma(ay, by, ax * bx));
+}
+NKD_FMA inline __m128 dot4_fma(__m128 ax, __m128 ay, __m128 az, __m128 bx, __m128 by, __m128 bz) {
+  return _mm_fmadd_ps(az, bz, _mm_fmadd_ps(ay, by, _mm_mul_ps(ax, bx)));
+}
+
+NKD_FMA bool intersect_triangle_fma(const PackedTriangle& tri, const Vec3& org, const Vec3& dir,
+                                                          float tnear, Hit& hit) {
+  const float cx = tri.v0.x - org.x, cy = tri.v0.y - org.y, cz = tri.v0.z - org.z;
+  const float rx = std::fma(cy, dir.z, -(dir.y * cz)), ry = std::fma(cz, dir.x, -(dir.z * cx)),
+              rz = std::fma(cx, dir.y, -(dir.x * cy));
+  const float den = dot_fma(tri.ng.x, tri.ng.y, tri.ng.z, dir.x, dir.y, dir.z);
+  const float abs_den = std::fabs(den), sgn = den < 0.0f ? -1.0f : 1.0f;
+  const float u = dot_fma(rx, ry, rz, tri.e2.x, tri.e2.y, tri.e2.z) * sgn;
+  const float v = dot_fma(rx, ry, rz, tri.e1.x, tri.e1.y, tri.e1.z) * sgn;
+  if (!(den != 0.0f && u >= 0.0f && v >= 0.0f && u + v <= abs_den)) return false;
+  const float tt = dot_fma(tri.ng.x, tri.ng.y, tri.ng.z, cx, cy, cz) * sgn;
+  if (!(abs_den * tnear < tt)) return false;
+  const float t = tt / abs_den;
+  if (!(t <= hit.t)) return false;
+  if (t == hit.t && tri.id >= hit.tri) return true;
+  const float inv = 1.0f / abs_den;
+  hit.t = t;
+  hit.tri = tri.id;
+  hit.u = u * inv;
+  hit.v = v * inv;
+  return true;
+}
+
+NKD_FMA bool intersect_triangles4_fma(const PackedTriangle4& g, const Vec3& org, const Vec3& dir,
+                                                            float tnear, Hit& hit) {
+  auto ld = [](const float* p) { return _mm_load_ps(p); };
+  const __m128 dx = _mm_set1_ps(dir.x), dy = _mm_set1_ps(dir.y), dz = _mm_set1_ps(dir.z);
+  const __m128 cx = _mm_sub_ps(ld(g.v0[0]), _mm_set1_ps(org.x));
+  const __m128 cy = _mm_sub_ps(ld(g.v0[1]), _mm_set1_ps(org.y));
+  const __m128 cz = _mm_sub_ps(ld(g.v0[2]), _mm_set1_ps(org.z));
+  // r = cross(c, dir), each component a*b - (c*d) with one fused rounding
+  const __m128 rx = _mm_fmsub_ps(cy, dz, _mm_mul_ps(dy, cz));
+  const __m128 ry = _mm_fmsub_ps(cz, dx, _mm_mul_ps(dz, cx));
+  const __m128 rz = _mm_fmsub_ps(cx, dy, _mm_mul_ps(dx, cy));
+  const __m128 nx = ld(g.ng[0]), ny = ld(g.ng[1]), nz = ld(g.ng[2]);
+  const __m128 den = dot4_fma(nx, ny, nz, dx, dy, dz);
+  const __m128 sign_bit = _mm_set1_ps(-0.0f);
+  const __m128 abs_den = _mm_andnot_ps(sign_bit, den);
+  const __m128 sgn = _mm_or_ps(_mm_and_ps(den, sign_bit), _mm_set1_ps(1.0f));
+  const __m128 u = _mm_mul_ps(dot4_fma(rx, ry, rz, ld(g.e2[0]), ld(g.e2[1]), ld(g.e2[2])), sgn);
+  const __m128 v = _mm_mul_ps(dot4_fma(rx, ry, rz, ld(g.e1[0]), ld(g.e1[1]), ld(g.e1[2])), sgn);
+  const __m128 zero = _mm_setzero_ps();
+  __m128 ok = _mm_and_ps(_mm_cmpneq_ps(den, zero), _mm_and_ps(_mm_cmpge_ps(u, zero), _mm_cmpge_ps(v, zero)));
+  ok = _mm_and_ps(ok, _mm_cmple_ps(_mm_add_ps(u, v), abs_den));
+  int mask = _mm_movemask_ps(ok);
+  if (!mask) return false;
+  const __m128 tt = _mm_mul_ps(dot4_fma(nx, ny, nz, cx, cy, cz), sgn);
+  ok = _mm_and_ps(ok, _mm_and_ps(_mm_cmplt_ps(_mm_mul_ps(abs_den, _mm_set1_ps(tnear)), tt),
+                                 _mm_cmple_ps(tt, _mm_mul_ps(abs_den, _mm_set1_ps(hit.t * kCullScale)))));
+  mask = _mm_movemask_ps(ok);
+  if (!mask) return false;
+  alignas(16) float t4[4], ad[4], u4[4], v4[4];
+  _mm_store_ps(t4, _mm_div_ps(tt, abs_den));
+  _mm_store_ps(ad, abs_den);
+  _mm_store_ps(u4, u);
+  _mm_store_ps(v4, v);
+  bool any = false;
+  for (int k = 0; k < 4; ++k) {
+    if (!(mask & (1 << k))) continue;
+    const float t = t4[k];
+    if (!(t <= hit.t)) continue;
+    any = true;
+    if (t == hit.t && g.id[k] >= hit.tri) continue;
+    const float inv = 1.0f / ad[k];
+    hit.t = t;
+    hit.tri = g.id[k];
+    hit.u = u4[k] * inv;
+    hit.v = v4[k] * inv;
+  }
+  return any;
+}
+#undef NKD_FMA
+#endif
+
+// Whether the fused test runs here: the CPU has FMA and NKD_NO_FMA is not set (tests force
+// both paths). Read once.
+// The leaf test of one group: fused or not, chosen per tracer.
+template <bool kFma>
+inline bool leaf_test(const PackedTriangle4& g, const Vec3& org, const Vec3& dir, float tnear, Hit& hit) {
+#ifdef NKD_HAVE_FMA_PATH
+  if constexpr (kFma) return intersect_triangles4_fma(g, org, dir, tnear, hit);
+#endif
+  return intersect_triangles4(g, org, dir, tnear, hit);
+}
+
+bool fma_path_default() {
+#ifdef NKD_HAVE_FMA_PATH
+  const char* off = std::getenv("NKD_NO_FMA");
+  return !(off && *off && std::string(off) != "0") && __builtin_cpu_supports("fma");
+#else
+  return false;
+#endif
+}
+
 }  // namespace
 
 PackedTriangle pack_triangle(const Mesh& mesh, uint32_t tri) {
@@ -167,16 +281,31 @@ PackedTriangle pack_triangle(const Mesh& mesh, uint32_t tri) {
   return p;
 }
 
+bool fma_path() {
+  static const bool on = fma_path_default();
+  return on;
+}
+
 Hit intersect_brute_force(const Mesh& mesh, const Ray& ray) {
   Hit hit;
   hit.t = ray.tfar;
-  for (size_t i = 0; i < mesh.triangle_count(); ++i)
+  const bool fused = fma_path();
+  for (size_t i = 0; i < mesh.triangle_count(); ++i) {
+#ifdef NKD_HAVE_FMA_PATH
+    if (fused) {
+      intersect_triangle_fma(pack_triangle(mesh, uint32_t(i)), ray.org, ray.dir, ray.tnear, hit);
+      continue;
+    }
+#endif
+    (void)fused;
     intersect_triangle(pack_triangle(mesh, uint32_t(i)), ray.org, ray.dir, ray.tnear, hit);
+  }
   if (!hit.hit()) hit = Hit();
   return hit;
 }
 
-BvhTracer::BvhTracer(const Bvh& bvh, const Mesh& mesh) : bvh_(bvh), group_(bvh.prim_indices.size(), 0) {
+BvhTracer::BvhTracer(const Bvh& bvh, const Mesh& mesh)
+    : bvh_(bvh), group_(bvh.prim_indices.size(), 0), fma_(fma_path()) {
   std::vector<BvhRef> leaves;
   if (bvh.root.is_leaf()) leaves.push_back(bvh.root);
   for (const BvhNode& n : bvh.nodes)
@@ -206,7 +335,7 @@ BvhTracer::BvhTracer(const Bvh& bvh, const Mesh& mesh) : bvh_(bvh), group_(bvh.p
   });
 }
 
-template <bool kAny>
+template <bool kAny, bool kFma>
 Hit BvhTracer::traverse(const Ray& ray, TraversalStats* stats) const {
   Hit hit;
   hit.t = ray.tfar;
@@ -233,7 +362,7 @@ Hit BvhTracer::traverse(const Ray& ray, TraversalStats* stats) const {
       n_tris += cur.count;
       const PackedTriangle4* g = tris4_.data() + group_[cur.index];
       for (uint32_t k = 0, groups = (cur.count + 3) / 4; k < groups; ++k)
-        if (intersect_triangles4(g[k], ray.org, ray.dir, ray.tnear, hit) && kAny) {
+        if (leaf_test<kFma>(g[k], ray.org, ray.dir, ray.tnear, hit) && kAny) {
           any = true;
           break;
         }
@@ -286,21 +415,27 @@ Hit BvhTracer::traverse(const Ray& ray, TraversalStats* stats) const {
   return hit;
 }
 
-Hit BvhTracer::intersect(const Ray& ray, TraversalStats* stats) const { return traverse<false>(ray, stats); }
+Hit BvhTracer::intersect(const Ray& ray, TraversalStats* stats) const {
+  return fma_ ? traverse<false, true>(ray, stats) : traverse<false, false>(ray, stats);
+}
 
-bool BvhTracer::occluded(const Ray& ray, TraversalStats* stats) const { return traverse<true>(ray, stats).hit(); }
+bool BvhTracer::occluded(const Ray& ray, TraversalStats* stats) const {
+  return (fma_ ? traverse<true, true>(ray, stats) : traverse<true, false>(ray, stats)).hit();
+}
 
 void BvhTracer::intersect(const std::vector<Ray>& rays, std::vector<Hit>& hits, int threads) const {
   hits.resize(rays.size());
   parallel_for_dynamic(rays.size(), 1024, [&](size_t b, size_t e) {
-    for (size_t i = b; i < e; ++i) hits[i] = traverse<false>(rays[i], nullptr);
+    for (size_t i = b; i < e; ++i)
+      hits[i] = fma_ ? traverse<false, true>(rays[i], nullptr) : traverse<false, false>(rays[i], nullptr);
   }, threads);
 }
 
 void BvhTracer::occluded(const std::vector<Ray>& rays, std::vector<uint8_t>& out, int threads) const {
   out.resize(rays.size());
   parallel_for_dynamic(rays.size(), 1024, [&](size_t b, size_t e) {
-    for (size_t i = b; i < e; ++i) out[i] = traverse<true>(rays[i], nullptr).hit();
+    for (size_t i = b; i < e; ++i)
+      out[i] = (fma_ ? traverse<true, true>(rays[i], nullptr) : traverse<true, false>(rays[i], nullptr)).hit();
   }, threads);
 }
 

@@ -71,8 +71,14 @@ inline bool intersect_triangle(const PackedTriangle& tri, const Vec3& org, const
   return true;
 }
 
-/// Every triangle against the ray: the slow twin the traversal is tested against.
+/// Every triangle against the ray: the slow twin the traversal is tested against. It uses the
+/// same triangle test as the tracers: fused (FMA) where the CPU has it, see fma_path().
 Hit intersect_brute_force(const Mesh& mesh, const Ray& ray);
+
+/// Whether rays use the fused-multiply-add triangle test: x86-64 CPUs with FMA, unless
+/// NKD_NO_FMA is set. It rounds each difference of products once, so long rays do not cancel
+/// into wrong hits; answers are then the same bits on every FMA machine, and on every other.
+bool fma_path();
 
 /// Traversal counters of one batch (summed over rays).
 struct TraversalStats {
@@ -94,12 +100,13 @@ class BvhTracer {
   const Bvh& bvh() const { return bvh_; }
 
  private:
-  template <bool kAny>
+  template <bool kAny, bool kFma>
   Hit traverse(const Ray& ray, TraversalStats* stats) const;
 
   const Bvh& bvh_;
   std::vector<PackedTriangle4> tris4_;  // each leaf's triangles in groups of four
   std::vector<uint32_t> group_;         // [prim_indices.size()]: first group of the leaf starting there
+  bool fma_;                            // the fused triangle test (fma_path())
 };
 
 }  // namespace nkd
