@@ -93,6 +93,46 @@ inline float root_entry(const Bounds& b, const RaySetup& s, float tnear, float t
   return t0 <= t1 * kExitScale ? t0 : std::numeric_limits<float>::infinity();
 }
 
+#if defined(__SSE2__)
+// The stages the 4-wide tests share (plain and fused). inside4: lanes whose ray passes inside the
+// triangle (u, v >= 0, u + v <= |den|, den != 0).
+inline __m128 inside4(__m128 den, __m128 abs_den, __m128 u, __m128 v) {
+  const __m128 zero = _mm_setzero_ps();
+  const __m128 ok = _mm_and_ps(_mm_cmpneq_ps(den, zero), _mm_and_ps(_mm_cmpge_ps(u, zero), _mm_cmpge_ps(v, zero)));
+  return _mm_and_ps(ok, _mm_cmple_ps(_mm_add_ps(u, v), abs_den));
+}
+
+// accept_hits4: those lanes' scaled distances tt against (tnear, hit.t], then the hit update lane
+// by lane exactly as accept_hit does. Returns whether any lane was hit in that range.
+inline bool accept_hits4(const PackedTriangle4& g, __m128 ok, __m128 tt, __m128 abs_den, __m128 u, __m128 v,
+                         float tnear, Hit& hit) {
+  // A conservative filter on the far end; the exact decision is on t below (as accept_hit).
+  ok = _mm_and_ps(ok, _mm_and_ps(_mm_cmplt_ps(_mm_mul_ps(abs_den, _mm_set1_ps(tnear)), tt),
+                                 _mm_cmple_ps(tt, _mm_mul_ps(abs_den, _mm_set1_ps(hit.t * kCullScale)))));
+  const int mask = _mm_movemask_ps(ok);
+  if (!mask) return false;
+  alignas(16) float t4[4], ad[4], u4[4], v4[4];
+  _mm_store_ps(t4, _mm_div_ps(tt, abs_den));
+  _mm_store_ps(ad, abs_den);
+  _mm_store_ps(u4, u);
+  _mm_store_ps(v4, v);
+  bool any = false;
+  for (int k = 0; k < 4; ++k) {
+    if (!(mask & (1 << k))) continue;
+    const float t = t4[k];
+    if (!(t <= hit.t)) continue;
+    any = true;
+    if (t == hit.t && g.id[k] >= hit.tri) continue;
+    const float inv = 1.0f / ad[k];
+    hit.t = t;
+    hit.tri = g.id[k];
+    hit.u = u4[k] * inv;
+    hit.v = v4[k] * inv;
+  }
+  return any;
+}
+#endif
+
 // Four triangles at once: the same operations in the same order as intersect_triangle (so the
 // same bits), on four lanes. Returns whether any was hit in (tnear, hit.t].
 inline bool intersect_triangles4(const PackedTriangle4& g, const Vec3& org, const Vec3& dir, float tnear, Hit& hit) {
@@ -116,36 +156,9 @@ inline bool intersect_triangles4(const PackedTriangle4& g, const Vec3& org, cons
   const __m128 sgn = _mm_or_ps(_mm_and_ps(den, sign_bit), _mm_set1_ps(1.0f));  // -1 for den < 0, else 1
   const __m128 u = _mm_mul_ps(dot(rx, ry, rz, ld(g.e2[0]), ld(g.e2[1]), ld(g.e2[2])), sgn);
   const __m128 v = _mm_mul_ps(dot(rx, ry, rz, ld(g.e1[0]), ld(g.e1[1]), ld(g.e1[2])), sgn);
-  const __m128 zero = _mm_setzero_ps();
-  __m128 ok = _mm_and_ps(_mm_cmpneq_ps(den, zero), _mm_and_ps(_mm_cmpge_ps(u, zero), _mm_cmpge_ps(v, zero)));
-  ok = _mm_and_ps(ok, _mm_cmple_ps(_mm_add_ps(u, v), abs_den));
-  int mask = _mm_movemask_ps(ok);
-  if (!mask) return false;
-  const __m128 tt = _mm_mul_ps(dot(nx, ny, nz, cx, cy, cz), sgn);
-  // A conservative filter on the far end; the exact decision is on t below (as intersect_triangle).
-  ok = _mm_and_ps(ok, _mm_and_ps(_mm_cmplt_ps(_mm_mul_ps(abs_den, _mm_set1_ps(tnear)), tt),
-                                 _mm_cmple_ps(tt, _mm_mul_ps(abs_den, _mm_set1_ps(hit.t * kCullScale)))));
-  mask = _mm_movemask_ps(ok);
-  if (!mask) return false;
-  alignas(16) float t4[4], ad[4], u4[4], v4[4];
-  _mm_store_ps(t4, _mm_div_ps(tt, abs_den));
-  _mm_store_ps(ad, abs_den);
-  _mm_store_ps(u4, u);
-  _mm_store_ps(v4, v);
-  bool any = false;
-  for (int k = 0; k < 4; ++k) {
-    if (!(mask & (1 << k))) continue;
-    const float t = t4[k];
-    if (!(t <= hit.t)) continue;
-    any = true;
-    if (t == hit.t && g.id[k] >= hit.tri) continue;
-    const float inv = 1.0f / ad[k];
-    hit.t = t;
-    hit.tri = g.id[k];
-    hit.u = u4[k] * inv;
-    hit.v = v4[k] * inv;
-  }
-  return any;
+  const __m128 inside = inside4(den, abs_den, u, v);
+  if (!_mm_movemask_ps(inside)) return false;
+  return accept_hits4(g, inside, _mm_mul_ps(dot(nx, ny, nz, cx, cy, cz), sgn), abs_den, u, v, tnear, hit);
 #else
   bool any = false;
   for (int k = 0; k < 4; ++k) {
@@ -175,7 +188,7 @@ NKD_FMA inline __m128 dot4_fma(__m128 ax, __m128 ay, __m128 az, __m128 bx, __m12
 }
 
 NKD_FMA bool intersect_triangle_fma(const PackedTriangle& tri, const Vec3& org, const Vec3& dir,
-                                                          float tnear, Hit& hit) {
+                                   float tnear, Hit& hit) {
   const float cx = tri.v0.x - org.x, cy = tri.v0.y - org.y, cz = tri.v0.z - org.z;
   const float rx = std::fma(cy, dir.z, -(dir.y * cz)), ry = std::fma(cz, dir.x, -(dir.z * cx)),
               rz = std::fma(cx, dir.y, -(dir.x * cy));
@@ -184,21 +197,11 @@ NKD_FMA bool intersect_triangle_fma(const PackedTriangle& tri, const Vec3& org, 
   const float u = dot_fma(rx, ry, rz, tri.e2.x, tri.e2.y, tri.e2.z) * sgn;
   const float v = dot_fma(rx, ry, rz, tri.e1.x, tri.e1.y, tri.e1.z) * sgn;
   if (!(den != 0.0f && u >= 0.0f && v >= 0.0f && u + v <= abs_den)) return false;
-  const float tt = dot_fma(tri.ng.x, tri.ng.y, tri.ng.z, cx, cy, cz) * sgn;
-  if (!(abs_den * tnear < tt)) return false;
-  const float t = tt / abs_den;
-  if (!(t <= hit.t)) return false;
-  if (t == hit.t && tri.id >= hit.tri) return true;
-  const float inv = 1.0f / abs_den;
-  hit.t = t;
-  hit.tri = tri.id;
-  hit.u = u * inv;
-  hit.v = v * inv;
-  return true;
+  return accept_hit(dot_fma(tri.ng.x, tri.ng.y, tri.ng.z, cx, cy, cz) * sgn, abs_den, u, v, tnear, tri.id, hit);
 }
 
 NKD_FMA bool intersect_triangles4_fma(const PackedTriangle4& g, const Vec3& org, const Vec3& dir,
-                                                            float tnear, Hit& hit) {
+                                      float tnear, Hit& hit) {
   auto ld = [](const float* p) { return _mm_load_ps(p); };
   const __m128 dx = _mm_set1_ps(dir.x), dy = _mm_set1_ps(dir.y), dz = _mm_set1_ps(dir.z);
   const __m128 cx = _mm_sub_ps(ld(g.v0[0]), _mm_set1_ps(org.x));
@@ -215,41 +218,13 @@ NKD_FMA bool intersect_triangles4_fma(const PackedTriangle4& g, const Vec3& org,
   const __m128 sgn = _mm_or_ps(_mm_and_ps(den, sign_bit), _mm_set1_ps(1.0f));
   const __m128 u = _mm_mul_ps(dot4_fma(rx, ry, rz, ld(g.e2[0]), ld(g.e2[1]), ld(g.e2[2])), sgn);
   const __m128 v = _mm_mul_ps(dot4_fma(rx, ry, rz, ld(g.e1[0]), ld(g.e1[1]), ld(g.e1[2])), sgn);
-  const __m128 zero = _mm_setzero_ps();
-  __m128 ok = _mm_and_ps(_mm_cmpneq_ps(den, zero), _mm_and_ps(_mm_cmpge_ps(u, zero), _mm_cmpge_ps(v, zero)));
-  ok = _mm_and_ps(ok, _mm_cmple_ps(_mm_add_ps(u, v), abs_den));
-  int mask = _mm_movemask_ps(ok);
-  if (!mask) return false;
-  const __m128 tt = _mm_mul_ps(dot4_fma(nx, ny, nz, cx, cy, cz), sgn);
-  ok = _mm_and_ps(ok, _mm_and_ps(_mm_cmplt_ps(_mm_mul_ps(abs_den, _mm_set1_ps(tnear)), tt),
-                                 _mm_cmple_ps(tt, _mm_mul_ps(abs_den, _mm_set1_ps(hit.t * kCullScale)))));
-  mask = _mm_movemask_ps(ok);
-  if (!mask) return false;
-  alignas(16) float t4[4], ad[4], u4[4], v4[4];
-  _mm_store_ps(t4, _mm_div_ps(tt, abs_den));
-  _mm_store_ps(ad, abs_den);
-  _mm_store_ps(u4, u);
-  _mm_store_ps(v4, v);
-  bool any = false;
-  for (int k = 0; k < 4; ++k) {
-    if (!(mask & (1 << k))) continue;
-    const float t = t4[k];
-    if (!(t <= hit.t)) continue;
-    any = true;
-    if (t == hit.t && g.id[k] >= hit.tri) continue;
-    const float inv = 1.0f / ad[k];
-    hit.t = t;
-    hit.tri = g.id[k];
-    hit.u = u4[k] * inv;
-    hit.v = v4[k] * inv;
-  }
-  return any;
+  const __m128 inside = inside4(den, abs_den, u, v);
+  if (!_mm_movemask_ps(inside)) return false;
+  return accept_hits4(g, inside, _mm_mul_ps(dot4_fma(nx, ny, nz, cx, cy, cz), sgn), abs_den, u, v, tnear, hit);
 }
 #undef NKD_FMA
 #endif
 
-// Whether the fused test runs here: the CPU has FMA and NKD_NO_FMA is not set (tests force
-// both paths). Read once.
 // The leaf test of one group: fused or not, chosen per tracer.
 template <bool kFma>
 inline bool leaf_test(const PackedTriangle4& g, const Vec3& org, const Vec3& dir, float tnear, Hit& hit) {
@@ -259,6 +234,8 @@ inline bool leaf_test(const PackedTriangle4& g, const Vec3& org, const Vec3& dir
   return intersect_triangles4(g, org, dir, tnear, hit);
 }
 
+// Whether the fused test runs here: the CPU has FMA and NKD_NO_FMA is not set (tests force
+// both paths). Read once, by fma_path().
 bool fma_path_default() {
 #ifdef NKD_HAVE_FMA_PATH
   const char* off = std::getenv("NKD_NO_FMA");

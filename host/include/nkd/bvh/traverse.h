@@ -44,6 +44,23 @@ struct alignas(16) PackedTriangle4 {
   uint32_t id[4];
 };
 
+/// The end of every triangle test, once the ray is known to pass inside the triangle: the scaled
+/// distance tt (t = tt / abs_den) against (tnear, hit.t], and the hit update. The far end is decided
+/// on t itself, not on tt <= abs_den * hit.t, so whether a triangle at the current best distance
+/// counts does not depend on the order the triangles are tested in; ties keep the smaller id.
+inline bool accept_hit(float tt, float abs_den, float u, float v, float tnear, uint32_t id, Hit& hit) {
+  if (!(abs_den * tnear < tt)) return false;
+  const float t = tt / abs_den;
+  if (!(t <= hit.t)) return false;
+  if (t == hit.t && id >= hit.tri) return true;
+  const float inv = 1.0f / abs_den;
+  hit.t = t;
+  hit.tri = id;
+  hit.u = u * inv;
+  hit.v = v * inv;
+  return true;
+}
+
 /// The one ray-triangle test. Updates `hit` when the triangle is hit at t in (tnear, hit.t] and is
 /// nearer, or equally near with a smaller id. Returns whether it was hit at all in that range.
 inline bool intersect_triangle(const PackedTriangle& tri, const Vec3& org, const Vec3& dir, float tnear,
@@ -56,19 +73,7 @@ inline bool intersect_triangle(const PackedTriangle& tri, const Vec3& org, const
   const float u = glm::dot(r, tri.e2) * sgn;
   const float v = glm::dot(r, tri.e1) * sgn;
   if (!(den != 0.0f && u >= 0.0f && v >= 0.0f && u + v <= abs_den)) return false;
-  const float tt = glm::dot(tri.ng, c) * sgn;
-  if (!(abs_den * tnear < tt)) return false;
-  // The far end is decided on t itself, not on tt <= abs_den * hit.t, so whether a triangle at the
-  // current best distance counts does not depend on the order the triangles are tested in.
-  const float t = tt / abs_den;
-  if (!(t <= hit.t)) return false;
-  if (t == hit.t && tri.id >= hit.tri) return true;
-  const float inv = 1.0f / abs_den;
-  hit.t = t;
-  hit.tri = tri.id;
-  hit.u = u * inv;
-  hit.v = v * inv;
-  return true;
+  return accept_hit(glm::dot(tri.ng, c) * sgn, abs_den, u, v, tnear, tri.id, hit);
 }
 
 /// Every triangle against the ray: the slow twin the traversal is tested against. It uses the
