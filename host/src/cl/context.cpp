@@ -15,6 +15,7 @@
 #include <unistd.h>
 
 #include "nkd/cl/kernel_sources.h"
+#include "nkd/core/hash.h"
 
 namespace nkd::cl {
 
@@ -269,12 +270,9 @@ std::string Context::source_of(const std::string& file) const {
 
 namespace {
 
-// 64-bit FNV-1a; two seeds give the 128-bit cache key, one the checksum of a cached binary.
+// hash_bytes (core/hash.h) with two seeds gives the 128-bit cache key, one the checksum of a
+// cached binary.
 // File: "NKDCLBI1", u64 size, the device binary, u64 checksum.
-uint64_t fnv1a(const std::string& s, uint64_t h) {
-  for (unsigned char c : s) h = (h ^ c) * 0x100000001b3ull;
-  return h;
-}
 
 constexpr char kCacheMagic[8] = {'N', 'K', 'D', 'C', 'L', 'B', 'I', '1'};
 
@@ -294,8 +292,9 @@ std::string Context::cache_path(const std::string& source, const std::string& op
   const std::string key = info_.platform + "\n" + info_.name + "\n" + info_.version + "\n" + info_.driver + "\n" + opts +
                           "\n" + source;
   char name[40];
-  std::snprintf(name, sizeof name, "%016llx%016llx", static_cast<unsigned long long>(fnv1a(key, 0xcbf29ce484222325ull)),
-                static_cast<unsigned long long>(fnv1a(key, 0x84222325cbf29ce4ull)));
+  std::snprintf(name, sizeof name, "%016llx%016llx",
+                static_cast<unsigned long long>(hash_bytes(key.data(), key.size(), 0xcbf29ce484222325ull)),
+                static_cast<unsigned long long>(hash_bytes(key.data(), key.size(), 0x84222325cbf29ce4ull)));
   return dir + "/" + name + ".clbin";
 }
 
@@ -313,7 +312,7 @@ cl_program Context::program_from_cache(const std::string& path, const std::strin
       in.peek() != EOF)
     return nullptr;
   // A damaged binary never reaches the driver (whose loader need not survive one).
-  if (sum != fnv1a(std::string(bin.begin(), bin.end()), 0xcbf29ce484222325ull)) return nullptr;
+  if (sum != hash_bytes(bin.data(), bin.size(), 0xcbf29ce484222325ull)) return nullptr;
   const unsigned char* bp = bin.data();
   size_t len = bin.size();
   cl_int status = CL_SUCCESS, st = CL_SUCCESS;
@@ -346,7 +345,7 @@ void Context::program_to_cache(cl_program prog, const std::string& path) const {
     out.write(kCacheMagic, 8);
     out.write(reinterpret_cast<const char*>(&len), 8);
     out.write(reinterpret_cast<const char*>(bin.data()), std::streamsize(n));
-    const uint64_t sum = fnv1a(std::string(bin.begin(), bin.end()), 0xcbf29ce484222325ull);
+    const uint64_t sum = hash_bytes(bin.data(), bin.size(), 0xcbf29ce484222325ull);
     out.write(reinterpret_cast<const char*>(&sum), 8);
     if (!out) {
       std::filesystem::remove(tmp, ec);

@@ -205,12 +205,9 @@ void offer_bins_occupied(BestSplit& best, int a, const AxisBins& ab, const uint3
   size_t nl = 0, last = 0;  // boundaries offered so far are <= last
   auto offer = [&](size_t j) {
     if (j <= last || j > ab.k) return;
-    if (scale == 1.0) {
-      best.offer(a, ab.bound(j), nl, n - nl);
-    } else {
-      const size_t l = std::min(total, size_t(double(nl) * scale + 0.5));
-      best.offer(a, ab.bound(j), l, total - l);
-    }
+    const size_t all = scale == 1.0 ? n : total;
+    const size_t l = scale == 1.0 ? nl : std::min(total, size_t(double(nl) * scale + 0.5));
+    best.offer(a, ab.bound(j), l, all - l);
     last = j;
   };
   for (size_t w = 0; w * 64 <= ab.k; ++w)

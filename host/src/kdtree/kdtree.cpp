@@ -8,6 +8,7 @@
 #include <cmath>
 #include <sstream>
 
+#include "nkd/core/hash.h"
 #include "nkd/geometry/mesh.h"
 
 namespace nkd {
@@ -99,21 +100,6 @@ KdTree single_leaf_tree(const Bounds& bounds, PrimKind kind, size_t n) {
 
 namespace nkd {
 
-namespace {
-// Words of 8 bytes through a multiply-xor mix (fast enough to hash 12 MB in a few ms).
-uint64_t mix_bytes(const void* data, size_t bytes, uint64_t h) {
-  const unsigned char* p = static_cast<const unsigned char*>(data);
-  size_t i = 0;
-  for (; i + 8 <= bytes; i += 8) {
-    uint64_t w;
-    std::memcpy(&w, p + i, 8);
-    h = (h ^ w) * 0x9e3779b97f4a7c15ull;
-    h ^= h >> 29;
-  }
-  for (; i < bytes; ++i) h = (h ^ p[i]) * 0x100000001b3ull;
-  return h;
-}
-}  // namespace
 
 bool PrimFingerprint::operator==(const PrimFingerprint& o) const {
   return count == o.count && hash == o.hash && std::memcmp(lo, o.lo, sizeof lo) == 0 &&
@@ -133,7 +119,7 @@ PrimFingerprint fingerprint_points(const std::vector<Vec3>& points) {
   f.count = points.size();
   Bounds b = bounds_of(points);
   for (int a = 0; a < 3; ++a) f.lo[a] = points.empty() ? 0 : b.lo[a], f.hi[a] = points.empty() ? 0 : b.hi[a];
-  f.hash = mix_bytes(points.data(), points.size() * sizeof(Vec3), 0xcbf29ce484222325ull ^ points.size());
+  f.hash = hash_bytes(points.data(), points.size() * sizeof(Vec3), 0xcbf29ce484222325ull ^ points.size());
   if (f.hash == 0) f.hash = 1;  // 0 means "not recorded"
   return f;
 }
@@ -143,8 +129,8 @@ PrimFingerprint fingerprint_mesh(const Mesh& mesh) {
   f.count = mesh.triangle_count();
   Bounds b = mesh.bounds();
   for (int a = 0; a < 3; ++a) f.lo[a] = f.count ? b.lo[a] : 0, f.hi[a] = f.count ? b.hi[a] : 0;
-  uint64_t h = mix_bytes(mesh.positions.data(), mesh.positions.size() * sizeof(Vec3), 0x84222325cbf29ce4ull ^ f.count);
-  f.hash = mix_bytes(mesh.triangles.data(), mesh.triangles.size() * sizeof(mesh.triangles[0]), h);
+  uint64_t h = hash_bytes(mesh.positions.data(), mesh.positions.size() * sizeof(Vec3), 0x84222325cbf29ce4ull ^ f.count);
+  f.hash = hash_bytes(mesh.triangles.data(), mesh.triangles.size() * sizeof(mesh.triangles[0]), h);
   if (f.hash == 0) f.hash = 1;
   return f;
 }

@@ -19,8 +19,9 @@
 namespace nkd {
 
 /// kExact: every candidate (presorted sweeps); kBinned: `bins` bins over the node box; kFast (points
-/// only; triangles fall back to kBinned): `bins` bins over the tight bounds of the node's points,
-/// their two empty-space cuts exactly, and a strided sample of the points in nodes above 32K points.
+/// only; triangles fall back to kBinned): min(`bins`, n/2) bins over the tight bounds of the node's
+/// points (all three axes above 64K points, the widest one below), every axis's two empty-space
+/// cuts exactly, and a strided sample of the points in nodes above 32K points.
 enum class SplitSearch { kExact, kBinned, kFast };
 
 /// The bucket size of nearest-neighbour trees: a node of at most this many points is a leaf, whose
