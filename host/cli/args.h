@@ -2,6 +2,7 @@
 // A small command-line parser shared by nkd and nkd-train: positionals, --key value, --flag.
 // Every malformed value or unknown option is a UsageError (exit code 2).
 #pragma once
+#include <cstdio>
 #include <cstdlib>
 #include <map>
 #include <set>
@@ -79,6 +80,11 @@ class Args {
   std::map<std::string, std::string> values_;
   std::vector<std::string> positional_;
 };
+
+/// Says on stderr what a reader converted (float64, Fortran order), if anything.
+inline void print_conversion(const std::string& path, const std::string& conversion) {
+  if (!conversion.empty()) std::fprintf(stderr, "nkd: note: %s: %s\n", path.c_str(), conversion.c_str());
+}
 
 /// --expansion: fast | exact | binned (build_greedy.h SplitSearch).
 inline SplitSearch parse_split_search(const std::string& s) {

@@ -254,9 +254,7 @@ int cmd_build(int argc, char** argv) {
     if (task != Task::kNn) throw cli::UsageError("build: --points-file builds nn trees only");
     std::string note;
     point_file = load_npy_points(args.str("points-file", ""), &note);
-    validate_points(point_file, args.str("points-file", ""));
-    validate_point_extent(bounds_of(point_file), args.str("points-file", ""));
-    if (!note.empty()) std::fprintf(stderr, "nkd: note: %s: %s\n", args.str("points-file", "").c_str(), note.c_str());
+    cli::print_conversion(args.str("points-file", ""), note);
     scene.path = args.str("points-file", "");
     req.nn_points = point_file.size();
   } else {
@@ -283,7 +281,7 @@ int cmd_build(int argc, char** argv) {
   if (args.flag("profile")) req.profile = &profile;
   req.fingerprint = args.has("out");
   const double ms_setup = setup.ms();  // OpenCL context, model, program build (from the cache when warm)
-  BuildReport r = from_points ? run_build_points(point_file, req, top) : run_build(scene, req, top);
+  BuildReport r = from_points ? run_build_points(point_file, req, top, scene.path) : run_build(scene, req, top);
   if (neural && neural->ctx && !neural->ctx->profile().empty()) neural->ctx->print_profile();
   if (args.has("out")) save_tree(r.tree, args.str("out", ""), r.fingerprint);
   if (args.has("dump-json")) write_file_atomic(args.str("dump-json", ""), tree_to_json(r.tree));
@@ -390,9 +388,7 @@ int cmd_query(int argc, char** argv) {
     source = args.str("points-file", "");
     std::string note;
     points = load_npy_points(source, &note);
-    validate_points(points, source);
-    validate_point_extent(bounds_of(points), source);
-    if (!note.empty()) std::fprintf(stderr, "nkd: note: %s: %s\n", source.c_str(), note.c_str());
+    cli::print_conversion(source, note);
   } else {
     source = args.positional()[0];
     scene = load_gltf(source);
@@ -427,7 +423,7 @@ int cmd_query(int argc, char** argv) {
     }
     if (args.has("verify")) req.verify = size_t(args.integer("verify", 0, 0, 1ll << 31));
     const double ms_setup = t.ms();
-    BuildReport r = run_build_points(points, req, top);
+    BuildReport r = run_build_points(points, req, top, source);
     build = {{"builder", builder},
              {"cost", r.final_cost},
              {"nodes", r.nodes},
@@ -439,15 +435,13 @@ int cmd_query(int argc, char** argv) {
     tree = std::move(r.tree);
   }
   double ms_build = t.ms();
-  validate_points(points, source);  // a loaded tree skips the build's own check
   PointIndex index(tree, points);
 
   std::vector<Vec3> queries;
   if (args.has("queries")) {
     std::string note;
     queries = load_npy_points(args.str("queries", ""), &note);
-    validate_points(queries, args.str("queries", ""));
-    if (!note.empty()) std::fprintf(stderr, "nkd: note: %s: %s\n", args.str("queries", "").c_str(), note.c_str());
+    cli::print_conversion(args.str("queries", ""), note);
   } else {
     size_t q = size_t(args.integer("num-queries", 100000, 1, 1ll << 31));
     queries = from_file ? subsample(points, std::min(q, points.size()), seed + 1000)

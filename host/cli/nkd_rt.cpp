@@ -223,7 +223,7 @@ int cmd_trace(int argc, char** argv) {
   Scene scene = load_gltf(args.positional()[0]);
   std::string note;
   std::vector<float> raw = load_npy_float32(rays_path, 6, &note);
-  if (!note.empty()) std::fprintf(stderr, "nkd: note: %s: %s\n", rays_path.c_str(), note.c_str());
+  print_conversion(rays_path, note);
   std::vector<Ray> rays(raw.size() / 6);
   size_t zero_dir = 0;
   for (size_t i = 0; i < rays.size(); ++i) {

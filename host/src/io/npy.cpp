@@ -7,6 +7,7 @@
 #include <fstream>
 
 #include "nkd/core/error.h"
+#include "nkd/geometry/mesh.h"
 #include "nkd/io/file.h"
 
 namespace nkd {
@@ -158,6 +159,7 @@ std::vector<Vec3> load_npy_points(const std::string& path, std::string* conversi
   std::vector<float> v = load_npy_float32(path, 3, conversion);
   std::vector<Vec3> pts(v.size() / 3);
   for (size_t i = 0; i < pts.size(); ++i) pts[i] = Vec3(v[3 * i], v[3 * i + 1], v[3 * i + 2]);
+  validate_points(pts, path);  // coordinates within the range every query and build works in
   return pts;
 }
 

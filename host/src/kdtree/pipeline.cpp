@@ -79,7 +79,7 @@ std::vector<Vec3> rt_top_samples(const Mesh& mesh, size_t samples, uint64_t seed
 namespace {
 // Shared by both entry points: nn trees over `points` (scene unused), rt trees over scene->mesh.
 BuildReport build_impl(const Scene* scene_ptr, std::vector<Vec3> points, double ms_primitives, const BuildRequest& req,
-                       const TopBuilder& top_override) {
+                       const TopBuilder& top_override, const std::string& source) {
   static const Scene kNoScene;
   const Scene& scene = scene_ptr ? *scene_ptr : kNoScene;
   BuildReport rep;
@@ -93,6 +93,7 @@ BuildReport build_impl(const Scene* scene_ptr, std::vector<Vec3> points, double 
   rep.ms_primitives = ms_primitives;
   rep.primitives = req.task == Task::kNn ? points.size() : scene.mesh.triangle_count();
   Bounds world = req.task == Task::kNn ? bounds_of(points) : scene.mesh.bounds();
+  if (req.task == Task::kNn) validate_point_extent(world, source);
   if (req.fingerprint) rep.fingerprint = req.task == Task::kNn ? fingerprint_points(points) : fingerprint_mesh(scene.mesh);
   CostModel cm(req.cost, world);
   GreedyOptions expand;
@@ -187,14 +188,14 @@ BuildReport run_build(const Scene& scene, const BuildRequest& req, const TopBuil
   Timer t;
   std::vector<Vec3> points;
   if (req.task == Task::kNn) points = nn_primitives(scene, req);
-  return build_impl(&scene, std::move(points), t.ms(), req, top_override);
+  return build_impl(&scene, std::move(points), t.ms(), req, top_override, scene.path);
 }
 
-BuildReport run_build_points(const std::vector<Vec3>& points, const BuildRequest& req, const TopBuilder& top_override) {
+BuildReport run_build_points(const std::vector<Vec3>& points, const BuildRequest& req, const TopBuilder& top_override,
+                             const std::string& source) {
   if (req.task != Task::kNn) throw InvalidArgument("build: a point set builds nearest-neighbour (nn) trees only");
-  validate_points(points, "<points>");
-  validate_point_extent(bounds_of(points), "<points>");
-  return build_impl(nullptr, points, 0.0, req, top_override);
+  validate_points(points, source);
+  return build_impl(nullptr, points, 0.0, req, top_override, source);
 }
 
 }  // namespace nkd

@@ -15,7 +15,7 @@ namespace nkd {
 /// Reads a float32 or float64 (N, cols) array into row-major float32. NaN/Inf entries are rejected
 /// with their row count. `conversion`, when given, says what was converted ("" for none).
 std::vector<float> load_npy_float32(const std::string& path, size_t cols, std::string* conversion = nullptr);
-/// Reads an (N, 3) array of points.
+/// Reads an (N, 3) array of points, checked as validate_points does (geometry/mesh.h).
 std::vector<Vec3> load_npy_points(const std::string& path, std::string* conversion = nullptr);
 
 void save_npy_points(const std::string& path, const std::vector<Vec3>& points);

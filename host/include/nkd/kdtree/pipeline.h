@@ -83,9 +83,10 @@ TopBuilder top_builder(const BuildRequest& req);
 
 /// Runs the pipeline on a loaded scene. `top` overrides the named builder when set.
 BuildReport run_build(const Scene& scene, const BuildRequest& req, const TopBuilder& top = nullptr);
-/// The nn pipeline over a given point set instead of scene samples (nkd query --points).
+/// The nn pipeline over a given point set instead of scene samples (nkd query --points). The
+/// points are validated (validate_points, validate_point_extent); errors name `source`.
 BuildReport run_build_points(const std::vector<Vec3>& points, const BuildRequest& req,
-                             const TopBuilder& top_override = {});
+                             const TopBuilder& top_override = {}, const std::string& source = "<points>");
 
 /// Primitives of the nn task: the scene's area-weighted surface samples (deterministic in seed).
 std::vector<Vec3> nn_primitives(const Scene& scene, const BuildRequest& req);
