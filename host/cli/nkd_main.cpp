@@ -403,9 +403,13 @@ int cmd_query(int argc, char** argv) {
     tree = load_tree(args.str("tree", ""), &fp);
     build["loaded"] = args.str("tree", "");
     if (tree.kind != PrimKind::kPoints) throw InputError(args.str("tree", ""), "not a point tree (a ray-tracing tree?)");
-    if (!args.flag("trust-tree")) check_tree_fingerprint(args.str("tree", ""), fp, fingerprint_points(points), source);
-    const std::string problem = check_point_indices(tree, points.size());
-    if (!problem.empty()) throw InputError(args.str("tree", ""), problem);
+    // load_tree checked that the tree references each of its points once; the fingerprint says
+    // they are these points. Trusted without it, the tree must at least cover exactly these.
+    if (!args.flag("trust-tree")) {
+      check_tree_fingerprint(args.str("tree", ""), fp, fingerprint_points(points), source);
+    } else if (const std::string problem = check_point_indices(tree, points.size()); !problem.empty()) {
+      throw InputError(args.str("tree", ""), problem);
+    }
   } else {
     BuildRequest req = make_request(Task::kNn, builder == "neural" ? "greedy" : builder);
     req.depth = int(args.integer("depth", -1, -1, 16));
