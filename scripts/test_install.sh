@@ -12,7 +12,7 @@ trap 'rm -rf "$prefix" "$consumer"' EXIT
 cmake --install "$b" --prefix "$prefix" >/dev/null
 cmake -S examples/consumer -B "$consumer" -DCMAKE_PREFIX_PATH="$prefix" -DCMAKE_BUILD_TYPE=Release >/dev/null
 cmake --build "$consumer" -j "$(nproc)" >/dev/null
-"$consumer/nkd_consumer"
+NKD_MODEL_DIR="$prefix/share/nkd/models" "$consumer/nkd_consumer"  # the facade finds the installed models
 # The installed command line finds its model under its own prefix (the kernels are embedded).
 (cd "$consumer" && "$prefix/bin/nkd" build "$OLDPWD/data/koala_scan.glb" --task nn --builder neural --points 20000 --depth 4 \
    --json > nkd_build.json) && grep -q '"used": true' "$consumer/nkd_build.json" &&

@@ -160,47 +160,6 @@ int cmd_info(int argc, char** argv) {
   return 0;
 }
 
-// The final cost split where the top ends (cost.h TopCostSplit), normalised like the costs.
-json final_split_json(const BuildReport& r) {
-  const TopCostSplit& s = r.final_split;
-  const double n = r.request.cost.cost_intersect * double(r.primitives), inv = n > 0 ? 1.0 / n : 0.0;
-  std::vector<double> e = s.per_primitive;
-  std::sort(e.begin(), e.end());
-  const size_t h = e.size() / 2;
-  double median = e.empty() ? 0.0 : e.size() % 2 ? e[h] : 0.5 * (e[h - 1] + e[h]);
-  return {{"top_inner", s.inner * inv},
-          {"expanded", s.expanded * inv},
-          {"top_leaves_as_leaves", s.as_leaves * inv},
-          {"per_primitive", {{"leaves", e.size()}, {"min", e.empty() ? 0.0 : e.front()}, {"median", median},
-                             {"max", e.empty() ? 0.0 : e.back()}}}};
-}
-
-json report_json(const BuildReport& r) {
-  const BuildRequest& q = r.request;
-  json split = q.builder != "full" && q.expand ? final_split_json(r) : json();
-  return {{"task", to_string(q.task)},
-          {"builder", q.builder},
-          {"cost", {{"kind", to_string(q.cost.kind)}, {"ct", q.cost.cost_traversal}, {"ci", q.cost.cost_intersect},
-                    {"radius", q.cost.radius}}},
-          {"depth", q.depth},
-          {"samples", q.samples},
-          {"seed", q.seed},
-          {"primitives", r.primitives},
-          {"references", r.references},
-          {"top", {{"cost_samples", r.top_cost_samples}, {"cost_all", r.top_cost_all}, {"nodes", r.top_nodes},
-                   {"kept_nodes", r.kept_top_nodes},
-                   {"leaves", r.top_leaves}, {"depth", r.top_depth}}},
-          {"final", {{"cost", r.final_cost}, {"cost_abs", r.final_cost_abs}, {"nodes", r.nodes}, {"leaves", r.leaves},
-                     {"depth", r.depth}}},
-          {"final_split", split},
-          {"ms", {{"primitives", r.ms_primitives}, {"samples", r.ms_samples}, {"top", r.ms_top},
-                  {"verify", r.ms_verify}, {"populate", r.ms_populate}, {"expand", r.ms_expand},
-                  {"build", r.ms_build()}}},
-          {"verify", {{"points", q.verify}, {"cost_top", r.verify_cost_top}, {"cost_kept", r.verify_cost},
-                      {"cost_greedy", r.verify_cost_greedy}, {"pruned", r.verify_pruned},
-                      {"replaced", r.verify_replaced}}}};
-}
-
 int cmd_build(int argc, char** argv) {
   cli::Args args(argc, argv, 2, {"json", "complete", "binned-expansion", "top-only", "profile"},
                  {"expansion", "bucket", "task", "builder", "depth", "samples", "seed", "points", "bins", "oracle-bins", "cost", "ct", "ci",
@@ -246,8 +205,8 @@ int cmd_build(int argc, char** argv) {
   req.cost.cost_intersect = args.real("ci", req.cost.cost_intersect, 1e-9, 1e6);
   req.cost.radius = args.real("radius", req.cost.radius, 0, 1);
 
-  std::future<std::unique_ptr<cl::Context>> pending;  // the OpenCL runtime starts while the input loads
-  if (builder == "neural") pending = cli::start_context(args);
+  Device device(args.str("device", ""));
+  if (builder == "neural") device.start();  // the OpenCL runtime starts while the input loads
   Scene scene;
   std::vector<Vec3> point_file;
   if (from_points) {
@@ -261,12 +220,12 @@ int cmd_build(int argc, char** argv) {
     scene = load_gltf(args.positional()[0]);
   }
   // The neural top: a trained model on the OpenCL device, depth by the policy unless --depth.
-  std::unique_ptr<cli::NeuralTop> neural;
+  std::unique_ptr<NeuralTop> neural;
   TopBuilder top;
   Timer setup;
   if (builder == "neural") {
     size_t prims = task == Task::kNn ? req.nn_points : scene.mesh.triangle_count();
-    neural = cli::make_neural_top(args, task, req.cost.kind, prims, req.depth, args.flag("json"), &pending);
+    neural = cli::make_neural_top(args, device, task, req.cost.kind, prims, req.depth, args.flag("json"));
     req.depth = neural->choice.depth;
     top = neural->top;
     // The check of the model's top against the greedy top (nn; off where the policy chose greedy).
@@ -282,18 +241,15 @@ int cmd_build(int argc, char** argv) {
   req.fingerprint = args.has("out");
   const double ms_setup = setup.ms();  // OpenCL context, model, program build (from the cache when warm)
   BuildReport r = from_points ? run_build_points(point_file, req, top, scene.path) : run_build(scene, req, top);
-  if (neural && neural->ctx && !neural->ctx->profile().empty()) neural->ctx->print_profile();
+  if (neural && neural->net && !device.context().profile().empty()) device.context().print_profile();
   if (args.has("out")) save_tree(r.tree, args.str("out", ""), r.fingerprint);
   if (args.has("dump-json")) write_file_atomic(args.str("dump-json", ""), tree_to_json(r.tree));
-  json j = report_json(r);
+  json j = json::parse(build_report_json(r));
   j["scene"] = scene.path;
   // What a caller pays for the tree: the set-up (device, model, programs) and the build parts.
   j["ms"]["setup"] = ms_setup;
   j["ms"]["build_with_setup"] = ms_setup + r.ms_build();
-  if (neural) {
-    neural->info["ms_inference"] = neural->ms_infer;
-    j["neural"] = neural->info;
-  }
+  if (neural) j["neural"] = json::parse(neural->info_json());
   json prof = json::array();
   if (req.profile) {
     for (int l = 0; l < BuildProfile::kLevels; ++l)
@@ -332,7 +288,7 @@ int cmd_build(int argc, char** argv) {
   std::printf("final cost        %.6g normalised (%.6g absolute)\n", r.final_cost, r.final_cost_abs);
   std::printf("final tree        %zu nodes, %zu leaves, depth %d\n", r.nodes, r.leaves, r.depth);
   if (builder != "full" && req.expand) {
-    json fs = final_split_json(r);
+    const json& fs = j["final_split"];
     std::printf("final cost parts  top's inner nodes %.6g + expanded leaves %.6g (the top counts them as %.6g); "
                 "per primitive %.3g-%.3g of ci over %zu leaves\n",
                 fs["top_inner"].get<double>(), fs["expanded"].get<double>(), fs["top_leaves_as_leaves"].get<double>(),
@@ -379,8 +335,8 @@ int cmd_query(int argc, char** argv) {
   Timer t;
   // The OpenCL runtime starts while the points load (a neural build needs it; a declined model
   // leaves it unused).
-  std::future<std::unique_ptr<cl::Context>> pending;
-  if (builder == "neural" && !args.has("tree")) pending = cli::start_context(args);
+  Device device(args.str("device", ""));
+  if (builder == "neural" && !args.has("tree")) device.start();
   std::vector<Vec3> points;
   Scene scene;
   std::string source;
@@ -396,50 +352,36 @@ int cmd_query(int argc, char** argv) {
   }
   double ms_points = t.ms();
   t.reset();
-  KdTree tree;
+  // The tree: loaded (its fingerprint must be these points' unless --trust-tree), or built as nkd
+  // build does (the neural top by default: the model, the policy's depth, the check).
+  std::unique_ptr<PointTree> ptree;
   json build;
   if (args.has("tree")) {
-    PrimFingerprint fp;
-    tree = load_tree(args.str("tree", ""), &fp);
+    ptree = std::make_unique<PointTree>(PointTree::load(points, args.str("tree", ""), args.flag("trust-tree"), source));
     build["loaded"] = args.str("tree", "");
-    if (tree.kind != PrimKind::kPoints) throw InputError(args.str("tree", ""), "not a point tree (a ray-tracing tree?)");
-    // load_tree checked that the tree references each of its points once; the fingerprint says
-    // they are these points. Trusted without it, the tree must at least cover exactly these.
-    if (!args.flag("trust-tree")) {
-      check_tree_fingerprint(args.str("tree", ""), fp, fingerprint_points(points), source);
-    } else if (const std::string problem = check_point_indices(tree, points.size()); !problem.empty()) {
-      throw InputError(args.str("tree", ""), problem);
-    }
   } else {
-    BuildRequest req = make_request(Task::kNn, builder == "neural" ? "greedy" : builder);
-    req.depth = int(args.integer("depth", -1, -1, 16));
-    req.seed = seed;
-    req.expansion = cli::parse_split_search(args.str("expansion", "fast"));
-    req.bucket = uint32_t(args.integer("bucket", kDefaultBucket, 1, 4096));
-    // The neural top as nkd build sets it up: the model, the policy's depth, the check.
-    std::unique_ptr<cli::NeuralTop> neural;
-    TopBuilder top;
-    if (builder == "neural") {
-      neural = cli::make_neural_top(args, Task::kNn, req.cost.kind, points.size(), req.depth, true, &pending);
-      req.depth = neural->choice.depth;
-      top = neural->top;
-      if (neural->choice.neural) req.verify = kVerifyPointsNn;
-    }
-    if (args.has("verify")) req.verify = size_t(args.integer("verify", 0, 0, 1ll << 31));
-    const double ms_setup = t.ms();
-    BuildReport r = run_build_points(points, req, top, source);
+    TreeOptions o;
+    o.builder = builder;
+    o.depth = int(args.integer("depth", -1, -1, 16));
+    o.seed = seed;
+    o.expansion = cli::parse_split_search(args.str("expansion", "fast"));
+    o.bucket = uint32_t(args.integer("bucket", kDefaultBucket, 1, 4096));
+    o.model = args.str("model", "");
+    o.inference = cli::inference_flag(args);
+    o.verify = args.has("verify") ? args.integer("verify", 0, 0, 1ll << 31) : -1;
+    ptree = std::make_unique<PointTree>(points, o, &device, source);
+    const json r = json::parse(ptree->report_json());
     build = {{"builder", builder},
-             {"cost", r.final_cost},
-             {"nodes", r.nodes},
-             {"leaves", r.leaves},
-             {"depth", r.depth},
-             {"ms", {{"setup", ms_setup}, {"top", r.ms_top}, {"check", r.ms_verify}, {"populate", r.ms_populate},
-                     {"expand", r.ms_expand}}}};
-    if (neural) build["neural"] = neural->info;
-    tree = std::move(r.tree);
+             {"cost", r["final"]["cost"]},
+             {"nodes", r["final"]["nodes"]},
+             {"leaves", r["final"]["leaves"]},
+             {"depth", r["final"]["depth"]},
+             {"ms", {{"setup", r["ms"]["setup"]}, {"top", r["ms"]["top"]}, {"check", r["ms"]["verify"]},
+                     {"populate", r["ms"]["populate"]}, {"expand", r["ms"]["expand"]}}}};
+    if (r.contains("neural")) build["neural"] = r["neural"];
   }
   double ms_build = t.ms();
-  PointIndex index(tree, points);
+  const PointIndex& index = ptree->index();
 
   std::vector<Vec3> queries;
   if (args.has("queries")) {

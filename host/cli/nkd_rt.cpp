@@ -9,6 +9,7 @@
 #include "neural_top.h"
 #include "nkd/bvh/embree_scene.h"
 #include "nkd/bvh/pipeline.h"
+#include "nkd/nkd_rt.h"
 #include "nkd/core/parallel.h"
 #include "nkd/core/timer.h"
 #include "nkd/io/gltf.h"
@@ -46,91 +47,39 @@ namespace {
 const std::set<std::string> kBvhOptions = {"builder", "model", "inference", "device", "depth", "samples",
                                            "seed", "quality", "max-leaf", "threads"};
 
+// The BVH of the BVH options (RayScene, nkd/nkd_rt.h), its report printed unless `quiet`.
 struct Backend {
-  std::string builder;
-  RtBuildReport rep;
-  std::unique_ptr<BvhTracer> tracer;
-  std::unique_ptr<EmbreeScene> embree;
+  std::unique_ptr<RayScene> scene;
   json info;
-
-  void trace(const std::vector<Ray>& rays, std::vector<Hit>& hits) const {
-    if (tracer) return tracer->intersect(rays, hits);
-    hits.resize(rays.size());
-    parallel_for_dynamic(rays.size(), 1024, [&](size_t b, size_t e) {
-      for (size_t i = b; i < e; ++i) hits[i] = embree->intersect(rays[i]);
-    });
-  }
-  void occluded(const std::vector<Ray>& rays, std::vector<uint8_t>& occ) const {
-    if (tracer) return tracer->occluded(rays, occ);
-    occ.resize(rays.size());
-    parallel_for_dynamic(rays.size(), 1024, [&](size_t b, size_t e) {
-      for (size_t i = b; i < e; ++i) occ[i] = embree->occluded(rays[i]);
-    });
-  }
+  void trace(const std::vector<Ray>& rays, std::vector<Hit>& hits) const { scene->intersect(rays, hits); }
+  void occluded(const std::vector<Ray>& rays, std::vector<uint8_t>& occ) const { scene->occluded(rays, occ); }
 };
 
 std::unique_ptr<Backend> make_backend(const Args& args, const Scene& scene, bool quiet) {
-  auto be = std::make_unique<Backend>();
-  be->builder = args.str("builder", "neural");
-  const std::string& b = be->builder;
+  RayOptions o;
+  o.builder = args.str("builder", "neural");
+  const std::string& b = o.builder;
   if (b != "neural" && b != "greedy" && b != "binned" && b != "oracle" && b != "full" && b != "embree")
     throw UsageError("unknown builder '" + b + "' (expected neural, greedy, binned, oracle, full or embree)");
   if (args.has("threads")) set_thread_count(int(args.integer("threads", 0, 1, 1024)));
-  if (b == "embree") {
-    BvhQuality q;
-    try {
-      q = parse_bvh_quality(args.str("quality", "high"));
-    } catch (const InvalidArgument& e) {
-      throw UsageError(e.what());
-    }
-    be->embree = std::make_unique<EmbreeScene>(scene.mesh, q);
-    be->info = {{"builder", b}, {"quality", to_string(q)}, {"ms_build", be->embree->build_ms()}};
-    return be;
-  }
-  RtBuildRequest req;
-  req.builder = b;
   try {
-    req.bvh.quality = parse_bvh_quality(args.str("quality", "high"));
+    o.quality = parse_bvh_quality(args.str("quality", "high"));
   } catch (const InvalidArgument& e) {
     throw UsageError(e.what());
   }
-  req.bvh.max_leaf = uint32_t(args.integer("max-leaf", 8, 1, 32));
-  int depth = int(args.integer("depth", -1, -1, b == "oracle" ? 6 : 12));
-  req.depth = depth >= 0 ? depth : 4;
-  req.samples = size_t(args.integer("samples", 2048, 1, 1 << 24));
-  req.seed = uint64_t(args.integer("seed", 1, 0, 1ll << 62));
-  std::unique_ptr<NeuralTop> neural;
-  TopBuilder top;
-  if (b == "neural") {
-    neural = make_neural_top(args, Task::kRt, CostKind::kSah, scene.mesh.triangle_count(), depth, quiet);
-    req.depth = neural->choice.depth;
-    top = neural->top;
-  }
-  be->rep = build_rt(scene.mesh, req, top);
-  const RtBuildReport& r = be->rep;
-  be->info = {{"builder", b},
-              {"quality", to_string(req.bvh.quality)},
-              {"max_leaf", req.bvh.max_leaf},
-              {"sah_cost", r.cost.normalised},
-              {"nodes", r.bvh.nodes.size()},
-              {"leaves", r.bvh.leaf_count()},
-              {"depth", r.bvh.depth()},
-              {"references", r.bvh.prim_indices.size()},
-              {"ms_build", r.ms_build()}};
-  if (b != "full") {
-    be->info["top"] = {{"depth", r.top_depth}, {"leaves", r.top_leaves}, {"kd_nodes", r.bvh.kd_nodes}};
-    be->info["duplication"] = r.hybrid.duplication();
-    be->info["ms"] = {{"samples", r.ms_samples},
-                      {"top", r.ms_top},
-                      {"distribute_clip", r.hybrid.ms_distribute},
-                      {"leaf_builds", r.hybrid.ms_leaves},
-                      {"assemble", r.hybrid.ms_assemble}};
-  }
-  if (neural) {
-    neural->info["ms_inference"] = neural->ms_infer;
-    be->info["neural"] = neural->info;
-  }
-  be->tracer = std::make_unique<BvhTracer>(be->rep.bvh, scene.mesh);
+  o.max_leaf = uint32_t(args.integer("max-leaf", 8, 1, 32));
+  o.depth = int(args.integer("depth", -1, -1, b == "oracle" ? 6 : 12));
+  o.samples = size_t(args.integer("samples", 2048, 1, 1 << 24));
+  o.seed = uint64_t(args.integer("seed", 1, 0, 1ll << 62));
+  o.model = args.str("model", "");
+  o.inference = inference_flag(args);
+  Device device(args.str("device", ""));
+  auto be = std::make_unique<Backend>();
+  be->scene = std::make_unique<RayScene>(scene.mesh, o, &device, scene.path);
+  be->info = json::parse(be->scene->report_json());
+  if (!quiet && be->info.contains("neural"))
+    std::printf("neural top        %s: %s\n", be->info["neural"]["used"].get<bool>() ? "yes" : "no",
+                be->info["neural"]["reason"].get<std::string>().c_str());
   return be;
 }
 

@@ -125,6 +125,23 @@ struct Found {
   DeviceInfo info;
 };
 
+DeviceInfo device_info(cl_device_id dev) {
+  DeviceInfo info;
+  cl_platform_id platform = nullptr;
+  NKD_CL_CHECK(clGetDeviceInfo(dev, CL_DEVICE_PLATFORM, sizeof platform, &platform, nullptr));
+  info.platform = platform_string(platform);
+  info.name = device_string(dev, CL_DEVICE_NAME);
+  info.version = device_string(dev, CL_DEVICE_VERSION);
+  info.driver = device_string(dev, CL_DRIVER_VERSION);
+  info.c_version = device_string(dev, CL_DEVICE_OPENCL_C_VERSION);
+  info.fp64 = device_string(dev, CL_DEVICE_EXTENSIONS).find("cl_khr_fp64") != std::string::npos;
+  NKD_CL_CHECK(clGetDeviceInfo(dev, CL_DEVICE_MAX_WORK_GROUP_SIZE, sizeof(size_t), &info.max_work_group, nullptr));
+  cl_device_type type = 0;
+  NKD_CL_CHECK(clGetDeviceInfo(dev, CL_DEVICE_TYPE, sizeof type, &type, nullptr));
+  info.cpu = (type & CL_DEVICE_TYPE_CPU) != 0;
+  return info;
+}
+
 std::vector<Found> all_devices() {
   cl_uint np = 0;
   cl_int st = clGetPlatformIDs(0, nullptr, &np);
@@ -142,16 +159,7 @@ std::vector<Found> all_devices() {
       Found f;
       f.id = std::to_string(p) + ":" + std::to_string(d);
       f.device = ds[d];
-      f.info.platform = platform_string(ps[p]);
-      f.info.name = device_string(ds[d], CL_DEVICE_NAME);
-      f.info.version = device_string(ds[d], CL_DEVICE_VERSION);
-      f.info.driver = device_string(ds[d], CL_DRIVER_VERSION);
-      f.info.c_version = device_string(ds[d], CL_DEVICE_OPENCL_C_VERSION);
-      f.info.fp64 = device_string(ds[d], CL_DEVICE_EXTENSIONS).find("cl_khr_fp64") != std::string::npos;
-      NKD_CL_CHECK(clGetDeviceInfo(ds[d], CL_DEVICE_MAX_WORK_GROUP_SIZE, sizeof(size_t), &f.info.max_work_group, nullptr));
-      cl_device_type type = 0;
-      NKD_CL_CHECK(clGetDeviceInfo(ds[d], CL_DEVICE_TYPE, sizeof type, &type, nullptr));
-      f.info.cpu = (type & CL_DEVICE_TYPE_CPU) != 0;
+      f.info = device_info(ds[d]);
       out.push_back(f);
     }
   }
@@ -224,6 +232,20 @@ Context::Context(const std::string& selector_in) {
   if (const char* p = std::getenv("NKD_CL_PROFILE")) profiling_ = std::string(p) == "1";
 }
 
+Context::Context(cl_context context, cl_command_queue queue) {
+  if (!context || !queue) throw InvalidArgument("OpenCL: a shared context needs both a cl_context and a cl_command_queue");
+  cl_context owner = nullptr;
+  NKD_CL_CHECK(clGetCommandQueueInfo(queue, CL_QUEUE_CONTEXT, sizeof owner, &owner, nullptr));
+  if (owner != context) throw InvalidArgument("OpenCL: the shared queue belongs to another context");
+  NKD_CL_CHECK(clGetCommandQueueInfo(queue, CL_QUEUE_DEVICE, sizeof device_, &device_, nullptr));
+  info_ = device_info(device_);
+  NKD_CL_CHECK(clRetainContext(context));
+  ctx_ = context;
+  NKD_CL_CHECK(clRetainCommandQueue(queue));
+  queue_ = queue;
+  if (const char* p = std::getenv("NKD_CL_PROFILE")) profiling_ = std::string(p) == "1";
+}
+
 Context::~Context() {
   for (auto& [k, v] : kernels_) clReleaseKernel(v);
   for (auto& [k, v] : programs_) clReleaseProgram(v);
@@ -239,9 +261,9 @@ Context& Context::shared() {
   return *c;
 }
 
-std::string Context::source_of(const std::string& file) const {
-  // From $NKD_KERNEL_DIR for development, else the embedded copy; `#include "x.clh"` lines are
-  // replaced by the header's text so the program needs no include path.
+std::string Context::source_of(const std::string& file) const { return program_source(file); }
+
+std::string program_source(const std::string& file) {
   auto raw = [&](const std::string& f) -> std::string {
     if (const char* dir = std::getenv("NKD_KERNEL_DIR")) {
       std::ifstream in(std::string(dir) + "/" + f);

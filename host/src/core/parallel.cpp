@@ -11,6 +11,8 @@
 namespace nkd {
 namespace {
 std::atomic<int> g_override{0};
+// ScopedThreads: the calling thread's own count, handed on to the threads its loops start.
+thread_local int t_override = 0;
 std::atomic<int> g_busy{0};  // extra threads currently running fork_join branches
 
 // Read once: hardware_concurrency() opens /sys files on every call, and parallel loops ask often.
@@ -24,12 +26,18 @@ int default_thread_count() {
 }  // namespace
 
 int thread_count() {
+  if (t_override) return t_override;
   if (int o = g_override.load()) return o;
   static const int n = default_thread_count();
   return n;
 }
 
 void set_thread_count(int n) { g_override = std::max(0, n); }
+
+ScopedThreads::ScopedThreads(int n) : previous_(t_override) {
+  if (n > 0) t_override = n;
+}
+ScopedThreads::~ScopedThreads() { t_override = previous_; }
 
 void parallel_for(size_t n, size_t grain, const std::function<void(size_t, size_t)>& body) {
   if (n == 0) return;
@@ -43,7 +51,8 @@ void parallel_for(size_t n, size_t grain, const std::function<void(size_t, size_
   std::vector<std::exception_ptr> errors(chunks);
   for (size_t c = 0; c < chunks; ++c) {
     size_t b = n * c / chunks, e = n * (c + 1) / chunks;
-    auto run = [&, b, e, c] {
+    auto run = [&, b, e, c, inherit = t_override] {
+      t_override = inherit;
       try {
         body(b, e);
       } catch (...) {
@@ -71,7 +80,9 @@ void parallel_for_dynamic(size_t n, size_t grain, const std::function<void(size_
   }
   std::atomic<size_t> next{0};
   std::vector<std::exception_ptr> errors(workers);
+  const int inherit = t_override;
   auto work = [&](size_t w) {
+    t_override = inherit;
     try {
       for (size_t c; (c = next.fetch_add(1)) < chunks;) body(c * grain, std::min(n, (c + 1) * grain));
     } catch (...) {
@@ -97,7 +108,8 @@ void fork_join(bool fork, const std::function<void()>& a, const std::function<vo
       if (!one_done.exchange(true)) g_busy.fetch_sub(1);
     };
     std::exception_ptr err;
-    std::thread t([&] {
+    std::thread t([&, inherit = t_override] {
+      t_override = inherit;
       try {
         b();
       } catch (...) {

@@ -54,6 +54,10 @@ struct DeviceInfo {
 /// $NKD_CL_CACHE_DIR ("off": no cache), else $XDG_CACHE_HOME/nkd/cl, else ~/.cache/nkd/cl.
 std::string program_cache_dir();
 
+/// The text a program is built from: kernels/FILE ($NKD_KERNEL_DIR's, else the embedded copy) with
+/// its `#include "x.clh"` lines replaced by the headers (for building it elsewhere, e.g. pyopencl).
+std::string program_source(const std::string& file);
+
 /// Devices as "platform index:device index" with their names, for --list-devices and errors.
 std::vector<std::pair<std::string, DeviceInfo>> list_devices();
 
@@ -81,6 +85,9 @@ class Context {
   /// "P:D" (indices), or a case-insensitive substring of "platform device". Throws ClError /
   /// InvalidArgument naming the selector and the devices found.
   explicit Context(const std::string& selector = "");
+  /// Shares a caller's context and its queue (a pyopencl one, say): both are retained, and
+  /// released with this object. Throws InvalidArgument when the queue is not of the context.
+  Context(cl_context context, cl_command_queue queue);
   ~Context();
   Context(const Context&) = delete;
   Context& operator=(const Context&) = delete;

@@ -12,6 +12,19 @@ int thread_count();
 /// Overrides thread_count() (0 restores the default).
 void set_thread_count(int n);
 
+/// Sets thread_count() for the loops the calling thread starts (and the threads they start) while
+/// it lives, leaving other callers' count alone: a library call's `threads` option. n <= 0: no change.
+class ScopedThreads {
+ public:
+  explicit ScopedThreads(int n);
+  ~ScopedThreads();
+  ScopedThreads(const ScopedThreads&) = delete;
+  ScopedThreads& operator=(const ScopedThreads&) = delete;
+
+ private:
+  int previous_;
+};
+
 /// Runs body(begin, end) over [0, n) in chunks of at least `grain`, on up to thread_count() threads.
 void parallel_for(size_t n, size_t grain, const std::function<void(size_t, size_t)>& body);
 

@@ -1,0 +1,71 @@
+// SPDX-License-Identifier: MIT
+// nkd's public facade for rays (library nkd::rt, needs Embree): a BVH over a triangle mesh, built
+// by any builder (the neural hybrid, the greedy/binned/oracle hybrids, Embree's builder over the
+// whole scene, or Embree's own scene), and rays traced against it.
+//
+//   nkd::RayScene scene(mesh);                 // neural hybrid, HIGH quality leaves
+//   scene.intersect(rays, hits);               // closest hit: t, triangle, barycentrics
+//   scene.occluded(rays, occluded);            // any hit in (tnear, tfar]
+//
+// Triangle ids in hits are the mesh's own, zero-area triangles included (they are never hit).
+#pragma once
+#include <memory>
+#include <string>
+#include <vector>
+
+#include "nkd/bvh/build_embree.h"
+#include "nkd/bvh/traverse.h"
+#include "nkd/nkd.h"
+
+namespace nkd {
+
+struct RayOptions {
+  /// neural | greedy | binned | oracle (hybrids: top k-d tree, Embree's builder per leaf) | full
+  /// (Embree's builder over the whole scene into nkd's layout) | embree (Embree's own scene and
+  /// rtcIntersect1, the reference).
+  std::string builder = "neural";
+  BvhQuality quality = BvhQuality::kHigh;  ///< high: spatial splits; medium: binned SAH
+  uint32_t max_leaf = 8;                   ///< 1..32
+  int depth = -1;                          ///< top depth; -1: the policy (neural) or 4
+  size_t samples = 2048;
+  uint64_t seed = 1;
+  std::string model;                       ///< neural: .nkdm; "" the bundled SAH model
+  Inference inference = Inference::kRecursive;
+  int threads = 0;                         ///< 0: thread_count()
+};
+
+class RayScene {
+ public:
+  /// Validates the mesh (finite, within kMaxCoordinate, indices in range: InputError naming
+  /// `source`), drops zero-area triangles for the build (ids stay the mesh's) and builds.
+  RayScene(const Mesh& mesh, const RayOptions& options = {}, Device* device = nullptr,
+           const std::string& source = "<mesh>");
+  ~RayScene();
+  RayScene(const RayScene&) = delete;
+  RayScene& operator=(const RayScene&) = delete;
+
+  /// Closest hits, in ray order; threaded (`threads` 0: thread_count()). A ray with a component
+  /// beyond kMaxCoordinate is an InvalidArgument naming its row; NaN or zero directions miss.
+  void intersect(const std::vector<Ray>& rays, std::vector<Hit>& hits, int threads = 0) const;
+  void occluded(const std::vector<Ray>& rays, std::vector<uint8_t>& occluded, int threads = 0) const;
+
+  size_t triangles() const { return triangles_; }
+  /// What the build cost and made: builder, quality, sah_cost, nodes, ms_build, top, neural, ...
+  const std::string& report_json() const { return report_; }
+  /// The BVH (nullptr for builder embree).
+  const Bvh* bvh() const;
+
+ private:
+  struct Impl;
+  std::unique_ptr<Impl> impl_;
+  size_t triangles_ = 0;
+  std::string report_;
+};
+
+/// Rays from an (N, 6) row-major float array (origin, direction), tnear and tfar for all; throws
+/// InputError(source) naming the row of a component beyond kMaxCoordinate. `zero_directions`
+/// receives how many rows have a zero direction (they miss).
+std::vector<Ray> rays_from_rows(const float* rows, size_t n, float tnear, float tfar, const std::string& source,
+                                size_t* zero_directions = nullptr);
+
+}  // namespace nkd
