@@ -31,11 +31,22 @@ if ! "$build/venv/bin/python3" -c "import numpy, pyopencl, pytest, matplotlib" 2
   fi
 fi
 
-# Bench referees only (bench/bench_peers.py): pykdtree and scipy's cKDTree; never needed by a test.
-if [ -x "$build/venv/bin/python3" ] && ! "$build/venv/bin/python3" -c "import pykdtree, scipy" 2>/dev/null; then
-  "$build/venv/bin/pip" install -q pykdtree scipy || echo "setup: warning: pykdtree/scipy not installed (bench_peers.py needs them)" >&2
+# Referees: scipy's cKDTree (tests and benches), embreex (ray tests), pykdtree (benches only); the
+# build tools of the Python package (scikit-build-core, nanobind).
+if [ -x "$build/venv/bin/python3" ] && ! "$build/venv/bin/python3" -c "import pykdtree, scipy, embreex, nanobind, scikit_build_core" 2>/dev/null; then
+  "$build/venv/bin/pip" install -q pykdtree scipy embreex nanobind scikit-build-core ||
+    echo "setup: warning: pykdtree/scipy/embreex/nanobind/scikit-build-core not all installed" >&2
 fi
 
 # shellcheck disable=SC2086
 cmake -S . -B "$build" -DCMAKE_BUILD_TYPE=Release ${NKD_CMAKE_ARGS:-} >/dev/null
 cmake --build "$build" -j "$(nproc)"
+
+# The Python package (pip install .: nkd._nkd over the same library), so that `import nkd` works in
+# the venv. Its CMake build is kept in build/python (pyproject.toml), so a re-run rebuilds only
+# what changed.
+if [ -x "$build/venv/bin/pip" ] && "$build/venv/bin/python3" -c "import nanobind, scikit_build_core" 2>/dev/null; then
+  echo "setup: pip install . (the nkd Python package)" >&2
+  "$build/venv/bin/pip" install -q --no-build-isolation . ||
+    { echo "setup: error: pip install . failed" >&2; exit 1; }
+fi
