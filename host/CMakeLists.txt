@@ -14,8 +14,11 @@ target_compile_definitions(nkd_core PUBLIC CL_TARGET_OPENCL_VERSION=120)
 target_link_libraries(nkd_core PUBLIC glm::glm Threads::Threads OpenCL::OpenCL OpenCL::Headers
                       PRIVATE TinyGLTF::TinyGLTF nlohmann_json::nlohmann_json $<BUILD_INTERFACE:nkd_warnings>)
 target_include_directories(nkd_core SYSTEM PRIVATE /usr/include/stb)
-target_compile_definitions(nkd_core PRIVATE NKD_SOURCE_DIR="${PROJECT_SOURCE_DIR}"
-                           NKD_DATA_DIR="${CMAKE_INSTALL_FULL_DATADIR}/nkd")
+target_compile_definitions(nkd_core PRIVATE NKD_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
+# The install prefix's models (bundled_model_path), on the one file that reads it, so a new prefix
+# (pip builds into a new one each time) recompiles that file only.
+set_source_files_properties(src/neural/model.cpp PROPERTIES COMPILE_DEFINITIONS
+                            NKD_DATA_DIR="${CMAKE_INSTALL_FULL_DATADIR}/nkd")
 
 if(NKD_WITH_EMBREE)
   file(GLOB NKD_RT_SOURCES CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/src/bvh/*.cpp ${CMAKE_CURRENT_SOURCE_DIR}/src/render/*.cpp)

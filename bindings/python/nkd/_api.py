@@ -34,8 +34,9 @@ def bundled_model_path(task):
     return p if os.path.exists(p) else _nkd.bundled_model_path(task)
 
 
-def _array(a, name, cols, dtype=np.float32, allow_single=False, finite=True):
-    """`a` as a C-contiguous (N, cols) array of `dtype`; a (cols,) vector when allow_single."""
+def _array(a, name, cols, dtype=np.float32, allow_single=False):
+    """`a` as a C-contiguous (N, cols) array of `dtype`; a (cols,) vector when allow_single. The
+    values (NaN, infinities, beyond +-1e18) are checked by the C++ side, which names the first row."""
     if hasattr(a, "get") and hasattr(a, "queue"):  # a pyopencl.array.Array: read it back
         a = a.get()
     try:
@@ -49,21 +50,17 @@ def _array(a, name, cols, dtype=np.float32, allow_single=False, finite=True):
         arr = arr[None, :]
     if arr.ndim != 2 or arr.shape[1] != cols:
         raise ValueError(f"{name}: shape {np.shape(a)}, expected (N, {cols})" + (f" or ({cols},)" if allow_single else ""))
-    if dtype == np.float32 and arr.dtype.kind == "f" and arr.dtype.itemsize > 4:
-        big = np.abs(arr[np.isfinite(arr)]).max(initial=0)
-        if big > _nkd.MAX_COORDINATE:
-            raise ValueError(f"{name}: a coordinate of magnitude {big:.3g} is beyond nkd's range (+-1e18)")
+    if dtype == np.float32 and arr.dtype.kind == "f" and arr.dtype.itemsize > 4 and arr.size:
+        # Doubles beyond float32's range would arrive as infinities: name them for what they are.
+        lo, hi = arr.min(), arr.max()
+        if max(-lo, hi) > _nkd.MAX_COORDINATE:
+            raise ValueError(f"{name}: a coordinate of magnitude {max(-lo, hi):.3g} is beyond nkd's range (+-1e18)")
     if dtype == np.uint32:
         if arr.dtype.kind == "f":
             raise ValueError(f"{name}: dtype {arr.dtype}, expected integer vertex indices")
         if arr.size and (arr.min() < 0 or arr.max() > 0xFFFFFFFF):
             raise ValueError(f"{name}: index {int(arr.min() if arr.min() < 0 else arr.max())} outside [0, 2^32)")
-    out = np.ascontiguousarray(arr, dtype=dtype)
-    if finite and dtype == np.float32:
-        bad = ~np.isfinite(out).all(axis=1)
-        if bad.any():
-            raise ValueError(f"{name}: {int(bad.sum())} rows with NaN or infinite values, the first is row {int(np.argmax(bad))}")
-    return out, single
+    return np.ascontiguousarray(arr, dtype=dtype), single
 
 
 def _threads(workers):
@@ -133,7 +130,7 @@ class Mesh:
 
     def __init__(self, vertices, triangles, info=None):
         self.vertices, _ = _array(vertices, "vertices", 3)
-        self.triangles, _ = _array(triangles, "triangles", 3, dtype=np.uint32, finite=False)
+        self.triangles, _ = _array(triangles, "triangles", 3, dtype=np.uint32)
         self.info = info or {}
 
     def sample(self, n, seed=1):
@@ -388,7 +385,7 @@ class RayScene:
     def __init__(self, vertices, triangles, builder="neural", quality="high", device=None, *, max_leaf=8,
                  depth=None, samples=2048, seed=1, model=None, inference="recursive", workers=-1):
         v, _ = _array(vertices, "vertices", 3)
-        t, _ = _array(triangles, "triangles", 3, dtype=np.uint32, finite=False)
+        t, _ = _array(triangles, "triangles", 3, dtype=np.uint32)
         self.vertices, self.triangles = v, t
         self._s = _nkd.RayScene(v, t, builder, quality, int(max_leaf), -1 if depth is None else int(depth),
                                 int(samples), int(seed), _model_path(model, "rt") if builder == "neural" else "",
@@ -420,13 +417,7 @@ class RayScene:
         flat, shape = self._rays(rays)
         t, ids, uv = self._s.intersect(flat, float(tnear), float(tfar), _threads(workers))
         hit = ids != INVALID_ID
-        normals = np.zeros((len(ids), 3), np.float32)
-        if hit.any():
-            tri = self.triangles[ids[hit]]
-            e1 = self.vertices[tri[:, 1]] - self.vertices[tri[:, 0]]
-            e2 = self.vertices[tri[:, 2]] - self.vertices[tri[:, 0]]
-            n = np.cross(e1, e2)
-            normals[hit] = n / np.maximum(np.linalg.norm(n, axis=1, keepdims=True), 1e-30)
+        normals = _nkd.triangle_normals(self.vertices, self.triangles, ids)
         return {"t_hit": t.reshape(shape), "primitive_ids": ids.reshape(shape),
                 "primitive_uvs": uv.reshape(shape + (2,)),
                 "geometry_ids": np.where(hit, 0, INVALID_ID).astype(np.uint32).reshape(shape),

@@ -18,6 +18,7 @@
 #include "nkd/cl/context.h"
 #include "nkd/core/timer.h"
 #include "nkd/core/error.h"
+#include "nkd/geometry/mesh.h"
 #include "nkd/geometry/sampling.h"
 #include "nkd/io/gltf.h"
 #include "nkd/nkd.h"
@@ -36,6 +37,13 @@ std::vector<nkd::Vec3> to_points(const Points& a) {
   std::vector<nkd::Vec3> v(a.shape(0));
   static_assert(sizeof(nkd::Vec3) == 3 * sizeof(float), "Vec3 is three floats");
   if (!v.empty()) std::memcpy(v.data(), a.data(), v.size() * sizeof(nkd::Vec3));
+  return v;
+}
+
+// Queries: finite and within range, or an InputError naming the array, the count and the first row.
+std::vector<nkd::Vec3> to_queries(const Points& a) {
+  std::vector<nkd::Vec3> v = to_points(a);
+  nkd::validate_points(v, "<x>");
   return v;
 }
 
@@ -197,6 +205,28 @@ NB_MODULE(_nkd, m) {
       },
       "vertices"_a, "triangles"_a, "n"_a, "seed"_a = 1);
 
+  m.def(
+      "triangle_normals",
+      [](const Points& vertices, const Triangles& triangles, nb::ndarray<const uint32_t, nb::ndim<1>, nb::c_contig> ids) {
+        const size_t n = ids.shape(0), nt = triangles.shape(0), nv = vertices.shape(0);
+        const float* v = vertices.data();
+        const uint32_t* t = triangles.data();
+        std::vector<float> out(3 * n, 0.0f);
+        for (size_t i = 0; i < n; ++i) {
+          const uint32_t id = ids.data()[i];
+          if (id >= nt) continue;  // a miss (INVALID_ID): 0
+          const uint32_t a = t[3 * id], b = t[3 * id + 1], c = t[3 * id + 2];
+          if (a >= nv || b >= nv || c >= nv) continue;
+          const nkd::Vec3 p0(v[3 * a], v[3 * a + 1], v[3 * a + 2]), p1(v[3 * b], v[3 * b + 1], v[3 * b + 2]),
+              p2(v[3 * c], v[3 * c + 1], v[3 * c + 2]);
+          const nkd::Vec3 ng = glm::cross(p1 - p0, p2 - p0);
+          const float len = glm::length(ng);
+          if (len > 0) out[3 * i] = ng.x / len, out[3 * i + 1] = ng.y / len, out[3 * i + 2] = ng.z / len;
+        }
+        return to_numpy(std::move(out), {n, 3});
+      },
+      "vertices"_a, "triangles"_a, "ids"_a, "Unit geometric normals ((v1 - v0) x (v2 - v0)) of triangles ids; 0 for a miss.");
+
   m.def("bundled_model_path", [](const std::string& task) { return nkd::bundled_model_path(task); });
 
   nb::class_<nkd::Model>(m, "Model")
@@ -278,7 +308,7 @@ NB_MODULE(_nkd, m) {
       .def(
           "knn",
           [](const nkd::PointTree& t, const Points& qs, int k, int threads) {
-            std::vector<nkd::Vec3> q = to_points(qs);
+            std::vector<nkd::Vec3> q = to_queries(qs);
             std::vector<uint32_t> ids;
             std::vector<float> d2;
             {
@@ -293,7 +323,7 @@ NB_MODULE(_nkd, m) {
       .def(
           "radius",
           [](const nkd::PointTree& t, const Points& qs, float r, int threads) {
-            std::vector<nkd::Vec3> q = to_points(qs);
+            std::vector<nkd::Vec3> q = to_queries(qs);
             std::vector<uint64_t> offsets;
             std::vector<uint32_t> ids;
             std::vector<float> d2;
@@ -310,7 +340,7 @@ NB_MODULE(_nkd, m) {
       .def(
           "radius_count",
           [](const nkd::PointTree& t, const Points& qs, float r, int threads) {
-            std::vector<nkd::Vec3> q = to_points(qs);
+            std::vector<nkd::Vec3> q = to_queries(qs);
             std::vector<uint32_t> c;
             {
               nb::gil_scoped_release release;
@@ -323,7 +353,7 @@ NB_MODULE(_nkd, m) {
       .def(
           "locate",
           [](const nkd::PointTree& t, const Points& qs, int threads) {
-            std::vector<nkd::Vec3> q = to_points(qs);
+            std::vector<nkd::Vec3> q = to_queries(qs);
             std::vector<uint32_t> c;
             {
               nb::gil_scoped_release release;
