@@ -20,6 +20,18 @@ def save_figure(fig, res, name, title):
     plt.close(fig)
 
 
+def label_axes(ax, xlabel, ylabel, title, logx=True, logy=True, fontsize=9):
+    """Scales, labels, title and grid of one chart panel."""
+    if logx:
+        ax.set_xscale("log")
+    if logy:
+        ax.set_yscale("log")
+    ax.set_xlabel(xlabel)
+    ax.set_ylabel(ylabel)
+    ax.set_title(title, fontsize=fontsize)
+    ax.grid(True, which="both", lw=0.3)
+
+
 def short(s):
     return s.replace(".glb", "").replace("_terrain", "").replace("iceland_", "ice_")
 
@@ -371,20 +383,74 @@ def peers(res, suffix=""):
             slope = sum((x - mx) * (y - my) for x, y in zip(lx, ly)) / sum((x - mx) ** 2 for x in lx)
             ax.plot([n for n, _ in pts], [ms for _, ms in pts], ls, marker=mark, color=col, ms=4,
                     label=f"{label} {kind} (slope {slope:.2f})" if tool in ("nkd_neural", "nkd_full", "pykdtree", "flann", "nanoflann", "scipy_ckdtree") else None)
-    ax.set_xscale("log")
-    ax.set_yscale("log")
-    ax.set_xlabel("points")
-    ax.set_ylabel("build time [ms]")
-    ax.set_title("build time against point count (synthetic)", fontsize=10)
-    ax.grid(True, which="both", lw=0.3)
+    label_axes(ax, "points", "build time [ms]", "build time against point count (synthetic)", fontsize=10)
     ax.legend(fontsize=6)
     save_figure(fig, res, f"peers{suffix}.png", f"nkd against pykdtree, cKDTree, FLANN, nanoflann ({d['machine']})")
+
+PY_STYLE = {"nkd_neural": ("o", "C3", "nkd.KDTree (default)"), "nkd_full": ("s", "C1", "nkd.KDTree full"),
+            "pykdtree": ("^", "C0", "pykdtree"), "ckdtree_w1": ("v", "C2", "cKDTree workers=1"),
+            "ckdtree_wall": ("D", "C4", "cKDTree workers=-1")}
+RAY_STYLE = {"nkd_neural": ("o", "C3", "nkd.RayScene (neural)"), "nkd_full": ("s", "C1", "nkd.RayScene full"),
+             "nkd_embree": ("P", "C5", "nkd.RayScene embree"), "embreex": ("^", "C0", "embreex")}
+
+
+def python_bench(res):
+    """From Python: build against 100K 1-NN per point count; ray build against trace throughput."""
+    p = os.path.join(res, "python_bench.json")
+    if not os.path.exists(p):
+        return
+    d = json.load(open(p))
+    sizes = sorted({s["points"] for s in d["points"]})
+    fig, axes = plt.subplots(1, len(sizes) + 1, figsize=(5.2 * (len(sizes) + 1), 4.8))
+    for ax, n in zip(axes, sizes):
+        for tool, (mark, col, label) in PY_STYLE.items():
+            sets = [s for s in d["points"] if s["points"] == n]
+            ax.scatter([s["tools"][tool]["build_ms"] for s in sets], [s["tools"][tool]["knn1_ms"] for s in sets],
+                       marker=mark, color=col, label=label, alpha=0.8)
+        label_axes(ax, "build [ms]", "100K exact 1-NN queries [ms]",
+                   f"{n:,} surface points, one per scene: lower left is better")
+    axes[0].legend(fontsize=7)
+    ax = axes[-1]
+    for tool, (mark, col, label) in RAY_STYLE.items():
+        ax.scatter([s["tools"][tool]["build_ms"] for s in d["rays"]],
+                   [s["tools"][tool]["rays_per_s"] / 1e6 for s in d["rays"]], marker=mark, color=col, label=label)
+    label_axes(ax, "build [ms]", "closest-hit rays [Mrays/s] (random rays into the scene box)",
+               "rays, one point per scene: upper left is better", logy=False)
+    ax.legend(fontsize=7)
+    save_figure(fig, res, "python_bench.png", f"nkd from Python against cKDTree, pykdtree and embreex ({MACHINE})")
+
+
+def failure_study(res):
+    """Final cost over the best builder's, per set and builder (issue 19's study)."""
+    p = os.path.join(res, "failure_study.json")
+    if not os.path.exists(p):
+        return
+    d = json.load(open(p))
+    groups = d["nn"] + d["rt"]
+    builders = list(groups[0]["builders"])
+    fig, ax = plt.subplots(figsize=(13, 5))
+    width = 0.8 / len(builders)
+    for bi, b in enumerate(builders):
+        xs, ys = [], []
+        for gi, g in enumerate(groups):
+            r = g["builders"].get(b, {})
+            if "cost_vs_best" in r:
+                xs.append(gi + (bi - len(builders) / 2) * width)
+                ys.append(r["cost_vs_best"])
+        ax.bar(xs, [y - 1 for y in ys], width, bottom=1, label=b)
+    ax.set_xticks(range(len(groups)))
+    ax.set_xticklabels([g["set"] for g in groups], rotation=30, ha="right", fontsize=8)
+    label_axes(ax, "", "final cost / best builder's (log)", "lower is better; 1 = the best builder on that set",
+               logx=False)
+    ax.legend(fontsize=7, ncol=3)
+    save_figure(fig, res, "failure_study.png", f"Where the builders fail ({MACHINE})")
+
 
 def main():
     ap = argparse.ArgumentParser(description=__doc__)
     ap.add_argument("--results", default="docs/results")
     a = ap.parse_args()
-    for f in (core, training, nn_bench, depth_study, rt_bench, capacity, neural, peers):
+    for f in (core, training, nn_bench, depth_study, rt_bench, capacity, neural, peers, python_bench, failure_study):
         f(a.results)
     return 0
 

@@ -11,12 +11,12 @@ nearest-neighbour queries and open3d/trimesh-style ray casting.
     hits = scene.cast_rays(rays)               # as open3d's RaycastingScene.cast_rays
 
 Names: Device, KDTree, RayScene, Mesh, Model, Tree, load_scene, load_model, bundled_model_path,
-default_device; nkd.kernels (needs pyopencl): the neural inference through pyopencl over the same
+default_device, list_devices; nkd.kernels (needs pyopencl): the neural inference through pyopencl over the same
 kernels/*.cl; nkd.files: readers of nkd's files; nkd.reference: numpy references of the kernels.
 """
 from . import _nkd
 from ._api import (INVALID_ID, MAX_K, Device, KDTree, Mesh, Model, RayScene, Tree, bundled_model_path,  # noqa: F401
-                   default_device, load_model, load_scene)
+                   default_device, list_devices, load_model, load_scene)
 from . import files, reference  # noqa: F401
 
 __version__ = _nkd.version()

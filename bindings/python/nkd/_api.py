@@ -63,6 +63,17 @@ def _array(a, name, cols, dtype=np.float32, allow_single=False):
     return np.ascontiguousarray(arr, dtype=dtype), single
 
 
+def _samples_and_depth(samples, depth, model_depth):
+    """The top's samples as (M, 3) float32 and its depth (None: the model's), checked."""
+    s, _ = _array(samples, "samples", 3)
+    if len(s) == 0:
+        raise ValueError("samples: no points")
+    d = model_depth if depth is None else int(depth)
+    if not 1 <= d <= model_depth:
+        raise ValueError(f"depth {d} outside [1, {model_depth}] for this model")
+    return s, d
+
+
 def _threads(workers):
     if workers is None or workers == -1:
         return 0
@@ -102,6 +113,11 @@ class Device:
 
     def __repr__(self):
         return f"nkd.Device({self.info['platform']!r} {self.info['name']!r})"
+
+
+def list_devices():
+    """The OpenCL devices: dicts of selector ("P:D", for Device(selector=...)), platform, name, cpu, fp64."""
+    return _nkd.list_devices()
 
 
 _default_device = None
@@ -212,12 +228,7 @@ class Model:
         which is read back first). This is the C++ path (NeuralCl on the Device's context); the
         pyopencl path over the same kernels is nkd.kernels.infer_top, equal to it bit for bit.
         depth None: the model's depth. box: (lo x y z, hi x y z), default the samples' bounds."""
-        s, _ = _array(samples, "samples", 3)
-        if len(s) == 0:
-            raise ValueError("samples: no points")
-        d = self.depth if depth is None else int(depth)
-        if not 1 <= d <= self.depth:
-            raise ValueError(f"depth {d} outside [1, {self.depth}] for this model")
+        s, d = _samples_and_depth(samples, depth, self.depth)
         dev = device if device is not None else default_device()
         if not isinstance(dev, Device):
             raise ValueError(f"device must be an nkd.Device, not {type(dev).__name__}")

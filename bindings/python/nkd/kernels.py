@@ -261,13 +261,8 @@ class Inference:
         """The top tree over `samples` (M, 3) world space in `box` (default their bounds): recursive
         inference, the option of the minimum cost at each node (first of equals), as
         Model.infer_top(inference="recursive") does on the C++ side."""
-        from ._api import Tree, _array
-        s, _ = _array(samples, "samples", 3)
-        if len(s) == 0:
-            raise ValueError("samples: no points")
-        d = self.depth if depth is None else int(depth)
-        if not 1 <= d <= self.depth:
-            raise ValueError(f"depth {d} outside [1, {self.depth}] for this model")
+        from ._api import Tree, _samples_and_depth
+        s, d = _samples_and_depth(samples, depth, self.depth)
         lo = s.min(0) if box is None else np.asarray(box[:3], _F)
         hi = s.max(0) if box is None else np.asarray(box[3:], _F)
         ext = (hi - lo).max()  # RootTransform::fit: origin lo, scale 1 / max extent

@@ -157,6 +157,23 @@ NB_MODULE(_nkd, m) {
                               reinterpret_cast<uintptr_t>(d.context().queue()));
       });
 
+  m.def(
+      "list_devices",
+      [] {
+        nb::list out;
+        for (const auto& [id, info] : nkd::cl::list_devices()) {
+          nb::dict d;
+          d["selector"] = id;
+          d["platform"] = info.platform;
+          d["name"] = info.name;
+          d["cpu"] = info.cpu;
+          d["fp64"] = info.fp64;
+          out.append(d);
+        }
+        return out;
+      },
+      "The OpenCL devices: their selectors (\"P:D\", for Device(selector=...)) and names.");
+
   m.def("load_scene", [](const std::string& path) {
     nkd::Scene s;
     {

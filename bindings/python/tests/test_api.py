@@ -429,9 +429,25 @@ def test_load_scene_gives_the_cli_counts(koala):
 
 def test_help_on_every_public_name():
     for name in ["Device", "KDTree", "RayScene", "Mesh", "Model", "Tree", "load_scene", "load_model",
-                 "bundled_model_path", "default_device"]:
+                 "bundled_model_path", "default_device", "list_devices"]:
         assert getattr(nkd, name).__doc__, name
     for meth in ["query", "query_ball_point", "locate", "save", "load"]:
         assert getattr(nkd.KDTree, meth).__doc__, meth
     for meth in ["cast_rays", "test_occlusions", "intersects_first", "intersects_any"]:
         assert getattr(nkd.RayScene, meth).__doc__, meth
+
+
+def test_list_devices_gives_selectors_a_device_accepts():
+    devs = nkd.list_devices()
+    assert devs and all({"selector", "name", "platform"} <= set(d) for d in devs)
+    assert nkd.Device(selector=devs[0]["selector"]).name == devs[0]["name"]
+
+
+def test_mesh_sample_is_deterministic_and_on_the_surface(koala):
+    a, b = koala.sample(5000, seed=3), koala.sample(5000, seed=3)
+    np.testing.assert_array_equal(a, b)
+    assert not np.array_equal(a, koala.sample(5000, seed=4))
+    lo, hi = koala.vertices.min(0), koala.vertices.max(0)
+    assert a.dtype == np.float32 and np.all(a >= lo - 1e-5) and np.all(a <= hi + 1e-5)
+    with pytest.raises(ValueError):
+        koala.sample(0)

@@ -12,7 +12,6 @@
 namespace nkd {
 
 using cl::Buffer;
-using cl::set_args;
 
 namespace {
 cl_uint u32(size_t v) { return cl_uint(v); }

@@ -58,7 +58,8 @@ std::string program_cache_dir();
 /// its `#include "x.clh"` lines replaced by the headers (for building it elsewhere, e.g. pyopencl).
 std::string program_source(const std::string& file);
 
-/// Devices as "platform index:device index" with their names, for --list-devices and errors.
+/// Devices as "platform index:device index" (a selector) with their names (nkd.list_devices() in
+/// Python; the error of a selector that matches none lists them too).
 std::vector<std::pair<std::string, DeviceInfo>> list_devices();
 
 /// A device buffer (RAII).
@@ -138,11 +139,8 @@ class Context {
   std::map<std::string, cl_kernel> kernels_;
 };
 
-/// Sets kernel arguments in order: set_args(k, a, b, c) sets index 0, 1, 2.
-template <class... T>
-void set_args(cl_kernel k, const T&... args);
-
 namespace detail {
+/// One kernel argument: a Buffer's cl_mem or a plain value.
 inline void set_arg(cl_kernel k, cl_uint i, const Buffer& b) {
   cl_mem m = b.get();
   NKD_CL_CHECK(clSetKernelArg(k, i, sizeof(cl_mem), &m));
@@ -152,11 +150,5 @@ void set_arg(cl_kernel k, cl_uint i, const T& v) {
   NKD_CL_CHECK(clSetKernelArg(k, i, sizeof(T), &v));
 }
 }  // namespace detail
-
-template <class... T>
-void set_args(cl_kernel k, const T&... args) {
-  cl_uint i = 0;
-  (detail::set_arg(k, i++, args), ...);
-}
 
 }  // namespace nkd::cl

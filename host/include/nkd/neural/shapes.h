@@ -19,8 +19,6 @@ inline size_t level_nodes(int k) {
   for (int i = 0; i < k; ++i) n *= 6;
   return n;
 }
-/// Nodes of levels 0..d-1 of the expanded tree: (6^d - 1) / 5.
-inline size_t expanded_inner_nodes(int d) { return (level_nodes(d) - 1) / 5; }
 inline size_t child_index(size_t n, int axis, int side) { return 6 * n + 2 * size_t(axis) + size_t(side); }
 
 /// Measure (SAH surface area, VVH volume expanded by r) of a root-space box [lo xyz, hi xyz],
