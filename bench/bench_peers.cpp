@@ -116,12 +116,13 @@ int main(int argc, char** argv) {
       Tool t;
       t.name = "nkd_" + tname;
       t.build = [&, tname, builder, search, neural] {
-        BuildRequest req = make_request(Task::kNn, builder);
-        req.expansion = search;
-        // The default as nkd runs it: the policy's choice of depth and of a neural top at all.
+        // The default as nkd runs it: the policy's choice of depth and of a neural top at all (the
+        // greedy builder on every point where it declines).
         const NeuralChoice choice = neural ? choose_neural(Task::kNn, pts.size(), nb->depth, -1) : NeuralChoice();
         const bool use_model = neural && choice.neural;
-        if (neural) req.depth = choice.depth;
+        BuildRequest req = make_request(Task::kNn, neural && !use_model ? "full" : builder);
+        req.expansion = search;
+        if (use_model) req.depth = choice.depth;
         if (use_model) req.verify = kVerifyPointsNn;
         BuildReport r = run_build_points(pts, req, use_model ? nb->top : TopBuilder());
         neural_used_ = neural ? use_model : neural_used_;

@@ -142,8 +142,13 @@ def main():
         g = os.path.join(tmp, "slivers.glb")
         write_glb(g, v, t)
         print("slivers: SAH", file=sys.stderr, flush=True)
-        rt = {b: run([g, "--task", "rt"] + extra) for b, extra in BUILDERS.items()
-              if b not in ("full_exact", "neural_checked")}  # rt expansion is exact; the check is nn only
+        # rt: leaves expanded by Embree (no expansion choice), no check, the SAH model's depth 4.
+        rt_builders = {"full": ["--builder", "full"], "binned": ["--builder", "binned"], "greedy": ["--builder", "greedy"],
+                       "oracle": ["--builder", "oracle", "--depth", "4"],
+                       "neural_recursive": ["--builder", "neural", "--depth", "4"],
+                       "neural_greedy": ["--builder", "neural", "--depth", "4", "--inference", "greedy"],
+                       "default": ["--builder", "neural"]}
+        rt = {b: run([g, "--task", "rt"] + extra) for b, extra in rt_builders.items()}
         out["rt"].append({"set": "slivers_50K", "triangles": len(t), "builders": rt})
     for group in out["nn"] + out["rt"]:
         costs = [r["cost"] for r in group["builders"].values() if "cost" in r]

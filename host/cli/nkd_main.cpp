@@ -226,15 +226,15 @@ int cmd_build(int argc, char** argv) {
   if (builder == "neural") {
     size_t prims = task == Task::kNn ? req.nn_points : scene.mesh.triangle_count();
     neural = cli::make_neural_top(args, device, task, req.cost.kind, prims, req.depth, args.flag("json"));
-    req.depth = neural->choice.depth;
-    top = neural->top;
-    // The check of the model's top against the greedy top (nn; off where the policy chose greedy).
-    if (task == Task::kNn && neural->choice.neural) req.verify = kVerifyPointsNn;
+    // The model's depth and (nn) the check of its top; where the policy declines the model, the
+    // greedy builder on every primitive.
+    top = apply_choice(*neural, req);
   }
   if (args.has("verify")) {
     if (builder == "full" || task != Task::kNn)
       throw cli::UsageError("build: --verify checks the top tree of an nn build (not with --builder full or --task rt)");
-    req.verify = size_t(args.integer("verify", 0, 0, 1ll << 31));
+    const size_t verify = size_t(args.integer("verify", 0, 0, 1ll << 31));
+    if (req.builder != "full") req.verify = verify;  // a declined model: the full build has no top to check
   }
   BuildProfile profile;
   if (args.flag("profile")) req.profile = &profile;
@@ -270,10 +270,20 @@ int cmd_build(int argc, char** argv) {
                   l["points"].get<size_t>(), l["ms_search"].get<double>(), l["ms_partition"].get<double>());
   }
   std::printf("scene             %s\n", scene.path.c_str());
-  std::printf("task / builder    %s / %s (%s, ct %.3g, ci %.3g, r %.3g)\n", to_string(task), builder.c_str(),
-              to_string(req.cost.kind), req.cost.cost_traversal, req.cost.cost_intersect, req.cost.radius);
+  {
+    const std::string shown = req.builder == builder ? builder : builder + " (declined by the policy: " + req.builder + ")";
+    auto g = [](double v) {
+      char buf[32];
+      std::snprintf(buf, sizeof buf, "%.3g", v);
+      return std::string(buf);
+    };
+    std::string cost = std::string(to_string(req.cost.kind)) + ", ct " + g(req.cost.cost_traversal) + ", ci " +
+                       g(req.cost.cost_intersect);
+    if (req.cost.kind == CostKind::kVvh) cost += ", r " + g(req.cost.radius) + " x the root box's largest extent";
+    std::printf("task / builder    %s / %s (%s)\n", to_string(task), shown.c_str(), cost.c_str());
+  }
   std::printf("primitives        %zu (references in leaves %zu)\n", r.primitives, r.references);
-  if (builder != "full") {
+  if (req.builder != "full") {
     std::printf("top tree          depth %d, %zu nodes, %zu leaves, M = %zu\n", r.top_depth, r.top_nodes, r.top_leaves,
                 req.samples);
     if (req.verify > 0)
@@ -287,7 +297,7 @@ int cmd_build(int argc, char** argv) {
   }
   std::printf("final cost        %.6g normalised (%.6g absolute)\n", r.final_cost, r.final_cost_abs);
   std::printf("final tree        %zu nodes, %zu leaves, depth %d\n", r.nodes, r.leaves, r.depth);
-  if (builder != "full" && req.expand) {
+  if (req.builder != "full" && req.expand) {
     const json& fs = j["final_split"];
     std::printf("final cost parts  top's inner nodes %.6g + expanded leaves %.6g (the top counts them as %.6g); "
                 "per primitive %.3g-%.3g of ci over %zu leaves\n",

@@ -97,6 +97,12 @@ TEST(Facade, PolicyDeclinesTheModelForFewPointsAndNeedsNoDevice) {
   const auto r = nlohmann::json::parse(t.report_json());
   EXPECT_FALSE(r["neural"]["used"].get<bool>());
   EXPECT_FALSE(r["neural"].contains("device"));
+  EXPECT_FALSE(r["neural"].contains("depth"));  // no depth for a top that was not inferred
+  // The fallback is the greedy builder on every point, the same tree as builder "full".
+  EXPECT_EQ(r["builder"], "full");
+  PointTree full(pts, tree_options("full"));
+  ASSERT_EQ(full.tree().nodes.size(), t.tree().nodes.size());
+  for (size_t i = 0; i < t.tree().nodes.size(); ++i) EXPECT_EQ(full.tree().nodes[i].split, t.tree().nodes[i].split);
   EXPECT_THROW(never.context(), InvalidArgument);
 }
 

@@ -99,7 +99,8 @@ class Model {
 
 /// The neural top builder set up on an OpenCL context, as every neural build uses it: the model
 /// checked against the task and cost, the depth policy's choice, the network on the device.
-/// `top` is the greedy top builder where the policy declines the model.
+/// Where the policy declines the model (choice.neural false) `top` is empty and the build is the
+/// greedy builder on every primitive (builder "full"): see apply_choice.
 struct NeuralTop {
   std::unique_ptr<NeuralCl> net;
   TopBuilder top;
@@ -116,6 +117,11 @@ struct NeuralTop {
 /// context is created only when the policy takes the model. Hold device.lock() while `top` runs.
 std::unique_ptr<NeuralTop> make_neural_top(Device& device, Task task, CostKind cost, const std::string& model_path,
                                            Inference inference, size_t primitives, int depth_override);
+
+/// Makes `req` what the neural top's choice asks for: its depth and, for nn, the check; where the
+/// policy declined the model, the greedy builder on every primitive (builder "full", no check).
+/// Returns the top builder to pass to run_build (empty for "full").
+TopBuilder apply_choice(const NeuralTop& neural, BuildRequest& req);
 
 /// Options of a k-d tree build (nkd build's flags).
 struct TreeOptions {

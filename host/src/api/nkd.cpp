@@ -84,9 +84,9 @@ std::string NeuralTop::info_json() const {
   json j = {{"model", model_path},
             {"inference", inference == Inference::kRecursive ? "recursive" : "greedy"},
             {"used", choice.neural},
-            {"depth", choice.depth},
             {"reason", choice.reason}};
-  if (net) {
+  if (net) {  // the depth of a top that was inferred (none where the policy declined the model)
+    j["depth"] = choice.depth;
     j["device"] = device;
     j["ms_program_build"] = ms_program_build;
   }
@@ -111,10 +111,20 @@ std::unique_ptr<NeuralTop> make_neural_top(Device& device, Task task, CostKind c
     nt->top = neural_top_builder(*nt->net, inference, &nt->ms_infer);
     nt->device = ctx.info().name;
     nt->ms_program_build = nt->net->ms_setup;
-  } else {
-    nt->top = top_builder(make_request(task, "greedy"));
   }
   return nt;
+}
+
+TopBuilder apply_choice(const NeuralTop& neural, BuildRequest& req) {
+  if (!neural.choice.neural) {
+    req.builder = "full";
+    req.depth = -1;
+    req.verify = 0;
+    return {};
+  }
+  req.depth = neural.choice.depth;
+  if (req.task == Task::kNn) req.verify = kVerifyPointsNn;
+  return neural.top;
 }
 
 namespace {
@@ -143,6 +153,7 @@ void check_builder(const std::string& b) {
 struct Prepared {
   BuildRequest req;
   std::unique_ptr<NeuralTop> neural;
+  TopBuilder top;                     // the neural top (empty: the request's own builder)
   std::unique_lock<std::mutex> lock;  // the device, while the neural top may run
   double ms_setup = 0;
 };
@@ -168,11 +179,10 @@ Prepared prepare(Task task, const TreeOptions& o, Device* device, size_t primiti
     Device& dev = device ? *device : Device::shared();
     p.lock = dev.lock();
     p.neural = make_neural_top(dev, task, p.req.cost.kind, o.model, o.inference, primitives, o.depth);
-    p.req.depth = p.neural->choice.depth;
-    if (task == Task::kNn && p.neural->choice.neural) p.req.verify = kVerifyPointsNn;
+    p.top = apply_choice(*p.neural, p.req);
     if (!p.neural->choice.neural) p.lock = {};
   }
-  if (o.verify >= 0) p.req.verify = size_t(o.verify);
+  if (o.verify >= 0 && p.req.builder != "full") p.req.verify = size_t(o.verify);
   p.ms_setup = t.ms();
   return p;
 }
@@ -222,7 +232,7 @@ KdTreeBuild build_kdtree(const Scene& scene, Task task, const TreeOptions& optio
   p.req.nn_points = points;
   KdTreeBuild out;
   p.req.fingerprint = true;
-  out.report = run_build(scene, p.req, p.neural ? p.neural->top : TopBuilder());
+  out.report = run_build(scene, p.req, p.top);
   out.report_json = full_report(p, out.report);
   return out;
 }
@@ -233,7 +243,7 @@ PointTree::PointTree(const std::vector<Vec3>& points, const TreeOptions& options
   Prepared p = prepare(Task::kNn, options, device, points.size());
   p.req.nn_points = points.size();
   p.req.fingerprint = true;
-  BuildReport r = run_build_points(points, p.req, p.neural ? p.neural->top : TopBuilder(), source);
+  BuildReport r = run_build_points(points, p.req, p.top, source);
   p.lock = {};
   report_ = full_report(p, r);
   fingerprint_ = r.fingerprint;

@@ -114,9 +114,12 @@ RayScene::RayScene(const Mesh& mesh, const RayOptions& o, Device* device, const 
       neural = make_neural_top(dev, Task::kRt, CostKind::kSah, o.model, o.inference,
                                m.mesh.triangle_count(), o.depth);
       req.depth = neural->choice.depth;
-      if (!neural->choice.neural) lock = {};
+      if (!neural->choice.neural) {
+        lock = {};
+        req.builder = "full";  // the policy's fallback: Embree's builder over the whole scene
+      }
     }
-    m.rep = build_rt(m.mesh, req, neural ? neural->top : TopBuilder());
+    m.rep = build_rt(m.mesh, req, neural && neural->choice.neural ? neural->top : TopBuilder());
     lock = {};
     const RtBuildReport& r = m.rep;
     info = {{"builder", b},
@@ -128,7 +131,7 @@ RayScene::RayScene(const Mesh& mesh, const RayOptions& o, Device* device, const 
             {"depth", r.bvh.depth()},
             {"references", r.bvh.prim_indices.size()},
             {"ms_build", r.ms_build()}};
-    if (b != "full") {
+    if (req.builder != "full") {
       info["top"] = {{"depth", r.top_depth}, {"leaves", r.top_leaves}, {"kd_nodes", r.bvh.kd_nodes}};
       info["duplication"] = r.hybrid.duplication();
       info["ms"] = {{"samples", r.ms_samples},

@@ -27,8 +27,8 @@ NeuralChoice choose_neural(Task task, size_t primitives, int model_depth, int de
     c.neural = false;
     c.depth = std::min(model_depth, cap);
     c.reason = std::to_string(primitives) + " primitives < " + std::to_string(small) +
-               ": a neural top does not pay for so few (greedy top instead" +
-               (nn ? "; docs/results/policy_study.md)" : ")");
+               ": a neural top does not pay for so few (the greedy builder on every primitive instead" +
+               (nn ? "; docs/results/policy_study.md, failure_study.md)" : ")");
     return c;
   }
   c.depth = std::min(model_depth, cap);

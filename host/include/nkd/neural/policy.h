@@ -8,7 +8,10 @@
 namespace nkd {
 
 struct NeuralChoice {
-  bool neural = true;   ///< false: the greedy top builder is used instead
+  /// false: the greedy builder on every primitive ("full") is used instead. A greedy top over
+  /// the samples was the fallback before; it cost up to 4.8 % more than the full build on
+  /// clustered and power-law sets below the threshold (docs/results/failure_study.md).
+  bool neural = true;
   int depth = 0;        ///< top-tree depth to infer
   std::string reason;   ///< one line, printed by nkd build
 };
