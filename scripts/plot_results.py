@@ -54,10 +54,8 @@ def core(res):
                 xs.append(r[key]["ms"]["build"])
                 ys.append(r[key]["final"]["cost"] / base)
             ax.scatter(xs, ys, marker=mark, label=label)
-        ax.set_xscale("log")
-        ax.set_xlabel("build time [ms] (top + populate + expand)")
-        ax.set_ylabel("final cost / greedy-on-all cost")
-        ax.set_title(f"{task}: {'VVH' if task == 'nn' else 'SAH'} cost against build time")
+        label_axes(ax, "build time [ms] (top + populate + expand)", "final cost / greedy-on-all cost",
+                   f"{task}: {'VVH' if task == 'nn' else 'SAH'} cost against build time", logy=False, fontsize=11)
         ax.axhline(1, color="gray", lw=0.5)
         ax.legend(fontsize=8)
     save_figure(fig, res, "core_cost_vs_build.png", f"Core builders on the 10 shared scenes ({MACHINE})")

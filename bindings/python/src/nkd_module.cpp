@@ -40,6 +40,16 @@ std::vector<nkd::Vec3> to_points(const Points& a) {
   return v;
 }
 
+// A mesh from (V, 3) float32 vertices and (T, 3) uint32 triangles (indices checked by its users).
+nkd::Mesh to_mesh(const Points& vertices, const Triangles& triangles) {
+  nkd::Mesh mesh;
+  mesh.positions = to_points(vertices);
+  mesh.triangles.resize(triangles.shape(0));
+  if (!mesh.triangles.empty())
+    std::memcpy(mesh.triangles.data(), triangles.data(), mesh.triangles.size() * sizeof(mesh.triangles[0]));
+  return mesh;
+}
+
 // Queries: finite and within range, or an InputError naming the array, the count and the first row.
 std::vector<nkd::Vec3> to_queries(const Points& a) {
   std::vector<nkd::Vec3> v = to_points(a);
@@ -201,11 +211,7 @@ NB_MODULE(_nkd, m) {
   m.def(
       "sample_surface",
       [](const Points& vertices, const Triangles& triangles, size_t n, uint64_t seed) {
-        nkd::Mesh mesh;
-        mesh.positions = to_points(vertices);
-        mesh.triangles.resize(triangles.shape(0));
-        if (!mesh.triangles.empty())
-          std::memcpy(mesh.triangles.data(), triangles.data(), mesh.triangles.size() * sizeof(mesh.triangles[0]));
+        nkd::Mesh mesh = to_mesh(vertices, triangles);
         for (size_t t = 0; t < mesh.triangles.size(); ++t)
           for (int k = 0; k < 3; ++k)
             if (mesh.triangles[t][k] >= mesh.positions.size())
@@ -387,11 +393,7 @@ NB_MODULE(_nkd, m) {
           [](nkd::RayScene* self, const Points& vertices, const Triangles& triangles, const std::string& builder,
              const std::string& quality, uint32_t max_leaf, int depth, size_t samples, uint64_t seed,
              const std::string& model, const std::string& inference, int threads, nkd::Device* device) {
-            nkd::Mesh mesh;
-            mesh.positions = to_points(vertices);
-            mesh.triangles.resize(triangles.shape(0));
-            if (!mesh.triangles.empty())
-              std::memcpy(mesh.triangles.data(), triangles.data(), mesh.triangles.size() * sizeof(mesh.triangles[0]));
+            nkd::Mesh mesh = to_mesh(vertices, triangles);
             nkd::RayOptions o;
             o.builder = builder;
             o.quality = nkd::parse_bvh_quality(quality);
