@@ -125,11 +125,15 @@ _default_lock = threading.Lock()
 
 
 def default_device():
-    """The Device every call without device= uses (created on first use)."""
+    """The Device every call without device= uses: the library's shared one (nkd::Device::shared()),
+    so KDTree, RayScene and Model.infer_top without a device build their programs once between them."""
     global _default_device
     with _default_lock:
         if _default_device is None:
-            _default_device = Device()
+            d = Device.__new__(Device)
+            d._dev, d.ctx, d.queue = _nkd.Device.shared(), None, None
+            d.info = d._dev.info()
+            _default_device = d
         return _default_device
 
 

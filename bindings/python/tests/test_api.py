@@ -202,6 +202,12 @@ def test_second_build_on_a_device_pays_no_program_build(cloud):
     r = nkd.KDTree(pts, depth=5, device=dev).report
     assert dev.program_builds() == before
     assert r["neural"]["ms_program_build"] < 1.0
+    # Without device=: KDTree and Model.infer_top share the library's default Device.
+    nkd.KDTree(pts, depth=5)
+    shared = nkd.default_device().program_builds()
+    nkd.load_model(nkd.bundled_model_path("nn")).infer_top(pts[:2048])
+    assert nkd.KDTree(pts, depth=5).report["neural"]["ms_program_build"] < 1.0
+    assert nkd.default_device().program_builds() == shared
 
 
 def test_save_load_round_trip_and_refusal(tmp_path, cloud, trees):
