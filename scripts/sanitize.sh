@@ -6,12 +6,18 @@
 # (PoCL's CPU device works under ASan here). Usage: scripts/sanitize.sh [build dir, default build-asan]
 set -euo pipefail
 cd "$(dirname "$0")/.."
+root=$(pwd)
 b=${1:-build-asan}
 cmake -S . -B "$b" -DCMAKE_BUILD_TYPE=RelWithDebInfo -DNKD_SANITIZE=ON -DNKD_BUILD_BENCH=OFF >/dev/null
 cmake --build "$b" -j "$(nproc)"
 cd "$b"
 echo "sanitize: excluded (label python):" >&2
 ctest -N -L python | grep -E "Test +#" | sed 's/^/  /' >&2 || true
-export ASAN_OPTIONS=detect_leaks=1:abort_on_error=0:strict_string_checks=1
+# use_sigaltstack=0: LLVM (inside PoCL) installs its own alternate signal stack on the thread that
+# first starts the OpenCL runtime (nkd starts it on a helper thread while the input loads), and
+# ASan's teardown of that thread then fails to unmap it ("unable to unmap", a CHECK failure).
+# The suppressions are PoCL's and LLVM's own allocations when they compile a kernel (lsan.supp).
+export ASAN_OPTIONS=detect_leaks=1:abort_on_error=0:strict_string_checks=1:use_sigaltstack=0
+export LSAN_OPTIONS="suppressions=$root/scripts/lsan.supp:print_suppressions=0"
 export UBSAN_OPTIONS=print_stacktrace=1:halt_on_error=1
 ctest --output-on-failure -j "$(nproc)" -LE python --timeout 1800
