@@ -157,6 +157,8 @@ def main():
     ap.add_argument("--big-scenes", type=int, default=2, help="also 10M points on the first N scenes")
     ap.add_argument("--queries", type=int, default=100000)
     ap.add_argument("--rays", type=int, default=200000)
+    ap.add_argument("--no-rays", action="store_true", help="points only")
+    ap.add_argument("--suffix", default="", help="writes python_bench{suffix}.json and .md")
     ap.add_argument("--json", action="store_true")
     a = ap.parse_args()
     scenes_dir = os.environ.get("NKD_SCENES", os.path.join(ROOT, "..", "shared", "scenes"))
@@ -173,15 +175,17 @@ def main():
             pts = mesh.sample(n, seed=1)
             results["points"].append({"scene": name.replace(".glb", ""), "points": n, "queries": a.queries,
                                       "tools": bench_points(pts, queries, a.rounds)})
+        if a.no_rays:
+            continue
         print(f"{name}: rays", file=sys.stderr, flush=True)
         results["rays"].append({"scene": name.replace(".glb", ""), "triangles": len(mesh.triangles), "rays": a.rays,
                                 "tools": bench_rays(mesh, random_rays(mesh.vertices, a.rays, 5), a.rounds)})
     out = {"machine": f"2-core shared VM (Debian 12), PoCL 3.1 CPU device, {os.cpu_count()} threads, Python "
                       f"{sys.version.split()[0]}, nkd {nkd.__version__}",
            "command": "build/venv/bin/python3 bench/bench_python.py " + " ".join(sys.argv[1:]), **results}
-    with open(os.path.join(ROOT, "docs", "results", "python_bench.json"), "w") as f:
+    with open(os.path.join(ROOT, "docs", "results", f"python_bench{a.suffix}.json"), "w") as f:
         json.dump(out, f, indent=1)
-    write_md(out, os.path.join(ROOT, "docs", "results", "python_bench.md"))
+    write_md(out, os.path.join(ROOT, "docs", "results", f"python_bench{a.suffix}.md"))
     if a.json:
         print(json.dumps(out, indent=1))
 
@@ -214,7 +218,9 @@ def write_md(out, path):
         L.append(f"| {s['scene']} | {s['points']:,} | " +
                  " | ".join(f"{t[c]['knn1_ms']:.0f} / {t[c]['knn8_ms']:.0f}" for c in pc) + " |")
     rc = ["nkd_neural", "nkd_full", "nkd_embree", "embreex"]
-    L += ["", "## Rays: build (ms), trace (Mrays/s), hit/miss and other-triangle differences from embreex", "",
+    if not out["rays"]:
+        rc = []
+    L += [] if not rc else ["", "## Rays: build (ms), trace (Mrays/s), hit/miss and other-triangle differences from embreex", "",
           "cast_rays on nkd's tracers and on Embree's own scene (nkd_embree: rtcIntersect1 per ray, threaded), "
           "embreex's scene.run (its own loop). Overhead: cast_rays' wall time over the C++ trace.", "",
           "| scene | triangles | rays | " + " | ".join(rc) + " | overhead cast_rays (neural) |",

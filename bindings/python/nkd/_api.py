@@ -335,17 +335,17 @@ class KDTree:
         if ks > MAX_K:
             raise ValueError(f"k = {kmax}: nkd's search takes k <= {MAX_K} (with {self.n} points)")
         d2, ids = self._t.knn(q, ks, _threads(workers))
-        d = np.sqrt(d2)
-        idx = ids.astype(np.int64)
-        idx[ids == INVALID_ID] = self.n
+        d = np.sqrt(d2, out=d2)  # in place: the arrays are this call's own
+        idx = ids.astype(np.int64)  # ks <= n: every row is full, no missing neighbour inside it
         if ks < kmax:  # fewer points than k: pad as scipy does
             d = np.hstack([d, np.full((len(q), kmax - ks), np.inf, np.float32)])
             idx = np.hstack([idx, np.full((len(q), kmax - ks), self.n, np.int64)])
         if distance_upper_bound != math.inf:
             far = ~(d < distance_upper_bound)
             d[far], idx[far] = np.inf, self.n
-        sel = [r - 1 for r in ranks]
-        d, idx = d[:, sel], idx[:, sel]
+        if not scalar_k:  # the ranks asked for, in their order
+            sel = [r - 1 for r in ranks]
+            d, idx = d[:, sel], idx[:, sel]
         if scalar_k and k == 1:
             d, idx = d[:, 0], idx[:, 0]
             shape = () if single else lead
