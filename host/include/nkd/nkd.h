@@ -191,7 +191,6 @@ class PointTree {
  private:
   PointTree() = default;
   std::unique_ptr<PointIndex> index_;
-  PrimFingerprint fingerprint_;
   std::string report_;
 };
 

@@ -242,11 +242,9 @@ PointTree::PointTree(const std::vector<Vec3>& points, const TreeOptions& options
   ScopedThreads threads(options.threads);
   Prepared p = prepare(Task::kNn, options, device, points.size());
   p.req.nn_points = points.size();
-  p.req.fingerprint = true;
   BuildReport r = run_build_points(points, p.req, p.top, source);
   p.lock = {};
   report_ = full_report(p, r);
-  fingerprint_ = r.fingerprint;
   index_ = std::make_unique<PointIndex>(r.tree, points);
 }
 
@@ -257,9 +255,8 @@ PointTree PointTree::load(const std::vector<Vec3>& points, const std::string& pa
   KdTree tree = load_tree(path, &stored);
   if (tree.kind != PrimKind::kPoints) throw InputError(path, "not a point tree (a ray-tracing tree?)");
   PointTree t;
-  t.fingerprint_ = fingerprint_points(points);
   if (!trust) {
-    check_tree_fingerprint(path, stored, t.fingerprint_, source);
+    check_tree_fingerprint(path, stored, fingerprint_points(points), source);
   } else if (const std::string problem = check_point_indices(tree, points.size()); !problem.empty()) {
     throw InputError(path, problem);
   }
@@ -268,7 +265,9 @@ PointTree PointTree::load(const std::vector<Vec3>& points, const std::string& pa
   return t;
 }
 
-void PointTree::save(const std::string& path) const { save_tree(tree(), path, fingerprint_); }
+// The fingerprint is taken here, from the index's own copy of the points, so a build that is never
+// saved does not hash its points.
+void PointTree::save(const std::string& path) const { save_tree(tree(), path, fingerprint_points(index_->points())); }
 
 std::vector<uint32_t> PointTree::locate(const std::vector<Vec3>& qs, int threads) const {
   ScopedThreads scoped(threads);

@@ -261,8 +261,6 @@ Context& Context::shared() {
   return *c;
 }
 
-std::string Context::source_of(const std::string& file) const { return program_source(file); }
-
 std::string program_source(const std::string& file) {
   auto raw = [&](const std::string& f) -> std::string {
     if (const char* dir = std::getenv("NKD_KERNEL_DIR")) {
@@ -381,7 +379,7 @@ void Context::program_to_cache(cl_program prog, const std::string& path) const {
 cl_program Context::program(const std::string& file, const std::string& options) {
   std::string key = file + "|" + options;
   if (auto it = programs_.find(key); it != programs_.end()) return it->second;
-  std::string src = source_of(file);
+  std::string src = program_source(file);
   std::string opts = "-cl-std=CL1.2 " + options;
   const std::string cached = cache_path(src, opts);
   if (!cached.empty())

@@ -43,6 +43,12 @@ struct KBest {
 
 }  // namespace
 
+std::vector<Vec3> PointIndex::points() const {
+  std::vector<Vec3> out(pts_.size());
+  for (size_t i = 0; i < ids_.size(); ++i) out[ids_[i]] = pts_[i];
+  return out;
+}
+
 PointIndex::PointIndex(const KdTree& tree, const std::vector<Vec3>& points) : tree_(tree) {
   if (tree.kind != PrimKind::kPoints) throw InvalidArgument("point index: the tree is not over points");
   if (tree.nodes.empty()) throw InvalidArgument("point index: empty tree");

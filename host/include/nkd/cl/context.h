@@ -126,7 +126,6 @@ class Context {
  private:
   std::map<std::string, double> profile_ms_;
   bool profiling_ = false;
-  std::string source_of(const std::string& file) const;
   std::string cache_path(const std::string& source, const std::string& opts) const;
   cl_program program_from_cache(const std::string& path, const std::string& opts);
   void program_to_cache(cl_program prog, const std::string& path) const;

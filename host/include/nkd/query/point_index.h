@@ -61,6 +61,8 @@ class PointIndex {
                                            QueryOrder order = QueryOrder::kSpatial) const;
 
   size_t size() const { return pts_.size(); }
+  /// The points in their original order (point i at i): what the index was built over.
+  std::vector<Vec3> points() const;
   const KdTree& tree() const { return tree_; }
 
  private:
