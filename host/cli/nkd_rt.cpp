@@ -173,18 +173,14 @@ int cmd_trace(int argc, char** argv) {
   std::string note;
   std::vector<float> raw = load_npy_float32(rays_path, 6, &note);
   print_conversion(rays_path, note);
-  std::vector<Ray> rays(raw.size() / 6);
   size_t zero_dir = 0;
-  for (size_t i = 0; i < rays.size(); ++i) {
-    // Embree asserts on rays beyond about 1.8e18; refused here with the row.
-    for (int k = 0; k < 6; ++k)
-      if (std::abs(raw[6 * i + size_t(k)]) > kMaxCoordinate)
-        throw InputError(rays_path, "row " + std::to_string(i) + ": ray component " + std::to_string(k) +
-                                        " beyond +-1e18 (Embree's and float32 distances' range)");
-    rays[i].org = Vec3(raw[6 * i], raw[6 * i + 1], raw[6 * i + 2]);
-    rays[i].dir = Vec3(raw[6 * i + 3], raw[6 * i + 4], raw[6 * i + 5]);
-    if (rays[i].dir == Vec3(0.0f) && zero_dir++ == 0)
-      std::fprintf(stderr, "nkd: warning: %s: row %zu has a zero direction (it misses)\n", rays_path.c_str(), i);
+  const std::vector<Ray> rays = rays_from_rows(raw.data(), raw.size() / 6, 0.0f, std::numeric_limits<float>::infinity(),
+                                               rays_path, &zero_dir);
+  if (zero_dir > 0) {
+    size_t first = 0;
+    while (rays[first].dir != Vec3(0.0f)) ++first;
+    std::fprintf(stderr, "nkd: warning: %s: %zu rows have a zero direction (they miss), the first is row %zu\n",
+                 rays_path.c_str(), zero_dir, first);
   }
   auto be = make_backend(args, scene, args.flag("json"));
   Timer t;
