@@ -1,6 +1,7 @@
 // SPDX-License-Identifier: MIT
 #include "dataset.h"
 
+#include <algorithm>
 #include <cmath>
 #include <cstdio>
 #include <fstream>
@@ -150,6 +151,39 @@ Dataset build_dataset(const TrainConfig& cfg, const std::string& dir, uint64_t s
   for (const std::string& f : cfg.test_scenes) one_scene(f, false);
   if (ds.train.clouds.empty()) throw InvalidArgument("dataset: no training clouds");
   return ds;
+}
+
+void split_validation(Dataset& ds, double fraction) {
+  if (!(fraction > 0)) return;
+  if (fraction >= 1) throw InvalidArgument("validation fraction must be in (0, 1)");
+  // A cloud's node is its name without the ":rotK" suffix (scene:node).
+  auto node_of = [](const std::string& name) {
+    size_t at = name.rfind(":rot");
+    return at == std::string::npos ? name : name.substr(0, at);
+  };
+  auto fnv = [](const std::string& s) {
+    uint64_t h = 1469598103934665603ull;
+    for (unsigned char c : s) h = (h ^ c) * 1099511628211ull;
+    return h;
+  };
+  std::vector<std::string> nodes;
+  for (const std::string& n : ds.train.names)
+    if (nodes.empty() || nodes.back() != node_of(n)) nodes.push_back(node_of(n));
+  if (nodes.size() < 2) throw InvalidArgument("validation split: the dataset has fewer than 2 training nodes");
+  std::sort(nodes.begin(), nodes.end(), [&](const std::string& a, const std::string& b) {
+    return std::make_pair(fnv(a), a) < std::make_pair(fnv(b), b);
+  });
+  size_t v = std::clamp<size_t>(size_t(std::lround(fraction * double(nodes.size()))), 1, nodes.size() - 1);
+  std::vector<std::string> held(nodes.begin(), nodes.begin() + long(v));
+  std::sort(held.begin(), held.end());
+  CloudSet train;
+  for (size_t i = 0; i < ds.train.clouds.size(); ++i) {
+    CloudSet& to = std::binary_search(held.begin(), held.end(), node_of(ds.train.names[i])) ? ds.val : train;
+    to.clouds.push_back(std::move(ds.train.clouds[i]));
+    to.roots.push_back(ds.train.roots[i]);
+    to.names.push_back(ds.train.names[i]);
+  }
+  ds.train = std::move(train);
 }
 
 }  // namespace nkd::train

@@ -39,7 +39,13 @@ struct CloudSet {
 
 struct Dataset {
   CloudSet train, test;
+  CloudSet val;  ///< carved out of train by split_validation; empty unless asked for
 };
+
+/// Moves round(fraction x nodes) of the training nodes (at least one, never all) with every
+/// rotation of each into ds.val. Which nodes is fixed by a hash of their names, not by the seed,
+/// so runs from different seeds validate on the same nodes.
+void split_validation(Dataset& ds, double fraction);
 
 /// Builds the dataset from `scenes_dir`; progress lines go to stderr when `verbose`.
 Dataset build_dataset(const TrainConfig& cfg, const std::string& scenes_dir, uint64_t seed, bool verbose);

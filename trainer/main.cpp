@@ -32,12 +32,21 @@ const char* kUsage =
     "                 [--checkpoint ck.nkdc] [--checkpoint-every K] [--resume ck.nkdc | --init model.nkdm]\n"
     "                 [--log log.csv]"
     " [--max-minutes T] [--lr X] [--device SELECTOR] [--fp64] [--quiet] [--json]\n"
+    "                 [--data-seed S] [--clip G] [--lr-schedule constant|cosine] [--lr-floor F]\n"
+    "                 [--val-fraction F [--patience K]]\n"
     "Builds the dataset (paper §6.1) from the config's scenes, trains with Adam on Eq. 11 and writes\n"
     "the model and MODEL.json (command, scenes, steps, wall time, validation). Progress on stderr,\n"
     "a JSON summary on stdout with --json. --init starts from a model's parameters (same task, depth,\n"
     "cost and encoder as the config; fresh optimiser state), to fine-tune it. Ctrl-C (SIGINT) or\n"
     "SIGTERM stops after the current step and writes the checkpoint, model and summary as\n"
     "--max-minutes does; a second one ends the process at once.\n"
+    "Seeds: --seed sets the initial parameters and the batch order, --data-seed (default: --seed)\n"
+    "the dataset's samples and rotations. Guards, all off by default: --clip scales the gradient to\n"
+    "global L2 norm G when it is larger; --lr-schedule cosine decays the rate to F x lr (--lr-floor,\n"
+    "default 0.05) over --steps; --val-fraction holds out that share of the training nodes (every\n"
+    "rotation of each) as a validation set, writes the parameters of the evaluation with the\n"
+    "lowest validation cost as the model, and with --patience stops after K evaluations without a\n"
+    "lower one. The test set is reported, never used to choose.\n"
     "Exit codes: 0 ok, 1 runtime error, 2 bad usage/config.\n";
 }
 
@@ -45,7 +54,8 @@ int main(int argc, char** argv) {
   try {
     cli::Args args(argc, argv, 1, {"fp64", "quiet", "json", "help"},
                    {"config", "scenes", "out", "steps", "seed", "checkpoint", "checkpoint-every", "resume", "log",
-                    "max-minutes", "device", "lr", "init"});
+                    "max-minutes", "device", "lr", "init", "data-seed", "clip", "lr-schedule", "lr-floor",
+                    "val-fraction", "patience"});
     if (args.flag("help")) {
       std::fputs(kUsage, stdout);
       return 0;
@@ -73,6 +83,16 @@ int main(int argc, char** argv) {
     opt.max_minutes = args.real("max-minutes", 0, 0, 1e6);
     opt.progress = !args.flag("quiet");
     opt.stop = [] { return g_stop != 0; };
+    const uint64_t data_seed = uint64_t(args.integer("data-seed", (long long)(opt.seed), 0, 1ll << 62));
+    opt.clip = args.real("clip", 0, 0, 1e30);
+    const std::string schedule = args.str("lr-schedule", "constant");
+    if (schedule != "constant" && schedule != "cosine")
+      throw cli::UsageError("--lr-schedule: '" + schedule + "' (expected constant or cosine)");
+    opt.schedule = schedule == "cosine" ? train::TrainOptions::Schedule::kCosine : train::TrainOptions::Schedule::kConstant;
+    opt.lr_floor = args.real("lr-floor", 0.05, 0, 1);
+    const double val_fraction = args.real("val-fraction", 0, 0, 0.9);
+    opt.patience = int(args.integer("patience", 0, 0, 1000000));
+    if (opt.patience > 0 && val_fraction == 0) throw cli::UsageError("--patience needs --val-fraction");
     std::string out = args.str("out", "");
     if (args.has("init")) {
       if (!opt.resume.empty()) throw cli::UsageError("--init and --resume exclude each other");
@@ -97,12 +117,13 @@ int main(int argc, char** argv) {
     }
 
     Timer t;
-    train::Dataset ds = train::build_dataset(cfg, dir, opt.seed, opt.progress);
+    train::Dataset ds = train::build_dataset(cfg, dir, data_seed, opt.progress);
+    train::split_validation(ds, val_fraction);
     double ms_dataset = t.ms();
     cl::Context ctx(args.str("device", ""));
     if (opt.progress)
-      std::fprintf(stderr, "nkd-train: %zu training / %zu test clouds, device %s, %zu parameters per level\n",
-                   ds.train.clouds.size(), ds.test.clouds.size(), ctx.info().name.c_str(), cfg.model.encoder.parameter_count());
+      std::fprintf(stderr, "nkd-train: %zu training / %zu validation / %zu test clouds, device %s, %zu parameters per level\n",
+                   ds.train.clouds.size(), ds.val.clouds.size(), ds.test.clouds.size(), ctx.info().name.c_str(), cfg.model.encoder.parameter_count());
     NeuralCl net(ctx, cfg.model, args.flag("fp64"));
     std::signal(SIGINT, on_stop_signal);
     std::signal(SIGTERM, on_stop_signal);
@@ -112,11 +133,26 @@ int main(int argc, char** argv) {
     std::string command;
     for (int i = 0; i < argc; ++i) command += (i ? " " : "") + std::string(argv[i]);
     nlohmann::json val = nlohmann::json::array();
-    for (const auto& v : r.validation)
+    for (const auto& v : r.validation) {
       val.push_back({{"step", v.step}, {"neural", v.neural}, {"greedy", v.greedy}, {"ratio", v.ratio()}});
+      if (v.val_greedy > 0) val.back()["val_ratio"] = v.val_ratio();
+    }
+    const bool keep_best = !r.best_params.empty();
+    nlohmann::json guards = {{"clip", opt.clip},
+                             {"clipped_steps", r.clipped_steps},
+                             {"lr_schedule", schedule},
+                             {"lr_floor", opt.lr_floor},
+                             {"val_fraction", val_fraction},
+                             {"val_clouds", ds.val.clouds.size()},
+                             {"patience", opt.patience},
+                             {"stop_reason", r.stop_reason}};
+    if (keep_best) guards["best"] = {{"step", r.best_step}, {"val_ratio", r.best_val}};
+    guards["model_step"] = keep_best ? r.best_step : r.steps_done;  // whose parameters the model holds
     nlohmann::json summary = {{"command", command},
                               {"config", nlohmann::json::parse(cfg.json)},
                               {"seed", opt.seed},
+                              {"data_seed", data_seed},
+                              {"guards", guards},
                               {"steps", r.steps_done},
                               {"stopped_early", r.stopped_early},
                               {"wall_s", r.wall_s},
@@ -131,7 +167,7 @@ int main(int argc, char** argv) {
       m.config = cfg.model;
       m.task = cfg.task;
       m.metadata = summary.dump();
-      m.params = net.params();
+      m.params = keep_best ? r.best_params : net.params();  // with a validation set: its best evaluation
       save_model(m, out);
       std::ofstream(out + ".json") << summary.dump(2) << "\n";
     }

@@ -26,13 +26,28 @@ struct TrainOptions {
   /// nkd-train sets it from SIGINT / SIGTERM, so Ctrl-C keeps the steps done.
   std::function<bool()> stop;
   bool progress = true;
+  // Guards (docs/results/stability.md, training half). All off by default: a run without them is
+  // step for step the run it was before they existed.
+  double clip = 0;  ///< scale the gradient to this global L2 norm when it is larger (0 = off)
+  /// kCosine: step s of `steps` uses lr (f + (1 - f) (1 + cos(pi s / steps)) / 2), f = lr_floor.
+  enum class Schedule { kConstant, kCosine } schedule = Schedule::kConstant;
+  double lr_floor = 0.05;
+  /// With a validation set (Dataset::val non-empty): stop after this many evaluations without a
+  /// lower validation cost (0 = never stop on it). The best parameters are kept either way.
+  int patience = 0;
 };
+
+/// The learning rate of step `step` (from 0) of a run of `steps` under the options' schedule.
+double scheduled_lr(double lr, int step, const TrainOptions& opt);
 
 struct Validation {
   int step = 0;
   double neural = 0;  ///< mean normalised cost of the recursive tree (forward's minimum) on the test clouds
   double greedy = 0;  ///< mean normalised cost of the greedy top tree at the same depth
   double ratio() const { return greedy > 0 ? neural / greedy : 0; }
+  /// The same on the validation set (0 when the dataset has none): what early stopping reads.
+  double val_neural = 0, val_greedy = 0;
+  double val_ratio() const { return val_greedy > 0 ? val_neural / val_greedy : 0; }
 };
 
 struct TrainResult {
@@ -41,6 +56,12 @@ struct TrainResult {
   std::vector<double> loss;          ///< per step
   std::vector<Validation> validation;
   bool stopped_early = false;
+  std::string stop_reason;           ///< "", "max-minutes or stop", "patience"
+  int clipped_steps = 0;             ///< steps whose gradient the clip scaled (this process's steps)
+  /// With a validation set: the parameters of the evaluation with the lowest validation cost.
+  int best_step = 0;
+  double best_val = 0;
+  std::vector<std::vector<double>> best_params;
 };
 
 struct Checkpoint {
@@ -49,6 +70,10 @@ struct Checkpoint {
   std::string config_json;
   std::vector<std::vector<double>> params, m, v;
   std::vector<double> loss;
+  /// Early stopping's state (empty best_params: none), so a resumed run keeps the same best.
+  int best_step = 0, since_best = 0;
+  double best_val = 0;
+  std::vector<std::vector<double>> best_params;
 };
 void save_checkpoint(const Checkpoint& c, const std::string& path);
 Checkpoint load_checkpoint(const std::string& path);

@@ -529,11 +529,12 @@ DescentResult descend_split_parameters(const NeuralConfig& cfg, const std::vecto
 }
 
 void adam_step(std::vector<double>& params, const std::vector<double>& grad, std::vector<double>& m,
-               std::vector<double>& v, int t, double lr, double beta1, double beta2, double eps) {
+               std::vector<double>& v, int t, double lr, double grad_scale, double beta1, double beta2, double eps) {
   double c1 = 1 - std::pow(beta1, t), c2 = 1 - std::pow(beta2, t);
   for (size_t i = 0; i < params.size(); ++i) {
-    m[i] = beta1 * m[i] + (1 - beta1) * grad[i];
-    v[i] = beta2 * v[i] + (1 - beta2) * grad[i] * grad[i];
+    const double g = grad[i] * grad_scale;
+    m[i] = beta1 * m[i] + (1 - beta1) * g;
+    v[i] = beta2 * v[i] + (1 - beta2) * g * g;
     params[i] -= lr * (m[i] / c1) / (std::sqrt(v[i] / c2) + eps);
   }
 }

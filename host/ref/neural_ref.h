@@ -114,8 +114,9 @@ struct DescentResult {
 DescentResult descend_split_parameters(const NeuralConfig& cfg, const std::vector<std::array<double, 3>>& points,
                                        const Box& root, int iters, double lr);
 
-/// Adam (Kingma & Ba), in place; step t counts from 1.
+/// Adam (Kingma & Ba), in place, on grad times grad_scale; step t counts from 1.
 void adam_step(std::vector<double>& params, const std::vector<double>& grad, std::vector<double>& m,
-               std::vector<double>& v, int t, double lr, double beta1 = 0.9, double beta2 = 0.999, double eps = 1e-7);
+               std::vector<double>& v, int t, double lr, double grad_scale = 1.0, double beta1 = 0.9,
+               double beta2 = 0.999, double eps = 1e-7);
 
 }  // namespace nkd::ref

@@ -323,8 +323,9 @@ TEST(NeuralCl, AdamMatchesReference) {
     net.zero_grads();
     net.backward();
     auto g = net.grads();
-    ref::adam_step(p[0], g[0], m, v, t, 1e-3);
-    net.adam(1e-3, t);
+    const double scale = t == 2 ? 0.3 : 1.0;  // step 2 clipped (nkd-train --clip)
+    ref::adam_step(p[0], g[0], m, v, t, 1e-3, scale);
+    net.adam(1e-3, t, scale);
     expect_close(net.params()[0], p[0], 1e-10, 1e-13, "adam step " + std::to_string(t));
   }
 }

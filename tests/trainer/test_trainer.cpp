@@ -232,3 +232,108 @@ TEST(TrainConfig, BadConfigsNameTheProblem) {
   expect_error(R"({"task": "nn", "train_scenes": ["a"], "model": {"depth": 9}})", "depth 9 outside");
   expect_error(R"({"task": "nn", "train_scenes": ["a"], "batch": 0})", "batch outside");
 }
+
+TEST(TrainerGuards, CosineScheduleRunsFromTheRateToItsFloor) {
+  TrainOptions o = quiet(100);
+  EXPECT_EQ(scheduled_lr(2e-3, 0, o), 2e-3);  // constant: the rate itself
+  EXPECT_EQ(scheduled_lr(2e-3, 99, o), 2e-3);
+  o.schedule = TrainOptions::Schedule::kCosine;
+  o.lr_floor = 0.1;
+  EXPECT_DOUBLE_EQ(scheduled_lr(2e-3, 0, o), 2e-3);
+  EXPECT_DOUBLE_EQ(scheduled_lr(2e-3, 50, o), 2e-3 * 0.55);
+  EXPECT_DOUBLE_EQ(scheduled_lr(2e-3, 100, o), 2e-4);
+  for (int s = 1; s < 100; ++s) EXPECT_LT(scheduled_lr(2e-3, s, o), scheduled_lr(2e-3, s - 1, o));
+}
+
+TEST(TrainerGuards, ClipAboveTheNormChangesNothingAndBelowItScalesEveryStep) {
+  Fixture& f = fixture();
+  cl::Context* ctx = device();
+  if (!f.ok || !ctx) GTEST_SKIP() << "needs ../shared/scenes and an OpenCL device";
+  NeuralCl a(*ctx, f.cfg.model);
+  run_training(f.cfg, f.ds, a, quiet(4));
+  NeuralCl b(*ctx, f.cfg.model);
+  TrainOptions o = quiet(4);
+  o.clip = 1e30;
+  TrainResult rb = run_training(f.cfg, f.ds, b, o);
+  EXPECT_EQ(rb.clipped_steps, 0);
+  EXPECT_EQ(b.params(), a.params()) << "a clip no gradient reaches must leave the run bit for bit";
+  NeuralCl c(*ctx, f.cfg.model);
+  o.clip = 1e-12;
+  TrainResult rc = run_training(f.cfg, f.ds, c, o);
+  EXPECT_EQ(rc.clipped_steps, 4);
+  EXPECT_NE(c.params(), a.params());
+  for (const auto& v : c.params())
+    for (double x : v) ASSERT_TRUE(std::isfinite(x));
+}
+
+TEST(TrainerGuards, ValidationSplitHoldsWholeNodesTheSameForEverySeed) {
+  Fixture& f = fixture();
+  if (!f.ok) GTEST_SKIP() << "needs ../shared/scenes";
+  Dataset d = f.ds;
+  split_validation(d, 0.5);
+  EXPECT_EQ(d.val.clouds.size(), 2u);  // 1 of the 2 nodes, with its rotation
+  EXPECT_EQ(d.train.clouds.size(), 2u);
+  auto node = [](const std::string& n) { return n.substr(0, n.rfind(":rot")); };
+  for (const auto& v : d.val.names)
+    for (const auto& t : d.train.names) EXPECT_NE(node(v), node(t)) << "a node is on both sides";
+  Dataset e = build_dataset(f.cfg, shared_scenes_dir(), 9, false);  // another data seed
+  split_validation(e, 0.5);
+  EXPECT_EQ(e.val.names, d.val.names);
+  Dataset one = f.ds;
+  split_validation(one, 0.01);  // rounds to 0 nodes: still one held out, one left to train on
+  EXPECT_EQ(one.val.clouds.size(), 2u);
+  Dataset none = f.ds;
+  split_validation(none, 0);
+  EXPECT_TRUE(none.val.clouds.empty());
+  EXPECT_THROW(split_validation(none, 1.0), InvalidArgument);
+}
+
+TEST(TrainerGuards, EarlyStoppingKeepsTheBestEvaluationAndResumesWithIt) {
+  Fixture& f = fixture();
+  cl::Context* ctx = device();
+  if (!f.ok || !ctx) GTEST_SKIP() << "needs ../shared/scenes and an OpenCL device";
+  Dataset d = f.ds;
+  split_validation(d, 0.5);
+  TrainConfig cfg = f.cfg;
+  cfg.eval_every = 2;
+  NeuralCl a(*ctx, cfg.model);
+  TrainOptions o = quiet(8);
+  TrainResult ra = run_training(cfg, d, a, o);
+  ASSERT_EQ(ra.validation.size(), 4u);
+  double lowest = 1e300;
+  int at = 0;
+  for (const auto& v : ra.validation) {
+    EXPECT_GT(v.val_ratio(), 0.0);
+    if (v.val_ratio() < lowest) lowest = v.val_ratio(), at = v.step;
+  }
+  EXPECT_EQ(ra.best_step, at);
+  EXPECT_EQ(ra.best_val, lowest);
+  NeuralCl b(*ctx, cfg.model);
+  run_training(cfg, d, b, quiet(at));
+  EXPECT_EQ(ra.best_params, b.params()) << "the kept parameters are those of the best evaluation's step";
+  // Interrupted at step 4 and resumed: the same best, the same end.
+  NeuralCl c(*ctx, cfg.model);
+  TrainOptions oc = quiet(4);
+  oc.checkpoint = f.dir + "/best.nkdc";
+  run_training(cfg, d, c, oc);
+  Checkpoint ck = load_checkpoint(oc.checkpoint);
+  EXPECT_FALSE(ck.best_params.empty());
+  NeuralCl e(*ctx, cfg.model);
+  TrainOptions oe = quiet(8);
+  oe.resume = oc.checkpoint;
+  TrainResult re = run_training(cfg, d, e, oe);
+  EXPECT_EQ(re.best_step, ra.best_step);
+  EXPECT_EQ(re.best_params, ra.best_params);
+  EXPECT_EQ(e.params(), a.params());
+  // Patience 1: the run ends one evaluation after its best, or runs to its last step.
+  NeuralCl p(*ctx, cfg.model);
+  TrainOptions op = quiet(8);
+  op.patience = 1;
+  TrainResult rp = run_training(cfg, d, p, op);
+  if (rp.stopped_early) {
+    EXPECT_EQ(rp.stop_reason, "patience");
+    EXPECT_EQ(rp.steps_done, rp.best_step + cfg.eval_every);
+  } else {
+    EXPECT_EQ(rp.steps_done, 8);
+  }
+}

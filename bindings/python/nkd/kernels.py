@@ -61,12 +61,12 @@ class Kernels:
           np.uint32(1), self._buf(x), self._buf(w), self._buf(b), y)
         return self._get(y, (rows, o))
 
-    def adam_step(self, p, g, m, v, t, lr, beta1=0.9, beta2=0.999, eps=1e-7):
+    def adam_step(self, p, g, m, v, t, lr, grad_scale=1.0, beta1=0.9, beta2=0.999, eps=1e-7):
         r = self.real
         bp, bm, bv = self._buf(p), self._buf(m), self._buf(v)
         k = cl.Kernel(self.program("adam.cl"), "adam_step")
         k(self.queue, (len(p),), None, r(lr), r(beta1), r(beta2), r(eps), r(1 - beta1 ** t), r(1 - beta2 ** t),
-          self._buf(g), bm, bv, bp)
+          r(grad_scale), self._buf(g), bm, bv, bp)
         return self._get(bp, p.shape), self._get(bm, p.shape), self._get(bv, p.shape)
 
     def encoder_summary_compact(self, points, bins, box=None):

@@ -27,7 +27,8 @@ def context_inputs(box, tight, axis):
     return np.array([(tight[axis] - box[axis]) / ext, (box[3 + axis] - tight[3 + axis]) / ext, min(rel), max(rel)])
 
 
-def adam_step(p, g, m, v, t, lr, beta1=0.9, beta2=0.999, eps=1e-7):
+def adam_step(p, g, m, v, t, lr, grad_scale=1.0, beta1=0.9, beta2=0.999, eps=1e-7):
+    g = g * grad_scale
     m = beta1 * m + (1 - beta1) * g
     v = beta2 * v + (1 - beta2) * g * g
     p = p - lr * (m / (1 - beta1 ** t)) / (np.sqrt(v / (1 - beta2 ** t)) + eps)

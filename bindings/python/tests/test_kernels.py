@@ -38,10 +38,11 @@ def test_adam_step_matches_numpy(k):
     rng = np.random.default_rng(2)
     p, g = rng.normal(size=100), rng.normal(size=100)
     m, v = np.zeros(100), np.zeros(100)
-    got = k.adam_step(p, g, m, v, 1, 1e-3)
-    want = reference.adam_step(p, g, m, v, 1, 1e-3)
-    for a, b in zip(got, want):
-        np.testing.assert_allclose(a, b, rtol=1e-5, atol=1e-7)
+    for scale in (1.0, 0.25):  # 0.25: a clipped step (nkd-train --clip)
+        got = k.adam_step(p, g, m, v, 1, 1e-3, scale)
+        want = reference.adam_step(p, g, m, v, 1, 1e-3, scale)
+        for a, b in zip(got, want):
+            np.testing.assert_allclose(a, b, rtol=1e-5, atol=1e-7)
 
 
 def test_encoder_summary_matches_numpy(k):

@@ -678,7 +678,7 @@ void NeuralCl::backward(const std::vector<double>& grad_root, double bound_scale
   ms_backward = timer.ms();
 }
 
-void NeuralCl::adam(double lr, int t, double beta1, double beta2, double eps) {
+void NeuralCl::adam(double lr, int t, double grad_scale, double beta1, double beta2, double eps) {
   Impl& m = *impl_;
   const size_t rs = m.rs;
   auto R = [&](double v) { return RealArg{v, rs}; };
@@ -687,9 +687,9 @@ void NeuralCl::adam(double lr, int t, double beta1, double beta2, double eps) {
   for (size_t lv = 0; lv < m.w.size(); ++lv)
     for (size_t l = 0; l < m.layers.size(); ++l) {
       const EncoderLayer& El = m.layers[l];
-      args(k, R(lr), R(beta1), R(beta2), R(eps), R(c1), R(c2), m.gw[lv][l], m.mw[lv][l], m.vw[lv][l], m.w[lv][l]);
+      args(k, R(lr), R(beta1), R(beta2), R(eps), R(c1), R(c2), R(grad_scale), m.gw[lv][l], m.mw[lv][l], m.vw[lv][l], m.w[lv][l]);
       ctx_.run(k, size_t(El.in * El.out));
-      args(k, R(lr), R(beta1), R(beta2), R(eps), R(c1), R(c2), m.gb[lv][l], m.mb[lv][l], m.vb[lv][l], m.b[lv][l]);
+      args(k, R(lr), R(beta1), R(beta2), R(eps), R(c1), R(c2), R(grad_scale), m.gb[lv][l], m.mb[lv][l], m.vb[lv][l], m.b[lv][l]);
       ctx_.run(k, size_t(El.out));
     }
   ctx_.finish();

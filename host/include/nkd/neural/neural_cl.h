@@ -77,8 +77,9 @@ class NeuralCl {
   void backward();
   /// Backward with given dL/dC(root) per cloud and dL/dLbound (tests).
   void backward(const std::vector<double>& grad_root, double bound_scale);
-  /// One Adam step over all parameters (step t from 1).
-  void adam(double lr, int t, double beta1 = 0.9, double beta2 = 0.999, double eps = 1e-7);
+  /// One Adam step over all parameters (step t from 1) on the gradients times grad_scale (the
+  /// global-norm clip's factor; 1 leaves them as they are, bit for bit).
+  void adam(double lr, int t, double grad_scale = 1.0, double beta1 = 0.9, double beta2 = 0.999, double eps = 1e-7);
 
   /// Level k's arrays; full = false reads only box, count, split and option_cost (inference).
   LevelArrays level(int k, bool full = true);
