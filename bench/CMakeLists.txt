@@ -8,22 +8,19 @@ if(NKD_WITH_FLANN)
   # Nearest neighbours against FLANN and nanoflann: the per-scene bench and the peers bench.
   foreach(b nn peers)
     add_executable(nkd_bench_${b} bench_${b}.cpp)
-    target_include_directories(nkd_bench_${b} PRIVATE ${PROJECT_SOURCE_DIR}/host/cli)
-    target_link_libraries(nkd_bench_${b} PRIVATE nkd_core flann::flann_cpp nanoflann::nanoflann
+    target_link_libraries(nkd_bench_${b} PRIVATE nkd_app nkd_core flann::flann_cpp nanoflann::nanoflann
                           nlohmann_json::nlohmann_json nkd_warnings)
   endforeach()
 endif()
 
 if(TARGET nkd_rt)
   add_executable(nkd_bench_rt bench_rt.cpp)
-  target_include_directories(nkd_bench_rt PRIVATE ${PROJECT_SOURCE_DIR}/host/cli)
-  target_link_libraries(nkd_bench_rt PRIVATE nkd_rt nlohmann_json::nlohmann_json nkd_warnings)
+  target_link_libraries(nkd_bench_rt PRIVATE nkd_app nkd_rt nlohmann_json::nlohmann_json nkd_warnings)
 endif()
 
 add_executable(nkd_bench_descent bench_descent.cpp)
-target_include_directories(nkd_bench_descent PRIVATE ${PROJECT_SOURCE_DIR}/host/cli ${PROJECT_SOURCE_DIR}/host/ref)
-target_link_libraries(nkd_bench_descent PRIVATE nkd_ref nlohmann_json::nlohmann_json nkd_warnings)
+target_include_directories(nkd_bench_descent PRIVATE ${PROJECT_SOURCE_DIR}/host/ref)
+target_link_libraries(nkd_bench_descent PRIVATE nkd_app nkd_ref nlohmann_json::nlohmann_json nkd_warnings)
 
 add_executable(nkd_bench_paths bench_paths.cpp)
-target_include_directories(nkd_bench_paths PRIVATE ${PROJECT_SOURCE_DIR}/host/cli)
-target_link_libraries(nkd_bench_paths PRIVATE nkd_core nlohmann_json::nlohmann_json nkd_warnings)
+target_link_libraries(nkd_bench_paths PRIVATE nkd_app nkd_core nlohmann_json::nlohmann_json nkd_warnings)

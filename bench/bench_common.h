@@ -11,7 +11,7 @@
 #include <string>
 #include <vector>
 
-#include "args.h"
+#include "nkd/app/args.h"
 #include "nkd/cl/context.h"
 #include "nkd/core/error.h"
 #include "nkd/core/timer.h"

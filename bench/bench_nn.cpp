@@ -22,7 +22,7 @@
 #include <fstream>
 #include <nlohmann/json.hpp>
 
-#include "args.h"
+#include "nkd/app/args.h"
 #include "bench_common.h"
 #include "nanoflann_cloud.h"
 #include "nkd/core/parallel.h"

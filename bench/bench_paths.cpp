@@ -21,7 +21,7 @@
 #include <stdexcept>
 #include <nlohmann/json.hpp>
 
-#include "args.h"
+#include "nkd/app/args.h"
 #include "bench_common.h"
 #include "nkd/core/rng.h"
 #include "nkd/geometry/sampling.h"

@@ -20,7 +20,7 @@
 #include <nlohmann/json.hpp>
 #include <sstream>
 
-#include "args.h"
+#include "nkd/app/args.h"
 #include "bench_common.h"
 #include "nanoflann_cloud.h"
 #include "nkd/core/parallel.h"

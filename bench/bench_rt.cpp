@@ -25,7 +25,7 @@
 #include <utility>
 #include <nlohmann/json.hpp>
 
-#include "args.h"
+#include "nkd/app/args.h"
 #include "bench_common.h"
 #include "nkd/bvh/embree_scene.h"
 #include "nkd/bvh/pipeline.h"

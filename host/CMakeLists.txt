@@ -34,9 +34,15 @@ if(TARGET nkd_rt)
   set_target_properties(nkd_rt PROPERTIES POSITION_INDEPENDENT_CODE ON)
 endif()
 
+# nkd_app: the command-line helpers of nkd, nkd-train and the benches (flag parser, the flags'
+# readers); built only for what links it, never installed.
+add_library(nkd_app STATIC EXCLUDE_FROM_ALL app/args.cpp)
+target_include_directories(nkd_app PUBLIC ${CMAKE_CURRENT_SOURCE_DIR}/app/include)
+target_link_libraries(nkd_app PUBLIC nkd_core PRIVATE nkd_warnings)
+
 if(NKD_BUILD_CLI)
 add_executable(nkd cli/nkd_main.cpp $<$<BOOL:${NKD_WITH_EMBREE}>:cli/nkd_rt.cpp>)
-target_link_libraries(nkd PRIVATE nkd_core nlohmann_json::nlohmann_json nkd_warnings)
+target_link_libraries(nkd PRIVATE nkd_app nkd_core nlohmann_json::nlohmann_json nkd_warnings)
 if(NKD_WITH_EMBREE)
   target_link_libraries(nkd PRIVATE nkd_rt)
   target_compile_definitions(nkd PRIVATE NKD_WITH_EMBREE=1)

@@ -8,7 +8,7 @@
 #include <iostream>
 #include <nlohmann/json.hpp>
 
-#include "args.h"
+#include "nkd/app/args.h"
 #include "dataset.h"
 #include "nkd/cl/context.h"
 #include "nkd/core/timer.h"

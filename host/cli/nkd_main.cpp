@@ -10,8 +10,8 @@
 #include <nlohmann/json.hpp>
 #include <sstream>
 
-#include "args.h"
-#include "neural_top.h"
+#include "nkd/app/args.h"
+#include "nkd/app/neural_flags.h"
 #ifdef NKD_WITH_EMBREE
 #include "nkd_rt.h"
 #endif
@@ -65,13 +65,15 @@ const char* kUsageNotes =
     "(built over the same points: its fingerprint is checked) and answers the queries exactly:\n"
     "--k K nearest neighbours (1..64; ties by distance, then index), --radius R\n"
     "(world units, closed ball d <= R) counts and indices, or --locate (population of the query's\n"
-    "leaf). Points: N area-weighted samples of SCENE (seed S) or a float32 (N, 3) .npy file;\n"
-    "queries: a float32 (Q, 3) .npy file or Q surface samples (seed S + 1000). Outputs (.npy):\n"
+    "leaf). Points: N area-weighted samples of SCENE (seed S) or an (N, 3) .npy file; queries: a\n"
+    "(Q, 3) .npy file or Q surface samples (seed S + 1000); float64 and Fortran-order files are\n"
+    "converted, with a note. Outputs (.npy; a name without .npy gets the extension):\n"
     "knn indices int64 (Q, k) and distances float32 (Q, k), plain unless --squared (rows padded\n"
     "with -1 / inf when N < k); radius: counts int64 (Q, 1) in --out-counts and the indices of all\n"
     "queries concatenated, each query's ascending by (distance, index), int64 (total, 1); locate:\n"
     "populations int64 (Q, 1). Batches of 4096 queries or more are searched in the queries' spatial\n"
-    "(Morton) order, which does not change any answer and runs incoherent queries about 2x faster;\n"
+    "(Morton) order, which does not change any answer and runs incoherent queries faster\n"
+    "(docs/results/bench_nn.md);\n"
     "--order input searches them as given (for queries that are coherent already).\n";
 
 void print_usage(FILE* f) {
@@ -340,7 +342,7 @@ int cmd_query(int argc, char** argv) {
     const std::vector<std::string> inputs = {from_file ? args.str("points-file", "") : args.positional()[0],
                                              args.str("queries", ""), args.str("tree", ""), args.str("model", "")};
     for (const char* flag : {"out-indices", "out-dists", "out-counts"})
-      if (args.has(flag)) check_not_an_input(args.str(flag, ""), inputs, std::string("--") + flag);
+      if (args.has(flag)) check_not_an_input(cli::with_npy(args.str(flag, "")), inputs, std::string("--") + flag);
   }
   Timer t;
   // The OpenCL runtime starts while the points load (a neural build needs it; a declined model
@@ -411,7 +413,8 @@ int cmd_query(int argc, char** argv) {
   j["order"] = to_string(order);
   j["build"] = build;
   t.reset();
-  auto out_path = [&](const char* key) { return args.has(key) ? args.str(key, "") : std::string(); };
+  // As numpy's save does (and nkd trace --out), a name without .npy gets the extension.
+  auto out_path = [&](const char* key) { return args.has(key) ? cli::with_npy(args.str(key, "")) : std::string(); };
   if (args.flag("locate")) {
     std::vector<uint32_t> pop = index.locate_batch(queries, order);
     double ms = t.ms();

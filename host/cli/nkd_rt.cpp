@@ -5,8 +5,8 @@
 #include <iostream>
 #include <nlohmann/json.hpp>
 
-#include "args.h"
-#include "neural_top.h"
+#include "nkd/app/args.h"
+#include "nkd/app/neural_flags.h"
 #include "nkd/bvh/embree_scene.h"
 #include "nkd/bvh/pipeline.h"
 #include "nkd/nkd_rt.h"
@@ -162,7 +162,6 @@ int cmd_trace(int argc, char** argv) {
   if (!args.has("rays")) throw UsageError("trace: --rays rays.npy is required");
   if (!args.has("out")) throw UsageError("trace: --out hits.npy is required");
   // As numpy's save does, a name without .npy gets the extension.
-  auto with_npy = [](std::string p) { return p.size() >= 4 && p.compare(p.size() - 4, 4, ".npy") == 0 ? p : p + ".npy"; };
   std::string out = with_npy(args.str("out", "")), out_tri = args.has("out-tri") ? with_npy(args.str("out-tri", "")) : "";
   if (out_tri.empty()) out_tri = out.substr(0, out.size() - 4) + "_tri.npy";
   std::string rays_path = args.str("rays", "");

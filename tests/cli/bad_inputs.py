@@ -106,6 +106,8 @@ def main():
         ("--out is the scene", build + ["--out", scene], 1, ["would overwrite the input"], [scene]),
         ("--dump-json is the scene", build + ["--dump-json", scene], 1, ["would overwrite the input"], [scene]),
         ("--out-indices is the points", query + ["--out-indices", pts], 1, ["would overwrite the input"], [pts]),
+        ("--out-indices is the points but for .npy", query + ["--out-indices", pts[:-4]], 1,
+         ["would overwrite the input"], [pts]),
         ("trace --out is the rays", [nkd, "trace", scene, "--rays", rays, "--out", rays], 1,
          ["would overwrite the input"], [rays]),
         ("render --out is the scene", [nkd, "render", scene, "--out", scene, "--width", "8", "--height", "8"], 1,
@@ -145,6 +147,11 @@ def main():
         else:
             passed += 1
             print(f"ok   {name}: {r.stderr.strip().splitlines()[0][:150] if r.stderr.strip() else ''}")
+    # An output named without .npy gets the extension, as numpy's save gives it.
+    r = subprocess.run(query + ["--out-indices", os.path.join(tmp, "idx")], capture_output=True, text=True, timeout=120)
+    ok = r.returncode == 0 and os.path.exists(os.path.join(tmp, "idx.npy")) and not os.path.exists(os.path.join(tmp, "idx"))
+    passed, failed = passed + ok, failed + (not ok)
+    print(("ok   " if ok else "FAIL ") + "--out-indices idx writes idx.npy")
     # And the help a user asks for: `nkd COMMAND --help` is that command's, not the global one.
     for cmd in ("info", "build", "query", "render", "trace"):
         r = subprocess.run([nkd, cmd, "--help"], capture_output=True, text=True, timeout=60)
