@@ -57,7 +57,7 @@ class Device {
   /// The process's default Device (selector "").
   static Device& shared();
 
-  /// Starts creating the context on another thread (PoCL takes about 20 ms), to overlap it with
+  /// Starts creating the context on another thread (PoCL takes milliseconds), to overlap it with
   /// loading the input; context() waits for it. Errors surface in context().
   void start();
   /// The OpenCL context (created here unless started). Hold lock() while using it: a Device is

@@ -352,8 +352,8 @@ Hit BvhTracer::traverse(const Ray& ray, TraversalStats* stats) const {
       // Visit order: by entry distance, the nearest next, the rest on the stack. For the cells of
       // a k-d node (kind kKd: they do not overlap) that is their order along the ray, so a hit in
       // a near cell culls the far ones when they are popped: the early stop of §6.4. Ordering
-      // k-d nodes by the direction's signs instead (exact too) was 7-16 % slower on hybrid
-      // primary rays here: the branch on the node kind mispredicts where a ray leaves the top.
+      // k-d nodes by the direction's signs instead (exact too) was slower on hybrid primary rays
+      // here: the branch on the node kind mispredicts where a ray leaves the top.
       int order[4], m = 0;
       for (int c = 0; c < 4; ++c)
         if (t[c] != inf) {

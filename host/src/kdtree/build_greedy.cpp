@@ -368,8 +368,8 @@ class FastPointBuilder {
     const double scale = double(n) / double(ns);
     const Soa& s = buf_[src];
     // Below kAllAxesAbove points only the widest axis of the tight bounds is binned (every axis
-    // keeps its two empty-space cuts): 2-3x less work there, and final VVH costs 0.79-1.05x the
-    // exact sweeps' on the shared scenes (docs/results/fast_builder.md).
+    // keeps its two empty-space cuts): a third of the binning work there, at final VVH costs close
+    // to the exact sweeps' (docs/results/build_speed.md has the measurement).
     int widest = 0;
     for (int a = 1; a < 3; ++a)
       if (tight.hi[a] - tight.lo[a] > tight.hi[widest] - tight.lo[widest]) widest = a;

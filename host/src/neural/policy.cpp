@@ -8,9 +8,9 @@ namespace nkd {
 NeuralChoice choose_neural(Task task, size_t primitives, int model_depth, int depth_override) {
   NeuralChoice c;
   const bool nn = task == Task::kNn;
-  // docs/results/depth_study.md (Fig. 3 on the shared scenes): greedy tops from 2048 samples stay
-  // within 0.1 % of the all-points VVH cost to depth 5 (+1.9 % at 6); for SAH over triangles
-  // within 5 % to depth 4 (+9.9 % at 5, +13.7 % at 6), shallower than the paper's depth 6.
+  // docs/results/depth_study.md (Fig. 3 on the shared scenes): greedy tops from 2048 samples
+  // represent the all-points VVH tree to depth 5 and the SAH tree over triangles to depth 4,
+  // shallower than the paper's depth 6; the study has the figures.
   const int cap = nn ? 5 : 4;
   if (depth_override >= 0) {
     c.depth = std::min(depth_override, model_depth);
@@ -20,7 +20,7 @@ NeuralChoice choose_neural(Task task, size_t primitives, int model_depth, int de
   // docs/results/policy_study.md (nn, recursive inference): below about 300K points the hybrid
   // with a neural top (checked, the default) builds slower than the greedy builder on all points
   // (inference and check dominate) and its final cost is not reliably lower; from 300K on the
-  // model's top alone builds faster, the checked one from 1M (rerun with the 11-14 ms inference).
+  // model's top alone builds faster, the checked one from 1M.
   // rt: 50K triangles, where the shared scenes start; not measured below that.
   const size_t small = nn ? 300000 : 50000;
   if (primitives < small) {

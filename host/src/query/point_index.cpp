@@ -19,7 +19,7 @@ constexpr float kBoundSlack = 1.0f - 8 * std::numeric_limits<float>::epsilon();
 constexpr size_t kGrain = 512;
 
 // A point's coordinates indexed by axis as a load, not through glm's operator[] (a switch on the
-// axis: data-dependent branches on every level of a descent; 7-25 % of point location time here).
+// axis: data-dependent branches on every level of a descent, measurable in point location).
 static_assert(sizeof(Vec3) == 3 * sizeof(float), "Vec3 is three packed floats");
 inline const float* axes(const Vec3& p) { return &p.x; }
 
@@ -256,8 +256,7 @@ std::vector<uint32_t> spatial_order(const std::vector<Vec3>& qs, const Bounds& b
   // 10 bits per axis of the position in the box (clamped; NaN and outside points go to a face),
   // interleaved into a 30-bit Morton code (x highest); keys (code << 32 | index) sorted by two
   // stable counting passes over the code's 15-bit halves (LSD radix), so equal codes keep index
-  // order (1.1 ms for 100K queries here; three 10-bit passes over codes read through the index
-  // array took 2.1).
+  // order (faster here than three 10-bit passes over codes read through the index array).
   if (qs.size() > UINT32_MAX) throw InvalidArgument("spatial_order: more than 2^32 - 1 queries");
   Vec3 scale = box.is_empty() ? Vec3(0.0f) : 1024.0f / glm::max(box.extent(), Vec3(1e-30f));
   const size_t n = qs.size();
@@ -289,7 +288,7 @@ std::vector<uint32_t> spatial_order(const std::vector<Vec3>& qs, const Bounds& b
 namespace {
 // Runs fn(i, query i) for every query, threaded. With QueryOrder::kSpatial and a batch large enough
 // to gain from it, in the queries' spatial order (neighbouring queries touch the same nodes and
-// points, which then come from the cache: about 2x for 100K incoherent queries on 1M points here);
+// points, which then come from the cache: docs/results/bench_nn.md times both orders);
 // with kInput as given. Results go to index i either way.
 template <class Fn>
 void for_each_query(const std::vector<Vec3>& qs, const Bounds& box, QueryOrder order_kind, Fn fn) {

@@ -41,8 +41,8 @@ enum class Inference { kGreedy, kRecursive };
 Inference parse_inference(const std::string& s);
 /// The default of nkd and the benches: recursive, since the shipped models are trained on the
 /// recursive cost and their recursively inferred tops give cheaper final trees than greedy
-/// inference (docs/results/neural_nn.md, neural_rt.md), for 2-6 ms instead of about 1 ms
-/// (BM_NeuralInference in bench/bench_build.cpp; a process's first call takes longer).
+/// inference (docs/results/neural_nn.md, neural_rt.md), in more time (BM_NeuralInference in
+/// bench/bench_build.cpp; a process's first call takes longer).
 constexpr const char* kDefaultInference = "recursive";
 
 /// Top tree over `samples` (world space) in `box`, depth <= the model's depth. Greedy inference

@@ -9,8 +9,8 @@ namespace nkd {
 
 struct NeuralChoice {
   /// false: the greedy builder on every primitive ("full") is used instead. A greedy top over
-  /// the samples was the fallback before; it cost up to 4.8 % more than the full build on
-  /// clustered and power-law sets below the threshold (docs/results/failure_study.md).
+  /// the samples was the fallback before; it cost more than the full build on clustered and
+  /// power-law sets below the threshold (docs/results/failure_study.md).
   bool neural = true;
   int depth = 0;        ///< top-tree depth to infer
   std::string reason;   ///< one line, printed by nkd build
@@ -27,8 +27,8 @@ NeuralChoice choose_neural(Task task, size_t primitives, int model_depth, int de
 /// The neural nn builder checks its top tree on this many of the points (BuildRequest::verify,
 /// prune.h): each split is kept only where it costs less, populated and expanded, than the greedy
 /// builder's subtree from its node. 8192 points choose as well as 16384-65536 on the shared
-/// scenes (final cost over the greedy builder's, mean 0.955 against 0.954-0.957) and cost about
-/// 30 ms of a 1M-point build (docs/results/check_study.md). 0 (--verify 0) turns the check off.
+/// scenes at a fraction of their time (docs/results/check_study.md). 0 (--verify 0) turns the
+/// check off.
 constexpr size_t kVerifyPointsNn = 8192;
 
 }  // namespace nkd

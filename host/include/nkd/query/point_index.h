@@ -27,8 +27,8 @@ struct Neighbor {
 constexpr int kMaxK = 64;
 
 /// Order in which a batch is searched (answers never depend on it). kSpatial: batches of 4096
-/// queries or more in the Morton order of the queries (sorted inside the call, about 1 ms per
-/// 100K queries), about 2x faster for incoherent queries; kInput: as given, for callers whose
+/// queries or more in the Morton order of the queries (sorted inside the call), faster for
+/// incoherent queries (docs/results/bench_nn.md); kInput: as given, for callers whose
 /// queries are coherent already (or who sort them themselves).
 enum class QueryOrder { kSpatial, kInput };
 QueryOrder parse_query_order(const std::string& s);
