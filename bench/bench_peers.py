@@ -30,6 +30,7 @@ import numpy as np
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 sys.path.insert(0, os.path.join(ROOT, "scripts"))
+from common import manifest  # noqa: E402
 
 
 def median(v):
@@ -129,12 +130,10 @@ def main():
 
     sets = []
     if not a.no_scenes:
-        with open(os.path.join(scenes_dir, "MANIFEST.tsv")) as f:
-            rows = [l.rstrip("\n").split("\t") for l in f][1:]
-        for r in rows:
-            if a.scene and r[0] not in a.scene:
+        for r in manifest(scenes_dir):
+            if a.scene and r["file"] not in a.scene:
                 continue
-            sets.append({"name": r[0].replace(".glb", ""), "family": r[2], "scene": os.path.join(scenes_dir, r[0])})
+            sets.append({"name": r["file"].replace(".glb", ""), "family": r["kind"], "scene": os.path.join(scenes_dir, r["file"])})
     if not a.no_synthetic:
         for kind in ("uniform", "clustered"):
             for n in [int(x) for x in a.sizes.split(",")]:

@@ -30,6 +30,8 @@ import nkd
 from nkd import _nkd
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+sys.path.insert(0, os.path.join(ROOT, "scripts"))
+from common import scene_files  # noqa: E402
 
 
 def timed(f):
@@ -162,9 +164,7 @@ def main():
     ap.add_argument("--json", action="store_true")
     a = ap.parse_args()
     scenes_dir = os.environ.get("NKD_SCENES", os.path.join(ROOT, "..", "shared", "scenes"))
-    with open(os.path.join(scenes_dir, "MANIFEST.tsv")) as f:
-        rows = [line.rstrip("\n").split("\t") for line in f][1:]
-    names = [r[0] for r in rows if not a.scene or r[0] in a.scene]
+    names = scene_files(scenes_dir, a.scene)
     sizes = [int(s) for s in a.sizes.split(",")]
     results = {"points": [], "rays": []}
     for si, name in enumerate(names):

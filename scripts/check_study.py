@@ -10,7 +10,7 @@ Writes docs/results/check_study.{json,md}.
 """
 import argparse, json, os, statistics
 
-from nkd_run import nkd_build
+from common import nkd_build, scene_files
 
 
 def main():
@@ -22,7 +22,7 @@ def main():
     ap.add_argument("--out", default="docs/results")
     a = ap.parse_args()
     sizes = [int(x) for x in a.sizes.split(",")]
-    files = [l.split("\t")[0] for l in open(os.path.join(a.scenes, "MANIFEST.tsv")).read().splitlines()[1:] if l]
+    files = scene_files(a.scenes)
     rows = []
     for f in files:
         path = os.path.join(a.scenes, f)

@@ -13,7 +13,7 @@ import os
 import platform
 import sys
 
-from nkd_run import nkd_build
+from common import manifest, nkd_build, study_parser
 
 
 def run(nkd, scene, task, builder, depth):
@@ -21,19 +21,10 @@ def run(nkd, scene, task, builder, depth):
 
 
 def main():
-    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    ap.add_argument("--nkd", default="build/bin/nkd")
-    ap.add_argument("--scenes", default=os.environ.get("NKD_SCENES", "../shared/scenes"))
-    ap.add_argument("--out", default="docs/results")
+    ap = study_parser(__doc__)
     ap.add_argument("--depth", type=int, default=4)
     a = ap.parse_args()
-    scenes = []
-    with open(os.path.join(a.scenes, "MANIFEST.tsv")) as f:
-        next(f)
-        for line in f:
-            cols = line.rstrip("\n").split("\t")
-            if len(cols) >= 4:
-                scenes.append((cols[0], int(cols[3])))
+    scenes = [(r["file"], r["triangles"]) for r in manifest(a.scenes)]
     rows, failures = [], []
     for file, tris in scenes:
         path = os.path.join(a.scenes, file)

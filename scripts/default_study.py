@@ -13,19 +13,16 @@ import json
 import os
 import statistics
 
-from nkd_run import nkd_build
+from common import nkd_build, scene_files, study_parser
 
 
 def main():
-    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    ap.add_argument("--nkd", default="build/bin/nkd")
-    ap.add_argument("--scenes", default=os.environ.get("NKD_SCENES", "../shared/scenes"))
+    ap = study_parser(__doc__)
     ap.add_argument("--rounds", type=int, default=3)
     ap.add_argument("--checks", default="0,2048,8192")
-    ap.add_argument("--out", default="docs/results")
     a = ap.parse_args()
     checks = [int(x) for x in a.checks.split(",")]
-    files = [l.split("\t")[0] for l in open(os.path.join(a.scenes, "MANIFEST.tsv")).read().splitlines()[1:] if l]
+    files = scene_files(a.scenes)
     configs = [("full", ["--builder", "full"])]
     for inf in ("recursive", "greedy"):
         for c in checks:

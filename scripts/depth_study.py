@@ -9,7 +9,7 @@ docs/results/depth_study.{json,md}; the depth policy of `nkd build --builder neu
 """
 import argparse, json, os, sys
 
-from nkd_run import nkd_build
+from common import nkd_build, scene_files, study_parser
 
 
 def build(nkd, scene, task, builder, depth, samples=None):
@@ -18,12 +18,9 @@ def build(nkd, scene, task, builder, depth, samples=None):
 
 
 def main():
-    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    ap.add_argument("--nkd", default="build/bin/nkd")
-    ap.add_argument("--scenes", default=os.environ.get("NKD_SCENES", "../shared/scenes"))
-    ap.add_argument("--out", default="docs/results")
+    ap = study_parser(__doc__)
     a = ap.parse_args()
-    files = [l.split("\t")[0] for l in open(os.path.join(a.scenes, "MANIFEST.tsv")).read().splitlines()[1:] if l]
+    files = scene_files(a.scenes)
     depths, sizes = [3, 4, 5, 6, 7], [512, 1024, 2048]
     rows = []
     for f in files:

@@ -14,7 +14,7 @@ Writes docs/results/neural_<task><suffix>.{json,md}.
 """
 import argparse, json, os, sys
 
-from nkd_run import nkd_build
+from common import nkd_build, scene_files
 
 
 def build(nkd, scene, task, builder, extra):
@@ -174,7 +174,7 @@ def main():
         for r in json.load(open(core))["rows"]:
             if r["task"] == a.task:
                 oracle[r["scene"]] = r["oracle"]
-    files = [l.split("\t")[0] for l in open(os.path.join(a.scenes, "MANIFEST.tsv")).read().splitlines()[1:] if l]
+    files = scene_files(a.scenes)
     rows = []
     for f in files:
         path = os.path.join(a.scenes, f)

@@ -11,7 +11,7 @@ run on a quiet machine, one process per build. Writes docs/results/policy_study.
 """
 import argparse, json, os
 
-from nkd_run import nkd_build
+from common import nkd_build, study_parser
 
 
 def build(nkd, scene, builder, n, extra):
@@ -19,12 +19,9 @@ def build(nkd, scene, builder, n, extra):
 
 
 def main():
-    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    ap.add_argument("--nkd", default="build/bin/nkd")
-    ap.add_argument("--scenes", default=os.environ.get("NKD_SCENES", "../shared/scenes"))
+    ap = study_parser(__doc__)
     ap.add_argument("--scenes-list", default="stanford_bunny.glb,koala_scan.glb,oa_sago2.glb")
     ap.add_argument("--points", default="10000,30000,100000,300000,1000000")
-    ap.add_argument("--out", default="docs/results")
     a = ap.parse_args()
     rows = []
     for f in a.scenes_list.split(","):

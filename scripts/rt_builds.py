@@ -16,6 +16,8 @@ import os
 import statistics
 import subprocess
 
+from common import scene_files, study_parser
+
 
 def render(nkd, scene, builder, quality):
     cmd = [nkd, "render", scene, "--builder", builder, "--quality", quality, "--width", "256", "--height", "256",
@@ -27,14 +29,11 @@ def render(nkd, scene, builder, quality):
 
 
 def main():
-    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    ap.add_argument("--nkd", default="build/bin/nkd")
-    ap.add_argument("--scenes", default=os.environ.get("NKD_SCENES", "../shared/scenes"))
+    ap = study_parser(__doc__)
     ap.add_argument("--scene", action="append")
     ap.add_argument("--rounds", type=int, default=1)
-    ap.add_argument("--out", default="docs/results")
     a = ap.parse_args()
-    files = [l.split("\t")[0] for l in open(os.path.join(a.scenes, "MANIFEST.tsv")).read().splitlines()[1:] if l]
+    files = scene_files(a.scenes)
     rows = []
     for f in files:
         if a.scene and f not in a.scene:

@@ -11,7 +11,7 @@ import argparse, json, os, sys, tempfile
 
 import numpy as np
 
-from nkd_run import nkd_build
+from common import nkd_build
 
 
 def clouds(n, rng):
