@@ -3,12 +3,15 @@ include(GNUInstallDirs)
 file(GLOB_RECURSE NKD_CORE_SOURCES CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/src/*.cpp)
 # Ray tracing (BVH, Embree, path tracer) is its own library: it needs Embree.
 list(FILTER NKD_CORE_SOURCES EXCLUDE REGEX "/src/(bvh|render)/")
-file(GLOB NKD_KERNEL_FILES CONFIGURE_DEPENDS ${PROJECT_SOURCE_DIR}/kernels/*.cl ${PROJECT_SOURCE_DIR}/kernels/*.clh)
+file(GLOB NKD_KERNEL_FILES CONFIGURE_DEPENDS ${PROJECT_SOURCE_DIR}/kernels/*.cl ${PROJECT_SOURCE_DIR}/kernels/*.clh
+     ${PROJECT_SOURCE_DIR}/kernels/*.h)
 nkd_embed_kernels(${CMAKE_CURRENT_BINARY_DIR}/nkd_kernel_sources.cpp ${NKD_KERNEL_FILES})
 add_library(nkd_core STATIC ${NKD_CORE_SOURCES} ${CMAKE_CURRENT_BINARY_DIR}/nkd_kernel_sources.cpp)
 add_library(nkd::core ALIAS nkd_core)
 target_include_directories(nkd_core PUBLIC $<BUILD_INTERFACE:${CMAKE_CURRENT_SOURCE_DIR}/include>
                                            $<INSTALL_INTERFACE:${CMAKE_INSTALL_INCLUDEDIR}>)
+# kernels/nkd_constants.h: the constants the kernels and the host share (C and OpenCL C).
+target_include_directories(nkd_core PRIVATE ${PROJECT_SOURCE_DIR}/kernels)
 target_compile_features(nkd_core PUBLIC cxx_std_17)
 target_compile_definitions(nkd_core PUBLIC CL_TARGET_OPENCL_VERSION=120)
 target_link_libraries(nkd_core PUBLIC glm::glm Threads::Threads OpenCL::OpenCL OpenCL::Headers

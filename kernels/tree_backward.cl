@@ -90,6 +90,54 @@ inline real bound_penalty_grad(real x, real delta) {
   return (real)0;
 }
 
+// The paper's replacement count gradient (§5.3) of a split at s over the node's c points (ids;
+// pa: coordinate a of point 0, stride 3): d count(left) / ds from the nearest coordinate at or
+// above s, d count(right) / ds from the nearest below, each over its distance plus eps (0 when
+// there is none). host/ref/neural_ref.cpp count_gradient_paper is the same.
+inline void count_gradient_paper(const real s, const real count_eps, __global const real* pa, __global const uint* ids,
+                                 const uint c, real* dl, real* dr) {
+  real up = INFINITY, down = INFINITY;
+  for (uint j = 0; j < c; ++j) {
+    real p = pa[(size_t)ids[j] * 3u];
+    if (p >= s) up = fmin(up, p - s);
+    else down = fmin(down, s - p);
+  }
+  real nu = (real)0, nd = (real)0;
+  for (uint j = 0; j < c; ++j) {
+    real p = pa[(size_t)ids[j] * 3u];
+    if (p >= s && p - s == up) nu += (real)1;
+    if (p < s && s - p == down) nd += (real)1;
+  }
+  *dl = isinf(up) ? (real)0 : nu / (up + count_eps);
+  *dr = isinf(down) ? (real)0 : -nd / (down + count_eps);
+}
+
+// The marginal count gradient (§5.3, our form) of a split at s with two non-empty children (their
+// lists at cids[fl..fl+nl_all), cids[fr..fr+nr_all) with the points' marginal costs cm): the cost's
+// change as the nearest point of either child crosses s, (mean marginal left - right) times the
+// crossing density rho, added to g and returned (one expression, so the compiler fuses the
+// multiply-add as it did when this was inline in split_backward: trained parameters unchanged to
+// the bit). host/ref/neural_ref.cpp count_gradient_marginal is the same gradient.
+inline real count_gradient_marginal(const real g, const real s, const real count_eps, __global const real* pa,
+                                    __global const uint* cids, __global const real* cm, const uint fl,
+                                    const uint nl_all, const uint fr, const uint nr_all) {
+  // One pass per child: the extreme coordinate and the marginals of the points at it, summed in
+  // list order (restarted at each new extreme: the same sum as a second pass would give).
+  real xl = -INFINITY, xr = INFINITY, ml = (real)0, mr = (real)0, nl = (real)0, nr = (real)0;
+  for (uint j = 0; j < nl_all; ++j) {
+    const real p = pa[(size_t)cids[fl + j] * 3u];
+    if (p > xl) xl = p, ml = (real)0, nl = (real)0;
+    if (p == xl) ml += cm[fl + j], nl += (real)1;
+  }
+  for (uint j = 0; j < nr_all; ++j) {
+    const real p = pa[(size_t)cids[fr + j] * 3u];
+    if (p < xr) xr = p, mr = (real)0, nr = (real)0;
+    if (p == xr) mr += cm[fr + j], nr += (real)1;
+  }
+  const real rho = (real)0.5 * (nr / (xr - s + count_eps) + nl / (s - xl + count_eps));
+  return g + (ml / nl - mr / nr) * rho;
+}
+
 __kernel void split_backward(const uint N, const uint M, const uint S, const int kind, const real radius,
                              const uint count_gradient, const real count_eps, const real penalty_scale,
                              const real huber_delta, __global const real* points, __global const uint* list,
@@ -145,42 +193,14 @@ __kernel void split_backward(const uint N, const uint M, const uint S, const int
     }
     // Replacement count gradient (§5.3): distance to the nearest coordinate that changes a count.
     const real s = split[i];
-    // count_gradient: 0 none, 1 the paper's, 2 marginal (CountGradient in config.h).
-    if (count_gradient == 2u && child_count[cl] && child_count[cr]) {
-      __global const uint* cids = child_list + (size_t)b * 3u * S;
-      __global const real* cm = child_marginal + (size_t)b * 3u * S;
-      const uint fl = child_first[cl], nl_all = child_count[cl], fr = child_first[cr], nr_all = child_count[cr];
-      __global const real* pa = points + (size_t)b * M * 3u + a;  // coordinate a of point 0
-      // One pass per child: the extreme coordinate and the marginals of the points at it, summed
-      // in list order (restarted at each new extreme: the same sum as a second pass would give).
-      real xl = -INFINITY, xr = INFINITY, ml = (real)0, mr = (real)0, nl = (real)0, nr = (real)0;
-      for (uint j = 0; j < nl_all; ++j) {
-        const real p = pa[(size_t)cids[fl + j] * 3u];
-        if (p > xl) xl = p, ml = (real)0, nl = (real)0;
-        if (p == xl) ml += cm[fl + j], nl += (real)1;
-      }
-      for (uint j = 0; j < nr_all; ++j) {
-        const real p = pa[(size_t)cids[fr + j] * 3u];
-        if (p < xr) xr = p, mr = (real)0, nr = (real)0;
-        if (p == xr) mr += cm[fr + j], nr += (real)1;
-      }
-      const real rho = (real)0.5 * (nr / (xr - s + count_eps) + nl / (s - xl + count_eps));
-      gb += (ml / nl - mr / nr) * rho;
-    } else if (count_gradient) {
-      real up = INFINITY, down = INFINITY;
-      for (uint j = 0; j < c; ++j) {
-        real p = points[((size_t)b * M + ids[j]) * 3u + a];
-        if (p >= s) up = fmin(up, p - s);
-        else down = fmin(down, s - p);
-      }
-      real nu = (real)0, nd = (real)0;
-      for (uint j = 0; j < c; ++j) {
-        real p = points[((size_t)b * M + ids[j]) * 3u + a];
-        if (p >= s && p - s == up) nu += (real)1;
-        if (p < s && s - p == down) nd += (real)1;
-      }
-      const real dl = isinf(up) ? (real)0 : nu / (up + count_eps);
-      const real dr = isinf(down) ? (real)0 : -nd / (down + count_eps);
+    if (count_gradient == NKD_COUNT_GRADIENT_MARGINAL && child_count[cl] && child_count[cr]) {
+      gb = count_gradient_marginal(gb, s, count_eps, points + (size_t)b * M * 3u + a, child_list + (size_t)b * 3u * S,
+                                   child_marginal + (size_t)b * 3u * S, child_first[cl], child_count[cl],
+                                   child_first[cr], child_count[cr]);
+    } else if (count_gradient != NKD_COUNT_GRADIENT_NONE) {
+      // The paper's form; also the marginal one's when a child is empty (one side only).
+      real dl, dr;
+      count_gradient_paper(s, count_eps, points + (size_t)b * M * 3u + a, ids, c, &dl, &dr);
       gb += child_grad_count[cl] * dl + child_grad_count[cr] * dr;
     }
     if (clamped[i]) gb = (real)0;  // an offset outside its node gets no cost gradient

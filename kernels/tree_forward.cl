@@ -132,7 +132,7 @@ __kernel void tree_cost_forward(const uint N, const int kind, const real radius,
   if (count[bn] == 0u) {
     oc[0] = (real)0;  // an empty node is a leaf of cost 0
   } else {
-    if (leaf_option) oc[0] = ci * (real)count[bn];
+    if (leaf_option == NKD_LEAF_OPTION_ON) oc[0] = ci * (real)count[bn];
     const real mp = node_measure(kind, radius, box + bn * 6u);
     for (uint a = 0; a < 3u; ++a) {
       const uint cl = b * 6u * N + child_index(n, a, 0u), cr = cl + 1u;

@@ -13,7 +13,6 @@ namespace {
 
 constexpr double kInf = std::numeric_limits<double>::infinity();
 // One epsilon for every division by an extent or a measure (kernels: NKD_SAFE_EPS in nkd_common.clh).
-constexpr double kSafeEps = 1e-12;
 
 double safe_div(double a, double b) { return std::abs(b) > kSafeEps ? a / b : 0.0; }
 
@@ -173,13 +172,7 @@ double bound_penalty_grad(double x, double delta) {
   return 0.0;
 }
 
-double node_measure(const CostParams& c, const Box& b) {
-  double e[3];
-  for (int a = 0; a < 3; ++a) e[a] = std::max(0.0, b[3 + a] - b[a]);
-  if (c.kind == CostKind::kSah) return 2 * (e[0] * e[1] + e[1] * e[2] + e[2] * e[0]);
-  double r2 = 2 * c.radius;
-  return (e[0] + r2) * (e[1] + r2) * (e[2] + r2);
-}
+double node_measure(const CostParams& c, const Box& b) { return box_measure(c, b.data()); }
 
 void node_measure_grad(const CostParams& c, const Box& b, double* g) {
   double e[3];
@@ -192,7 +185,7 @@ void node_measure_grad(const CostParams& c, const Box& b, double* g) {
   }
 }
 
-void count_gradients(const std::vector<double>& coords, double b, double e, double& d_left, double& d_right) {
+void count_gradient_paper(const std::vector<double>& coords, double b, double e, double& d_left, double& d_right) {
   double up = kInf, down = kInf;
   for (double p : coords) {
     if (p >= b)
@@ -209,8 +202,8 @@ void count_gradients(const std::vector<double>& coords, double b, double e, doub
   d_right = down < kInf ? -nd / (down + e) : 0.0;
 }
 
-double crossing_gradient(double b, double e, double x_below, double n_below, double m_below, double x_above,
-                         double n_above, double m_above) {
+double count_gradient_marginal(double b, double e, double x_below, double n_below, double m_below, double x_above,
+                               double n_above, double m_above) {
   double rho = 0.5 * (n_above / (x_above - b + e) + n_below / (b - x_below + e));
   return (m_below - m_above) * rho;
 }
@@ -388,8 +381,8 @@ void tree_backward(const NeuralConfig& cfg, const std::vector<std::array<double,
       double mp = node_measure(cfg.cost, L.box[n]);
       for (int a = 0; a < 3; ++a) {
         size_t cl = child_index(n, a, 0), cr = child_index(n, a, 1);
-        double wl = mp > 1e-12 ? node_measure(cfg.cost, C.box[cl]) / mp : 1.0;
-        double wr = mp > 1e-12 ? node_measure(cfg.cost, C.box[cr]) / mp : 1.0;
+        double wl = mp > kSafeEps ? node_measure(cfg.cost, C.box[cl]) / mp : 1.0;
+        double wr = mp > kSafeEps ? node_measure(cfg.cost, C.box[cr]) / mp : 1.0;
         double ga = L.weight[n][size_t(a) + 1] * G;
         C.grad_cost[cl] = ga * wl;
         C.grad_cost[cr] = ga * wr;
@@ -439,7 +432,7 @@ void tree_backward(const NeuralConfig& cfg, const std::vector<std::array<double,
         size_t cl = child_index(n, a, 0), cr = child_index(n, a, 1);
         double ga = L.weight[n][size_t(a) + 1] * G;
         // Weights m(child) / m(node): numerators to the children's boxes, denominator to ours.
-        if (mp > 1e-12 && ga != 0) {
+        if (mp > kSafeEps && ga != 0) {
           double ml = node_measure(cfg.cost, C.box[cl]), mr = node_measure(cfg.cost, C.box[cr]);
           double gl[6], gr[6];
           node_measure_grad(cfg.cost, C.box[cl], gl);
@@ -474,12 +467,12 @@ void tree_backward(const NeuralConfig& cfg, const std::vector<std::array<double,
             if (points[C.list[C.first[cl] + j]][size_t(a)] == xl) ml += C.marginal[C.first[cl] + j], nl += 1;
           for (uint32_t j = 0; j < C.count[cr]; ++j)
             if (points[C.list[C.first[cr] + j]][size_t(a)] == xr) mr += C.marginal[C.first[cr] + j], nr += 1;
-          gb += crossing_gradient(L.split[i], cfg.count_eps, xl, nl, ml / nl, xr, nr, mr / nr);
+          gb += count_gradient_marginal(L.split[i], cfg.count_eps, xl, nl, ml / nl, xr, nr, mr / nr);
         } else if (cfg.count_gradient != CountGradient::kNone) {
           // The paper's form; also the marginal one's when a child is empty (one side only).
           for (uint32_t j = 0; j < L.count[n]; ++j) coords[j] = points[L.list[L.first[n] + j]][size_t(a)];
           double dl, dr;
-          count_gradients(coords, L.split[i], cfg.count_eps, dl, dr);
+          count_gradient_paper(coords, L.split[i], cfg.count_eps, dl, dr);
           gb += C.grad_count[cl] * dl + C.grad_count[cr] * dr;
         }
         // An offset outside its node gets no cost gradient (§5.3); only the penalty moves it.

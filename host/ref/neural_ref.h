@@ -95,14 +95,14 @@ void node_measure_grad(const CostParams& c, const Box& b, double* g);
 /// Replacement count gradients of one split (§5.3): dN_L/db = n / (eps + e) with eps the distance
 /// from b up to the nearest coordinate >= b and n the points there; dN_R/db = -n' / (eps' + e)
 /// towards the nearest coordinate < b. Zero where no such point exists.
-void count_gradients(const std::vector<double>& coords, double b, double e, double& d_left, double& d_right);
+void count_gradient_paper(const std::vector<double>& coords, double b, double e, double& d_left, double& d_right);
 
 /// The kMarginal count gradient of one split (CountGradient): the nearest points below b (at
 /// x_below, n_below of them, mean marginal m_below in the left child) and above (x_above, n_above,
 /// m_above in the right child): (m_below - m_above) (n_above / (x_above - b + e) + n_below /
 /// (b - x_below + e)) / 2.
-double crossing_gradient(double b, double e, double x_below, double n_below, double m_below, double x_above,
-                         double n_above, double m_above);
+double count_gradient_marginal(double b, double e, double x_below, double n_below, double m_below, double x_above,
+                               double n_above, double m_above);
 
 /// Gradient descent on the split parameters themselves (no encoder): every lambda of the expanded
 /// tree a free parameter (relative to its node box, 0.5 to start), Adam at `lr` on the normalised

@@ -235,22 +235,22 @@ TEST(TreeReference, SoftMinWeightsAreTheSoftmaxOfNegativeCosts) {
 TEST(TreeReference, ReplacementCountGradientClosedForm) {
   std::vector<double> x = {0.1, 0.3, 0.3, 0.5, 0.9};
   double dl, dr;
-  count_gradients(x, 0.25, 0.01, dl, dr);
+  count_gradient_paper(x, 0.25, 0.01, dl, dr);
   EXPECT_NEAR(dl, 2 / (0.05 + 0.01), 1e-12);  // two points at 0.3 join the left side
   EXPECT_NEAR(dr, -1 / (0.15 + 0.01), 1e-12); // one point at 0.1 joins the right side
-  count_gradients(x, 0.3, 0.01, dl, dr);      // on the plane: the points at 0.3 are right, eps = 0
+  count_gradient_paper(x, 0.3, 0.01, dl, dr);      // on the plane: the points at 0.3 are right, eps = 0
   EXPECT_NEAR(dl, 2 / 0.01, 1e-12);
-  count_gradients(x, 0.95, 0.01, dl, dr);
+  count_gradient_paper(x, 0.95, 0.01, dl, dr);
   EXPECT_EQ(dl, 0.0);  // nothing above
-  count_gradients(x, 0.05, 0.01, dl, dr);
+  count_gradient_paper(x, 0.05, 0.01, dl, dr);
   EXPECT_EQ(dr, 0.0);  // nothing below
 }
 
 TEST(TreeReference, CrossingGradientClosedForm) {
   // Nearest points: one at 0.4 left (marginal 3), two at 0.7 right (marginal 1): moving b up
   // moves a point from marginal 1 to 3 at density 2 / 0.21, moving it down one from 3 to 1 at 1 / 0.11.
-  EXPECT_NEAR(crossing_gradient(0.5, 0.01, 0.4, 1, 3.0, 0.7, 2, 1.0), 2.0 * 0.5 * (2 / 0.21 + 1 / 0.11), 1e-12);
-  EXPECT_EQ(crossing_gradient(0.5, 0.01, 0.4, 1, 2.0, 0.7, 2, 2.0), 0.0);  // same marginal: nothing to gain
+  EXPECT_NEAR(count_gradient_marginal(0.5, 0.01, 0.4, 1, 3.0, 0.7, 2, 1.0), 2.0 * 0.5 * (2 / 0.21 + 1 / 0.11), 1e-12);
+  EXPECT_EQ(count_gradient_marginal(0.5, 0.01, 0.4, 1, 2.0, 0.7, 2, 2.0), 0.0);  // same marginal: nothing to gain
 }
 
 // The marginal of a point (CountGradient::kMarginal) is what one more point there costs: with hard

@@ -8,6 +8,7 @@
 #include <cmath>
 #include <cstring>
 #include <fstream>
+#include <nlohmann/json.hpp>
 
 #include "dataset.h"
 #include "nkd/cl/context.h"
@@ -335,5 +336,31 @@ TEST(TrainerGuards, EarlyStoppingKeepsTheBestEvaluationAndResumesWithIt) {
     EXPECT_EQ(rp.steps_done, rp.best_step + cfg.eval_every);
   } else {
     EXPECT_EQ(rp.steps_done, 8);
+  }
+}
+
+// Trained parameters unchanged to the bit by refactors of the kernels, the host layer and the
+// loop: tests/trainer/golden/tiny_{nn,rt}.nkdm were written by `nkd-train --config
+// tests/trainer/golden/tiny_TASK.json` (20 steps, seed 1; nn with the marginal count gradient, rt
+// with the paper's) before the shared constants header and the named count-gradient functions.
+// Bit-exactness holds on one device: on another the test is skipped with the reason.
+TEST(TrainerGolden, TwentyStepsGiveTheRecordedParametersBitForBit) {
+  cl::Context* ctx = device();
+  std::string scenes = shared_scenes_dir();
+  if (scenes.empty() || !ctx) GTEST_SKIP() << "needs ../shared/scenes and an OpenCL device";
+  for (const char* task : {"nn", "rt"}) {
+    const std::string base = std::string("tests/trainer/golden/tiny_") + task;
+    NeuralModel want = load_model(base + ".nkdm", task);
+    const std::string recorded_on = nlohmann::json::parse(want.metadata).value("device", "");
+    if (recorded_on != ctx->info().name) GTEST_SKIP() << "recorded on '" << recorded_on << "', this device is '" << ctx->info().name << "'";
+    TrainConfig cfg = load_train_config(base + ".json");
+    Dataset ds = build_dataset(cfg, scenes, 1, false);
+    NeuralCl net(*ctx, cfg.model);
+    TrainOptions o;
+    o.steps = cfg.steps;
+    o.seed = 1;
+    o.progress = false;
+    run_training(cfg, ds, net, o);
+    EXPECT_EQ(net.params(), want.params) << task << ": the parameters after " << cfg.steps << " steps changed";
   }
 }

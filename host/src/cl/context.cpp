@@ -8,8 +8,10 @@
 #include <cstdlib>
 #include <cstring>
 #include <filesystem>
+#include <functional>
 #include <fstream>
 #include <mutex>
+#include <set>
 #include <sstream>
 
 #include <unistd.h>
@@ -274,18 +276,28 @@ std::string program_source(const std::string& file) {
       if (k.name == f) return k.source;
     throw InvalidArgument("OpenCL: no kernel file '" + f + "'");
   };
-  std::string text = raw(file), out;
-  std::istringstream lines(text);
-  for (std::string line; std::getline(lines, line);) {
-    size_t at = line.find("#include \"");
-    if (at != std::string::npos) {
+  // #include "name" lines are replaced by the file, recursively (nkd_common.clh includes
+  // nkd_constants.h); a file already included is skipped (the headers have guards as well), and
+  // a chain deeper than 8 is an error rather than a loop.
+  std::set<std::string> seen;
+  std::function<std::string(const std::string&, int)> expand = [&](const std::string& f, int depth) {
+    if (depth > 8) throw InvalidArgument("OpenCL: kernel includes nested deeper than 8 at '" + f + "'");
+    std::string out;
+    std::istringstream lines(raw(f));
+    for (std::string line; std::getline(lines, line);) {
+      size_t at = line.find("#include \"");
+      if (at == std::string::npos) {
+        out += line + "\n";
+        continue;
+      }
       size_t e = line.find('"', at + 10);
-      out += raw(line.substr(at + 10, e - at - 10)) + "\n";
-    } else {
-      out += line + "\n";
+      std::string inc = line.substr(at + 10, e - at - 10);
+      if (seen.insert(inc).second) out += expand(inc, depth + 1);
     }
-  }
-  return out;
+    return out;
+  };
+  seen.insert(file);
+  return expand(file, 0);
 }
 
 namespace {

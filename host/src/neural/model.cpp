@@ -158,7 +158,7 @@ KdTree infer_top_tree(NeuralCl& net, const std::vector<Vec3>& samples, const Bou
         double mp = box_measure(cp, &L.box[n * 6]), best = std::numeric_limits<double>::infinity();
         for (int a = 0; a < 3; ++a) {
           size_t cl = child_index(n, a, 0), cr = cl + 1;
-          double wl = mp > 1e-12 ? box_measure(cp, &C.box[cl * 6]) / mp : 1.0, wr = mp > 1e-12 ? box_measure(cp, &C.box[cr * 6]) / mp : 1.0;
+          double wl = mp > kSafeEps ? box_measure(cp, &C.box[cl * 6]) / mp : 1.0, wr = mp > kSafeEps ? box_measure(cp, &C.box[cr * 6]) / mp : 1.0;
           double c = ct + ci * (wl * C.count[cl] + wr * C.count[cr]);
           if (c < best) best = c, axis = a;
         }

@@ -8,8 +8,19 @@
 
 #include "nkd/core/error.h"
 #include "nkd/core/timer.h"
+#include "nkd_constants.h"  // kernels/: the constants the kernels read
 
 namespace nkd {
+
+// The host's enums and epsilon are the kernels' constants (kernels/nkd_constants.h).
+static_assert(int(CostKind::kSah) == NKD_COST_SAH && int(CostKind::kVvh) == NKD_COST_VVH, "cost kinds");
+static_assert(int(CountGradient::kNone) == NKD_COUNT_GRADIENT_NONE &&
+                  int(CountGradient::kPaper) == NKD_COUNT_GRADIENT_PAPER &&
+                  int(CountGradient::kMarginal) == NKD_COUNT_GRADIENT_MARGINAL,
+              "count-gradient modes");
+static_assert(int(false) == NKD_LEAF_OPTION_OFF && int(true) == NKD_LEAF_OPTION_ON, "leaf option");
+static_assert(kSafeEps == NKD_SAFE_EPS_VALUE, "one epsilon");
+
 
 using cl::Buffer;
 
@@ -339,7 +350,7 @@ LossParts NeuralCl::forward_impl(const std::vector<Cloud>& clouds, const std::ve
     if (c.size() != m.M) throw InvalidArgument("neural: clouds of one batch need the same size");
   const size_t B = m.B, M = m.M;
   const double ct = cfg_.cost.cost_traversal, ci = cfg_.cost.cost_intersect;
-  const int kind = cfg_.cost.kind == CostKind::kSah ? 0 : 1;
+  const cl_int kind = cl_int(cfg_.cost.kind);  // NKD_COST_SAH / NKD_COST_VVH
   const size_t rs = m.rs;
   auto R = [&](double v) { return RealArg{v, rs}; };
 
@@ -397,7 +408,7 @@ LossParts NeuralCl::forward_impl(const std::vector<Cloud>& clouds, const std::ve
     Impl::Level& L = m.lv[size_t(k)];
     Impl::Level& C = m.lv[size_t(k) + 1];
     cl_kernel kc = ctx_.kernel("tree_forward.cl", "tree_cost_forward", m.opts);
-    args(kc, u32(L.N), cl_int(kind), R(cfg_.cost.radius), R(ct), R(ci), u32(cfg_.leaf_option), R(cfg_.softmin_t), L.count,
+    args(kc, u32(L.N), kind, R(cfg_.cost.radius), R(ct), R(ci), u32(cfg_.leaf_option), R(cfg_.softmin_t), L.count,
          L.box, C.box, C.cost, L.option_cost, L.weight, L.cost);
     launch(kc, B * L.N);
   }
@@ -492,7 +503,7 @@ std::vector<std::vector<GreedyNode>> NeuralCl::infer_greedy(const Cloud& cloud, 
       int axis = -1;
       for (int a = 0; a < 3; ++a) {
         size_t cl = child_index(n, a, 0), cr = cl + 1;
-        double wl = mp > 1e-12 ? box_measure(cfg_.cost, &cbox[cl * 6]) / mp : 1.0, wr = mp > 1e-12 ? box_measure(cfg_.cost, &cbox[cr * 6]) / mp : 1.0;
+        double wl = mp > kSafeEps ? box_measure(cfg_.cost, &cbox[cl * 6]) / mp : 1.0, wr = mp > kSafeEps ? box_measure(cfg_.cost, &cbox[cr * 6]) / mp : 1.0;
         double c = ct + ci * (wl * ccount[cl] + wr * ccount[cr]);
         if (c < best) best = c, axis = a;
       }
@@ -539,7 +550,7 @@ void NeuralCl::backward(const std::vector<double>& grad_root, double bound_scale
   const int d = cfg_.depth;
   const size_t B = m.B, M = m.M, rs = m.rs;
   const double ci = cfg_.cost.cost_intersect;
-  const int kind = cfg_.cost.kind == CostKind::kSah ? 0 : 1;
+  const cl_int kind = cl_int(cfg_.cost.kind);  // NKD_COST_SAH / NKD_COST_VVH
   auto R = [&](double v) { return RealArg{v, rs}; };
   m.put(ctx_, m.lv[0].grad_cost, grad_root);
   // One dense layer backward: the gradient masked by the ReLU once (relu_backward), the parameter
@@ -603,7 +614,7 @@ void NeuralCl::backward(const std::vector<double>& grad_root, double bound_scale
     Impl::Level& L = m.lv[size_t(k)];
     Impl::Level& C = m.lv[size_t(k) + 1];
     cl_kernel kb = ctx_.kernel("tree_backward.cl", "tree_cost_backward", m.opts);
-    args(kb, u32(L.N), cl_int(kind), R(cfg_.cost.radius), R(ci), L.count, L.box, C.box, L.weight, L.grad_cost, L.grad_count,
+    args(kb, u32(L.N), kind, R(cfg_.cost.radius), R(ci), L.count, L.box, C.box, L.weight, L.grad_cost, L.grad_count,
          C.grad_cost);
     ctx_.run(kb, B * L.N);
   }
@@ -630,9 +641,9 @@ void NeuralCl::backward(const std::vector<double>& grad_root, double bound_scale
            L.marginal);
       ctx_.run(km, B * L.N);
     }
-    const uint32_t count_mode = cfg_.count_gradient == CountGradient::kNone ? 0 : marginal ? 2 : 1;
+    const uint32_t count_mode = uint32_t(cfg_.count_gradient);  // NKD_COUNT_GRADIENT_*
     cl_kernel ks = ctx_.kernel("tree_backward.cl", "split_backward", m.opts);
-    args(ks, u32(L.N), u32(M), u32(L.S), cl_int(kind), R(cfg_.cost.radius), u32(count_mode), R(cfg_.count_eps),
+    args(ks, u32(L.N), u32(M), u32(L.S), kind, R(cfg_.cost.radius), u32(count_mode), R(cfg_.count_eps),
          R(penalty_scale), R(cfg_.huber_delta), m.points, L.list, L.first, L.count, L.box, L.tight, L.split, L.lambda,
          L.clamped, L.lambda_local, L.weight, L.grad_cost, C.box, C.cost, C.grad_count, C.list, C.first, C.count,
          C.marginal, C.grad_box, L.grad_box, L.grad_split, L.grad_lambda_local);

@@ -21,6 +21,10 @@ inline size_t level_nodes(int k) {
 }
 inline size_t child_index(size_t n, int axis, int side) { return 6 * n + 2 * size_t(axis) + size_t(side); }
 
+/// The one safe-division epsilon of the neural layer: extents and measures below it are treated as
+/// zero. The kernels' NKD_SAFE_EPS_VALUE (kernels/nkd_constants.h); neural_cl.cpp asserts they agree.
+constexpr double kSafeEps = 1e-12;
+
 /// Measure (SAH surface area, VVH volume expanded by r) of a root-space box [lo xyz, hi xyz],
 /// as the kernels compute it (kernels/nkd_common.clh node_measure).
 inline double box_measure(const CostParams& c, const double* b) {
