@@ -91,10 +91,10 @@ int main(int argc, char** argv) {
   return bench::run_main("nkd_bench_nn", [&] {
     cli::Args args(argc, argv, 1, {"help"},
                    {"scenes", "scene", "points", "queries", "batches", "depth", "json", "csv", "model", "inference",
-                    "verify"});
+                    "check", "verify"});
     if (args.flag("help")) {
       std::puts("nkd_bench_nn [--scenes DIR] [--scene FILE] [--points N] [--queries Q] [--batches B] [--depth D] "
-                "[--model nn.nkdm] [--inference recursive|greedy] [--verify N] [--json out.json] [--csv out.csv]\n"
+                "[--model nn.nkdm] [--inference recursive|greedy] [--check N] [--json out.json] [--csv out.csv]\n"
                 "The hybrid tree's top is the greedy top tree, or the neural one with --model, checked and\n"
                 "pruned on N points as nkd build does (default 8192 with --model; 0: off).");
       return 0;
@@ -108,13 +108,14 @@ int main(int argc, char** argv) {
     TopBuilder neural = nb->top;
     double& ms_infer = nb->ms_infer;
     if (neural) depth = std::min(depth, nb->depth);
-    size_t verify = size_t(args.integer("verify", neural ? int64_t(kVerifyPointsNn) : 0, 0, 1ll << 31));
+    const long long check_given = cli::check_flag(args);
+    const size_t check = check_given >= 0 ? size_t(check_given) : neural ? kCheckPointsNn : 0;
     json out;
     out["hybrid_top"] = args.has("model") ? "neural:" + args.str("model", "") + " (" + nb->inference + " inference)"
                                           : std::string("greedy");
     out["machine"] = {{"threads_available", thread_count()}, {"note", "queries timed on one thread"}};
     out["config"] = {{"points", n_points}, {"queries", n_queries}, {"batches", batches}, {"depth", depth},
-                     {"verify", verify}};
+                     {"check", check}};
     std::ofstream csv;
     if (args.has("csv")) {
       csv.open(args.str("csv", ""));
@@ -131,10 +132,10 @@ int main(int argc, char** argv) {
       req.nn_points = n_points;
       req.depth = depth;
       req.builder = neural ? "neural" : "greedy";
-      req.verify = verify;
+      req.check = check;
       BuildReport hyb = run_build(scene, req, neural);
       req.builder = "full";
-      req.verify = 0;
+      req.check = 0;
       req.depth = -1;  // the greedy builder on all points, to full depth
       BuildRequest full_req = req;
       req.depth = depth;
@@ -219,11 +220,11 @@ int main(int argc, char** argv) {
       tq["ratio_input_order"]["knn1"] = bench::median_ratio(inc[0], inc[1]);
       double fl_ms = bench::median(inc[2]), nano_ms = bench::median(inc[3]);
       double fl_sorted_ms = bench::median(coh[2]), nano_sorted_ms = bench::median(coh[3]);
-      js["hybrid"] = {{"build_ms", {{"top", hyb.ms_top}, {"inference", neural ? ms_infer : 0.0}, {"check", hyb.ms_verify},
+      js["hybrid"] = {{"build_ms", {{"top", hyb.ms_top}, {"inference", neural ? ms_infer : 0.0}, {"check", hyb.ms_check},
                                     {"populate", hyb.ms_populate}, {"expand", hyb.ms_expand}}},
-                      {"check", {{"points", verify}, {"cost_top", hyb.verify_cost_top}, {"cost_kept", hyb.verify_cost},
-                                 {"cost_greedy", hyb.verify_cost_greedy}, {"pruned", hyb.verify_pruned},
-                                 {"replaced", hyb.verify_replaced}}},
+                      {"check", {{"points", check}, {"cost_top", hyb.check_cost_top}, {"cost_kept", hyb.check_cost},
+                                 {"cost_greedy", hyb.check_cost_greedy}, {"pruned", hyb.check_pruned},
+                                 {"replaced", hyb.check_replaced}}},
                       {"cost", hyb.final_cost}, {"nodes", hyb.nodes}, {"queries", qh}};
       js["greedy"] = {{"build_ms", full.ms_expand}, {"cost", full.final_cost}, {"nodes", full.nodes}, {"queries", qf}};
       js["ratio_hybrid_over_greedy"] = tq["ratio"];  // medians of per-batch ratios
@@ -254,7 +255,7 @@ int main(int argc, char** argv) {
         float r = float(pct / 100 * diag);
         BuildRequest rq = req;
         rq.builder = neural ? "neural" : "greedy";
-        rq.verify = 0;
+        rq.check = 0;
         rq.cost.radius = double(r) / double(world.max_extent());  // normalised root units
         BuildReport hyb_r = run_build(scene, rq, neural);
         rq.builder = "full";

@@ -146,12 +146,12 @@ int main(int argc, char** argv) {
       req.nn_points = n_points;
       req.depth = nb->top ? nb->depth : 5;
       req.builder = nb->top ? "neural" : "greedy";
-      req.verify = nb->top ? kVerifyPointsNn : 0;  // as nkd build and nkd_bench_nn
+      req.check = nb->top ? kCheckPointsNn : 0;  // as nkd build and nkd_bench_nn
       BuildReport hyb = run_build(scene, req, nb->top);
       BuildRequest full_req = req;
       full_req.builder = "full";
       full_req.depth = -1;
-      full_req.verify = 0;
+      full_req.check = 0;
       BuildReport full = run_build(scene, full_req);
       std::vector<Vec3> qs = sample_surface_area_weighted(scene.mesh, n_queries, 1000);  // nkd_bench_nn's batch 0
       std::vector<uint32_t> order = spatial_order(qs, full.tree.bounds);
@@ -176,7 +176,7 @@ int main(int argc, char** argv) {
         (*j)["work"]["vvh_surface"] = ss / norm;
       }
       json js{{"scene", e.file}, {"hybrid", hj}, {"greedy", gj}, {"radius", r},
-              {"hybrid_top_replaced_by_check", hyb.verify_replaced}, {"hybrid_top_pruned", hyb.verify_pruned}};
+              {"hybrid_top_replaced_by_check", hyb.check_replaced}, {"hybrid_top_pruned", hyb.check_pruned}};
       out["scenes"].push_back(js);
     }
     bench::write_json(args, out);

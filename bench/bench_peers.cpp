@@ -29,7 +29,7 @@
 #include "nkd/io/gltf.h"
 #include "nkd/io/npy.h"
 #include "nkd/kdtree/pipeline.h"
-#include "nkd/kdtree/prune.h"
+#include "nkd/kdtree/check.h"
 #include "nkd/neural/model.h"
 #include "nkd/neural/policy.h"
 #include "nkd/query/point_index.h"
@@ -123,7 +123,7 @@ int main(int argc, char** argv) {
         BuildRequest req = make_request(Task::kNn, neural && !use_model ? "full" : builder);
         req.expansion = search;
         if (use_model) req.depth = choice.depth;
-        if (use_model) req.verify = kVerifyPointsNn;
+        if (use_model) req.check = kCheckPointsNn;
         BuildReport r = run_build_points(pts, req, use_model ? nb->top : TopBuilder());
         neural_used_ = neural ? use_model : neural_used_;
         index[tname] = std::make_unique<PointIndex>(r.tree, pts);
@@ -136,7 +136,7 @@ int main(int argc, char** argv) {
       t.info = [&, tname] {
         const BuildReport& r = report[tname];
         return json{{"cost", r.final_cost}, {"nodes", r.nodes}, {"leaves", r.leaves},
-                    {"ms_parts", {{"top", r.ms_top}, {"check", r.ms_verify}, {"populate", r.ms_populate},
+                    {"ms_parts", {{"top", r.ms_top}, {"check", r.ms_check}, {"populate", r.ms_populate},
                                   {"expand", r.ms_expand}}},
                     {"top_depth", r.top_depth}, {"neural_used", tname == "neural" ? json(neural_used_) : json()}};
       };

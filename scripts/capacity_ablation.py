@@ -75,7 +75,7 @@ def main():
         infer, final = [], None
         for _ in range(5):
             j = run_json([os.path.join(BIN, "nkd"), "build", SCENE, "--task", "nn", "--builder", "neural", "--model",
-                          model, "--depth", str(depth), "--points", "200000", "--verify", "0", "--json"])
+                          model, "--depth", str(depth), "--points", "200000", "--check", "0", "--json"])
             infer.append(j["neural"]["ms_inference"])
             final = j["final"]["cost"]
         g = run_json([os.path.join(BIN, "nkd"), "build", SCENE, "--task", "nn", "--builder", "greedy", "--depth",
@@ -103,7 +103,7 @@ def main():
              "budget (`--only paper --train --paper-minutes N`). Cost ratio: neural top / greedy top on the test clouds,",
              "from the trainer's validation (every 200 steps and at the last step; between evaluations it moves by about",
              "0.02, so differences below that are noise). Inference: the depth-3 top tree (recursive, nkd's default),",
-             "median of 5 runs. Final: koala, 200K points, expanded (the model's top alone, --verify 0).", "",
+             "median of 5 runs. Final: koala, 200K points, expanded (the model's top alone, --check 0).", "",
              "| encoder | parameters (all levels) | steps | train s | s per step | test cost / greedy, step 200 | "
              "test cost / greedy, last step | inference ms | final cost / greedy top |",
              "|---|---|---|---|---|---|---|---|---|"]

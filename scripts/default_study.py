@@ -26,7 +26,7 @@ def main():
     configs = [("full", ["--builder", "full"])]
     for inf in ("recursive", "greedy"):
         for c in checks:
-            configs.append((f"{inf}_check{c}", ["--builder", "neural", "--inference", inf, "--verify", str(c)]))
+            configs.append((f"{inf}_check{c}", ["--builder", "neural", "--inference", inf, "--check", str(c)]))
     rows = []
     for f in files:
         path = os.path.join(a.scenes, f)

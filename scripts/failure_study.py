@@ -36,8 +36,8 @@ BUILDERS = {
     "binned": ["--builder", "binned"],
     "greedy": ["--builder", "greedy"],
     "oracle": ["--builder", "oracle", "--depth", "4"],
-    "neural_recursive": ["--builder", "neural", "--depth", "5", "--verify", "0"],
-    "neural_greedy": ["--builder", "neural", "--depth", "5", "--verify", "0", "--inference", "greedy"],
+    "neural_recursive": ["--builder", "neural", "--depth", "5", "--check", "0"],
+    "neural_greedy": ["--builder", "neural", "--depth", "5", "--check", "0", "--inference", "greedy"],
     "neural_checked": ["--builder", "neural", "--depth", "5"],
     "default": ["--builder", "neural"],
 }
@@ -118,7 +118,7 @@ def run(args):
     j = json.loads(p.stdout)
     return {"cost": j["final"]["cost"], "build_ms": j["ms"]["build"], "build_with_setup_ms": j["ms"]["build_with_setup"],
             "nodes": j["final"]["nodes"], "neural_used": j.get("neural", {}).get("used"),
-            "pruned": j["verify"]["pruned"], "replaced": j["verify"]["replaced"]}
+            "pruned": j["check"]["pruned"], "replaced": j["check"]["replaced"]}
 
 
 def main():

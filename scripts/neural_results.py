@@ -5,7 +5,7 @@ samples and the final cost (populated with every primitive, expanded by the exac
 for the neural top with greedy and with recursive inference, the greedy top tree on the same
 samples, and the greedy builder on all primitives, with inference and build times; the oracle
 (depth 4) comes from docs/results/core_builders.json. The neural columns are the model's own top
-(--verify 0); for nn also 'checked': nkd build's default, which prunes the model's top on 8192 of
+(--check 0); for nn also 'checked': nkd build's default, which prunes the model's top on 8192 of
 the points (a split is kept only where it costs less, populated and expanded, than the greedy
 builder's subtree from its node), and the greedy top checked the same way.
 Writes docs/results/neural_<task><suffix>.{json,md}.
@@ -100,7 +100,7 @@ def write_md(a, model, meta, depth, rows):
             o.write(f"\nAgainst the greedy builder on all primitives (the baseline tree), neural {name} inference: mean "
                     f"{sum(x) / len(x):.4f}, range {min(x):.4f}-{max(x):.4f}, below 1 on {sum(v < 1 for v in x)} of {len(x)}.\n")
         if all("neural_checked" in r and "greedy_checked" in r for r in rows):
-            pts = rows[0]["neural_checked"]["verify"]["points"]
+            pts = rows[0]["neural_checked"]["check"]["points"]
             o.write(f"\nChecked (nkd build's default for nn): the model's top (recursive inference) pruned on {pts} of the "
                     "points: bottom-up, each split is kept only where it costs less, populated and expanded, than the greedy "
                     "builder's subtree from its node (the node then becomes a leaf of the top; the root pruned is the greedy "
@@ -113,7 +113,7 @@ def write_md(a, model, meta, depth, rows):
             c, cf, gf = [], [], []
             for r in rows:
                 k, g, f, gk = r["neural_checked"], r["greedy"], r["full"], r["greedy_checked"]
-                v = k["verify"]
+                v = k["check"]
                 c.append(k["final"]["cost"] / g["final"]["cost"])
                 cf.append(k["final"]["cost"] / f["final"]["cost"])
                 gf.append(gk["final"]["cost"] / f["final"]["cost"])
@@ -121,7 +121,7 @@ def write_md(a, model, meta, depth, rows):
                 o.write(f"| {r['scene']}{' *' if r['held_out'] else ''} | {v['cost_top'] / v['cost_greedy']:.4f}, "
                         f"{v['cost_kept'] / v['cost_greedy']:.4f} | {pruned} | {k['final']['cost']:.5g} | {cf[-1]:.4f} | "
                         f"{c[-1]:.4f} | {r['neural_recursive']['final']['cost'] / f['final']['cost']:.4f} | {gf[-1]:.4f} | "
-                        f"{k['ms']['verify']:.0f} |\n")
+                        f"{k['ms']['check']:.0f} |\n")
             cm, cw = sum(c) / len(c), max(c)
             o.write(f"\nChecked final cost / greedy top: mean {cm:.4f}, worst {cw:.4f}, below 1 on {sum(x < 1 for x in c)} "
                     f"of {len(c)}. Target (mean below 1, never above 1.02): {'met' if cm < 1 and cw <= 1.02 else 'NOT met'} "
@@ -179,7 +179,7 @@ def main():
     for f in files:
         path = os.path.join(a.scenes, f)
         d = ["--depth", str(depth)]
-        pure = d + ["--model", model] + (["--verify", "0"] if a.task == "nn" else [])
+        pure = d + ["--model", model] + (["--check", "0"] if a.task == "nn" else [])
         r = {"scene": f, "held_out": f in test,
              "neural_greedy": build(a.nkd, path, a.task, "neural", pure + ["--inference", "greedy"]),
              "neural_recursive": build(a.nkd, path, a.task, "neural", pure + ["--inference", "recursive"]),
@@ -187,7 +187,7 @@ def main():
              "full": build(a.nkd, path, a.task, "full", [])}
         if a.task == "nn":
             r["neural_checked"] = build(a.nkd, path, a.task, "neural", d + ["--model", model, "--inference", "recursive"])
-            r["greedy_checked"] = build(a.nkd, path, a.task, "greedy", d + ["--verify", str(r["neural_checked"]["verify"]["points"])])
+            r["greedy_checked"] = build(a.nkd, path, a.task, "greedy", d + ["--check", str(r["neural_checked"]["check"]["points"])])
             r["neural_greedy_checked"] = build(a.nkd, path, a.task, "neural", d + ["--model", model, "--inference", "greedy"])
         if f in oracle:
             r["oracle_d4"] = oracle[f]

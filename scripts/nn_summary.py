@@ -19,7 +19,7 @@ def main():
     c = d["config"]
     n = len(sc)
     out = ["# Nearest neighbours: hybrid k-d trees against the greedy tree, FLANN and nanoflann", "",
-           f"`build/bin/nkd_bench_nn` on this 2-core VM, hybrid top: {d['hybrid_top']}, checked on {c['verify']:,} "
+           f"`build/bin/nkd_bench_nn` on this 2-core VM, hybrid top: {d['hybrid_top']}, checked on {c['check']:,} "
            "points as `nkd build` does (0: no check; " + ("pruned: a split of the top kept only where it costs less, "
            "populated and expanded, than the greedy builder's subtree from its node)." if "pruned" in sc[0]["hybrid"]["check"]
            else "this run's check was the former one: the model's top against the greedy top on the same samples, the "
@@ -49,7 +49,7 @@ def main():
         chk = s["hybrid"]["check"]
         if not chk["points"]:
             kept = "-"
-        elif "pruned" in chk:  # the check prunes the top (prune.h)
+        elif "pruned" in chk:  # the check prunes the top (check.h)
             kept = "root: greedy tree" if chk["replaced"] else f"model, {chk['pruned']} pruned"
         else:  # results of the former check against the greedy top
             kept = "greedy" if chk["replaced"] else "model"

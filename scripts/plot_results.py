@@ -285,7 +285,7 @@ def neural(res):
         rows = d["rows"]
         kinds = [("neural_greedy", "neural, greedy inference"), ("neural_recursive", "neural, recursive inference")]
         if all("neural_checked" in r for r in rows):
-            pruned = all("pruned" in r["neural_checked"]["verify"] for r in rows)  # else the former check
+            pruned = all("pruned" in r["neural_checked"]["check"] for r in rows)  # else the former check
             kinds.append(("neural_checked", "neural recursive, checked: pruned (nkd default)" if pruned
                           else "neural recursive, checked against the greedy top (former check)"))
         if all("greedy_checked" in r for r in rows):
@@ -314,7 +314,7 @@ def neural(res):
             ax[1].scatter([r[key]["neural"]["ms_inference"] for r in rows],
                           [r[key]["final"]["cost"] / r["greedy"]["final"]["cost"] for r in rows], marker=mark, label=label)
         if all("neural_checked" in r for r in rows):
-            ax[1].scatter([r["neural_checked"]["neural"]["ms_inference"] + r["neural_checked"]["ms"]["verify"] for r in rows],
+            ax[1].scatter([r["neural_checked"]["neural"]["ms_inference"] + r["neural_checked"]["ms"]["check"] for r in rows],
                           [r["neural_checked"]["final"]["cost"] / r["greedy"]["final"]["cost"] for r in rows], marker="D",
                           label="recursive inference + check")
         ax[1].scatter([r["greedy"]["ms"]["top"] for r in rows], [1.0] * len(rows), marker="^", label="greedy top")

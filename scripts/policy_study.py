@@ -2,7 +2,7 @@
 # SPDX-License-Identifier: MIT
 """Where a neural top pays (issue 4.5, "model no more than a scene needs"), nn task: per scene and
 point count N, the final VVH cost and the build time of the hybrid with the neural top (depth 5,
-forced; the model's top alone, --verify 0, and checked, i.e. pruned on 8192 of the points as
+forced; the model's top alone, --check 0, and checked, i.e. pruned on 8192 of the points as
 nkd build does by default), of the hybrid with the greedy top (what the policy falls
 back to) and of the greedy builder on all N points. Build times exclude the one-off OpenCL program build (reported apart);
 run on a quiet machine, one process per build. Writes docs/results/policy_study.{json,md}.
@@ -27,7 +27,7 @@ def main():
     for f in a.scenes_list.split(","):
         for n in [int(x) for x in a.points.split(",")]:
             scene = os.path.join(a.scenes, f)
-            nr = build(a.nkd, scene, "neural", n, ["--depth", "5", "--verify", "0"])
+            nr = build(a.nkd, scene, "neural", n, ["--depth", "5", "--check", "0"])
             nc = build(a.nkd, scene, "neural", n, ["--depth", "5"])
             gr = build(a.nkd, scene, "greedy", n, ["--depth", "5"])
             fu = build(a.nkd, scene, "full", n, [])
@@ -51,8 +51,8 @@ def main():
             nr, gr, fu = r["neural"], r["greedy_top"], r["full"]
             nc = r.get("neural_checked")
             cc = (f"{nc['final']['cost'] / fu['final']['cost']:.4f} "
-                  f"({'root' if nc['verify']['replaced'] else nc['verify']['pruned']})" if nc else "-")
-            cb = f"{nc['ms']['build']:.1f} ({nc['ms']['verify']:.0f})" if nc else "-"
+                  f"({'root' if nc['check']['replaced'] else nc['check']['pruned']})" if nc else "-")
+            cb = f"{nc['ms']['build']:.1f} ({nc['ms']['check']:.0f})" if nc else "-"
             o.write(f"| {r['scene']} | {r['points']} | {nr['final']['cost'] / fu['final']['cost']:.4f} | {cc} | "
                     f"{gr['final']['cost'] / fu['final']['cost']:.4f} | {nr['ms']['build']:.1f} | {cb} | {gr['ms']['build']:.1f} | "
                     f"{fu['ms']['build']:.1f} | {nr['neural']['ms_inference']:.1f} | {nr['neural']['ms_program_build']:.0f} |\n")

@@ -35,7 +35,7 @@ def checked(r):
     k = r.get("neural_checked")
     if not k:
         return "-"
-    v = k["verify"]
+    v = k["check"]
     return f"{k['final']['cost'] / r['greedy']['final']['cost']:.4f} ({'root' if v['replaced'] else v['pruned']} pruned)"
 
 
@@ -78,9 +78,9 @@ def main():
             np.save(path, pts)
             d = ["--depth", str(depth)]
             r = {"cloud": name,
-                 "neural_greedy": build(a.nkd, path, "neural", d + ["--model", a.model, "--inference", "greedy", "--verify", "0"]),
+                 "neural_greedy": build(a.nkd, path, "neural", d + ["--model", a.model, "--inference", "greedy", "--check", "0"]),
                  "neural_recursive": build(a.nkd, path, "neural",
-                                           d + ["--model", a.model, "--inference", "recursive", "--verify", "0"]),
+                                           d + ["--model", a.model, "--inference", "recursive", "--check", "0"]),
                  "neural_checked": build(a.nkd, path, "neural", d + ["--model", a.model, "--inference", "recursive"]),
                  "greedy": build(a.nkd, path, "greedy", d), "full": build(a.nkd, path, "full", [])}
             rows.append(r)

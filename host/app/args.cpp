@@ -72,6 +72,12 @@ SplitSearch parse_split_search(const std::string& s) {
   throw UsageError("--expansion: unknown split search '" + s + "' (expected fast, exact or binned)");
 }
 
+long long check_flag(const Args& args) {
+  if (args.has("check") && args.has("verify")) throw UsageError("--check and --verify (its old name) given together");
+  const char* key = args.has("verify") ? "verify" : "check";
+  return args.has(key) ? args.integer(key, 0, 0, 1ll << 31) : -1;
+}
+
 std::string with_npy(const std::string& p) {
   return p.size() >= 4 && p.compare(p.size() - 4, 4, ".npy") == 0 ? p : p + ".npy";
 }

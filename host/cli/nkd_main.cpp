@@ -41,9 +41,9 @@ const char* kUsage =
     "        [--inference recursive|greedy] [--device SELECTOR] [--points-file pts.npy (nn, instead of SCENE)]\n"
     "        [--depth D] [--samples M] [--seed S] [--points N] [--bins K] [--oracle-bins K]\n"
     "        [--cost sah|vvh] [--ct X] [--ci X] [--radius R] [--complete] [--expansion fast|exact|binned] [--bucket B] [--profile]\n"
-    "        [--top-only] [--verify N] [--out tree.nkdt] [--dump-json tree.json] [--json]\n"
+    "        [--top-only] [--check N] [--out tree.nkdt] [--dump-json tree.json] [--json]\n"
     "  query SCENE | --points-file pts.npy [--tree tree.nkdt [--trust-tree]] [--builder neural|greedy|binned|full]\n"
-    "        [--model M.nkdm] [--inference recursive|greedy] [--verify N] [--depth D] [--expansion fast|exact|binned]\n"
+    "        [--model M.nkdm] [--inference recursive|greedy] [--check N] [--depth D] [--expansion fast|exact|binned]\n"
     "        [--bucket B]\n"
     "        [--points N] [--seed S] [--queries q.npy | --num-queries Q] (--k K | --radius R | --locate)\n"
     "        [--out-indices i.npy] [--out-dists d.npy] [--out-counts c.npy] [--squared] [--threads T]\n"
@@ -60,7 +60,8 @@ const char* kUsageNotes =
     "--inference greedy descends only the chosen nodes. An nn neural\n"
     "build checks its top on 8192 of the points: a split of the top is kept only where it costs\n"
     "less, expanded, than the greedy builder's subtree from its node, else the node becomes a leaf\n"
-    "of the top (--verify N: on N points, 0: off; any nn top builder takes it).\n"
+    "of the top (--check N: on N points, 0: off; any nn top builder takes it; --verify N, its old\n"
+    "name, is read too).\n"
     "query: builds a VVH tree (default: the neural hybrid, as build does) or loads one with --tree\n"
     "(built over the same points: its fingerprint is checked) and answers the queries exactly:\n"
     "--k K nearest neighbours (1..64; ties by distance, then index), --radius R\n"
@@ -165,7 +166,7 @@ int cmd_info(int argc, char** argv) {
 int cmd_build(int argc, char** argv) {
   cli::Args args(argc, argv, 2, {"json", "complete", "binned-expansion", "top-only", "profile"},
                  {"expansion", "bucket", "task", "builder", "depth", "samples", "seed", "points", "bins", "oracle-bins", "cost", "ct", "ci",
-                  "radius", "out", "dump-json", "model", "inference", "device", "points-file", "verify"});
+                  "radius", "out", "dump-json", "model", "inference", "device", "points-file", "check", "verify"});
   const bool from_points = args.has("points-file");
   if (args.positional().size() != (from_points ? 0u : 1u))
     throw cli::UsageError("build: expected one scene file, or --points-file pts.npy (nn) instead");
@@ -232,11 +233,10 @@ int cmd_build(int argc, char** argv) {
     // greedy builder on every primitive.
     top = apply_choice(*neural, req);
   }
-  if (args.has("verify")) {
+  if (const long long check = cli::check_flag(args); check >= 0) {
     if (builder == "full" || task != Task::kNn)
-      throw cli::UsageError("build: --verify checks the top tree of an nn build (not with --builder full or --task rt)");
-    const size_t verify = size_t(args.integer("verify", 0, 0, 1ll << 31));
-    if (req.builder != "full") req.verify = verify;  // a declined model: the full build has no top to check
+      throw cli::UsageError("build: --check checks the top tree of an nn build (not with --builder full or --task rt)");
+    if (req.builder != "full") req.check = size_t(check);  // a declined model: the full build has no top to check
   }
   BuildProfile profile;
   if (args.flag("profile")) req.profile = &profile;
@@ -288,14 +288,14 @@ int cmd_build(int argc, char** argv) {
   if (req.builder != "full") {
     std::printf("top tree          depth %d, %zu nodes, %zu leaves, M = %zu\n", r.top_depth, r.top_nodes, r.top_leaves,
                 req.samples);
-    if (req.verify > 0)
+    if (req.check > 0)
       std::printf("top check         on %zu points, expanded: this top %.6g, pruned %.6g (%zu inner nodes to "
                   "leaves%s, %zu nodes kept), greedy builder %.6g\n",
-                  std::min(req.verify, r.primitives), r.verify_cost_top, r.verify_cost, r.verify_pruned,
-                  r.verify_replaced ? ": the root, the greedy builder's tree" : "", r.kept_top_nodes,
-                  r.verify_cost_greedy);
+                  std::min(req.check, r.primitives), r.check_cost_top, r.check_cost, r.check_pruned,
+                  r.check_replaced ? ": the root, the greedy builder's tree" : "", r.kept_top_nodes,
+                  r.check_cost_greedy);
     std::printf("top cost          %.6g on samples, %.6g on all primitives%s (normalised)\n", r.top_cost_samples,
-                r.top_cost_all, r.verify_pruned > 0 ? " (the kept top)" : "");
+                r.top_cost_all, r.check_pruned > 0 ? " (the kept top)" : "");
   }
   std::printf("final cost        %.6g normalised (%.6g absolute)\n", r.final_cost, r.final_cost_abs);
   std::printf("final tree        %zu nodes, %zu leaves, depth %d\n", r.nodes, r.leaves, r.depth);
@@ -309,7 +309,7 @@ int cmd_build(int argc, char** argv) {
   }
   std::printf("build ms          set-up %.2f + top %.2f + check %.2f + populate %.2f + expand %.2f = %.2f (sampling %.2f "
               "not included)\n",
-              ms_setup, r.ms_top, r.ms_verify, r.ms_populate, r.ms_expand, ms_setup + r.ms_build(),
+              ms_setup, r.ms_top, r.ms_check, r.ms_populate, r.ms_expand, ms_setup + r.ms_build(),
               r.ms_primitives + r.ms_samples);
   return 0;
 }
@@ -318,7 +318,7 @@ int cmd_query(int argc, char** argv) {
   cli::Args args(argc, argv, 2, {"json", "squared", "locate", "trust-tree"},
                  {"points-file", "tree", "builder", "depth", "points", "seed", "queries", "num-queries", "k", "radius",
                   "out-indices", "out-dists", "out-counts", "threads", "order", "expansion", "bucket", "model",
-                  "inference", "device", "verify"});
+                  "inference", "device", "check", "verify"});
   bool from_file = args.has("points-file");
   if (from_file == (args.positional().size() == 1) || args.positional().size() > 1)
     throw cli::UsageError("query: give one scene file or --points-file, not both");
@@ -380,7 +380,7 @@ int cmd_query(int argc, char** argv) {
     o.bucket = uint32_t(args.integer("bucket", kDefaultBucket, 1, 4096));
     o.model = args.str("model", "");
     o.inference = cli::inference_flag(args);
-    o.verify = args.has("verify") ? args.integer("verify", 0, 0, 1ll << 31) : -1;
+    o.check = cli::check_flag(args);
     ptree = std::make_unique<PointTree>(points, o, &device, source);
     const json r = json::parse(ptree->report_json());
     build = {{"builder", builder},
@@ -388,7 +388,7 @@ int cmd_query(int argc, char** argv) {
              {"nodes", r["final"]["nodes"]},
              {"leaves", r["final"]["leaves"]},
              {"depth", r["final"]["depth"]},
-             {"ms", {{"setup", r["ms"]["setup"]}, {"top", r["ms"]["top"]}, {"check", r["ms"]["verify"]},
+             {"ms", {{"setup", r["ms"]["setup"]}, {"top", r["ms"]["top"]}, {"check", r["ms"]["check"]},
                      {"populate", r["ms"]["populate"]}, {"expand", r["ms"]["expand"]}}}};
     if (r.contains("neural")) build["neural"] = r["neural"];
   }

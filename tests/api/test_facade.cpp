@@ -67,7 +67,7 @@ TEST(Facade, EveryBuilderAnswersKnnAsBruteForce) {
     EXPECT_TRUE(report["ms"].contains("build_with_setup"));
     if (std::string(b) == "neural") {
       EXPECT_TRUE(report["neural"]["used"].get<bool>());
-      EXPECT_EQ(report["verify"]["points"].get<size_t>(), kVerifyPointsNn);  // the check, as nkd build
+      EXPECT_EQ(report["check"]["points"].get<size_t>(), kCheckPointsNn);  // the check, as nkd build
       EXPECT_FALSE(report["cost"].contains("radius") && report["cost"]["kind"] == "sah");
     }
   }

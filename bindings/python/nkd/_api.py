@@ -258,6 +258,14 @@ def _model_path(model, task):
     return os.fspath(model)
 
 
+def _check_points(check, verify):
+    """The top check's point count from check= or its old name verify= (-1: the library's default)."""
+    if check is not None and verify is not None:
+        raise ValueError("check and verify (its old name) given together")
+    given = check if check is not None else verify
+    return -1 if given is None else int(given)
+
+
 class KDTree:
     """An exact nearest-neighbour index over (N, 3) points, scipy.spatial.cKDTree's queries.
 
@@ -265,17 +273,19 @@ class KDTree:
     builder, expanded by the greedy builder), 'greedy' | 'binned' | 'oracle' (other top builders,
     same expansion) or 'full' (the greedy builder on every point). model: a path or Model
     (default the bundled one); depth None lets the policy decide; samples, seed: the top's input.
+    check: the nn top check's point count (None: 8192 for a neural top the policy keeps; 0: off;
+    `verify` is its old name).
     """
 
     def __init__(self, data, builder="neural", model=None, depth=None, samples=2048, seed=1, device=None, *,
-                 inference="recursive", expansion="fast", bucket=16, verify=None, workers=-1):
+                 inference="recursive", expansion="fast", bucket=16, check=None, workers=-1, verify=None):
         self.data, _ = _array(data, "data", 3)
         self.n, self.m = len(self.data), 3
         if self.n == 0:
             raise ValueError("data: no points")
         self._t = _nkd.PointTree(self.data, builder, _model_path(model, "nn") if builder == "neural" else "",
                                  -1 if depth is None else int(depth), int(samples), int(seed), inference, expansion,
-                                 int(bucket), -1 if verify is None else int(verify), _threads(workers),
+                                 int(bucket), _check_points(check, verify), _threads(workers),
                                  _device(device))
         self._report = None
 

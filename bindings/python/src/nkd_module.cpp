@@ -292,7 +292,7 @@ NB_MODULE(_nkd, m) {
           "__init__",
           [](nkd::PointTree* self, const Points& points, const std::string& builder, const std::string& model, int depth,
              size_t samples, uint64_t seed, const std::string& inference, const std::string& expansion,
-             uint32_t bucket, long long verify, int threads, nkd::Device* device) {
+             uint32_t bucket, long long check, int threads, nkd::Device* device) {
             nkd::TreeOptions o;
             o.builder = builder;
             o.model = model;
@@ -302,7 +302,7 @@ NB_MODULE(_nkd, m) {
             o.inference = inference_of(inference);
             o.expansion = expansion_of(expansion);
             o.bucket = bucket;
-            o.verify = verify;
+            o.check = check;
             o.threads = threads;
             std::vector<nkd::Vec3> pts = to_points(points);
             nb::gil_scoped_release release;
@@ -310,7 +310,7 @@ NB_MODULE(_nkd, m) {
             new (self) nkd::PointTree(pts, o, device, "<array>");
           },
           "points"_a, "builder"_a = "neural", "model"_a = "", "depth"_a = -1, "samples"_a = 2048, "seed"_a = 1,
-          "inference"_a = "recursive", "expansion"_a = "fast", "bucket"_a = nkd::kDefaultBucket, "verify"_a = -1,
+          "inference"_a = "recursive", "expansion"_a = "fast", "bucket"_a = nkd::kDefaultBucket, "check"_a = -1,
           "threads"_a = 0, "device"_a.none() = nb::none())
       .def_static(
           "load",

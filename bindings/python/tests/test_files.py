@@ -51,20 +51,25 @@ def test_built_tree_is_valid(workdir):
     files.check_tree(nodes, idx, 20000)
 
 
-def test_build_checks_the_top_and_refuses_bad_verify_flags(workdir):
+def test_build_checks_the_top_and_refuses_bad_check_flags(workdir):
     scene = os.path.join(os.path.dirname(__file__), "..", "..", "..", "data", "koala_scan.glb")
     base = [NKD, "build", scene, "--task", "nn", "--builder", "greedy", "--points", "20000"]
-    r = subprocess.run(base + ["--verify", "4000", "--json"], check=True, capture_output=True, text=True)
+    r = subprocess.run(base + ["--check", "4000", "--json"], check=True, capture_output=True, text=True)
     report = json.loads(r.stdout)
-    v, top = report["verify"], report["top"]
+    v, top = report["check"], report["top"]
     # The greedy top pruned on 4000 of the points: no dearer than it or the greedy builder alone.
     assert v["points"] == 4000 and 0 < v["cost_kept"] <= min(v["cost_top"], v["cost_greedy"])
     assert v["pruned"] >= 0 and v["replaced"] == (v["cost_kept"] == v["cost_greedy"] and v["pruned"] == 1)
     # Each pruned subtree of k >= 1 inner nodes leaves 2k nodes out of the kept top.
     assert top["kept_nodes"] <= top["nodes"] - 2 * v["pruned"] and top["kept_nodes"] % 2 == 1
-    for bad in (["--verify", "-1"], ["--verify", "x"], ["--verify", "10", "--task", "rt"]):
+    # --verify, the old name, is the same flag.
+    old = json.loads(subprocess.run(base + ["--verify", "4000", "--json"], check=True, capture_output=True,
+                                    text=True).stdout)
+    assert old["check"] == report["check"]
+    for bad in (["--check", "-1"], ["--check", "x"], ["--check", "10", "--task", "rt"], ["--verify", "x"],
+                ["--check", "10", "--verify", "10"]):
         r = subprocess.run(base + bad, capture_output=True, text=True)
-        assert r.returncode == 2 and "verify" in r.stderr, bad
+        assert r.returncode == 2 and ("--check" in r.stderr or "--verify" in r.stderr), bad
 
 
 def test_bad_query_order_is_a_usage_error(workdir):

@@ -133,9 +133,9 @@ struct TreeOptions {
   Inference inference = Inference::kRecursive;
   SplitSearch expansion = SplitSearch::kFast;
   uint32_t bucket = kDefaultBucket;  ///< nn: leaves hold up to this many points
-  /// nn: the top check on this many points (prune.h); -1: 8192 for a neural top the policy
+  /// nn: the top check on this many points (check.h); -1: 8192 for a neural top the policy
   /// accepted, 0 otherwise.
-  long long verify = -1;
+  long long check = -1;
   int threads = 0;                 ///< 0: thread_count()
 };
 

@@ -119,11 +119,11 @@ TopBuilder apply_choice(const NeuralTop& neural, BuildRequest& req) {
   if (!neural.choice.neural) {
     req.builder = "full";
     req.depth = -1;
-    req.verify = 0;
+    req.check = 0;
     return {};
   }
   req.depth = neural.choice.depth;
-  if (req.task == Task::kNn) req.verify = kVerifyPointsNn;
+  if (req.task == Task::kNn) req.check = kCheckPointsNn;
   return neural.top;
 }
 
@@ -165,8 +165,8 @@ Prepared prepare(Task task, const TreeOptions& o, Device* device, size_t primiti
                           (o.builder == "oracle" ? "6" : "16") + ")");
   if (o.samples < 1) throw InvalidArgument("samples must be at least 1");
   if (o.bucket < 1) throw InvalidArgument("bucket must be at least 1");
-  if (o.verify > 0 && (o.builder == "full" || task != Task::kNn))
-    throw InvalidArgument("verify checks the top tree of an nn build (not with builder full or task rt)");
+  if (o.check > 0 && (o.builder == "full" || task != Task::kNn))
+    throw InvalidArgument("check: the top check applies to the top tree of an nn build (not with builder full or task rt)");
   Timer t;
   Prepared p;
   p.req = make_request(task, o.builder);
@@ -182,7 +182,7 @@ Prepared prepare(Task task, const TreeOptions& o, Device* device, size_t primiti
     p.top = apply_choice(*p.neural, p.req);
     if (!p.neural->choice.neural) p.lock = {};
   }
-  if (o.verify >= 0 && p.req.builder != "full") p.req.verify = size_t(o.verify);
+  if (o.check >= 0 && p.req.builder != "full") p.req.check = size_t(o.check);
   p.ms_setup = t.ms();
   return p;
 }
@@ -217,11 +217,11 @@ std::string build_report_json(const BuildReport& r) {
                          {"leaves", r.leaves}, {"depth", r.depth}}},
               {"final_split", split},
               {"ms", {{"primitives", r.ms_primitives}, {"samples", r.ms_samples}, {"top", r.ms_top},
-                      {"verify", r.ms_verify}, {"populate", r.ms_populate}, {"expand", r.ms_expand},
+                      {"check", r.ms_check}, {"populate", r.ms_populate}, {"expand", r.ms_expand},
                       {"build", r.ms_build()}}},
-              {"verify", {{"points", q.verify}, {"cost_top", r.verify_cost_top}, {"cost_kept", r.verify_cost},
-                          {"cost_greedy", r.verify_cost_greedy}, {"pruned", r.verify_pruned},
-                          {"replaced", r.verify_replaced}}}}
+              {"check", {{"points", q.check}, {"cost_top", r.check_cost_top}, {"cost_kept", r.check_cost},
+                          {"cost_greedy", r.check_cost_greedy}, {"pruned", r.check_pruned},
+                          {"replaced", r.check_replaced}}}}
       .dump();
 }
 

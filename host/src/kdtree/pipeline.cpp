@@ -8,7 +8,7 @@
 #include "nkd/geometry/sampling.h"
 #include "nkd/kdtree/build_oracle.h"
 #include "nkd/kdtree/populate.h"
-#include "nkd/kdtree/prune.h"
+#include "nkd/kdtree/check.h"
 
 namespace nkd {
 
@@ -147,23 +147,23 @@ BuildReport build_impl(const Scene* scene_ptr, std::vector<Vec3> points, double 
   rep.top_leaves = top.leaf_count();
   rep.top_depth = top.depth();
 
-  // Optional check of the top tree on the cost it leads to (prune.h): on a subset of the
+  // Optional check of the top tree on the cost it leads to (check.h): on a subset of the
   // primitives, every split of the top is kept only where it costs less, expanded, than handing
   // its node to the greedy builder.
-  if (req.verify > 0) {
-    if (req.task != Task::kNn) throw InvalidArgument("build: verify is implemented for the nn task only");
+  if (req.check > 0) {
+    if (req.task != Task::kNn) throw InvalidArgument("build: the top check is implemented for the nn task only");
     t.reset();
-    std::vector<Vec3> subset = req.verify >= points.size() ? points : subsample(points, req.verify, req.seed ^ 0xc4ecull);
+    std::vector<Vec3> subset = req.check >= points.size() ? points : subsample(points, req.check, req.seed ^ 0xc4ecull);
     GreedyOptions check = expand;
     check.profile = nullptr;  // the profile is of the final tree's build
-    PrunedTop pruned = prune_top_points(top, subset, cm, check);
-    rep.verify_cost_top = pruned.cost_unpruned;
-    rep.verify_cost = pruned.cost;
-    rep.verify_cost_greedy = pruned.cost_greedy;
-    rep.verify_pruned = pruned.pruned;
-    rep.verify_replaced = pruned.top.nodes.size() == 1 && !top.nodes[0].is_leaf();
+    TopCheck pruned = check_top_points(top, subset, cm, check);
+    rep.check_cost_top = pruned.cost_unpruned;
+    rep.check_cost = pruned.cost;
+    rep.check_cost_greedy = pruned.cost_greedy;
+    rep.check_pruned = pruned.pruned;
+    rep.check_replaced = pruned.top.nodes.size() == 1 && !top.nodes[0].is_leaf();
     top = std::move(pruned.top);
-    rep.ms_verify = t.ms();
+    rep.ms_check = t.ms();
   }
 
   // Populate with every primitive (the root box grows to the full scene), then expand.

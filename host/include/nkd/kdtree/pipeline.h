@@ -44,8 +44,8 @@ struct BuildRequest {
   bool fingerprint = false;         ///< fill BuildReport::fingerprint (for a .nkdt file)
   bool expand = true;              ///< false: stop after populating the top tree (studies)
   /// > 0 (nn only): check the top tree on this many of the primitives and prune it where its
-  /// splits cost more, expanded, than the greedy builder's subtree from the same node (prune.h).
-  size_t verify = 0;
+  /// splits cost more, expanded, than the greedy builder's subtree from the same node (check.h).
+  size_t check = 0;
   CostParams cost;                 ///< set from the task by make_request
 };
 
@@ -60,18 +60,18 @@ struct BuildReport {
   size_t top_nodes = 0, top_leaves = 0, nodes = 0, leaves = 0;  ///< top_*: the top tree as built, before the check
   size_t kept_top_nodes = 0;       ///< nodes of the top tree kept (fewer where the check pruned it)
   int top_depth = 0, depth = 0;
-  /// With request.verify, normalised costs on the verification subset, expanded: of the top as
+  /// With request.check, normalised costs on the verification subset, expanded: of the top as
   /// built, of the pruned top that is kept, of the greedy builder alone (the root pruned); the
   /// number of inner nodes pruned into leaves, and whether that was the root (the greedy tree).
-  double verify_cost_top = 0, verify_cost = 0, verify_cost_greedy = 0;
-  size_t verify_pruned = 0;
-  bool verify_replaced = false;
+  double check_cost_top = 0, check_cost = 0, check_cost_greedy = 0;
+  size_t check_pruned = 0;
+  bool check_replaced = false;
   /// The final cost split where the top ends (cost.h; absolute, divide by ci N to normalise),
   /// for hybrid builds that expand.
   TopCostSplit final_split;
   PrimFingerprint fingerprint;     ///< with request.fingerprint: what the tree is built over
-  double ms_primitives = 0, ms_samples = 0, ms_top = 0, ms_verify = 0, ms_populate = 0, ms_expand = 0;
-  double ms_build() const { return ms_top + ms_verify + ms_populate + ms_expand; }  ///< excluding sampling
+  double ms_primitives = 0, ms_samples = 0, ms_top = 0, ms_check = 0, ms_populate = 0, ms_expand = 0;
+  double ms_build() const { return ms_top + ms_check + ms_populate + ms_expand; }  ///< excluding sampling
   KdTree tree;
   KdTree top;
 };

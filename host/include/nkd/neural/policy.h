@@ -24,11 +24,11 @@ struct NeuralChoice {
 /// note that small populations do not pay (§6.1), not measured below the shared scenes' sizes.
 NeuralChoice choose_neural(Task task, size_t primitives, int model_depth, int depth_override);
 
-/// The neural nn builder checks its top tree on this many of the points (BuildRequest::verify,
-/// prune.h): each split is kept only where it costs less, populated and expanded, than the greedy
+/// The neural nn builder checks its top tree on this many of the points (BuildRequest::check,
+/// check.h): each split is kept only where it costs less, populated and expanded, than the greedy
 /// builder's subtree from its node. 8192 points choose as well as 16384-65536 on the shared
-/// scenes at a fraction of their time (docs/results/check_study.md). 0 (--verify 0) turns the
+/// scenes at a fraction of their time (docs/results/check_study.md). 0 (--check 0) turns the
 /// check off.
-constexpr size_t kVerifyPointsNn = 8192;
+constexpr size_t kCheckPointsNn = 8192;
 
 }  // namespace nkd

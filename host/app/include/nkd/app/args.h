@@ -44,6 +44,10 @@ void print_conversion(const std::string& path, const std::string& conversion);
 /// --expansion: fast | exact | binned (build_greedy.h SplitSearch).
 SplitSearch parse_split_search(const std::string& s);
 
+/// --check N (the nn top check's point count; --verify, its old name, is read too): N, or -1 when
+/// neither is given. Both at once is a UsageError.
+long long check_flag(const Args& args);
+
 /// An output path as numpy's save takes it: a name without .npy gets the extension.
 std::string with_npy(const std::string& path);
 

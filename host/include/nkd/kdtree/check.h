@@ -4,7 +4,7 @@
 // of a top tree is judged by what follows it: the cost of the top's split there with its best
 // children below, against the greedy builder's subtree from that node on (the node as a top leaf,
 // expanded). Bottom-up, the cheaper is kept at every node; pruning the root gives the greedy
-// builder's tree. Judged on a subset of the primitives, as BuildRequest::verify is.
+// builder's tree. Judged on a subset of the primitives, as BuildRequest::check is.
 #pragma once
 #include <vector>
 
@@ -13,7 +13,7 @@
 
 namespace nkd {
 
-struct PrunedTop {
+struct TopCheck {
   KdTree top;               ///< the kept splits, leaves populated with the points
   double cost = 0;          ///< normalised Eq. 4 of `top` expanded on the points (the minimum found)
   double cost_unpruned = 0; ///< the same for the given top tree, unpruned
@@ -28,7 +28,7 @@ KdTree prune_at(const KdTree& top, const std::vector<char>& leaf);
 /// Prunes `top` (any tree of the point layout; its leaves are ignored) against greedy expansion
 /// on `points`, expanded with `expand` as expand_leaves_points does: expanding the returned top
 /// on the same points gives a tree of exactly `cost` (up to rounding). Ties keep the split.
-PrunedTop prune_top_points(const KdTree& top, const std::vector<Vec3>& points, const CostModel& cm,
+TopCheck check_top_points(const KdTree& top, const std::vector<Vec3>& points, const CostModel& cm,
                            const GreedyOptions& expand);
 
 }  // namespace nkd

@@ -1,5 +1,5 @@
 // SPDX-License-Identifier: MIT
-#include "nkd/kdtree/prune.h"
+#include "nkd/kdtree/check.h"
 
 #include <algorithm>
 #include <functional>
@@ -31,7 +31,7 @@ KdTree prune_at(const KdTree& top, const std::vector<char>& leaf) {
   return t;
 }
 
-PrunedTop prune_top_points(const KdTree& top, const std::vector<Vec3>& points, const CostModel& cm,
+TopCheck check_top_points(const KdTree& top, const std::vector<Vec3>& points, const CostModel& cm,
                            const GreedyOptions& expand) {
   if (top.nodes.empty()) throw InvalidArgument("prune: empty top tree");
   if (top.kind != PrimKind::kPoints) throw InvalidArgument("prune: a top tree over points is needed");
@@ -87,7 +87,7 @@ PrunedTop prune_top_points(const KdTree& top, const std::vector<Vec3>& points, c
     prune[k] = greedy[k] < split;
     best[k] = prune[k] ? greedy[k] : split;
   }
-  PrunedTop out;
+  TopCheck out;
   out.top = populate_points(prune_at(top, prune), points);
   std::function<void(uint32_t)> count_pruned = [&](uint32_t i) {  // the outermost pruned nodes
     const KdNode& nd = pop.nodes[i];

@@ -1,5 +1,5 @@
 // SPDX-License-Identifier: MIT
-// The top-tree check (prune.h, BuildRequest::verify): pruning a top tree on the cost it leads to.
+// The top-tree check (check.h, BuildRequest::check): pruning a top tree on the cost it leads to.
 // The reported costs are those of the expanded trees, the kept top is the cheapest of all the
 // prunings of the given one (checked by enumerating them), ties keep the split, and the pipeline's
 // check on every point gives that minimum as the final tree.
@@ -12,7 +12,7 @@
 #include "nkd/geometry/sampling.h"
 #include "nkd/kdtree/pipeline.h"
 #include "nkd/kdtree/populate.h"
-#include "nkd/kdtree/prune.h"
+#include "nkd/kdtree/check.h"
 #include "test_support.h"
 
 using namespace nkd;
@@ -78,11 +78,11 @@ std::vector<std::vector<char>> all_prunings(const KdTree& top, uint32_t i = 0) {
 }
 }  // namespace
 
-TEST(Prune, CostsAreThoseOfTheExpandedTrees) {
+TEST(CheckTop, CostsAreThoseOfTheExpandedTrees) {
   std::vector<Vec3> pts = cloud(20000);
   CostModel cm = vvh(pts);
   KdTree top = sample_top(pts, cm, 4);
-  PrunedTop p = prune_top_points(top, pts, cm, GreedyOptions{});
+  TopCheck p = check_top_points(top, pts, cm, GreedyOptions{});
   EXPECT_NEAR(p.cost, expanded_cost(p.top, pts, cm), 1e-12 * p.cost);
   EXPECT_NEAR(p.cost_unpruned, expanded_cost(top, pts, cm), 1e-12 * p.cost);
   std::vector<uint32_t> ids(pts.size());
@@ -97,12 +97,12 @@ TEST(Prune, CostsAreThoseOfTheExpandedTrees) {
   EXPECT_LE(p.top.nodes.size(), top.nodes.size());
 }
 
-TEST(Prune, KeepsTheCheapestOfAllPrunings) {
+TEST(CheckTop, KeepsTheCheapestOfAllPrunings) {
   std::vector<Vec3> pts = cloud(6000);
   CostModel cm = vvh(pts);
   for (int variant = 0; variant < 2; ++variant) {
     KdTree top = variant == 0 ? sample_top(pts, cm, 3) : skewed_top(pts, bounds_of(pts), cm, 3);
-    PrunedTop p = prune_top_points(top, pts, cm, GreedyOptions{});
+    TopCheck p = check_top_points(top, pts, cm, GreedyOptions{});
     std::vector<std::vector<char>> all = all_prunings(top);
     ASSERT_EQ(all.size(), 26u);  // a complete depth-3 top: 1 + (1 + (1 + 1)^2)^2
     std::vector<double> costs;
@@ -121,7 +121,7 @@ TEST(Prune, KeepsTheCheapestOfAllPrunings) {
   }
 }
 
-TEST(Prune, TheGreedyBuildersOwnTopIsKeptWhole) {
+TEST(CheckTop, TheGreedyBuildersOwnTopIsKeptWhole) {
   // The top four levels of the greedy builder's tree on the same points: below every node the
   // greedy subtree starts with the same split, so each comparison is a tie and the split stays.
   std::vector<Vec3> pts = cloud(20000);
@@ -131,69 +131,69 @@ TEST(Prune, TheGreedyBuildersOwnTopIsKeptWhole) {
   GreedyOptions o;
   o.max_depth = 4;
   KdTree top = build_greedy_points(pts, ids, bounds_of(pts), cm, o);
-  PrunedTop p = prune_top_points(top, pts, cm, GreedyOptions{});
+  TopCheck p = check_top_points(top, pts, cm, GreedyOptions{});
   EXPECT_EQ(p.pruned, 0u);
   EXPECT_EQ(p.top.nodes.size(), top.nodes.size());
   EXPECT_NEAR(p.cost, p.cost_greedy, 1e-12 * p.cost);
   EXPECT_NEAR(p.cost, p.cost_unpruned, 1e-12 * p.cost);
 }
 
-TEST(Prune, RefusesBadInput) {
+TEST(CheckTop, RefusesBadInput) {
   std::vector<Vec3> pts = cloud(1000);
   CostModel cm = vvh(pts);
-  EXPECT_THROW(prune_top_points(KdTree{}, pts, cm, GreedyOptions{}), InvalidArgument);
+  EXPECT_THROW(check_top_points(KdTree{}, pts, cm, GreedyOptions{}), InvalidArgument);
   KdTree tri = single_leaf_tree(bounds_of(pts), PrimKind::kTriangles, 0);
-  EXPECT_THROW(prune_top_points(tri, pts, cm, GreedyOptions{}), InvalidArgument);
+  EXPECT_THROW(check_top_points(tri, pts, cm, GreedyOptions{}), InvalidArgument);
   EXPECT_THROW(prune_at(tri, {}), InvalidArgument);
 }
 
-TEST(Verify, ACheckedBuildPrunesAPoorTop) {
+TEST(CheckedBuild, ACheckedBuildPrunesAPoorTop) {
   BuildRequest r = make_request(Task::kNn, "greedy");
   r.depth = 4;
-  r.verify = 8000;
+  r.check = 8000;
   BuildReport checked = run_build_points(cloud(), r, skewed_top);
-  EXPECT_GT(checked.verify_pruned, 0u);
-  EXPECT_LT(checked.verify_cost, checked.verify_cost_top);
-  EXPECT_LE(checked.verify_cost, checked.verify_cost_greedy);
-  r.verify = 0;
+  EXPECT_GT(checked.check_pruned, 0u);
+  EXPECT_LT(checked.check_cost, checked.check_cost_top);
+  EXPECT_LE(checked.check_cost, checked.check_cost_greedy);
+  r.check = 0;
   BuildReport unchecked = run_build_points(cloud(), r, skewed_top);
-  EXPECT_EQ(unchecked.verify_pruned, 0u);
+  EXPECT_EQ(unchecked.check_pruned, 0u);
   EXPECT_GT(unchecked.final_cost, checked.final_cost);
 }
 
-TEST(Verify, TheCheckOnEveryPointIsTheFinalCost) {
+TEST(CheckedBuild, TheCheckOnEveryPointIsTheFinalCost) {
   BuildRequest r = make_request(Task::kNn, "greedy");
   r.depth = 4;
-  r.verify = 1u << 30;  // more than there are points: all of them
+  r.check = 1u << 30;  // more than there are points: all of them
   BuildReport all = run_build_points(cloud(), r);
-  EXPECT_NEAR(all.verify_cost, all.final_cost, 1e-12 * all.final_cost);
-  r.verify = 0;
+  EXPECT_NEAR(all.check_cost, all.final_cost, 1e-12 * all.final_cost);
+  r.check = 0;
   BuildReport plain = run_build_points(cloud(), r);
-  EXPECT_NEAR(all.verify_cost_top, plain.final_cost, 1e-12 * plain.final_cost);
+  EXPECT_NEAR(all.check_cost_top, plain.final_cost, 1e-12 * plain.final_cost);
   EXPECT_LE(all.final_cost, plain.final_cost);
   BuildReport full = run_build_points(cloud(), make_request(Task::kNn, "full"));
-  EXPECT_NEAR(all.verify_cost_greedy, full.final_cost, 1e-12 * full.final_cost);
+  EXPECT_NEAR(all.check_cost_greedy, full.final_cost, 1e-12 * full.final_cost);
   EXPECT_LE(all.final_cost, full.final_cost);
 }
 
-TEST(Verify, ARootPrunedIsTheGreedyBuildersTree) {
+TEST(CheckedBuild, ARootPrunedIsTheGreedyBuildersTree) {
   // A one-split top at 1/64 of x: the greedy builder alone is cheaper, so the root is pruned and
   // the pipeline builds the greedy builder's tree on all points, bit for bit.
   BuildRequest r = make_request(Task::kNn, "greedy");
   r.depth = 1;
-  r.verify = 1u << 30;
+  r.check = 1u << 30;
   BuildReport checked = run_build_points(cloud(), r, skewed_top);
-  ASSERT_TRUE(checked.verify_replaced);
-  EXPECT_EQ(checked.verify_pruned, 1u);
+  ASSERT_TRUE(checked.check_replaced);
+  EXPECT_EQ(checked.check_pruned, 1u);
   BuildReport full = run_build_points(cloud(), make_request(Task::kNn, "full"));
   EXPECT_TRUE(same_nodes(checked.tree, full.tree));
   EXPECT_EQ(checked.final_cost, full.final_cost);
 }
 
-TEST(Verify, RtIsRefused) {
+TEST(CheckedBuild, RtIsRefused) {
   Scene s;
   s.mesh = test::random_triangles(200, 2);
   BuildRequest r = make_request(Task::kRt, "greedy");
-  r.verify = 1000;
+  r.check = 1000;
   EXPECT_THROW(run_build(s, r), InvalidArgument);
 }
