@@ -444,11 +444,44 @@ def failure_study(res):
     save_figure(fig, res, "failure_study.png", f"Where the builders fail ({MACHINE})")
 
 
+def training_stability(res):
+    """The seeds x rates matrix without and with the guards, and the depth-6 drift runs (issue 19)."""
+    p = os.path.join(res, "training_stability.json")
+    if not os.path.exists(p):
+        return
+    d = json.load(open(p))
+    fig, ax = plt.subplots(1, 2, figsize=(12, 4.5))
+    for gi, guarded in enumerate((False, True)):
+        for li, lr in enumerate(d["rates"]):
+            names = [f"sah_d3_lr{lr:g}_seed{s}" + ("_guarded" if guarded else "") for s in d["seeds"]]
+            ys = [d["runs"][n]["kept"] for n in names if n in d["runs"] and "kept" in d["runs"][n]]
+            x = li + (0.15 if guarded else -0.15)
+            ax[0].scatter([x] * len(ys), ys, color="tab:orange" if guarded else "tab:blue", s=18,
+                          label=("guards on" if guarded else "guards off") if li == 0 else None)
+    ax[0].set_xticks(range(len(d["rates"])))
+    ax[0].set_xticklabels([f"lr {lr:g}" for lr in d["rates"]])
+    label_axes(ax[0], "", "test cost / greedy top (kept parameters)",
+               "SAH depth 3, 3 seeds per rate, 500 steps (lower is better)", logx=False, logy=False)
+    ax[0].legend(fontsize=8)
+    ref = d["drift_reference"]["curve"]
+    ax[1].plot([s for s, _ in ref], [r for _, r in ref], "k--", lw=1, label="shipped model's phase 1 (earlier build)")
+    for name, label in (("sah_d6_seed1_plain", "no guards"), ("sah_d6_seed1_clip", "clip only"),
+                        ("sah_d6_seed1_guarded", "clip + cosine + best on validation")):
+        r = d["runs"].get(name)
+        if r and "curve" in r:
+            ax[1].plot([c[0] for c in r["curve"]], [c[1] for c in r["curve"]], marker=".", label=label)
+    label_axes(ax[1], "step", "test cost / greedy top", "SAH depth 6 (the run that drifted), seed 1, lr 2e-3",
+               logx=False, logy=False)
+    ax[1].legend(fontsize=8)
+    save_figure(fig, res, "training_stability.png", f"Training stability ({MACHINE})")
+
+
 def main():
     ap = argparse.ArgumentParser(description=__doc__)
     ap.add_argument("--results", default="docs/results")
     a = ap.parse_args()
-    for f in (core, training, nn_bench, depth_study, rt_bench, capacity, neural, peers, python_bench, failure_study):
+    for f in (core, training, nn_bench, depth_study, rt_bench, capacity, neural, peers, python_bench, failure_study,
+              training_stability):
         f(a.results)
     return 0
 

@@ -43,6 +43,10 @@ def runs():
                 extra = ["--lr", f"{lr:g}", "--seed", str(seed), "--data-seed", "1"] + (GUARDS_D3 if guarded else [])
                 out.append((name, MATRIX_CONFIG, extra, "guarded" if guarded else "plain"))
     out.insert(9, ("sah_d6_seed1_guarded", DRIFT_CONFIG, ["--seed", "1", "--data-seed", "1"] + GUARDS_D6, "drift"))
+    # The drifting run again without guards (evaluated every 50 steps, this code), and with the clip
+    # alone (no schedule, no validation split: every training node), to tell the guards apart.
+    out.append(("sah_d6_seed1_plain", DRIFT_CONFIG, ["--seed", "1", "--data-seed", "1"], "drift"))
+    out.append(("sah_d6_seed1_clip", DRIFT_CONFIG, ["--seed", "1", "--data-seed", "1"] + GUARDS_D6[:2], "drift"))
     return out
 
 
@@ -141,15 +145,19 @@ def write_md(doc):
             continue
         L.append(f"| {name} | {r['kept']:.4f} ({r['kept_step']}) | {r['end']:.4f} | {r['best']:.4f} ({r['best_step']}) | "
                  f"{r['drift']:+.4f} | {r['clipped_steps']} |")
-    d6 = doc["runs"].get("sah_d6_seed1_guarded")
-    L += ["", f"## The drifting run: SAH depth 6 (`{doc['drift_config']}`, batch 16)", "",
-          "Unguarded (the shipped model's phase 1, seed 1 at 2e-3, `" + doc["drift_reference"]["file"] + "`): test cost "
-          + ", ".join(f"{s}: {r:.3f}" for s, r in doc["drift_reference"]["curve"]) + "."]
-    if d6 and not d6.get("failed"):
-        L += ["", f"Guarded (`{' '.join(doc['guards_d6'])}`, 500 steps): test cost "
-              + ", ".join(f"{s}: {r:.3f}" for s, r, _ in d6["curve"] if s % 100 == 0)
-              + f"; kept {d6['kept']:.4f} (step {d6['kept_step']}), end {d6['end']:.4f}, best {d6['best']:.4f} "
-              f"(step {d6['best_step']}), {d6['clipped_steps']} of {d6['steps']} steps clipped."]
+    L += ["", f"## The drifting run: SAH depth 6 (`{doc['drift_config']}`, batch 16, seed 1, 2e-3, 500 steps)", "",
+          "The shipped model's first phase (`" + doc["drift_reference"]["file"] + "`, an earlier build of this code, "
+          "evaluated every 100 steps): test cost " + ", ".join(f"{s}: {r:.3f}" for s, r in doc["drift_reference"]["curve"])
+          + ".", "", "| run | flags | test cost at 100 / 200 / 300 / 400 / 500 | kept (step) | best (step) | drift | clipped steps |",
+          "|---|---|---|---|---|---:|---:|"]
+    for name in ("sah_d6_seed1_plain", "sah_d6_seed1_clip", "sah_d6_seed1_guarded"):
+        r = doc["runs"].get(name)
+        if not r or r.get("failed"):
+            continue
+        at = {s: x for s, x, _ in r["curve"]}
+        L.append(f"| {name} | `{r['command_flags']}` | " + " / ".join(f"{at[s]:.3f}" if s in at else "-" for s in range(100, 501, 100))
+                 + f" | {r['kept']:.4f} ({r['kept_step']}) | {r['best']:.4f} ({r['best_step']}) | {r['drift']:+.4f} | "
+                 f"{r['clipped_steps']} of {r['steps']} |")
     with open(out, "w") as f:
         f.write("\n".join(L) + "\n")
 
