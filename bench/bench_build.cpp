@@ -73,7 +73,8 @@ void greedy_points(benchmark::State& st, CostKind kind) {
     benchmark::DoNotOptimize(t.nodes.data());
   }
   report_tree(st, t, pts.size());
-  st.counters[kind == CostKind::kSah ? "sah_cost" : "vvh_cost"] = tree_cost(t, CostModel(c, bounds_of(pts)), pts.size()).normalised;
+  st.counters[kind == CostKind::kSah ? "sah_cost" : "vvh_cost"] =
+      tree_cost(t, CostModel(c, bounds_of(pts)), pts.size()).normalised;
   st.SetLabel(st.range(0) ? "binned" : "exact");
 }
 // Bucketed VVH tree over 1M surface samples, the nn default: range(0) the split search (0 exact,
@@ -104,8 +105,15 @@ BENCHMARK(BM_BucketVvhPoints)
 
 void BM_GreedyVvhPoints(benchmark::State& st) { greedy_points(st, CostKind::kVvh); }
 void BM_GreedySahPoints(benchmark::State& st) { greedy_points(st, CostKind::kSah); }
-BENCHMARK(BM_GreedyVvhPoints)->Arg(0)->Arg(12)->Arg(32)->Arg(64)->Arg(256)->Unit(benchmark::kMillisecond)
-    ->UseRealTime()->Iterations(3);
+BENCHMARK(BM_GreedyVvhPoints)
+    ->Arg(0)
+    ->Arg(12)
+    ->Arg(32)
+    ->Arg(64)
+    ->Arg(256)
+    ->Unit(benchmark::kMillisecond)
+    ->UseRealTime()
+    ->Iterations(3);
 BENCHMARK(BM_GreedySahPoints)->Arg(0)->Arg(32)->Unit(benchmark::kMillisecond)->UseRealTime()->Iterations(3);
 
 // Full greedy SAH k-d tree over the triangles (clipped per node), exact events or binned.
@@ -147,8 +155,16 @@ void BM_Oracle(benchmark::State& st) {
   st.counters["nodes_evaluated"] = double(r.nodes_evaluated);
   st.counters["memo_hits"] = double(r.memo_hits);
 }
-BENCHMARK(BM_Oracle)->Args({2, 0})->Args({3, 0})->Args({4, 0})->Args({2, 1})->Args({3, 1})->Args({4, 1})
-    ->Unit(benchmark::kMillisecond)->UseRealTime()->Iterations(1);
+BENCHMARK(BM_Oracle)
+    ->Args({2, 0})
+    ->Args({3, 0})
+    ->Args({4, 0})
+    ->Args({2, 1})
+    ->Args({3, 1})
+    ->Args({4, 1})
+    ->Unit(benchmark::kMillisecond)
+    ->UseRealTime()
+    ->Iterations(1);
 
 // Neural inference of a top tree from M = 2048 samples with a shipped model (issue 3: "a few
 // milliseconds"): range(0) = 0 nn_vvh_d5, 1 rt_sah_d4; range(1) = 0 recursive, 1 greedy.
@@ -184,8 +200,14 @@ void BM_NeuralInference(benchmark::State& st) {
   if (mode == Inference::kRecursive) st.counters["forward_ms"] = forward / double(st.iterations());
   st.SetLabel(std::string(name) + (st.range(1) ? " greedy" : " recursive"));
 }
-BENCHMARK(BM_NeuralInference)->Args({0, 0})->Args({0, 1})->Args({1, 0})->Args({1, 1})
-    ->Unit(benchmark::kMillisecond)->UseRealTime()->MinTime(1.0);
+BENCHMARK(BM_NeuralInference)
+    ->Args({0, 0})
+    ->Args({0, 1})
+    ->Args({1, 0})
+    ->Args({1, 1})
+    ->Unit(benchmark::kMillisecond)
+    ->UseRealTime()
+    ->MinTime(1.0);
 
 }  // namespace
 

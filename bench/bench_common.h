@@ -72,7 +72,8 @@ struct NnSizes {
   size_t points = 0, queries = 0;
 };
 inline NnSizes nn_sizes(const cli::Args& args) {
-  return {size_t(args.integer("points", 1000000, 1000, 1 << 26)), size_t(args.integer("queries", 100000, 100, 1 << 24))};
+  return {size_t(args.integer("points", 1000000, 1000, 1 << 26)),
+          size_t(args.integer("queries", 100000, 100, 1 << 24))};
 }
 
 /// The neural top builder of --model for `task` (--inference, recursive by default as in nkd), or

@@ -80,8 +80,13 @@ int main(int argc, char** argv) {
         std::printf("| %s | %s | %.5f | %.3f | %.3f | %.3f | %.3f |\n", e.file.c_str(), task.c_str(), greedy,
                     paper.best / greedy, paper.last / greedy, marginal.best / greedy, marginal.last / greedy);
         std::fflush(stdout);
-        rows.push_back({{"scene", e.file}, {"task", task}, {"greedy", greedy}, {"paper_best", paper.best},
-                        {"paper_final", paper.last}, {"marginal_best", marginal.best}, {"marginal_final", marginal.last}});
+        rows.push_back({{"scene", e.file},
+                        {"task", task},
+                        {"greedy", greedy},
+                        {"paper_best", paper.best},
+                        {"paper_final", paper.last},
+                        {"marginal_best", marginal.best},
+                        {"marginal_final", marginal.last}});
       }
     }
     if (args.has("json")) {

@@ -16,15 +16,15 @@
 //   nkd_bench_nn [--scenes DIR] [--scene FILE]... [--points N] [--queries Q] [--batches B]
 //                [--depth D] [--json out.json] [--csv out.csv]
 #include <algorithm>
-#include <memory>
 #include <cstdio>
 #include <flann/flann.hpp>
 #include <fstream>
+#include <memory>
 #include <nlohmann/json.hpp>
 
-#include "nkd/app/args.h"
 #include "bench_common.h"
 #include "nanoflann_cloud.h"
+#include "nkd/app/args.h"
 #include "nkd/core/parallel.h"
 #include "nkd/core/timer.h"
 #include "nkd/geometry/sampling.h"
@@ -41,8 +41,8 @@ using json = nlohmann::json;
 
 namespace {
 
-using bench::PointCloudAdaptor;
 using bench::NanoTree;
+using bench::PointCloudAdaptor;
 
 // Point location and radius r (world units) over every batch, the two trees timed back to back on
 // each batch (start rotating), each in both query orders (spatial: the batch API's default, which
@@ -57,9 +57,10 @@ json tree_queries(const PointIndex& hyb, const PointIndex& greedy, const std::ve
   // ratios by up to 8 % (a discarded run).
   auto both = [&](const char* name, auto query) {
     for (QueryOrder o : {QueryOrder::kSpatial, QueryOrder::kInput}) {
-      auto ms = bench::time_interleaved(rounds, {[&](int b) { query(hyb, batches[size_t(b)], o); },
-                                                 [&](int b) { query(greedy, batches[size_t(b)], o); }},
-                                        true);
+      auto ms = bench::time_interleaved(
+          rounds,
+          {[&](int b) { query(hyb, batches[size_t(b)], o); }, [&](int b) { query(greedy, batches[size_t(b)], o); }},
+          true);
       std::string suffix = o == QueryOrder::kSpatial ? "_ms" : "_ms_input_order";
       jh[name + suffix] = bench::median(ms[0]);
       jg[name + suffix] = bench::median(ms[1]);
@@ -93,10 +94,11 @@ int main(int argc, char** argv) {
                    {"scenes", "scene", "points", "queries", "batches", "depth", "json", "csv", "model", "inference",
                     "check", "verify"});
     if (args.flag("help")) {
-      std::puts("nkd_bench_nn [--scenes DIR] [--scene FILE] [--points N] [--queries Q] [--batches B] [--depth D] "
-                "[--model nn.nkdm] [--inference recursive|greedy] [--check N] [--json out.json] [--csv out.csv]\n"
-                "The hybrid tree's top is the greedy top tree, or the neural one with --model, checked and\n"
-                "pruned on N points as nkd build does (default 8192 with --model; 0: off).");
+      std::puts(
+          "nkd_bench_nn [--scenes DIR] [--scene FILE] [--points N] [--queries Q] [--batches B] [--depth D] "
+          "[--model nn.nkdm] [--inference recursive|greedy] [--check N] [--json out.json] [--csv out.csv]\n"
+          "The hybrid tree's top is the greedy top tree, or the neural one with --model, checked and\n"
+          "pruned on N points as nkd build does (default 8192 with --model; 0: off).");
       return 0;
     }
     std::string dir = args.str("scenes", shared_scenes_dir());
@@ -114,8 +116,8 @@ int main(int argc, char** argv) {
     out["hybrid_top"] = args.has("model") ? "neural:" + args.str("model", "") + " (" + nb->inference + " inference)"
                                           : std::string("greedy");
     out["machine"] = {{"threads_available", thread_count()}, {"note", "queries timed on one thread"}};
-    out["config"] = {{"points", n_points}, {"queries", n_queries}, {"batches", batches}, {"depth", depth},
-                     {"check", check}};
+    out["config"] = {
+        {"points", n_points}, {"queries", n_queries}, {"batches", batches}, {"depth", depth}, {"check", check}};
     std::ofstream csv;
     if (args.has("csv")) {
       csv.open(args.str("csv", ""));
@@ -145,7 +147,8 @@ int main(int argc, char** argv) {
       float diag = glm::length(world.extent());
       float r_world = float(1e-4 * world.max_extent());
       std::vector<std::vector<Vec3>> qb;
-      for (int b = 0; b < batches; ++b) qb.push_back(sample_surface_area_weighted(scene.mesh, n_queries, 1000 + uint64_t(b)));
+      for (int b = 0; b < batches; ++b)
+        qb.push_back(sample_surface_area_weighted(scene.mesh, n_queries, 1000 + uint64_t(b)));
 
       set_thread_count(1);
       PointIndex hix(hyb.tree, pts), fix(full.tree, pts);
@@ -200,18 +203,19 @@ int main(int argc, char** argv) {
       // Two rotations, one per order, so that coherent and incoherent runs do not precede each
       // other: the trees (batch in spatial order, sorted inside the call), FLANN and nanoflann on
       // our order; then all four on the queries as given (ours with QueryOrder::kInput).
-      auto coh = bench::time_interleaved(batches, {
-          [&](int b) { hix.knn_batch(qb[size_t(b)], 1, idx, d2); },
-          [&](int b) { fix.knn_batch(qb[size_t(b)], 1, idx, d2); },
-          [&](int b) { flann_knn(qs_sorted[size_t(b)], fl, flann::FLANN_CHECKS_UNLIMITED); },
-          [&](int b) { nano_knn(qs_sorted[size_t(b)]); }},
-          true);
-      auto inc = bench::time_interleaved(batches, {
-          [&](int b) { hix.knn_batch(qb[size_t(b)], 1, idx, d2, QueryOrder::kInput); },
-          [&](int b) { fix.knn_batch(qb[size_t(b)], 1, idx, d2, QueryOrder::kInput); },
-          [&](int b) { flann_knn(qb[size_t(b)], fl, flann::FLANN_CHECKS_UNLIMITED); },
-          [&](int b) { nano_knn(qb[size_t(b)]); }},
-          true);
+      auto coh =
+          bench::time_interleaved(batches,
+                                  {[&](int b) { hix.knn_batch(qb[size_t(b)], 1, idx, d2); },
+                                   [&](int b) { fix.knn_batch(qb[size_t(b)], 1, idx, d2); },
+                                   [&](int b) { flann_knn(qs_sorted[size_t(b)], fl, flann::FLANN_CHECKS_UNLIMITED); },
+                                   [&](int b) { nano_knn(qs_sorted[size_t(b)]); }},
+                                  true);
+      auto inc = bench::time_interleaved(batches,
+                                         {[&](int b) { hix.knn_batch(qb[size_t(b)], 1, idx, d2, QueryOrder::kInput); },
+                                          [&](int b) { fix.knn_batch(qb[size_t(b)], 1, idx, d2, QueryOrder::kInput); },
+                                          [&](int b) { flann_knn(qb[size_t(b)], fl, flann::FLANN_CHECKS_UNLIMITED); },
+                                          [&](int b) { nano_knn(qb[size_t(b)]); }},
+                                         true);
       qh["knn1_ms"] = bench::median(coh[0]);
       qf["knn1_ms"] = bench::median(coh[1]);
       qh["knn1_ms_input_order"] = bench::median(inc[0]);
@@ -220,17 +224,28 @@ int main(int argc, char** argv) {
       tq["ratio_input_order"]["knn1"] = bench::median_ratio(inc[0], inc[1]);
       double fl_ms = bench::median(inc[2]), nano_ms = bench::median(inc[3]);
       double fl_sorted_ms = bench::median(coh[2]), nano_sorted_ms = bench::median(coh[3]);
-      js["hybrid"] = {{"build_ms", {{"top", hyb.ms_top}, {"inference", neural ? ms_infer : 0.0}, {"check", hyb.ms_check},
-                                    {"populate", hyb.ms_populate}, {"expand", hyb.ms_expand}}},
-                      {"check", {{"points", check}, {"cost_top", hyb.check_cost_top}, {"cost_kept", hyb.check_cost},
-                                 {"cost_greedy", hyb.check_cost_greedy}, {"pruned", hyb.check_pruned},
-                                 {"replaced", hyb.check_replaced}}},
-                      {"cost", hyb.final_cost}, {"nodes", hyb.nodes}, {"queries", qh}};
+      js["hybrid"] = {{"build_ms",
+                       {{"top", hyb.ms_top},
+                        {"inference", neural ? ms_infer : 0.0},
+                        {"check", hyb.ms_check},
+                        {"populate", hyb.ms_populate},
+                        {"expand", hyb.ms_expand}}},
+                      {"check",
+                       {{"points", check},
+                        {"cost_top", hyb.check_cost_top},
+                        {"cost_kept", hyb.check_cost},
+                        {"cost_greedy", hyb.check_cost_greedy},
+                        {"pruned", hyb.check_pruned},
+                        {"replaced", hyb.check_replaced}}},
+                      {"cost", hyb.final_cost},
+                      {"nodes", hyb.nodes},
+                      {"queries", qh}};
       js["greedy"] = {{"build_ms", full.ms_expand}, {"cost", full.final_cost}, {"nodes", full.nodes}, {"queries", qf}};
       js["ratio_hybrid_over_greedy"] = tq["ratio"];  // medians of per-batch ratios
       js["ratio_hybrid_over_greedy_input_order"] = tq["ratio_input_order"];
       // Per-batch time ratios of both trees against one anchor's times.
-      auto trees_over = [](const std::vector<double>& h, const std::vector<double>& g, const std::vector<double>& base) {
+      auto trees_over = [](const std::vector<double>& h, const std::vector<double>& g,
+                           const std::vector<double>& base) {
         return json{{"hybrid", bench::median_ratio(h, base)}, {"greedy", bench::median_ratio(g, base)}};
       };
       // Ours as the API runs it (sorting) against the others on the queries as given: the same
@@ -262,10 +277,11 @@ int main(int argc, char** argv) {
         rq.depth = -1;
         BuildReport full_r = run_build(scene, rq);
         PointIndex hix_r(hyb_r.tree, pts), fix_r(full_r.tree, pts);
-        auto ms = bench::time_interleaved(5, {[&](int) { (void)hix_r.radius_count_batch(small, r); },
-                                              [&](int) { (void)fix_r.radius_count_batch(small, r); },
-                                              [&](int) { (void)hix.radius_count_batch(small, r); },
-                                              [&](int) { (void)fix.radius_count_batch(small, r); }},
+        auto ms = bench::time_interleaved(5,
+                                          {[&](int) { (void)hix_r.radius_count_batch(small, r); },
+                                           [&](int) { (void)fix_r.radius_count_batch(small, r); },
+                                           [&](int) { (void)hix.radius_count_batch(small, r); },
+                                           [&](int) { (void)fix.radius_count_batch(small, r); }},
                                           true);
         std::vector<uint32_t> counts = fix.radius_count_batch(small, r);
         bool same = counts == hix.radius_count_batch(small, r) && counts == hix_r.radius_count_batch(small, r) &&
@@ -280,9 +296,13 @@ int main(int argc, char** argv) {
                         {"ratio", bench::median_ratio(ms[0], ms[1])},
                         {"hybrid_cost", hyb_r.final_cost},
                         {"greedy_cost", full_r.final_cost},
-                        {"trees_at_1e-4", {{"hybrid_ms", bench::median(ms[2])}, {"greedy_ms", bench::median(ms[3])},
-                                           {"ratio", bench::median_ratio(ms[2], ms[3])}}}});
-        if (!same) std::fprintf(stderr, "%s: radius counts differ between trees at %.1f %% of the diagonal\n", e.file.c_str(), pct);
+                        {"trees_at_1e-4",
+                         {{"hybrid_ms", bench::median(ms[2])},
+                          {"greedy_ms", bench::median(ms[3])},
+                          {"ratio", bench::median_ratio(ms[2], ms[3])}}}});
+        if (!same)
+          std::fprintf(stderr, "%s: radius counts differ between trees at %.1f %% of the diagonal\n", e.file.c_str(),
+                       pct);
       }
       js["radius_sensitivity"] = sens;
 
@@ -320,26 +340,30 @@ int main(int argc, char** argv) {
         double ms = time_batches({qb[0]}, [&](const std::vector<Vec3>& q) { flann_knn(q, rnd, checks); });
         size_t hit = 0;
         for (size_t i = 0; i < n_queries; ++i) hit += fd[i] <= exact_d[i];
-        curve.push_back({{"checks", checks}, {"recall", double(hit) / double(n_queries)}, {"qps", n_queries / ms * 1e3}});
+        curve.push_back(
+            {{"checks", checks}, {"recall", double(hit) / double(n_queries)}, {"qps", n_queries / ms * 1e3}});
       }
       js["flann_randomized_4trees"] = curve;
       set_thread_count(0);
       // Threaded 1-NN for the hybrid tree.
       js["hybrid"]["queries"]["knn1_ms_all_threads"] =
           time_batches(qb, [&](const std::vector<Vec3>& q) { hix.knn_batch(q, 1, idx, d2); });
-      std::fprintf(stderr, "%s: hybrid/greedy (input order) locate %.3f (%.3f) knn1 %.3f (%.3f) radius %.3f (%.3f); 1-NN q/s hybrid %.3g flann %.3g (same order %.3g) nanoflann %.3g; mismatches %zu\n",
+      std::fprintf(stderr,
+                   "%s: hybrid/greedy (input order) locate %.3f (%.3f) knn1 %.3f (%.3f) radius %.3f (%.3f); 1-NN q/s "
+                   "hybrid %.3g flann %.3g (same order %.3g) nanoflann %.3g; mismatches %zu\n",
                    e.file.c_str(), js["ratio_hybrid_over_greedy"]["locate"].get<double>(),
                    js["ratio_hybrid_over_greedy_input_order"]["locate"].get<double>(),
                    js["ratio_hybrid_over_greedy"]["knn1"].get<double>(),
                    js["ratio_hybrid_over_greedy_input_order"]["knn1"].get<double>(),
                    js["ratio_hybrid_over_greedy"]["radius"].get<double>(),
                    js["ratio_hybrid_over_greedy_input_order"]["radius"].get<double>(),
-                   js["throughput_1nn_qps"]["hybrid"].get<double>(), js["throughput_1nn_qps"]["flann_exact"].get<double>(),
+                   js["throughput_1nn_qps"]["hybrid"].get<double>(),
+                   js["throughput_1nn_qps"]["flann_exact"].get<double>(),
                    js["throughput_1nn_qps"]["flann_exact_same_order"].get<double>(),
                    js["throughput_1nn_qps"]["nanoflann"].get<double>(), wrong);
       if (csv.is_open()) {
-        csv << e.file << ",hybrid," << hyb.ms_build() << "," << hyb.final_cost << ","
-            << qh["locate_ms"] << "," << qh["knn1_ms"] << "," << qh["radius_ms"] << "\n";
+        csv << e.file << ",hybrid," << hyb.ms_build() << "," << hyb.final_cost << "," << qh["locate_ms"] << ","
+            << qh["knn1_ms"] << "," << qh["radius_ms"] << "\n";
         csv << e.file << ",greedy," << full.ms_expand << "," << full.final_cost << "," << qf["locate_ms"] << ","
             << qf["knn1_ms"] << "," << qf["radius_ms"] << "\n";
       }

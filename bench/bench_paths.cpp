@@ -18,11 +18,11 @@
 #include <cstdio>
 #include <fstream>
 #include <limits>
-#include <stdexcept>
 #include <nlohmann/json.hpp>
+#include <stdexcept>
 
-#include "nkd/app/args.h"
 #include "bench_common.h"
+#include "nkd/app/args.h"
 #include "nkd/core/rng.h"
 #include "nkd/geometry/sampling.h"
 #include "nkd/io/gltf.h"
@@ -102,21 +102,26 @@ json search_work(const KdTree& t, const std::vector<Vec3>& pts, const std::vecto
   const float r2 = r * r;
   for (const Vec3& q : qs) {
     float best = std::numeric_limits<float>::infinity();
-    nn.visit(0, q, Vec3(0.0f), 0.0f, [&](float d) { return d < best; }, [&](const KdNode& n) {
-      for (uint32_t k = n.first(); k < n.first() + n.count(); ++k) {
-        Vec3 d = pts[t.prim_indices[k]] - q;
-        best = std::min(best, d.x * d.x + d.y * d.y + d.z * d.z);
-      }
-    });
+    nn.visit(
+        0, q, Vec3(0.0f), 0.0f, [&](float d) { return d < best; },
+        [&](const KdNode& n) {
+          for (uint32_t k = n.first(); k < n.first() + n.count(); ++k) {
+            Vec3 d = pts[t.prim_indices[k]] - q;
+            best = std::min(best, d.x * d.x + d.y * d.y + d.z * d.z);
+          }
+        });
     double before = rad.tests;
-    rad.visit(0, q, Vec3(0.0f), 0.0f, [&](float d) { return d <= r2; }, [](const KdNode&) {});
+    rad.visit(
+        0, q, Vec3(0.0f), 0.0f, [&](float d) { return d <= r2; }, [](const KdNode&) {});
     Neighbor want;
     index.knn(q, 1, &want);
     if (best != want.dist2 || rad.tests - before < double(index.radius_count(q, r)))
       throw std::runtime_error("nkd_bench_paths: a counting search disagrees with PointIndex");
   }
   double n = double(qs.size());
-  return {{"knn1_nodes", nn.visits / n}, {"knn1_points", nn.tests / n}, {"radius_nodes", rad.visits / n},
+  return {{"knn1_nodes", nn.visits / n},
+          {"knn1_points", nn.tests / n},
+          {"radius_nodes", rad.visits / n},
           {"radius_points", rad.tests / n}};
 }
 
@@ -126,9 +131,10 @@ int main(int argc, char** argv) {
   return bench::run_main("nkd_bench_paths", [&] {
     cli::Args args(argc, argv, 1, {"help"}, {"scenes", "scene", "points", "queries", "model", "inference", "json"});
     if (args.flag("help")) {
-      std::puts("nkd_bench_paths [--scenes DIR] [--scene FILE] [--points N] [--queries Q] [--model nn.nkdm] "
-                "[--json out.json]\nPer scene: mean leaf depth of surface queries and, in spatial order, the "
-                "path each query shares\nwith the one before it, for the hybrid and the greedy tree.");
+      std::puts(
+          "nkd_bench_paths [--scenes DIR] [--scene FILE] [--points N] [--queries Q] [--model nn.nkdm] "
+          "[--json out.json]\nPer scene: mean leaf depth of surface queries and, in spatial order, the "
+          "path each query shares\nwith the one before it, for the hybrid and the greedy tree.");
       return 0;
     }
     std::string dir = args.str("scenes", shared_scenes_dir());
@@ -175,8 +181,12 @@ int main(int argc, char** argv) {
         (*j)["work"]["vvh_uniform"] = su / norm;
         (*j)["work"]["vvh_surface"] = ss / norm;
       }
-      json js{{"scene", e.file}, {"hybrid", hj}, {"greedy", gj}, {"radius", r},
-              {"hybrid_top_replaced_by_check", hyb.check_replaced}, {"hybrid_top_pruned", hyb.check_pruned}};
+      json js{{"scene", e.file},
+              {"hybrid", hj},
+              {"greedy", gj},
+              {"radius", r},
+              {"hybrid_top_replaced_by_check", hyb.check_replaced},
+              {"hybrid_top_pruned", hyb.check_pruned}};
       out["scenes"].push_back(js);
     }
     bench::write_json(args, out);

@@ -20,16 +20,16 @@
 #include <nlohmann/json.hpp>
 #include <sstream>
 
-#include "nkd/app/args.h"
 #include "bench_common.h"
 #include "nanoflann_cloud.h"
+#include "nkd/app/args.h"
 #include "nkd/core/parallel.h"
 #include "nkd/core/timer.h"
 #include "nkd/geometry/sampling.h"
 #include "nkd/io/gltf.h"
 #include "nkd/io/npy.h"
-#include "nkd/kdtree/pipeline.h"
 #include "nkd/kdtree/check.h"
+#include "nkd/kdtree/pipeline.h"
 #include "nkd/neural/model.h"
 #include "nkd/neural/policy.h"
 #include "nkd/query/point_index.h"
@@ -41,8 +41,8 @@ namespace {
 
 bool neural_used_ = false;  // whether the policy let the default build use the model
 
-using bench::PointCloudAdaptor;
 using bench::NanoTree;
+using bench::PointCloudAdaptor;
 using FlannIndex = flann::Index<flann::L2_Simple<float>>;
 
 // One tool: build() makes its index from the points, knn1() answers a batch into (index, dist2).
@@ -75,9 +75,10 @@ int main(int argc, char** argv) {
                    {"points-file", "queries-file", "scene", "points", "name", "queries", "rounds", "model", "tools",
                     "threads", "json", "inference", "dump-dir"});
     if (args.flag("help")) {
-      std::puts("nkd_bench_peers (--points-file P.npy --queries-file Q.npy | --scene FILE [--points N]) [--name NAME]\n"
-                "  [--queries 100000,1000000] [--rounds R] [--model nn.nkdm] [--tools LIST] [--threads T] [--json F]\n"
-                "tools: neural,greedy,full,full_exact,binned,flann,nanoflann (default all; neural needs --model)");
+      std::puts(
+          "nkd_bench_peers (--points-file P.npy --queries-file Q.npy | --scene FILE [--points N]) [--name NAME]\n"
+          "  [--queries 100000,1000000] [--rounds R] [--model nn.nkdm] [--tools LIST] [--threads T] [--json F]\n"
+          "tools: neural,greedy,full,full_exact,binned,flann,nanoflann (default all; neural needs --model)");
       return 0;
     }
     if (args.has("threads")) set_thread_count(int(args.integer("threads", 0, 1, 1024)));
@@ -102,11 +103,12 @@ int main(int argc, char** argv) {
       save_npy_float32(args.str("dump-dir", "") + "/queries.npy", flat(queries), queries.size(), 3);
     }
     for (size_t q : sizes)
-      if (q > queries.size()) throw InvalidArgument("--queries " + std::to_string(q) + ": the query file has " +
-                                                    std::to_string(queries.size()));
+      if (q > queries.size())
+        throw InvalidArgument("--queries " + std::to_string(q) + ": the query file has " +
+                              std::to_string(queries.size()));
     std::unique_ptr<bench::NeuralBench> nb = bench::neural_from_args(args, "nn");
     const std::string tool_list = args.str("tools", nb->top ? "neural,greedy,full,full_exact,binned,flann,nanoflann"
-                                                             : "greedy,full,full_exact,binned,flann,nanoflann");
+                                                            : "greedy,full,full_exact,binned,flann,nanoflann");
 
     // nkd tools: one pipeline request each; the index is the tree plus its point copy.
     std::vector<Tool> tools;
@@ -135,10 +137,13 @@ int main(int argc, char** argv) {
       };
       t.info = [&, tname] {
         const BuildReport& r = report[tname];
-        return json{{"cost", r.final_cost}, {"nodes", r.nodes}, {"leaves", r.leaves},
-                    {"ms_parts", {{"top", r.ms_top}, {"check", r.ms_check}, {"populate", r.ms_populate},
-                                  {"expand", r.ms_expand}}},
-                    {"top_depth", r.top_depth}, {"neural_used", tname == "neural" ? json(neural_used_) : json()}};
+        return json{{"cost", r.final_cost},
+                    {"nodes", r.nodes},
+                    {"leaves", r.leaves},
+                    {"ms_parts",
+                     {{"top", r.ms_top}, {"check", r.ms_check}, {"populate", r.ms_populate}, {"expand", r.ms_expand}}},
+                    {"top_depth", r.top_depth},
+                    {"neural_used", tname == "neural" ? json(neural_used_) : json()}};
       };
       tools.push_back(t);
     };
@@ -160,7 +165,11 @@ int main(int argc, char** argv) {
         nkd_tool("binned", "full", SplitSearch::kBinned, false);
       } else if (t == "flann") {
         // FLANN's exact single k-d tree; its batch search on all threads.
-        tools.push_back({"flann", [&] { fl = std::make_unique<FlannIndex>(data, flann::KDTreeSingleIndexParams(10)); fl->buildIndex(); },
+        tools.push_back({"flann",
+                         [&] {
+                           fl = std::make_unique<FlannIndex>(data, flann::KDTreeSingleIndexParams(10));
+                           fl->buildIndex();
+                         },
                          [&](const std::vector<Vec3>& q, std::vector<uint32_t>& i, std::vector<float>& d) {
                            std::vector<int> fi(q.size());
                            d.resize(q.size());
@@ -175,20 +184,21 @@ int main(int argc, char** argv) {
                          [] { return json::object(); }});
       } else if (t == "nanoflann") {
         // nanoflann has no batch call: queries split over the same threads as ours.
-        tools.push_back({"nanoflann",
-                         [&] { nano = std::make_unique<NanoTree>(3, cloud, nanoflann::KDTreeSingleIndexAdaptorParams(10)); },
-                         [&](const std::vector<Vec3>& q, std::vector<uint32_t>& i, std::vector<float>& d) {
-                           i.resize(q.size());
-                           d.resize(q.size());
-                           parallel_for(q.size(), 4096, [&](size_t b, size_t e) {
-                             for (size_t k = b; k < e; ++k) {
-                               nanoflann::KNNResultSet<float, uint32_t> rs(1);
-                               rs.init(&i[k], &d[k]);
-                               nano->findNeighbors(rs, &q[k].x, nanoflann::SearchParams());
-                             }
-                           });
-                         },
-                         [] { return json::object(); }});
+        tools.push_back(
+            {"nanoflann",
+             [&] { nano = std::make_unique<NanoTree>(3, cloud, nanoflann::KDTreeSingleIndexAdaptorParams(10)); },
+             [&](const std::vector<Vec3>& q, std::vector<uint32_t>& i, std::vector<float>& d) {
+               i.resize(q.size());
+               d.resize(q.size());
+               parallel_for(q.size(), 4096, [&](size_t b, size_t e) {
+                 for (size_t k = b; k < e; ++k) {
+                   nanoflann::KNNResultSet<float, uint32_t> rs(1);
+                   rs.init(&i[k], &d[k]);
+                   nano->findNeighbors(rs, &q[k].x, nanoflann::SearchParams());
+                 }
+               });
+             },
+             [] { return json::object(); }});
       } else {
         throw cli::UsageError("unknown tool '" + t + "'");
       }
@@ -216,8 +226,7 @@ int main(int argc, char** argv) {
       std::vector<std::vector<uint32_t>> ids(tools.size());
       std::vector<std::vector<float>> d2(tools.size());
       std::vector<std::function<void(int)>> fns;
-      for (size_t k = 0; k < tools.size(); ++k)
-        fns.push_back([&, k](int) { tools[k].knn1(q, ids[k], d2[k]); });
+      for (size_t k = 0; k < tools.size(); ++k) fns.push_back([&, k](int) { tools[k].knn1(q, ids[k], d2[k]); });
       auto ms = bench::time_interleaved(rounds, fns);
       // The reference: FLANN's exact answer where it ran, else brute force on a subset.
       size_t ref = tools.size();
@@ -226,7 +235,8 @@ int main(int argc, char** argv) {
       for (size_t k = 0; k < tools.size(); ++k) {
         const std::string key = std::to_string(qn);
         jt[tools[k].name]["knn1_ms"][key] = bench::median(ms[k]);
-        jt[tools[k].name]["build_plus_knn1_ms"][key] = jt[tools[k].name]["build_ms"].get<double>() + bench::median(ms[k]);
+        jt[tools[k].name]["build_plus_knn1_ms"][key] =
+            jt[tools[k].name]["build_ms"].get<double>() + bench::median(ms[k]);
         size_t checked = 0, mismatches = 0;
         for (size_t i = 0; i < qn; ++i) {
           float want;
@@ -250,7 +260,8 @@ int main(int argc, char** argv) {
     if (nb->top) out["neural_ms_program_build"] = nb->net->ms_setup;
     for (auto& [tname, tv] : jt.items()) {
       std::fprintf(stderr, "  %-16s build %8.1f ms", tname.c_str(), tv["build_ms"].get<double>());
-      for (auto& [qk, qv] : tv["knn1_ms"].items()) std::fprintf(stderr, "  %s q %7.1f ms", qk.c_str(), qv.get<double>());
+      for (auto& [qk, qv] : tv["knn1_ms"].items())
+        std::fprintf(stderr, "  %s q %7.1f ms", qk.c_str(), qv.get<double>());
       if (tv.contains("cost")) std::fprintf(stderr, "  cost %.4g", tv["cost"].get<double>());
       size_t mm = 0;
       for (auto& [qk, qv] : tv["mismatches"].items()) mm += qv.get<size_t>();

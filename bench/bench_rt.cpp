@@ -22,11 +22,11 @@
 #include <fstream>
 #include <iostream>
 #include <memory>
-#include <utility>
 #include <nlohmann/json.hpp>
+#include <utility>
 
-#include "nkd/app/args.h"
 #include "bench_common.h"
+#include "nkd/app/args.h"
 #include "nkd/bvh/embree_scene.h"
 #include "nkd/bvh/pipeline.h"
 #include "nkd/cl/context.h"
@@ -77,12 +77,13 @@ int main(int argc, char** argv) {
                    {"scenes", "scene", "model", "depth", "width", "height", "paths", "repeats", "renders", "json",
                     "csv", "max-leaf", "sah-block", "only-high", "inference"});
     if (args.flag("help")) {
-      std::puts("nkd_bench_rt [--scenes DIR] [--scene FILE] [--model rt.nkdm] [--inference recursive|greedy] [--depth D]\n"
-                "             [--width W] [--height H]\n"
-                "             [--paths P] [--repeats R] [--renders DIR] [--max-leaf K] [--sah-block B]\n"
-                "             [--json out.json] [--csv out.csv]\n"
-                "Hybrid BVHs (neural top from --model, and the greedy top) against Embree's builds over the whole\n"
-                "scene, in one layout and traversal; Embree's rtcIntersect1 as the anchor. Rays on one thread.");
+      std::puts(
+          "nkd_bench_rt [--scenes DIR] [--scene FILE] [--model rt.nkdm] [--inference recursive|greedy] [--depth D]\n"
+          "             [--width W] [--height H]\n"
+          "             [--paths P] [--repeats R] [--renders DIR] [--max-leaf K] [--sah-block B]\n"
+          "             [--json out.json] [--csv out.csv]\n"
+          "Hybrid BVHs (neural top from --model, and the greedy top) against Embree's builds over the whole\n"
+          "scene, in one layout and traversal; Embree's rtcIntersect1 as the anchor. Rays on one thread.");
       return 0;
     }
     std::string dir = args.str("scenes", shared_scenes_dir());
@@ -102,10 +103,15 @@ int main(int argc, char** argv) {
     out["machine"] = {{"threads_available", thread_count()},
                       {"note", "builds on all threads; rays traced on one thread"},
                       {"embree", embree_version()}};
-    out["config"] = {{"width", width},       {"height", height},
-                     {"paths", paths},       {"repeats", repeats},
-                     {"depth", depth},       {"model", args.str("model", "")}, {"inference", nb->inference},
-                     {"max_leaf", bvh_opts.max_leaf}, {"sah_block", bvh_opts.sah_block}};
+    out["config"] = {{"width", width},
+                     {"height", height},
+                     {"paths", paths},
+                     {"repeats", repeats},
+                     {"depth", depth},
+                     {"model", args.str("model", "")},
+                     {"inference", nb->inference},
+                     {"max_leaf", bvh_opts.max_leaf},
+                     {"sah_block", bvh_opts.sah_block}};
     std::ofstream csv;
     if (args.has("csv")) {
       csv.open(args.str("csv", ""));
@@ -163,8 +169,9 @@ int main(int argc, char** argv) {
           RenderResult small = render(mesh, views[vi], so, trace_hyb);
           // An inside view of a closed object sees no sky at all: a black image, not written.
           if (*std::max_element(small.rgb.begin(), small.rgb.end()) > 0.0f)
-            write_png(args.str("renders", "") + "/" + e.file.substr(0, e.file.find('.')) + "_" + views[vi].name + ".png",
-                    small);
+            write_png(
+                args.str("renders", "") + "/" + e.file.substr(0, e.file.find('.')) + "_" + views[vi].name + ".png",
+                small);
         }
         for (RayWave& w : rb.waves) {
           auto& dst = w.bounce == 0 ? primary : diffuse;
@@ -184,8 +191,13 @@ int main(int argc, char** argv) {
       size_t differ = 0;
       for (size_t i = 0; i < all.size(); ++i) differ += hh[i].tri != hb[i].tri || hh[i].t != hb[i].t;
       EmbreeAgreement a = compare_with_embree(mesh, embree, all, hh);
-      js["check"] = {{"rays", a.rays},           {"hits", a.hits},         {"hit_miss_vs_embree", a.hit_miss},
-                     {"far_vs_embree", a.far}, {"far_strict_vs_embree", a.far_strict},   {"ties_vs_embree", a.ties}, {"other_triangle_vs_embree", a.other_triangle},
+      js["check"] = {{"rays", a.rays},
+                     {"hits", a.hits},
+                     {"hit_miss_vs_embree", a.hit_miss},
+                     {"far_vs_embree", a.far},
+                     {"far_strict_vs_embree", a.far_strict},
+                     {"ties_vs_embree", a.ties},
+                     {"other_triangle_vs_embree", a.other_triangle},
                      {"hybrid_vs_baseline_differ", differ}};
       hh.clear(), hb.clear();
 
@@ -211,12 +223,13 @@ int main(int argc, char** argv) {
         j["diffuse_ms"] = bench::median(ms[2 * k + 1]);
         // The work behind the times (deterministic): per ray, inner nodes entered, leaves and
         // triangles tested (a 4-wide test counts its real triangles).
-        for (const auto& [kind, rays] : {std::pair<const char*, const std::vector<Ray>*>{"primary", &primary},
-                                         {"diffuse", &diffuse}}) {
+        for (const auto& [kind, rays] :
+             {std::pair<const char*, const std::vector<Ray>*>{"primary", &primary}, {"diffuse", &diffuse}}) {
           TraversalStats st;
           for (const Ray& r : *rays) (void)v.tracer->intersect(r, &st);
           double n = double(std::max<uint64_t>(st.rays, 1));
-          j["work_per_ray"][kind] = {{"nodes", double(st.nodes) / n}, {"leaves", double(st.leaves) / n},
+          j["work_per_ray"][kind] = {{"nodes", double(st.nodes) / n},
+                                     {"leaves", double(st.leaves) / n},
                                      {"triangles", double(st.triangles) / n}};
         }
         jv[v.name] = j;
@@ -245,8 +258,8 @@ int main(int argc, char** argv) {
                        {"sah_cost", jv[h]["sah_cost"].get<double>() / jv[b]["sah_cost"].get<double>()}};
           for (const char* kind : {"primary", "diffuse"})
             for (const char* w : {"nodes", "triangles"})
-              ratios[h][std::string(w) + "_" + kind] = jv[h]["work_per_ray"][kind][w].get<double>() /
-                                                       jv[b]["work_per_ray"][kind][w].get<double>();
+              ratios[h][std::string(w) + "_" + kind] =
+                  jv[h]["work_per_ray"][kind][w].get<double>() / jv[b]["work_per_ray"][kind][w].get<double>();
         }
       js["hybrid_over_baseline"] = ratios;
       size_t kf = index_of("full_high");

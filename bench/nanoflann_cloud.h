@@ -17,7 +17,7 @@ struct PointCloudAdaptor {
     return false;  // nanoflann computes the box itself
   }
 };
-using NanoTree =
-    nanoflann::KDTreeSingleIndexAdaptor<nanoflann::L2_Simple_Adaptor<float, PointCloudAdaptor>, PointCloudAdaptor, 3, uint32_t>;
+using NanoTree = nanoflann::KDTreeSingleIndexAdaptor<nanoflann::L2_Simple_Adaptor<float, PointCloudAdaptor>,
+                                                     PointCloudAdaptor, 3, uint32_t>;
 
 }  // namespace nkd::bench

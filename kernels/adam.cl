@@ -4,8 +4,8 @@
 // computed on the host in double. m, v, params are overwritten.
 #include "nkd_common.clh"
 
-__kernel void adam_step(const real lr, const real beta1, const real beta2, const real eps, const real c1,
-                        const real c2, const real grad_scale, __global const real* grad, __global real* m, __global real* v,
+__kernel void adam_step(const real lr, const real beta1, const real beta2, const real eps, const real c1, const real c2,
+                        const real grad_scale, __global const real* grad, __global real* m, __global real* v,
                         __global real* params) {
   const uint i = get_global_id(0);
   const real g = grad[i] * grad_scale;

@@ -73,9 +73,8 @@ __kernel void dense_backward_params_partial(const uint R, const uint I, const ui
   partial[gid] = s;
 }
 
-__kernel void dense_backward_params_reduce(const uint I, const uint O, const uint blocks,
-                                           __global const real* partial, __global real* grad_w,
-                                           __global real* grad_b) {
+__kernel void dense_backward_params_reduce(const uint I, const uint O, const uint blocks, __global const real* partial,
+                                           __global real* grad_w, __global real* grad_b) {
   const uint p = get_global_id(0);
   const uint P = I * O + O;
   real s = (real)0;

@@ -19,8 +19,8 @@ inline real context_extent_ratio(real e, real ext) {
 // the empty space below / above the tight bounds and the other two box extents relative to this one.
 __kernel void encoder_summary_compact(const uint N, const uint M, const uint S, const uint H, const uint W,
                                       __global const real* points, __global const uint* list,
-                                      __global const uint* first, __global const uint* count,
-                                      __global const real* box, __global const real* tight, __global real* features) {
+                                      __global const uint* first, __global const uint* count, __global const real* box,
+                                      __global const real* tight, __global real* features) {
   const uint r = get_global_id(0);
   const uint a = r % 3u, bn = r / 3u, b = bn / N;
   __global real* out = features + (size_t)r * W;
@@ -50,9 +50,8 @@ __kernel void encoder_summary_compact(const uint N, const uint M, const uint S, 
 
 // One work-item per row: writes its points' 1 + t into the point-row buffer.
 __kernel void encoder_point_input(const uint N, const uint M, const uint S, __global const real* points,
-                                  __global const uint* list, __global const uint* first,
-                                  __global const uint* count, __global const real* tight,
-                                  __global real* point_rows) {
+                                  __global const uint* list, __global const uint* first, __global const uint* count,
+                                  __global const real* tight, __global real* point_rows) {
   const uint r = get_global_id(0);
   const uint a = r % 3u, bn = r / 3u, b = bn / N;
   const uint c = count[bn];
@@ -63,8 +62,8 @@ __kernel void encoder_point_input(const uint N, const uint M, const uint S, __gl
 }
 
 // One work-item per (row, output). W [I, O] row-major.
-__kernel void dense_forward(const uint I, const uint O, const uint relu, __global const real* x,
-                            __global const real* w, __global const real* bias, __global real* y) {
+__kernel void dense_forward(const uint I, const uint O, const uint relu, __global const real* x, __global const real* w,
+                            __global const real* bias, __global real* y) {
   const size_t gid = get_global_id(0);
   const uint o = (uint)(gid % O);
   const size_t r = gid / O;

@@ -12,9 +12,8 @@
 #include "nkd_common.clh"
 
 __kernel void tree_cost_backward(const uint N, const int kind, const real radius, const real ci,
-                                 __global const uint* count, __global const real* box,
-                                 __global const real* child_box, __global const real* weight,
-                                 __global const real* grad_cost, __global real* grad_count,
+                                 __global const uint* count, __global const real* box, __global const real* child_box,
+                                 __global const real* weight, __global const real* grad_cost, __global real* grad_count,
                                  __global real* child_grad_cost) {
   const uint bn = get_global_id(0), b = bn / N, n = bn % N;
   const real G = grad_cost[bn];
@@ -99,8 +98,10 @@ inline void count_gradient_paper(const real s, const real count_eps, __global co
   real up = INFINITY, down = INFINITY;
   for (uint j = 0; j < c; ++j) {
     real p = pa[(size_t)ids[j] * 3u];
-    if (p >= s) up = fmin(up, p - s);
-    else down = fmin(down, s - p);
+    if (p >= s)
+      up = fmin(up, p - s);
+    else
+      down = fmin(down, s - p);
   }
   real nu = (real)0, nd = (real)0;
   for (uint j = 0; j < c; ++j) {
@@ -186,10 +187,14 @@ __kernel void split_backward(const uint N, const uint M, const uint S, const int
     // The children's boxes are ours except the split face, which is b.
     real gb = (real)0;
     for (uint q = 0; q < 6u; ++q) {
-      if (q == 3u + a) gb += child_grad_box[cl * 6u + q];
-      else gbox[q] += child_grad_box[cl * 6u + q];
-      if (q == a) gb += child_grad_box[cr * 6u + q];
-      else gbox[q] += child_grad_box[cr * 6u + q];
+      if (q == 3u + a)
+        gb += child_grad_box[cl * 6u + q];
+      else
+        gbox[q] += child_grad_box[cl * 6u + q];
+      if (q == a)
+        gb += child_grad_box[cr * 6u + q];
+      else
+        gbox[q] += child_grad_box[cr * 6u + q];
     }
     // Replacement count gradient (§5.3): distance to the nearest coordinate that changes a count.
     const real s = split[i];

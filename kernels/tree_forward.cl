@@ -12,8 +12,8 @@
 #include "nkd_common.clh"
 
 __kernel void node_tight_bounds(const uint N, const uint M, const uint S, __global const real* points,
-                                __global const uint* list, __global const uint* first,
-                                __global const uint* count, __global real* tight) {
+                                __global const uint* list, __global const uint* first, __global const uint* count,
+                                __global real* tight) {
   const uint bn = get_global_id(0), b = bn / N;
   real lo[3] = {INFINITY, INFINITY, INFINITY}, hi[3] = {-INFINITY, -INFINITY, -INFINITY};
   const uint c = count[bn];
@@ -65,10 +65,9 @@ inline uint child_boxes(const uint N, const uint i, __global const real* box, __
 // 3 first + a count (left part first, stable order); a point on the plane goes right.
 // Counting the left part first lets one pass write both parts.
 __kernel void propagate_forward(const uint N, const uint M, const uint S, __global const real* points,
-                                __global const uint* list, __global const uint* first,
-                                __global const uint* count, __global const real* box, __global const real* split,
-                                __global real* child_box, __global uint* child_first, __global uint* child_count,
-                                __global uint* child_list) {
+                                __global const uint* list, __global const uint* first, __global const uint* count,
+                                __global const real* box, __global const real* split, __global real* child_box,
+                                __global uint* child_first, __global uint* child_count, __global uint* child_list) {
   const uint i = get_global_id(0), bn = i / 3u, a = i % 3u, b = bn / N;
   const real s = split[i];
   const uint cl = child_boxes(N, i, box, split, child_box), cr = cl + 1u;
@@ -96,9 +95,8 @@ __kernel void propagate_forward(const uint N, const uint M, const uint S, __glob
 // propagate_forward for the last level of an inference: child boxes, counts and firsts as
 // propagate_forward writes them, no lists (nothing reads them there); one pass.
 __kernel void propagate_count_forward(const uint N, const uint M, const uint S, __global const real* points,
-                                      __global const uint* list, __global const uint* first,
-                                      __global const uint* count, __global const real* box,
-                                      __global const real* split, __global real* child_box,
+                                      __global const uint* list, __global const uint* first, __global const uint* count,
+                                      __global const real* box, __global const real* split, __global real* child_box,
                                       __global uint* child_first, __global uint* child_count) {
   const uint i = get_global_id(0), bn = i / 3u, a = i % 3u, b = bn / N;
   const real s = split[i];
@@ -125,8 +123,8 @@ __kernel void leaf_cost_forward(const real ci, __global const uint* count, __glo
 __kernel void tree_cost_forward(const uint N, const int kind, const real radius, const real ct, const real ci,
                                 const uint leaf_option, const real softmin_t, __global const uint* count,
                                 __global const real* box, __global const real* child_box,
-                                __global const real* child_cost, __global real* option_cost,
-                                __global real* weight, __global real* cost) {
+                                __global const real* child_cost, __global real* option_cost, __global real* weight,
+                                __global real* cost) {
   const uint bn = get_global_id(0), b = bn / N, n = bn % N;
   real oc[4] = {INFINITY, INFINITY, INFINITY, INFINITY};
   if (count[bn] == 0u) {

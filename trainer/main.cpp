@@ -8,8 +8,8 @@
 #include <iostream>
 #include <nlohmann/json.hpp>
 
-#include "nkd/app/args.h"
 #include "dataset.h"
+#include "nkd/app/args.h"
 #include "nkd/cl/context.h"
 #include "nkd/core/timer.h"
 #include "nkd/io/scenes.h"
@@ -48,14 +48,14 @@ const char* kUsage =
     "lowest validation cost as the model, and with --patience stops after K evaluations without a\n"
     "lower one. The test set is reported, never used to choose.\n"
     "Exit codes: 0 ok, 1 runtime error, 2 bad usage/config.\n";
-}
+}  // namespace
 
 int main(int argc, char** argv) {
   try {
-    cli::Args args(argc, argv, 1, {"fp64", "quiet", "json", "help"},
-                   {"config", "scenes", "out", "steps", "seed", "checkpoint", "checkpoint-every", "resume", "log",
-                    "max-minutes", "device", "lr", "init", "data-seed", "clip", "lr-schedule", "lr-floor",
-                    "val-fraction", "patience"});
+    cli::Args args(
+        argc, argv, 1, {"fp64", "quiet", "json", "help"},
+        {"config", "scenes", "out", "steps", "seed", "checkpoint", "checkpoint-every", "resume", "log", "max-minutes",
+         "device", "lr", "init", "data-seed", "clip", "lr-schedule", "lr-floor", "val-fraction", "patience"});
     if (args.flag("help")) {
       std::fputs(kUsage, stdout);
       return 0;
@@ -88,7 +88,8 @@ int main(int argc, char** argv) {
     const std::string schedule = args.str("lr-schedule", "constant");
     if (schedule != "constant" && schedule != "cosine")
       throw cli::UsageError("--lr-schedule: '" + schedule + "' (expected constant or cosine)");
-    opt.schedule = schedule == "cosine" ? train::TrainOptions::Schedule::kCosine : train::TrainOptions::Schedule::kConstant;
+    opt.schedule =
+        schedule == "cosine" ? train::TrainOptions::Schedule::kCosine : train::TrainOptions::Schedule::kConstant;
     opt.lr_floor = args.real("lr-floor", 0.05, 0, 1);
     const double val_fraction = args.real("val-fraction", 0, 0, 0.9);
     opt.patience = int(args.integer("patience", 0, 0, 1000000));
@@ -109,8 +110,10 @@ int main(int argc, char** argv) {
       if (a.depth != b.depth || a.cost.kind != b.cost.kind || a.encoder.arch != b.encoder.arch ||
           a.encoder.hist_bins != b.encoder.hist_bins || a.encoder.hidden != b.encoder.hidden ||
           a.encoder.point_widths != b.encoder.point_widths || a.encoder.context != b.encoder.context) {
-        std::fprintf(stderr, "nkd-train: error: %s: model's depth, cost or encoder (architecture, bins, widths, "
-                     "context inputs) differ from the config's\n", path.c_str());
+        std::fprintf(stderr,
+                     "nkd-train: error: %s: model's depth, cost or encoder (architecture, bins, widths, "
+                     "context inputs) differ from the config's\n",
+                     path.c_str());
         return 2;
       }
       opt.init = m.params;
@@ -122,8 +125,10 @@ int main(int argc, char** argv) {
     double ms_dataset = t.ms();
     cl::Context ctx(args.str("device", ""));
     if (opt.progress)
-      std::fprintf(stderr, "nkd-train: %zu training / %zu validation / %zu test clouds, device %s, %zu parameters per level\n",
-                   ds.train.clouds.size(), ds.val.clouds.size(), ds.test.clouds.size(), ctx.info().name.c_str(), cfg.model.encoder.parameter_count());
+      std::fprintf(stderr,
+                   "nkd-train: %zu training / %zu validation / %zu test clouds, device %s, %zu parameters per level\n",
+                   ds.train.clouds.size(), ds.val.clouds.size(), ds.test.clouds.size(), ctx.info().name.c_str(),
+                   cfg.model.encoder.parameter_count());
     NeuralCl net(ctx, cfg.model, args.flag("fp64"));
     std::signal(SIGINT, on_stop_signal);
     std::signal(SIGTERM, on_stop_signal);
@@ -138,14 +143,10 @@ int main(int argc, char** argv) {
       if (v.val_greedy > 0) val.back()["val_ratio"] = v.val_ratio();
     }
     const bool keep_best = !r.best_params.empty();
-    nlohmann::json guards = {{"clip", opt.clip},
-                             {"clipped_steps", r.clipped_steps},
-                             {"lr_schedule", schedule},
-                             {"lr_floor", opt.lr_floor},
-                             {"val_fraction", val_fraction},
-                             {"val_clouds", ds.val.clouds.size()},
-                             {"patience", opt.patience},
-                             {"stop_reason", r.stop_reason}};
+    nlohmann::json guards = {
+        {"clip", opt.clip},         {"clipped_steps", r.clipped_steps}, {"lr_schedule", schedule},
+        {"lr_floor", opt.lr_floor}, {"val_fraction", val_fraction},     {"val_clouds", ds.val.clouds.size()},
+        {"patience", opt.patience}, {"stop_reason", r.stop_reason}};
     if (keep_best) guards["best"] = {{"step", r.best_step}, {"val_ratio", r.best_val}};
     guards["model_step"] = keep_best ? r.best_step : r.steps_done;  // whose parameters the model holds
     nlohmann::json summary = {{"command", command},

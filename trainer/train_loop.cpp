@@ -21,7 +21,6 @@ namespace {
 constexpr char kMagic[4] = {'N', 'K', 'D', 'C'};
 constexpr uint32_t kVersion = 1;
 
-
 std::string fmt_time(double s) {
   char b[32];
   int m = int(s / 60);
@@ -43,8 +42,12 @@ std::vector<size_t> batch_of(int step, size_t n, size_t B, uint64_t seed) {
 }  // namespace
 
 void save_checkpoint(const Checkpoint& c, const std::string& path) {
-  nlohmann::json j = {{"step", c.step}, {"seed", c.seed}, {"config", c.config_json}, {"loss", c.loss},
-                      {"levels", c.params.size()}, {"parameters", c.params.empty() ? 0 : c.params[0].size()}};
+  nlohmann::json j = {{"step", c.step},
+                      {"seed", c.seed},
+                      {"config", c.config_json},
+                      {"loss", c.loss},
+                      {"levels", c.params.size()},
+                      {"parameters", c.params.empty() ? 0 : c.params[0].size()}};
   std::vector<const std::vector<double>*> arrays;
   for (const auto* group : {&c.params, &c.m, &c.v})
     for (const auto& v : *group) arrays.push_back(&v);
@@ -107,7 +110,8 @@ std::vector<double> greedy_costs(const CloudSet& set, const NeuralConfig& cfg) {
   std::vector<double> out;
   for (size_t i = 0; i < set.clouds.size(); ++i) {
     std::vector<Vec3> p(set.clouds[i].size());
-    for (size_t j = 0; j < p.size(); ++j) p[j] = Vec3(float(set.clouds[i][j][0]), float(set.clouds[i][j][1]), float(set.clouds[i][j][2]));
+    for (size_t j = 0; j < p.size(); ++j)
+      p[j] = Vec3(float(set.clouds[i][j][0]), float(set.clouds[i][j][1]), float(set.clouds[i][j][2]));
     const Box6& r = set.roots[i];
     Bounds box{Vec3(float(r[0]), float(r[1]), float(r[2])), Vec3(float(r[3]), float(r[4]), float(r[5]))};
     CostModel cm(cfg.cost, Bounds{Vec3(0.0f), Vec3(1.0f)});  // root space: r is already normalised
@@ -143,7 +147,8 @@ double mean(const std::vector<double>& v) {
 }
 }  // namespace
 
-Validation validate(NeuralCl& net, const CloudSet& set, const NeuralConfig& cfg, const std::vector<double>* greedy_cache) {
+Validation validate(NeuralCl& net, const CloudSet& set, const NeuralConfig& cfg,
+                    const std::vector<double>* greedy_cache) {
   Validation v;
   v.neural = mean_neural_cost(net, set);
   v.greedy = mean(greedy_cache ? *greedy_cache : greedy_costs(set, cfg));
@@ -176,11 +181,12 @@ LossParts train_step(NeuralCl& net, const Dataset& ds, const TrainConfig& cfg, c
   const size_t n = ds.train.clouds.size(), B = std::min<size_t>(size_t(cfg.batch), n);
   std::vector<Cloud> clouds;
   std::vector<Box6> roots;
-  for (size_t i : batch_of(step, n, B, opt.seed)) clouds.push_back(ds.train.clouds[i]), roots.push_back(ds.train.roots[i]);
+  for (size_t i : batch_of(step, n, B, opt.seed))
+    clouds.push_back(ds.train.clouds[i]), roots.push_back(ds.train.roots[i]);
   LossParts lp = net.forward(clouds, roots);
   if (!std::isfinite(lp.total()))
-    throw InternalError("training: non-finite loss at step " + std::to_string(step) + " (tree " + std::to_string(lp.tree) +
-                        ", bound " + std::to_string(lp.bound) + ")");
+    throw InternalError("training: non-finite loss at step " + std::to_string(step) + " (tree " +
+                        std::to_string(lp.tree) + ", bound " + std::to_string(lp.bound) + ")");
   net.zero_grads();
   net.backward();
   gn = 0;
@@ -213,8 +219,10 @@ TrainResult run_training(const TrainConfig& cfg, const Dataset& ds, NeuralCl& ne
   int start = 0, since_best = 0;
   if (!opt.resume.empty()) {
     Checkpoint c = load_checkpoint(opt.resume);
-    if (c.config_json != cfg.json) throw InputError(opt.resume, "checkpoint was written with a different trainer config");
-    if (c.seed != opt.seed) throw InputError(opt.resume, "checkpoint seed " + std::to_string(c.seed) + " differs from --seed");
+    if (c.config_json != cfg.json)
+      throw InputError(opt.resume, "checkpoint was written with a different trainer config");
+    if (c.seed != opt.seed)
+      throw InputError(opt.resume, "checkpoint seed " + std::to_string(c.seed) + " differs from --seed");
     net.set_params(c.params);
     net.set_adam_state(c.m, c.v);
     start = c.step;
@@ -233,8 +241,8 @@ TrainResult run_training(const TrainConfig& cfg, const Dataset& ds, NeuralCl& ne
   }
   auto checkpoint = [&](int step) {
     if (opt.checkpoint.empty()) return;
-    Checkpoint c{step, opt.seed, cfg.json, net.params(), net.adam_m(), net.adam_v(), res.loss,
-                 res.best_step, since_best, res.best_val, res.best_params};
+    Checkpoint c{step,     opt.seed,      cfg.json,   net.params(), net.adam_m(),   net.adam_v(),
+                 res.loss, res.best_step, since_best, res.best_val, res.best_params};
     save_checkpoint(c, opt.checkpoint);
   };
   // An evaluation: recorded, and with a validation set it may become the best or use up patience.
@@ -247,7 +255,8 @@ TrainResult run_training(const TrainConfig& cfg, const Dataset& ds, NeuralCl& ne
     }
     return opt.patience > 0 && ++since_best >= opt.patience;
   };
-  const size_t per_epoch = std::max<size_t>(1, ds.train.clouds.size() / std::min<size_t>(size_t(cfg.batch), ds.train.clouds.size()));
+  const size_t per_epoch =
+      std::max<size_t>(1, ds.train.clouds.size() / std::min<size_t>(size_t(cfg.batch), ds.train.clouds.size()));
   Validation last{};
   int step = start;
   for (; step < opt.steps; ++step) {
@@ -257,7 +266,10 @@ TrainResult run_training(const TrainConfig& cfg, const Dataset& ds, NeuralCl& ne
     res.clipped_steps += scale < 1;
     double ms = t.ms();
     res.loss.push_back(lp.total());
-    if (csv) csv << step + 1 << "," << size_t(step) / per_epoch << "," << lp.tree << "," << lp.bound << "," << gn << "," << lr << "," << ms << "\n" << std::flush;  // a killed run keeps its log
+    if (csv)
+      csv << step + 1 << "," << size_t(step) / per_epoch << "," << lp.tree << "," << lp.bound << "," << gn << "," << lr
+          << "," << ms << "\n"
+          << std::flush;  // a killed run keeps its log
     bool impatient = false;
     if ((step + 1) % cfg.eval_every == 0 || step + 1 == opt.steps) impatient = record(last = evaluate(step + 1));
     if ((step + 1) % opt.checkpoint_every == 0) checkpoint(step + 1);

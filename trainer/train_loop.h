@@ -13,15 +13,15 @@
 namespace nkd::train {
 
 struct TrainOptions {
-  int steps = 0;                 ///< total steps (the run ends there; resume continues to it)
+  int steps = 0;  ///< total steps (the run ends there; resume continues to it)
   uint64_t seed = 1;
-  std::string checkpoint;        ///< written every checkpoint_every steps and at the end ("" = none)
+  std::string checkpoint;  ///< written every checkpoint_every steps and at the end ("" = none)
   int checkpoint_every = 100;
-  std::string resume;            ///< checkpoint to continue from
+  std::string resume;  ///< checkpoint to continue from
   /// Parameters to start from instead of init_params (--init MODEL: fine-tuning); fresh Adam state.
   std::vector<std::vector<double>> init;
   std::string log_csv;
-  double max_minutes = 0;        ///< stop early (and checkpoint) after this wall time; 0 = no limit
+  double max_minutes = 0;  ///< stop early (and checkpoint) after this wall time; 0 = no limit
   /// Asked after every step; true stops the run there as max_minutes does (checkpoint, result).
   /// nkd-train sets it from SIGINT / SIGTERM, so Ctrl-C keeps the steps done.
   std::function<bool()> stop;
@@ -53,11 +53,11 @@ struct Validation {
 struct TrainResult {
   int steps_done = 0;
   double wall_s = 0;
-  std::vector<double> loss;          ///< per step
+  std::vector<double> loss;  ///< per step
   std::vector<Validation> validation;
   bool stopped_early = false;
-  std::string stop_reason;           ///< "", "max-minutes or stop", "patience"
-  int clipped_steps = 0;             ///< steps whose gradient the clip scaled (this process's steps)
+  std::string stop_reason;  ///< "", "max-minutes or stop", "patience"
+  int clipped_steps = 0;    ///< steps whose gradient the clip scaled (this process's steps)
   /// With a validation set: the parameters of the evaluation with the lowest validation cost.
   int best_step = 0;
   double best_val = 0;
@@ -79,7 +79,8 @@ void save_checkpoint(const Checkpoint& c, const std::string& path);
 Checkpoint load_checkpoint(const std::string& path);
 
 /// Mean normalised costs on a cloud set: the network's (recursive minimum) and the greedy top tree's.
-Validation validate(NeuralCl& net, const CloudSet& set, const NeuralConfig& cfg, const std::vector<double>* greedy_cache);
+Validation validate(NeuralCl& net, const CloudSet& set, const NeuralConfig& cfg,
+                    const std::vector<double>* greedy_cache);
 /// Normalised cost of the greedy top tree (depth d, cost termination) on each cloud.
 std::vector<double> greedy_costs(const CloudSet& set, const NeuralConfig& cfg);
 

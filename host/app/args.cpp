@@ -46,7 +46,8 @@ long long Args::integer(const std::string& k, long long def, long long lo, long 
   long long v = std::strtoll(it->second.c_str(), &end, 10);
   if (it->second.empty() || *end != '\0') throw UsageError("--" + k + ": not an integer: '" + it->second + "'");
   if (v < lo || v > hi)
-    throw UsageError("--" + k + ": " + it->second + " outside [" + std::to_string(lo) + ", " + std::to_string(hi) + "]");
+    throw UsageError("--" + k + ": " + it->second + " outside [" + std::to_string(lo) + ", " + std::to_string(hi) +
+                     "]");
   return v;
 }
 
@@ -90,10 +91,10 @@ Inference inference_flag(const Args& args) {
   }
 }
 
-std::unique_ptr<NeuralTop> make_neural_top(const Args& args, Device& device, Task task, CostKind cost, size_t primitives,
-                                           int depth_override, bool quiet) {
-  auto nt = nkd::make_neural_top(device, task, cost, args.str("model", ""), inference_flag(args), primitives,
-                                 depth_override);
+std::unique_ptr<NeuralTop> make_neural_top(const Args& args, Device& device, Task task, CostKind cost,
+                                           size_t primitives, int depth_override, bool quiet) {
+  auto nt =
+      nkd::make_neural_top(device, task, cost, args.str("model", ""), inference_flag(args), primitives, depth_override);
   if (!quiet) std::printf("neural top        %s: %s\n", nt->choice.neural ? "yes" : "no", nt->choice.reason.c_str());
   return nt;
 }

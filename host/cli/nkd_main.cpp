@@ -5,8 +5,8 @@
 #include <cmath>
 #include <cstdio>
 #include <fstream>
-#include <memory>
 #include <iostream>
+#include <memory>
 #include <nlohmann/json.hpp>
 #include <sstream>
 
@@ -40,7 +40,8 @@ const char* kUsage =
     "  build SCENE --task nn|rt --builder greedy|binned|oracle|full|neural [--model M.nkdm]\n"
     "        [--inference recursive|greedy] [--device SELECTOR] [--points-file pts.npy (nn, instead of SCENE)]\n"
     "        [--depth D] [--samples M] [--seed S] [--points N] [--bins K] [--oracle-bins K]\n"
-    "        [--cost sah|vvh] [--ct X] [--ci X] [--radius R] [--complete] [--expansion fast|exact|binned] [--bucket B] [--profile]\n"
+    "        [--cost sah|vvh] [--ct X] [--ci X] [--radius R] [--complete] [--expansion fast|exact|binned] [--bucket B] "
+    "[--profile]\n"
     "        [--top-only] [--check N] [--out tree.nkdt] [--dump-json tree.json] [--json]\n"
     "  query SCENE | --points-file pts.npy [--tree tree.nkdt [--trust-tree]] [--builder neural|greedy|binned|full]\n"
     "        [--model M.nkdm] [--inference recursive|greedy] [--check N] [--depth D] [--expansion fast|exact|binned]\n"
@@ -128,9 +129,7 @@ void print_command_usage(FILE* f, const std::string& cmd) {
   }
 }
 
-json bounds_json(const Bounds& b) {
-  return {{"lo", {b.lo.x, b.lo.y, b.lo.z}}, {"hi", {b.hi.x, b.hi.y, b.hi.z}}};
-}
+json bounds_json(const Bounds& b) { return {{"lo", {b.lo.x, b.lo.y, b.lo.z}}, {"hi", {b.hi.x, b.hi.y, b.hi.z}}}; }
 
 int cmd_info(int argc, char** argv) {
   cli::Args args(argc, argv, 2, {"json"}, {});
@@ -165,8 +164,9 @@ int cmd_info(int argc, char** argv) {
 
 int cmd_build(int argc, char** argv) {
   cli::Args args(argc, argv, 2, {"json", "complete", "binned-expansion", "top-only", "profile"},
-                 {"expansion", "bucket", "task", "builder", "depth", "samples", "seed", "points", "bins", "oracle-bins", "cost", "ct", "ci",
-                  "radius", "out", "dump-json", "model", "inference", "device", "points-file", "check", "verify"});
+                 {"expansion", "bucket",      "task",   "builder",     "depth", "samples", "seed", "points",
+                  "bins",      "oracle-bins", "cost",   "ct",          "ci",    "radius",  "out",  "dump-json",
+                  "model",     "inference",   "device", "points-file", "check", "verify"});
   const bool from_points = args.has("points-file");
   if (args.positional().size() != (from_points ? 0u : 1u))
     throw cli::UsageError("build: expected one scene file, or --points-file pts.npy (nn) instead");
@@ -256,7 +256,9 @@ int cmd_build(int argc, char** argv) {
   if (req.profile) {
     for (int l = 0; l < BuildProfile::kLevels; ++l)
       if (profile.nodes[l])
-        prof.push_back({{"level", l}, {"nodes", profile.nodes[l].load()}, {"points", profile.points[l].load()},
+        prof.push_back({{"level", l},
+                        {"nodes", profile.nodes[l].load()},
+                        {"points", profile.points[l].load()},
                         {"ms_search", double(profile.ns_search[l]) * 1e-6},
                         {"ms_partition", double(profile.ns_partition[l]) * 1e-6}});
     j["profile"] = prof;
@@ -266,14 +268,17 @@ int cmd_build(int argc, char** argv) {
     return 0;
   }
   if (req.profile) {
-    std::printf("profile (fast expansion, thread time summed per level)\n  level    nodes     points  search ms  partition ms\n");
+    std::printf(
+        "profile (fast expansion, thread time summed per level)\n  level    nodes     points  search ms  partition "
+        "ms\n");
     for (const json& l : prof)
       std::printf("  %5d %8zu %10zu %10.2f %13.2f\n", l["level"].get<int>(), l["nodes"].get<size_t>(),
                   l["points"].get<size_t>(), l["ms_search"].get<double>(), l["ms_partition"].get<double>());
   }
   std::printf("scene             %s\n", scene.path.c_str());
   {
-    const std::string shown = req.builder == builder ? builder : builder + " (declined by the policy: " + req.builder + ")";
+    const std::string shown =
+        req.builder == builder ? builder : builder + " (declined by the policy: " + req.builder + ")";
     auto g = [](double v) {
       char buf[32];
       std::snprintf(buf, sizeof buf, "%.3g", v);
@@ -289,11 +294,11 @@ int cmd_build(int argc, char** argv) {
     std::printf("top tree          depth %d, %zu nodes, %zu leaves, M = %zu\n", r.top_depth, r.top_nodes, r.top_leaves,
                 req.samples);
     if (req.check > 0)
-      std::printf("top check         on %zu points, expanded: this top %.6g, pruned %.6g (%zu inner nodes to "
-                  "leaves%s, %zu nodes kept), greedy builder %.6g\n",
-                  std::min(req.check, r.primitives), r.check_cost_top, r.check_cost, r.check_pruned,
-                  r.check_replaced ? ": the root, the greedy builder's tree" : "", r.kept_top_nodes,
-                  r.check_cost_greedy);
+      std::printf(
+          "top check         on %zu points, expanded: this top %.6g, pruned %.6g (%zu inner nodes to "
+          "leaves%s, %zu nodes kept), greedy builder %.6g\n",
+          std::min(req.check, r.primitives), r.check_cost_top, r.check_cost, r.check_pruned,
+          r.check_replaced ? ": the root, the greedy builder's tree" : "", r.kept_top_nodes, r.check_cost_greedy);
     std::printf("top cost          %.6g on samples, %.6g on all primitives%s (normalised)\n", r.top_cost_samples,
                 r.top_cost_all, r.check_pruned > 0 ? " (the kept top)" : "");
   }
@@ -301,24 +306,27 @@ int cmd_build(int argc, char** argv) {
   std::printf("final tree        %zu nodes, %zu leaves, depth %d\n", r.nodes, r.leaves, r.depth);
   if (req.builder != "full" && req.expand) {
     const json& fs = j["final_split"];
-    std::printf("final cost parts  top's inner nodes %.6g + expanded leaves %.6g (the top counts them as %.6g); "
-                "per primitive %.3g-%.3g of ci over %zu leaves\n",
-                fs["top_inner"].get<double>(), fs["expanded"].get<double>(), fs["top_leaves_as_leaves"].get<double>(),
-                fs["per_primitive"]["min"].get<double>(), fs["per_primitive"]["max"].get<double>(),
-                fs["per_primitive"]["leaves"].get<size_t>());
+    std::printf(
+        "final cost parts  top's inner nodes %.6g + expanded leaves %.6g (the top counts them as %.6g); "
+        "per primitive %.3g-%.3g of ci over %zu leaves\n",
+        fs["top_inner"].get<double>(), fs["expanded"].get<double>(), fs["top_leaves_as_leaves"].get<double>(),
+        fs["per_primitive"]["min"].get<double>(), fs["per_primitive"]["max"].get<double>(),
+        fs["per_primitive"]["leaves"].get<size_t>());
   }
-  std::printf("build ms          set-up %.2f + top %.2f + check %.2f + populate %.2f + expand %.2f = %.2f (sampling %.2f "
-              "not included)\n",
-              ms_setup, r.ms_top, r.ms_check, r.ms_populate, r.ms_expand, ms_setup + r.ms_build(),
-              r.ms_primitives + r.ms_samples);
+  std::printf(
+      "build ms          set-up %.2f + top %.2f + check %.2f + populate %.2f + expand %.2f = %.2f (sampling %.2f "
+      "not included)\n",
+      ms_setup, r.ms_top, r.ms_check, r.ms_populate, r.ms_expand, ms_setup + r.ms_build(),
+      r.ms_primitives + r.ms_samples);
   return 0;
 }
 
 int cmd_query(int argc, char** argv) {
-  cli::Args args(argc, argv, 2, {"json", "squared", "locate", "trust-tree"},
-                 {"points-file", "tree", "builder", "depth", "points", "seed", "queries", "num-queries", "k", "radius",
-                  "out-indices", "out-dists", "out-counts", "threads", "order", "expansion", "bucket", "model",
-                  "inference", "device", "check", "verify"});
+  cli::Args args(
+      argc, argv, 2, {"json", "squared", "locate", "trust-tree"},
+      {"points-file", "tree",   "builder",     "depth",     "points",     "seed",    "queries", "num-queries",
+       "k",           "radius", "out-indices", "out-dists", "out-counts", "threads", "order",   "expansion",
+       "bucket",      "model",  "inference",   "device",    "check",      "verify"});
   bool from_file = args.has("points-file");
   if (from_file == (args.positional().size() == 1) || args.positional().size() > 1)
     throw cli::UsageError("query: give one scene file or --points-file, not both");
@@ -388,8 +396,12 @@ int cmd_query(int argc, char** argv) {
              {"nodes", r["final"]["nodes"]},
              {"leaves", r["final"]["leaves"]},
              {"depth", r["final"]["depth"]},
-             {"ms", {{"setup", r["ms"]["setup"]}, {"top", r["ms"]["top"]}, {"check", r["ms"]["check"]},
-                     {"populate", r["ms"]["populate"]}, {"expand", r["ms"]["expand"]}}}};
+             {"ms",
+              {{"setup", r["ms"]["setup"]},
+               {"top", r["ms"]["top"]},
+               {"check", r["ms"]["check"]},
+               {"populate", r["ms"]["populate"]},
+               {"expand", r["ms"]["expand"]}}}};
     if (r.contains("neural")) build["neural"] = r["neural"];
   }
   double ms_build = t.ms();
@@ -479,7 +491,8 @@ int cmd_query(int argc, char** argv) {
   std::printf("tree              %s\n", build.dump().c_str());
   std::printf("queries           %zu, mode %s, %d threads\n", nq, j["mode"].get<std::string>().c_str(), thread_count());
   std::printf("query time        %.2f ms (%.3g queries/s)\n", j["ms"].get<double>(), j["queries_per_s"].get<double>());
-  if (j.contains("mean_nearest_distance")) std::printf("mean nearest      %.6g\n", j["mean_nearest_distance"].get<double>());
+  if (j.contains("mean_nearest_distance"))
+    std::printf("mean nearest      %.6g\n", j["mean_nearest_distance"].get<double>());
   if (j.contains("mean_count")) std::printf("mean count        %.6g\n", j["mean_count"].get<double>());
   if (j.contains("mean_population")) std::printf("mean population   %.6g\n", j["mean_population"].get<double>());
   return 0;

@@ -9,14 +9,14 @@
 #include "nkd/app/neural_flags.h"
 #include "nkd/bvh/embree_scene.h"
 #include "nkd/bvh/pipeline.h"
-#include "nkd/nkd_rt.h"
 #include "nkd/core/parallel.h"
 #include "nkd/core/timer.h"
+#include "nkd/geometry/mesh.h"
+#include "nkd/io/file.h"
 #include "nkd/io/gltf.h"
 #include "nkd/io/npy.h"
+#include "nkd/nkd_rt.h"
 #include "nkd/render/path_tracer.h"
-#include "nkd/io/file.h"
-#include "nkd/geometry/mesh.h"
 
 using nlohmann::json;
 
@@ -44,8 +44,8 @@ const char* kRtNotes =
 
 namespace {
 
-const std::set<std::string> kBvhOptions = {"builder", "model", "inference", "device", "depth", "samples",
-                                           "seed", "quality", "max-leaf", "threads"};
+const std::set<std::string> kBvhOptions = {"builder", "model", "inference", "device",   "depth",
+                                           "samples", "seed",  "quality",   "max-leaf", "threads"};
 
 // The BVH of the BVH options (RayScene, nkd/nkd_rt.h), its report printed unless `quiet`.
 struct Backend {
@@ -86,8 +86,9 @@ std::unique_ptr<Backend> make_backend(const Args& args, const Scene& scene, bool
 void print_backend(const json& i) {
   std::printf("bvh               %s", i["builder"].get<std::string>().c_str());
   if (i.contains("sah_cost"))
-    std::printf(" (%s quality, SAH cost %.5g, %zu nodes, %zu references, depth %d)", i["quality"].get<std::string>().c_str(),
-                i["sah_cost"].get<double>(), i["nodes"].get<size_t>(), i["references"].get<size_t>(), i["depth"].get<int>());
+    std::printf(" (%s quality, SAH cost %.5g, %zu nodes, %zu references, depth %d)",
+                i["quality"].get<std::string>().c_str(), i["sah_cost"].get<double>(), i["nodes"].get<size_t>(),
+                i["references"].get<size_t>(), i["depth"].get<int>());
   std::printf("\nbuild ms          %.2f", i["ms_build"].get<double>());
   if (i.contains("ms"))
     std::printf(" = top %.2f + distribute/clip %.2f + leaf builds %.2f + assemble %.2f (duplication %.2f %%)",
@@ -123,20 +124,20 @@ int cmd_render(int argc, char** argv) {
     throw UsageError("render: no view '" + view + "' (this scene has " + names + ")");
   }
   auto be = make_backend(args, scene, args.flag("json"));
-  RenderResult r = render(scene.mesh, *cam, ro, [&](const std::vector<Ray>& rays, std::vector<Hit>& hits) {
-    be->trace(rays, hits);
-  });
+  RenderResult r = render(scene.mesh, *cam, ro,
+                          [&](const std::vector<Ray>& rays, std::vector<Hit>& hits) { be->trace(rays, hits); });
   std::string out = args.str("out", "render.png");
   write_png(out, r);
   json waves = json::array();
   for (const RayWave& w : r.waves)
-    waves.push_back({{"bounce", w.bounce}, {"rays", w.rays}, {"ms", w.ms}, {"rays_per_s", double(w.rays) / (w.ms / 1e3)}});
-  json j = {{"scene", scene.path},   {"triangles", scene.mesh.triangle_count()},
-            {"view", cam->name},     {"width", ro.width},
-            {"height", ro.height},   {"paths_per_pixel", ro.paths_per_pixel},
-            {"bounces", ro.bounces}, {"threads", thread_count()},
-            {"bvh", be->info},       {"waves", waves},
-            {"rays", r.rays()},      {"ms_rays", r.ms_rays()},
+    waves.push_back(
+        {{"bounce", w.bounce}, {"rays", w.rays}, {"ms", w.ms}, {"rays_per_s", double(w.rays) / (w.ms / 1e3)}});
+  json j = {{"scene", scene.path},    {"triangles", scene.mesh.triangle_count()},
+            {"view", cam->name},      {"width", ro.width},
+            {"height", ro.height},    {"paths_per_pixel", ro.paths_per_pixel},
+            {"bounces", ro.bounces},  {"threads", thread_count()},
+            {"bvh", be->info},        {"waves", waves},
+            {"rays", r.rays()},       {"ms_rays", r.ms_rays()},
             {"ms_total", r.ms_total}, {"image", out}};
   if (args.flag("json")) {
     std::cout << j.dump(2) << "\n";
@@ -162,7 +163,8 @@ int cmd_trace(int argc, char** argv) {
   if (!args.has("rays")) throw UsageError("trace: --rays rays.npy is required");
   if (!args.has("out")) throw UsageError("trace: --out hits.npy is required");
   // As numpy's save does, a name without .npy gets the extension.
-  std::string out = with_npy(args.str("out", "")), out_tri = args.has("out-tri") ? with_npy(args.str("out-tri", "")) : "";
+  std::string out = with_npy(args.str("out", "")),
+              out_tri = args.has("out-tri") ? with_npy(args.str("out-tri", "")) : "";
   if (out_tri.empty()) out_tri = out.substr(0, out.size() - 4) + "_tri.npy";
   std::string rays_path = args.str("rays", "");
   for (const auto& [o, flag] : {std::pair<std::string, std::string>{out, "--out"}, {out_tri, "--out-tri"}})
@@ -173,8 +175,8 @@ int cmd_trace(int argc, char** argv) {
   std::vector<float> raw = load_npy_float32(rays_path, 6, &note);
   print_conversion(rays_path, note);
   size_t zero_dir = 0;
-  const std::vector<Ray> rays = rays_from_rows(raw.data(), raw.size() / 6, 0.0f, std::numeric_limits<float>::infinity(),
-                                               rays_path, &zero_dir);
+  const std::vector<Ray> rays =
+      rays_from_rows(raw.data(), raw.size() / 6, 0.0f, std::numeric_limits<float>::infinity(), rays_path, &zero_dir);
   if (zero_dir > 0) {
     size_t first = 0;
     while (rays[first].dir != Vec3(0.0f)) ++first;
@@ -204,11 +206,16 @@ int cmd_trace(int argc, char** argv) {
   double ms = t.ms();
   save_npy_float32(out, dist, rays.size(), 1);
   if (!args.flag("any")) save_npy_int64(out_tri, tri, rays.size(), 1);
-  json j = {{"scene", scene.path}, {"triangles", scene.mesh.triangle_count()},
-            {"rays", rays.size()}, {"hits", hits},
-            {"zero_direction_rays", zero_dir}, {"mode", args.flag("any") ? "any" : "closest"},
-            {"threads", thread_count()}, {"bvh", be->info},
-            {"ms", ms}, {"rays_per_s", double(rays.size()) / (ms / 1e3)},
+  json j = {{"scene", scene.path},
+            {"triangles", scene.mesh.triangle_count()},
+            {"rays", rays.size()},
+            {"hits", hits},
+            {"zero_direction_rays", zero_dir},
+            {"mode", args.flag("any") ? "any" : "closest"},
+            {"threads", thread_count()},
+            {"bvh", be->info},
+            {"ms", ms},
+            {"rays_per_s", double(rays.size()) / (ms / 1e3)},
             {"out", out}};
   if (!args.flag("any")) j["out_tri"] = out_tri;
   if (args.flag("json")) {
@@ -220,7 +227,8 @@ int cmd_trace(int argc, char** argv) {
   std::printf("rays              %zu from %s, %zu hit (%s), %d threads\n", rays.size(), rays_path.c_str(), hits,
               args.flag("any") ? "any hit" : "closest hit", thread_count());
   std::printf("trace time        %.2f ms (%.3g rays/s)\n", ms, double(rays.size()) / (ms / 1e3));
-  std::printf("written           %s%s%s\n", out.c_str(), args.flag("any") ? "" : ", ", args.flag("any") ? "" : out_tri.c_str());
+  std::printf("written           %s%s%s\n", out.c_str(), args.flag("any") ? "" : ", ",
+              args.flag("any") ? "" : out_tri.c_str());
   return 0;
 }
 

@@ -23,15 +23,17 @@ void dense_forward(const EncoderLayer& l, const double* p, const std::vector<dou
   for (size_t r = 0; r < rows; ++r)
     for (int o = 0; o < l.out; ++o) {
       double s = p[l.b + size_t(o)];
-      for (int i = 0; i < l.in; ++i) s += in[r * size_t(l.in) + size_t(i)] * p[l.w + size_t(i) * size_t(l.out) + size_t(o)];
+      for (int i = 0; i < l.in; ++i)
+        s += in[r * size_t(l.in) + size_t(i)] * p[l.w + size_t(i) * size_t(l.out) + size_t(o)];
       out[r * size_t(l.out) + size_t(o)] = l.relu ? std::max(0.0, s) : s;
     }
 }
 
 // Backward of dense_forward given grad wrt its (post-activation) output and that output:
 // grad_params += (accumulated), grad_in = (overwritten).
-void dense_backward(const EncoderLayer& l, const double* p, const std::vector<double>& in, const std::vector<double>& out,
-                    size_t rows, std::vector<double> grad_out, double* grad_params, std::vector<double>& grad_in) {
+void dense_backward(const EncoderLayer& l, const double* p, const std::vector<double>& in,
+                    const std::vector<double>& out, size_t rows, std::vector<double> grad_out, double* grad_params,
+                    std::vector<double>& grad_in) {
   if (l.relu)
     for (size_t i = 0; i < grad_out.size(); ++i)
       if (out[i] <= 0) grad_out[i] = 0;  // ReLU'(0) = 0
@@ -67,7 +69,8 @@ std::array<double, 4> context_inputs(const Box& box, const Box& tight, int axis)
     return std::clamp(r, -8.0, 8.0) / 8.0;
   };
   double r1 = rel((a + 1) % 3), r2 = rel((a + 2) % 3);
-  return {safe_div(tight[a] - box[a], ext), safe_div(box[3 + a] - tight[3 + a], ext), std::min(r1, r2), std::max(r1, r2)};
+  return {safe_div(tight[a] - box[a], ext), safe_div(box[3 + a] - tight[3 + a], ext), std::min(r1, r2),
+          std::max(r1, r2)};
 }
 
 void encoder_forward(const EncoderConfig& c, const double* params, const std::vector<std::vector<double>>& rows,
@@ -215,7 +218,8 @@ ExpandedTree tree_forward(const NeuralConfig& cfg, const std::vector<std::array<
   const double ct = cfg.cost.cost_traversal, ci = cfg.cost.cost_intersect;
   const size_t M = points.size();
   if (M == 0) throw InvalidArgument("neural reference: no points");
-  if (!fixed_lambda && params.size() != size_t(d)) throw InvalidArgument("neural reference: need one encoder per level");
+  if (!fixed_lambda && params.size() != size_t(d))
+    throw InvalidArgument("neural reference: need one encoder per level");
   ExpandedTree t;
   t.levels.resize(size_t(d) + 1);
   Level& l0 = t.levels[0];
@@ -237,7 +241,9 @@ ExpandedTree tree_forward(const NeuralConfig& cfg, const std::vector<std::array<
       Box tb{kInf, kInf, kInf, -kInf, -kInf, -kInf};
       for (uint32_t j = 0; j < L.count[n]; ++j) {
         const auto& p = points[L.list[L.first[n] + j]];
-        for (int a = 0; a < 3; ++a) tb[size_t(a)] = std::min(tb[size_t(a)], p[size_t(a)]), tb[3 + size_t(a)] = std::max(tb[3 + size_t(a)], p[size_t(a)]);
+        for (int a = 0; a < 3; ++a)
+          tb[size_t(a)] = std::min(tb[size_t(a)], p[size_t(a)]),
+          tb[3 + size_t(a)] = std::max(tb[3 + size_t(a)], p[size_t(a)]);
       }
       L.tight[n] = tb;
     }
@@ -249,7 +255,8 @@ ExpandedTree tree_forward(const NeuralConfig& cfg, const std::vector<std::array<
         for (int a = 0; a < 3; ++a) {
           auto& row = rows[n * 3 + size_t(a)];
           double lo = L.tight[n][size_t(a)], ext = L.tight[n][3 + size_t(a)] - lo;
-          for (uint32_t j = 0; j < L.count[n]; ++j) row.push_back(safe_div(points[L.list[L.first[n] + j]][size_t(a)] - lo, ext));
+          for (uint32_t j = 0; j < L.count[n]; ++j)
+            row.push_back(safe_div(points[L.list[L.first[n] + j]][size_t(a)] - lo, ext));
         }
       std::vector<std::array<double, 4>> context;
       if (cfg.encoder.context)
@@ -340,7 +347,8 @@ ExpandedTree tree_forward(const NeuralConfig& cfg, const std::vector<std::array<
       L.cost[n] = best;
       double z = 0;
       for (size_t o = 0; o < 4; ++o) z += oc[o] < kInf ? std::exp(-(oc[o] - best) / cfg.softmin_t) : 0.0;
-      for (size_t o = 0; o < 4; ++o) L.weight[n][o] = oc[o] < kInf ? std::exp(-(oc[o] - best) / cfg.softmin_t) / z : 0.0;
+      for (size_t o = 0; o < 4; ++o)
+        L.weight[n][o] = oc[o] < kInf ? std::exp(-(oc[o] - best) / cfg.softmin_t) / z : 0.0;
     }
   }
   t.root_cost = t.levels[0].cost[0];
@@ -354,7 +362,8 @@ ExpandedTree tree_forward(const NeuralConfig& cfg, const std::vector<std::array<
       for (size_t n = 0; n < L.nodes; ++n)
         if (L.count[n] > 0)
           for (int a = 0; a < 3; ++a)
-            t.loss_bound += cfg.bound_weight * gamma * bound_penalty(L.lambda_local[n * 3 + size_t(a)], cfg.huber_delta);
+            t.loss_bound +=
+                cfg.bound_weight * gamma * bound_penalty(L.lambda_local[n * 3 + size_t(a)], cfg.huber_delta);
     }
   return t;
 }
@@ -487,7 +496,9 @@ void tree_backward(const NeuralConfig& cfg, const std::vector<std::array<double,
             bound_scale * cfg.bound_weight * gamma * bound_penalty_grad(L.lambda_local[i], cfg.huber_delta);
       }
     }
-    if (grad_params) encoder_backward(cfg.encoder, params[size_t(k)].data(), L.enc, L.grad_lambda_local, (*grad_params)[size_t(k)].data());
+    if (grad_params)
+      encoder_backward(cfg.encoder, params[size_t(k)].data(), L.enc, L.grad_lambda_local,
+                       (*grad_params)[size_t(k)].data());
   }
 }
 

@@ -43,23 +43,23 @@ void encoder_backward(const EncoderConfig& c, const double* params, const Encode
 /// One level of the expanded tree. Inner levels (k < d) carry splits and encoder outputs.
 struct Level {
   size_t nodes = 0;
-  std::vector<Box> box;             ///< [N] node box, root space
-  std::vector<uint32_t> count;      ///< [N]
-  std::vector<uint32_t> first;      ///< [N] start of the node's list
-  std::vector<uint32_t> list;       ///< point ids, per node contiguous
-  std::vector<Box> tight;           ///< [N] tight bounds of the node's points
-  std::vector<double> lambda_local; ///< [N, A] encoder output (relative to tight bounds)
-  std::vector<double> lambda;       ///< [N, A] relative to the node box (Eq. 14)
-  std::vector<double> split;        ///< [N, A] b, root space, clamped into the box
-  std::vector<uint8_t> clamped;     ///< [N, A] 1: the raw offset left the box (no cost gradient)
-  std::vector<double> cost;         ///< [N] C of the node (Eq. 4)
+  std::vector<Box> box;                            ///< [N] node box, root space
+  std::vector<uint32_t> count;                     ///< [N]
+  std::vector<uint32_t> first;                     ///< [N] start of the node's list
+  std::vector<uint32_t> list;                      ///< point ids, per node contiguous
+  std::vector<Box> tight;                          ///< [N] tight bounds of the node's points
+  std::vector<double> lambda_local;                ///< [N, A] encoder output (relative to tight bounds)
+  std::vector<double> lambda;                      ///< [N, A] relative to the node box (Eq. 14)
+  std::vector<double> split;                       ///< [N, A] b, root space, clamped into the box
+  std::vector<uint8_t> clamped;                    ///< [N, A] 1: the raw offset left the box (no cost gradient)
+  std::vector<double> cost;                        ///< [N] C of the node (Eq. 4)
   std::vector<std::array<double, 4>> option_cost;  ///< [N] leaf, x, y, z (inf when not an option)
   std::vector<std::array<double, 4>> weight;       ///< [N] soft-min weights of the options
   std::vector<double> grad_cost, grad_count;       ///< [N]
-  std::vector<double> marginal;  ///< [list] per list entry: dL/d(that point) in the node's expanded subtree
-  std::vector<Box> grad_box;                       ///< [N]
-  std::vector<double> grad_split;                  ///< [N, A] dL/db
-  std::vector<double> grad_lambda_local;           ///< [N, A] dL/dlambda', penalty included
+  std::vector<double> marginal;           ///< [list] per list entry: dL/d(that point) in the node's expanded subtree
+  std::vector<Box> grad_box;              ///< [N]
+  std::vector<double> grad_split;         ///< [N, A] dL/db
+  std::vector<double> grad_lambda_local;  ///< [N, A] dL/dlambda', penalty included
   EncoderCache enc;
 };
 

@@ -312,9 +312,8 @@ TEST(BvhEmbreeScene, HitsEqualEmbreesOnTheDefaultScene) {
   }
   RenderOptions ro;
   ro.width = 96, ro.height = 64, ro.paths_per_pixel = 1, ro.bounces = 1, ro.keep_rays = true;
-  RenderResult rr = render(mesh, scene_views(koala())[0], ro, [&](const std::vector<Ray>& r, std::vector<Hit>& h) {
-    tr.intersect(r, h);
-  });
+  RenderResult rr = render(mesh, scene_views(koala())[0], ro,
+                           [&](const std::vector<Ray>& r, std::vector<Hit>& h) { tr.intersect(r, h); });
   ASSERT_EQ(rr.waves.size(), 2u);
   rays.insert(rays.end(), rr.waves[1].kept.begin(), rr.waves[1].kept.end());
   std::vector<Hit> ours;
@@ -368,16 +367,16 @@ TEST(PathTracer, HybridAndBaselineRenderIdenticalImages) {
   o.width = 64, o.height = 40, o.paths_per_pixel = 2;
   for (const Camera& cam : scene_views(koala())) {
     RenderResult ra = render(mesh, cam, o, [&](const std::vector<Ray>& r, std::vector<Hit>& h) { a.intersect(r, h); });
-    RenderResult rb = render(mesh, cam, o, [&](const std::vector<Ray>& r, std::vector<Hit>& h) { b.intersect(r, h, 1); });
+    RenderResult rb =
+        render(mesh, cam, o, [&](const std::vector<Ray>& r, std::vector<Hit>& h) { b.intersect(r, h, 1); });
     EXPECT_EQ(ra.rgb, rb.rgb) << cam.name;
     ASSERT_EQ(ra.waves.size(), 5u) << "primary + 4 bounces";
     for (size_t w = 0; w < ra.waves.size(); ++w) EXPECT_EQ(ra.waves[w].rays, rb.waves[w].rays);
     EXPECT_LE(ra.waves[1].rays, ra.waves[0].rays);
   }
   // The outside view sees the koala: some primary rays hit, some see the sky.
-  RenderResult r = render(mesh, scene_views(koala())[0], o, [&](const std::vector<Ray>& rr, std::vector<Hit>& h) {
-    a.intersect(rr, h);
-  });
+  RenderResult r = render(mesh, scene_views(koala())[0], o,
+                          [&](const std::vector<Ray>& rr, std::vector<Hit>& h) { a.intersect(rr, h); });
   EXPECT_GT(r.waves[1].rays, r.waves[0].rays / 20);
   EXPECT_LT(r.waves[1].rays, r.waves[0].rays);
   std::string png = test::temp_dir() + "/koala.png";

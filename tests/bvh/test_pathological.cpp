@@ -51,13 +51,19 @@ struct Case {
 
 std::vector<Case> cases() {
   return {
-      {"one triangle", [] { return from_triangles({{Vec3(0, 0, 0), Vec3(1, 0, 0), Vec3(0, 1, 0)}}); }},
+      {"one triangle",
+       [] {
+         return from_triangles({{Vec3(0, 0, 0), Vec3(1, 0, 0), Vec3(0, 1, 0)}});
+       }},
       {"all vertices identical",
-       [] { return from_triangles(std::vector<std::array<Vec3, 3>>(50, {Vec3(1, 2, 3), Vec3(1, 2, 3), Vec3(1, 2, 3)})); }},
+       [] {
+         return from_triangles(std::vector<std::array<Vec3, 3>>(50, {Vec3(1, 2, 3), Vec3(1, 2, 3), Vec3(1, 2, 3)}));
+       }},
       {"all triangles collinear",
        [] {
          std::vector<std::array<Vec3, 3>> t;
-         for (int i = 0; i < 100; ++i) t.push_back({Vec3(float(i), 0, 0), Vec3(float(i) + 1, 0, 0), Vec3(float(i) + 2, 0, 0)});
+         for (int i = 0; i < 100; ++i)
+           t.push_back({Vec3(float(i), 0, 0), Vec3(float(i) + 1, 0, 0), Vec3(float(i) + 2, 0, 0)});
          return from_triangles(t);
        }},
       {"coplanar soup", [] { return random_soup(3000, 1, Vec3(1, 1, 0), Vec3(0), 0.05f); }},
@@ -81,7 +87,8 @@ std::vector<Case> cases() {
        }},
       {"two clusters 1e9 apart",
        [] {
-         Mesh a = random_soup(1500, 2, Vec3(1), Vec3(0), 0.03f), b = random_soup(1500, 3, Vec3(1), Vec3(1e9f, 0, 0), 0.03f);
+         Mesh a = random_soup(1500, 2, Vec3(1), Vec3(0), 0.03f),
+              b = random_soup(1500, 3, Vec3(1), Vec3(1e9f, 0, 0), 0.03f);
          const uint32_t base = uint32_t(a.positions.size());
          a.positions.insert(a.positions.end(), b.positions.begin(), b.positions.end());
          for (const auto& t : b.triangles) a.triangles.emplace_back(t[0] + base, t[1] + base, t[2] + base);
@@ -225,8 +232,9 @@ TEST(Pathological, EveryGeometryIsRefusedClearlyOrBuildsValidTreesWithExactAnswe
           << ours_wrong << " wrong, Embree's " << embree_wrong;
       for (const Hit& h : hits) EXPECT_TRUE(!h.hit() || std::isfinite(h.t)) << "a hit at an infinite distance";
       if (disagree)
-        std::printf("[ info ] %s / %s: %zu of %zu rays disagree with Embree; wrong against double: ours %zu, Embree %zu\n",
-                    c.name, builder, disagree, rays.size(), ours_wrong, embree_wrong);
+        std::printf(
+            "[ info ] %s / %s: %zu of %zu rays disagree with Embree; wrong against double: ours %zu, Embree %zu\n",
+            c.name, builder, disagree, rays.size(), ours_wrong, embree_wrong);
     }
     // Points: surface samples through the nn pipeline; 1-NN equal to brute force.
     std::vector<Vec3> pts = sample_surface_area_weighted(mesh, 20000, 3);

@@ -5,5 +5,6 @@
 #include "nkd/neural/model.h"
 
 extern "C" int LLVMFuzzerTestOneInput(const uint8_t* data, size_t size) {
-  return nkd::fuzz::run(data, size, ".nkdm", [size](const std::string& p) { nkd::load_model(p, (size & 1) ? "rt" : "nn"); });
+  return nkd::fuzz::run(data, size, ".nkdm",
+                        [size](const std::string& p) { nkd::load_model(p, (size & 1) ? "rt" : "nn"); });
 }

@@ -114,10 +114,9 @@ TEST(Gltf, HonoursByteStride) {
 TEST(Gltf, AppliesNestedTransforms) {
   // Parent translates by (10, 0, 0) and scales by 2; child rotates 90 degrees about z, with matrix form
   // on a second instance.
-  std::string nodes =
-      R"("nodes":[{"children":[1,2],"translation":[10,0,0],"scale":[2,2,2]},)"
-      R"({"mesh":0,"rotation":[0,0,0.7071067811865476,0.7071067811865476]},)"
-      R"({"mesh":0,"matrix":[1,0,0,0, 0,1,0,0, 0,0,1,0, 0,0,5,1]}])";
+  std::string nodes = R"("nodes":[{"children":[1,2],"translation":[10,0,0],"scale":[2,2,2]},)"
+                      R"({"mesh":0,"rotation":[0,0,0.7071067811865476,0.7071067811865476]},)"
+                      R"({"mesh":0,"matrix":[1,0,0,0, 0,1,0,0, 0,0,1,0, 0,0,5,1]}])";
   Scene s = load_gltf(quad("trs", 5125, 4, nodes));
   EXPECT_EQ(s.mesh.triangle_count(), 4u);
   EXPECT_EQ(s.mesh_instances, 2u);
@@ -132,10 +131,9 @@ TEST(Gltf, AppliesNestedTransforms) {
 TEST(Gltf, ReadsPerspectiveCamerasWithTheirNodeTransforms) {
   // A camera node translated to (0, 0, 5) and turned 90 degrees about y: it looks down -x.
   // (Children of the mesh node, which the scene lists.)
-  std::string nodes =
-      R"("nodes":[{"mesh":0,"children":[1,2]},)"
-      R"({"camera":0,"translation":[0,0,5],"rotation":[0,0.7071067811865476,0,0.7071067811865476]},)"
-      R"({"camera":1}])";
+  std::string nodes = R"("nodes":[{"mesh":0,"children":[1,2]},)"
+                      R"({"camera":0,"translation":[0,0,5],"rotation":[0,0.7071067811865476,0,0.7071067811865476]},)"
+                      R"({"camera":1}])";
   std::string cams = R"(,"cameras":[{"type":"perspective","name":"cam","perspective":{"yfov":0.5,"znear":0.1}},)"
                      R"({"type":"orthographic","orthographic":{"xmag":1,"ymag":1,"znear":0,"zfar":1}}])";
   Scene s = load_gltf(quad("camera", 5125, 4, nodes, cams));
@@ -180,13 +178,16 @@ TEST(Gltf, BrokenFilesGiveClearErrors) {
     test::write_text(d + "/truncated.glb", bytes.substr(0, bytes.size() / 2));
     expect_error(d + "/truncated.glb", "malformed GLB: header says");
   }
-  test::write_text(d + "/missing_buffer.gltf",
-                   R"({"asset":{"version":"2.0"},"nodes":[{"mesh":0}],"scenes":[{"nodes":[0]}],"meshes":[{"primitives":[{"attributes":{"POSITION":0}}]}],)"
-                   R"("buffers":[{"byteLength":36,"uri":"nowhere.bin"}],"bufferViews":[{"buffer":0,"byteLength":36}],)"
-                   R"("accessors":[{"bufferView":0,"componentType":5126,"count":3,"type":"VEC3"}]})");
+  test::write_text(
+      d + "/missing_buffer.gltf",
+      R"({"asset":{"version":"2.0"},"nodes":[{"mesh":0}],"scenes":[{"nodes":[0]}],"meshes":[{"primitives":[{"attributes":{"POSITION":0}}]}],)"
+      R"("buffers":[{"byteLength":36,"uri":"nowhere.bin"}],"bufferViews":[{"buffer":0,"byteLength":36}],)"
+      R"("accessors":[{"bufferView":0,"componentType":5126,"count":3,"type":"VEC3"}]})");
   expect_error(d + "/missing_buffer.gltf", "buffer 0: uri 'nowhere.bin' is not a readable file");
-  expect_error(quad("draco", 5125, 4, "", R"(,"extensionsUsed":["KHR_draco_mesh_compression"],"extensionsRequired":["KHR_draco_mesh_compression"])"),
-               "KHR_draco_mesh_compression");
+  expect_error(
+      quad("draco", 5125, 4, "",
+           R"(,"extensionsUsed":["KHR_draco_mesh_compression"],"extensionsRequired":["KHR_draco_mesh_compression"])"),
+      "KHR_draco_mesh_compression");
   expect_error(quad("meshopt", 5125, 4, "", R"(,"extensionsRequired":["EXT_meshopt_compression"])"),
                "EXT_meshopt_compression");
   expect_error(quad("nan", 5125, 4, "", "", 0, std::nanf("")), "NaN/Inf");
@@ -286,12 +287,9 @@ TEST(GltfHostile, LyingContainerLengths) {
     size_t at;
     uint32_t value;
     const char* fragment;
-  } cases[] = {{"big_total", 8, 0xfffffff0u, "header says"},
-               {"small_total", 8, 12, "below 20"},
-               {"big_json", 12, 0xfffffff0u, "JSON chunk of"},
-               {"zero_json", 12, 0, "JSON chunk of 0"},
-               {"json_type", 16, 0x12345678u, "not JSON"},
-               {"version", 4, 1, "version 1"}};
+  } cases[] = {{"big_total", 8, 0xfffffff0u, "header says"},   {"small_total", 8, 12, "below 20"},
+               {"big_json", 12, 0xfffffff0u, "JSON chunk of"}, {"zero_json", 12, 0, "JSON chunk of 0"},
+               {"json_type", 16, 0x12345678u, "not JSON"},     {"version", 4, 1, "version 1"}};
   for (const Case& c : cases) {
     std::string b = good;
     put_u32(b, c.at, c.value);
@@ -326,16 +324,14 @@ TEST(GltfHostile, WrappedOffsetsAndCountsAreCaughtWithoutOverflow) {
                          R"("bufferViews":[{"buffer":0,"byteOffset":18446744073709551600)"),
                "past its buffer");
   expect_error(edit_json("bv_length", R"("byteLength":48)", R"("byteLength":4294967295)"), "past its buffer");
-  expect_error(edit_json("stride", R"("byteLength":48})", R"("byteLength":48,"byteStride":4294967295})"),
-               "byteStride");
+  expect_error(edit_json("stride", R"("byteLength":48})", R"("byteLength":48,"byteStride":4294967295})"), "byteStride");
   expect_error(edit_json("buf_length", R"("buffers":[{"byteLength":)", R"("buffers":[{"byteLength":999999999,"x":)"),
                "exceeds the");
 }
 
 TEST(GltfHostile, NodeGraphsThatAreNotForests) {
   expect_error(quad("self", 5125, 4, R"("nodes":[{"mesh":0,"children":[0]}])"), "its own child");
-  expect_error(quad("two_cycle", 5125, 4, R"("nodes":[{"mesh":0,"children":[1]},{"children":[0]}])"),
-               "is not a root");
+  expect_error(quad("two_cycle", 5125, 4, R"("nodes":[{"mesh":0,"children":[1]},{"children":[0]}])"), "is not a root");
   // A DAG: node 1 shared by two parents (walked path by path it doubles per level).
   expect_error(quad("dag", 5125, 4, R"("nodes":[{"children":[1,2]},{"mesh":0,"children":[2]},{"mesh":0}])"),
                "has two parents");

@@ -58,9 +58,12 @@ TEST(Npy, BadFilesGiveClearErrors) {
   test::write_text(d + "/short.npy", raw_npy("{'descr': '<f4', 'fortran_order': False, 'shape': (5, 3), }", 24));
   expect_error(d + "/short.npy", "size mismatch");
   // A shape claiming far more rows than the file holds, and dimensions too long to be sizes.
-  test::write_text(d + "/wrap.npy", raw_npy("{'descr': '<f4', 'fortran_order': False, 'shape': (999999999999999, 3), }", 24));
+  test::write_text(d + "/wrap.npy",
+                   raw_npy("{'descr': '<f4', 'fortran_order': False, 'shape': (999999999999999, 3), }", 24));
   expect_error(d + "/wrap.npy", "size mismatch");
-  test::write_text(d + "/digits.npy", raw_npy("{'descr': '<f4', 'fortran_order': False, 'shape': (123456789012345678901234567890, 3), }", 24));
+  test::write_text(
+      d + "/digits.npy",
+      raw_npy("{'descr': '<f4', 'fortran_order': False, 'shape': (123456789012345678901234567890, 3), }", 24));
   expect_error(d + "/digits.npy", "not a plausible size");
   std::filesystem::create_directories(d + "/dir.npy");
   expect_error(d + "/dir.npy", "is a folder");

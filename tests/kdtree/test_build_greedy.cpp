@@ -111,19 +111,19 @@ INSTANTIATE_TEST_SUITE_P(Costs, GreedySplit, ::testing::Values(CostKind::kSah, C
 
 TEST(GreedyBuilder, FastPointBuildersEqualListBuilder) {
   for (SplitSearch search : {SplitSearch::kExact, SplitSearch::kBinned})
-  for (CostKind k : {CostKind::kSah, CostKind::kVvh}) {
-    for (uint64_t seed = 1; seed <= 4; ++seed) {
-      auto pts = test::clustered_points(3000, seed);
-      GreedyOptions fast, slow;
-      fast.search = slow.search = search;
-      fast.bins = slow.bins = int(12 + 40 * seed);
-      slow.presorted = false;
-      KdTree a = build_greedy_points(pts, cost_of(k), fast);
-      KdTree b = build_greedy_points(pts, cost_of(k), slow);
-      expect_same_tree(a, b);
-      EXPECT_EQ(check_point_tree(a, pts), "");
+    for (CostKind k : {CostKind::kSah, CostKind::kVvh}) {
+      for (uint64_t seed = 1; seed <= 4; ++seed) {
+        auto pts = test::clustered_points(3000, seed);
+        GreedyOptions fast, slow;
+        fast.search = slow.search = search;
+        fast.bins = slow.bins = int(12 + 40 * seed);
+        slow.presorted = false;
+        KdTree a = build_greedy_points(pts, cost_of(k), fast);
+        KdTree b = build_greedy_points(pts, cost_of(k), slow);
+        expect_same_tree(a, b);
+        EXPECT_EQ(check_point_tree(a, pts), "");
+      }
     }
-  }
 }
 
 TEST(GreedyBuilder, EveryTreeIsValid) {
@@ -192,7 +192,8 @@ TEST(Bucket, ExactBucketedTreeIsTheUnbucketedTreeCollapsed) {
         uint32_t k = st.back();
         st.pop_back();
         if (a.nodes[k].is_leaf()) {
-          if (a.nodes[k].count()) lo = std::min(lo, a.nodes[k].first()), hi = std::max(hi, a.nodes[k].first() + a.nodes[k].count());
+          if (a.nodes[k].count())
+            lo = std::min(lo, a.nodes[k].first()), hi = std::max(hi, a.nodes[k].first() + a.nodes[k].count());
         } else {
           st.push_back(a.nodes[k].right());
           st.push_back(k + 1);
@@ -309,7 +310,11 @@ TEST(GreedyBuilder, ExpansionOfATopTreeIsValidAndHasTheTopAsPrefix) {
   // Expanding a greedy top tree with the greedy builder gives the full greedy tree.
   GreedyOptions whole;
   KdTree ref = build_greedy_points(pts, c, whole);
-  KdTree top_only = build_greedy_points(pts, c, [] { GreedyOptions o; o.max_depth = 3; return o; }());
+  KdTree top_only = build_greedy_points(pts, c, [] {
+    GreedyOptions o;
+    o.max_depth = 3;
+    return o;
+  }());
   KdTree again = expand_leaves_points(top_only, pts, cm, whole);
   expect_same_tree(again, ref);
 }

@@ -10,9 +10,9 @@
 
 #include "nkd/core/error.h"
 #include "nkd/geometry/sampling.h"
+#include "nkd/kdtree/check.h"
 #include "nkd/kdtree/pipeline.h"
 #include "nkd/kdtree/populate.h"
-#include "nkd/kdtree/check.h"
 #include "test_support.h"
 
 using namespace nkd;

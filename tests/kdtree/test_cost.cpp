@@ -74,8 +74,7 @@ TEST(TreeCost, SahTwoLevelsMatchesHandValue) {
   t.nodes = {root, left, ll, lr, r};
   t.prim_indices.resize(4);
   EXPECT_EQ(check_structure(t), "");
-  EXPECT_NEAR(tree_cost(t, CostModel(params(CostKind::kSah), t.bounds), 4).cost, 1.2 + 4.0 / 6 * 3.075 + 4.0 / 6,
-              1e-6);
+  EXPECT_NEAR(tree_cost(t, CostModel(params(CostKind::kSah), t.bounds), 4).cost, 1.2 + 4.0 / 6 * 3.075 + 4.0 / 6, 1e-6);
 }
 
 TEST(TreeCost, PointsAreCountedByTheLayoutRule) {
@@ -120,7 +119,8 @@ TEST(TreeCost, VvhIsTheMeanWorkOfUniformQueries) {
     CostModel cm(params(CostKind::kVvh, radius), bounds_of(pts));
     KdTree t = build_greedy_points(pts, cm.params, GreedyOptions{});
     const double want = tree_cost(t, cm, pts.size()).cost;
-    const Vec3 lo = t.bounds.lo - Vec3(float(cm.radius_world)), ext = t.bounds.hi - t.bounds.lo + Vec3(float(2 * cm.radius_world));
+    const Vec3 lo = t.bounds.lo - Vec3(float(cm.radius_world)),
+               ext = t.bounds.hi - t.bounds.lo + Vec3(float(2 * cm.radius_world));
     double sum = 0;
     const int n = 200000;
     for (int k = 0; k < n; ++k) {

@@ -21,12 +21,14 @@ namespace {
 
 cl::Context* device() { return test::opencl_device(); }
 
-#define NKD_REQUIRE_DEVICE(need_fp64)                                              \
-  cl::Context* ctx = device();                                                     \
-  if (!ctx) GTEST_SKIP() << "no OpenCL device";                                    \
+#define NKD_REQUIRE_DEVICE(need_fp64)           \
+  cl::Context* ctx = device();                  \
+  if (!ctx) GTEST_SKIP() << "no OpenCL device"; \
   if ((need_fp64) && !ctx->info().fp64) GTEST_SKIP() << ctx->info().name << ": no fp64"
 
-std::vector<double> init(const EncoderConfig& c, uint64_t seed) { return test::encoder_test_params(c, seed, 0.3, 0.05); }
+std::vector<double> init(const EncoderConfig& c, uint64_t seed) {
+  return test::encoder_test_params(c, seed, 0.3, 0.05);
+}
 
 Cloud make_cloud(size_t m, uint64_t seed) {
   std::mt19937_64 rng(seed);
@@ -158,7 +160,8 @@ void compare(const NeuralConfig& cfg, bool fp64) {
       marg.insert(marg.end(), R.marginal.begin(), R.marginal.end());
       // Lists: the same ids in the same order (compact lists, stable partitions).
       if (fp64) {
-        std::vector<uint32_t> ours(a.list.begin() + long(b * a.list_per_cloud), a.list.begin() + long((b + 1) * a.list_per_cloud));
+        std::vector<uint32_t> ours(a.list.begin() + long(b * a.list_per_cloud),
+                                   a.list.begin() + long((b + 1) * a.list_per_cloud));
         EXPECT_EQ(ours, R.list) << lvl << " cloud " << b;
       }
     }

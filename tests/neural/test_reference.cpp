@@ -19,7 +19,9 @@ namespace {
 
 bool close(double g, double fd) { return std::abs(g - fd) <= 1e-5 + 1e-3 * std::abs(fd); }
 
-std::vector<double> he_init(const EncoderConfig& c, uint64_t seed) { return test::encoder_test_params(c, seed, 0.1, 0.01); }
+std::vector<double> he_init(const EncoderConfig& c, uint64_t seed) {
+  return test::encoder_test_params(c, seed, 0.1, 0.01);
+}
 
 std::vector<std::array<double, 3>> cloud(size_t m, uint64_t seed) {
   std::mt19937_64 rng(seed);
@@ -174,15 +176,16 @@ TEST_P(TreeReference, CostBackwardMatchesFiniteDifferencesInLambda) {
       double fd = (cost_at(lam[size_t(k)][i] + h) - cost_at(lam[size_t(k)][i] - h)) / (2 * h);
       if (std::isnan(fd)) continue;
       ++checked;
-      if (!close(g, fd) && bad++ < 5) ADD_FAILURE() << "level " << k << " node " << n << " axis " << a << ": " << g << " vs " << fd;
+      if (!close(g, fd) && bad++ < 5)
+        ADD_FAILURE() << "level " << k << " node " << n << " axis " << a << ": " << g << " vs " << fd;
     }
   EXPECT_EQ(bad, 0u);
   EXPECT_GT(checked, size_t(depth));
 }
 
 INSTANTIATE_TEST_SUITE_P(Costs, TreeReference,
-                         ::testing::Combine(::testing::Values(CostKind::kSah, CostKind::kVvh), ::testing::Values(1, 2, 3),
-                                            ::testing::Bool()));
+                         ::testing::Combine(::testing::Values(CostKind::kSah, CostKind::kVvh),
+                                            ::testing::Values(1, 2, 3), ::testing::Bool()));
 
 TEST(TreeReference, FullChainMatchesFiniteDifferencesAtDepthOne) {
   // At depth 1 no split sits below another, so the re-parameterisation is exact and the
@@ -206,7 +209,8 @@ TEST(TreeReference, FullChainMatchesFiniteDifferencesAtDepthOne) {
       a[0][i] += h;
       b[0][i] -= h;
       double fd = (loss(a) - loss(b)) / (2 * h);
-      if (!close(grad[0][i], fd) && bad++ < 5) ADD_FAILURE() << to_string(kind) << " param " << i << ": " << grad[0][i] << " vs " << fd;
+      if (!close(grad[0][i], fd) && bad++ < 5)
+        ADD_FAILURE() << to_string(kind) << " param " << i << ": " << grad[0][i] << " vs " << fd;
     }
     EXPECT_EQ(bad, 0u);
   }
@@ -228,17 +232,19 @@ TEST(TreeReference, SoftMinWeightsAreTheSoftmaxOfNegativeCosts) {
   // The cost gradient reaches the leaf option's count with its weight: dL/dN(root) = w_leaf ci.
   tree_backward(cfg, pts, t, 1.0, 0.0, {}, nullptr);
   EXPECT_NEAR(t.levels[0].grad_count[0], w[0] * cfg.cost.cost_intersect, 1e-12);
-  EXPECT_NEAR(t.levels[1].grad_cost[child_index(0, 1, 0)], w[2] * node_measure(cfg.cost, t.levels[1].box[child_index(0, 1, 0)]) /
-                                                               node_measure(cfg.cost, t.levels[0].box[0]), 1e-12);
+  EXPECT_NEAR(
+      t.levels[1].grad_cost[child_index(0, 1, 0)],
+      w[2] * node_measure(cfg.cost, t.levels[1].box[child_index(0, 1, 0)]) / node_measure(cfg.cost, t.levels[0].box[0]),
+      1e-12);
 }
 
 TEST(TreeReference, ReplacementCountGradientClosedForm) {
   std::vector<double> x = {0.1, 0.3, 0.3, 0.5, 0.9};
   double dl, dr;
   count_gradient_paper(x, 0.25, 0.01, dl, dr);
-  EXPECT_NEAR(dl, 2 / (0.05 + 0.01), 1e-12);  // two points at 0.3 join the left side
-  EXPECT_NEAR(dr, -1 / (0.15 + 0.01), 1e-12); // one point at 0.1 joins the right side
-  count_gradient_paper(x, 0.3, 0.01, dl, dr);      // on the plane: the points at 0.3 are right, eps = 0
+  EXPECT_NEAR(dl, 2 / (0.05 + 0.01), 1e-12);   // two points at 0.3 join the left side
+  EXPECT_NEAR(dr, -1 / (0.15 + 0.01), 1e-12);  // one point at 0.1 joins the right side
+  count_gradient_paper(x, 0.3, 0.01, dl, dr);  // on the plane: the points at 0.3 are right, eps = 0
   EXPECT_NEAR(dl, 2 / 0.01, 1e-12);
   count_gradient_paper(x, 0.95, 0.01, dl, dr);
   EXPECT_EQ(dl, 0.0);  // nothing above
@@ -268,7 +274,8 @@ TEST(TreeReference, PointMarginalIsTheCostOfDuplicatingThePoint) {
     auto choices = [](const ExpandedTree& e) {
       std::vector<size_t> c;
       for (size_t k = 0; k + 1 < e.levels.size(); ++k)
-        for (const auto& oc : e.levels[k].option_cost) c.push_back(size_t(std::min_element(oc.begin(), oc.end()) - oc.begin()));
+        for (const auto& oc : e.levels[k].option_cost)
+          c.push_back(size_t(std::min_element(oc.begin(), oc.end()) - oc.begin()));
       return c;
     };
     const Level& L0 = t.levels[0];
@@ -343,8 +350,7 @@ TEST(TreeReference, PointsArePropagatedAsCompactListsOf3PowKTimesM) {
     // Every child's points lie in its box; siblings partition their parent.
     const Level& P = t.levels[size_t(k) - 1];
     for (size_t n = 0; n < P.nodes; ++n)
-      for (int a = 0; a < 3; ++a)
-        EXPECT_EQ(L.count[child_index(n, a, 0)] + L.count[child_index(n, a, 1)], P.count[n]);
+      for (int a = 0; a < 3; ++a) EXPECT_EQ(L.count[child_index(n, a, 0)] + L.count[child_index(n, a, 1)], P.count[n]);
     for (size_t n = 0; n < L.nodes; ++n)
       for (uint32_t j = 0; j < L.count[n]; ++j)
         for (size_t a = 0; a < 3; ++a) {

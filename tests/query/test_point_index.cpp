@@ -133,7 +133,8 @@ TEST(PointIndex, KnnEqualsFlannExactOnEveryBuilder) {
   for (auto& [name, t] : trees) {
     EXPECT_EQ(test::check_point_tree(t, pts), "") << name;
     PointIndex ix(t, pts);
-    for (int k : {1, 4, 16, 64}) expect_matches_flann(ix, pts, qs, k, fl, std::string(name) + " k=" + std::to_string(k));
+    for (int k : {1, 4, 16, 64})
+      expect_matches_flann(ix, pts, qs, k, fl, std::string(name) + " k=" + std::to_string(k));
   }
 }
 
@@ -221,7 +222,7 @@ TEST(PointIndex, RejectsBadInput) {
 
 TEST(PointIndex, SpatialOrderIsAPermutationAndBatchesAnswerAsSingleQueries) {
   auto pts = test::clustered_points(20000, 17);
-  auto qs = test::random_points(6000, 18);  // above the size from which batches search in spatial order
+  auto qs = test::random_points(6000, 18);   // above the size from which batches search in spatial order
   qs[10] = Vec3(std::nanf(""), 0.0f, 0.0f);  // no position: ordered as a point on a face, answered as before
   qs[11] = Vec3(1e30f, -1e30f, 5.0f);        // far outside the box
   PointIndex ix(build_greedy_points(pts, vvh(), GreedyOptions()), pts);

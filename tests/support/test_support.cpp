@@ -5,11 +5,11 @@
 #include "nkd/neural/shapes.h"
 
 #include <cmath>
-#include <random>
 #include <cstdlib>
 #include <cstring>
 #include <filesystem>
 #include <fstream>
+#include <random>
 #include <sstream>
 
 #include "nkd/core/bbox.h"
@@ -49,8 +49,8 @@ Mesh random_triangles(size_t n, uint64_t seed, float size) {
   for (size_t t = 0; t < n; ++t) {
     Vec3 c(float(rng.uniform()), float(rng.uniform()), float(rng.uniform()));
     for (int k = 0; k < 3; ++k)
-      m.positions.push_back(c + size * Vec3(float(rng.uniform() - 0.5), float(rng.uniform() - 0.5),
-                                            float(rng.uniform() - 0.5)));
+      m.positions.push_back(
+          c + size * Vec3(float(rng.uniform() - 0.5), float(rng.uniform() - 0.5), float(rng.uniform() - 0.5)));
     m.triangles.emplace_back(uint32_t(3 * t), uint32_t(3 * t + 1), uint32_t(3 * t + 2));
   }
   return m;

@@ -7,9 +7,9 @@
 #include <cstdint>
 #include <string>
 
+#include <vector>
 #include "nkd/cl/context.h"
 #include "nkd/neural/config.h"
-#include <vector>
 
 #include "nkd/core/rng.h"
 #include "nkd/geometry/mesh.h"
@@ -39,7 +39,7 @@ std::string temp_dir();
 
 /// Minimal glTF JSON + binary buffer writer for test fixtures.
 struct GltfFixture {
-  std::string json;            ///< the glTF JSON, with "uri" of buffer 0 set to `bin_name` unless GLB
+  std::string json;  ///< the glTF JSON, with "uri" of buffer 0 set to `bin_name` unless GLB
   std::vector<uint8_t> bin;
 };
 /// Writes `json` with buffer `bin` as a .glb file.

@@ -352,7 +352,8 @@ TEST(TrainerGolden, TwentyStepsGiveTheRecordedParametersBitForBit) {
     const std::string base = std::string("tests/trainer/golden/tiny_") + task;
     NeuralModel want = load_model(base + ".nkdm", task);
     const std::string recorded_on = nlohmann::json::parse(want.metadata).value("device", "");
-    if (recorded_on != ctx->info().name) GTEST_SKIP() << "recorded on '" << recorded_on << "', this device is '" << ctx->info().name << "'";
+    if (recorded_on != ctx->info().name)
+      GTEST_SKIP() << "recorded on '" << recorded_on << "', this device is '" << ctx->info().name << "'";
     TrainConfig cfg = load_train_config(base + ".json");
     Dataset ds = build_dataset(cfg, scenes, 1, false);
     NeuralCl net(*ctx, cfg.model);

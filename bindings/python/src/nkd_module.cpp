@@ -5,10 +5,10 @@
 // queries or traces.
 #include <nanobind/nanobind.h>
 #include <nanobind/ndarray.h>
-#include <nanobind/stl/string.h>
-#include <nanobind/stl/vector.h>
 #include <nanobind/stl/pair.h>
+#include <nanobind/stl/string.h>
 #include <nanobind/stl/tuple.h>
+#include <nanobind/stl/vector.h>
 
 #include <cstring>
 #include <filesystem>
@@ -16,8 +16,8 @@
 #include <vector>
 
 #include "nkd/cl/context.h"
-#include "nkd/core/timer.h"
 #include "nkd/core/error.h"
+#include "nkd/core/timer.h"
 #include "nkd/geometry/mesh.h"
 #include "nkd/geometry/sampling.h"
 #include "nkd/io/gltf.h"
@@ -104,7 +104,8 @@ nb::dict tree_arrays(const nkd::KdTree& t) {
   std::vector<uint32_t> prims = t.prim_indices;
   const size_t np = prims.size();
   d["prim_indices"] = to_numpy(std::move(prims), {np});
-  d["bounds"] = nb::make_tuple(t.bounds.lo.x, t.bounds.lo.y, t.bounds.lo.z, t.bounds.hi.x, t.bounds.hi.y, t.bounds.hi.z);
+  d["bounds"] =
+      nb::make_tuple(t.bounds.lo.x, t.bounds.lo.y, t.bounds.lo.z, t.bounds.hi.x, t.bounds.hi.y, t.bounds.hi.z);
   return d;
 }
 
@@ -156,12 +157,13 @@ NB_MODULE(_nkd, m) {
              out["fp64"] = i.fp64;
              return out;
            })
-      .def("program_builds",
-           [](nkd::Device& d) {
-             auto lock = d.lock();
-             return nb::make_tuple(d.context().cache_hits(), d.context().cache_misses());
-           },
-           "(programs loaded from the on-disk cache, programs compiled from source) on this Device")
+      .def(
+          "program_builds",
+          [](nkd::Device& d) {
+            auto lock = d.lock();
+            return nb::make_tuple(d.context().cache_hits(), d.context().cache_misses());
+          },
+          "(programs loaded from the on-disk cache, programs compiled from source) on this Device")
       .def("context_pointers", [](nkd::Device& d) {
         return nb::make_tuple(reinterpret_cast<uintptr_t>(d.context().context()),
                               reinterpret_cast<uintptr_t>(d.context().queue()));
@@ -204,9 +206,10 @@ NB_MODULE(_nkd, m) {
     return nb::make_tuple(to_numpy(std::move(pos), {v, 3}), to_numpy(std::move(tri), {t, 3}), info);
   });
 
-  m.def("last_call_ms", [] { return t_last_ms; },
-        "Milliseconds the C++ side of this thread's last build, query or trace took (the binding's overhead "
-        "is the Python call's wall time minus this).");
+  m.def(
+      "last_call_ms", [] { return t_last_ms; },
+      "Milliseconds the C++ side of this thread's last build, query or trace took (the binding's overhead "
+      "is the Python call's wall time minus this).");
 
   m.def(
       "sample_surface",
@@ -230,7 +233,8 @@ NB_MODULE(_nkd, m) {
 
   m.def(
       "triangle_normals",
-      [](const Points& vertices, const Triangles& triangles, nb::ndarray<const uint32_t, nb::ndim<1>, nb::c_contig> ids) {
+      [](const Points& vertices, const Triangles& triangles,
+         nb::ndarray<const uint32_t, nb::ndim<1>, nb::c_contig> ids) {
         const size_t n = ids.shape(0), nt = triangles.shape(0), nv = vertices.shape(0);
         const float* v = vertices.data();
         const uint32_t* t = triangles.data();
@@ -248,7 +252,8 @@ NB_MODULE(_nkd, m) {
         }
         return to_numpy(std::move(out), {n, 3});
       },
-      "vertices"_a, "triangles"_a, "ids"_a, "Unit geometric normals ((v1 - v0) x (v2 - v0)) of triangles ids; 0 for a miss.");
+      "vertices"_a, "triangles"_a, "ids"_a,
+      "Unit geometric normals ((v1 - v0) x (v2 - v0)) of triangles ids; 0 for a miss.");
 
   m.def("bundled_model_path", [](const std::string& task) { return nkd::bundled_model_path(task); });
 
@@ -290,8 +295,8 @@ NB_MODULE(_nkd, m) {
   nb::class_<nkd::PointTree>(m, "PointTree")
       .def(
           "__init__",
-          [](nkd::PointTree* self, const Points& points, const std::string& builder, const std::string& model, int depth,
-             size_t samples, uint64_t seed, const std::string& inference, const std::string& expansion,
+          [](nkd::PointTree* self, const Points& points, const std::string& builder, const std::string& model,
+             int depth, size_t samples, uint64_t seed, const std::string& inference, const std::string& expansion,
              uint32_t bucket, long long check, int threads, nkd::Device* device) {
             nkd::TreeOptions o;
             o.builder = builder;
@@ -426,8 +431,10 @@ NB_MODULE(_nkd, m) {
             const size_t n = hits.size();
             std::vector<float> t(n), uv(2 * n);
             std::vector<uint32_t> id(n);
-            for (size_t i = 0; i < n; ++i) t[i] = hits[i].t, id[i] = hits[i].tri, uv[2 * i] = hits[i].u, uv[2 * i + 1] = hits[i].v;
-            return nb::make_tuple(to_numpy(std::move(t), {n}), to_numpy(std::move(id), {n}), to_numpy(std::move(uv), {n, 2}));
+            for (size_t i = 0; i < n; ++i)
+              t[i] = hits[i].t, id[i] = hits[i].tri, uv[2 * i] = hits[i].u, uv[2 * i + 1] = hits[i].v;
+            return nb::make_tuple(to_numpy(std::move(t), {n}), to_numpy(std::move(id), {n}),
+                                  to_numpy(std::move(uv), {n, 2}));
           },
           "rays"_a, "tnear"_a = 0.0f, "tfar"_a = std::numeric_limits<float>::infinity(), "threads"_a = 0)
       .def(

@@ -107,9 +107,9 @@ struct NeuralTop {
   NeuralChoice choice;
   std::string model_path;
   Inference inference = Inference::kRecursive;
-  std::string device;            ///< the device's name, where the model runs
-  double ms_program_build = 0;   ///< the network's program build (0 when its programs were built)
-  double ms_infer = 0;           ///< written by every call of `top`
+  std::string device;           ///< the device's name, where the model runs
+  double ms_program_build = 0;  ///< the network's program build (0 when its programs were built)
+  double ms_infer = 0;          ///< written by every call of `top`
   /// {"model", "inference", "used", "depth", "reason"[, "device", "ms_program_build"], "ms_inference"}.
   std::string info_json() const;
 };
@@ -136,7 +136,7 @@ struct TreeOptions {
   /// nn: the top check on this many points (check.h); -1: 8192 for a neural top the policy
   /// accepted, 0 otherwise.
   long long check = -1;
-  int threads = 0;                 ///< 0: thread_count()
+  int threads = 0;  ///< 0: thread_count()
 };
 
 /// A k-d tree build of a scene (nn: `points` area-weighted surface samples; rt: its triangles),
@@ -144,7 +144,7 @@ struct TreeOptions {
 struct KdTreeBuild {
   BuildReport report;
   std::string report_json;
-  std::vector<Vec3> points;        ///< nn: the points the tree is over
+  std::vector<Vec3> points;  ///< nn: the points the tree is over
 };
 KdTreeBuild build_kdtree(const Scene& scene, Task task, const TreeOptions& options = {}, Device* device = nullptr,
                          size_t points = 1000000);

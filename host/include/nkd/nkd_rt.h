@@ -29,9 +29,9 @@ struct RayOptions {
   int depth = -1;                          ///< top depth; -1: the policy (neural) or 4
   size_t samples = 2048;
   uint64_t seed = 1;
-  std::string model;                       ///< neural: .nkdm; "" the bundled SAH model
+  std::string model;  ///< neural: .nkdm; "" the bundled SAH model
   Inference inference = Inference::kRecursive;
-  int threads = 0;                         ///< 0: thread_count()
+  int threads = 0;  ///< 0: thread_count()
 };
 
 class RayScene {

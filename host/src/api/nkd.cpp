@@ -139,8 +139,11 @@ json final_split_json(const BuildReport& r) {
   return {{"top_inner", s.inner * inv},
           {"expanded", s.expanded * inv},
           {"top_leaves_as_leaves", s.as_leaves * inv},
-          {"per_primitive", {{"leaves", e.size()}, {"min", e.empty() ? 0.0 : e.front()}, {"median", median},
-                             {"max", e.empty() ? 0.0 : e.back()}}}};
+          {"per_primitive",
+           {{"leaves", e.size()},
+            {"min", e.empty() ? 0.0 : e.front()},
+            {"median", median},
+            {"max", e.empty() ? 0.0 : e.back()}}}};
 }
 
 void check_builder(const std::string& b) {
@@ -166,7 +169,8 @@ Prepared prepare(Task task, const TreeOptions& o, Device* device, size_t primiti
   if (o.samples < 1) throw InvalidArgument("samples must be at least 1");
   if (o.bucket < 1) throw InvalidArgument("bucket must be at least 1");
   if (o.check > 0 && (o.builder == "full" || task != Task::kNn))
-    throw InvalidArgument("check: the top check applies to the top tree of an nn build (not with builder full or task rt)");
+    throw InvalidArgument(
+        "check: the top check applies to the top tree of an nn build (not with builder full or task rt)");
   Timer t;
   Prepared p;
   p.req = make_request(task, o.builder);
@@ -211,17 +215,35 @@ std::string build_report_json(const BuildReport& r) {
               {"seed", q.seed},
               {"primitives", r.primitives},
               {"references", r.references},
-              {"top", {{"cost_samples", r.top_cost_samples}, {"cost_all", r.top_cost_all}, {"nodes", r.top_nodes},
-                       {"kept_nodes", r.kept_top_nodes}, {"leaves", r.top_leaves}, {"depth", r.top_depth}}},
-              {"final", {{"cost", r.final_cost}, {"cost_abs", r.final_cost_abs}, {"nodes", r.nodes},
-                         {"leaves", r.leaves}, {"depth", r.depth}}},
+              {"top",
+               {{"cost_samples", r.top_cost_samples},
+                {"cost_all", r.top_cost_all},
+                {"nodes", r.top_nodes},
+                {"kept_nodes", r.kept_top_nodes},
+                {"leaves", r.top_leaves},
+                {"depth", r.top_depth}}},
+              {"final",
+               {{"cost", r.final_cost},
+                {"cost_abs", r.final_cost_abs},
+                {"nodes", r.nodes},
+                {"leaves", r.leaves},
+                {"depth", r.depth}}},
               {"final_split", split},
-              {"ms", {{"primitives", r.ms_primitives}, {"samples", r.ms_samples}, {"top", r.ms_top},
-                      {"check", r.ms_check}, {"populate", r.ms_populate}, {"expand", r.ms_expand},
-                      {"build", r.ms_build()}}},
-              {"check", {{"points", q.check}, {"cost_top", r.check_cost_top}, {"cost_kept", r.check_cost},
-                          {"cost_greedy", r.check_cost_greedy}, {"pruned", r.check_pruned},
-                          {"replaced", r.check_replaced}}}}
+              {"ms",
+               {{"primitives", r.ms_primitives},
+                {"samples", r.ms_samples},
+                {"top", r.ms_top},
+                {"check", r.ms_check},
+                {"populate", r.ms_populate},
+                {"expand", r.ms_expand},
+                {"build", r.ms_build()}}},
+              {"check",
+               {{"points", q.check},
+                {"cost_top", r.check_cost_top},
+                {"cost_kept", r.check_cost},
+                {"cost_greedy", r.check_cost_greedy},
+                {"pruned", r.check_pruned},
+                {"replaced", r.check_replaced}}}}
       .dump();
 }
 

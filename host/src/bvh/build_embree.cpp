@@ -33,8 +33,8 @@ struct Context {
 };
 
 void* create_node(RTCThreadLocalAllocator alloc, unsigned int child_count, void*) {
-  NKD_CHECK(child_count >= 2 && child_count <= unsigned(BvhNode::kWidth)) << "Embree asked for " << child_count
-                                                                         << " children";
+  NKD_CHECK(child_count >= 2 && child_count <= unsigned(BvhNode::kWidth))
+      << "Embree asked for " << child_count << " children";
   void* mem = rtcThreadLocalAlloc(alloc, sizeof(BuildInner), 16);
   auto* n = new (mem) BuildInner();
   n->leaf = false;

@@ -12,8 +12,8 @@ namespace {
 
 struct Assembler {
   const KdTree& kd;
-  const std::vector<Bvh>& leaf_bvh;     // [kd node] built for non-empty leaves
-  const std::vector<size_t>& refs;      // [kd node] references in the subtree
+  const std::vector<Bvh>& leaf_bvh;  // [kd node] built for non-empty leaves
+  const std::vector<size_t>& refs;   // [kd node] references in the subtree
   Bvh& out;
 
   // The k-d node that stands for subtree i once cells without triangles are dropped.

@@ -16,8 +16,8 @@ using nlohmann::json;
 namespace nkd {
 
 struct RayScene::Impl {
-  Mesh mesh;                      // the triangles built over (zero-area ones dropped)
-  std::vector<uint32_t> ids;      // mesh triangle -> the caller's triangle id (empty: the same)
+  Mesh mesh;                  // the triangles built over (zero-area ones dropped)
+  std::vector<uint32_t> ids;  // mesh triangle -> the caller's triangle id (empty: the same)
   RtBuildReport rep;
   std::unique_ptr<BvhTracer> tracer;
   std::unique_ptr<EmbreeScene> embree;
@@ -111,8 +111,7 @@ RayScene::RayScene(const Mesh& mesh, const RayOptions& o, Device* device, const 
     if (b == "neural") {
       Device& dev = device ? *device : Device::shared();
       lock = dev.lock();
-      neural = make_neural_top(dev, Task::kRt, CostKind::kSah, o.model, o.inference,
-                               m.mesh.triangle_count(), o.depth);
+      neural = make_neural_top(dev, Task::kRt, CostKind::kSah, o.model, o.inference, m.mesh.triangle_count(), o.depth);
       req.depth = neural->choice.depth;
       if (!neural->choice.neural) {
         lock = {};

@@ -65,11 +65,11 @@ inline void box_entries(const BvhNode& n, const RaySetup& s, float tnear, float 
   const __m128 nz = _mm_mul_ps(_mm_sub_ps(_mm_load_ps(box + s.near_at[2]), oz), iz);
   const __m128 fz = _mm_mul_ps(_mm_sub_ps(_mm_load_ps(box + s.far_at[2]), oz), iz);
   const __m128 near = _mm_max_ps(_mm_max_ps(nx, ny), _mm_max_ps(nz, _mm_set1_ps(tnear)));
-  const __m128 far = _mm_mul_ps(_mm_min_ps(_mm_min_ps(fx, fy), _mm_min_ps(fz, _mm_set1_ps(tfar))),
-                                _mm_set1_ps(kExitScale));
+  const __m128 far =
+      _mm_mul_ps(_mm_min_ps(_mm_min_ps(fx, fy), _mm_min_ps(fz, _mm_set1_ps(tfar))), _mm_set1_ps(kExitScale));
   const __m128 hit = _mm_cmple_ps(near, far);
-  _mm_storeu_ps(t, _mm_or_ps(_mm_and_ps(hit, near),
-                             _mm_andnot_ps(hit, _mm_set1_ps(std::numeric_limits<float>::infinity()))));
+  _mm_storeu_ps(
+      t, _mm_or_ps(_mm_and_ps(hit, near), _mm_andnot_ps(hit, _mm_set1_ps(std::numeric_limits<float>::infinity()))));
 #else
   for (int c = 0; c < 4; ++c) {
     float ax = (n.lo_x[c] - s.org.x) * s.inv.x, bx = (n.hi_x[c] - s.org.x) * s.inv.x;
@@ -187,8 +187,8 @@ NKD_FMA inline __m128 dot4_fma(__m128 ax, __m128 ay, __m128 az, __m128 bx, __m12
   return _mm_fmadd_ps(az, bz, _mm_fmadd_ps(ay, by, _mm_mul_ps(ax, bx)));
 }
 
-NKD_FMA bool intersect_triangle_fma(const PackedTriangle& tri, const Vec3& org, const Vec3& dir,
-                                   float tnear, Hit& hit) {
+NKD_FMA bool intersect_triangle_fma(const PackedTriangle& tri, const Vec3& org, const Vec3& dir, float tnear,
+                                    Hit& hit) {
   const float cx = tri.v0.x - org.x, cy = tri.v0.y - org.y, cz = tri.v0.z - org.z;
   const float rx = std::fma(cy, dir.z, -(dir.y * cz)), ry = std::fma(cz, dir.x, -(dir.z * cx)),
               rz = std::fma(cx, dir.y, -(dir.x * cy));
@@ -200,8 +200,8 @@ NKD_FMA bool intersect_triangle_fma(const PackedTriangle& tri, const Vec3& org, 
   return accept_hit(dot_fma(tri.ng.x, tri.ng.y, tri.ng.z, cx, cy, cz) * sgn, abs_den, u, v, tnear, tri.id, hit);
 }
 
-NKD_FMA bool intersect_triangles4_fma(const PackedTriangle4& g, const Vec3& org, const Vec3& dir,
-                                      float tnear, Hit& hit) {
+NKD_FMA bool intersect_triangles4_fma(const PackedTriangle4& g, const Vec3& org, const Vec3& dir, float tnear,
+                                      Hit& hit) {
   auto ld = [](const float* p) { return _mm_load_ps(p); };
   const __m128 dx = _mm_set1_ps(dir.x), dy = _mm_set1_ps(dir.y), dz = _mm_set1_ps(dir.z);
   const __m128 cx = _mm_sub_ps(ld(g.v0[0]), _mm_set1_ps(org.x));
@@ -402,18 +402,24 @@ bool BvhTracer::occluded(const Ray& ray, TraversalStats* stats) const {
 
 void BvhTracer::intersect(const std::vector<Ray>& rays, std::vector<Hit>& hits, int threads) const {
   hits.resize(rays.size());
-  parallel_for_dynamic(rays.size(), 1024, [&](size_t b, size_t e) {
-    for (size_t i = b; i < e; ++i)
-      hits[i] = fma_ ? traverse<false, true>(rays[i], nullptr) : traverse<false, false>(rays[i], nullptr);
-  }, threads);
+  parallel_for_dynamic(
+      rays.size(), 1024,
+      [&](size_t b, size_t e) {
+        for (size_t i = b; i < e; ++i)
+          hits[i] = fma_ ? traverse<false, true>(rays[i], nullptr) : traverse<false, false>(rays[i], nullptr);
+      },
+      threads);
 }
 
 void BvhTracer::occluded(const std::vector<Ray>& rays, std::vector<uint8_t>& out, int threads) const {
   out.resize(rays.size());
-  parallel_for_dynamic(rays.size(), 1024, [&](size_t b, size_t e) {
-    for (size_t i = b; i < e; ++i)
-      out[i] = (fma_ ? traverse<true, true>(rays[i], nullptr) : traverse<true, false>(rays[i], nullptr)).hit();
-  }, threads);
+  parallel_for_dynamic(
+      rays.size(), 1024,
+      [&](size_t b, size_t e) {
+        for (size_t i = b; i < e; ++i)
+          out[i] = (fma_ ? traverse<true, true>(rays[i], nullptr) : traverse<true, false>(rays[i], nullptr)).hit();
+      },
+      threads);
 }
 
 }  // namespace nkd

@@ -2,14 +2,14 @@
 #include "nkd/cl/context.h"
 
 #include <algorithm>
-#include <chrono>
 #include <cctype>
+#include <chrono>
 #include <cstdio>
 #include <cstdlib>
 #include <cstring>
 #include <filesystem>
-#include <functional>
 #include <fstream>
+#include <functional>
 #include <mutex>
 #include <set>
 #include <sstream>
@@ -216,7 +216,8 @@ Context::Context(const std::string& selector_in) {
     if (!pick) pick = &devs[0];
   } else {
     for (const Found& f : devs)
-      if (!pick && (f.id == selector || lower(f.info.platform + " " + f.info.name).find(lower(selector)) != std::string::npos))
+      if (!pick &&
+          (f.id == selector || lower(f.info.platform + " " + f.info.name).find(lower(selector)) != std::string::npos))
         pick = &f;
   }
   if (!pick) {
@@ -235,7 +236,8 @@ Context::Context(const std::string& selector_in) {
 }
 
 Context::Context(cl_context context, cl_command_queue queue) {
-  if (!context || !queue) throw InvalidArgument("OpenCL: a shared context needs both a cl_context and a cl_command_queue");
+  if (!context || !queue)
+    throw InvalidArgument("OpenCL: a shared context needs both a cl_context and a cl_command_queue");
   cl_context owner = nullptr;
   NKD_CL_CHECK(clGetCommandQueueInfo(queue, CL_QUEUE_CONTEXT, sizeof owner, &owner, nullptr));
   if (owner != context) throw InvalidArgument("OpenCL: the shared queue belongs to another context");
@@ -321,8 +323,8 @@ std::string Context::cache_path(const std::string& source, const std::string& op
   const std::string dir = program_cache_dir();
   if (dir.empty()) return {};
   // The key: device, driver, the full source (headers inlined) and the build options.
-  const std::string key = info_.platform + "\n" + info_.name + "\n" + info_.version + "\n" + info_.driver + "\n" + opts +
-                          "\n" + source;
+  const std::string key =
+      info_.platform + "\n" + info_.name + "\n" + info_.version + "\n" + info_.driver + "\n" + opts + "\n" + source;
   char name[40];
   std::snprintf(name, sizeof name, "%016llx%016llx",
                 static_cast<unsigned long long>(hash_bytes(key.data(), key.size(), 0xcbf29ce484222325ull)),
@@ -432,13 +434,15 @@ cl_kernel Context::kernel(const std::string& file, const std::string& name, cons
 void Context::write(const Buffer& b, const void* data, size_t bytes, size_t offset, bool async) {
   if (bytes == 0) return;
   if (offset + bytes > b.bytes()) throw InvalidArgument("OpenCL write past the end of a buffer");
-  NKD_CL_CHECK(clEnqueueWriteBuffer(queue_, b.get(), async ? CL_FALSE : CL_TRUE, offset, bytes, data, 0, nullptr, nullptr));
+  NKD_CL_CHECK(
+      clEnqueueWriteBuffer(queue_, b.get(), async ? CL_FALSE : CL_TRUE, offset, bytes, data, 0, nullptr, nullptr));
 }
 
 void Context::read(const Buffer& b, void* data, size_t bytes, size_t offset, bool async) {
   if (bytes == 0) return;
   if (offset + bytes > b.bytes()) throw InvalidArgument("OpenCL read past the end of a buffer");
-  NKD_CL_CHECK(clEnqueueReadBuffer(queue_, b.get(), async ? CL_FALSE : CL_TRUE, offset, bytes, data, 0, nullptr, nullptr));
+  NKD_CL_CHECK(
+      clEnqueueReadBuffer(queue_, b.get(), async ? CL_FALSE : CL_TRUE, offset, bytes, data, 0, nullptr, nullptr));
 }
 
 void Context::fill_zero(const Buffer& b) {

@@ -26,9 +26,7 @@ Bounds bounds_of(const std::vector<Vec3>& points) {
   return b;
 }
 
-static bool finite3(const Vec3& p) {
-  return std::isfinite(p.x) && std::isfinite(p.y) && std::isfinite(p.z);
-}
+static bool finite3(const Vec3& p) { return std::isfinite(p.x) && std::isfinite(p.y) && std::isfinite(p.z); }
 
 namespace {
 std::string format_g(double v) {
@@ -47,7 +45,8 @@ void check_range(size_t n, Get get, const std::string& path, const char* what, c
     if (!in_range(get(i)) && bad++ == 0) first = i;
   if (bad)
     throw InputError(path, std::to_string(bad) + " " + whats + " with coordinates beyond +-1e18 (first: " + what + " " +
-                               std::to_string(first) + "): squared distances and Embree's rays leave float32's range "
+                               std::to_string(first) +
+                               "): squared distances and Embree's rays leave float32's range "
                                "there; rescale the data");
 }
 }  // namespace
@@ -57,16 +56,18 @@ void validate_points(const std::vector<Vec3>& points, const std::string& path) {
   for (size_t i = 0; i < points.size(); ++i)
     if (!finite3(points[i]) && bad++ == 0) first = i;
   if (bad)
-    throw InputError(path, std::to_string(bad) + " points with NaN/Inf coordinates (first: point " +
-                               std::to_string(first) + ")");
-  check_range(points.size(), [&](size_t i) { return points[i]; }, path, "point", "points");
+    throw InputError(
+        path, std::to_string(bad) + " points with NaN/Inf coordinates (first: point " + std::to_string(first) + ")");
+  check_range(
+      points.size(), [&](size_t i) { return points[i]; }, path, "point", "points");
 }
 
 void validate_point_extent(const Bounds& box, const std::string& path) {
   const double e = box.max_extent();
   if (e > 0 && e < kMinExtent)
-    throw InputError(path, "the points span " + format_g(e) + " (largest extent): below 1e-15, squared distances "
-                           "between neighbours fall below float32's normal range; rescale the data");
+    throw InputError(path, "the points span " + format_g(e) +
+                               " (largest extent): below 1e-15, squared distances "
+                               "between neighbours fall below float32's normal range; rescale the data");
 }
 
 void validate_mesh(Mesh& mesh, const std::string& path, MeshReport& report) {
@@ -74,9 +75,10 @@ void validate_mesh(Mesh& mesh, const std::string& path, MeshReport& report) {
   for (size_t i = 0; i < mesh.positions.size(); ++i)
     if (!finite3(mesh.positions[i]) && bad++ == 0) first = i;
   if (bad)
-    throw InputError(path, std::to_string(bad) + " vertices with NaN/Inf coordinates (first: vertex " +
-                               std::to_string(first) + ")");
-  check_range(mesh.positions.size(), [&](size_t i) { return mesh.positions[i]; }, path, "vertex", "vertices");
+    throw InputError(
+        path, std::to_string(bad) + " vertices with NaN/Inf coordinates (first: vertex " + std::to_string(first) + ")");
+  check_range(
+      mesh.positions.size(), [&](size_t i) { return mesh.positions[i]; }, path, "vertex", "vertices");
   // Drop zero-area triangles: they can never be hit and carry no surface to sample.
   size_t out = 0;
   for (size_t t = 0; t < mesh.triangles.size(); ++t) {

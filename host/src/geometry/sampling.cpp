@@ -16,8 +16,7 @@ namespace {
 Vec3 point_on_triangle(const Mesh& mesh, size_t tri, double u, double v) {
   double su = std::sqrt(u);
   double b0 = 1.0 - su, b1 = su * (1.0 - v), b2 = su * v;
-  DVec3 p = b0 * DVec3(mesh.vertex(tri, 0)) + b1 * DVec3(mesh.vertex(tri, 1)) +
-            b2 * DVec3(mesh.vertex(tri, 2));
+  DVec3 p = b0 * DVec3(mesh.vertex(tri, 0)) + b1 * DVec3(mesh.vertex(tri, 1)) + b2 * DVec3(mesh.vertex(tri, 2));
   return Vec3(p);
 }
 

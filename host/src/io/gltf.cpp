@@ -12,10 +12,10 @@
 #include <cstring>
 #include <filesystem>
 #include <fstream>
-#include <nlohmann/json.hpp>
 #include <glm/gtc/matrix_transform.hpp>
 #include <glm/gtc/quaternion.hpp>
 #include <glm/gtc/type_ptr.hpp>
+#include <nlohmann/json.hpp>
 
 #include "nkd/core/error.h"
 
@@ -29,8 +29,7 @@ constexpr size_t kMaxJsonDepth = 128, kMaxJsonBytes = size_t(256) << 20;
 constexpr uint64_t kMaxFileBytes = uint64_t(3) << 30;  // tinygltf takes sizes as unsigned int
 
 // Images are not needed: accept any image without decoding it.
-bool skip_image(tinygltf::Image*, const int, std::string*, std::string*, int, int,
-                const unsigned char*, int, void*) {
+bool skip_image(tinygltf::Image*, const int, std::string*, std::string*, int, int, const unsigned char*, int, void*) {
   return true;
 }
 
@@ -44,8 +43,7 @@ glm::dmat4 local_transform(const tinygltf::Node& node) {
     glm::dquat q(node.rotation[3], node.rotation[0], node.rotation[1], node.rotation[2]);
     m = m * glm::mat4_cast(q);
   }
-  if (node.scale.size() == 3)
-    m = glm::scale(m, glm::dvec3(node.scale[0], node.scale[1], node.scale[2]));
+  if (node.scale.size() == 3) m = glm::scale(m, glm::dvec3(node.scale[0], node.scale[1], node.scale[2]));
   return m;
 }
 
@@ -143,7 +141,8 @@ class Loader {
       ++scene_.mesh_instances;
       const auto& mesh = model_.meshes[size_t(node.mesh)];
       for (size_t p = 0; p < mesh.primitives.size(); ++p)
-        add_primitive(mesh.primitives[p], world, "mesh " + std::to_string(node.mesh) + " primitive " + std::to_string(p));
+        add_primitive(mesh.primitives[p], world,
+                      "mesh " + std::to_string(node.mesh) + " primitive " + std::to_string(p));
     }
     if (node.camera >= 0 && size_t(node.camera) < model_.cameras.size() &&
         model_.cameras[size_t(node.camera)].type == "perspective") {
@@ -156,7 +155,8 @@ class Loader {
       c.up = Vec3(glm::normalize(glm::dvec3(world * glm::dvec4(0, 1, 0, 0))));
       c.yfov = float(cam.perspective.yfov);
       bool ok = c.yfov > 0.0f && c.yfov < 3.1f;
-      for (int a = 0; a < 3; ++a) ok = ok && std::isfinite(c.eye[a]) && std::isfinite(c.forward[a]) && std::isfinite(c.up[a]);
+      for (int a = 0; a < 3; ++a)
+        ok = ok && std::isfinite(c.eye[a]) && std::isfinite(c.forward[a]) && std::isfinite(c.up[a]);
       if (ok) scene_.cameras.push_back(c);
     }
   }
@@ -185,12 +185,12 @@ class Loader {
     // byte and its last element inside the view (no sum or product that can wrap).
     const size_t size = buf.data.size();
     auto past = [&](const std::string& what) {
-      fail(where + ": accessor " + std::to_string(accessor_index) + " " + what + " (buffer " + std::to_string(bv.buffer) +
-           " has " + std::to_string(size) + " bytes; missing or truncated buffer?)");
+      fail(where + ": accessor " + std::to_string(accessor_index) + " " + what + " (buffer " +
+           std::to_string(bv.buffer) + " has " + std::to_string(size) + " bytes; missing or truncated buffer?)");
     };
     if (bv.byteOffset > size || bv.byteLength > size - bv.byteOffset)
-      past("uses buffer view " + std::to_string(acc.bufferView) + " at byte " + std::to_string(bv.byteOffset) +
-           " + " + std::to_string(bv.byteLength) + ", past its buffer");
+      past("uses buffer view " + std::to_string(acc.bufferView) + " at byte " + std::to_string(bv.byteOffset) + " + " +
+           std::to_string(bv.byteLength) + ", past its buffer");
     if (acc.count > 0) {
       if (acc.byteOffset > bv.byteLength || elem_size > bv.byteLength - acc.byteOffset)
         past("starts at byte " + std::to_string(acc.byteOffset) + " of a " + std::to_string(bv.byteLength) +
@@ -217,8 +217,8 @@ class Loader {
       fail(where + ": POSITION accessor " + std::to_string(it->second) + " out of range");
     const auto& pacc = model_.accessors[size_t(it->second)];
     if (pacc.componentType != TINYGLTF_COMPONENT_TYPE_FLOAT || pacc.type != TINYGLTF_TYPE_VEC3)
-      fail(where + ": POSITION must be float VEC3 (component type " + std::to_string(pacc.componentType) +
-           ", type " + std::to_string(pacc.type) + ")");
+      fail(where + ": POSITION must be float VEC3 (component type " + std::to_string(pacc.componentType) + ", type " +
+           std::to_string(pacc.type) + ")");
     if (pacc.normalized) fail(where + ": normalized POSITION is not supported");
     View pv = view_of(it->second, where + " POSITION", 12);
 
@@ -249,12 +249,17 @@ class Loader {
       for (size_t i = 0; i < iv.count; ++i) {
         const unsigned char* p = iv.base + i * iv.stride;
         uint32_t v = 0;
-        if (size == 1) v = p[0];
-        else if (size == 2) { uint16_t s; std::memcpy(&s, p, 2); v = s; }
-        else std::memcpy(&v, p, 4);
+        if (size == 1)
+          v = p[0];
+        else if (size == 2) {
+          uint16_t s;
+          std::memcpy(&s, p, 2);
+          v = s;
+        } else
+          std::memcpy(&v, p, 4);
         if (v >= pv.count)
-          fail(where + ": index " + std::to_string(v) + " at position " + std::to_string(i) +
-               " out of range (" + std::to_string(pv.count) + " vertices)");
+          fail(where + ": index " + std::to_string(v) + " at position " + std::to_string(i) + " out of range (" +
+               std::to_string(pv.count) + " vertices)");
         idx[i] = v;
       }
     } else {
@@ -295,8 +300,10 @@ size_t json_too_deep(const char* text, size_t n, size_t limit) {
   for (size_t i = 0; i < n; ++i) {
     const char c = text[i];
     if (in_string) {
-      if (c == '\\') ++i;  // skip the escaped character
-      else if (c == '"') in_string = false;
+      if (c == '\\')
+        ++i;  // skip the escaped character
+      else if (c == '"')
+        in_string = false;
     } else if (c == '"') {
       in_string = true;
     } else if (c == '[' || c == '{') {
@@ -325,11 +332,14 @@ std::string glb_json(const std::string& path, const std::vector<unsigned char>& 
     bad("header says " + std::to_string(length) + " bytes, the file has " + std::to_string(f.size()));
   if (length < 20) bad("header length " + std::to_string(length) + " below 20");
   const uint64_t json_len = read_u32(&f[12]), json_type = read_u32(&f[16]);
-  if (json_type != 0x4E4F534Au) bad("first chunk is not JSON (type 0x" + [&] {
-      char h[16];
-      std::snprintf(h, sizeof h, "%08x", unsigned(json_type));
-      return std::string(h);
-    }() + ")");
+  if (json_type != 0x4E4F534Au)
+    bad("first chunk is not JSON (type 0x" +
+        [&] {
+          char h[16];
+          std::snprintf(h, sizeof h, "%08x", unsigned(json_type));
+          return std::string(h);
+        }() +
+        ")");
   if (json_len == 0 || 20 + json_len > length)
     bad("JSON chunk of " + std::to_string(json_len) + " bytes at byte 20 does not fit in " + std::to_string(length));
   *bin_length = 0;
@@ -395,7 +405,8 @@ Scene load_gltf(const std::string& path) {
   if (!std::filesystem::is_regular_file(path, ec)) throw InputError(path, "not a regular file (a folder or a device?)");
   const uint64_t fsize = std::filesystem::file_size(path, ec);
   if (ec) throw InputError(path, "cannot read the file size");
-  if (fsize > kMaxFileBytes) throw InputError(path, "file of " + std::to_string(fsize) + " bytes is above the 3 GiB limit");
+  if (fsize > kMaxFileBytes)
+    throw InputError(path, "file of " + std::to_string(fsize) + " bytes is above the 3 GiB limit");
   std::vector<unsigned char> bytes(fsize);
   {
     std::ifstream f(path, std::ios::binary);
@@ -407,8 +418,7 @@ Scene load_gltf(const std::string& path) {
   const bool binary = bytes.size() >= 4 && std::memcmp(bytes.data(), "glTF", 4) == 0;
   if (!binary && ends_with(path, ".glb")) throw InputError(path, "not a GLB file (no glTF magic)");
   size_t bin_length = 0;
-  const std::string json_text =
-      binary ? glb_json(path, bytes, &bin_length) : std::string(bytes.begin(), bytes.end());
+  const std::string json_text = binary ? glb_json(path, bytes, &bin_length) : std::string(bytes.begin(), bytes.end());
   if (json_text.size() > kMaxJsonBytes)
     throw InputError(path, "JSON of " + std::to_string(json_text.size()) + " bytes is above the 256 MiB limit");
   const size_t deep = json_too_deep(json_text.data(), json_text.size(), kMaxJsonDepth);
@@ -422,24 +432,25 @@ Scene load_gltf(const std::string& path) {
   tinygltf::Model model;
   std::string err, warn;
   const std::string base_dir = std::filesystem::path(path).parent_path().string();
-  bool ok = binary ? loader.LoadBinaryFromMemory(&model, &err, &warn, bytes.data(), unsigned(bytes.size()), base_dir)
-                   : loader.LoadASCIIFromString(&model, &err, &warn, json_text.data(), unsigned(json_text.size()),
-                                                base_dir);
+  bool ok =
+      binary ? loader.LoadBinaryFromMemory(&model, &err, &warn, bytes.data(), unsigned(bytes.size()), base_dir)
+             : loader.LoadASCIIFromString(&model, &err, &warn, json_text.data(), unsigned(json_text.size()), base_dir);
   if (!ok) {
     while (!err.empty() && (err.back() == '\n' || err.back() == '\r')) err.pop_back();
     throw InputError(path, "malformed glTF (" + (err.empty() ? std::string("parse failed") : err) + ")");
   }
   for (const std::string& ext : model.extensionsRequired) {
     if (ext == "KHR_mesh_quantization") continue;  // only widens accessor types; checked per accessor
-    throw InputError(path, "required extension " + ext + " is not supported (Draco / meshopt compressed meshes cannot be decoded)");
+    throw InputError(
+        path, "required extension " + ext + " is not supported (Draco / meshopt compressed meshes cannot be decoded)");
   }
   Scene scene;
   scene.path = path;
   Loader(path, model, scene).run();
   validate_mesh(scene.mesh, path, scene.report);
   if (scene.mesh.triangles.empty())
-    throw InputError(path, "no usable triangles (" + std::to_string(scene.report.input_triangles) +
-                               " read, " + std::to_string(scene.report.zero_area_dropped) + " of zero area)");
+    throw InputError(path, "no usable triangles (" + std::to_string(scene.report.input_triangles) + " read, " +
+                               std::to_string(scene.report.zero_area_dropped) + " of zero area)");
   return scene;
 }
 

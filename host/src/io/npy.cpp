@@ -54,7 +54,8 @@ std::vector<float> load_npy_float32(const std::string& path, size_t cols_expecte
   }
   // The header length is checked against the file before anything is allocated from it.
   const uint64_t data_at = uint64_t(f.tellg()) + hlen;
-  if (!f || data_at > size) throw InputError(path, "truncated .npy header (" + std::to_string(hlen) + " bytes claimed)");
+  if (!f || data_at > size)
+    throw InputError(path, "truncated .npy header (" + std::to_string(hlen) + " bytes claimed)");
   if (hlen > 65536) throw InputError(path, ".npy header of " + std::to_string(hlen) + " bytes (more than 64 KiB)");
   std::string header(hlen, '\0');
   f.read(header.data(), hlen);
@@ -151,7 +152,9 @@ std::vector<float> load_npy_float32(const std::string& path, size_t cols_expecte
         if (bad++ == 0) first = r;
         break;
       }
-  if (bad) throw InputError(path, std::to_string(bad) + " rows with NaN/Inf values (first at row " + std::to_string(first) + ")");
+  if (bad)
+    throw InputError(path,
+                     std::to_string(bad) + " rows with NaN/Inf values (first at row " + std::to_string(first) + ")");
   return v;
 }
 
@@ -162,8 +165,6 @@ std::vector<Vec3> load_npy_points(const std::string& path, std::string* conversi
   validate_points(pts, path);  // coordinates within the range every query and build works in
   return pts;
 }
-
-
 
 void save_npy_points(const std::string& path, const std::vector<Vec3>& points) {
   write_npy(path, "<f4", points.data(), points.size() * 12, points.size(), 3);

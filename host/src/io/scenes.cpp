@@ -16,8 +16,8 @@ namespace nkd {
 
 std::string shared_scenes_dir() {
   if (const char* e = std::getenv("NKD_SCENES")) return e;
-  for (const char* c : {"../shared/scenes", "../../shared/scenes", "../../../shared/scenes",
-                        NKD_SOURCE_DIR "/../shared/scenes"})
+  for (const char* c :
+       {"../shared/scenes", "../../shared/scenes", "../../../shared/scenes", NKD_SOURCE_DIR "/../shared/scenes"})
     if (std::filesystem::exists(std::string(c) + "/MANIFEST.tsv")) return c;
   return "";
 }

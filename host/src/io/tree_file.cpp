@@ -109,8 +109,9 @@ KdTree load_tree(const std::string& path, PrimFingerprint* fingerprint) {
 void check_tree_fingerprint(const std::string& path, const PrimFingerprint& stored, const PrimFingerprint& actual,
                             const std::string& what) {
   if (!stored.recorded())
-    throw InputError(path, "the file records no fingerprint of its points (version 1): cannot check it was built over " +
-                               what + " (rebuild it, or pass --trust-tree)");
+    throw InputError(
+        path, "the file records no fingerprint of its points (version 1): cannot check it was built over " + what +
+                  " (rebuild it, or pass --trust-tree)");
   if (!(stored == actual))
     throw InputError(path, "the tree was built over other points than " + what + " (tree: " + stored.describe() +
                                "; given: " + actual.describe() + "); pass --trust-tree to use it anyway");

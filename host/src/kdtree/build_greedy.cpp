@@ -18,7 +18,7 @@ namespace nkd {
 namespace {
 
 constexpr size_t kForkMin = 1 << 15;  // fork subtrees larger than this onto another thread
-constexpr int kMaxBins = 256;          // binned search: most bins per axis
+constexpr int kMaxBins = 256;         // binned search: most bins per axis
 
 float next_up(float v) { return std::nextafter(v, INFINITY); }
 
@@ -454,8 +454,7 @@ class FastPointBuilder {
     nodes.push_back(make_inner(s.axis, s.pos));
     const Bounds lb = box.left_of(s.axis, s.pos), rb = box.right_of(s.axis, s.pos);
     build_children(
-        n > kForkMin, TreeOut{nodes, nullptr}, at,
-        [&](TreeOut o) { build(b, m, lb, lt, depth + 1, dst, o.nodes); },
+        n > kForkMin, TreeOut{nodes, nullptr}, at, [&](TreeOut o) { build(b, m, lb, lt, depth + 1, dst, o.nodes); },
         [&](TreeOut o) { build(m, e, rb, rt, depth + 1, dst, o.nodes); });
   }
 
@@ -620,7 +619,7 @@ class ListBuilder {
     if (stop_here(opt_, cm_, n, depth)) return leaf();
     if (!mesh_) prim_bounds(ids, box, lo, hi);
     SplitChoice s = opt_.search != SplitSearch::kExact ? best_split_binned(lo, hi, box, cm_, opt_.bins)
-                                                        : best_split_exact(lo, hi, box, cm_);
+                                                       : best_split_exact(lo, hi, box, cm_);
     if (!split_pays(opt_, cm_, s, n)) return leaf();
 
     std::vector<uint32_t> left, right;
@@ -728,7 +727,8 @@ SplitChoice best_split_brute_force(const std::vector<float> lo[3], const std::ve
 
 SplitChoice best_split_binned(const std::vector<float> lo[3], const std::vector<float> hi[3], const Bounds& box,
                               const CostModel& cm, int bins, int axis_mask) {
-  if (bins < 2 || bins > kMaxBins) throw InvalidArgument("binned split: bins " + std::to_string(bins) + " outside [2, 256]");
+  if (bins < 2 || bins > kMaxBins)
+    throw InvalidArgument("binned split: bins " + std::to_string(bins) + " outside [2, 256]");
   BestSplit best(box, cm);
   std::vector<uint32_t> cmin, cmax;
   for (int a = 0; a < 3; ++a) {

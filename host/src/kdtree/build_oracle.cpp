@@ -60,8 +60,7 @@ struct Candidate {
 
 class Oracle {
  public:
-  Oracle(const std::vector<Vec3>& pts, const CostModel& cm, const OracleOptions& opt)
-      : p_(pts), cm_(cm), opt_(opt) {}
+  Oracle(const std::vector<Vec3>& pts, const CostModel& cm, const OracleOptions& opt) : p_(pts), cm_(cm), opt_(opt) {}
 
   Result solve(const std::vector<uint32_t>& ids, const Bounds& box, int k, double budget) {
     ++evaluated_;
@@ -89,7 +88,8 @@ class Oracle {
   std::vector<Candidate> ordered_candidates(const std::vector<uint32_t>& ids, const Bounds& box, int k) const {
     std::vector<Candidate> cands = candidates(ids, box);
     if (k > 1)
-      std::stable_sort(cands.begin(), cands.end(), [](const Candidate& a, const Candidate& b) { return a.cost1 < b.cost1; });
+      std::stable_sort(cands.begin(), cands.end(),
+                       [](const Candidate& a, const Candidate& b) { return a.cost1 < b.cost1; });
     return cands;
   }
 
@@ -167,9 +167,7 @@ class Oracle {
   uint64_t evaluated_ = 0, hits_ = 0;
 
  private:
-  static Key make_key(const Bounds& b, int k) {
-    return Key{{b.lo.x, b.lo.y, b.lo.z, b.hi.x, b.hi.y, b.hi.z}, k};
-  }
+  static Key make_key(const Bounds& b, int k) { return Key{{b.lo.x, b.lo.y, b.lo.z, b.hi.x, b.hi.y, b.hi.z}, k}; }
   void remember(const Key& key, const Result& r, double budget) {
     auto it = memo_.find(key);
     if (it != memo_.end()) {
@@ -238,7 +236,8 @@ class Oracle {
 
 OracleResult build_oracle(const std::vector<Vec3>& points, const Bounds& box, const CostModel& cm,
                           const OracleOptions& opt) {
-  if (opt.depth < 0 || opt.depth > 8) throw InvalidArgument("oracle: depth " + std::to_string(opt.depth) + " outside [0, 8]");
+  if (opt.depth < 0 || opt.depth > 8)
+    throw InvalidArgument("oracle: depth " + std::to_string(opt.depth) + " outside [0, 8]");
   if (!opt.exhaustive && (opt.bins < 2 || opt.bins > 256))
     throw InvalidArgument("oracle: bins " + std::to_string(opt.bins) + " outside [2, 256]");
   Timer timer;

@@ -32,7 +32,7 @@ KdTree prune_at(const KdTree& top, const std::vector<char>& leaf) {
 }
 
 TopCheck check_top_points(const KdTree& top, const std::vector<Vec3>& points, const CostModel& cm,
-                           const GreedyOptions& expand) {
+                          const GreedyOptions& expand) {
   if (top.nodes.empty()) throw InvalidArgument("prune: empty top tree");
   if (top.kind != PrimKind::kPoints) throw InvalidArgument("prune: a top tree over points is needed");
   const KdTree pop = populate_points(top, points);

@@ -54,8 +54,8 @@ std::string check_structure(const KdTree& t) {
     const KdNode& n = t.nodes[i];
     if (n.is_leaf()) {
       if (size_t(n.first()) + n.count() > t.prim_indices.size()) {
-        os << "node " << i << ": leaf range [" << n.first() << ", +" << n.count() << ") past "
-           << t.prim_indices.size() << " indices";
+        os << "node " << i << ": leaf range [" << n.first() << ", +" << n.count() << ") past " << t.prim_indices.size()
+           << " indices";
         return os.str();
       }
       continue;
@@ -75,8 +75,8 @@ std::string check_structure(const KdTree& t) {
   for (size_t i = 0; i < t.nodes.size(); ++i) {
     const KdNode& n = t.nodes[i];
     if (!n.is_leaf() && !(n.split >= b[i].lo[n.axis] && n.split <= b[i].hi[n.axis])) {
-      os << "node " << i << ": split " << n.split << " outside its box [" << b[i].lo[n.axis] << ", "
-         << b[i].hi[n.axis] << "]";
+      os << "node " << i << ": split " << n.split << " outside its box [" << b[i].lo[n.axis] << ", " << b[i].hi[n.axis]
+         << "]";
       return os.str();
     }
   }
@@ -99,7 +99,6 @@ KdTree single_leaf_tree(const Bounds& bounds, PrimKind kind, size_t n) {
 }  // namespace nkd
 
 namespace nkd {
-
 
 bool PrimFingerprint::operator==(const PrimFingerprint& o) const {
   return count == o.count && hash == o.hash && std::memcmp(lo, o.lo, sizeof lo) == 0 &&
@@ -145,7 +144,8 @@ std::string check_point_indices(const KdTree& tree, size_t n) {
     if (!l.is_leaf()) continue;
     for (uint32_t k = l.first(); k < l.first() + l.count(); ++k) {
       const uint32_t id = tree.prim_indices[k];
-      if (id >= n) return "leaf " + std::to_string(i) + " references point " + std::to_string(id) + " of " + std::to_string(n);
+      if (id >= n)
+        return "leaf " + std::to_string(i) + " references point " + std::to_string(id) + " of " + std::to_string(n);
       if (seen[id]++) return "point " + std::to_string(id) + " is referenced twice (leaf " + std::to_string(i) + ")";
     }
   }

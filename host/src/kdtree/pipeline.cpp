@@ -7,8 +7,8 @@
 #include "nkd/core/timer.h"
 #include "nkd/geometry/sampling.h"
 #include "nkd/kdtree/build_oracle.h"
-#include "nkd/kdtree/populate.h"
 #include "nkd/kdtree/check.h"
+#include "nkd/kdtree/populate.h"
 
 namespace nkd {
 
@@ -94,7 +94,8 @@ BuildReport build_impl(const Scene* scene_ptr, std::vector<Vec3> points, double 
   rep.primitives = req.task == Task::kNn ? points.size() : scene.mesh.triangle_count();
   Bounds world = req.task == Task::kNn ? bounds_of(points) : scene.mesh.bounds();
   if (req.task == Task::kNn) validate_point_extent(world, source);
-  if (req.fingerprint) rep.fingerprint = req.task == Task::kNn ? fingerprint_points(points) : fingerprint_mesh(scene.mesh);
+  if (req.fingerprint)
+    rep.fingerprint = req.task == Task::kNn ? fingerprint_points(points) : fingerprint_mesh(scene.mesh);
   CostModel cm(req.cost, world);
   GreedyOptions expand;
   expand.search = req.task == Task::kRt && req.expansion == SplitSearch::kFast ? SplitSearch::kExact : req.expansion;
@@ -173,7 +174,7 @@ BuildReport build_impl(const Scene* scene_ptr, std::vector<Vec3> points, double 
   rep.top_cost_all = tree_cost(populated, cm, rep.primitives).normalised;
   rep.kept_top_nodes = populated.nodes.size();
   t.reset();
-  KdTree tree = !req.expand ? populated
+  KdTree tree = !req.expand             ? populated
                 : req.task == Task::kNn ? expand_leaves_points(populated, points, cm, expand)
                                         : expand_leaves_triangles(populated, scene.mesh, cm, expand);
   rep.ms_expand = t.ms();

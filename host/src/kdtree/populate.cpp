@@ -43,7 +43,8 @@ KdTree populate_points(const KdTree& tree, const std::vector<Vec3>& points) {
   std::vector<std::vector<uint32_t>> count(chunks, std::vector<uint32_t>(nodes, 0));
   parallel_for(chunks, 1, [&](size_t c0, size_t c1) {
     for (size_t c = c0; c < c1; ++c)
-      for (size_t i = n * c / chunks, e = n * (c + 1) / chunks; i < e; ++i) ++count[c][leaf_of[i] = locate_leaf(tree, points[i])];
+      for (size_t i = n * c / chunks, e = n * (c + 1) / chunks; i < e; ++i)
+        ++count[c][leaf_of[i] = locate_leaf(tree, points[i])];
   });
   KdTree out = tree;
   out.prim_indices.resize(n);

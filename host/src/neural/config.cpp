@@ -25,9 +25,12 @@ int EncoderConfig::summary_width() const {
 
 const char* to_string(CountGradient g) {
   switch (g) {
-    case CountGradient::kNone: return "none";
-    case CountGradient::kPaper: return "paper";
-    case CountGradient::kMarginal: return "marginal";
+    case CountGradient::kNone:
+      return "none";
+    case CountGradient::kPaper:
+      return "paper";
+    case CountGradient::kMarginal:
+      return "marginal";
   }
   return "?";
 }
@@ -48,15 +51,19 @@ void NeuralConfig::validate() const {
   if (!(huber_delta > 0)) bad("huber_delta", "must be positive");
   if (!(bound_weight >= 0)) bad("bound_weight", "must be >= 0");
   // The cost constants: a negative or non-finite radius or cost makes every cost meaningless.
-  if (!(cost.radius >= 0 && cost.radius <= 1)) bad("radius", std::to_string(cost.radius) + " outside [0, 1] (normalised units)");
-  if (!(cost.cost_traversal >= 0 && cost.cost_traversal < 1e6)) bad("ct", std::to_string(cost.cost_traversal) + " outside [0, 1e6)");
-  if (!(cost.cost_intersect > 0 && cost.cost_intersect < 1e6)) bad("ci", std::to_string(cost.cost_intersect) + " outside (0, 1e6)");
+  if (!(cost.radius >= 0 && cost.radius <= 1))
+    bad("radius", std::to_string(cost.radius) + " outside [0, 1] (normalised units)");
+  if (!(cost.cost_traversal >= 0 && cost.cost_traversal < 1e6))
+    bad("ct", std::to_string(cost.cost_traversal) + " outside [0, 1e6)");
+  if (!(cost.cost_intersect > 0 && cost.cost_intersect < 1e6))
+    bad("ci", std::to_string(cost.cost_intersect) + " outside (0, 1e6)");
   if (encoder.arch != "compact" && encoder.arch != "paper")
     bad("encoder.arch", "'" + encoder.arch + "' (expected compact or paper)");
   if (encoder.arch == "compact" && (encoder.hist_bins < 2 || encoder.hist_bins > 1024))
     bad("encoder.hist_bins", std::to_string(encoder.hist_bins) + " outside [2, 1024]");
   if (encoder.arch == "paper" && encoder.context) bad("encoder.context", "is for the compact encoder only");
-  if (encoder.arch == "paper" && encoder.point_widths.empty()) bad("encoder.point_widths", "empty for the paper architecture");
+  if (encoder.arch == "paper" && encoder.point_widths.empty())
+    bad("encoder.point_widths", "empty for the paper architecture");
   for (int w : encoder.hidden)
     if (w < 1 || w > 4096) bad("encoder.hidden", std::to_string(w) + " outside [1, 4096]");
   for (int w : encoder.point_widths)

@@ -88,7 +88,8 @@ KdTree infer_top_tree(NeuralCl& net, const std::vector<Vec3>& samples, const Bou
                       bool full_forward) {
   const NeuralConfig& cfg = net.config();
   if (depth < 1 || depth > cfg.depth)
-    throw InvalidArgument("neural inference: depth " + std::to_string(depth) + " outside [1, " + std::to_string(cfg.depth) + "]");
+    throw InvalidArgument("neural inference: depth " + std::to_string(depth) + " outside [1, " +
+                          std::to_string(cfg.depth) + "]");
   if (samples.empty()) throw InvalidArgument("neural inference: no samples");
   // Root space: the samples' box scaled to max extent 1 (paper §2).
   RootTransform rt = RootTransform::fit(box);
@@ -158,7 +159,8 @@ KdTree infer_top_tree(NeuralCl& net, const std::vector<Vec3>& samples, const Bou
         double mp = box_measure(cp, &L.box[n * 6]), best = std::numeric_limits<double>::infinity();
         for (int a = 0; a < 3; ++a) {
           size_t cl = child_index(n, a, 0), cr = cl + 1;
-          double wl = mp > kSafeEps ? box_measure(cp, &C.box[cl * 6]) / mp : 1.0, wr = mp > kSafeEps ? box_measure(cp, &C.box[cr * 6]) / mp : 1.0;
+          double wl = mp > kSafeEps ? box_measure(cp, &C.box[cl * 6]) / mp : 1.0,
+                 wr = mp > kSafeEps ? box_measure(cp, &C.box[cr * 6]) / mp : 1.0;
           double c = ct + ci * (wl * C.count[cl] + wr * C.count[cr]);
           if (c < best) best = c, axis = a;
         }

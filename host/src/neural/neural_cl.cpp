@@ -21,7 +21,6 @@ static_assert(int(CountGradient::kNone) == NKD_COUNT_GRADIENT_NONE &&
 static_assert(int(false) == NKD_LEAF_OPTION_OFF && int(true) == NKD_LEAF_OPTION_ON, "leaf option");
 static_assert(kSafeEps == NKD_SAFE_EPS_VALUE, "one epsilon");
 
-
 using cl::Buffer;
 
 namespace {
@@ -33,10 +32,10 @@ struct NeuralCl::Impl {
     size_t N = 0, S = 0;  // nodes, list entries per cloud
     Buffer box, count, first, list, tight, lambda_local, lambda_in, lambda, split, clamped, cost, option_cost, weight;
     Buffer grad_cost, grad_count, grad_box, grad_split, grad_lambda_local, penalty;
-    Buffer marginal;                      // [B, S] per list entry (kMarginal count gradient)
-    Buffer features, point_rows;          // encoder inputs
-    std::vector<Buffer> point_act, act;   // per layer outputs (per-point, then dense)
-    Buffer pooled;                        // paper: mean over points [R, C]
+    Buffer marginal;                     // [B, S] per list entry (kMarginal count gradient)
+    Buffer features, point_rows;         // encoder inputs
+    std::vector<Buffer> point_act, act;  // per layer outputs (per-point, then dense)
+    Buffer pooled;                       // paper: mean over points [R, C]
   };
   size_t rs = 4;  // bytes per real
   std::string opts;
@@ -93,7 +92,8 @@ struct NeuralCl::Impl {
     L.marginal = reals(c, Bc * S);
     if (!inner) return;
     L.tight = reals(c, BN * 6);
-    for (Buffer* x : {&L.lambda_local, &L.lambda_in, &L.lambda, &L.split, &L.grad_split, &L.grad_lambda_local, &L.penalty})
+    for (Buffer* x :
+         {&L.lambda_local, &L.lambda_in, &L.lambda, &L.split, &L.grad_split, &L.grad_lambda_local, &L.penalty})
       *x = reals(c, BN * 3);
     L.clamped = c.alloc(BN * 3);
     L.option_cost = reals(c, BN * 4);
@@ -179,11 +179,13 @@ NeuralCl::NeuralCl(cl::Context& ctx, const NeuralConfig& cfg, bool fp64, Program
     }
   for (size_t k = 0; k < d; ++k)
     for (size_t l = 0; l < m.layers.size(); ++l)
-      for (Buffer* x : {&m.gw[k][l], &m.gb[k][l], &m.mw[k][l], &m.mb[k][l], &m.vw[k][l], &m.vb[k][l], &m.w[k][l], &m.b[k][l]})
+      for (Buffer* x :
+           {&m.gw[k][l], &m.gb[k][l], &m.mw[k][l], &m.mb[k][l], &m.vw[k][l], &m.vb[k][l], &m.w[k][l], &m.b[k][l]})
         ctx.fill_zero(*x);
   // Build the programs now (PoCL compiles or loads its cache), so no timed call pays for it.
   Timer t;
-  for (const char* f : {"encoder_forward.cl", "tree_forward.cl", "encoder_backward.cl", "tree_backward.cl", "loss.cl", "adam.cl"}) {
+  for (const char* f :
+       {"encoder_forward.cl", "tree_forward.cl", "encoder_backward.cl", "tree_backward.cl", "loss.cl", "adam.cl"}) {
     if (programs == Programs::kInference && std::string(f) == "encoder_backward.cl") break;
     ctx.program(f, m.opts);
   }
@@ -203,7 +205,8 @@ void NeuralCl::scatter(Which which, const std::vector<std::vector<double>>& p) {
                             " parameters, the encoder needs " + std::to_string(cfg_.encoder.parameter_count()));
     for (size_t l = 0; l < m.layers.size(); ++l) {
       const EncoderLayer& L = m.layers[l];
-      m.put(ctx_, w[k][l], std::vector<double>(p[k].begin() + long(L.w), p[k].begin() + long(L.w + size_t(L.in * L.out))));
+      m.put(ctx_, w[k][l],
+            std::vector<double>(p[k].begin() + long(L.w), p[k].begin() + long(L.w + size_t(L.in * L.out))));
       m.put(ctx_, b[k][l], std::vector<double>(p[k].begin() + long(L.b), p[k].begin() + long(L.b + size_t(L.out))));
     }
   }
@@ -257,74 +260,74 @@ void NeuralCl::level_forward(int k, bool fixed, bool greedy, bool lists) {
   Impl::Level& C = greedy ? m.gout[size_t(k)] : m.lv[size_t(k) + 1];
   L.act.clear();
   L.point_act.clear();
-    const size_t BN = B * L.N, rows = BN * 3;
-    // Tight bounds, then the encoder on every (node, axis) row.
-    cl_kernel kt = ctx_.kernel("tree_forward.cl", "node_tight_bounds", m.opts);
-    args(kt, u32(L.N), u32(M), u32(L.S), m.points, L.list, L.first, L.count, L.tight);
-    launch(kt, BN);
-    if (!fixed) {
-      const Buffer* x = nullptr;
-      size_t li = 0;
-      L.act.reserve(m.layers.size());  // x points into these vectors: no reallocation
-      L.point_act.reserve(m.layers.size());
-      // Layer li over n rows of `in`: appends its output to `outs` and returns it.
-      auto dense = [&](size_t li_, const Buffer& in, size_t n, std::vector<Buffer>& outs) -> const Buffer& {
-        const EncoderLayer& El = m.layers[li_];
-        outs.push_back(m.reals(ctx_, n * size_t(El.out)));
-        if (El.out % 16 == 0) {
-          cl_kernel kd = ctx_.kernel("encoder_forward.cl", "dense_forward_tiled", m.opts);
-          args(kd, u32(n), u32(El.in), u32(El.out), u32(El.relu), u32(1), in, m.w[size_t(k)][li_], m.b[size_t(k)][li_],
-               outs.back());
-          launch(kd, (n + 3) / 4 * size_t(El.out / 16));
-        } else {
-          cl_kernel kd = ctx_.kernel("encoder_forward.cl", "dense_forward", m.opts);
-          args(kd, u32(El.in), u32(El.out), u32(El.relu), in, m.w[size_t(k)][li_], m.b[size_t(k)][li_], outs.back());
-          launch(kd, n * size_t(El.out));
-        }
-        return outs.back();
-      };
-      if (cfg_.encoder.arch == "paper") {
-        const size_t P = B * 3 * L.S;
-        L.point_rows = m.reals(ctx_, P);
-        cl_kernel kp = ctx_.kernel("encoder_forward.cl", "encoder_point_input", m.opts);
-        args(kp, u32(L.N), u32(M), u32(L.S), m.points, L.list, L.first, L.count, L.tight, L.point_rows);
-        launch(kp, rows);
-        x = &L.point_rows;
-        for (; li < m.layers.size() && m.layers[li].per_point; ++li) x = &dense(li, *x, P, L.point_act);
-        size_t Cw = size_t(cfg_.encoder.summary_width());
-        L.pooled = m.reals(ctx_, rows * Cw);
-        cl_kernel kpool = ctx_.kernel("encoder_forward.cl", "mean_pool_forward", m.opts);
-        args(kpool, u32(L.N), u32(L.S), u32(Cw), L.first, L.count, *x, L.pooled);
-        launch(kpool, rows * Cw);
-        x = &L.pooled;
+  const size_t BN = B * L.N, rows = BN * 3;
+  // Tight bounds, then the encoder on every (node, axis) row.
+  cl_kernel kt = ctx_.kernel("tree_forward.cl", "node_tight_bounds", m.opts);
+  args(kt, u32(L.N), u32(M), u32(L.S), m.points, L.list, L.first, L.count, L.tight);
+  launch(kt, BN);
+  if (!fixed) {
+    const Buffer* x = nullptr;
+    size_t li = 0;
+    L.act.reserve(m.layers.size());  // x points into these vectors: no reallocation
+    L.point_act.reserve(m.layers.size());
+    // Layer li over n rows of `in`: appends its output to `outs` and returns it.
+    auto dense = [&](size_t li_, const Buffer& in, size_t n, std::vector<Buffer>& outs) -> const Buffer& {
+      const EncoderLayer& El = m.layers[li_];
+      outs.push_back(m.reals(ctx_, n * size_t(El.out)));
+      if (El.out % 16 == 0) {
+        cl_kernel kd = ctx_.kernel("encoder_forward.cl", "dense_forward_tiled", m.opts);
+        args(kd, u32(n), u32(El.in), u32(El.out), u32(El.relu), u32(1), in, m.w[size_t(k)][li_], m.b[size_t(k)][li_],
+             outs.back());
+        launch(kd, (n + 3) / 4 * size_t(El.out / 16));
       } else {
-        const size_t H = size_t(cfg_.encoder.hist_bins), W = size_t(cfg_.encoder.summary_width());
-        L.features = m.reals(ctx_, rows * W);
-        cl_kernel ks = ctx_.kernel("encoder_forward.cl", "encoder_summary_compact", m.opts);
-        args(ks, u32(L.N), u32(M), u32(L.S), u32(H), u32(W), m.points, L.list, L.first, L.count, L.box, L.tight,
-             L.features);
-        launch(ks, rows);
-        x = &L.features;
+        cl_kernel kd = ctx_.kernel("encoder_forward.cl", "dense_forward", m.opts);
+        args(kd, u32(El.in), u32(El.out), u32(El.relu), in, m.w[size_t(k)][li_], m.b[size_t(k)][li_], outs.back());
+        launch(kd, n * size_t(El.out));
       }
-      for (; li < m.layers.size(); ++li) x = &dense(li, *x, rows, L.act);
-      cl_kernel ko = ctx_.kernel("encoder_forward.cl", "encoder_output_forward", m.opts);
-      args(ko, *x, L.lambda_local);
-      launch(ko, rows);
-    }
-    // Splits, then the children: boxes, counts and lists.
-    cl_kernel ksp = ctx_.kernel("tree_forward.cl", "split_forward", m.opts);
-    args(ksp, u32(fixed ? 1 : 0), L.box, L.tight, L.count, L.lambda_local, L.lambda_in, L.split, L.lambda, L.clamped);
-    launch(ksp, rows);
-    if (lists) {
-      cl_kernel kpr = ctx_.kernel("tree_forward.cl", "propagate_forward", m.opts);
-      args(kpr, u32(L.N), u32(M), u32(L.S), m.points, L.list, L.first, L.count, L.box, L.split, C.box, C.first, C.count,
-           C.list);
-      launch(kpr, rows);
+      return outs.back();
+    };
+    if (cfg_.encoder.arch == "paper") {
+      const size_t P = B * 3 * L.S;
+      L.point_rows = m.reals(ctx_, P);
+      cl_kernel kp = ctx_.kernel("encoder_forward.cl", "encoder_point_input", m.opts);
+      args(kp, u32(L.N), u32(M), u32(L.S), m.points, L.list, L.first, L.count, L.tight, L.point_rows);
+      launch(kp, rows);
+      x = &L.point_rows;
+      for (; li < m.layers.size() && m.layers[li].per_point; ++li) x = &dense(li, *x, P, L.point_act);
+      size_t Cw = size_t(cfg_.encoder.summary_width());
+      L.pooled = m.reals(ctx_, rows * Cw);
+      cl_kernel kpool = ctx_.kernel("encoder_forward.cl", "mean_pool_forward", m.opts);
+      args(kpool, u32(L.N), u32(L.S), u32(Cw), L.first, L.count, *x, L.pooled);
+      launch(kpool, rows * Cw);
+      x = &L.pooled;
     } else {
-      cl_kernel kpr = ctx_.kernel("tree_forward.cl", "propagate_count_forward", m.opts);
-      args(kpr, u32(L.N), u32(M), u32(L.S), m.points, L.list, L.first, L.count, L.box, L.split, C.box, C.first, C.count);
-      launch(kpr, rows);
+      const size_t H = size_t(cfg_.encoder.hist_bins), W = size_t(cfg_.encoder.summary_width());
+      L.features = m.reals(ctx_, rows * W);
+      cl_kernel ks = ctx_.kernel("encoder_forward.cl", "encoder_summary_compact", m.opts);
+      args(ks, u32(L.N), u32(M), u32(L.S), u32(H), u32(W), m.points, L.list, L.first, L.count, L.box, L.tight,
+           L.features);
+      launch(ks, rows);
+      x = &L.features;
     }
+    for (; li < m.layers.size(); ++li) x = &dense(li, *x, rows, L.act);
+    cl_kernel ko = ctx_.kernel("encoder_forward.cl", "encoder_output_forward", m.opts);
+    args(ko, *x, L.lambda_local);
+    launch(ko, rows);
+  }
+  // Splits, then the children: boxes, counts and lists.
+  cl_kernel ksp = ctx_.kernel("tree_forward.cl", "split_forward", m.opts);
+  args(ksp, u32(fixed ? 1 : 0), L.box, L.tight, L.count, L.lambda_local, L.lambda_in, L.split, L.lambda, L.clamped);
+  launch(ksp, rows);
+  if (lists) {
+    cl_kernel kpr = ctx_.kernel("tree_forward.cl", "propagate_forward", m.opts);
+    args(kpr, u32(L.N), u32(M), u32(L.S), m.points, L.list, L.first, L.count, L.box, L.split, C.box, C.first, C.count,
+         C.list);
+    launch(kpr, rows);
+  } else {
+    cl_kernel kpr = ctx_.kernel("tree_forward.cl", "propagate_count_forward", m.opts);
+    args(kpr, u32(L.N), u32(M), u32(L.S), m.points, L.list, L.first, L.count, L.box, L.split, C.box, C.first, C.count);
+    launch(kpr, rows);
+  }
 }
 
 LossParts NeuralCl::forward(const std::vector<Cloud>& clouds, const std::vector<Box6>& roots,
@@ -386,14 +389,16 @@ LossParts NeuralCl::forward_impl(const std::vector<Cloud>& clouds, const std::ve
     if (fixed_lambda) {
       std::vector<double> lam(rows);
       for (size_t b = 0; b < B; ++b)
-        std::copy((*fixed_lambda)[size_t(k)].begin(), (*fixed_lambda)[size_t(k)].end(), lam.begin() + long(b * L.N * 3));
+        std::copy((*fixed_lambda)[size_t(k)].begin(), (*fixed_lambda)[size_t(k)].end(),
+                  lam.begin() + long(b * L.N * 3));
       m.put(ctx_, L.lambda_in, lam);
     }
     level_forward(k, fixed_lambda != nullptr, false, training || k + 1 < d);
     // Bound penalty (Eq. 10) of this level.
     if (!fixed_lambda && training) {
       cl_kernel kb = ctx_.kernel("loss.cl", "bound_penalty_forward", m.opts);
-      args(kb, R(cfg_.bound_weight * (std::pow(2.0, d - k) - 1)), R(cfg_.huber_delta), L.count, L.lambda_local, L.penalty);
+      args(kb, R(cfg_.bound_weight * (std::pow(2.0, d - k) - 1)), R(cfg_.huber_delta), L.count, L.lambda_local,
+           L.penalty);
       launch(kb, rows);
     }
   }
@@ -503,7 +508,8 @@ std::vector<std::vector<GreedyNode>> NeuralCl::infer_greedy(const Cloud& cloud, 
       int axis = -1;
       for (int a = 0; a < 3; ++a) {
         size_t cl = child_index(n, a, 0), cr = cl + 1;
-        double wl = mp > kSafeEps ? box_measure(cfg_.cost, &cbox[cl * 6]) / mp : 1.0, wr = mp > kSafeEps ? box_measure(cfg_.cost, &cbox[cr * 6]) / mp : 1.0;
+        double wl = mp > kSafeEps ? box_measure(cfg_.cost, &cbox[cl * 6]) / mp : 1.0,
+               wr = mp > kSafeEps ? box_measure(cfg_.cost, &cbox[cr * 6]) / mp : 1.0;
         double c = ct + ci * (wl * ccount[cl] + wr * ccount[cr]);
         if (c < best) best = c, axis = a;
       }
@@ -637,8 +643,8 @@ void NeuralCl::backward(const std::vector<double>& grad_root, double bound_scale
     double penalty_scale = m.used_fixed ? 0.0 : bound_scale * cfg_.bound_weight * (std::pow(2.0, d - k) - 1);
     if (marginal) {
       cl_kernel km = ctx_.kernel("tree_backward.cl", "point_marginal_backward", m.opts);
-      args(km, u32(L.N), u32(M), u32(L.S), m.points, L.list, L.first, L.count, L.split, L.grad_count, C.first, C.marginal,
-           L.marginal);
+      args(km, u32(L.N), u32(M), u32(L.S), m.points, L.list, L.first, L.count, L.split, L.grad_count, C.first,
+           C.marginal, L.marginal);
       ctx_.run(km, B * L.N);
     }
     const uint32_t count_mode = uint32_t(cfg_.count_gradient);  // NKD_COUNT_GRADIENT_*
@@ -654,10 +660,11 @@ void NeuralCl::backward(const std::vector<double>& grad_root, double bound_scale
     size_t first_dense = 0;
     while (first_dense < m.layers.size() && m.layers[first_dense].per_point) ++first_dense;
     Buffer g_cur = m.reals(ctx_, rows);
-    ctx_.copy(L.grad_lambda_local, g_cur, rows * rs);  // lambda' = 0.5 + y, so dL/dy = dL/dlambda' 
+    ctx_.copy(L.grad_lambda_local, g_cur, rows * rs);  // lambda' = 0.5 + y, so dL/dy = dL/dlambda'
     for (size_t li = m.layers.size(); li-- > first_dense;) {
       const EncoderLayer& El = m.layers[li];
-      const Buffer& x = li == first_dense ? (cfg_.encoder.arch == "paper" ? L.pooled : L.features) : L.act[li - first_dense - 1];
+      const Buffer& x =
+          li == first_dense ? (cfg_.encoder.arch == "paper" ? L.pooled : L.features) : L.act[li - first_dense - 1];
       const Buffer& y = L.act[li - first_dense];
       const bool last = li == first_dense && cfg_.encoder.arch != "paper";  // no gradient into the histogram
       Buffer g_in;
@@ -698,9 +705,11 @@ void NeuralCl::adam(double lr, int t, double grad_scale, double beta1, double be
   for (size_t lv = 0; lv < m.w.size(); ++lv)
     for (size_t l = 0; l < m.layers.size(); ++l) {
       const EncoderLayer& El = m.layers[l];
-      args(k, R(lr), R(beta1), R(beta2), R(eps), R(c1), R(c2), R(grad_scale), m.gw[lv][l], m.mw[lv][l], m.vw[lv][l], m.w[lv][l]);
+      args(k, R(lr), R(beta1), R(beta2), R(eps), R(c1), R(c2), R(grad_scale), m.gw[lv][l], m.mw[lv][l], m.vw[lv][l],
+           m.w[lv][l]);
       ctx_.run(k, size_t(El.in * El.out));
-      args(k, R(lr), R(beta1), R(beta2), R(eps), R(c1), R(c2), R(grad_scale), m.gb[lv][l], m.mb[lv][l], m.vb[lv][l], m.b[lv][l]);
+      args(k, R(lr), R(beta1), R(beta2), R(eps), R(c1), R(c2), R(grad_scale), m.gb[lv][l], m.mb[lv][l], m.vb[lv][l],
+           m.b[lv][l]);
       ctx_.run(k, size_t(El.out));
     }
   ctx_.finish();

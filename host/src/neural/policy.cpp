@@ -14,7 +14,9 @@ NeuralChoice choose_neural(Task task, size_t primitives, int model_depth, int de
   const int cap = nn ? 5 : 4;
   if (depth_override >= 0) {
     c.depth = std::min(depth_override, model_depth);
-    c.reason = "--depth " + std::to_string(depth_override) + (depth_override > model_depth ? " (capped at the model's depth " + std::to_string(model_depth) + ")" : "");
+    c.reason =
+        "--depth " + std::to_string(depth_override) +
+        (depth_override > model_depth ? " (capped at the model's depth " + std::to_string(model_depth) + ")" : "");
     return c;
   }
   // docs/results/policy_study.md (nn, recursive inference): below about 300K points the hybrid
@@ -33,8 +35,8 @@ NeuralChoice choose_neural(Task task, size_t primitives, int model_depth, int de
   }
   c.depth = std::min(model_depth, cap);
   c.reason = "depth " + std::to_string(c.depth) + " for " + std::to_string(primitives) + " primitives (" +
-             (nn ? "VVH" : "SAH") + ": 2048 samples represent trees to depth " + std::to_string(cap) +
-             " within " + (nn ? "0.1" : "5") + " %, docs/results/depth_study.md)";
+             (nn ? "VVH" : "SAH") + ": 2048 samples represent trees to depth " + std::to_string(cap) + " within " +
+             (nn ? "0.1" : "5") + " %, docs/results/depth_study.md)";
   return c;
 }
 

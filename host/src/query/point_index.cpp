@@ -52,7 +52,8 @@ std::vector<Vec3> PointIndex::points() const {
 PointIndex::PointIndex(const KdTree& tree, const std::vector<Vec3>& points) : tree_(tree) {
   if (tree.kind != PrimKind::kPoints) throw InvalidArgument("point index: the tree is not over points");
   if (tree.nodes.empty()) throw InvalidArgument("point index: empty tree");
-  if (tree.depth() >= 127) throw InvalidArgument("point index: tree depth " + std::to_string(tree.depth()) + " above 126");
+  if (tree.depth() >= 127)
+    throw InvalidArgument("point index: tree depth " + std::to_string(tree.depth()) + " above 126");
   pts_.resize(tree.prim_indices.size());
   ids_ = tree.prim_indices;
   for (size_t i = 0; i < ids_.size(); ++i) {
@@ -175,9 +176,11 @@ size_t PointIndex::knn(const Vec3& q, int k, Neighbor* out) const {
     return 1;
   }
   KBest best{out, k};
-  traverse(q, [&] { return best.worst(); }, [&](float d2, uint32_t id) {
-    if (d2 <= best.worst()) best.offer(d2, id);
-  });
+  traverse(
+      q, [&] { return best.worst(); },
+      [&](float d2, uint32_t id) {
+        if (d2 <= best.worst()) best.offer(d2, id);
+      });
   return size_t(best.n);
 }
 
@@ -223,9 +226,11 @@ void PointIndex::traverse(const Vec3& q, Bound&& bound, Leaf&& leaf) const {
 
 template <class Visit>
 void PointIndex::radius_visit(const Vec3& q, float r2, Visit&& visit) const {
-  traverse(q, [r2] { return r2; }, [&](float d2, uint32_t id) {
-    if (d2 <= r2) visit(d2, id);
-  });
+  traverse(
+      q, [r2] { return r2; },
+      [&](float d2, uint32_t id) {
+        if (d2 <= r2) visit(d2, id);
+      });
 }
 
 size_t PointIndex::radius_count(const Vec3& q, float r) const {
@@ -314,8 +319,8 @@ std::vector<uint32_t> PointIndex::locate_batch(const std::vector<Vec3>& qs, Quer
   return out;
 }
 
-void PointIndex::knn_batch(const std::vector<Vec3>& qs, int k, std::vector<uint32_t>& index,
-                           std::vector<float>& dist2, QueryOrder order) const {
+void PointIndex::knn_batch(const std::vector<Vec3>& qs, int k, std::vector<uint32_t>& index, std::vector<float>& dist2,
+                           QueryOrder order) const {
   if (k < 1 || k > kMaxK) throw InvalidArgument("knn: k = " + std::to_string(k) + " outside [1, 64]");
   index.assign(qs.size() * size_t(k), UINT32_MAX);
   dist2.assign(qs.size() * size_t(k), kInfF);

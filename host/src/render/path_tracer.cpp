@@ -5,10 +5,10 @@
 #include <cmath>
 
 #include "nkd/core/error.h"
-#include "nkd/io/file.h"
 #include "nkd/core/parallel.h"
 #include "nkd/core/rng.h"
 #include "nkd/core/timer.h"
+#include "nkd/io/file.h"
 
 #define STB_IMAGE_WRITE_IMPLEMENTATION
 #include <stb_image_write.h>
@@ -40,7 +40,9 @@ Vec3 cosine_direction(const Vec3& n, Rng& rng) {
   return glm::normalize(r * std::cos(phi) * b1 + r * std::sin(phi) * b2 + std::sqrt(std::max(0.0f, 1.0f - u1)) * n);
 }
 
-Rng path_rng(uint64_t seed, uint64_t path) { return Rng(seed * 0x9E3779B97F4A7C15ull ^ (path + 1) * 0xD1B54A32D192ED03ull); }
+Rng path_rng(uint64_t seed, uint64_t path) {
+  return Rng(seed * 0x9E3779B97F4A7C15ull ^ (path + 1) * 0xD1B54A32D192ED03ull);
+}
 
 Camera look_from(const std::string& name, const Vec3& eye, const Vec3& target, float yfov) {
   Camera c;
@@ -197,7 +199,9 @@ void write_png(const std::string& path, const RenderResult& r) {
   }
   // Encoded in memory, then written atomically (a failed write is an error, never a torn file).
   std::string bytes;
-  auto append = [](void* ctx, void* data, int size) { static_cast<std::string*>(ctx)->append(static_cast<char*>(data), size_t(size)); };
+  auto append = [](void* ctx, void* data, int size) {
+    static_cast<std::string*>(ctx)->append(static_cast<char*>(data), size_t(size));
+  };
   if (!stbi_write_png_to_func(append, &bytes, r.width, r.height, 3, px.data(), r.width * 3))
     throw InputError(path, "cannot encode PNG");
   write_file_atomic(path, bytes);

@@ -21,11 +21,12 @@ const char* to_string(BvhQuality q);
 
 struct BvhBuildOptions {
   BvhQuality quality = BvhQuality::kHigh;
-  uint32_t max_leaf = 8;          ///< Embree maxLeafSize (its limit is 32)
-  uint32_t sah_block = 4;         ///< Embree sahBlockSize: leaves cost per block of 4 (one 4-wide test)
-  float cost_traversal = 1.2f;    ///< SAH constants given to Embree (the project's ct, ci)
+  uint32_t max_leaf = 8;        ///< Embree maxLeafSize (its limit is 32)
+  uint32_t sah_block = 4;       ///< Embree sahBlockSize: leaves cost per block of 4 (one 4-wide test)
+  float cost_traversal = 1.2f;  ///< SAH constants given to Embree (the project's ct, ci)
   float cost_intersect = 1.0f;
-  double split_capacity = 0.2;    ///< HIGH: spare array capacity for split references, x count (Embree's own builder reserves 1.2x)
+  double split_capacity =
+      0.2;  ///< HIGH: spare array capacity for split references, x count (Embree's own builder reserves 1.2x)
 };
 
 /// A primitive reference: a triangle of the mesh and the bounds of the part of it that counts.

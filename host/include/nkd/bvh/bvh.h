@@ -35,8 +35,8 @@ struct alignas(64) BvhNode {
   static constexpr int kWidth = 4;
   static constexpr uint8_t kBvh = 0, kKd = 1, kNoAxis = 3;
   float lo_x[4], hi_x[4], lo_y[4], hi_y[4], lo_z[4], hi_z[4];
-  uint32_t child[4];   ///< BvhRef::index of each slot
-  uint16_t count[4];   ///< BvhRef::count of each slot (leaves hold at most 65535 ids)
+  uint32_t child[4];  ///< BvhRef::index of each slot
+  uint16_t count[4];  ///< BvhRef::count of each slot (leaves hold at most 65535 ids)
   uint8_t kind = kBvh;
   uint8_t kd_axis[3] = {kNoAxis, kNoAxis, kNoAxis};
   uint32_t pad_ = 0;
@@ -68,14 +68,14 @@ static_assert(sizeof(BvhNode) == 128, "BvhNode is two cache lines");
 
 /// A BVH over a mesh's triangles. The root is a reference too, so a one-leaf tree needs no node.
 struct Bvh {
-  Bounds bounds;                       ///< root box (tight)
+  Bounds bounds;  ///< root box (tight)
   BvhRef root;
   std::vector<BvhNode> nodes;
   std::vector<uint32_t> prim_indices;  ///< triangle ids, referenced by leaves
   uint32_t kd_nodes = 0;               ///< nodes of kind kKd (the converted k-d top)
 
   size_t leaf_count() const;
-  int depth() const;                   ///< of the deepest leaf; a one-leaf tree is 0
+  int depth() const;  ///< of the deepest leaf; a one-leaf tree is 0
 };
 
 /// SAH cost of a BVH (Eq. 4 in the BVH form): sum over inner nodes of ct SA(n) / SA(root) plus

@@ -20,8 +20,8 @@ class EmbreeScene {
   EmbreeScene(const EmbreeScene&) = delete;
   EmbreeScene& operator=(const EmbreeScene&) = delete;
 
-  Hit intersect(const Ray& ray) const;   ///< rtcIntersect1
-  bool occluded(const Ray& ray) const;   ///< rtcOccluded1
+  Hit intersect(const Ray& ray) const;  ///< rtcIntersect1
+  bool occluded(const Ray& ray) const;  ///< rtcOccluded1
   double build_ms() const { return build_ms_; }
 
  private:

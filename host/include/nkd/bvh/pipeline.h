@@ -13,22 +13,22 @@ namespace nkd {
 struct RtBuildRequest {
   std::string builder = "greedy";  ///< full | greedy | binned | oracle | neural (needs a TopBuilder)
   BvhBuildOptions bvh;
-  int depth = 4;                   ///< top-tree depth (hybrids)
-  size_t samples = 2048;           ///< M, a triangle uniformly then a point on it (§6.1)
+  int depth = 4;          ///< top-tree depth (hybrids)
+  size_t samples = 2048;  ///< M, a triangle uniformly then a point on it (§6.1)
   uint64_t seed = 1;
 };
 
 struct RtBuildReport {
   RtBuildRequest request;
   Bvh bvh;
-  BvhCost cost;                    ///< SAH (ct, ci of request.bvh) of the final BVH
-  HybridBvhReport hybrid;          ///< hybrids: the parts of the conversion
-  BvhBuildStats full;              ///< full: Embree's references in and out
+  BvhCost cost;            ///< SAH (ct, ci of request.bvh) of the final BVH
+  HybridBvhReport hybrid;  ///< hybrids: the parts of the conversion
+  BvhBuildStats full;      ///< full: Embree's references in and out
   size_t triangles = 0;
   int top_depth = 0;
   size_t top_leaves = 0;
   double ms_samples = 0, ms_top = 0;
-  double ms_full = 0;              ///< full: the whole build
+  double ms_full = 0;  ///< full: the whole build
   double ms_build() const { return request.builder == "full" ? ms_full : ms_top + hybrid.ms_total(); }
 };
 

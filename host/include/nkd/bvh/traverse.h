@@ -25,7 +25,7 @@ struct Ray {
 struct Hit {
   static constexpr uint32_t kMiss = 0xffffffffu;
   float t = std::numeric_limits<float>::infinity();
-  uint32_t tri = kMiss;  ///< triangle index in the mesh, kMiss on a miss
+  uint32_t tri = kMiss;      ///< triangle index in the mesh, kMiss on a miss
   float u = 0.0f, v = 0.0f;  ///< barycentrics of vertices 1 and 2
   bool hit() const { return tri != kMiss; }
 };
@@ -63,8 +63,7 @@ inline bool accept_hit(float tt, float abs_den, float u, float v, float tnear, u
 
 /// The one ray-triangle test. Updates `hit` when the triangle is hit at t in (tnear, hit.t] and is
 /// nearer, or equally near with a smaller id. Returns whether it was hit at all in that range.
-inline bool intersect_triangle(const PackedTriangle& tri, const Vec3& org, const Vec3& dir, float tnear,
-                               Hit& hit) {
+inline bool intersect_triangle(const PackedTriangle& tri, const Vec3& org, const Vec3& dir, float tnear, Hit& hit) {
   const Vec3 c = tri.v0 - org;
   const Vec3 r = glm::cross(c, dir);
   const float den = glm::dot(tri.ng, dir);

@@ -37,9 +37,9 @@ class ClBuildError : public Error {
   std::string log_;
 };
 
-#define NKD_CL_CHECK(call)                                                                 \
-  do {                                                                                     \
-    cl_int nkd_cl_status_ = (call);                                                        \
+#define NKD_CL_CHECK(call)                                                                                 \
+  do {                                                                                                     \
+    cl_int nkd_cl_status_ = (call);                                                                        \
     if (nkd_cl_status_ != CL_SUCCESS) throw ::nkd::cl::ClError(#call, nkd_cl_status_, __FILE__, __LINE__); \
   } while (0)
 

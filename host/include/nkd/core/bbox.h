@@ -63,8 +63,7 @@ inline double surface_area(const Bounds& b) {
 /// Volume of a box expanded by r on every side (VVH, Eq. 6); 0 for an empty box.
 inline double expanded_volume(const Bounds& b, double r) {
   if (b.is_empty()) return 0.0;
-  double x = double(b.hi.x) - b.lo.x + 2 * r, y = double(b.hi.y) - b.lo.y + 2 * r,
-         z = double(b.hi.z) - b.lo.z + 2 * r;
+  double x = double(b.hi.x) - b.lo.x + 2 * r, y = double(b.hi.y) - b.lo.y + 2 * r, z = double(b.hi.z) - b.lo.z + 2 * r;
   return x * y * z;
 }
 
@@ -73,8 +72,6 @@ inline double expanded_volume(const Bounds& b, double r) {
 constexpr double kMeasureEpsilon = 1e-300;
 
 /// w = child / parent (Eq. 5, 6), defined as 1 for a degenerate parent (see kMeasureEpsilon).
-inline double measure_ratio(double child, double parent) {
-  return parent > kMeasureEpsilon ? child / parent : 1.0;
-}
+inline double measure_ratio(double child, double parent) { return parent > kMeasureEpsilon ? child / parent : 1.0; }
 
 }  // namespace nkd

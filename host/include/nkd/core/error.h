@@ -17,8 +17,7 @@ class Error : public std::runtime_error {
 /// Bad input data: names the file (or "<memory>") and what was wrong in it.
 class InputError : public Error {
  public:
-  InputError(const std::string& path, const std::string& what)
-      : Error(path + ": " + what), path_(path) {}
+  InputError(const std::string& path, const std::string& what) : Error(path + ": " + what), path_(path) {}
   const std::string& path() const { return path_; }
 
  private:

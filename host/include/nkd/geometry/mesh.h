@@ -32,7 +32,7 @@ Bounds bounds_of(const std::vector<Vec3>& points);
 /// What validation found: counts of what was rejected or dropped.
 struct MeshReport {
   size_t input_triangles = 0;
-  size_t zero_area_dropped = 0;   ///< triangles of zero area (repeated or collinear vertices)
+  size_t zero_area_dropped = 0;     ///< triangles of zero area (repeated or collinear vertices)
   size_t non_triangle_skipped = 0;  ///< primitives of mode points/lines, skipped
 };
 

@@ -40,12 +40,13 @@ struct BuildProfile {
 struct GreedyOptions {
   SplitSearch search = SplitSearch::kExact;
   BuildProfile* profile = nullptr;  ///< kFast: per-level time and counts, when set
-  int bins = 32;              ///< binned search: bins per axis (12..256)
-  int max_depth = 48;         ///< no leaf below this depth
-  uint32_t min_leaf = 1;      ///< a node with at most this many primitives is a leaf
-  bool cost_termination = true;  ///< leaf when no split costs less than the leaf
-  bool complete = false;      ///< split every non-empty node down to max_depth (top-tree mode)
-  bool presorted = true;  ///< points: presorted exact / in-place binned builders; false: the generic list builder (slow twin)
+  int bins = 32;                    ///< binned search: bins per axis (12..256)
+  int max_depth = 48;               ///< no leaf below this depth
+  uint32_t min_leaf = 1;            ///< a node with at most this many primitives is a leaf
+  bool cost_termination = true;     ///< leaf when no split costs less than the leaf
+  bool complete = false;            ///< split every non-empty node down to max_depth (top-tree mode)
+  bool presorted =
+      true;  ///< points: presorted exact / in-place binned builders; false: the generic list builder (slow twin)
 };
 
 /// One candidate split and its cost (Eq. 4 with leaf children).

@@ -14,16 +14,16 @@
 namespace nkd {
 
 struct OracleOptions {
-  int depth = 4;            ///< maximum depth of the top tree (1..6)
-  int bins = 16;            ///< uniform candidates per axis (16..32 in the issue's range)
-  bool exhaustive = false;  ///< every point coordinate instead of bins (tiny inputs only)
+  int depth = 4;                ///< maximum depth of the top tree (1..6)
+  int bins = 16;                ///< uniform candidates per axis (16..32 in the issue's range)
+  bool exhaustive = false;      ///< every point coordinate instead of bins (tiny inputs only)
   size_t memo_limit = 1 << 22;  ///< entries before the memo stops growing
 };
 
 struct OracleResult {
   KdTree tree;
-  double cost = 0;             ///< optimal C(root) on the input points
-  double ms = 0;               ///< wall time
+  double cost = 0;  ///< optimal C(root) on the input points
+  double ms = 0;    ///< wall time
   uint64_t nodes_evaluated = 0;
   uint64_t memo_hits = 0;
 };

@@ -14,11 +14,11 @@
 namespace nkd {
 
 struct TopCheck {
-  KdTree top;               ///< the kept splits, leaves populated with the points
-  double cost = 0;          ///< normalised Eq. 4 of `top` expanded on the points (the minimum found)
-  double cost_unpruned = 0; ///< the same for the given top tree, unpruned
-  double cost_greedy = 0;   ///< the same for the root pruned: the greedy builder on the points
-  size_t pruned = 0;        ///< inner nodes of the given top that became leaves (outermost only)
+  KdTree top;                ///< the kept splits, leaves populated with the points
+  double cost = 0;           ///< normalised Eq. 4 of `top` expanded on the points (the minimum found)
+  double cost_unpruned = 0;  ///< the same for the given top tree, unpruned
+  double cost_greedy = 0;    ///< the same for the root pruned: the greedy builder on the points
+  size_t pruned = 0;         ///< inner nodes of the given top that became leaves (outermost only)
 };
 
 /// `top` with every node marked in `leaf` (one flag per node) made a leaf, the nodes below it
@@ -29,6 +29,6 @@ KdTree prune_at(const KdTree& top, const std::vector<char>& leaf);
 /// on `points`, expanded with `expand` as expand_leaves_points does: expanding the returned top
 /// on the same points gives a tree of exactly `cost` (up to rounding). Ties keep the split.
 TopCheck check_top_points(const KdTree& top, const std::vector<Vec3>& points, const CostModel& cm,
-                           const GreedyOptions& expand);
+                          const GreedyOptions& expand);
 
 }  // namespace nkd

@@ -49,8 +49,7 @@ struct CostModel {
   double radius_world = 0.0;
 
   CostModel() = default;
-  CostModel(const CostParams& p, const Bounds& root)
-      : params(p), radius_world(p.radius * double(root.max_extent())) {}
+  CostModel(const CostParams& p, const Bounds& root) : params(p), radius_world(p.radius * double(root.max_extent())) {}
 
   double measure(const Bounds& b) const {
     return params.kind == CostKind::kSah ? surface_area(b) : expanded_volume(b, radius_world);

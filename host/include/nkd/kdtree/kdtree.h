@@ -17,10 +17,10 @@ namespace nkd {
 /// 16-byte node. Inner: split plane and children. Leaf: a range of prim_indices.
 struct KdNode {
   static constexpr uint32_t kLeaf = 3;
-  float split = 0.0f;      ///< inner: plane position on `axis`, world space
-  uint32_t axis = kLeaf;   ///< 0, 1, 2 for inner nodes, kLeaf for leaves
-  uint32_t a = 0;          ///< inner: right child index; leaf: first index into prim_indices
-  uint32_t b = 0;          ///< leaf: primitive count; inner: unused (0)
+  float split = 0.0f;     ///< inner: plane position on `axis`, world space
+  uint32_t axis = kLeaf;  ///< 0, 1, 2 for inner nodes, kLeaf for leaves
+  uint32_t a = 0;         ///< inner: right child index; leaf: first index into prim_indices
+  uint32_t b = 0;         ///< leaf: primitive count; inner: unused (0)
 
   bool is_leaf() const { return axis == kLeaf; }
   uint32_t right() const { return a; }

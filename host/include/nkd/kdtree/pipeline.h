@@ -23,7 +23,8 @@ CostParams default_cost(Task t);
 
 /// Builds a top tree from samples in their own box. Signature shared by every top-tree builder
 /// (greedy, binned, oracle, neural), so the pipeline treats them alike.
-using TopBuilder = std::function<KdTree(const std::vector<Vec3>& samples, const Bounds& box, const CostModel& cm, int depth)>;
+using TopBuilder =
+    std::function<KdTree(const std::vector<Vec3>& samples, const Bounds& box, const CostModel& cm, int depth)>;
 
 struct BuildRequest {
   Task task = Task::kNn;
@@ -31,10 +32,10 @@ struct BuildRequest {
   int depth = -1;                  ///< top-tree depth; -1: task default (nn 5, rt 6; oracle 4)
   size_t samples = 2048;           ///< M
   uint64_t seed = 1;
-  size_t nn_points = 1000000;      ///< nn task: area-weighted surface samples that are the primitives
-  int bins = 32;                   ///< binned top builder
+  size_t nn_points = 1000000;  ///< nn task: area-weighted surface samples that are the primitives
+  int bins = 32;               ///< binned top builder
   int oracle_bins = 16;
-  bool complete = false;           ///< force complete top trees
+  bool complete = false;  ///< force complete top trees
   /// How the greedy builder expands the top's leaves (and builds "full"): kFast by default for
   /// points; triangles use the exact events unless kBinned is asked for.
   SplitSearch expansion = SplitSearch::kFast;
@@ -42,23 +43,23 @@ struct BuildRequest {
   uint32_t bucket = kDefaultBucket;
   BuildProfile* profile = nullptr;  ///< fast expansion: per-level time (build_greedy.h)
   bool fingerprint = false;         ///< fill BuildReport::fingerprint (for a .nkdt file)
-  bool expand = true;              ///< false: stop after populating the top tree (studies)
+  bool expand = true;               ///< false: stop after populating the top tree (studies)
   /// > 0 (nn only): check the top tree on this many of the primitives and prune it where its
   /// splits cost more, expanded, than the greedy builder's subtree from the same node (check.h).
   size_t check = 0;
-  CostParams cost;                 ///< set from the task by make_request
+  CostParams cost;  ///< set from the task by make_request
 };
 
 struct BuildReport {
   BuildRequest request;
   size_t primitives = 0;
-  double top_cost_samples = 0;     ///< normalised cost of the top tree on the M samples
-  double top_cost_all = 0;         ///< normalised cost of the top tree kept (after the check) populated with all primitives
-  double final_cost = 0;           ///< normalised cost of the expanded tree
+  double top_cost_samples = 0;  ///< normalised cost of the top tree on the M samples
+  double top_cost_all = 0;  ///< normalised cost of the top tree kept (after the check) populated with all primitives
+  double final_cost = 0;    ///< normalised cost of the expanded tree
   double final_cost_abs = 0;
   size_t references = 0;
   size_t top_nodes = 0, top_leaves = 0, nodes = 0, leaves = 0;  ///< top_*: the top tree as built, before the check
-  size_t kept_top_nodes = 0;       ///< nodes of the top tree kept (fewer where the check pruned it)
+  size_t kept_top_nodes = 0;  ///< nodes of the top tree kept (fewer where the check pruned it)
   int top_depth = 0, depth = 0;
   /// With request.check, normalised costs on the verification subset, expanded: of the top as
   /// built, of the pruned top that is kept, of the greedy builder alone (the root pruned); the
@@ -69,7 +70,7 @@ struct BuildReport {
   /// The final cost split where the top ends (cost.h; absolute, divide by ci N to normalise),
   /// for hybrid builds that expand.
   TopCostSplit final_split;
-  PrimFingerprint fingerprint;     ///< with request.fingerprint: what the tree is built over
+  PrimFingerprint fingerprint;  ///< with request.fingerprint: what the tree is built over
   double ms_primitives = 0, ms_samples = 0, ms_top = 0, ms_check = 0, ms_populate = 0, ms_expand = 0;
   double ms_build() const { return ms_top + ms_check + ms_populate + ms_expand; }  ///< excluding sampling
   KdTree tree;

@@ -15,9 +15,9 @@ struct EncoderConfig {
   /// 128 -> 128 (the authors' 1x1 convolutions, input t in [1, 2]), a mean over the node's points,
   /// then dense 128 -> 128 -> 64 -> 1.
   std::string arch = "compact";
-  int hist_bins = 32;                    ///< compact: histogram bins H
-  std::vector<int> point_widths;         ///< paper: per-point widths after the input (128,128,128)
-  std::vector<int> hidden = {32, 32};    ///< widths of the dense layers after the summary
+  int hist_bins = 32;                  ///< compact: histogram bins H
+  std::vector<int> point_widths;       ///< paper: per-point widths after the input (128,128,128)
+  std::vector<int> hidden = {32, 32};  ///< widths of the dense layers after the summary
   /// compact: 4 more inputs per row after the histogram, what the histogram cannot see and the
   /// greedy builder uses: the node box's empty space below and above the tight bounds along the
   /// axis (fractions of the box extent), and the other two box extents relative to this one
@@ -44,13 +44,13 @@ enum class CountGradient { kNone, kPaper, kMarginal };
 const char* to_string(CountGradient g);
 
 struct NeuralConfig {
-  int depth = 5;                  ///< levels of the top tree (encoders), 1..7
-  CostParams cost;                ///< SAH or VVH, ct, ci, r (normalised units)
-  bool leaf_option = false;       ///< inner nodes may also be leaves (authors' default: complete trees)
-  double softmin_t = 1.0;         ///< nLSE sharpness; softmax weights exp(-C/t) over Eq. 4's options, C in units of ci
-  double count_eps = 1e-3;        ///< e in dN/db = n / (eps + e), root units (§5.3)
-  double huber_delta = 0.1;       ///< Eq. 9's Huber parameter
-  double bound_weight = 1.0;      ///< extra factor on Eq. 10 (gamma = 2^(d-k) - 1 is applied inside)
+  int depth = 5;              ///< levels of the top tree (encoders), 1..7
+  CostParams cost;            ///< SAH or VVH, ct, ci, r (normalised units)
+  bool leaf_option = false;   ///< inner nodes may also be leaves (authors' default: complete trees)
+  double softmin_t = 1.0;     ///< nLSE sharpness; softmax weights exp(-C/t) over Eq. 4's options, C in units of ci
+  double count_eps = 1e-3;    ///< e in dN/db = n / (eps + e), root units (§5.3)
+  double huber_delta = 0.1;   ///< Eq. 9's Huber parameter
+  double bound_weight = 1.0;  ///< extra factor on Eq. 10 (gamma = 2^(d-k) - 1 is applied inside)
   CountGradient count_gradient = CountGradient::kMarginal;  ///< JSON "count_gradient"; absent: "paper" (older files)
   EncoderConfig encoder;
 

@@ -20,9 +20,9 @@ namespace nkd {
 
 struct NeuralModel {
   NeuralConfig config;
-  std::string task = "nn";                   ///< nn (VVH) or rt (SAH)
-  std::string metadata = "{}";               ///< JSON: training command, scenes, steps, ...
-  std::vector<std::vector<double>> params;   ///< [depth][parameter_count]
+  std::string task = "nn";                  ///< nn (VVH) or rt (SAH)
+  std::string metadata = "{}";              ///< JSON: training command, scenes, steps, ...
+  std::vector<std::vector<double>> params;  ///< [depth][parameter_count]
 };
 
 /// He-uniform weights for the ReLU layers, a small uniform last layer, zero biases (paper §6).
@@ -34,7 +34,8 @@ NeuralModel load_model(const std::string& path, const std::string& expect_task =
 
 /// The shipped model of a task ("nn": nn_vvh_d5.nkdm, "rt": rt_sah_d4.nkdm), from the first of
 /// $NKD_MODEL_DIR, ./models, the running program's ../share/nkd/models, the source tree's
-/// models/ and the configured install prefix's share/nkd/models that holds it (the bare relative path when none does, so the error names it).
+/// models/ and the configured install prefix's share/nkd/models that holds it (the bare relative path when none does,
+/// so the error names it).
 std::string bundled_model_path(const std::string& task);
 
 enum class Inference { kGreedy, kRecursive };

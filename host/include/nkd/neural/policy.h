@@ -12,8 +12,8 @@ struct NeuralChoice {
   /// the samples was the fallback before; it cost more than the full build on clustered and
   /// power-law sets below the threshold (docs/results/failure_study.md).
   bool neural = true;
-  int depth = 0;        ///< top-tree depth to infer
-  std::string reason;   ///< one line, printed by nkd build
+  int depth = 0;       ///< top-tree depth to infer
+  std::string reason;  ///< one line, printed by nkd build
 };
 
 /// Policy from the primitive count and task. `depth_override` >= 0 forces the depth (and a

@@ -72,10 +72,10 @@ class PointIndex {
   void radius_visit(const Vec3& q, float r2, Visit&& visit) const;
 
   static constexpr uint32_t kBucket = 16;  // search-tree leaves hold up to this many points (measured 6-24)
-  KdTree tree_;               // leaf ranges index pts_/ids_ directly
-  std::vector<KdNode> search_;  // tree_ with small subtrees collapsed into leaves (knn, radius)
-  std::vector<Vec3> pts_;     // points in leaf order
-  std::vector<uint32_t> ids_; // original index of pts_[i]
+  KdTree tree_;                            // leaf ranges index pts_/ids_ directly
+  std::vector<KdNode> search_;             // tree_ with small subtrees collapsed into leaves (knn, radius)
+  std::vector<Vec3> pts_;                  // points in leaf order
+  std::vector<uint32_t> ids_;              // original index of pts_[i]
 };
 
 /// The queries' indices in Morton order of their position in `box` (10 bits per axis; ties by

@@ -33,7 +33,7 @@ struct RenderOptions {
   int bounces = 4;                ///< diffuse bounces after the primary hit
   uint64_t seed = 1;
   float albedo = 0.7f;
-  bool keep_rays = false;         ///< keep every wave's rays in the result (benchmarks)
+  bool keep_rays = false;  ///< keep every wave's rays in the result (benchmarks)
 };
 
 /// One wave: the rays of one bounce (0 = primary), traced as one batch.

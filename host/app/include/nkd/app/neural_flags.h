@@ -15,7 +15,7 @@ Inference inference_flag(const Args& args);
 
 /// Reads --model and --inference; the policy picks the depth for `primitives` unless
 /// `depth_override` >= 0. Prints the choice unless `quiet`. The model runs on `device`.
-std::unique_ptr<NeuralTop> make_neural_top(const Args& args, Device& device, Task task, CostKind cost, size_t primitives,
-                                           int depth_override, bool quiet);
+std::unique_ptr<NeuralTop> make_neural_top(const Args& args, Device& device, Task task, CostKind cost,
+                                           size_t primitives, int depth_override, bool quiet);
 
 }  // namespace nkd::cli
