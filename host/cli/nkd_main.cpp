@@ -162,6 +162,102 @@ int cmd_info(int argc, char** argv) {
   return 0;
 }
 
+// The BuildRequest of nkd build's flags (builder, depth, samples, seed, points, bins, expansion,
+// bucket, cost); the neural top and the check are set after it.
+BuildRequest request_from_flags(const cli::Args& args, Task task, const std::string& builder) {
+  BuildRequest req = make_request(task, builder);
+  req.depth = int(args.integer("depth", -1, -1, builder == "oracle" ? 6 : 16));
+  req.samples = size_t(args.integer("samples", 2048, 1, 1 << 24));
+  req.seed = uint64_t(args.integer("seed", 1, 0, (1ll << 62)));
+  req.nn_points = size_t(args.integer("points", 1000000, 1, 1ll << 31));
+  req.bins = int(args.integer("bins", 32, 12, 256));
+  req.oracle_bins = int(args.integer("oracle-bins", 16, 4, 64));
+  req.complete = args.flag("complete");
+  req.expansion = cli::parse_split_search(args.str("expansion", args.flag("binned-expansion") ? "binned" : "fast"));
+  req.bucket = uint32_t(args.integer("bucket", kDefaultBucket, 1, 4096));
+  req.expand = !args.flag("top-only");
+  if (args.has("cost")) {
+    try {
+      req.cost.kind = parse_cost_kind(args.str("cost", ""));
+    } catch (const InvalidArgument& e) {
+      throw cli::UsageError(e.what());
+    }
+  }
+  req.cost.cost_traversal = args.real("ct", req.cost.cost_traversal, 0, 1e6);
+  req.cost.cost_intersect = args.real("ci", req.cost.cost_intersect, 1e-9, 1e6);
+  req.cost.radius = args.real("radius", req.cost.radius, 0, 1);
+  return req;
+}
+
+// The per-level profile of the fast expansion (--profile) as JSON rows.
+json profile_json(const BuildProfile& profile) {
+  json prof = json::array();
+  for (int l = 0; l < BuildProfile::kLevels; ++l)
+    if (profile.nodes[l])
+      prof.push_back({{"level", l},
+                      {"nodes", profile.nodes[l].load()},
+                      {"points", profile.points[l].load()},
+                      {"ms_search", double(profile.ns_search[l]) * 1e-6},
+                      {"ms_partition", double(profile.ns_partition[l]) * 1e-6}});
+  return prof;
+}
+
+// nkd build's text output (what --json prints as JSON, j).
+void print_build(const json& j, const BuildReport& r, const BuildRequest& req, const std::string& builder, Task task,
+                 double ms_setup) {
+  if (j.contains("profile")) {
+    std::printf(
+        "profile (fast expansion, thread time summed per level)\n  level    nodes     points  search ms  partition "
+        "ms\n");
+    for (const json& l : j["profile"])
+      std::printf("  %5d %8zu %10zu %10.2f %13.2f\n", l["level"].get<int>(), l["nodes"].get<size_t>(),
+                  l["points"].get<size_t>(), l["ms_search"].get<double>(), l["ms_partition"].get<double>());
+  }
+  std::printf("scene             %s\n", j["scene"].get<std::string>().c_str());
+  {
+    const std::string shown =
+        req.builder == builder ? builder : builder + " (declined by the policy: " + req.builder + ")";
+    auto g = [](double v) {
+      char buf[32];
+      std::snprintf(buf, sizeof buf, "%.3g", v);
+      return std::string(buf);
+    };
+    std::string cost = std::string(to_string(req.cost.kind)) + ", ct " + g(req.cost.cost_traversal) + ", ci " +
+                       g(req.cost.cost_intersect);
+    if (req.cost.kind == CostKind::kVvh) cost += ", r " + g(req.cost.radius) + " x the root box's largest extent";
+    std::printf("task / builder    %s / %s (%s)\n", to_string(task), shown.c_str(), cost.c_str());
+  }
+  std::printf("primitives        %zu (references in leaves %zu)\n", r.primitives, r.references);
+  if (req.builder != "full") {
+    std::printf("top tree          depth %d, %zu nodes, %zu leaves, M = %zu\n", r.top_depth, r.top_nodes, r.top_leaves,
+                req.samples);
+    if (req.check > 0)
+      std::printf(
+          "top check         on %zu points, expanded: this top %.6g, pruned %.6g (%zu inner nodes to "
+          "leaves%s, %zu nodes kept), greedy builder %.6g\n",
+          std::min(req.check, r.primitives), r.check_cost_top, r.check_cost, r.check_pruned,
+          r.check_replaced ? ": the root, the greedy builder's tree" : "", r.kept_top_nodes, r.check_cost_greedy);
+    std::printf("top cost          %.6g on samples, %.6g on all primitives%s (normalised)\n", r.top_cost_samples,
+                r.top_cost_all, r.check_pruned > 0 ? " (the kept top)" : "");
+  }
+  std::printf("final cost        %.6g normalised (%.6g absolute)\n", r.final_cost, r.final_cost_abs);
+  std::printf("final tree        %zu nodes, %zu leaves, depth %d\n", r.nodes, r.leaves, r.depth);
+  if (req.builder != "full" && req.expand) {
+    const json& fs = j["final_split"];
+    std::printf(
+        "final cost parts  top's inner nodes %.6g + expanded leaves %.6g (the top counts them as %.6g); "
+        "per primitive %.3g-%.3g of ci over %zu leaves\n",
+        fs["top_inner"].get<double>(), fs["expanded"].get<double>(), fs["top_leaves_as_leaves"].get<double>(),
+        fs["per_primitive"]["min"].get<double>(), fs["per_primitive"]["max"].get<double>(),
+        fs["per_primitive"]["leaves"].get<size_t>());
+  }
+  std::printf(
+      "build ms          set-up %.2f + top %.2f + check %.2f + populate %.2f + expand %.2f = %.2f (sampling %.2f "
+      "not included)\n",
+      ms_setup, r.ms_top, r.ms_check, r.ms_populate, r.ms_expand, ms_setup + r.ms_build(),
+      r.ms_primitives + r.ms_samples);
+}
+
 int cmd_build(int argc, char** argv) {
   cli::Args args(argc, argv, 2, {"json", "complete", "binned-expansion", "top-only", "profile"},
                  {"expansion", "bucket",      "task",   "builder",     "depth", "samples", "seed", "points",
@@ -186,27 +282,7 @@ int cmd_build(int argc, char** argv) {
   std::string builder = args.str("builder", "greedy");
   if (builder != "greedy" && builder != "binned" && builder != "oracle" && builder != "full" && builder != "neural")
     throw cli::UsageError("build: unknown builder '" + builder + "' (expected greedy, binned, oracle, full or neural)");
-  BuildRequest req = make_request(task, builder);
-  req.depth = int(args.integer("depth", -1, -1, builder == "oracle" ? 6 : 16));
-  req.samples = size_t(args.integer("samples", 2048, 1, 1 << 24));
-  req.seed = uint64_t(args.integer("seed", 1, 0, (1ll << 62)));
-  req.nn_points = size_t(args.integer("points", 1000000, 1, 1ll << 31));
-  req.bins = int(args.integer("bins", 32, 12, 256));
-  req.oracle_bins = int(args.integer("oracle-bins", 16, 4, 64));
-  req.complete = args.flag("complete");
-  req.expansion = cli::parse_split_search(args.str("expansion", args.flag("binned-expansion") ? "binned" : "fast"));
-  req.bucket = uint32_t(args.integer("bucket", kDefaultBucket, 1, 4096));
-  req.expand = !args.flag("top-only");
-  if (args.has("cost")) {
-    try {
-      req.cost.kind = parse_cost_kind(args.str("cost", ""));
-    } catch (const InvalidArgument& e) {
-      throw cli::UsageError(e.what());
-    }
-  }
-  req.cost.cost_traversal = args.real("ct", req.cost.cost_traversal, 0, 1e6);
-  req.cost.cost_intersect = args.real("ci", req.cost.cost_intersect, 1e-9, 1e6);
-  req.cost.radius = args.real("radius", req.cost.radius, 0, 1);
+  BuildRequest req = request_from_flags(args, task, builder);
 
   Device device(args.str("device", ""));
   if (builder == "neural") device.start();  // the OpenCL runtime starts while the input loads
@@ -252,130 +328,22 @@ int cmd_build(int argc, char** argv) {
   j["ms"]["setup"] = ms_setup;
   j["ms"]["build_with_setup"] = ms_setup + r.ms_build();
   if (neural) j["neural"] = json::parse(neural->info_json());
-  json prof = json::array();
-  if (req.profile) {
-    for (int l = 0; l < BuildProfile::kLevels; ++l)
-      if (profile.nodes[l])
-        prof.push_back({{"level", l},
-                        {"nodes", profile.nodes[l].load()},
-                        {"points", profile.points[l].load()},
-                        {"ms_search", double(profile.ns_search[l]) * 1e-6},
-                        {"ms_partition", double(profile.ns_partition[l]) * 1e-6}});
-    j["profile"] = prof;
-  }
+  if (req.profile) j["profile"] = profile_json(profile);
   if (args.flag("json")) {
     std::cout << j.dump(2) << "\n";
     return 0;
   }
-  if (req.profile) {
-    std::printf(
-        "profile (fast expansion, thread time summed per level)\n  level    nodes     points  search ms  partition "
-        "ms\n");
-    for (const json& l : prof)
-      std::printf("  %5d %8zu %10zu %10.2f %13.2f\n", l["level"].get<int>(), l["nodes"].get<size_t>(),
-                  l["points"].get<size_t>(), l["ms_search"].get<double>(), l["ms_partition"].get<double>());
-  }
-  std::printf("scene             %s\n", scene.path.c_str());
-  {
-    const std::string shown =
-        req.builder == builder ? builder : builder + " (declined by the policy: " + req.builder + ")";
-    auto g = [](double v) {
-      char buf[32];
-      std::snprintf(buf, sizeof buf, "%.3g", v);
-      return std::string(buf);
-    };
-    std::string cost = std::string(to_string(req.cost.kind)) + ", ct " + g(req.cost.cost_traversal) + ", ci " +
-                       g(req.cost.cost_intersect);
-    if (req.cost.kind == CostKind::kVvh) cost += ", r " + g(req.cost.radius) + " x the root box's largest extent";
-    std::printf("task / builder    %s / %s (%s)\n", to_string(task), shown.c_str(), cost.c_str());
-  }
-  std::printf("primitives        %zu (references in leaves %zu)\n", r.primitives, r.references);
-  if (req.builder != "full") {
-    std::printf("top tree          depth %d, %zu nodes, %zu leaves, M = %zu\n", r.top_depth, r.top_nodes, r.top_leaves,
-                req.samples);
-    if (req.check > 0)
-      std::printf(
-          "top check         on %zu points, expanded: this top %.6g, pruned %.6g (%zu inner nodes to "
-          "leaves%s, %zu nodes kept), greedy builder %.6g\n",
-          std::min(req.check, r.primitives), r.check_cost_top, r.check_cost, r.check_pruned,
-          r.check_replaced ? ": the root, the greedy builder's tree" : "", r.kept_top_nodes, r.check_cost_greedy);
-    std::printf("top cost          %.6g on samples, %.6g on all primitives%s (normalised)\n", r.top_cost_samples,
-                r.top_cost_all, r.check_pruned > 0 ? " (the kept top)" : "");
-  }
-  std::printf("final cost        %.6g normalised (%.6g absolute)\n", r.final_cost, r.final_cost_abs);
-  std::printf("final tree        %zu nodes, %zu leaves, depth %d\n", r.nodes, r.leaves, r.depth);
-  if (req.builder != "full" && req.expand) {
-    const json& fs = j["final_split"];
-    std::printf(
-        "final cost parts  top's inner nodes %.6g + expanded leaves %.6g (the top counts them as %.6g); "
-        "per primitive %.3g-%.3g of ci over %zu leaves\n",
-        fs["top_inner"].get<double>(), fs["expanded"].get<double>(), fs["top_leaves_as_leaves"].get<double>(),
-        fs["per_primitive"]["min"].get<double>(), fs["per_primitive"]["max"].get<double>(),
-        fs["per_primitive"]["leaves"].get<size_t>());
-  }
-  std::printf(
-      "build ms          set-up %.2f + top %.2f + check %.2f + populate %.2f + expand %.2f = %.2f (sampling %.2f "
-      "not included)\n",
-      ms_setup, r.ms_top, r.ms_check, r.ms_populate, r.ms_expand, ms_setup + r.ms_build(),
-      r.ms_primitives + r.ms_samples);
+  print_build(j, r, req, builder, task, ms_setup);
   return 0;
 }
 
-int cmd_query(int argc, char** argv) {
-  cli::Args args(
-      argc, argv, 2, {"json", "squared", "locate", "trust-tree"},
-      {"points-file", "tree",   "builder",     "depth",     "points",     "seed",    "queries", "num-queries",
-       "k",           "radius", "out-indices", "out-dists", "out-counts", "threads", "order",   "expansion",
-       "bucket",      "model",  "inference",   "device",    "check",      "verify"});
-  bool from_file = args.has("points-file");
-  if (from_file == (args.positional().size() == 1) || args.positional().size() > 1)
-    throw cli::UsageError("query: give one scene file or --points-file, not both");
-  int modes = int(args.has("k")) + int(args.has("radius")) + int(args.flag("locate"));
-  if (modes > 1) throw cli::UsageError("query: choose one of --k, --radius, --locate");
-  int k = int(args.integer("k", 1, 1, kMaxK));
-  float radius = float(args.real("radius", 0, 0, 1e30));
-  std::string builder = args.str("builder", "neural");
-  if (builder != "greedy" && builder != "binned" && builder != "full" && builder != "neural")
-    throw cli::UsageError("query: --builder must be neural, greedy, binned or full");
-  if (args.has("threads")) set_thread_count(int(args.integer("threads", 0, 1, 1024)));
-  uint64_t seed = uint64_t(args.integer("seed", 1, 0, 1ll << 62));
-  QueryOrder order;
-  try {
-    order = parse_query_order(args.str("order", "spatial"));
-  } catch (const InvalidArgument& e) {
-    throw cli::UsageError(std::string("query: --order: ") + e.what());
-  }
-
-  {
-    const std::vector<std::string> inputs = {from_file ? args.str("points-file", "") : args.positional()[0],
-                                             args.str("queries", ""), args.str("tree", ""), args.str("model", "")};
-    for (const char* flag : {"out-indices", "out-dists", "out-counts"})
-      if (args.has(flag)) check_not_an_input(cli::with_npy(args.str(flag, "")), inputs, std::string("--") + flag);
-  }
-  Timer t;
-  // The OpenCL runtime starts while the points load (a neural build needs it; a declined model
-  // leaves it unused).
-  Device device(args.str("device", ""));
-  if (builder == "neural" && !args.has("tree")) device.start();
-  std::vector<Vec3> points;
-  Scene scene;
-  std::string source;
-  if (from_file) {
-    source = args.str("points-file", "");
-    std::string note;
-    points = load_npy_points(source, &note);
-    cli::print_conversion(source, note);
-  } else {
-    source = args.positional()[0];
-    scene = load_gltf(source);
-    points = sample_surface_area_weighted(scene.mesh, size_t(args.integer("points", 1000000, 1, 1ll << 31)), seed);
-  }
-  double ms_points = t.ms();
-  t.reset();
-  // The tree: loaded (its fingerprint must be these points' unless --trust-tree), or built as nkd
-  // build does (the neural top by default: the model, the policy's depth, the check).
+// nkd query's tree: loaded (its fingerprint must be these points' unless --trust-tree), or built
+// as nkd build does (the neural top by default: the model, the policy's depth, the check). `build`
+// gets the JSON that describes it.
+std::unique_ptr<PointTree> query_tree(const cli::Args& args, const std::vector<Vec3>& points,
+                                      const std::string& builder, uint64_t seed, Device& device,
+                                      const std::string& source, json& build) {
   std::unique_ptr<PointTree> ptree;
-  json build;
   if (args.has("tree")) {
     ptree = std::make_unique<PointTree>(PointTree::load(points, args.str("tree", ""), args.flag("trust-tree"), source));
     build["loaded"] = args.str("tree", "");
@@ -404,27 +372,15 @@ int cmd_query(int argc, char** argv) {
                {"expand", r["ms"]["expand"]}}}};
     if (r.contains("neural")) build["neural"] = r["neural"];
   }
-  double ms_build = t.ms();
-  const PointIndex& index = ptree->index();
+  return ptree;
+}
 
-  std::vector<Vec3> queries;
-  if (args.has("queries")) {
-    std::string note;
-    queries = load_npy_points(args.str("queries", ""), &note);
-    cli::print_conversion(args.str("queries", ""), note);
-  } else {
-    size_t q = size_t(args.integer("num-queries", 100000, 1, 1ll << 31));
-    queries = from_file ? subsample(points, std::min(q, points.size()), seed + 1000)
-                        : sample_surface_area_weighted(scene.mesh, q, seed + 1000);
-  }
-  size_t nq = queries.size();
-  json j;
-  j["points"] = {{"source", source}, {"count", points.size()}};
-  j["queries"] = nq;
-  j["threads"] = thread_count();
-  j["order"] = to_string(order);
-  j["build"] = build;
-  t.reset();
+// Answers the queries in nkd query's mode (--locate, --radius or --k), writes the outputs asked
+// for, and records the mode, its figures and its time in j.
+void run_queries(const cli::Args& args, const PointIndex& index, const std::vector<Vec3>& queries, QueryOrder order,
+                 int k, float radius, json& j) {
+  const size_t nq = queries.size();
+  Timer t;
   // As numpy's save does (and nkd trace --out), a name without .npy gets the extension.
   auto out_path = [&](const char* key) { return args.has(key) ? cli::with_npy(args.str(key, "")) : std::string(); };
   if (args.flag("locate")) {
@@ -480,6 +436,95 @@ int cmd_query(int argc, char** argv) {
       save_npy_float32(out_path("out-dists"), d2, nq, size_t(k));
     }
   }
+}
+
+// nkd query's text output (what --json prints as JSON, j).
+void print_query(const json& j, size_t points, const std::string& source, const json& build) {
+  std::printf("points            %zu from %s\n", points, source.c_str());
+  std::printf("tree              %s\n", build.dump().c_str());
+  std::printf("queries           %zu, mode %s, %d threads\n", j["queries"].get<size_t>(),
+              j["mode"].get<std::string>().c_str(), thread_count());
+  std::printf("query time        %.2f ms (%.3g queries/s)\n", j["ms"].get<double>(), j["queries_per_s"].get<double>());
+  if (j.contains("mean_nearest_distance"))
+    std::printf("mean nearest      %.6g\n", j["mean_nearest_distance"].get<double>());
+  if (j.contains("mean_count")) std::printf("mean count        %.6g\n", j["mean_count"].get<double>());
+  if (j.contains("mean_population")) std::printf("mean population   %.6g\n", j["mean_population"].get<double>());
+}
+
+int cmd_query(int argc, char** argv) {
+  cli::Args args(
+      argc, argv, 2, {"json", "squared", "locate", "trust-tree"},
+      {"points-file", "tree",   "builder",     "depth",     "points",     "seed",    "queries", "num-queries",
+       "k",           "radius", "out-indices", "out-dists", "out-counts", "threads", "order",   "expansion",
+       "bucket",      "model",  "inference",   "device",    "check",      "verify"});
+  bool from_file = args.has("points-file");
+  if (from_file == (args.positional().size() == 1) || args.positional().size() > 1)
+    throw cli::UsageError("query: give one scene file or --points-file, not both");
+  int modes = int(args.has("k")) + int(args.has("radius")) + int(args.flag("locate"));
+  if (modes > 1) throw cli::UsageError("query: choose one of --k, --radius, --locate");
+  int k = int(args.integer("k", 1, 1, kMaxK));
+  float radius = float(args.real("radius", 0, 0, 1e30));
+  std::string builder = args.str("builder", "neural");
+  if (builder != "greedy" && builder != "binned" && builder != "full" && builder != "neural")
+    throw cli::UsageError("query: --builder must be neural, greedy, binned or full");
+  if (args.has("threads")) set_thread_count(int(args.integer("threads", 0, 1, 1024)));
+  uint64_t seed = uint64_t(args.integer("seed", 1, 0, 1ll << 62));
+  QueryOrder order;
+  try {
+    order = parse_query_order(args.str("order", "spatial"));
+  } catch (const InvalidArgument& e) {
+    throw cli::UsageError(std::string("query: --order: ") + e.what());
+  }
+
+  {
+    const std::vector<std::string> inputs = {from_file ? args.str("points-file", "") : args.positional()[0],
+                                             args.str("queries", ""), args.str("tree", ""), args.str("model", "")};
+    for (const char* flag : {"out-indices", "out-dists", "out-counts"})
+      if (args.has(flag)) check_not_an_input(cli::with_npy(args.str(flag, "")), inputs, std::string("--") + flag);
+  }
+  Timer t;
+  // The OpenCL runtime starts while the points load (a neural build needs it; a declined model
+  // leaves it unused).
+  Device device(args.str("device", ""));
+  if (builder == "neural" && !args.has("tree")) device.start();
+  std::vector<Vec3> points;
+  Scene scene;
+  std::string source;
+  if (from_file) {
+    source = args.str("points-file", "");
+    std::string note;
+    points = load_npy_points(source, &note);
+    cli::print_conversion(source, note);
+  } else {
+    source = args.positional()[0];
+    scene = load_gltf(source);
+    points = sample_surface_area_weighted(scene.mesh, size_t(args.integer("points", 1000000, 1, 1ll << 31)), seed);
+  }
+  double ms_points = t.ms();
+  t.reset();
+  json build;
+  std::unique_ptr<PointTree> ptree = query_tree(args, points, builder, seed, device, source, build);
+  double ms_build = t.ms();
+  const PointIndex& index = ptree->index();
+
+  std::vector<Vec3> queries;
+  if (args.has("queries")) {
+    std::string note;
+    queries = load_npy_points(args.str("queries", ""), &note);
+    cli::print_conversion(args.str("queries", ""), note);
+  } else {
+    size_t q = size_t(args.integer("num-queries", 100000, 1, 1ll << 31));
+    queries = from_file ? subsample(points, std::min(q, points.size()), seed + 1000)
+                        : sample_surface_area_weighted(scene.mesh, q, seed + 1000);
+  }
+  size_t nq = queries.size();
+  json j;
+  j["points"] = {{"source", source}, {"count", points.size()}};
+  j["queries"] = nq;
+  j["threads"] = thread_count();
+  j["order"] = to_string(order);
+  j["build"] = build;
+  run_queries(args, index, queries, order, k, radius, j);
   j["ms_points"] = ms_points;
   j["ms_build"] = ms_build;
   j["queries_per_s"] = double(nq) / (j["ms"].get<double>() / 1e3);
@@ -487,14 +532,7 @@ int cmd_query(int argc, char** argv) {
     std::cout << j.dump(2) << "\n";
     return 0;
   }
-  std::printf("points            %zu from %s\n", points.size(), source.c_str());
-  std::printf("tree              %s\n", build.dump().c_str());
-  std::printf("queries           %zu, mode %s, %d threads\n", nq, j["mode"].get<std::string>().c_str(), thread_count());
-  std::printf("query time        %.2f ms (%.3g queries/s)\n", j["ms"].get<double>(), j["queries_per_s"].get<double>());
-  if (j.contains("mean_nearest_distance"))
-    std::printf("mean nearest      %.6g\n", j["mean_nearest_distance"].get<double>());
-  if (j.contains("mean_count")) std::printf("mean count        %.6g\n", j["mean_count"].get<double>());
-  if (j.contains("mean_population")) std::printf("mean population   %.6g\n", j["mean_population"].get<double>());
+  print_query(j, points.size(), source, build);
   return 0;
 }
 
