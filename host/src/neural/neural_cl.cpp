@@ -51,6 +51,13 @@ struct NeuralCl::Impl {
   std::vector<double> root_cost;
 
   Buffer reals(cl::Context& c, size_t n) { return c.alloc(n * rs); }
+  // Backward ops (defined with NeuralCl::backward, which runs them in this order).
+  void tree_cost_backward(cl::Context& ctx, const NeuralConfig& cfg);
+  void split_backward(cl::Context& ctx, const NeuralConfig& cfg, int k, double bound_scale);
+  void encoder_backward(cl::Context& ctx, const NeuralConfig& cfg, int k);
+  void dense_backward(cl::Context& ctx, size_t rows, const EncoderLayer& El, const Buffer& x, const Buffer& y,
+                      const Buffer& gy, const Buffer& weights, const Buffer& grad_w, const Buffer& grad_b,
+                      Buffer* grad_x);
   std::vector<char> pack(const std::vector<double>& v) const {
     std::vector<char> out(v.size() * rs);
     for (size_t i = 0; i < v.size(); ++i) {
@@ -548,148 +555,172 @@ void NeuralCl::backward() {
   backward(g, 1.0 / double(m.B));
 }
 
+// The backward ops, in the order NeuralCl::backward runs them. Each launches its kernels (named
+// as the op in kernels/tree_backward.cl and encoder_backward.cl) on the last training forward's
+// arrays.
+
+// One dense layer backward: the gradient masked by the ReLU once (relu_backward), the parameter
+// gradients (one pass for few rows, a blocked two-stage sum for many, in register tiles where the
+// width allows) and, unless `grad_x` is null, the input gradient grad_y W^T (tiled: W transposed,
+// then dense_forward_tiled). Summation orders are fixed: bit-reproducible.
+void NeuralCl::Impl::dense_backward(cl::Context& ctx, size_t rows, const EncoderLayer& El, const Buffer& x,
+                                    const Buffer& y, const Buffer& gy, const Buffer& weights, const Buffer& grad_w,
+                                    const Buffer& grad_b, Buffer* grad_x) {
+  const size_t I = size_t(El.in), O = size_t(El.out), P = I * O + O, block = 256;
+  const Buffer* g = &gy;
+  Buffer masked;
+  if (El.relu) {
+    masked = reals(ctx, rows * O);
+    cl_kernel kr = ctx.kernel("encoder_backward.cl", "relu_backward", opts);
+    args(kr, y, gy, masked);
+    ctx.run(kr, rows * O);
+    g = &masked;
+  }
+  if (rows <= 4 * block) {
+    cl_kernel kp = ctx.kernel("encoder_backward.cl", "dense_backward_params", opts);
+    args(kp, u32(rows), u32(I), u32(O), x, *g, grad_w, grad_b);
+    ctx.run(kp, P);
+  } else {
+    const size_t blocks = (rows + block - 1) / block;
+    Buffer partial = reals(ctx, blocks * P);
+    if (O % 16 == 0) {
+      cl_kernel k1 = ctx.kernel("encoder_backward.cl", "dense_backward_params_partial_tiled", opts);
+      args(k1, u32(rows), u32(I), u32(O), u32(block), x, *g, partial);
+      ctx.run(k1, blocks * ((I + 3) / 4 * (O / 16) + O / 16));
+    } else {
+      cl_kernel k1 = ctx.kernel("encoder_backward.cl", "dense_backward_params_partial", opts);
+      args(k1, u32(rows), u32(I), u32(O), u32(block), x, *g, partial);
+      ctx.run(k1, blocks * P);
+    }
+    cl_kernel k2 = ctx.kernel("encoder_backward.cl", "dense_backward_params_reduce", opts);
+    args(k2, u32(I), u32(O), u32(blocks), partial, grad_w, grad_b);
+    ctx.run(k2, P);
+    ctx.finish();  // `partial` is released when this returns
+  }
+  Buffer wt;
+  if (grad_x) {
+    *grad_x = reals(ctx, rows * I);
+    if (I % 16 == 0) {
+      wt = reals(ctx, I * O);
+      cl_kernel kt = ctx.kernel("encoder_backward.cl", "transpose", opts);
+      args(kt, u32(I), u32(O), weights, wt);
+      ctx.run(kt, I * O);
+      cl_kernel kd = ctx.kernel("encoder_forward.cl", "dense_forward_tiled", opts);
+      args(kd, u32(rows), u32(O), u32(I), u32(0), u32(0), *g, wt, wt, *grad_x);  // no bias: not read
+      ctx.run(kd, (rows + 3) / 4 * (I / 16));
+    } else {
+      cl_kernel ki = ctx.kernel("encoder_backward.cl", "dense_backward_input", opts);
+      args(ki, u32(I), u32(O), *g, weights, *grad_x);
+      ctx.run(ki, rows * I);
+    }
+  }
+  ctx.finish();  // `masked` and `wt` are released when this returns
+}
+
+// dL/dC top-down: each level's node costs from its children's (tree_cost_backward), then the
+// leaves' counts (leaf_cost_backward) and, for the marginal count gradient, their points'
+// marginal costs (leaf_marginal_backward).
+void NeuralCl::Impl::tree_cost_backward(cl::Context& ctx, const NeuralConfig& cfg) {
+  const int d = cfg.depth;
+  const cl_int kind = cl_int(cfg.cost.kind);  // NKD_COST_SAH / NKD_COST_VVH
+  auto R = [&](double v) { return RealArg{v, rs}; };
+  const double ci = cfg.cost.cost_intersect;
+  for (int k = 0; k < d; ++k) {
+    Level& L = lv[size_t(k)];
+    Level& C = lv[size_t(k) + 1];
+    cl_kernel kb = ctx.kernel("tree_backward.cl", "tree_cost_backward", opts);
+    args(kb, u32(L.N), kind, R(cfg.cost.radius), R(ci), L.count, L.box, C.box, L.weight, L.grad_cost, L.grad_count,
+         C.grad_cost);
+    ctx.run(kb, B * L.N);
+  }
+  Level& Ld = lv[size_t(d)];
+  cl_kernel kl = ctx.kernel("tree_backward.cl", "leaf_cost_backward", opts);
+  args(kl, R(ci), Ld.grad_cost, Ld.grad_count);
+  ctx.run(kl, B * Ld.N);
+  ctx.fill_zero(Ld.grad_box);
+  if (cfg.count_gradient == CountGradient::kMarginal) {
+    cl_kernel km = ctx.kernel("tree_backward.cl", "leaf_marginal_backward", opts);
+    args(km, u32(Ld.N), u32(Ld.S), Ld.first, Ld.count, Ld.grad_count, Ld.marginal);
+    ctx.run(km, B * Ld.N);
+  }
+}
+
+// Level k's boxes and splits: the points' marginal costs (point_marginal_backward, marginal count
+// gradient only), then split_backward (box measures, the count gradient, the bound penalty).
+void NeuralCl::Impl::split_backward(cl::Context& ctx, const NeuralConfig& cfg, int k, double bound_scale) {
+  const int d = cfg.depth;
+  const cl_int kind = cl_int(cfg.cost.kind);
+  auto R = [&](double v) { return RealArg{v, rs}; };
+  Level& L = lv[size_t(k)];
+  Level& C = lv[size_t(k) + 1];
+  double penalty_scale = used_fixed ? 0.0 : bound_scale * cfg.bound_weight * (std::pow(2.0, d - k) - 1);
+  if (cfg.count_gradient == CountGradient::kMarginal) {
+    cl_kernel km = ctx.kernel("tree_backward.cl", "point_marginal_backward", opts);
+    args(km, u32(L.N), u32(M), u32(L.S), points, L.list, L.first, L.count, L.split, L.grad_count, C.first, C.marginal,
+         L.marginal);
+    ctx.run(km, B * L.N);
+  }
+  const uint32_t count_mode = uint32_t(cfg.count_gradient);  // NKD_COUNT_GRADIENT_*
+  cl_kernel ks = ctx.kernel("tree_backward.cl", "split_backward", opts);
+  args(ks, u32(L.N), u32(M), u32(L.S), kind, R(cfg.cost.radius), u32(count_mode), R(cfg.count_eps), R(penalty_scale),
+       R(cfg.huber_delta), points, L.list, L.first, L.count, L.box, L.tight, L.split, L.lambda, L.clamped,
+       L.lambda_local, L.weight, L.grad_cost, C.box, C.cost, C.grad_count, C.list, C.first, C.count, C.marginal,
+       C.grad_box, L.grad_box, L.grad_split, L.grad_lambda_local);
+  ctx.run(ks, B * L.N);
+}
+
+// Level k's encoder: dense layers last to first (grad wrt y = grad wrt lambda'), then the mean and
+// the per-point layers for the paper architecture.
+void NeuralCl::Impl::encoder_backward(cl::Context& ctx, const NeuralConfig& cfg, int k) {
+  Level& L = lv[size_t(k)];
+  const size_t rows = B * L.N * 3;
+  size_t first_dense = 0;
+  while (first_dense < layers.size() && layers[first_dense].per_point) ++first_dense;
+  Buffer g_cur = reals(ctx, rows);
+  ctx.copy(L.grad_lambda_local, g_cur, rows * rs);  // lambda' = 0.5 + y, so dL/dy = dL/dlambda'
+  for (size_t li = layers.size(); li-- > first_dense;) {
+    const EncoderLayer& El = layers[li];
+    const Buffer& x =
+        li == first_dense ? (cfg.encoder.arch == "paper" ? L.pooled : L.features) : L.act[li - first_dense - 1];
+    const Buffer& y = L.act[li - first_dense];
+    const bool last = li == first_dense && cfg.encoder.arch != "paper";  // no gradient into the histogram
+    Buffer g_in;
+    dense_backward(ctx, rows, El, x, y, g_cur, w[size_t(k)][li], gw[size_t(k)][li], gb[size_t(k)][li],
+                   last ? nullptr : &g_in);
+    if (last) break;
+    g_cur = std::move(g_in);
+  }
+  if (cfg.encoder.arch == "paper") {
+    const size_t P = B * 3 * L.S, Cw = size_t(cfg.encoder.summary_width());
+    Buffer gp = reals(ctx, P * Cw);
+    cl_kernel kpool = ctx.kernel("encoder_backward.cl", "mean_pool_backward", opts);
+    args(kpool, u32(L.N), u32(L.S), u32(Cw), L.first, L.count, g_cur, gp);
+    ctx.run(kpool, rows * Cw);
+    for (size_t li = first_dense; li-- > 0;) {
+      const EncoderLayer& El = layers[li];
+      const Buffer& x = li == 0 ? L.point_rows : L.point_act[li - 1];
+      const Buffer& y = L.point_act[li];
+      Buffer g_in;
+      dense_backward(ctx, P, El, x, y, gp, w[size_t(k)][li], gw[size_t(k)][li], gb[size_t(k)][li],
+                     li == 0 ? nullptr : &g_in);
+      if (li == 0) break;
+      gp = std::move(g_in);
+    }
+  }
+}
+
 void NeuralCl::backward(const std::vector<double>& grad_root, double bound_scale) {
   Timer timer;
   Impl& m = *impl_;
   if (!m.backward_ready) throw InvalidArgument("neural: backward needs a training forward before it");
   if (grad_root.size() != m.B) throw InvalidArgument("neural: one root gradient per cloud");
-  const int d = cfg_.depth;
-  const size_t B = m.B, M = m.M, rs = m.rs;
-  const double ci = cfg_.cost.cost_intersect;
-  const cl_int kind = cl_int(cfg_.cost.kind);  // NKD_COST_SAH / NKD_COST_VVH
-  auto R = [&](double v) { return RealArg{v, rs}; };
   m.put(ctx_, m.lv[0].grad_cost, grad_root);
-  // One dense layer backward: the gradient masked by the ReLU once (relu_backward), the parameter
-  // gradients (one pass for few rows, a blocked two-stage sum for many, in register tiles where
-  // the width allows) and, unless `grad_x` is null, the input gradient grad_y W^T (tiled: W
-  // transposed, then dense_forward_tiled). Summation orders are fixed: bit-reproducible.
-  auto dense_backward = [&](size_t rows, const EncoderLayer& El, const Buffer& x, const Buffer& y, const Buffer& gy,
-                            const Buffer& w, const Buffer& gw, const Buffer& gbias, Buffer* grad_x) {
-    const size_t I = size_t(El.in), O = size_t(El.out), P = I * O + O, block = 256;
-    const Buffer* g = &gy;
-    Buffer masked;
-    if (El.relu) {
-      masked = m.reals(ctx_, rows * O);
-      cl_kernel kr = ctx_.kernel("encoder_backward.cl", "relu_backward", m.opts);
-      args(kr, y, gy, masked);
-      ctx_.run(kr, rows * O);
-      g = &masked;
-    }
-    if (rows <= 4 * block) {
-      cl_kernel kp = ctx_.kernel("encoder_backward.cl", "dense_backward_params", m.opts);
-      args(kp, u32(rows), u32(I), u32(O), x, *g, gw, gbias);
-      ctx_.run(kp, P);
-    } else {
-      const size_t blocks = (rows + block - 1) / block;
-      Buffer partial = m.reals(ctx_, blocks * P);
-      if (O % 16 == 0) {
-        cl_kernel k1 = ctx_.kernel("encoder_backward.cl", "dense_backward_params_partial_tiled", m.opts);
-        args(k1, u32(rows), u32(I), u32(O), u32(block), x, *g, partial);
-        ctx_.run(k1, blocks * ((I + 3) / 4 * (O / 16) + O / 16));
-      } else {
-        cl_kernel k1 = ctx_.kernel("encoder_backward.cl", "dense_backward_params_partial", m.opts);
-        args(k1, u32(rows), u32(I), u32(O), u32(block), x, *g, partial);
-        ctx_.run(k1, blocks * P);
-      }
-      cl_kernel k2 = ctx_.kernel("encoder_backward.cl", "dense_backward_params_reduce", m.opts);
-      args(k2, u32(I), u32(O), u32(blocks), partial, gw, gbias);
-      ctx_.run(k2, P);
-      ctx_.finish();  // `partial` is released when this returns
-    }
-    Buffer wt;
-    if (grad_x) {
-      *grad_x = m.reals(ctx_, rows * I);
-      if (I % 16 == 0) {
-        wt = m.reals(ctx_, I * O);
-        cl_kernel kt = ctx_.kernel("encoder_backward.cl", "transpose", m.opts);
-        args(kt, u32(I), u32(O), w, wt);
-        ctx_.run(kt, I * O);
-        cl_kernel kd = ctx_.kernel("encoder_forward.cl", "dense_forward_tiled", m.opts);
-        args(kd, u32(rows), u32(O), u32(I), u32(0), u32(0), *g, wt, wt, *grad_x);  // no bias: not read
-        ctx_.run(kd, (rows + 3) / 4 * (I / 16));
-      } else {
-        cl_kernel ki = ctx_.kernel("encoder_backward.cl", "dense_backward_input", m.opts);
-        args(ki, u32(I), u32(O), *g, w, *grad_x);
-        ctx_.run(ki, rows * I);
-      }
-    }
-    ctx_.finish();  // `masked` and `wt` are released when this returns
-  };
-  // dL/dC top-down.
-  for (int k = 0; k < d; ++k) {
-    Impl::Level& L = m.lv[size_t(k)];
-    Impl::Level& C = m.lv[size_t(k) + 1];
-    cl_kernel kb = ctx_.kernel("tree_backward.cl", "tree_cost_backward", m.opts);
-    args(kb, u32(L.N), kind, R(cfg_.cost.radius), R(ci), L.count, L.box, C.box, L.weight, L.grad_cost, L.grad_count,
-         C.grad_cost);
-    ctx_.run(kb, B * L.N);
-  }
-  Impl::Level& Ld = m.lv[size_t(d)];
-  cl_kernel kl = ctx_.kernel("tree_backward.cl", "leaf_cost_backward", m.opts);
-  args(kl, R(ci), Ld.grad_cost, Ld.grad_count);
-  ctx_.run(kl, B * Ld.N);
-  ctx_.fill_zero(Ld.grad_box);
-  const bool marginal = cfg_.count_gradient == CountGradient::kMarginal;
-  if (marginal) {
-    cl_kernel km = ctx_.kernel("tree_backward.cl", "leaf_marginal_backward", m.opts);
-    args(km, u32(Ld.N), u32(Ld.S), Ld.first, Ld.count, Ld.grad_count, Ld.marginal);
-    ctx_.run(km, B * Ld.N);
-  }
+  m.tree_cost_backward(ctx_, cfg_);
   // Boxes, splits and encoders bottom-up.
-  for (int k = d - 1; k >= 0; --k) {
-    Impl::Level& L = m.lv[size_t(k)];
-    Impl::Level& C = m.lv[size_t(k) + 1];
-    const size_t rows = B * L.N * 3;
-    double penalty_scale = m.used_fixed ? 0.0 : bound_scale * cfg_.bound_weight * (std::pow(2.0, d - k) - 1);
-    if (marginal) {
-      cl_kernel km = ctx_.kernel("tree_backward.cl", "point_marginal_backward", m.opts);
-      args(km, u32(L.N), u32(M), u32(L.S), m.points, L.list, L.first, L.count, L.split, L.grad_count, C.first,
-           C.marginal, L.marginal);
-      ctx_.run(km, B * L.N);
-    }
-    const uint32_t count_mode = uint32_t(cfg_.count_gradient);  // NKD_COUNT_GRADIENT_*
-    cl_kernel ks = ctx_.kernel("tree_backward.cl", "split_backward", m.opts);
-    args(ks, u32(L.N), u32(M), u32(L.S), kind, R(cfg_.cost.radius), u32(count_mode), R(cfg_.count_eps),
-         R(penalty_scale), R(cfg_.huber_delta), m.points, L.list, L.first, L.count, L.box, L.tight, L.split, L.lambda,
-         L.clamped, L.lambda_local, L.weight, L.grad_cost, C.box, C.cost, C.grad_count, C.list, C.first, C.count,
-         C.marginal, C.grad_box, L.grad_box, L.grad_split, L.grad_lambda_local);
-    ctx_.run(ks, B * L.N);
+  for (int k = cfg_.depth - 1; k >= 0; --k) {
+    m.split_backward(ctx_, cfg_, k, bound_scale);
     if (m.used_fixed) continue;
-    // Encoder backward: dense layers last to first (grad wrt y = grad wrt lambda'), then the
-    // mean and the per-point layers for the paper architecture.
-    size_t first_dense = 0;
-    while (first_dense < m.layers.size() && m.layers[first_dense].per_point) ++first_dense;
-    Buffer g_cur = m.reals(ctx_, rows);
-    ctx_.copy(L.grad_lambda_local, g_cur, rows * rs);  // lambda' = 0.5 + y, so dL/dy = dL/dlambda'
-    for (size_t li = m.layers.size(); li-- > first_dense;) {
-      const EncoderLayer& El = m.layers[li];
-      const Buffer& x =
-          li == first_dense ? (cfg_.encoder.arch == "paper" ? L.pooled : L.features) : L.act[li - first_dense - 1];
-      const Buffer& y = L.act[li - first_dense];
-      const bool last = li == first_dense && cfg_.encoder.arch != "paper";  // no gradient into the histogram
-      Buffer g_in;
-      dense_backward(rows, El, x, y, g_cur, m.w[size_t(k)][li], m.gw[size_t(k)][li], m.gb[size_t(k)][li],
-                     last ? nullptr : &g_in);
-      if (last) break;
-      g_cur = std::move(g_in);
-    }
-    if (cfg_.encoder.arch == "paper") {
-      const size_t P = B * 3 * L.S, Cw = size_t(cfg_.encoder.summary_width());
-      Buffer gp = m.reals(ctx_, P * Cw);
-      cl_kernel kpool = ctx_.kernel("encoder_backward.cl", "mean_pool_backward", m.opts);
-      args(kpool, u32(L.N), u32(L.S), u32(Cw), L.first, L.count, g_cur, gp);
-      ctx_.run(kpool, rows * Cw);
-      for (size_t li = first_dense; li-- > 0;) {
-        const EncoderLayer& El = m.layers[li];
-        const Buffer& x = li == 0 ? L.point_rows : L.point_act[li - 1];
-        const Buffer& y = L.point_act[li];
-        Buffer g_in;
-        dense_backward(P, El, x, y, gp, m.w[size_t(k)][li], m.gw[size_t(k)][li], m.gb[size_t(k)][li],
-                       li == 0 ? nullptr : &g_in);
-        if (li == 0) break;
-        gp = std::move(g_in);
-      }
-    }
+    m.encoder_backward(ctx_, cfg_, k);
     ctx_.finish();
   }
   ctx_.finish();
