@@ -89,6 +89,8 @@ std::vector<double> encoder_test_params(const EncoderConfig& c, uint64_t seed, d
   return p;
 }
 
+std::string source_path(const std::string& rel) { return std::string(NKD_SOURCE_DIR) + "/" + rel; }
+
 std::string temp_dir() {
   auto d = std::filesystem::temp_directory_path() / ("nkd_tests_" + std::to_string(::getpid()));
   std::filesystem::create_directories(d);

@@ -36,6 +36,8 @@ std::vector<double> encoder_test_params(const EncoderConfig& c, uint64_t seed, d
 std::vector<std::vector<double>> random_lambdas(int depth, double lo, double hi, uint64_t seed);
 /// A writable temporary folder for this test binary.
 std::string temp_dir();
+/// `rel` under the source tree (NKD_SOURCE_DIR), so a test finds its data from any directory.
+std::string source_path(const std::string& rel);
 
 /// Minimal glTF JSON + binary buffer writer for test fixtures.
 struct GltfFixture {

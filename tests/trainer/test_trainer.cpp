@@ -349,7 +349,7 @@ TEST(TrainerGolden, TwentyStepsGiveTheRecordedParametersBitForBit) {
   std::string scenes = shared_scenes_dir();
   if (scenes.empty() || !ctx) GTEST_SKIP() << "needs ../shared/scenes and an OpenCL device";
   for (const char* task : {"nn", "rt"}) {
-    const std::string base = std::string("tests/trainer/golden/tiny_") + task;
+    const std::string base = test::source_path(std::string("tests/trainer/golden/tiny_") + task);
     NeuralModel want = load_model(base + ".nkdm", task);
     const std::string recorded_on = nlohmann::json::parse(want.metadata).value("device", "");
     if (recorded_on != ctx->info().name)

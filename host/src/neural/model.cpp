@@ -139,8 +139,6 @@ KdTree infer_top_tree(NeuralCl& net, const std::vector<Vec3>& samples, const Bou
   const bool recursive = mode == Inference::kRecursive && depth == cfg.depth;
   std::vector<LevelArrays> lv;
   for (int k = 0; k <= depth; ++k) lv.push_back(recursive && k == depth ? LevelArrays() : net.level(k, false));
-  const double ct = cfg.cost.cost_traversal, ci = cfg.cost.cost_intersect;
-  CostParams cp = cfg.cost;
 
   std::function<void(int, size_t)> emit = [&](int k, size_t n) {
     const LevelArrays& L = lv[size_t(k)];
@@ -156,15 +154,7 @@ KdTree infer_top_tree(NeuralCl& net, const std::vector<Vec3>& samples, const Bou
         // Greedy (or a shallower tree than trained): the axis whose inferred offset has the lowest
         // one-level cost (Eq. 4 with leaf children); a leaf when that does not pay and leaves are allowed.
         const LevelArrays& C = lv[size_t(k) + 1];
-        double mp = box_measure(cp, &L.box[n * 6]), best = std::numeric_limits<double>::infinity();
-        for (int a = 0; a < 3; ++a) {
-          size_t cl = child_index(n, a, 0), cr = cl + 1;
-          double wl = mp > kSafeEps ? box_measure(cp, &C.box[cl * 6]) / mp : 1.0,
-                 wr = mp > kSafeEps ? box_measure(cp, &C.box[cr * 6]) / mp : 1.0;
-          double c = ct + ci * (wl * C.count[cl] + wr * C.count[cr]);
-          if (c < best) best = c, axis = a;
-        }
-        if (cfg.leaf_option && ci * L.count[n] <= best) axis = -1;
+        axis = greedy_axis(cfg, n, L.count[n], &L.box[n * 6], C.box.data(), C.count.data());
       }
     }
     if (axis < 0) {

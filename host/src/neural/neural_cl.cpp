@@ -51,6 +51,8 @@ struct NeuralCl::Impl {
   std::vector<double> root_cost;
 
   Buffer reals(cl::Context& c, size_t n) { return c.alloc(n * rs); }
+  void upload(cl::Context& ctx, const std::vector<Cloud>& clouds, const std::vector<Box6>& roots, int d);
+  LossParts loss(cl::Context& ctx, const NeuralConfig& cfg, bool penalty);
   // Backward ops (defined with NeuralCl::backward, which runs them in this order).
   void tree_cost_backward(cl::Context& ctx, const NeuralConfig& cfg);
   void split_backward(cl::Context& ctx, const NeuralConfig& cfg, int k, double bound_scale);
@@ -346,6 +348,53 @@ double NeuralCl::forward_inference(const Cloud& cloud, const Box6& root) {
   return forward_impl({cloud}, {root}, nullptr, false).normalised[0];
 }
 
+// A batch's inputs on the device: the points [B, M, 3], every level's arrays for depth d, and the
+// root level (each cloud's box, all M points in one list).
+void NeuralCl::Impl::upload(cl::Context& ctx, const std::vector<Cloud>& clouds, const std::vector<Box6>& roots, int d) {
+  std::vector<double> pts(B * M * 3);
+  for (size_t c = 0; c < B; ++c)
+    for (size_t i = 0; i < M; ++i)
+      for (size_t a = 0; a < 3; ++a) pts[(c * M + i) * 3 + a] = clouds[c][i][a];
+  points = reals(ctx, pts.size());
+  put(ctx, points, pts);
+  lv.clear();
+  lv.resize(size_t(d) + 1);
+  for (int k = 0; k <= d; ++k) alloc_level(ctx, lv[size_t(k)], level_nodes(k), M * size_t(std::pow(3, k)), B, k < d);
+  {
+    Level& L0 = lv[0];
+    std::vector<double> box(B * 6);
+    std::vector<uint32_t> count(B, uint32_t(M)), first(B, 0), list(B * M);
+    for (size_t c = 0; c < B; ++c) {
+      for (size_t q = 0; q < 6; ++q) box[c * 6 + q] = roots[c][q];
+      for (size_t i = 0; i < M; ++i) list[c * M + i] = uint32_t(i);
+    }
+    put(ctx, L0.box, box);
+    ctx.write(L0.count, count.data(), count.size() * 4);
+    ctx.write(L0.first, first.data(), first.size() * 4);
+    ctx.write(L0.list, list.data(), list.size() * 4);
+  }
+}
+
+// Eq. 11 of the last forward: the mean squared normalised root cost and, with `penalty`, the
+// mean of the bound penalty summed over the levels (Eq. 10).
+LossParts NeuralCl::Impl::loss(cl::Context& ctx, const NeuralConfig& cfg, bool penalty) {
+  const int d = cfg.depth;
+  const double ci = cfg.cost.cost_intersect;
+  LossParts lp;
+  root_cost = get(ctx, lv[0].cost, B);
+  for (double c : root_cost) {
+    double nc = c / (ci * double(M));
+    lp.normalised.push_back(nc);
+    lp.tree += nc * nc / double(B);
+  }
+  if (penalty)
+    for (int k = 0; k < d; ++k) {
+      auto pen = get(ctx, lv[size_t(k)].penalty, B * lv[size_t(k)].N * 3);
+      for (double p : pen) lp.bound += p / double(B);
+    }
+  return lp;
+}
+
 LossParts NeuralCl::forward_impl(const std::vector<Cloud>& clouds, const std::vector<Box6>& roots,
                                  const std::vector<std::vector<double>>* fixed_lambda, bool training) {
   Timer timer;
@@ -358,36 +407,13 @@ LossParts NeuralCl::forward_impl(const std::vector<Cloud>& clouds, const std::ve
   if (m.M == 0) throw InvalidArgument("neural: empty cloud");
   for (const Cloud& c : clouds)
     if (c.size() != m.M) throw InvalidArgument("neural: clouds of one batch need the same size");
-  const size_t B = m.B, M = m.M;
+  const size_t B = m.B;
   const double ct = cfg_.cost.cost_traversal, ci = cfg_.cost.cost_intersect;
   const cl_int kind = cl_int(cfg_.cost.kind);  // NKD_COST_SAH / NKD_COST_VVH
   const size_t rs = m.rs;
   auto R = [&](double v) { return RealArg{v, rs}; };
 
-  // Upload points [B, M, 3] and the root level.
-  std::vector<double> pts(B * M * 3);
-  for (size_t b = 0; b < B; ++b)
-    for (size_t i = 0; i < M; ++i)
-      for (size_t a = 0; a < 3; ++a) pts[(b * M + i) * 3 + a] = clouds[b][i][a];
-  m.points = m.reals(ctx_, pts.size());
-  m.put(ctx_, m.points, pts);
-  m.lv.clear();
-  m.lv.resize(size_t(d) + 1);
-  for (int k = 0; k <= d; ++k)
-    m.alloc_level(ctx_, m.lv[size_t(k)], level_nodes(k), M * size_t(std::pow(3, k)), B, k < d);
-  {
-    Impl::Level& L0 = m.lv[0];
-    std::vector<double> box(B * 6);
-    std::vector<uint32_t> count(B, uint32_t(M)), first(B, 0), list(B * M);
-    for (size_t b = 0; b < B; ++b) {
-      for (size_t q = 0; q < 6; ++q) box[b * 6 + q] = roots[b][q];
-      for (size_t i = 0; i < M; ++i) list[b * M + i] = uint32_t(i);
-    }
-    m.put(ctx_, L0.box, box);
-    ctx_.write(L0.count, count.data(), count.size() * 4);
-    ctx_.write(L0.first, first.data(), first.size() * 4);
-    ctx_.write(L0.list, list.data(), list.size() * 4);
-  }
+  m.upload(ctx_, clouds, roots, d);
 
   m.used_fixed = fixed_lambda != nullptr;
   for (int k = 0; k < d; ++k) {
@@ -424,19 +450,7 @@ LossParts NeuralCl::forward_impl(const std::vector<Cloud>& clouds, const std::ve
          L.box, C.box, C.cost, L.option_cost, L.weight, L.cost);
     launch(kc, B * L.N);
   }
-  // Loss: root costs and the penalty sum.
-  LossParts lp;
-  m.root_cost = m.get(ctx_, m.lv[0].cost, B);
-  for (double c : m.root_cost) {
-    double nc = c / (ci * double(M));
-    lp.normalised.push_back(nc);
-    lp.tree += nc * nc / double(B);
-  }
-  if (!fixed_lambda && training)
-    for (int k = 0; k < d; ++k) {
-      auto pen = m.get(ctx_, m.lv[size_t(k)].penalty, B * m.lv[size_t(k)].N * 3);
-      for (double p : pen) lp.bound += p / double(B);
-    }
+  LossParts lp = m.loss(ctx_, cfg_, !fixed_lambda && training);
   m.have_forward = true;
   m.backward_ready = training;
   ms_forward = timer.ms();
@@ -450,7 +464,6 @@ std::vector<std::vector<GreedyNode>> NeuralCl::infer_greedy(const Cloud& cloud, 
   if (cloud.empty()) throw InvalidArgument("neural: empty cloud");
   local_ = ctx_.info().cpu ? 1 : 0;
   const size_t M = cloud.size();
-  const double ct = cfg_.cost.cost_traversal, ci = cfg_.cost.cost_intersect;
   m.B = 1;
   m.M = M;
   std::vector<double> pts(M * 3);
@@ -511,16 +524,7 @@ std::vector<std::vector<GreedyNode>> NeuralCl::infer_greedy(const Cloud& cloud, 
     std::vector<uint32_t> ncount, nfirst, nlist;
     for (size_t n = 0; n < N; ++n) {
       if (count[n] == 0) continue;
-      double mp = box_measure(cfg_.cost, &box[n * 6]), best = std::numeric_limits<double>::infinity();
-      int axis = -1;
-      for (int a = 0; a < 3; ++a) {
-        size_t cl = child_index(n, a, 0), cr = cl + 1;
-        double wl = mp > kSafeEps ? box_measure(cfg_.cost, &cbox[cl * 6]) / mp : 1.0,
-               wr = mp > kSafeEps ? box_measure(cfg_.cost, &cbox[cr * 6]) / mp : 1.0;
-        double c = ct + ci * (wl * ccount[cl] + wr * ccount[cr]);
-        if (c < best) best = c, axis = a;
-      }
-      if (cfg_.leaf_option && ci * count[n] <= best) axis = -1;
+      const int axis = greedy_axis(cfg_, n, count[n], &box[n * 6], cbox.data(), ccount.data());
       if (axis < 0) continue;
       nodes[n] = {axis, split[n * 3 + size_t(axis)], int(ncount.size()), int(ncount.size() + 1)};
       for (int side = 0; side < 2; ++side) {

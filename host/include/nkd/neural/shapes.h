@@ -8,6 +8,7 @@
 #pragma once
 #include <cstddef>
 #include <cstdint>
+#include <limits>
 #include <vector>
 
 #include "nkd/neural/config.h"
@@ -33,6 +34,27 @@ inline double box_measure(const CostParams& c, const double* b) {
   if (c.kind == CostKind::kSah) return 2 * (e0 * e1 + e1 * e2 + e2 * e0);
   double r2 = 2 * c.radius;
   return (e0 + r2) * (e1 + r2) * (e2 + r2);
+}
+
+/// The greedy choice of §4.3 at node n: the axis whose inferred offset has the lowest one-level
+/// cost (Eq. 4 with leaf children, ct + ci (m(l)/m(n) N(l) + m(r)/m(n) N(r))), or -1 (a leaf) where
+/// leaves are allowed (cfg.leaf_option) and ci N(n) costs no more. `box`: the node's [lo, hi];
+/// `child_box` and `child_count`: the level below's 6-way arrays (child_index). Greedy inference
+/// and a top read out shallower than trained both choose with it.
+inline int greedy_axis(const NeuralConfig& cfg, size_t n, uint32_t count, const double* box, const double* child_box,
+                       const uint32_t* child_count) {
+  const double ct = cfg.cost.cost_traversal, ci = cfg.cost.cost_intersect;
+  double mp = box_measure(cfg.cost, box), best = std::numeric_limits<double>::infinity();
+  int axis = -1;
+  for (int a = 0; a < 3; ++a) {
+    size_t cl = child_index(n, a, 0), cr = cl + 1;
+    double wl = mp > kSafeEps ? box_measure(cfg.cost, &child_box[cl * 6]) / mp : 1.0,
+           wr = mp > kSafeEps ? box_measure(cfg.cost, &child_box[cr * 6]) / mp : 1.0;
+    double c = ct + ci * (wl * child_count[cl] + wr * child_count[cr]);
+    if (c < best) best = c, axis = a;
+  }
+  if (cfg.leaf_option && ci * count <= best) axis = -1;
+  return axis;
 }
 
 /// One dense layer of an encoder: y = act(x W + b), W [in, out] row-major at params[w], b at params[b].
