@@ -32,15 +32,21 @@ def label_axes(ax, xlabel, ylabel, title, logx=True, logy=True, fontsize=9):
     ax.grid(True, which="both", lw=0.3)
 
 
+def load_result(res, name):
+    """The JSON result file res/name, or None where it is missing (its chart is then skipped)."""
+    p = os.path.join(res, name)
+    return json.load(open(p)) if os.path.exists(p) else None
+
+
 def short(s):
     return s.replace(".glb", "").replace("_terrain", "").replace("iceland_", "ice_")
 
 
 def core(res):
-    p = os.path.join(res, "core_builders.json")
-    if not os.path.exists(p):
+    doc = load_result(res, "core_builders.json")
+    if doc is None:
         return
-    rows = json.load(open(p))["rows"]
+    rows = doc["rows"]
     fig, axes = plt.subplots(1, 2, figsize=(12, 5))
     for ax, task in zip(axes, ("nn", "rt")):
         for key, mark, label in (("greedy", "o", "greedy top d4 + greedy expansion"),
@@ -101,10 +107,10 @@ def training(res):
 
 
 def nn_bench(res):
-    p = os.path.join(res, "bench_nn.json")
-    if not os.path.exists(p):
+    doc = load_result(res, "bench_nn.json")
+    if doc is None:
         return
-    sc = json.load(open(p))["scenes"]
+    sc = doc["scenes"]
     fig, ax = plt.subplots(1, 3, figsize=(18, 5), gridspec_kw={"width_ratios": [1, 1, 1.3]})
     for s in sc:
         h, g = s["hybrid"], s["greedy"]
@@ -166,17 +172,16 @@ def nn_bench(res):
         ax.set_ylabel("hybrid / greedy time (median of batches)")
         ax.set_title(f"Queries in {title}")
         ax.legend(fontsize=7)
-    c = json.load(open(p))["config"]
+    c = doc["config"]
     save_figure(fig, res, "nn_hybrid_vs_greedy.png",
                 f"Hybrid against the greedy k-d tree (below 1: hybrid faster), {c['points']:,} points, "
                 f"{c['batches']} batches of {c['queries']:,} queries, one thread ({MACHINE})")
 
 
 def depth_study(res):
-    p = os.path.join(res, "depth_study.json")
-    if not os.path.exists(p):
+    d = load_result(res, "depth_study.json")
+    if d is None:
         return
-    d = json.load(open(p))
     fig, axes = plt.subplots(1, 2, figsize=(11, 4))
     for ax, task in zip(axes, ("nn", "rt")):
         for s in d["sizes"]:
@@ -195,10 +200,10 @@ def depth_study(res):
 
 
 def rt_bench(res):
-    p = os.path.join(res, "bench_rt.json")
-    if not os.path.exists(p):
+    doc = load_result(res, "bench_rt.json")
+    if doc is None:
         return
-    sc = json.load(open(p))["scenes"]
+    sc = doc["scenes"]
     names = [short(s["scene"]) for s in sc]
     top = "neural" if any("neural_high" in s["bvhs"] for s in sc) else "greedy"
     fig, ax = plt.subplots(1, 3, figsize=(16, 5))
@@ -244,10 +249,10 @@ def rt_bench(res):
 
 
 def capacity(res):
-    p = os.path.join(res, "capacity_ablation.json")
-    if not os.path.exists(p):
+    doc = load_result(res, "capacity_ablation.json")
+    if doc is None:
         return
-    rows = json.load(open(p))["rows"]
+    rows = doc["rows"]
     most = max(r["steps"] for r in rows)
     fig, ax = plt.subplots(1, 2, figsize=(11, 4))
     for i, r in enumerate(rows):
@@ -337,10 +342,9 @@ PEER_STYLE = {"nkd_neural": ("o", "C0", "nkd default (neural hybrid)"), "nkd_gre
 
 def peers(res, suffix=""):
     """Build time against 1-NN time per scene family (Pareto), and build time against N (log-log)."""
-    p = os.path.join(res, f"peers{suffix}.json")
-    if not os.path.exists(p):
+    d = load_result(res, f"peers{suffix}.json")
+    if d is None:
         return
-    d = json.load(open(p))
     sets = d["sets"]
     fams = []
     for s in sets:
@@ -394,10 +398,9 @@ RAY_STYLE = {"nkd_neural": ("o", "C3", "nkd.RayScene (neural)"), "nkd_full": ("s
 
 def python_bench(res):
     """From Python: build against 100K 1-NN per point count; ray build against trace throughput."""
-    p = os.path.join(res, "python_bench.json")
-    if not os.path.exists(p):
+    d = load_result(res, "python_bench.json")
+    if d is None:
         return
-    d = json.load(open(p))
     sizes = sorted({s["points"] for s in d["points"]})
     fig, axes = plt.subplots(1, len(sizes) + 1, figsize=(5.2 * (len(sizes) + 1), 4.8))
     for ax, n in zip(axes, sizes):
@@ -420,10 +423,9 @@ def python_bench(res):
 
 def failure_study(res):
     """Final cost over the best builder's, per set and builder (issue 19's study)."""
-    p = os.path.join(res, "failure_study.json")
-    if not os.path.exists(p):
+    d = load_result(res, "failure_study.json")
+    if d is None:
         return
-    d = json.load(open(p))
     groups = d["nn"] + d["rt"]
     builders = list(groups[0]["builders"])
     fig, ax = plt.subplots(figsize=(13, 5))
@@ -446,10 +448,9 @@ def failure_study(res):
 
 def training_stability(res):
     """The seeds x rates matrix without and with the guards, and the depth-6 drift runs (issue 19)."""
-    p = os.path.join(res, "training_stability.json")
-    if not os.path.exists(p):
+    d = load_result(res, "training_stability.json")
+    if d is None:
         return
-    d = json.load(open(p))
     fig, ax = plt.subplots(1, 2, figsize=(12, 4.5))
     for gi, guarded in enumerate((False, True)):
         for li, lr in enumerate(d["rates"]):
