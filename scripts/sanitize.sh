@@ -8,7 +8,10 @@ set -euo pipefail
 cd "$(dirname "$0")/.."
 root=$(pwd)
 b=${1:-build-asan}
-cmake -S . -B "$b" -DCMAKE_BUILD_TYPE=RelWithDebInfo -DNKD_SANITIZE=ON -DNKD_BUILD_BENCH=OFF >/dev/null
+# -O1 -g1 (ASan's recommended level, line tables for the reports' stack traces): half the compile
+# time of -O2 -g under the sanitizers, which keeps CI under its 40 minutes.
+cmake -S . -B "$b" -DCMAKE_BUILD_TYPE=RelWithDebInfo -DCMAKE_CXX_FLAGS_RELWITHDEBINFO="-O1 -g1 -DNDEBUG" \
+  -DCMAKE_C_FLAGS_RELWITHDEBINFO="-O1 -g1 -DNDEBUG" -DNKD_SANITIZE=ON -DNKD_BUILD_BENCH=OFF >/dev/null
 cmake --build "$b" -j "$(nproc)"
 cd "$b"
 echo "sanitize: excluded (label python):" >&2
