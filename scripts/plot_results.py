@@ -452,7 +452,7 @@ def training_stability(res):
     if d is None:
         return
     fig, ax = plt.subplots(1, 2, figsize=(12, 4.5))
-    for gi, guarded in enumerate((False, True)):
+    for guarded in (False, True):
         for li, lr in enumerate(d["rates"]):
             names = [f"sah_d3_lr{lr:g}_seed{s}" + ("_guarded" if guarded else "") for s in d["seeds"]]
             ys = [d["runs"][n]["kept"] for n in names if n in d["runs"] and "kept" in d["runs"][n]]

@@ -121,7 +121,13 @@ int main(int argc, char** argv) {
 
     Timer t;
     train::Dataset ds = train::build_dataset(cfg, dir, data_seed, opt.progress);
-    train::split_validation(ds, val_fraction);
+    try {
+      train::split_validation(ds, val_fraction);
+    } catch (const InvalidArgument& e) {
+      throw InputError(args.str("config", ""), std::string("--val-fraction: ") + e.what());
+    }
+    if (data_seed != opt.seed || val_fraction > 0)
+      opt.data_key = "data seed " + std::to_string(data_seed) + ", validation fraction " + std::to_string(val_fraction);
     double ms_dataset = t.ms();
     cl::Context ctx(args.str("device", ""));
     if (opt.progress)

@@ -51,6 +51,7 @@ void save_checkpoint(const Checkpoint& c, const std::string& path) {
   std::vector<const std::vector<double>*> arrays;
   for (const auto* group : {&c.params, &c.m, &c.v})
     for (const auto& v : *group) arrays.push_back(&v);
+  if (!c.data_key.empty()) j["data"] = c.data_key;
   if (!c.best_params.empty()) {  // early stopping's state: a fourth group of arrays
     j["best"] = {{"step", c.best_step}, {"since", c.since_best}, {"val", c.best_val}};
     for (const auto& v : c.best_params) arrays.push_back(&v);
@@ -71,6 +72,7 @@ Checkpoint load_checkpoint(const std::string& path) {
     c.loss = j.at("loss").get<std::vector<double>>();
     levels = j.at("levels");
     P = j.at("parameters");
+    c.data_key = j.value("data", "");
     if (j.contains("best")) {
       best = true;
       c.best_step = j["best"].at("step");
@@ -223,6 +225,9 @@ TrainResult run_training(const TrainConfig& cfg, const Dataset& ds, NeuralCl& ne
       throw InputError(opt.resume, "checkpoint was written with a different trainer config");
     if (c.seed != opt.seed)
       throw InputError(opt.resume, "checkpoint seed " + std::to_string(c.seed) + " differs from --seed");
+    if (c.data_key != opt.data_key)
+      throw InputError(opt.resume, "checkpoint was written over another dataset ('" + c.data_key + "', this run '" +
+                                       opt.data_key + "': --data-seed and --val-fraction must match)");
     net.set_params(c.params);
     net.set_adam_state(c.m, c.v);
     start = c.step;
@@ -242,7 +247,7 @@ TrainResult run_training(const TrainConfig& cfg, const Dataset& ds, NeuralCl& ne
   auto checkpoint = [&](int step) {
     if (opt.checkpoint.empty()) return;
     Checkpoint c{step,     opt.seed,      cfg.json,   net.params(), net.adam_m(),   net.adam_v(),
-                 res.loss, res.best_step, since_best, res.best_val, res.best_params};
+                 res.loss, res.best_step, since_best, res.best_val, res.best_params, opt.data_key};
     save_checkpoint(c, opt.checkpoint);
   };
   // An evaluation: recorded, and with a validation set it may become the best or use up patience.

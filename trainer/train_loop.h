@@ -35,6 +35,9 @@ struct TrainOptions {
   /// With a validation set (Dataset::val non-empty): stop after this many evaluations without a
   /// lower validation cost (0 = never stop on it). The best parameters are kept either way.
   int patience = 0;
+  /// What the dataset was built from beyond the config and seed (nkd-train: a --data-seed other
+  /// than --seed, a --val-fraction), "" for the default; a checkpoint must match it to resume.
+  std::string data_key;
 };
 
 /// The learning rate of step `step` (from 0) of a run of `steps` under the options' schedule.
@@ -74,6 +77,7 @@ struct Checkpoint {
   int best_step = 0, since_best = 0;
   double best_val = 0;
   std::vector<std::vector<double>> best_params;
+  std::string data_key;  ///< TrainOptions::data_key of the run that wrote it
 };
 void save_checkpoint(const Checkpoint& c, const std::string& path);
 Checkpoint load_checkpoint(const std::string& path);

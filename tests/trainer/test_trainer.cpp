@@ -326,6 +326,10 @@ TEST(TrainerGuards, EarlyStoppingKeepsTheBestEvaluationAndResumesWithIt) {
   EXPECT_EQ(re.best_step, ra.best_step);
   EXPECT_EQ(re.best_params, ra.best_params);
   EXPECT_EQ(e.params(), a.params());
+  // A checkpoint over another dataset (another --data-seed or --val-fraction) is refused.
+  NeuralCl x(*ctx, cfg.model);
+  oe.data_key = "data seed 9, validation fraction 0.5";
+  EXPECT_THROW(run_training(cfg, d, x, oe), InputError);
   // Patience 1: the run ends one evaluation after its best, or runs to its last step.
   NeuralCl p(*ctx, cfg.model);
   TrainOptions op = quiet(8);
