@@ -24,3 +24,7 @@ target_link_libraries(nkd_bench_descent PRIVATE nkd_app nkd_ref nlohmann_json::n
 
 add_executable(nkd_bench_paths bench_paths.cpp)
 target_link_libraries(nkd_bench_paths PRIVATE nkd_app nkd_core nlohmann_json::nlohmann_json nkd_warnings)
+
+# Every neural op alone, device against reference (the op tests' cases, host/ref/op_cases.h).
+add_executable(nkd_bench_ops bench_ops.cpp)
+target_link_libraries(nkd_bench_ops PRIVATE nkd_ref benchmark::benchmark nkd_warnings)

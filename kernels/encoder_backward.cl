@@ -1,5 +1,7 @@
 // SPDX-License-Identifier: MIT
-// encoder_*_backward: gradients of encoder_forward.cl's layers.
+// Gradients of encoder_forward.cl's layers: the kernels of the host ops dense_backward (one layer:
+// relu_backward, dense_backward_params or its blocked form, the input gradient) and
+// encoder_backward (its layers last to first, mean_pool_backward for the paper architecture).
 //   dense_backward_input:  grad_x = grad_y W^T                    [R, I]   (overwritten, =)
 //   dense_backward_params: grad_w += x^T grad_y, grad_b += sum_r grad_y
 //                          (accumulated, +=, so levels and batches can be summed; zeroed by the host)

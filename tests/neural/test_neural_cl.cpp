@@ -89,6 +89,28 @@ void expect_close(const std::vector<double>& a, const std::vector<double>& b, do
                      << " vs " << b[worst];
 }
 
+// Device level `a` against the reference's `r`, array by array (for_each_array), where `a` holds
+// the array: reals within tolerances (gradients of boxes and splits looser in float), ids, counts
+// and flags exactly in double (float may move a point across a plane).
+void expect_level_close(const LevelArrays& a, const ref::Level& r, bool fp64, const std::string& lvl) {
+  const double rtol = fp64 ? 1e-9 : 2e-3, atol = fp64 ? 1e-12 : 1e-5;
+  size_t compared = 0;
+  for_each_array(a, r, [&](const ArrayShape& s, const auto& mine, const auto& want) {
+    if (mine.empty()) return;  // not read back (inference) or not computed (marginal)
+    ++compared;
+    using T = typename std::decay_t<decltype(mine)>::value_type;
+    if constexpr (std::is_same_v<T, double>) {
+      const std::string n = s.name;
+      const bool loose = !fp64 && (n == "grad_box" || n == "grad_split" || n == "grad_lambda_local");
+      expect_close(mine, want, loose ? 1e-2 : rtol, loose ? 1e-4 : (n == "option_cost" ? 10 * atol : atol),
+                   lvl + " " + n);
+    } else if (fp64) {
+      EXPECT_EQ(mine, want) << lvl << " " << s.name;
+    }
+  });
+  EXPECT_GE(compared, 2u) << lvl;
+}
+
 struct Pair {
   std::vector<Cloud> clouds;
   std::vector<Box6> roots;
@@ -136,51 +158,10 @@ void compare(const NeuralConfig& cfg, bool fp64) {
   EXPECT_NEAR(lp.bound, bound, rtol * bound + atol);
   for (int k = 0; k <= cfg.depth; ++k) {
     LevelArrays a = net.level(k);
-    std::string lvl = cfg.encoder.arch + (fp64 ? " fp64" : " fp32") + " level " + std::to_string(k);
-    std::vector<double> cost, gcost, gcount, gbox, box, split, lam, glam, gsplit, w, marg;
-    std::vector<uint32_t> count;
-    for (size_t b = 0; b < B; ++b) {
-      const ref::Level& R = p.ref[b].levels[size_t(k)];
-      for (size_t n = 0; n < R.nodes; ++n) {
-        count.push_back(R.count[n]);
-        cost.push_back(R.cost[n]);
-        gcost.push_back(R.grad_cost[n]);
-        gcount.push_back(R.grad_count[n]);
-        for (size_t q = 0; q < 6; ++q) gbox.push_back(R.grad_box[n][q]), box.push_back(R.box[n][q]);
-        if (k < cfg.depth) {
-          for (size_t a2 = 0; a2 < 3; ++a2) {
-            split.push_back(R.split[n * 3 + a2]);
-            lam.push_back(R.lambda_local[n * 3 + a2]);
-            glam.push_back(R.grad_lambda_local[n * 3 + a2]);
-            gsplit.push_back(R.grad_split[n * 3 + a2]);
-          }
-          for (size_t o = 0; o < 4; ++o) w.push_back(R.weight[n][o]);
-        }
-      }
-      marg.insert(marg.end(), R.marginal.begin(), R.marginal.end());
-      // Lists: the same ids in the same order (compact lists, stable partitions).
-      if (fp64) {
-        std::vector<uint32_t> ours(a.list.begin() + long(b * a.list_per_cloud),
-                                   a.list.begin() + long((b + 1) * a.list_per_cloud));
-        EXPECT_EQ(ours, R.list) << lvl << " cloud " << b;
-      }
-    }
-    if (fp64) {
-      EXPECT_EQ(a.count, count) << lvl;
-    }
-    expect_close(a.box, box, rtol, atol, lvl + " box");
-    expect_close(a.cost, cost, rtol, atol, lvl + " cost");
-    expect_close(a.grad_cost, gcost, rtol, atol, lvl + " grad_cost");
-    expect_close(a.grad_count, gcount, rtol, atol, lvl + " grad_count");
-    expect_close(a.grad_box, gbox, fp64 ? rtol : 1e-2, fp64 ? atol : 1e-4, lvl + " grad_box");
-    if (cfg.count_gradient == CountGradient::kMarginal) expect_close(a.marginal, marg, rtol, atol, lvl + " marginal");
-    if (k < cfg.depth) {
-      expect_close(a.split, split, rtol, atol, lvl + " split");
-      expect_close(a.lambda_local, lam, rtol, atol, lvl + " lambda_local");
-      expect_close(a.weight, w, rtol, atol, lvl + " weight");
-      expect_close(a.grad_split, gsplit, fp64 ? rtol : 1e-2, fp64 ? atol : 1e-4, lvl + " grad_split");
-      expect_close(a.grad_lambda_local, glam, fp64 ? rtol : 1e-2, fp64 ? atol : 1e-4, lvl + " grad_lambda_local");
-    }
+    std::vector<ref::Level> clouds;
+    for (size_t b = 0; b < B; ++b) clouds.push_back(p.ref[b].levels[size_t(k)]);
+    expect_level_close(a, ref::join_batch(clouds), fp64,
+                       cfg.encoder.arch + (fp64 ? " fp64" : " fp32") + " level " + std::to_string(k));
   }
   auto g = net.grads();
   for (int k = 0; k < cfg.depth; ++k)
@@ -285,28 +266,11 @@ TEST(NeuralCl, InferenceForwardMatchesReference) {
       ref::ExpandedTree r = ref::tree_forward(cfg, cloud, root, params);
       NeuralCl net(*ctx, cfg, fp64);
       net.set_params(params);
-      const double rtol = fp64 ? 1e-9 : 2e-3, atol = fp64 ? 1e-12 : 1e-5;
+      const double rtol = fp64 ? 1e-9 : 2e-3;
       EXPECT_NEAR(net.forward_inference(cloud, root), r.normalised, rtol * r.normalised);
       for (int k = 0; k <= cfg.depth; ++k) {
-        const ref::Level& R = r.levels[size_t(k)];
-        LevelArrays a = net.level(k, false);
         std::string lvl = std::string(to_string(kind)) + (fp64 ? " fp64" : " fp32") + " level " + std::to_string(k);
-        std::vector<double> box, split, option;
-        for (size_t n = 0; n < R.nodes; ++n) {
-          for (size_t q = 0; q < 6; ++q) box.push_back(R.box[n][q]);
-          if (k < cfg.depth) {
-            for (size_t ax = 0; ax < 3; ++ax) split.push_back(R.split[n * 3 + ax]);
-            for (size_t o = 0; o < 4; ++o) option.push_back(R.option_cost[n][o]);
-          }
-        }
-        if (fp64) {
-          EXPECT_EQ(a.count, R.count) << lvl;
-        }
-        expect_close(a.box, box, rtol, atol, lvl + " box");
-        if (k < cfg.depth) {
-          expect_close(a.split, split, rtol, atol, lvl + " split");
-          expect_close(a.option_cost, option, rtol, atol * 10, lvl + " option cost");
-        }
+        expect_level_close(net.level(k, false), r.levels[size_t(k)], fp64, lvl);
       }
     }
   }
@@ -327,7 +291,8 @@ TEST(NeuralCl, AdamMatchesReference) {
     net.backward();
     auto g = net.grads();
     const double scale = t == 2 ? 0.3 : 1.0;  // step 2 clipped (nkd-train --clip)
-    ref::adam_step(p[0], g[0], m, v, t, 1e-3, scale);
+    ref::Host host;
+    ref::adam_step(host, AdamStep{1e-3, t, scale}, p[0], g[0], m, v);
     net.adam(1e-3, t, scale);
     expect_close(net.params()[0], p[0], 1e-10, 1e-13, "adam step " + std::to_string(t));
   }

@@ -48,7 +48,7 @@ double encoder_loss(const EncoderConfig& c, const std::vector<double>& p, const 
                     const std::vector<double>& w, const Context* ctx) {
   std::vector<double> out;
   EncoderCache cache;
-  encoder_forward(c, p.data(), rows, out, cache, ctx);
+  encoder_rows_forward(c, p.data(), rows, out, cache, ctx);
   double s = 0;
   for (size_t r = 0; r < out.size(); ++r) s += w[r] * out[r];
   return s;
@@ -70,8 +70,8 @@ void check_encoder(const EncoderConfig& c) {
   const Context* cp = c.context ? &ctx : nullptr;
   std::vector<double> p = he_init(c, 5), grad(p.size(), 0.0), out;
   EncoderCache cache;
-  encoder_forward(c, p.data(), rows, out, cache, cp);
-  encoder_backward(c, p.data(), cache, w, grad.data());
+  encoder_rows_forward(c, p.data(), rows, out, cache, cp);
+  encoder_rows_backward(c, p.data(), cache, w, grad.data());
   size_t bad = 0;
   for (size_t i = 0; i < p.size(); ++i) {
     double h = 1e-6 * std::max(1.0, std::abs(p[i]));
@@ -161,7 +161,7 @@ TEST_P(TreeReference, CostBackwardMatchesFiniteDifferencesInLambda) {
       const Level& L = t.levels[size_t(k)];
       size_t n = i / 3, a = i % 3;
       if (L.count[n] == 0) continue;
-      double ext = L.box[n][3 + a] - L.box[n][a];
+      double ext = L.box[n * 6 + 3 + a] - L.box[n * 6 + a];
       double g = L.grad_split[i] * ext;  // dC/dlambda = dC/db * ext
       double h = 1e-6;
       auto cost_at = [&](double v) {
@@ -223,8 +223,8 @@ TEST(TreeReference, SoftMinWeightsAreTheSoftmaxOfNegativeCosts) {
   auto pts = cloud(32, 23);
   std::vector<std::vector<double>> lam = {{0.5, 0.4, 0.6}};
   ExpandedTree t = tree_forward(cfg, pts, bounds(pts), {}, &lam);
-  const auto& oc = t.levels[0].option_cost[0];
-  const auto& w = t.levels[0].weight[0];
+  const std::vector<double>& oc = t.levels[0].option_cost;  // one node: 4 options
+  const std::vector<double>& w = t.levels[0].weight;
   double z = 0;
   for (double c : oc) z += std::exp(-c);
   for (size_t o = 0; o < 4; ++o) EXPECT_NEAR(w[o], std::exp(-oc[o]) / z, 1e-12);
@@ -232,10 +232,10 @@ TEST(TreeReference, SoftMinWeightsAreTheSoftmaxOfNegativeCosts) {
   // The cost gradient reaches the leaf option's count with its weight: dL/dN(root) = w_leaf ci.
   tree_backward(cfg, pts, t, 1.0, 0.0, {}, nullptr);
   EXPECT_NEAR(t.levels[0].grad_count[0], w[0] * cfg.cost.cost_intersect, 1e-12);
-  EXPECT_NEAR(
-      t.levels[1].grad_cost[child_index(0, 1, 0)],
-      w[2] * node_measure(cfg.cost, t.levels[1].box[child_index(0, 1, 0)]) / node_measure(cfg.cost, t.levels[0].box[0]),
-      1e-12);
+  EXPECT_NEAR(t.levels[1].grad_cost[child_index(0, 1, 0)],
+              w[2] * box_measure(cfg.cost, &t.levels[1].box[child_index(0, 1, 0) * 6]) /
+                  box_measure(cfg.cost, &t.levels[0].box[0]),
+              1e-12);
 }
 
 TEST(TreeReference, ReplacementCountGradientClosedForm) {
@@ -274,8 +274,8 @@ TEST(TreeReference, PointMarginalIsTheCostOfDuplicatingThePoint) {
     auto choices = [](const ExpandedTree& e) {
       std::vector<size_t> c;
       for (size_t k = 0; k + 1 < e.levels.size(); ++k)
-        for (const auto& oc : e.levels[k].option_cost)
-          c.push_back(size_t(std::min_element(oc.begin(), oc.end()) - oc.begin()));
+        for (auto oc = e.levels[k].option_cost.begin(); oc != e.levels[k].option_cost.end(); oc += 4)
+          c.push_back(size_t(std::min_element(oc, oc + 4) - oc));
       return c;
     };
     const Level& L0 = t.levels[0];
@@ -355,18 +355,19 @@ TEST(TreeReference, PointsArePropagatedAsCompactListsOf3PowKTimesM) {
       for (uint32_t j = 0; j < L.count[n]; ++j)
         for (size_t a = 0; a < 3; ++a) {
           double v = pts[L.list[L.first[n] + j]][a];
-          EXPECT_TRUE(v >= L.box[n][a] && v <= L.box[n][3 + a]);
+          EXPECT_TRUE(v >= L.box[n * 6 + a] && v <= L.box[n * 6 + 3 + a]);
         }
   }
 }
 
 TEST(AdamReference, FirstStepMovesByLearningRateAgainstTheGradient) {
   std::vector<double> p = {1.0, -2.0, 0.5}, g = {0.3, -4.0, 0.0}, m(3, 0.0), v(3, 0.0);
-  adam_step(p, g, m, v, 1, 0.01);
+  Host host;
+  adam_step(host, AdamStep{0.01, 1}, p, g, m, v);
   EXPECT_NEAR(p[0], 1.0 - 0.01 * 0.3 / (0.3 + 1e-7), 1e-12);
   EXPECT_NEAR(p[1], -2.0 + 0.01 * 4.0 / (4.0 + 1e-7), 1e-12);
   EXPECT_EQ(p[2], 0.5);
   // Second step with the same gradient: the bias-corrected moments equal the gradient again.
-  adam_step(p, g, m, v, 2, 0.01);
+  adam_step(host, AdamStep{0.01, 2}, p, g, m, v);
   EXPECT_NEAR(p[0], 1.0 - 2 * 0.01 * 0.3 / (0.3 + 1e-7), 1e-9);
 }

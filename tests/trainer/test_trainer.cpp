@@ -347,7 +347,18 @@ TEST(TrainerGuards, EarlyStoppingKeepsTheBestEvaluationAndResumesWithIt) {
 // loop: tests/trainer/golden/tiny_{nn,rt}.nkdm were written by `nkd-train --config
 // tests/trainer/golden/tiny_TASK.json` (20 steps, seed 1; nn with the marginal count gradient, rt
 // with the paper's) before the shared constants header and the named count-gradient functions.
-// Bit-exactness holds on one device: on another the test is skipped with the reason.
+// Bit-exactness holds on one kind of device: on another the test is skipped with the reason. PoCL's
+// CPU devices are named "pthread-<LLVM target>-<CPU brand>"; the code is compiled for the target,
+// so the brand does not count (the files, recorded on an Intel Xeon, hold on an AMD EPYC too).
+namespace {
+std::string device_kind(const std::string& name) {
+  const size_t dash = name.rfind('-');
+  if (name.rfind("pthread-", 0) == 0 && dash != std::string::npos && name.find(' ', dash) != std::string::npos)
+    return name.substr(0, dash);
+  return name;
+}
+}  // namespace
+
 TEST(TrainerGolden, TwentyStepsGiveTheRecordedParametersBitForBit) {
   cl::Context* ctx = device();
   std::string scenes = shared_scenes_dir();
@@ -356,7 +367,7 @@ TEST(TrainerGolden, TwentyStepsGiveTheRecordedParametersBitForBit) {
     const std::string base = test::source_path(std::string("tests/trainer/golden/tiny_") + task);
     NeuralModel want = load_model(base + ".nkdm", task);
     const std::string recorded_on = nlohmann::json::parse(want.metadata).value("device", "");
-    if (recorded_on != ctx->info().name)
+    if (device_kind(recorded_on) != device_kind(ctx->info().name))
       GTEST_SKIP() << "recorded on '" << recorded_on << "', this device is '" << ctx->info().name << "'";
     TrainConfig cfg = load_train_config(base + ".json");
     Dataset ds = build_dataset(cfg, scenes, 1, false);

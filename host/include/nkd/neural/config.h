@@ -59,6 +59,14 @@ struct NeuralConfig {
   void validate() const;
 };
 
+/// One Adam (Kingma & Ba) step: rate, step t from 1, the factor on the gradient (the global-norm
+/// clip's; 1 leaves it as it is, bit for bit) and Adam's constants.
+struct AdamStep {
+  double lr = 1e-3;
+  int t = 1;
+  double grad_scale = 1.0, beta1 = 0.9, beta2 = 0.999, eps = 1e-7;
+};
+
 NeuralConfig neural_config_from_json(const std::string& text, const std::string& path);
 std::string neural_config_to_json(const NeuralConfig& c);
 

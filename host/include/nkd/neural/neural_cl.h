@@ -1,8 +1,8 @@
 // SPDX-License-Identifier: MIT
 // The neural builder on an OpenCL device: per-level encoders and the 6-way expanded tree for a
-// batch of clouds, forward and backward (kernels/encoder_*.cl, tree_*.cl, loss.cl), Adam
-// (adam.cl). Host code only orders the kernels and moves data; the maths is in the kernels and
-// mirrored by the CPU reference (host/ref/neural_ref.h), against which tests compare every array.
+// batch of clouds, forward and backward, and Adam. It runs the level loop (nkd/neural/level_loop.h)
+// over the device ops (nkd/neural/ops.h); the maths is in the kernels and mirrored by the CPU
+// reference (host/ref/neural_ref.h), against which tests compare every array.
 #pragma once
 #include <array>
 #include <memory>
@@ -11,22 +11,13 @@
 
 #include "nkd/cl/context.h"
 #include "nkd/neural/config.h"
+#include "nkd/neural/level.h"
 #include "nkd/neural/shapes.h"
 
 namespace nkd {
 
 using Cloud = std::vector<std::array<double, 3>>;  ///< root-space points of one cloud
 using Box6 = std::array<double, 6>;                ///< lo x y z, hi x y z
-
-/// One level's arrays read back from the device (tests, inference), batch-major [B, ...].
-struct LevelArrays {
-  size_t nodes = 0, list_per_cloud = 0;
-  std::vector<double> box, tight, lambda_local, lambda, split, cost, option_cost, weight;
-  std::vector<uint32_t> count, first, list;
-  std::vector<uint8_t> clamped;
-  std::vector<double> grad_cost, grad_count, grad_box, grad_split, grad_lambda_local;
-  std::vector<double> marginal;  ///< [B, S] (kMarginal count gradient only)
-};
 
 struct LossParts {
   std::vector<double> normalised;  ///< [B] C(root) / (ci M)
@@ -92,13 +83,6 @@ class NeuralCl {
   double ms_setup = 0;
 
  private:
-  void level_forward(int k, bool fixed, bool greedy = false, bool lists = true);
-  /// The forward passes' launches: in work-groups of one work-item for inference on a CPU device
-  /// (PoCL then builds one work-group function per kernel instead of one per launch size, and
-  /// does not vectorise the per-node point loops across work-items: kernels/README.md), of the
-  /// runtime's choice otherwise.
-  void launch(cl_kernel k, size_t global);
-  size_t local_ = 0;
   LossParts forward_impl(const std::vector<Cloud>& clouds, const std::vector<Box6>& roots,
                          const std::vector<std::vector<double>>* fixed_lambda, bool training);
   enum class Which { kParams, kGrads, kM, kV };
