@@ -49,3 +49,13 @@ if(TARGET nkd AND Python3_Interpreter_FOUND)
   add_test(NAME cli_bad_inputs COMMAND ${Python3_EXECUTABLE} ${PROJECT_SOURCE_DIR}/tests/cli/bad_inputs.py $<TARGET_FILE:nkd>)
   set_tests_properties(cli_bad_inputs PROPERTIES LABELS cpu TIMEOUT 600)
 endif()
+
+# No function in host/ or kernels/ longer than 80 lines unless its file says why (issue 17); the
+# second run, at 20 lines, must fail, so the reader is seen to find functions at all.
+if(Python3_Interpreter_FOUND)
+  add_test(NAME function_lengths COMMAND ${Python3_EXECUTABLE} ${PROJECT_SOURCE_DIR}/scripts/function_lengths.py)
+  add_test(NAME function_lengths_finds_functions
+           COMMAND ${Python3_EXECUTABLE} ${PROJECT_SOURCE_DIR}/scripts/function_lengths.py --limit 20)
+  set_tests_properties(function_lengths function_lengths_finds_functions PROPERTIES LABELS cpu)
+  set_tests_properties(function_lengths_finds_functions PROPERTIES WILL_FAIL TRUE)
+endif()

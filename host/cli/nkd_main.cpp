@@ -451,6 +451,34 @@ void print_query(const json& j, size_t points, const std::string& source, const 
   if (j.contains("mean_population")) std::printf("mean population   %.6g\n", j["mean_population"].get<double>());
 }
 
+// nkd query's points: the .npy file's, or samples of the scene (which `scene` then holds).
+std::vector<Vec3> query_points(const cli::Args& args, const std::string& source, bool from_file, uint64_t seed,
+                               Scene& scene) {
+  if (from_file) {
+    std::string note;
+    std::vector<Vec3> points = load_npy_points(source, &note);
+    cli::print_conversion(source, note);
+    return points;
+  }
+  scene = load_gltf(source);
+  return sample_surface_area_weighted(scene.mesh, size_t(args.integer("points", 1000000, 1, 1ll << 31)), seed);
+}
+
+// nkd query's queries: --queries' file, or --num-queries drawn like the points (a subset of a
+// points file's, or other samples of the scene's surface).
+std::vector<Vec3> query_queries(const cli::Args& args, const std::vector<Vec3>& points, const Scene& scene,
+                                bool from_file, uint64_t seed) {
+  if (args.has("queries")) {
+    std::string note;
+    std::vector<Vec3> queries = load_npy_points(args.str("queries", ""), &note);
+    cli::print_conversion(args.str("queries", ""), note);
+    return queries;
+  }
+  size_t q = size_t(args.integer("num-queries", 100000, 1, 1ll << 31));
+  return from_file ? subsample(points, std::min(q, points.size()), seed + 1000)
+                   : sample_surface_area_weighted(scene.mesh, q, seed + 1000);
+}
+
 int cmd_query(int argc, char** argv) {
   cli::Args args(
       argc, argv, 2, {"json", "squared", "locate", "trust-tree"},
@@ -487,19 +515,9 @@ int cmd_query(int argc, char** argv) {
   // leaves it unused).
   Device device(args.str("device", ""));
   if (builder == "neural" && !args.has("tree")) device.start();
-  std::vector<Vec3> points;
   Scene scene;
-  std::string source;
-  if (from_file) {
-    source = args.str("points-file", "");
-    std::string note;
-    points = load_npy_points(source, &note);
-    cli::print_conversion(source, note);
-  } else {
-    source = args.positional()[0];
-    scene = load_gltf(source);
-    points = sample_surface_area_weighted(scene.mesh, size_t(args.integer("points", 1000000, 1, 1ll << 31)), seed);
-  }
+  const std::string source = from_file ? args.str("points-file", "") : args.positional()[0];
+  std::vector<Vec3> points = query_points(args, source, from_file, seed, scene);
   double ms_points = t.ms();
   t.reset();
   json build;
@@ -507,16 +525,7 @@ int cmd_query(int argc, char** argv) {
   double ms_build = t.ms();
   const PointIndex& index = ptree->index();
 
-  std::vector<Vec3> queries;
-  if (args.has("queries")) {
-    std::string note;
-    queries = load_npy_points(args.str("queries", ""), &note);
-    cli::print_conversion(args.str("queries", ""), note);
-  } else {
-    size_t q = size_t(args.integer("num-queries", 100000, 1, 1ll << 31));
-    queries = from_file ? subsample(points, std::min(q, points.size()), seed + 1000)
-                        : sample_surface_area_weighted(scene.mesh, q, seed + 1000);
-  }
+  const std::vector<Vec3> queries = query_queries(args, points, scene, from_file, seed);
   size_t nq = queries.size();
   json j;
   j["points"] = {{"source", source}, {"count", points.size()}};

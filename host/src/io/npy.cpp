@@ -28,16 +28,9 @@ void write_npy(const std::string& path, const char* descr, const void* data, siz
   write_file_atomic(path, out);
 }
 
-}  // namespace
-
-std::vector<float> load_npy_float32(const std::string& path, size_t cols_expected, std::string* conversion) {
-  if (conversion) conversion->clear();
-  std::error_code ec;
-  if (std::filesystem::is_directory(path, ec)) throw InputError(path, "is a folder, not a .npy file");
-  std::ifstream f(path, std::ios::binary | std::ios::ate);
-  if (!f) throw InputError(path, "cannot open file");
-  const uint64_t size = uint64_t(f.tellg());
-  f.seekg(0);
+// The header of an open .npy file (magic, version, length checked against the file's size);
+// data_at: where the data starts.
+std::string read_header(const std::string& path, std::ifstream& f, uint64_t size, uint64_t& data_at) {
   char magic[8];
   if (size < 10 || !f.read(magic, 8) || std::memcmp(magic, "\x93NUMPY", 6) != 0)
     throw InputError(path, "not a .npy file (bad magic)");
@@ -53,14 +46,24 @@ std::vector<float> load_npy_float32(const std::string& path, size_t cols_expecte
     throw InputError(path, ".npy format version " + std::to_string(major) + " not supported");
   }
   // The header length is checked against the file before anything is allocated from it.
-  const uint64_t data_at = uint64_t(f.tellg()) + hlen;
+  data_at = uint64_t(f.tellg()) + hlen;
   if (!f || data_at > size)
     throw InputError(path, "truncated .npy header (" + std::to_string(hlen) + " bytes claimed)");
   if (hlen > 65536) throw InputError(path, ".npy header of " + std::to_string(hlen) + " bytes (more than 64 KiB)");
   std::string header(hlen, '\0');
   f.read(header.data(), hlen);
-  // The header dict, scanned by hand (no regex: it is untrusted and read per file): the value
-  // after each key, spaces skipped.
+  return header;
+}
+
+struct NpyHeader {
+  std::string descr;
+  bool f64 = false, fortran = false;
+  uint64_t rows = 0, cols = 0;
+};
+
+// The header dict, scanned by hand (no regex: it is untrusted and read per file): the value
+// after each key, spaces skipped. The shape must be (N, cols_expected).
+NpyHeader parse_header(const std::string& path, const std::string& header, size_t cols_expected) {
   auto skip = [&](size_t at) {
     while (at < header.size() && (header[at] == ' ' || header[at] == '\t')) ++at;
     return at;
@@ -76,15 +79,16 @@ std::vector<float> load_npy_float32(const std::string& path, size_t cols_expecte
     while (at < header.size() && header[at] >= '0' && header[at] <= '9') ++at;
     return header.substr(from, at - from);
   };
+  NpyHeader h;
   size_t at = value_of("'descr'");
   const size_t close = at == std::string::npos || header[at] != '\'' ? std::string::npos : header.find('\'', at + 1);
   if (close == std::string::npos) throw InputError(path, "no dtype in .npy header");
-  const std::string descr = header.substr(at + 1, close - at - 1);
-  const bool f64 = descr == "<f8" || descr == "=f8";
-  if (descr != "<f4" && descr != "=f4" && !f64)
-    throw InputError(path, "dtype " + descr + " not supported (expected float32 '<f4' or float64 '<f8')");
+  h.descr = header.substr(at + 1, close - at - 1);
+  h.f64 = h.descr == "<f8" || h.descr == "=f8";
+  if (h.descr != "<f4" && h.descr != "=f4" && !h.f64)
+    throw InputError(path, "dtype " + h.descr + " not supported (expected float32 '<f4' or float64 '<f8')");
   at = value_of("'fortran_order'");
-  const bool fortran = at != std::string::npos && header.compare(at, 4, "True") == 0;
+  h.fortran = at != std::string::npos && header.compare(at, 4, "True") == 0;
   std::string d1, d2;
   at = value_of("'shape'");
   bool shape_ok = at != std::string::npos && header[at] == '(';
@@ -107,21 +111,20 @@ std::vector<float> load_npy_float32(const std::string& path, size_t cols_expecte
     if (digits.size() > 15) throw InputError(path, "shape dimension " + digits + " is not a plausible size");
     return uint64_t(std::stoull(digits));
   };
-  const uint64_t rows = dim(d1), cols = dim(d2);
+  h.rows = dim(d1);
+  h.cols = dim(d2);
   const std::string want = "(N, " + std::to_string(cols_expected) + ")";
-  if (cols != cols_expected)
-    throw InputError(path, "shape (" + std::to_string(rows) + ", " + std::to_string(cols) + ") is not " + want);
-  if (rows == 0) throw InputError(path, "no rows (shape (0, " + std::to_string(cols) + "))");
-  const uint64_t item = f64 ? 8 : 4;
-  // Compared by division, so no product of the claimed dimensions can wrap.
-  if ((size - data_at) / (cols * item) != rows || (size - data_at) % (cols * item) != 0)
-    throw InputError(path, "size mismatch: shape (" + std::to_string(rows) + ", " + std::to_string(cols) + ") of " +
-                               descr + " needs " + std::to_string(rows) + " x " + std::to_string(cols * item) +
-                               " data bytes, the file has " + std::to_string(size - data_at));
-  const size_t n = size_t(rows * cols);
+  if (h.cols != cols_expected)
+    throw InputError(path, "shape (" + std::to_string(h.rows) + ", " + std::to_string(h.cols) + ") is not " + want);
+  if (h.rows == 0) throw InputError(path, "no rows (shape (0, " + std::to_string(h.cols) + "))");
+  return h;
+}
+
+// The data as float32, row-major (float64 rounded, Fortran order transposed; `conversion` says so).
+std::vector<float> read_data(const std::string& path, std::ifstream& f, const NpyHeader& h, std::string* conversion) {
+  const size_t n = size_t(h.rows * h.cols);
   std::vector<float> v(n);
-  f.seekg(std::streamoff(data_at));
-  if (f64) {
+  if (h.f64) {
     std::vector<double> d(n);
     f.read(reinterpret_cast<char*>(d.data()), std::streamsize(n * 8));
     if (!f) throw InputError(path, "read failed");
@@ -137,14 +140,37 @@ std::vector<float> load_npy_float32(const std::string& path, size_t cols_expecte
     f.read(reinterpret_cast<char*>(v.data()), std::streamsize(n * 4));
     if (!f) throw InputError(path, "read failed");
   }
-  if (fortran) {
+  if (h.fortran) {
     // Column-major on disk: transpose into the row-major layout the callers use.
     std::vector<float> t(n);
-    for (size_t r = 0; r < rows; ++r)
-      for (size_t c = 0; c < cols; ++c) t[r * cols + c] = v[c * rows + r];
+    for (size_t r = 0; r < h.rows; ++r)
+      for (size_t c = 0; c < h.cols; ++c) t[r * h.cols + c] = v[c * h.rows + r];
     v.swap(t);
     if (conversion) *conversion += std::string(conversion->empty() ? "" : "; ") + "Fortran order converted to C order";
   }
+  return v;
+}
+
+}  // namespace
+
+std::vector<float> load_npy_float32(const std::string& path, size_t cols_expected, std::string* conversion) {
+  if (conversion) conversion->clear();
+  std::error_code ec;
+  if (std::filesystem::is_directory(path, ec)) throw InputError(path, "is a folder, not a .npy file");
+  std::ifstream f(path, std::ios::binary | std::ios::ate);
+  if (!f) throw InputError(path, "cannot open file");
+  const uint64_t size = uint64_t(f.tellg());
+  f.seekg(0);
+  uint64_t data_at = 0;
+  const NpyHeader h = parse_header(path, read_header(path, f, size, data_at), cols_expected);
+  const uint64_t rows = h.rows, cols = h.cols, item = h.f64 ? 8 : 4;
+  // Compared by division, so no product of the claimed dimensions can wrap.
+  if ((size - data_at) / (cols * item) != rows || (size - data_at) % (cols * item) != 0)
+    throw InputError(path, "size mismatch: shape (" + std::to_string(rows) + ", " + std::to_string(cols) + ") of " +
+                               h.descr + " needs " + std::to_string(rows) + " x " + std::to_string(cols * item) +
+                               " data bytes, the file has " + std::to_string(size - data_at));
+  f.seekg(std::streamoff(data_at));
+  std::vector<float> v = read_data(path, f, h, conversion);
   size_t bad = 0, first = 0;
   for (size_t r = 0; r < rows; ++r)
     for (size_t c = 0; c < cols; ++c)

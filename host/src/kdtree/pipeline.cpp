@@ -78,6 +78,48 @@ std::vector<Vec3> rt_top_samples(const Mesh& mesh, size_t samples, uint64_t seed
 
 namespace {
 // Shared by both entry points: nn trees over `points` (scene unused), rt trees over scene->mesh.
+// The report's figures of the final tree (costs[i]: C(node i), for the split at the top).
+void finish_report(BuildReport& rep, KdTree tree, const CostModel& cm, std::vector<double>* costs) {
+  TreeCost tc = tree_cost(tree, cm, rep.primitives, costs);
+  rep.final_cost = tc.normalised;
+  rep.final_cost_abs = tc.cost;
+  rep.references = tc.references;
+  rep.nodes = tree.nodes.size();
+  rep.leaves = tree.leaf_count();
+  rep.depth = tree.depth();
+  rep.tree = std::move(tree);
+}
+
+// The greedy builder on every primitive (to depth req.depth when given).
+KdTree build_full(const Scene& scene, const std::vector<Vec3>& points, const Bounds& world, const BuildRequest& req,
+                  const CostModel& cm, GreedyOptions expand) {
+  if (req.depth >= 0) expand.max_depth = req.depth;
+  const size_t n = req.task == Task::kNn ? points.size() : scene.mesh.triangle_count();
+  std::vector<uint32_t> ids(n);
+  for (size_t i = 0; i < ids.size(); ++i) ids[i] = uint32_t(i);
+  return req.task == Task::kNn ? build_greedy_points(points, ids, world, cm, expand)
+                               : build_greedy_triangles(scene.mesh, ids, world, cm, expand);
+}
+
+// The check of the top tree on the cost it leads to (check.h): on a subset of the primitives,
+// every split of the top is kept only where it costs less, expanded, than handing its node to the
+// greedy builder. Returns the checked top; the report gets its figures.
+KdTree check_top(KdTree top, const std::vector<Vec3>& points, const BuildRequest& req, const CostModel& cm,
+                 GreedyOptions check, BuildReport& rep) {
+  if (req.task != Task::kNn) throw InvalidArgument("build: the top check is implemented for the nn task only");
+  Timer t;
+  std::vector<Vec3> subset = req.check >= points.size() ? points : subsample(points, req.check, req.seed ^ 0xc4ecull);
+  check.profile = nullptr;  // the profile is of the final tree's build
+  TopCheck pruned = check_top_points(top, subset, cm, check);
+  rep.check_cost_top = pruned.cost_unpruned;
+  rep.check_cost = pruned.cost;
+  rep.check_cost_greedy = pruned.cost_greedy;
+  rep.check_pruned = pruned.pruned;
+  rep.check_replaced = pruned.top.nodes.size() == 1 && !top.nodes[0].is_leaf();
+  rep.ms_check = t.ms();
+  return std::move(pruned.top);
+}
+
 BuildReport build_impl(const Scene* scene_ptr, std::vector<Vec3> points, double ms_primitives, const BuildRequest& req,
                        const TopBuilder& top_override, const std::string& source) {
   static const Scene kNoScene;
@@ -102,34 +144,13 @@ BuildReport build_impl(const Scene* scene_ptr, std::vector<Vec3> points, double 
   if (req.task == Task::kNn) expand.min_leaf = std::max<uint32_t>(1, req.bucket);
   expand.profile = req.profile;
   expand.bins = req.bins;
-
-  std::vector<double> costs;  // C(node) of the final tree, for the split at the top
-  auto finish = [&](KdTree tree) {
-    TreeCost tc = tree_cost(tree, cm, rep.primitives, &costs);
-    rep.final_cost = tc.normalised;
-    rep.final_cost_abs = tc.cost;
-    rep.references = tc.references;
-    rep.nodes = tree.nodes.size();
-    rep.leaves = tree.leaf_count();
-    rep.depth = tree.depth();
-    rep.tree = std::move(tree);
-  };
+  std::vector<double> costs;
 
   if (req.builder == "full") {
     t.reset();
-    KdTree tree;
-    if (req.depth >= 0) expand.max_depth = req.depth;  // the greedy builder on everything, to depth D
-    if (req.task == Task::kNn) {
-      std::vector<uint32_t> ids(points.size());
-      for (size_t i = 0; i < ids.size(); ++i) ids[i] = uint32_t(i);
-      tree = build_greedy_points(points, ids, world, cm, expand);
-    } else {
-      std::vector<uint32_t> ids(scene.mesh.triangle_count());
-      for (size_t i = 0; i < ids.size(); ++i) ids[i] = uint32_t(i);
-      tree = build_greedy_triangles(scene.mesh, ids, world, cm, expand);
-    }
+    KdTree tree = build_full(scene, points, world, req, cm, expand);
     rep.ms_expand = t.ms();
-    finish(std::move(tree));
+    finish_report(rep, std::move(tree), cm, &costs);
     return rep;
   }
 
@@ -147,25 +168,7 @@ BuildReport build_impl(const Scene* scene_ptr, std::vector<Vec3> points, double 
   rep.top_nodes = top.nodes.size();
   rep.top_leaves = top.leaf_count();
   rep.top_depth = top.depth();
-
-  // Optional check of the top tree on the cost it leads to (check.h): on a subset of the
-  // primitives, every split of the top is kept only where it costs less, expanded, than handing
-  // its node to the greedy builder.
-  if (req.check > 0) {
-    if (req.task != Task::kNn) throw InvalidArgument("build: the top check is implemented for the nn task only");
-    t.reset();
-    std::vector<Vec3> subset = req.check >= points.size() ? points : subsample(points, req.check, req.seed ^ 0xc4ecull);
-    GreedyOptions check = expand;
-    check.profile = nullptr;  // the profile is of the final tree's build
-    TopCheck pruned = check_top_points(top, subset, cm, check);
-    rep.check_cost_top = pruned.cost_unpruned;
-    rep.check_cost = pruned.cost;
-    rep.check_cost_greedy = pruned.cost_greedy;
-    rep.check_pruned = pruned.pruned;
-    rep.check_replaced = pruned.top.nodes.size() == 1 && !top.nodes[0].is_leaf();
-    top = std::move(pruned.top);
-    rep.ms_check = t.ms();
-  }
+  if (req.check > 0) top = check_top(std::move(top), points, req, cm, expand, rep);
 
   // Populate with every primitive (the root box grows to the full scene), then expand.
   t.reset();
@@ -179,7 +182,7 @@ BuildReport build_impl(const Scene* scene_ptr, std::vector<Vec3> points, double 
                                         : expand_leaves_triangles(populated, scene.mesh, cm, expand);
   rep.ms_expand = t.ms();
   rep.top = std::move(populated);
-  finish(std::move(tree));
+  finish_report(rep, std::move(tree), cm, &costs);
   if (req.expand) rep.final_split = split_at_top(rep.tree, rep.top, cm, &costs);
   return rep;
 }

@@ -84,6 +84,70 @@ Inference parse_inference(const std::string& s) {
   throw InvalidArgument("unknown inference '" + s + "' (expected greedy or recursive)");
 }
 
+namespace {
+
+// World-space splits can round onto or past a face of their node box: keep them inside.
+void clamp_splits(KdTree& t) {
+  auto boxes = t.node_bounds();
+  for (size_t i = 0; i < t.nodes.size(); ++i)
+    if (!t.nodes[i].is_leaf()) {
+      int a = int(t.nodes[i].axis);
+      t.nodes[i].split = std::clamp(t.nodes[i].split, boxes[i].lo[a], boxes[i].hi[a]);
+    }
+}
+
+// Appends the subtree of a greedy descent's node n on level k (NeuralCl::infer_greedy) to t.
+void emit_greedy(const std::vector<std::vector<GreedyNode>>& g, const RootTransform& rt, size_t k, int n, KdTree& t) {
+  if (k >= g.size() || g[k][size_t(n)].axis < 0) {
+    t.nodes.push_back(KdNode());
+    return;
+  }
+  const GreedyNode& gn = g[k][size_t(n)];
+  size_t self = t.nodes.size();
+  KdNode inner;
+  inner.axis = uint32_t(gn.axis);
+  inner.split = rt.coord_to_world(gn.axis, float(gn.split));
+  t.nodes.push_back(inner);
+  emit_greedy(g, rt, k + 1, gn.left, t);
+  t.nodes[self].a = uint32_t(t.nodes.size());
+  emit_greedy(g, rt, k + 1, gn.right, t);
+}
+
+// Appends the subtree of the expanded tree's node n on level k to t: recursive, the option of the
+// minimum (first of equals) as the forward chose it; otherwise (greedy, or a shallower tree than
+// trained) the axis whose inferred offset has the lowest one-level cost (Eq. 4 with leaf
+// children), a leaf when that does not pay and leaves are allowed.
+void emit_expanded(const std::vector<LevelArrays>& lv, const NeuralConfig& cfg, bool recursive, int depth,
+                   const RootTransform& rt, int k, size_t n, KdTree& t) {
+  const LevelArrays& L = lv[size_t(k)];
+  int axis = -1;
+  if (k < depth && L.count[n] > 0) {
+    if (recursive) {
+      size_t best = 0;
+      for (size_t o = 1; o < 4; ++o)
+        if (L.option_cost[n * 4 + o] < L.option_cost[n * 4 + best]) best = o;
+      axis = int(best) - 1;
+    } else {
+      const LevelArrays& C = lv[size_t(k) + 1];
+      axis = greedy_axis(cfg, n, L.count[n], &L.box[n * 6], C.box.data(), C.count.data());
+    }
+  }
+  if (axis < 0) {
+    t.nodes.push_back(KdNode());
+    return;
+  }
+  size_t self = t.nodes.size();
+  KdNode inner;
+  inner.axis = uint32_t(axis);
+  inner.split = rt.coord_to_world(axis, float(L.split[n * 3 + size_t(axis)]));
+  t.nodes.push_back(inner);
+  emit_expanded(lv, cfg, recursive, depth, rt, k + 1, child_index(n, axis, 0), t);
+  t.nodes[self].a = uint32_t(t.nodes.size());
+  emit_expanded(lv, cfg, recursive, depth, rt, k + 1, child_index(n, axis, 1), t);
+}
+
+}  // namespace
+
 KdTree infer_top_tree(NeuralCl& net, const std::vector<Vec3>& samples, const Bounds& box, Inference mode, int depth,
                       bool full_forward) {
   const NeuralConfig& cfg = net.config();
@@ -103,76 +167,18 @@ KdTree infer_top_tree(NeuralCl& net, const std::vector<Vec3>& samples, const Bou
   KdTree t;
   t.bounds = box;
   t.kind = PrimKind::kPoints;
-  auto clamp_splits = [&] {
-    // World-space splits can round onto or past a face of their node box: keep them inside.
-    auto boxes = t.node_bounds();
-    for (size_t i = 0; i < t.nodes.size(); ++i)
-      if (!t.nodes[i].is_leaf()) {
-        int a = int(t.nodes[i].axis);
-        t.nodes[i].split = std::clamp(t.nodes[i].split, boxes[i].lo[a], boxes[i].hi[a]);
-      }
-  };
   if (mode == Inference::kGreedy && !full_forward) {
     // Greedy descent: only the chosen nodes are encoded.
-    auto g = net.infer_greedy(cloud, root, depth);
-    std::function<void(size_t, int)> emit_g = [&](size_t k, int n) {
-      if (k >= g.size() || g[k][size_t(n)].axis < 0) {
-        t.nodes.push_back(KdNode());
-        return;
-      }
-      const GreedyNode& gn = g[k][size_t(n)];
-      size_t self = t.nodes.size();
-      KdNode inner;
-      inner.axis = uint32_t(gn.axis);
-      inner.split = rt.coord_to_world(gn.axis, float(gn.split));
-      t.nodes.push_back(inner);
-      emit_g(k + 1, gn.left);
-      t.nodes[self].a = uint32_t(t.nodes.size());
-      emit_g(k + 1, gn.right);
-    };
-    emit_g(0, 0);
-    clamp_splits();
-    return t;
+    emit_greedy(net.infer_greedy(cloud, root, depth), rt, 0, 0, t);
+  } else {
+    net.forward_inference(cloud, root);
+    // The recursive choice reads the inner levels only; the greedy one the children's boxes too.
+    const bool recursive = mode == Inference::kRecursive && depth == cfg.depth;
+    std::vector<LevelArrays> lv;
+    for (int k = 0; k <= depth; ++k) lv.push_back(recursive && k == depth ? LevelArrays() : net.level(k, false));
+    emit_expanded(lv, cfg, recursive, depth, rt, 0, 0, t);
   }
-  net.forward_inference(cloud, root);
-  // The recursive choice reads the inner levels only; the greedy one the children's boxes too.
-  const bool recursive = mode == Inference::kRecursive && depth == cfg.depth;
-  std::vector<LevelArrays> lv;
-  for (int k = 0; k <= depth; ++k) lv.push_back(recursive && k == depth ? LevelArrays() : net.level(k, false));
-
-  std::function<void(int, size_t)> emit = [&](int k, size_t n) {
-    const LevelArrays& L = lv[size_t(k)];
-    int axis = -1;
-    if (k < depth && L.count[n] > 0) {
-      if (recursive) {
-        // Recursive: the option of the minimum (first of equals), as the forward chose it.
-        size_t best = 0;
-        for (size_t o = 1; o < 4; ++o)
-          if (L.option_cost[n * 4 + o] < L.option_cost[n * 4 + best]) best = o;
-        axis = int(best) - 1;
-      } else {
-        // Greedy (or a shallower tree than trained): the axis whose inferred offset has the lowest
-        // one-level cost (Eq. 4 with leaf children); a leaf when that does not pay and leaves are allowed.
-        const LevelArrays& C = lv[size_t(k) + 1];
-        axis = greedy_axis(cfg, n, L.count[n], &L.box[n * 6], C.box.data(), C.count.data());
-      }
-    }
-    if (axis < 0) {
-      KdNode leaf;
-      t.nodes.push_back(leaf);
-      return;
-    }
-    size_t self = t.nodes.size();
-    KdNode inner;
-    inner.axis = uint32_t(axis);
-    inner.split = rt.coord_to_world(axis, float(L.split[n * 3 + size_t(axis)]));
-    t.nodes.push_back(inner);
-    emit(k + 1, child_index(n, axis, 0));
-    t.nodes[self].a = uint32_t(t.nodes.size());
-    emit(k + 1, child_index(n, axis, 1));
-  };
-  emit(0, 0);
-  clamp_splits();
+  clamp_splits(t);
   // Leaves own nothing yet; populate_points / populate_triangles fill them.
   return t;
 }
