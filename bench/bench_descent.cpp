@@ -49,7 +49,7 @@ int main(int argc, char** argv) {
     for (const SceneEntry& e : bench::selected_scenes(args, dir)) {
       Scene scene = load_gltf(e.path);
       for (const std::string task : {"nn", "rt"}) {
-        BuildRequest req = make_request(parse_task(task), "greedy");
+        BuildRequest req = make_request(parse_task(task), Builder::kGreedy);
         std::vector<Vec3> w = task == "rt" ? rt_top_samples(scene.mesh, 2048, req.seed)
                                            : top_samples(scene, nn_primitives(scene, req), req);
         Bounds b = bounds_of(w);

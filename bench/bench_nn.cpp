@@ -133,10 +133,10 @@ int main(int argc, char** argv) {
       req.task = Task::kNn;
       req.nn_points = n_points;
       req.depth = depth;
-      req.builder = neural ? "neural" : "greedy";
+      req.builder = neural ? Builder::kNeural : Builder::kGreedy;
       req.check = check;
       BuildReport hyb = run_build(scene, req, neural);
-      req.builder = "full";
+      req.builder = Builder::kFull;
       req.check = 0;
       req.depth = -1;  // the greedy builder on all points, to full depth
       BuildRequest full_req = req;
@@ -269,11 +269,11 @@ int main(int argc, char** argv) {
       for (double pct : {0.5, 1.0, 2.0, 4.0}) {
         float r = float(pct / 100 * diag);
         BuildRequest rq = req;
-        rq.builder = neural ? "neural" : "greedy";
+        rq.builder = neural ? Builder::kNeural : Builder::kGreedy;
         rq.check = 0;
         rq.cost.radius = double(r) / double(world.max_extent());  // normalised root units
         BuildReport hyb_r = run_build(scene, rq, neural);
-        rq.builder = "full";
+        rq.builder = Builder::kFull;
         rq.depth = -1;
         BuildReport full_r = run_build(scene, rq);
         PointIndex hix_r(hyb_r.tree, pts), fix_r(full_r.tree, pts);

@@ -151,11 +151,11 @@ int main(int argc, char** argv) {
       req.task = Task::kNn;
       req.nn_points = n_points;
       req.depth = nb->top ? nb->depth : 5;
-      req.builder = nb->top ? "neural" : "greedy";
+      req.builder = nb->top ? Builder::kNeural : Builder::kGreedy;
       req.check = nb->top ? kCheckPointsNn : 0;  // as nkd build and nkd_bench_nn
       BuildReport hyb = run_build(scene, req, nb->top);
       BuildRequest full_req = req;
-      full_req.builder = "full";
+      full_req.builder = Builder::kFull;
       full_req.depth = -1;
       full_req.check = 0;
       BuildReport full = run_build(scene, full_req);

@@ -122,7 +122,7 @@ int main(int argc, char** argv) {
         // greedy builder on every point where it declines).
         const NeuralChoice choice = neural ? choose_neural(Task::kNn, pts.size(), nb->depth, -1) : NeuralChoice();
         const bool use_model = neural && choice.neural;
-        BuildRequest req = make_request(Task::kNn, neural && !use_model ? "full" : builder);
+        BuildRequest req = make_request(Task::kNn, neural && !use_model ? Builder::kFull : parse_builder(builder));
         req.expansion = search;
         if (use_model) req.depth = choice.depth;
         if (use_model) req.check = kCheckPointsNn;

@@ -54,7 +54,7 @@ json build_json(const RtBuildReport& r) {
             {"references", r.bvh.prim_indices.size()},
             {"depth", r.bvh.depth()},
             {"ms_build", r.ms_build()}};
-  if (r.request.builder == "full") {
+  if (r.request.builder == Builder::kFull) {
     j["spatial_split_refs"] = r.full.leaf_refs - r.full.input_refs;
   } else {
     j["top_depth"] = r.top_depth;
@@ -136,7 +136,7 @@ int main(int argc, char** argv) {
         for (const std::string& top : tops) {
           std::fprintf(stderr, "%s: build %s/%s\n", e.file.c_str(), top.c_str(), to_string(q));
           RtBuildRequest req;
-          req.builder = top;
+          req.builder = parse_builder(top);
           req.depth = depth;
           req.bvh = bvh_opts;
           req.bvh.quality = q;
@@ -234,7 +234,7 @@ int main(int argc, char** argv) {
         }
         jv[v.name] = j;
         if (csv)
-          csv << e.file << "," << v.rep.request.builder << "," << to_string(v.rep.request.bvh.quality) << ","
+          csv << e.file << "," << to_string(v.rep.request.builder) << "," << to_string(v.rep.request.bvh.quality) << ","
               << j["ms_build"].get<double>() << "," << v.rep.cost.normalised << "," << v.rep.bvh.prim_indices.size()
               << "," << j["primary_ms"].get<double>() << "," << j["diffuse_ms"].get<double>() << "," << primary.size()
               << "," << diffuse.size() << "\n";

@@ -17,7 +17,7 @@ int main() {
   std::vector<nkd::Vec3> points(400000), queries(1000);
   for (auto& p : points) p = nkd::Vec3(u(rng), u(rng), 0.1f * u(rng));
   for (auto& q : queries) q = nkd::Vec3(u(rng), u(rng), 0.1f * u(rng));
-  nkd::PointTree tree(points);  // TreeOptions: builder "neural", model, depth, seed, threads ...
+  nkd::PointTree tree(points);  // TreeOptions: builder (nkd::Builder::kNeural), model, depth, seed, threads ...
   std::vector<uint32_t> ids;
   std::vector<float> dist2;
   tree.knn(queries, 8, ids, dist2);

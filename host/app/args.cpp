@@ -66,6 +66,15 @@ void print_conversion(const std::string& path, const std::string& conversion) {
   if (!conversion.empty()) std::fprintf(stderr, "nkd: note: %s: %s\n", path.c_str(), conversion.c_str());
 }
 
+Builder builder_flag(const Args& args, const std::string& command, Builder def, const std::vector<Builder>& allowed) {
+  if (!args.has("builder")) return def;
+  try {
+    return parse_builder(args.str("builder", ""), allowed);
+  } catch (const InvalidArgument& e) {
+    throw UsageError(command + ": --builder: " + e.what());
+  }
+}
+
 SplitSearch parse_split_search(const std::string& s) {
   if (s == "fast") return SplitSearch::kFast;
   if (s == "exact") return SplitSearch::kExact;

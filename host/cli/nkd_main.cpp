@@ -164,9 +164,9 @@ int cmd_info(int argc, char** argv) {
 
 // The BuildRequest of nkd build's flags (builder, depth, samples, seed, points, bins, expansion,
 // bucket, cost); the neural top and the check are set after it.
-BuildRequest request_from_flags(const cli::Args& args, Task task, const std::string& builder) {
+BuildRequest request_from_flags(const cli::Args& args, Task task, Builder builder) {
   BuildRequest req = make_request(task, builder);
-  req.depth = int(args.integer("depth", -1, -1, builder == "oracle" ? 6 : 16));
+  req.depth = int(args.integer("depth", -1, -1, builder == Builder::kOracle ? 6 : 16));
   req.samples = size_t(args.integer("samples", 2048, 1, 1 << 24));
   req.seed = uint64_t(args.integer("seed", 1, 0, (1ll << 62)));
   req.nn_points = size_t(args.integer("points", 1000000, 1, 1ll << 31));
@@ -203,7 +203,7 @@ json profile_json(const BuildProfile& profile) {
 }
 
 // nkd build's text output (what --json prints as JSON, j).
-void print_build(const json& j, const BuildReport& r, const BuildRequest& req, const std::string& builder, Task task,
+void print_build(const json& j, const BuildReport& r, const BuildRequest& req, Builder builder, Task task,
                  double ms_setup) {
   if (j.contains("profile")) {
     std::printf(
@@ -215,8 +215,9 @@ void print_build(const json& j, const BuildReport& r, const BuildRequest& req, c
   }
   std::printf("scene             %s\n", j["scene"].get<std::string>().c_str());
   {
-    const std::string shown =
-        req.builder == builder ? builder : builder + " (declined by the policy: " + req.builder + ")";
+    const std::string shown = req.builder == builder ? std::string(to_string(builder))
+                                                     : std::string(to_string(builder)) +
+                                                           " (declined by the policy: " + to_string(req.builder) + ")";
     auto g = [](double v) {
       char buf[32];
       std::snprintf(buf, sizeof buf, "%.3g", v);
@@ -228,7 +229,7 @@ void print_build(const json& j, const BuildReport& r, const BuildRequest& req, c
     std::printf("task / builder    %s / %s (%s)\n", to_string(task), shown.c_str(), cost.c_str());
   }
   std::printf("primitives        %zu (references in leaves %zu)\n", r.primitives, r.references);
-  if (req.builder != "full") {
+  if (req.builder != Builder::kFull) {
     std::printf("top tree          depth %d, %zu nodes, %zu leaves, M = %zu\n", r.top_depth, r.top_nodes, r.top_leaves,
                 req.samples);
     if (req.check > 0)
@@ -242,7 +243,7 @@ void print_build(const json& j, const BuildReport& r, const BuildRequest& req, c
   }
   std::printf("final cost        %.6g normalised (%.6g absolute)\n", r.final_cost, r.final_cost_abs);
   std::printf("final tree        %zu nodes, %zu leaves, depth %d\n", r.nodes, r.leaves, r.depth);
-  if (req.builder != "full" && req.expand) {
+  if (req.builder != Builder::kFull && req.expand) {
     const json& fs = j["final_split"];
     std::printf(
         "final cost parts  top's inner nodes %.6g + expanded leaves %.6g (the top counts them as %.6g); "
@@ -279,13 +280,11 @@ int cmd_build(int argc, char** argv) {
   } catch (const InvalidArgument& e) {
     throw cli::UsageError(e.what());
   }
-  std::string builder = args.str("builder", "greedy");
-  if (builder != "greedy" && builder != "binned" && builder != "oracle" && builder != "full" && builder != "neural")
-    throw cli::UsageError("build: unknown builder '" + builder + "' (expected greedy, binned, oracle, full or neural)");
+  const Builder builder = cli::builder_flag(args, "build", Builder::kGreedy, kTreeBuilders);
   BuildRequest req = request_from_flags(args, task, builder);
 
   Device device(args.str("device", ""));
-  if (builder == "neural") device.start();  // the OpenCL runtime starts while the input loads
+  if (builder == Builder::kNeural) device.start();  // the OpenCL runtime starts while the input loads
   Scene scene;
   std::vector<Vec3> point_file;
   if (from_points) {
@@ -302,7 +301,7 @@ int cmd_build(int argc, char** argv) {
   std::unique_ptr<NeuralTop> neural;
   TopBuilder top;
   Timer setup;
-  if (builder == "neural") {
+  if (builder == Builder::kNeural) {
     size_t prims = task == Task::kNn ? req.nn_points : scene.mesh.triangle_count();
     neural = cli::make_neural_top(args, device, task, req.cost.kind, prims, req.depth, args.flag("json"));
     // The model's depth and (nn) the check of its top; where the policy declines the model, the
@@ -310,9 +309,10 @@ int cmd_build(int argc, char** argv) {
     top = apply_choice(*neural, req);
   }
   if (const long long check = cli::check_flag(args); check >= 0) {
-    if (builder == "full" || task != Task::kNn)
+    if (builder == Builder::kFull || task != Task::kNn)
       throw cli::UsageError("build: --check checks the top tree of an nn build (not with --builder full or --task rt)");
-    if (req.builder != "full") req.check = size_t(check);  // a declined model: the full build has no top to check
+    if (req.builder != Builder::kFull)
+      req.check = size_t(check);  // a declined model: the full build has no top to check
   }
   BuildProfile profile;
   if (args.flag("profile")) req.profile = &profile;
@@ -340,9 +340,8 @@ int cmd_build(int argc, char** argv) {
 // nkd query's tree: loaded (its fingerprint must be these points' unless --trust-tree), or built
 // as nkd build does (the neural top by default: the model, the policy's depth, the check). `build`
 // gets the JSON that describes it.
-std::unique_ptr<PointTree> query_tree(const cli::Args& args, const std::vector<Vec3>& points,
-                                      const std::string& builder, uint64_t seed, Device& device,
-                                      const std::string& source, json& build) {
+std::unique_ptr<PointTree> query_tree(const cli::Args& args, const std::vector<Vec3>& points, Builder builder,
+                                      uint64_t seed, Device& device, const std::string& source, json& build) {
   std::unique_ptr<PointTree> ptree;
   if (args.has("tree")) {
     ptree = std::make_unique<PointTree>(PointTree::load(points, args.str("tree", ""), args.flag("trust-tree"), source));
@@ -359,7 +358,7 @@ std::unique_ptr<PointTree> query_tree(const cli::Args& args, const std::vector<V
     o.check = cli::check_flag(args);
     ptree = std::make_unique<PointTree>(points, o, &device, source);
     const json r = json::parse(ptree->report_json());
-    build = {{"builder", builder},
+    build = {{"builder", to_string(builder)},
              {"cost", r["final"]["cost"]},
              {"nodes", r["final"]["nodes"]},
              {"leaves", r["final"]["leaves"]},
@@ -492,9 +491,8 @@ int cmd_query(int argc, char** argv) {
   if (modes > 1) throw cli::UsageError("query: choose one of --k, --radius, --locate");
   int k = int(args.integer("k", 1, 1, kMaxK));
   float radius = float(args.real("radius", 0, 0, 1e30));
-  std::string builder = args.str("builder", "neural");
-  if (builder != "greedy" && builder != "binned" && builder != "full" && builder != "neural")
-    throw cli::UsageError("query: --builder must be neural, greedy, binned or full");
+  const Builder builder = cli::builder_flag(args, "query", Builder::kNeural,
+                                            {Builder::kNeural, Builder::kGreedy, Builder::kBinned, Builder::kFull});
   if (args.has("threads")) set_thread_count(int(args.integer("threads", 0, 1, 1024)));
   uint64_t seed = uint64_t(args.integer("seed", 1, 0, 1ll << 62));
   QueryOrder order;
@@ -514,7 +512,7 @@ int cmd_query(int argc, char** argv) {
   // The OpenCL runtime starts while the points load (a neural build needs it; a declined model
   // leaves it unused).
   Device device(args.str("device", ""));
-  if (builder == "neural" && !args.has("tree")) device.start();
+  if (builder == Builder::kNeural && !args.has("tree")) device.start();
   Scene scene;
   const std::string source = from_file ? args.str("points-file", "") : args.positional()[0];
   std::vector<Vec3> points = query_points(args, source, from_file, seed, scene);

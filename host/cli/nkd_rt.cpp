@@ -57,10 +57,8 @@ struct Backend {
 
 std::unique_ptr<Backend> make_backend(const Args& args, const Scene& scene, bool quiet) {
   RayOptions o;
-  o.builder = args.str("builder", "neural");
-  const std::string& b = o.builder;
-  if (b != "neural" && b != "greedy" && b != "binned" && b != "oracle" && b != "full" && b != "embree")
-    throw UsageError("unknown builder '" + b + "' (expected neural, greedy, binned, oracle, full or embree)");
+  o.builder = builder_flag(args, "rays", Builder::kNeural, kRayBuilders);
+  const Builder b = o.builder;
   if (args.has("threads")) set_thread_count(int(args.integer("threads", 0, 1, 1024)));
   try {
     o.quality = parse_bvh_quality(args.str("quality", "high"));
@@ -68,7 +66,7 @@ std::unique_ptr<Backend> make_backend(const Args& args, const Scene& scene, bool
     throw UsageError(e.what());
   }
   o.max_leaf = uint32_t(args.integer("max-leaf", 8, 1, 32));
-  o.depth = int(args.integer("depth", -1, -1, b == "oracle" ? 6 : 12));
+  o.depth = int(args.integer("depth", -1, -1, b == Builder::kOracle ? 6 : 12));
   o.samples = size_t(args.integer("samples", 2048, 1, 1 << 24));
   o.seed = uint64_t(args.integer("seed", 1, 0, 1ll << 62));
   o.model = args.str("model", "");

@@ -106,7 +106,7 @@ void encoder_rows_forward(const EncoderConfig& c, const double* params, const st
   cache = EncoderCache();
   std::vector<double> x;  // input of the first dense (non per-point) layer, [R, summary]
   size_t li = 0;
-  if (c.arch == "paper") {
+  if (c.arch == EncoderArch::kPaper) {
     // Per-point layers on t mapped to [1, 2] (paper §4.1), then the mean over the row's points.
     cache.row_first.assign(R + 1, 0);
     for (size_t r = 0; r < R; ++r) cache.row_first[r + 1] = cache.row_first[r] + rows[r].size();
@@ -164,7 +164,7 @@ void encoder_rows_backward(const EncoderConfig& c, const double* params, const E
     g.swap(gin);
     out = in;
   }
-  if (c.arch != "paper") return;
+  if (c.arch != EncoderArch::kPaper) return;
   // Mean over points: each point gets the row's gradient / n.
   int w = c.summary_width();
   size_t P = cache.row_first[R];

@@ -32,13 +32,13 @@ std::string temp(const std::string& name) {
 
 TreeOptions tree_options(const char* builder) {
   TreeOptions o;
-  o.builder = builder;
+  o.builder = parse_builder(builder);
   return o;
 }
 
 RayOptions ray_options(const char* builder) {
   RayOptions o;
-  o.builder = builder;
+  o.builder = parse_builder(builder);
   return o;
 }
 
@@ -48,7 +48,7 @@ TEST(Facade, EveryBuilderAnswersKnnAsBruteForce) {
   const auto pts = slab(20000, 1), qs = slab(300, 2);
   for (const char* b : {"neural", "greedy", "binned", "oracle", "full"}) {
     TreeOptions o;
-    o.builder = b;
+    o.builder = parse_builder(b);
     o.depth = std::string(b) == "neural" ? 5 : std::string(b) == "oracle" ? 3 : -1;
     PointTree t(pts, o);
     std::vector<uint32_t> ids;
@@ -198,7 +198,7 @@ TEST(Facade, RaySceneAnswersAsBruteForceWithTheCallersIds) {
   for (auto& r : rays) r.org = Vec3(u(rng), u(rng), -1.0f), r.dir = Vec3(0.2f * u(rng), 0.2f * u(rng), 1.0f);
   for (const char* b : {"neural", "full", "embree"}) {
     RayOptions o;
-    o.builder = b;
+    o.builder = parse_builder(b);
     o.depth = std::string(b) == "neural" ? 4 : -1;
     RayScene s(mesh, o);
     std::vector<Hit> hits;

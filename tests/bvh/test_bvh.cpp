@@ -54,7 +54,7 @@ std::set<uint32_t> referenced(const Bvh& bvh) { return {bvh.prim_indices.begin()
 
 Bvh hybrid(const Mesh& mesh, BvhQuality q, int depth, HybridBvhReport* rep = nullptr) {
   RtBuildRequest req;
-  req.builder = "greedy";
+  req.builder = Builder::kGreedy;
   req.depth = depth;
   req.bvh.quality = q;
   RtBuildReport r = build_rt(mesh, req);

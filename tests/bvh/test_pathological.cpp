@@ -201,7 +201,7 @@ TEST(Pathological, EveryGeometryIsRefusedClearlyOrBuildsValidTreesWithExactAnswe
     std::vector<Ray> rays = rays_into(mesh.bounds(), 4000, 12);
     for (const char* builder : {"greedy", "full"}) {
       RtBuildRequest req;
-      req.builder = builder;
+      req.builder = parse_builder(builder);
       req.bvh.quality = BvhQuality::kMedium;
       RtBuildReport r = build_rt(mesh, req);
       EXPECT_EQ(check_structure(r.bvh, mesh.triangle_count()), "") << builder;
@@ -246,7 +246,7 @@ TEST(Pathological, EveryGeometryIsRefusedClearlyOrBuildsValidTreesWithExactAnswe
       continue;  // a scene spanning less than 1e-15: its points are refused, as tested elsewhere
     }
     for (const char* builder : {"greedy", "full"}) {
-      BuildRequest req = make_request(Task::kNn, builder);
+      BuildRequest req = make_request(Task::kNn, parse_builder(builder));
       BuildReport r = run_build_points(pts, req);
       EXPECT_EQ(test::check_point_tree(r.tree, pts), "") << builder;
       EXPECT_TRUE(std::isfinite(r.final_cost)) << builder;

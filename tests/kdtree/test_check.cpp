@@ -59,7 +59,7 @@ double expanded_cost(const KdTree& top, const std::vector<Vec3>& pts, const Cost
 // The greedy top on a subsample of `pts` (what the pipeline's greedy builder makes of 2048 samples).
 KdTree sample_top(const std::vector<Vec3>& pts, const CostModel& cm, int depth) {
   std::vector<Vec3> s = subsample(pts, 2048, 11);
-  return top_builder(make_request(Task::kNn, "greedy"))(s, bounds_of(s), cm, depth);
+  return top_builder(make_request(Task::kNn, Builder::kGreedy))(s, bounds_of(s), cm, depth);
 }
 // Every pruning of `top`: per inner node, a leaf or its split with any pruning of both children.
 std::vector<std::vector<char>> all_prunings(const KdTree& top, uint32_t i = 0) {
@@ -148,7 +148,7 @@ TEST(CheckTop, RefusesBadInput) {
 }
 
 TEST(CheckedBuild, ACheckedBuildPrunesAPoorTop) {
-  BuildRequest r = make_request(Task::kNn, "greedy");
+  BuildRequest r = make_request(Task::kNn, Builder::kGreedy);
   r.depth = 4;
   r.check = 8000;
   BuildReport checked = run_build_points(cloud(), r, skewed_top);
@@ -162,7 +162,7 @@ TEST(CheckedBuild, ACheckedBuildPrunesAPoorTop) {
 }
 
 TEST(CheckedBuild, TheCheckOnEveryPointIsTheFinalCost) {
-  BuildRequest r = make_request(Task::kNn, "greedy");
+  BuildRequest r = make_request(Task::kNn, Builder::kGreedy);
   r.depth = 4;
   r.check = 1u << 30;  // more than there are points: all of them
   BuildReport all = run_build_points(cloud(), r);
@@ -171,7 +171,7 @@ TEST(CheckedBuild, TheCheckOnEveryPointIsTheFinalCost) {
   BuildReport plain = run_build_points(cloud(), r);
   EXPECT_NEAR(all.check_cost_top, plain.final_cost, 1e-12 * plain.final_cost);
   EXPECT_LE(all.final_cost, plain.final_cost);
-  BuildReport full = run_build_points(cloud(), make_request(Task::kNn, "full"));
+  BuildReport full = run_build_points(cloud(), make_request(Task::kNn, Builder::kFull));
   EXPECT_NEAR(all.check_cost_greedy, full.final_cost, 1e-12 * full.final_cost);
   EXPECT_LE(all.final_cost, full.final_cost);
 }
@@ -179,13 +179,13 @@ TEST(CheckedBuild, TheCheckOnEveryPointIsTheFinalCost) {
 TEST(CheckedBuild, ARootPrunedIsTheGreedyBuildersTree) {
   // A one-split top at 1/64 of x: the greedy builder alone is cheaper, so the root is pruned and
   // the pipeline builds the greedy builder's tree on all points, bit for bit.
-  BuildRequest r = make_request(Task::kNn, "greedy");
+  BuildRequest r = make_request(Task::kNn, Builder::kGreedy);
   r.depth = 1;
   r.check = 1u << 30;
   BuildReport checked = run_build_points(cloud(), r, skewed_top);
   ASSERT_TRUE(checked.check_replaced);
   EXPECT_EQ(checked.check_pruned, 1u);
-  BuildReport full = run_build_points(cloud(), make_request(Task::kNn, "full"));
+  BuildReport full = run_build_points(cloud(), make_request(Task::kNn, Builder::kFull));
   EXPECT_TRUE(same_nodes(checked.tree, full.tree));
   EXPECT_EQ(checked.final_cost, full.final_cost);
 }
@@ -193,7 +193,7 @@ TEST(CheckedBuild, ARootPrunedIsTheGreedyBuildersTree) {
 TEST(CheckedBuild, RtIsRefused) {
   Scene s;
   s.mesh = test::random_triangles(200, 2);
-  BuildRequest r = make_request(Task::kRt, "greedy");
+  BuildRequest r = make_request(Task::kRt, Builder::kGreedy);
   r.check = 1000;
   EXPECT_THROW(run_build(s, r), InvalidArgument);
 }

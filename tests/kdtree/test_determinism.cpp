@@ -43,7 +43,7 @@ TEST(Determinism, SameSeedSameTreeBitForBit) {
   Scene s = small_scene();
   for (Task task : {Task::kNn, Task::kRt}) {
     for (const char* builder : {"greedy", "binned", "oracle", "full"}) {
-      BuildRequest r = make_request(task, builder);
+      BuildRequest r = make_request(task, parse_builder(builder));
       r.nn_points = 20000;
       r.depth = std::string(builder) == "oracle" ? 2 : -1;
       std::string a = bytes_of(run_build(s, r).tree, "a.nkdt");

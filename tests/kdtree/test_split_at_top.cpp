@@ -20,7 +20,7 @@ size_t nonempty_leaves(const KdTree& t) {
 
 TEST(SplitAtTop, PartsAddUpToTheExpandedAndTheTopCostForPoints) {
   std::vector<Vec3> pts = sample_surface_area_weighted(test::random_triangles(300, 9, 0.05f), 20000, 4);
-  BuildRequest req = make_request(Task::kNn, "greedy");
+  BuildRequest req = make_request(Task::kNn, Builder::kGreedy);
   req.depth = 4;
   BuildReport r = run_build_points(pts, req);
   CostModel cm(req.cost, r.tree.bounds);
@@ -45,7 +45,7 @@ TEST(SplitAtTop, PartsAddUpToTheExpandedAndTheTopCostForPoints) {
 }
 
 TEST(SplitAtTop, AnUnexpandedTreeCostsItsLeavesAsLeaves) {
-  BuildRequest req = make_request(Task::kNn, "greedy");
+  BuildRequest req = make_request(Task::kNn, Builder::kGreedy);
   req.depth = 3;
   BuildReport r = run_build_points(test::clustered_points(5000, 2), req);
   CostModel cm(req.cost, r.top.bounds);
@@ -59,7 +59,7 @@ TEST(SplitAtTop, AnUnexpandedTreeCostsItsLeavesAsLeaves) {
 TEST(SplitAtTop, TrianglesMayStraddleBelowTheTop) {
   Scene scene;
   scene.mesh = test::random_triangles(2000, 3, 0.08f);
-  BuildRequest req = make_request(Task::kRt, "greedy");
+  BuildRequest req = make_request(Task::kRt, Builder::kGreedy);
   req.depth = 3;
   BuildReport r = run_build(scene, req);
   CostModel cm(req.cost, r.tree.bounds);
@@ -69,7 +69,7 @@ TEST(SplitAtTop, TrianglesMayStraddleBelowTheTop) {
 }
 
 TEST(SplitAtTop, RefusesATreeThatDoesNotStartWithTheTop) {
-  BuildRequest req = make_request(Task::kNn, "greedy");
+  BuildRequest req = make_request(Task::kNn, Builder::kGreedy);
   req.depth = 3;
   BuildReport r = run_build_points(test::clustered_points(5000, 2), req);
   CostModel cm(req.cost, r.tree.bounds);

@@ -61,7 +61,7 @@ NeuralConfig config(CostKind kind, int depth, const std::string& arch, bool wide
   // Both count gradients covered: the paper's with the paper encoder, the marginal one otherwise.
   c.count_gradient = arch == "paper" ? CountGradient::kPaper : CountGradient::kMarginal;
   if (arch == "paper") {
-    c.encoder.arch = "paper";
+    c.encoder.arch = EncoderArch::kPaper;
     c.encoder.point_widths = wide ? std::vector<int>{16, 32} : std::vector<int>{6, 5};
     c.encoder.hidden = wide ? std::vector<int>{16} : std::vector<int>{7, 4};
   } else {
@@ -160,13 +160,14 @@ void compare(const NeuralConfig& cfg, bool fp64) {
     LevelArrays a = net.level(k);
     std::vector<ref::Level> clouds;
     for (size_t b = 0; b < B; ++b) clouds.push_back(p.ref[b].levels[size_t(k)]);
-    expect_level_close(a, ref::join_batch(clouds), fp64,
-                       cfg.encoder.arch + (fp64 ? " fp64" : " fp32") + " level " + std::to_string(k));
+    expect_level_close(
+        a, ref::join_batch(clouds), fp64,
+        std::string(to_string(cfg.encoder.arch)) + (fp64 ? " fp64" : " fp32") + " level " + std::to_string(k));
   }
   auto g = net.grads();
   for (int k = 0; k < cfg.depth; ++k)
     expect_close(g[size_t(k)], p.ref_grads[size_t(k)], fp64 ? 1e-8 : 2e-2, fp64 ? 1e-12 : 1e-4,
-                 cfg.encoder.arch + " params level " + std::to_string(k));
+                 to_string(cfg.encoder.arch) + std::string(" params level ") + std::to_string(k));
 }
 
 }  // namespace

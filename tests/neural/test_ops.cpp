@@ -152,7 +152,7 @@ TEST(EncoderForward, DeviceEqualsReferenceForBothArchitectures) {
   for (const char* arch : {"compact", "paper"}) {
     NeuralConfig cfg = op_config(CostKind::kVvh);
     if (std::string(arch) == "paper") {
-      cfg.encoder.arch = "paper";
+      cfg.encoder.arch = EncoderArch::kPaper;
       cfg.encoder.point_widths = {6, 5};
       cfg.encoder.hidden = {7, 4};
       cfg.encoder.context = false;

@@ -63,7 +63,7 @@ void check_encoder(const EncoderConfig& c) {
   rows[2].clear();  // an empty node
   std::vector<double> w(rows.size());
   for (double& x : w) x = u(rng) - 0.5;
-  if (c.arch == "paper") w[2] = 0;  // the mean of no points is not defined; such rows are masked
+  if (c.arch == EncoderArch::kPaper) w[2] = 0;  // the mean of no points is not defined; such rows are masked
   Context ctx(rows.size());
   for (auto& q : ctx)
     for (double& x : q) x = u(rng) - 0.3;
@@ -79,7 +79,8 @@ void check_encoder(const EncoderConfig& c) {
     a[i] += h;
     b[i] -= h;
     double fd = (encoder_loss(c, a, rows, w, cp) - encoder_loss(c, b, rows, w, cp)) / (2 * h);
-    if (!close(grad[i], fd) && bad++ < 5) ADD_FAILURE() << c.arch << " param " << i << ": " << grad[i] << " vs " << fd;
+    if (!close(grad[i], fd) && bad++ < 5)
+      ADD_FAILURE() << to_string(c.arch) << " param " << i << ": " << grad[i] << " vs " << fd;
   }
   EXPECT_EQ(bad, 0u);
 }
@@ -132,7 +133,7 @@ TEST(EncoderReference, ContextInputsClosedForm) {
 
 TEST(EncoderReference, PaperBackwardMatchesFiniteDifferences) {
   EncoderConfig c;
-  c.arch = "paper";
+  c.arch = EncoderArch::kPaper;
   c.point_widths = {4, 5};
   c.hidden = {6, 3};
   check_encoder(c);

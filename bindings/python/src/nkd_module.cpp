@@ -299,7 +299,7 @@ NB_MODULE(_nkd, m) {
              int depth, size_t samples, uint64_t seed, const std::string& inference, const std::string& expansion,
              uint32_t bucket, long long check, int threads, nkd::Device* device) {
             nkd::TreeOptions o;
-            o.builder = builder;
+            o.builder = nkd::parse_builder(builder, nkd::kTreeBuilders);
             o.model = model;
             o.depth = depth;
             o.samples = samples;
@@ -400,7 +400,7 @@ NB_MODULE(_nkd, m) {
              const std::string& model, const std::string& inference, int threads, nkd::Device* device) {
             nkd::Mesh mesh = to_mesh(vertices, triangles);
             nkd::RayOptions o;
-            o.builder = builder;
+            o.builder = nkd::parse_builder(builder, nkd::kRayBuilders);
             o.quality = nkd::parse_bvh_quality(quality);
             o.max_leaf = max_leaf;
             o.depth = depth;

@@ -2,7 +2,7 @@
 // nkd's public facade: the calls a program (the CLI, the benches, the Python module, yours) makes.
 //
 //   nkd::Device device;                                  // OpenCL device, programs built once
-//   nkd::PointTree tree(points, {/*builder*/ "neural"}, &device);
+//   nkd::PointTree tree(points, {/*builder*/ nkd::Builder::kNeural}, &device);
 //   tree.knn(queries, 8, ids, dist2);                     // exact; ties go to the lower index
 //   tree.save("pts.nkdt");                                // nkd::PointTree::load(points, "pts.nkdt")
 //   nkd::Model model = nkd::Model::load("models/nn_vvh_d5.nkdm");
@@ -123,12 +123,16 @@ std::unique_ptr<NeuralTop> make_neural_top(Device& device, Task task, CostKind c
 /// Returns the top builder to pass to run_build (empty for "full").
 TopBuilder apply_choice(const NeuralTop& neural, BuildRequest& req);
 
+/// The builders of a k-d tree (every one but kEmbree), in the order the help lists them.
+inline const std::vector<Builder> kTreeBuilders = {Builder::kNeural, Builder::kGreedy, Builder::kBinned,
+                                                   Builder::kOracle, Builder::kFull};
+
 /// Options of a k-d tree build (nkd build's flags).
 struct TreeOptions {
-  std::string builder = "neural";  ///< neural | greedy | binned | oracle | full (greedy on all primitives)
-  std::string model;               ///< neural: .nkdm file; "" the bundled model of the task
-  int depth = -1;                  ///< top-tree depth; -1: the policy (neural) or the task default
-  size_t samples = 2048;           ///< M, the samples the top builder sees
+  Builder builder = Builder::kNeural;  ///< kFull: the greedy builder on all primitives; not kEmbree
+  std::string model;                   ///< neural: .nkdm file; "" the bundled model of the task
+  int depth = -1;                      ///< top-tree depth; -1: the policy (neural) or the task default
+  size_t samples = 2048;               ///< M, the samples the top builder sees
   uint64_t seed = 1;
   Inference inference = Inference::kRecursive;
   SplitSearch expansion = SplitSearch::kFast;

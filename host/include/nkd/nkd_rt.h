@@ -19,11 +19,16 @@
 
 namespace nkd {
 
+/// The builders of a ray scene: the k-d tree's (as hybrid BVH tops; kFull: Embree's builder over the
+/// whole scene into nkd's layout) and kEmbree.
+inline const std::vector<Builder> kRayBuilders = {Builder::kNeural, Builder::kGreedy, Builder::kBinned,
+                                                  Builder::kOracle, Builder::kFull,   Builder::kEmbree};
+
 struct RayOptions {
   /// neural | greedy | binned | oracle (hybrids: top k-d tree, Embree's builder per leaf) | full
   /// (Embree's builder over the whole scene into nkd's layout) | embree (Embree's own scene and
   /// rtcIntersect1, the reference).
-  std::string builder = "neural";
+  Builder builder = Builder::kNeural;
   BvhQuality quality = BvhQuality::kHigh;  ///< high: spatial splits; medium: binned SAH
   uint32_t max_leaf = 8;                   ///< 1..32
   int depth = -1;                          ///< top depth; -1: the policy (neural) or 4

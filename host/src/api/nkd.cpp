@@ -117,7 +117,7 @@ std::unique_ptr<NeuralTop> make_neural_top(Device& device, Task task, CostKind c
 
 TopBuilder apply_choice(const NeuralTop& neural, BuildRequest& req) {
   if (!neural.choice.neural) {
-    req.builder = "full";
+    req.builder = Builder::kFull;
     req.depth = -1;
     req.check = 0;
     return {};
@@ -146,11 +146,6 @@ json final_split_json(const BuildReport& r) {
             {"max", e.empty() ? 0.0 : e.back()}}}};
 }
 
-void check_builder(const std::string& b) {
-  if (b != "greedy" && b != "binned" && b != "oracle" && b != "full" && b != "neural")
-    throw InvalidArgument("unknown builder '" + b + "' (expected neural, greedy, binned, oracle or full)");
-}
-
 // The request of `options`, with the neural top (when asked for) set up on `device`: what
 // nkd build does after parsing its flags.
 struct Prepared {
@@ -162,13 +157,16 @@ struct Prepared {
 };
 
 Prepared prepare(Task task, const TreeOptions& o, Device* device, size_t primitives) {
-  check_builder(o.builder);
-  if (o.depth < -1 || (o.builder == "oracle" ? o.depth > 6 : o.depth > 16))
+  if (o.builder == Builder::kEmbree)
+    throw InvalidArgument("builder embree builds rays only (RayScene); a k-d tree takes " +
+                          builder_names(kTreeBuilders));
+  const bool oracle = o.builder == Builder::kOracle;
+  if (o.depth < -1 || (oracle ? o.depth > 6 : o.depth > 16))
     throw InvalidArgument("depth " + std::to_string(o.depth) + " is beyond the builder's limit (" +
-                          (o.builder == "oracle" ? "6" : "16") + ")");
+                          (oracle ? "6" : "16") + ")");
   if (o.samples < 1) throw InvalidArgument("samples must be at least 1");
   if (o.bucket < 1) throw InvalidArgument("bucket must be at least 1");
-  if (o.check > 0 && (o.builder == "full" || task != Task::kNn))
+  if (o.check > 0 && (o.builder == Builder::kFull || task != Task::kNn))
     throw InvalidArgument(
         "check: the top check applies to the top tree of an nn build (not with builder full or task rt)");
   Timer t;
@@ -179,14 +177,14 @@ Prepared prepare(Task task, const TreeOptions& o, Device* device, size_t primiti
   p.req.seed = o.seed;
   p.req.expansion = o.expansion;
   p.req.bucket = o.bucket;
-  if (o.builder == "neural") {
+  if (o.builder == Builder::kNeural) {
     Device& dev = device ? *device : Device::shared();
     p.lock = dev.lock();
     p.neural = make_neural_top(dev, task, p.req.cost.kind, o.model, o.inference, primitives, o.depth);
     p.top = apply_choice(*p.neural, p.req);
     if (!p.neural->choice.neural) p.lock = {};
   }
-  if (o.check >= 0 && p.req.builder != "full") p.req.check = size_t(o.check);
+  if (o.check >= 0 && p.req.builder != Builder::kFull) p.req.check = size_t(o.check);
   p.ms_setup = t.ms();
   return p;
 }
@@ -204,11 +202,11 @@ std::string full_report(const Prepared& p, const BuildReport& r) {
 
 std::string build_report_json(const BuildReport& r) {
   const BuildRequest& q = r.request;
-  json split = q.builder != "full" && q.expand ? final_split_json(r) : json();
+  json split = q.builder != Builder::kFull && q.expand ? final_split_json(r) : json();
   json cost = {{"kind", to_string(q.cost.kind)}, {"ct", q.cost.cost_traversal}, {"ci", q.cost.cost_intersect}};
   if (q.cost.kind == CostKind::kVvh) cost["radius"] = q.cost.radius;
   return json{{"task", to_string(q.task)},
-              {"builder", q.builder},
+              {"builder", to_string(q.builder)},
               {"cost", cost},
               {"depth", q.depth},
               {"samples", q.samples},

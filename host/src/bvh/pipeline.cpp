@@ -15,7 +15,8 @@ RtBuildReport build_rt(const Mesh& mesh, const RtBuildRequest& req, const TopBui
   rep.triangles = mesh.triangle_count();
   embree_device();  // Embree's start-up (its thread pool) is the process's, not the build's
   Timer t;
-  if (req.builder == "full") {
+  if (req.builder == Builder::kEmbree) throw InvalidArgument("build_rt: Embree's own scene is RayScene's (embree)");
+  if (req.builder == Builder::kFull) {
     rep.bvh = build_bvh_embree(mesh, req.bvh, &rep.full);
     rep.ms_full = t.ms();
   } else {
@@ -23,7 +24,8 @@ RtBuildReport build_rt(const Mesh& mesh, const RtBuildRequest& req, const TopBui
     if (req.depth < 0) throw InvalidArgument("build_rt: top depth must be >= 0");
     TopBuilder builder = top_override;
     if (!builder) {
-      if (req.builder == "neural") throw InvalidArgument("build_rt: the neural builder needs a model (TopBuilder)");
+      if (req.builder == Builder::kNeural)
+        throw InvalidArgument("build_rt: the neural builder needs a model (TopBuilder)");
       BuildRequest b = make_request(Task::kRt, req.builder);
       builder = top_builder(b);
     }

@@ -68,11 +68,9 @@ std::vector<Ray> rays_from_rows(const float* rows, size_t n, float tnear, float 
 
 RayScene::RayScene(const Mesh& mesh, const RayOptions& o, Device* device, const std::string& source)
     : impl_(std::make_unique<Impl>()) {
-  const std::string& b = o.builder;
-  if (b != "neural" && b != "greedy" && b != "binned" && b != "oracle" && b != "full" && b != "embree")
-    throw InvalidArgument("unknown builder '" + b + "' (expected neural, greedy, binned, oracle, full or embree)");
+  const Builder b = o.builder;
   if (o.max_leaf < 1 || o.max_leaf > 32) throw InvalidArgument("max_leaf must be in [1, 32]");
-  if (o.depth < -1 || o.depth > (b == "oracle" ? 6 : 12))
+  if (o.depth < -1 || o.depth > (b == Builder::kOracle ? 6 : 12))
     throw InvalidArgument("depth " + std::to_string(o.depth) + " is beyond the builder's limit");
   if (o.samples < 1) throw InvalidArgument("samples must be at least 1");
   ScopedThreads threads(o.threads);
@@ -95,9 +93,9 @@ RayScene::RayScene(const Mesh& mesh, const RayOptions& o, Device* device, const 
   triangles_ = mesh.triangle_count();
   if (m.mesh.triangle_count() == 0) throw InputError(source, "no triangle of non-zero area");
   json info;
-  if (b == "embree") {
+  if (b == Builder::kEmbree) {
     m.embree = std::make_unique<EmbreeScene>(m.mesh, o.quality);
-    info = {{"builder", b}, {"quality", to_string(o.quality)}, {"ms_build", m.embree->build_ms()}};
+    info = {{"builder", to_string(b)}, {"quality", to_string(o.quality)}, {"ms_build", m.embree->build_ms()}};
   } else {
     RtBuildRequest req;
     req.builder = b;
@@ -108,29 +106,25 @@ RayScene::RayScene(const Mesh& mesh, const RayOptions& o, Device* device, const 
     req.seed = o.seed;
     std::unique_ptr<NeuralTop> neural;
     std::unique_lock<std::mutex> lock;
-    if (b == "neural") {
+    if (b == Builder::kNeural) {
       Device& dev = device ? *device : Device::shared();
       lock = dev.lock();
       neural = make_neural_top(dev, Task::kRt, CostKind::kSah, o.model, o.inference, m.mesh.triangle_count(), o.depth);
       req.depth = neural->choice.depth;
       if (!neural->choice.neural) {
         lock = {};
-        req.builder = "full";  // the policy's fallback: Embree's builder over the whole scene
+        req.builder = Builder::kFull;  // the policy's fallback: Embree's builder over the whole scene
       }
     }
     m.rep = build_rt(m.mesh, req, neural && neural->choice.neural ? neural->top : TopBuilder());
     lock = {};
     const RtBuildReport& r = m.rep;
-    info = {{"builder", b},
-            {"quality", to_string(req.bvh.quality)},
-            {"max_leaf", req.bvh.max_leaf},
-            {"sah_cost", r.cost.normalised},
-            {"nodes", r.bvh.nodes.size()},
-            {"leaves", r.bvh.leaf_count()},
-            {"depth", r.bvh.depth()},
-            {"references", r.bvh.prim_indices.size()},
+    info = {{"builder", to_string(b)},      {"quality", to_string(req.bvh.quality)},
+            {"max_leaf", req.bvh.max_leaf}, {"sah_cost", r.cost.normalised},
+            {"nodes", r.bvh.nodes.size()},  {"leaves", r.bvh.leaf_count()},
+            {"depth", r.bvh.depth()},       {"references", r.bvh.prim_indices.size()},
             {"ms_build", r.ms_build()}};
-    if (req.builder != "full") {
+    if (req.builder != Builder::kFull) {
       info["top"] = {{"depth", r.top_depth}, {"leaves", r.top_leaves}, {"kd_nodes", r.bvh.kd_nodes}};
       info["duplication"] = r.hybrid.duplication();
       info["ms"] = {{"samples", r.ms_samples},

@@ -20,13 +20,51 @@ Task parse_task(const std::string& s) {
 
 const char* to_string(Task t) { return t == Task::kNn ? "nn" : "rt"; }
 
+namespace {
+constexpr Builder kAllBuilders[] = {Builder::kNeural, Builder::kGreedy, Builder::kBinned,
+                                    Builder::kOracle, Builder::kFull,   Builder::kEmbree};
+}  // namespace
+
+const char* to_string(Builder b) {
+  switch (b) {
+    case Builder::kGreedy:
+      return "greedy";
+    case Builder::kBinned:
+      return "binned";
+    case Builder::kOracle:
+      return "oracle";
+    case Builder::kFull:
+      return "full";
+    case Builder::kNeural:
+      return "neural";
+    case Builder::kEmbree:
+      return "embree";
+  }
+  return "?";
+}
+
+std::string builder_names(const std::vector<Builder>& allowed) {
+  std::string out;
+  for (size_t i = 0; i < allowed.size(); ++i)
+    out += (i == 0 ? "" : i + 1 == allowed.size() ? " or " : ", ") + std::string(to_string(allowed[i]));
+  return out;
+}
+
+Builder parse_builder(const std::string& s, const std::vector<Builder>& allowed) {
+  const std::vector<Builder> all(std::begin(kAllBuilders), std::end(kAllBuilders));
+  const std::vector<Builder>& ok = allowed.empty() ? all : allowed;
+  for (Builder b : ok)
+    if (s == to_string(b)) return b;
+  throw InvalidArgument("unknown builder '" + s + "' (expected " + builder_names(ok) + ")");
+}
+
 CostParams default_cost(Task t) {
   CostParams c;
   c.kind = t == Task::kNn ? CostKind::kVvh : CostKind::kSah;
   return c;
 }
 
-BuildRequest make_request(Task task, const std::string& builder) {
+BuildRequest make_request(Task task, Builder builder) {
   BuildRequest r;
   r.task = task;
   r.builder = builder;
@@ -35,8 +73,8 @@ BuildRequest make_request(Task task, const std::string& builder) {
 }
 
 TopBuilder top_builder(const BuildRequest& req) {
-  if (req.builder == "greedy" || req.builder == "binned") {
-    bool binned = req.builder == "binned";
+  if (req.builder == Builder::kGreedy || req.builder == Builder::kBinned) {
+    bool binned = req.builder == Builder::kBinned;
     int bins = req.bins;
     bool complete = req.complete;
     return [binned, bins, complete](const std::vector<Vec3>& s, const Bounds& box, const CostModel& cm, int depth) {
@@ -50,7 +88,7 @@ TopBuilder top_builder(const BuildRequest& req) {
       return build_greedy_points(s, ids, box, cm, o);
     };
   }
-  if (req.builder == "oracle") {
+  if (req.builder == Builder::kOracle) {
     int bins = req.oracle_bins;
     return [bins](const std::vector<Vec3>& s, const Bounds& box, const CostModel& cm, int depth) {
       OracleOptions o;
@@ -59,7 +97,8 @@ TopBuilder top_builder(const BuildRequest& req) {
       return build_oracle(s, box, cm, o).tree;
     };
   }
-  throw InvalidArgument("unknown builder '" + req.builder + "' (expected greedy, binned, oracle or full)");
+  throw InvalidArgument(std::string("builder ") + to_string(req.builder) +
+                        " has no top builder here (expected greedy, binned or oracle; neural needs a model)");
 }
 
 std::vector<Vec3> nn_primitives(const Scene& scene, const BuildRequest& req) {
@@ -126,8 +165,8 @@ BuildReport build_impl(const Scene* scene_ptr, std::vector<Vec3> points, double 
   const Scene& scene = scene_ptr ? *scene_ptr : kNoScene;
   BuildReport rep;
   rep.request = req;
-  int depth = req.depth >= 0 ? req.depth : (req.builder == "oracle" ? 4 : (req.task == Task::kNn ? 5 : 6));
-  rep.request.depth = req.builder == "full" ? req.depth : depth;  // full: -1 = no depth limit
+  int depth = req.depth >= 0 ? req.depth : (req.builder == Builder::kOracle ? 4 : (req.task == Task::kNn ? 5 : 6));
+  rep.request.depth = req.builder == Builder::kFull ? req.depth : depth;  // full: -1 = no depth limit
   if (req.samples == 0) throw InvalidArgument("build: --samples must be positive");
   if (req.task == Task::kNn && points.empty()) throw InvalidArgument("build: no points");
 
@@ -146,7 +185,7 @@ BuildReport build_impl(const Scene* scene_ptr, std::vector<Vec3> points, double 
   expand.bins = req.bins;
   std::vector<double> costs;
 
-  if (req.builder == "full") {
+  if (req.builder == Builder::kFull) {
     t.reset();
     KdTree tree = build_full(scene, points, world, req, cm, expand);
     rep.ms_expand = t.ms();

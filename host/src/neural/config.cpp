@@ -7,10 +7,18 @@
 
 namespace nkd {
 
+const char* to_string(EncoderArch a) { return a == EncoderArch::kPaper ? "paper" : "compact"; }
+
+EncoderArch parse_encoder_arch(const std::string& s) {
+  if (s == "compact") return EncoderArch::kCompact;
+  if (s == "paper") return EncoderArch::kPaper;
+  throw InvalidArgument("neural config: encoder.arch '" + s + "' (expected compact or paper)");
+}
+
 size_t EncoderConfig::parameter_count() const {
   size_t p = 0;
   int in = 1;
-  if (arch == "paper")
+  if (arch == EncoderArch::kPaper)
     for (int w : point_widths) p += size_t(in) * size_t(w) + size_t(w), in = w;
   else
     in = summary_width();
@@ -19,7 +27,7 @@ size_t EncoderConfig::parameter_count() const {
 }
 
 int EncoderConfig::summary_width() const {
-  if (arch == "paper") return point_widths.empty() ? 1 : point_widths.back();
+  if (arch == EncoderArch::kPaper) return point_widths.empty() ? 1 : point_widths.back();
   return hist_bins + (context ? kContextInputs : 0);
 }
 
@@ -37,7 +45,7 @@ const char* to_string(CountGradient g) {
 
 NeuralConfig NeuralConfig::paper_architecture() {
   NeuralConfig c;
-  c.encoder.arch = "paper";
+  c.encoder.arch = EncoderArch::kPaper;
   c.encoder.point_widths = {128, 128, 128};
   c.encoder.hidden = {128, 64};
   return c;
@@ -57,12 +65,10 @@ void NeuralConfig::validate() const {
     bad("ct", std::to_string(cost.cost_traversal) + " outside [0, 1e6)");
   if (!(cost.cost_intersect > 0 && cost.cost_intersect < 1e6))
     bad("ci", std::to_string(cost.cost_intersect) + " outside (0, 1e6)");
-  if (encoder.arch != "compact" && encoder.arch != "paper")
-    bad("encoder.arch", "'" + encoder.arch + "' (expected compact or paper)");
-  if (encoder.arch == "compact" && (encoder.hist_bins < 2 || encoder.hist_bins > 1024))
+  if (encoder.arch == EncoderArch::kCompact && (encoder.hist_bins < 2 || encoder.hist_bins > 1024))
     bad("encoder.hist_bins", std::to_string(encoder.hist_bins) + " outside [2, 1024]");
-  if (encoder.arch == "paper" && encoder.context) bad("encoder.context", "is for the compact encoder only");
-  if (encoder.arch == "paper" && encoder.point_widths.empty())
+  if (encoder.arch == EncoderArch::kPaper && encoder.context) bad("encoder.context", "is for the compact encoder only");
+  if (encoder.arch == EncoderArch::kPaper && encoder.point_widths.empty())
     bad("encoder.point_widths", "empty for the paper architecture");
   for (int w : encoder.hidden)
     if (w < 1 || w > 4096) bad("encoder.hidden", std::to_string(w) + " outside [1, 4096]");
@@ -101,9 +107,9 @@ NeuralConfig neural_config_from_json(const std::string& text, const std::string&
     c.bound_weight = j.value("bound_weight", c.bound_weight);
     if (j.contains("encoder")) {
       const auto& e = j["encoder"];
-      c.encoder.arch = e.value("arch", c.encoder.arch);
+      c.encoder.arch = parse_encoder_arch(e.value("arch", std::string(to_string(c.encoder.arch))));
       c.encoder.hist_bins = e.value("hist_bins", c.encoder.hist_bins);
-      if (c.encoder.arch == "paper") c.encoder.point_widths = {128, 128, 128}, c.encoder.hidden = {128, 64};
+      if (c.encoder.arch == EncoderArch::kPaper) c.encoder.point_widths = {128, 128, 128}, c.encoder.hidden = {128, 64};
       c.encoder.point_widths = e.value("point_widths", c.encoder.point_widths);
       c.encoder.hidden = e.value("hidden", c.encoder.hidden);
       c.encoder.context = e.value("context", c.encoder.context);
@@ -134,7 +140,7 @@ std::string neural_config_to_json(const NeuralConfig& c) {
                       {"huber_delta", c.huber_delta},
                       {"bound_weight", c.bound_weight},
                       {"encoder",
-                       {{"arch", c.encoder.arch},
+                       {{"arch", to_string(c.encoder.arch)},
                         {"hist_bins", c.encoder.hist_bins},
                         {"point_widths", c.encoder.point_widths},
                         {"hidden", c.encoder.hidden},
@@ -164,7 +170,7 @@ std::vector<EncoderLayer> encoder_layers(const EncoderConfig& c) {
     out.push_back(l);
     in = w;
   };
-  if (c.arch == "paper")
+  if (c.arch == EncoderArch::kPaper)
     for (int w : c.point_widths) add(w, true, true);
   else
     in = c.summary_width();

@@ -243,7 +243,7 @@ void encoder_forward(Device& x, const EncoderConfig& c, const DeviceParams& p, c
   };
   const Buffer* in = nullptr;
   size_t li = 0;
-  if (c.arch == "paper") {
+  if (c.arch == EncoderArch::kPaper) {
     const size_t P = B * 3 * S, Cw = size_t(c.summary_width());
     E.point_rows = x.reals(P);
     cl_kernel kp = x.kernel("encoder_forward.cl", "encoder_point_input");
@@ -486,7 +486,7 @@ void encoder_backward(Device& x, const EncoderConfig& c, const DeviceParams& p, 
   const size_t rows = L.batch * L.nodes * 3;
   x.need_reals(op, "grad_lambda_local", L.grad_lambda_local, rows);
   const DeviceEncoder& E = L.enc;
-  const bool paper = c.arch == "paper";
+  const bool paper = c.arch == EncoderArch::kPaper;
   size_t first_dense = 0;
   while (first_dense < layers.size() && layers[first_dense].per_point) ++first_dense;
   if (E.act.size() != layers.size() - first_dense)

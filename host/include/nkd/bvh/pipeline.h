@@ -11,7 +11,7 @@
 namespace nkd {
 
 struct RtBuildRequest {
-  std::string builder = "greedy";  ///< full | greedy | binned | oracle | neural (needs a TopBuilder)
+  Builder builder = Builder::kGreedy;  ///< full | greedy | binned | oracle | neural (needs a TopBuilder)
   BvhBuildOptions bvh;
   int depth = 4;          ///< top-tree depth (hybrids)
   size_t samples = 2048;  ///< M, a triangle uniformly then a point on it (§6.1)
@@ -29,7 +29,7 @@ struct RtBuildReport {
   size_t top_leaves = 0;
   double ms_samples = 0, ms_top = 0;
   double ms_full = 0;  ///< full: the whole build
-  double ms_build() const { return request.builder == "full" ? ms_full : ms_top + hybrid.ms_total(); }
+  double ms_build() const { return request.builder == Builder::kFull ? ms_full : ms_top + hybrid.ms_total(); }
 };
 
 /// Builds a BVH of `mesh`; `top` replaces the named top builder (the neural one is passed here).

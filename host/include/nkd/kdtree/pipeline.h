@@ -18,6 +18,17 @@ enum class Task { kNn, kRt };
 Task parse_task(const std::string& s);
 const char* to_string(Task t);
 
+/// The builders of a tree. kGreedy, kBinned, kOracle and kNeural build a top tree on samples that
+/// the greedy builder expands; kFull is the greedy builder on every primitive; kEmbree (rays only) is
+/// Embree's own build of the whole scene.
+enum class Builder { kGreedy, kBinned, kOracle, kFull, kNeural, kEmbree };
+const char* to_string(Builder b);
+/// The builder named `s` among `allowed` (every builder when empty); InvalidArgument naming the
+/// accepted ones otherwise.
+Builder parse_builder(const std::string& s, const std::vector<Builder>& allowed = {});
+/// The names of `allowed`, as "neural, greedy, binned or full".
+std::string builder_names(const std::vector<Builder>& allowed);
+
 /// The default cost of a task: VVH (r = 1e-4) for nearest neighbours, SAH for ray tracing.
 CostParams default_cost(Task t);
 
@@ -28,9 +39,9 @@ using TopBuilder =
 
 struct BuildRequest {
   Task task = Task::kNn;
-  std::string builder = "greedy";  ///< greedy | binned | oracle | full (greedy on all primitives)
-  int depth = -1;                  ///< top-tree depth; -1: task default (nn 5, rt 6; oracle 4)
-  size_t samples = 2048;           ///< M
+  Builder builder = Builder::kGreedy;  ///< kNeural needs a TopBuilder (run_build's top_override)
+  int depth = -1;                      ///< top-tree depth; -1: task default (nn 5, rt 6; oracle 4)
+  size_t samples = 2048;               ///< M
   uint64_t seed = 1;
   size_t nn_points = 1000000;  ///< nn task: area-weighted surface samples that are the primitives
   int bins = 32;               ///< binned top builder
@@ -77,7 +88,7 @@ struct BuildReport {
   KdTree top;
 };
 
-BuildRequest make_request(Task task, const std::string& builder);
+BuildRequest make_request(Task task, Builder builder);
 
 /// Top builder by name (greedy, binned, oracle). Throws InvalidArgument for an unknown name.
 TopBuilder top_builder(const BuildRequest& req);

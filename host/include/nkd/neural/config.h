@@ -9,12 +9,18 @@
 
 namespace nkd {
 
+/// The encoder architectures (EncoderConfig::arch); JSON "compact" and "paper".
+enum class EncoderArch { kCompact, kPaper };
+const char* to_string(EncoderArch a);
+/// InvalidArgument naming the accepted names for any other.
+EncoderArch parse_encoder_arch(const std::string& s);
+
 struct EncoderConfig {
   /// "compact" (default): an H-bin histogram of the node's coordinates along the axis, normalised
   /// to the node's tight bounds, then dense layers. "paper": per-point dense layers 1 -> 128 ->
   /// 128 -> 128 (the authors' 1x1 convolutions, input t in [1, 2]), a mean over the node's points,
   /// then dense 128 -> 128 -> 64 -> 1.
-  std::string arch = "compact";
+  EncoderArch arch = EncoderArch::kCompact;
   int hist_bins = 32;                  ///< compact: histogram bins H
   std::vector<int> point_widths;       ///< paper: per-point widths after the input (128,128,128)
   std::vector<int> hidden = {32, 32};  ///< widths of the dense layers after the summary

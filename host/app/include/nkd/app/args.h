@@ -10,6 +10,7 @@
 
 #include "nkd/core/error.h"
 #include "nkd/kdtree/build_greedy.h"
+#include "nkd/kdtree/pipeline.h"
 
 namespace nkd::cli {
 
@@ -40,6 +41,10 @@ class Args {
 
 /// Says on stderr what a reader converted (float64, Fortran order), if anything.
 void print_conversion(const std::string& path, const std::string& conversion);
+
+/// --builder among `allowed` (def when absent); a UsageError naming `command` and the accepted
+/// builders otherwise.
+Builder builder_flag(const Args& args, const std::string& command, Builder def, const std::vector<Builder>& allowed);
 
 /// --expansion: fast | exact | binned (build_greedy.h SplitSearch).
 SplitSearch parse_split_search(const std::string& s);
