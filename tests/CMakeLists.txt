@@ -48,6 +48,12 @@ find_package(Python3 COMPONENTS Interpreter)
 if(TARGET nkd AND Python3_Interpreter_FOUND)
   add_test(NAME cli_bad_inputs COMMAND ${Python3_EXECUTABLE} ${PROJECT_SOURCE_DIR}/tests/cli/bad_inputs.py $<TARGET_FILE:nkd>)
   set_tests_properties(cli_bad_inputs PROPERTIES LABELS cpu TIMEOUT 600)
+  # Every output of nkd (trees, query answers, renders) against SHA-256 sums recorded before the
+  # refactors of the neural layer (issue 17).
+  add_test(NAME cli_golden_outputs COMMAND ${Python3_EXECUTABLE} ${PROJECT_SOURCE_DIR}/tests/cli/golden_outputs.py
+                                           $<TARGET_FILE:nkd>)
+  set_tests_properties(cli_golden_outputs PROPERTIES LABELS opencl TIMEOUT 600
+                       ENVIRONMENT "POCL_CACHE_DIR=${PROJECT_BINARY_DIR}/pocl_cache")
 endif()
 
 # No function in host/ or kernels/ longer than 80 lines unless its file says why (issue 17); the
