@@ -11,30 +11,6 @@
 namespace nkd::ref::cases {
 namespace {
 
-std::vector<double> draw_params(const EncoderConfig& c, uint64_t seed) {
-  std::mt19937_64 rng(seed);
-  std::vector<double> p(c.parameter_count());
-  for (const EncoderLayer& l : encoder_layers(c)) {
-    const double lim = std::sqrt(6.0 / l.in);
-    std::uniform_real_distribution<double> u(-lim, lim);
-    for (int i = 0; i < l.in * l.out; ++i) p[l.w + size_t(i)] = u(rng) * (l.relu ? 1.0 : 0.3);
-    for (int o = 0; o < l.out; ++o) p[l.b + size_t(o)] = 0.05 * u(rng);
-  }
-  return p;
-}
-
-std::vector<std::array<double, 3>> draw_cloud(size_t m, uint64_t seed) {
-  std::mt19937_64 rng(seed);
-  std::normal_distribution<double> g(0.0, 0.15);
-  std::uniform_real_distribution<double> u(0.0, 1.0);
-  std::vector<std::array<double, 3>> c(m);
-  for (size_t i = 0; i < m; ++i) {
-    const double cx = i % 4 == 0 ? 0.25 : 0.65;
-    c[i] = {std::clamp(cx + g(rng), 0.0, 1.0), std::clamp(0.5 + g(rng), 0.0, 1.0), 0.6 * u(rng)};
-  }
-  return c;
-}
-
 // One case from a generic body f(x, pts, L, C, cfg), instantiated for both executors.
 template <class F>
 OpCase make_case(const char* op, int level, std::vector<std::string> outputs, std::vector<std::string> accumulates,
@@ -53,15 +29,40 @@ OpCase make_case(const char* op, int level, std::vector<std::string> outputs, st
 
 }  // namespace
 
+std::vector<double> encoder_params(const EncoderConfig& c, uint64_t seed, double last_scale, double bias_scale) {
+  std::mt19937_64 rng(seed);
+  std::vector<double> p(c.parameter_count());
+  for (const EncoderLayer& l : encoder_layers(c)) {
+    const double lim = std::sqrt(6.0 / l.in);
+    std::uniform_real_distribution<double> u(-lim, lim);
+    for (int i = 0; i < l.in * l.out; ++i) p[l.w + size_t(i)] = u(rng) * (l.relu ? 1.0 : last_scale);
+    for (int o = 0; o < l.out; ++o) p[l.b + size_t(o)] = bias_scale * u(rng);
+  }
+  return p;
+}
+
+std::vector<std::array<double, 3>> clustered_cloud(size_t m, uint64_t seed) {
+  std::mt19937_64 rng(seed);
+  std::normal_distribution<double> g(0.0, 0.15);
+  std::uniform_real_distribution<double> u(0.0, 1.0);
+  std::vector<std::array<double, 3>> c(m);
+  for (size_t i = 0; i < m; ++i) {
+    const double cx = i % 4 == 0 ? 0.25 : 0.65;
+    c[i] = {std::clamp(cx + g(rng), 0.0, 1.0), std::clamp(0.5 + g(rng), 0.0, 1.0), 0.6 * u(rng)};
+  }
+  return c;
+}
+
 State make_state(const NeuralConfig& cfg, size_t B, size_t M, uint64_t seed) {
   State s;
   s.cfg = cfg;
-  for (int k = 0; k < cfg.depth; ++k) s.params.push_back(draw_params(cfg.encoder, seed + 7 + uint64_t(k)));
+  for (int k = 0; k < cfg.depth; ++k)
+    s.params.push_back(encoder_params(cfg.encoder, seed + 7 + uint64_t(k), 0.3, 0.05));
   s.grads.assign(s.params.size(), std::vector<double>(cfg.encoder.parameter_count(), 0.0));
   std::vector<std::vector<Level>> per_level(size_t(cfg.depth) + 1);
   std::vector<double> xyz;
   for (size_t b = 0; b < B; ++b) {
-    const auto cloud = draw_cloud(M, seed + 100 + b);
+    const auto cloud = clustered_cloud(M, seed + 100 + b);
     Box root{1e30, 1e30, 1e30, -1e30, -1e30, -1e30};
     for (const auto& p : cloud)
       for (size_t a = 0; a < 3; ++a) root[a] = std::min(root[a], p[a]), root[3 + a] = std::max(root[3 + a], p[a]);

@@ -15,6 +15,12 @@
 
 namespace nkd::ref::cases {
 
+/// Encoder parameters for gradient tests: He-uniform weights (the last layer scaled by
+/// last_scale) and small non-zero biases, so that no ReLU input sits exactly at its kink.
+std::vector<double> encoder_params(const EncoderConfig& c, uint64_t seed, double last_scale, double bias_scale);
+/// m points in [0, 1]^3: two anisotropic Gaussian clusters in x and y, uniform in [0, 0.6] in z.
+std::vector<std::array<double, 3>> clustered_cloud(size_t m, uint64_t seed);
+
 /// The reference's whole pass over B clouds of M points: every level joined over the batch, the
 /// encoders' parameters and their gradients.
 struct State {

@@ -13,6 +13,7 @@
 #include "nkd/cl/context.h"
 #include "nkd/cl/kernel_sources.h"
 #include "nkd/neural/neural_cl.h"
+#include "op_cases.h"
 #include "test_support.h"
 
 using namespace nkd;
@@ -27,20 +28,10 @@ cl::Context* device() { return test::opencl_device(); }
   if ((need_fp64) && !ctx->info().fp64) GTEST_SKIP() << ctx->info().name << ": no fp64"
 
 std::vector<double> init(const EncoderConfig& c, uint64_t seed) {
-  return test::encoder_test_params(c, seed, 0.3, 0.05);
+  return ref::cases::encoder_params(c, seed, 0.3, 0.05);
 }
 
-Cloud make_cloud(size_t m, uint64_t seed) {
-  std::mt19937_64 rng(seed);
-  std::normal_distribution<double> g(0.0, 0.15);
-  std::uniform_real_distribution<double> u(0.0, 1.0);
-  Cloud c(m);
-  for (size_t i = 0; i < m; ++i) {
-    double cx = i % 4 == 0 ? 0.25 : 0.65;
-    c[i] = {std::clamp(cx + g(rng), 0.0, 1.0), std::clamp(0.5 + g(rng), 0.0, 1.0), 0.6 * u(rng)};
-  }
-  return c;
-}
+Cloud make_cloud(size_t m, uint64_t seed) { return ref::cases::clustered_cloud(m, seed); }
 
 Box6 bounds(const Cloud& p) {
   Box6 b{1e30, 1e30, 1e30, -1e30, -1e30, -1e30};

@@ -10,6 +10,7 @@
 
 #include "neural_ref.h"
 #include "nkd/core/rng.h"
+#include "op_cases.h"
 #include "test_support.h"
 
 using namespace nkd;
@@ -20,7 +21,7 @@ namespace {
 bool close(double g, double fd) { return std::abs(g - fd) <= 1e-5 + 1e-3 * std::abs(fd); }
 
 std::vector<double> he_init(const EncoderConfig& c, uint64_t seed) {
-  return test::encoder_test_params(c, seed, 0.1, 0.01);
+  return ref::cases::encoder_params(c, seed, 0.1, 0.01);
 }
 
 std::vector<std::array<double, 3>> cloud(size_t m, uint64_t seed) {

@@ -77,18 +77,6 @@ std::vector<std::vector<double>> random_lambdas(int depth, double lo, double hi,
   return lam;
 }
 
-std::vector<double> encoder_test_params(const EncoderConfig& c, uint64_t seed, double last_scale, double bias_scale) {
-  std::mt19937_64 rng(seed);
-  std::vector<double> p(c.parameter_count());
-  for (const EncoderLayer& l : encoder_layers(c)) {
-    double lim = std::sqrt(6.0 / l.in);
-    std::uniform_real_distribution<double> u(-lim, lim);
-    for (int i = 0; i < l.in * l.out; ++i) p[l.w + size_t(i)] = u(rng) * (l.relu ? 1.0 : last_scale);
-    for (int o = 0; o < l.out; ++o) p[l.b + size_t(o)] = bias_scale * u(rng);
-  }
-  return p;
-}
-
 std::string source_path(const std::string& rel) { return std::string(NKD_SOURCE_DIR) + "/" + rel; }
 
 std::string temp_dir() {

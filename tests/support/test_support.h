@@ -28,9 +28,6 @@ std::string scenes_dir();
 /// The shared OpenCL context, or null when no device is available (tests then skip).
 cl::Context* opencl_device();
 
-/// Encoder parameters for gradient tests: He-uniform weights (the last layer scaled by
-/// last_scale) and small non-zero biases, so that no ReLU input sits exactly at its kink.
-std::vector<double> encoder_test_params(const EncoderConfig& c, uint64_t seed, double last_scale, double bias_scale);
 /// Split parameters lambda for every node of levels 0..depth-1 of the expanded tree, uniform in
 /// [lo, hi] (away from the clamp), drawn level by level from one mt19937_64 stream.
 std::vector<std::vector<double>> random_lambdas(int depth, double lo, double hi, uint64_t seed);
