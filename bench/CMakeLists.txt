@@ -28,3 +28,7 @@ target_link_libraries(nkd_bench_paths PRIVATE nkd_app nkd_core nlohmann_json::nl
 # Every neural op alone, device against reference (the op tests' cases, host/ref/op_cases.h).
 add_executable(nkd_bench_ops bench_ops.cpp)
 target_link_libraries(nkd_bench_ops PRIVATE nkd_ref benchmark::benchmark nkd_warnings)
+
+# The surface VVH against the greedy VVH tree, query times per scene (issue 20 item 2).
+add_executable(nkd_bench_svh bench_svh.cpp)
+target_link_libraries(nkd_bench_svh PRIVATE nkd_app nkd_core nlohmann_json::nlohmann_json nkd_warnings)

@@ -76,10 +76,11 @@ Builder builder_flag(const Args& args, const std::string& command, Builder def, 
 }
 
 SplitSearch parse_split_search(const std::string& s) {
-  if (s == "fast") return SplitSearch::kFast;
-  if (s == "exact") return SplitSearch::kExact;
-  if (s == "binned") return SplitSearch::kBinned;
-  throw UsageError("--expansion: unknown split search '" + s + "' (expected fast, exact or binned)");
+  try {
+    return parse_split_search_name(s);
+  } catch (const InvalidArgument& e) {
+    throw UsageError(std::string("--expansion: ") + e.what());
+  }
 }
 
 long long check_flag(const Args& args) {

@@ -274,7 +274,9 @@ class KDTree:
     same expansion) or 'full' (the greedy builder on every point). model: a path or Model
     (default the bundled one); depth None lets the policy decide; samples, seed: the top's input.
     check: the nn top check's point count (None: 8192 for a neural top the policy keeps; 0: off;
-    `verify` is its old name).
+    `verify` is its old name). expansion: 'fast' (default), 'exact', 'binned' or 'surface' (the
+    surface VVH: a node weighs the share of the points within their median nearest-neighbour
+    distance of it, not its volume; for queries drawn like the points).
     """
 
     def __init__(self, data, builder="neural", model=None, depth=None, samples=2048, seed=1, device=None, *,

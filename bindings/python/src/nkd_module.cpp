@@ -77,12 +77,7 @@ nb::object json_loads(const std::string& s) { return nb::module_::import_("json"
 
 nkd::Inference inference_of(const std::string& s) { return nkd::parse_inference(s); }
 
-nkd::SplitSearch expansion_of(const std::string& s) {
-  if (s == "fast") return nkd::SplitSearch::kFast;
-  if (s == "exact") return nkd::SplitSearch::kExact;
-  if (s == "binned") return nkd::SplitSearch::kBinned;
-  throw nkd::InvalidArgument("unknown expansion '" + s + "' (expected fast, exact or binned)");
-}
+nkd::SplitSearch expansion_of(const std::string& s) { return nkd::parse_split_search_name(s); }
 
 // The tree's nodes as arrays: axis (uint32, 3 = leaf), split (float32), a/b (uint32; inner: a is the
 // right child's index, the left child follows its parent; leaf: the range of prim_indices).

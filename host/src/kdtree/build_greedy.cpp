@@ -13,6 +13,7 @@
 #include "nkd/core/error.h"
 #include "nkd/core/parallel.h"
 #include "nkd/geometry/clip.h"
+#include "nkd/kdtree/build_svh.h"
 
 namespace nkd {
 namespace {
@@ -749,12 +750,41 @@ SplitChoice best_split_binned(const std::vector<float> lo[3], const std::vector<
   return best.best;
 }
 
+const char* to_string(SplitSearch s) {
+  switch (s) {
+    case SplitSearch::kExact:
+      return "exact";
+    case SplitSearch::kBinned:
+      return "binned";
+    case SplitSearch::kFast:
+      return "fast";
+    case SplitSearch::kSurface:
+      return "surface";
+  }
+  return "?";
+}
+
+SplitSearch parse_split_search_name(const std::string& s) {
+  for (SplitSearch x : {SplitSearch::kFast, SplitSearch::kExact, SplitSearch::kBinned, SplitSearch::kSurface})
+    if (s == to_string(x)) return x;
+  throw InvalidArgument("unknown split search '" + s + "' (expected fast, exact, binned or surface)");
+}
+
 KdTree build_greedy_points(const std::vector<Vec3>& points, const std::vector<uint32_t>& ids, const Bounds& box,
                            const CostModel& cm, const GreedyOptions& opt) {
   check_options(opt);
   if (opt.search == SplitSearch::kExact && opt.presorted) return PresortedPointBuilder(points, cm, opt).run(ids, box);
   if (opt.search == SplitSearch::kBinned && opt.presorted) return BinnedPointBuilder(points, cm, opt).run(ids, box);
   if (opt.search == SplitSearch::kFast) return FastPointBuilder(points, cm, opt).run(ids, box);
+  if (opt.search == SplitSearch::kSurface) {
+    SvhOptions s;
+    s.min_leaf = opt.min_leaf;
+    s.max_depth = opt.max_depth;
+    s.radius = opt.surface_radius;
+    s.cost_traversal = cm.params.cost_traversal;
+    s.cost_intersect = cm.params.cost_intersect;
+    return build_svh_points(points, ids, box, s);
+  }
   return ListBuilder(&points, nullptr, cm, opt).run(ids, box);
 }
 

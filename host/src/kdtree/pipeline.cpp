@@ -7,6 +7,7 @@
 #include "nkd/core/timer.h"
 #include "nkd/geometry/sampling.h"
 #include "nkd/kdtree/build_oracle.h"
+#include "nkd/kdtree/build_svh.h"
 #include "nkd/kdtree/check.h"
 #include "nkd/kdtree/populate.h"
 
@@ -179,7 +180,11 @@ BuildReport build_impl(const Scene* scene_ptr, std::vector<Vec3> points, double 
     rep.fingerprint = req.task == Task::kNn ? fingerprint_points(points) : fingerprint_mesh(scene.mesh);
   CostModel cm(req.cost, world);
   GreedyOptions expand;
-  expand.search = req.task == Task::kRt && req.expansion == SplitSearch::kFast ? SplitSearch::kExact : req.expansion;
+  const bool points_only = req.expansion == SplitSearch::kFast || req.expansion == SplitSearch::kSurface;
+  expand.search = req.task == Task::kRt && points_only ? SplitSearch::kExact : req.expansion;
+  // The surface VVH's radius once for the whole build (every leaf's expansion shares it).
+  if (req.task == Task::kNn && expand.search == SplitSearch::kSurface)
+    expand.surface_radius = estimate_query_radius(points);
   if (req.task == Task::kNn) expand.min_leaf = std::max<uint32_t>(1, req.bucket);
   expand.profile = req.profile;
   expand.bins = req.bins;

@@ -21,8 +21,13 @@ namespace nkd {
 /// kExact: every candidate (presorted sweeps); kBinned: `bins` bins over the node box; kFast (points
 /// only; triangles fall back to kBinned): min(`bins`, n/2) bins over the tight bounds of the node's
 /// points (all three axes above 64K points, the widest one below), every axis's two empty-space
-/// cuts exactly, and a strided sample of the points in nodes above 32K points.
-enum class SplitSearch { kExact, kBinned, kFast };
+/// cuts exactly, and a strided sample of the points in nodes above 32K points. kSurface (points
+/// only; triangles fall back to kExact): the surface VVH (build_svh.h) at `surface_radius`, whatever
+/// the cost model's measure.
+enum class SplitSearch { kExact, kBinned, kFast, kSurface };
+const char* to_string(SplitSearch s);
+/// "fast", "exact", "binned" or "surface"; InvalidArgument naming them for anything else.
+SplitSearch parse_split_search_name(const std::string& s);
 
 /// The bucket size of nearest-neighbour trees: a node of at most this many points is a leaf, whose
 /// points a query scans (chosen by measurement, docs/results/bucket_study.md).
@@ -45,6 +50,7 @@ struct GreedyOptions {
   uint32_t min_leaf = 1;            ///< a node with at most this many primitives is a leaf
   bool cost_termination = true;     ///< leaf when no split costs less than the leaf
   bool complete = false;            ///< split every non-empty node down to max_depth (top-tree mode)
+  float surface_radius = 0;         ///< kSurface: the queries' radius, world units (0: estimated from the points)
   bool presorted =
       true;  ///< points: presorted exact / in-place binned builders; false: the generic list builder (slow twin)
 };

@@ -1,0 +1,129 @@
+#!/usr/bin/env python3
+# SPDX-License-Identifier: MIT
+"""The surface VVH against today's VVH tree (issue 20 item 2): nkd_bench_svh on every shared scene,
+twice (two runs, each a file of its own), then the report and chart from those files alone.
+
+Per scene: 1M area-weighted surface samples; 100K queries on the surface and 100K uniform in the
+bounds; three trees: `vvh` (the greedy VVH tree at r = 1e-4, what --builder full builds today),
+`vvh_r` (the same builder at the queries' radius r_q) and `svh` (the surface VVH at r_q,
+build_svh.h); 1-NN and radius counts at r_q, one thread, in spatial and in input order; ratios to
+vvh in the same run (median of per-round ratios). Every answer of the three trees is checked equal.
+
+  build/venv/bin/python3 scripts/surface_cost_study.py            # runs what is missing, then reports
+  build/venv/bin/python3 scripts/surface_cost_study.py --report   # the report and chart only
+"""
+import json
+import os
+import statistics
+import subprocess
+import sys
+
+from common import ROOT, md_table, study_parser
+
+RUNS = ["surface_cost_run1.json", "surface_cost_run2.json"]
+
+
+def measure(args):
+    for name in RUNS:
+        path = os.path.join(args.out, name)
+        if os.path.exists(path):
+            continue
+        cmd = ["build/bin/nkd_bench_svh", "--scenes", args.scenes, "--json", path]
+        print(" ".join(cmd), flush=True)
+        subprocess.run(cmd, check=True, cwd=ROOT)
+
+
+def table(runs):
+    rows, wins = [], {"knn1": 0, "radius": 0}
+    scenes = [s["scene"] for s in runs[0]["scenes"]]
+    for i, scene in enumerate(scenes):
+        per = [r["scenes"][i] for r in runs]
+        cell = lambda qs, order, tree, what: " / ".join(f"{p[qs][order][tree][what]:.3f}" for p in per)
+        both = lambda what: all(p["surface"]["spatial"]["svh"][what] <= 0.90 for p in per)
+        wins["knn1"] += both("knn1_ratio")
+        wins["radius"] += both("radius_ratio")
+        rows.append([scene, f"{per[0]['radius_normalised']:.2e}", cell("surface", "spatial", "svh", "knn1_ratio"),
+                     cell("surface", "input", "svh", "knn1_ratio"), cell("surface", "spatial", "svh", "radius_ratio"),
+                     cell("surface", "input", "svh", "radius_ratio"), cell("uniform", "spatial", "svh", "knn1_ratio"),
+                     cell("surface", "spatial", "vvh_r", "knn1_ratio"), cell("surface", "spatial", "vvh_r", "radius_ratio"),
+                     f"{per[0]['build_ms']['svh'] / per[0]['build_ms']['vvh']:.1f}",
+                     f"{per[0]['vvh_cost']['svh'] / per[0]['vvh_cost']['vvh']:.2f}"])
+    return rows, wins, len(scenes)
+
+
+def report(args):
+    runs = [json.load(open(os.path.join(args.out, n))) for n in RUNS if os.path.exists(os.path.join(args.out, n))]
+    if not runs:
+        sys.exit("surface_cost_study: no runs to report")
+    rows, wins, n = table(runs)
+    med = lambda qs, order, tree, what: statistics.median(
+        s[qs][order][tree][what] for r in runs for s in r["scenes"])
+    summary = {"runs": len(runs), "scenes": n,
+               "scenes_svh_knn1_at_most_0.90_both_runs": wins["knn1"],
+               "scenes_svh_radius_at_most_0.90_both_runs": wins["radius"],
+               "median_svh_knn1_surface_spatial": med("surface", "spatial", "svh", "knn1_ratio"),
+               "median_svh_knn1_surface_input": med("surface", "input", "svh", "knn1_ratio"),
+               "median_svh_radius_surface_spatial": med("surface", "spatial", "svh", "radius_ratio"),
+               "median_svh_knn1_uniform_spatial": med("uniform", "spatial", "svh", "knn1_ratio"),
+               "median_vvh_r_knn1_surface_spatial": med("surface", "spatial", "vvh_r", "knn1_ratio")}
+    json.dump({"summary": summary, "runs": RUNS[:len(runs)]}, open(os.path.join(args.out, "surface_cost.json"), "w"),
+              indent=1)
+    lines = ["# Surface VVH against the VVH tree", "",
+             "`build/venv/bin/python3 scripts/surface_cost_study.py` (`nkd_bench_svh`; this 2-core VM, one query "
+             "thread; two runs, shown run 1 / run 2). Times relative to today's greedy VVH tree (r = 1e-4, leaves of 16) "
+             "in the same run; r_q = the median nearest-neighbour distance of the points, the radius of the surface "
+             "cost and of the radius queries. Every answer of the three trees is equal.", ""]
+    lines += md_table(["scene", "r_q (normalised)", "svh 1-NN surface, spatial", "svh 1-NN surface, input order",
+                       "svh radius surface, spatial", "svh radius surface, input order", "svh 1-NN uniform",
+                       "vvh at r_q 1-NN surface", "vvh at r_q radius surface", "svh build / vvh build",
+                       "svh VVH cost / vvh"], rows)
+    lines += ["", f"Surface 1-NN at most 0.90x in both runs on {wins['knn1']} of {n} scenes, radius on "
+                  f"{wins['radius']} of {n} (target: 7 of 10). Medians over scenes and runs: 1-NN "
+                  f"{summary['median_svh_knn1_surface_spatial']:.3f} (spatial order), "
+                  f"{summary['median_svh_knn1_surface_input']:.3f} (input order), radius "
+                  f"{summary['median_svh_radius_surface_spatial']:.3f}; uniform queries "
+                  f"{summary['median_svh_knn1_uniform_spatial']:.3f}; the VVH builder at r_q alone "
+                  f"{summary['median_vvh_r_knn1_surface_spatial']:.3f}."]
+    open(os.path.join(args.out, "surface_cost.md"), "w").write("\n".join(lines) + "\n")
+    plot(runs, os.path.join(args.out, "surface_cost.png"))
+    print("\n".join(lines))
+
+
+def plot(runs, path):
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    scenes = [s["scene"].replace(".glb", "") for s in runs[0]["scenes"]]
+    fig, axes = plt.subplots(1, 2, figsize=(12, 4.5), sharey=True)
+    series = [("surface", "spatial", "svh", "svh, surface queries"), ("surface", "input", "svh", "svh, input order"),
+              ("uniform", "spatial", "svh", "svh, uniform queries"), ("surface", "spatial", "vvh_r", "vvh at r_q, surface")]
+    for ax, what, title in ((axes[0], "knn1_ratio", "1-NN"), (axes[1], "radius_ratio", "radius count at r_q")):
+        for k, (qs, order, tree, label) in enumerate(series):
+            for ri, r in enumerate(runs):
+                y = [s[qs][order][tree][what] for s in r["scenes"]]
+                x = [i + (k - 1.5) * 0.18 for i in range(len(scenes))]
+                ax.scatter(x, y, s=18, marker="o" if ri == 0 else "x", color=f"C{k}", label=label if ri == 0 else None)
+        ax.axhline(1.0, color="k", lw=0.8)
+        ax.axhline(0.9, color="k", lw=0.6, ls="--")
+        ax.set_yscale("log")
+        ax.set_xticks(range(len(scenes)))
+        ax.set_xticklabels(scenes, rotation=60, ha="right", fontsize=7)
+        ax.set_title(f"{title}: time / greedy VVH tree's (o run 1, x run 2)")
+    axes[0].set_ylabel("query time ratio (log)")
+    axes[0].legend(fontsize=7)
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+
+
+def main():
+    ap = study_parser(__doc__, nkd=False)
+    ap.add_argument("--report", action="store_true", help="the report and chart only")
+    args = ap.parse_args()
+    os.chdir(ROOT)
+    if not args.report:
+        measure(args)
+    report(args)
+
+
+if __name__ == "__main__":
+    main()
