@@ -62,21 +62,29 @@ struct Choice {
   double extent = 0;
 };
 
+// The points' coordinates in SoA arrays kept in node order with their ids: a node is a range
+// [b, e), its coordinates are contiguous, and a split partitions the four arrays in place.
 class SvhBuilder {
  public:
-  SvhBuilder(const std::vector<Vec3>& p, const SvhOptions& o, float r) : p_(p), o_(o), r_(r) {}
+  SvhBuilder(const std::vector<Vec3>& p, const std::vector<uint32_t>& ids, const SvhOptions& o, float r)
+      : o_(o), r_(r), id_(ids) {
+    for (int a = 0; a < 3; ++a) c_[a].resize(ids.size());
+    for (size_t i = 0; i < ids.size(); ++i)
+      for (int a = 0; a < 3; ++a) c_[a][i] = p[ids[i]][a];
+  }
+  const std::vector<uint32_t>& ids() const { return id_; }
 
-  void build(uint32_t* ids, size_t n, const Bounds& box, int depth, std::vector<KdNode>& nodes, size_t first) {
-    const Choice c = n <= o_.min_leaf || depth >= o_.max_depth ? Choice() : best(ids, n, box);
+  void build(size_t b, size_t e, const Bounds& box, int depth, std::vector<KdNode>& nodes) {
+    const size_t n = e - b;
+    const Choice c = n <= o_.min_leaf || depth >= o_.max_depth ? Choice() : best(b, n, box);
     if (c.axis < 0 || !(c.cost < o_.cost_intersect * double(n))) {
       KdNode leaf;
-      leaf.a = uint32_t(first);
+      leaf.a = uint32_t(b);
       leaf.b = uint32_t(n);
       nodes.push_back(leaf);
       return;
     }
-    uint32_t* mid = std::partition(ids, ids + n, [&](uint32_t i) { return p_[i][c.axis] < c.pos; });
-    const size_t nl = size_t(mid - ids);
+    const size_t mid = partition(b, e, c.axis, c.pos);
     const size_t self = nodes.size();
     KdNode inner;
     inner.axis = uint32_t(c.axis);
@@ -86,15 +94,14 @@ class SvhBuilder {
     lb.hi[c.axis] = c.pos;
     rb.lo[c.axis] = c.pos;
     if (n < 65536) {  // serial below: the fork's cost is not worth it
-      build(ids, nl, lb, depth + 1, nodes, first);
+      build(b, mid, lb, depth + 1, nodes);
       nodes[self].a = uint32_t(nodes.size());
-      build(mid, n - nl, rb, depth + 1, nodes, first + nl);
+      build(mid, e, rb, depth + 1, nodes);
       return;
     }
     std::vector<KdNode> right;
     fork_join(
-        true, [&] { build(ids, nl, lb, depth + 1, nodes, first); },
-        [&] { build(mid, n - nl, rb, depth + 1, right, first + nl); });
+        true, [&] { build(b, mid, lb, depth + 1, nodes); }, [&] { build(mid, e, rb, depth + 1, right); });
     nodes[self].a = uint32_t(nodes.size());
     const uint32_t off = uint32_t(nodes.size());
     for (KdNode k : right) {
@@ -104,40 +111,63 @@ class SvhBuilder {
   }
 
  private:
+  // Points with coordinate < pos on `axis` first (Hoare: swaps in the four arrays).
+  size_t partition(size_t b, size_t e, int axis, float pos) {
+    const std::vector<float>& key = c_[axis];
+    size_t i = b, j = e;
+    while (true) {
+      while (i < j && key[i] < pos) ++i;
+      while (i < j && !(key[j - 1] < pos)) --j;
+      if (i >= j) return i;
+      --j;
+      for (int a = 0; a < 3; ++a) std::swap(c_[a][i], c_[a][j]);
+      std::swap(id_[i], id_[j]);
+      ++i;
+    }
+  }
+
   // The best split over the three axes: sorted coordinates (all of them, or a strided sample
   // whose counts stand for n / m points each), a sweep with two pointers for the bands.
-  Choice best(const uint32_t* ids, size_t n, const Bounds& box) const {
+  Choice best(size_t b, size_t n, const Bounds& box) const {
     const size_t m = n <= o_.exact_below ? n : std::min(n, o_.sample);
     const double scale = double(n) / double(m);
-    std::vector<float> c(m);
+    thread_local std::vector<float> c;
+    c.resize(m);
     Choice bestc;
     for (int a = 0; a < 3; ++a) {
-      for (size_t k = 0; k < m; ++k) c[k] = p_[ids[m == n ? k : k * n / m]][a];
+      const float* src = c_[a].data() + b;
+      if (m == n)
+        std::copy(src, src + n, c.begin());
+      else
+        for (size_t k = 0; k < m; ++k) c[k] = src[k * n / m];
       std::sort(c.begin(), c.end());
       if (!(c.front() < c.back())) continue;
       const double extent = double(box.hi[a]) - double(box.lo[a]);
-      size_t up = 0, down = 0;  // first index >= b + r, first index >= b - r
+      // With `up` the first index >= p + r and `down` the first >= p - r, the weighted counts are
+      // (N(L) + band_R) N(L) + (N(R) + band_L) N(R) = up i + (m - down)(m - i), in sample units.
+      size_t up = 0, down = 0, best_q = std::numeric_limits<size_t>::max();
+      float best_p = 0;
       for (size_t i = 1; i < m; ++i) {
         if (!(c[i - 1] < c[i])) continue;
         // Candidates midway between distinct coordinates (a plane in a gap sits away from both
         // sides); c[i] where the midpoint rounds onto c[i - 1].
-        float b = c[i - 1] + 0.5f * (c[i] - c[i - 1]);
-        if (!(c[i - 1] < b)) b = c[i];
-        while (up < m && c[up] < b + r_) ++up;
-        while (down < m && c[down] < b - r_) ++down;
-        const double nl = double(i) * scale, nr = double(m - i) * scale;
-        const double band_r = double(up - i) * scale, band_l = double(i - down) * scale;
-        const double cost =
-            o_.cost_traversal + o_.cost_intersect * ((nl + band_r) * nl + (nr + band_l) * nr) / double(n);
-        if (cost < bestc.cost || (cost == bestc.cost && extent > bestc.extent)) bestc = Choice{a, b, cost, extent};
+        float p = c[i - 1] + 0.5f * (c[i] - c[i - 1]);
+        if (!(c[i - 1] < p)) p = c[i];
+        while (up < m && c[up] < p + r_) ++up;
+        while (down < m && c[down] < p - r_) ++down;
+        const size_t q = up * i + (m - down) * (m - i);
+        if (q < best_q) best_q = q, best_p = p;
       }
+      const double cost = o_.cost_traversal + o_.cost_intersect * double(best_q) * scale * scale / double(n);
+      if (cost < bestc.cost || (cost == bestc.cost && extent > bestc.extent)) bestc = Choice{a, best_p, cost, extent};
     }
     return bestc;
   }
 
-  const std::vector<Vec3>& p_;
   const SvhOptions& o_;
   const float r_;
+  std::vector<float> c_[3];
+  std::vector<uint32_t> id_;
 };
 
 }  // namespace
@@ -157,13 +187,13 @@ KdTree build_svh_points(const std::vector<Vec3>& points, const std::vector<uint3
   KdTree t;
   t.kind = PrimKind::kPoints;
   t.bounds = box;
-  t.prim_indices = ids;
   if (ids.empty()) {
     t.nodes.push_back(KdNode{0.0f, KdNode::kLeaf, 0, 0});
     return t;
   }
-  SvhBuilder b(points, o, o.radius);
-  b.build(t.prim_indices.data(), ids.size(), box, 0, t.nodes, 0);
+  SvhBuilder b(points, ids, o, o.radius);
+  b.build(0, ids.size(), box, 0, t.nodes);
+  t.prim_indices = b.ids();
   return t;
 }
 
