@@ -54,6 +54,8 @@ STEPS = [
     ("training_ablation", [PY, "scripts/training_ablation.py"], True, 0),
     ("training_stability", [PY, "scripts/training_stability.py"], False, 60),
     ("training_stability_md", [PY, "scripts/training_stability.py", "--report"], True, 0),
+    ("surface_cost", [PY, "scripts/surface_cost_study.py"], False, 10),
+    ("surface_cost_md", [PY, "scripts/surface_cost_study.py", "--report"], True, 0),
     ("charts", [PY, "scripts/plot_results.py"], True, 1),
 ]
 

@@ -83,7 +83,14 @@ def report(args):
                   f"{summary['median_svh_knn1_surface_input']:.3f} (input order), radius "
                   f"{summary['median_svh_radius_surface_spatial']:.3f}; uniform queries "
                   f"{summary['median_svh_knn1_uniform_spatial']:.3f}; the VVH builder at r_q alone "
-                  f"{summary['median_vvh_r_knn1_surface_spatial']:.3f}."]
+                  f"{summary['median_vvh_r_knn1_surface_spatial']:.3f}.", "",
+              "Reading: the gain on surface queries comes from the measure, not from the radius: the VVH builder at "
+              "the same r_q gives about 0.98. The surface VVH is for queries drawn like the points: on uniform queries "
+              "its trees are several times slower (they put no planes in empty space, where such queries start far "
+              "from every point), so VVH stays the option for volume queries. Its trees cost 2-5x more in VVH, which "
+              "is the issue's point: the VVH cost does not rank trees for surface queries. Its build (exact sorts per "
+              "node, not tuned) takes 6-8x the fast VVH build's; the top check and the model's training do not use it "
+              "yet."]
     open(os.path.join(args.out, "surface_cost.md"), "w").write("\n".join(lines) + "\n")
     plot(runs, os.path.join(args.out, "surface_cost.png"))
     print("\n".join(lines))
@@ -94,23 +101,36 @@ def plot(runs, path):
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
     scenes = [s["scene"].replace(".glb", "") for s in runs[0]["scenes"]]
-    fig, axes = plt.subplots(1, 2, figsize=(12, 4.5), sharey=True)
-    series = [("surface", "spatial", "svh", "svh, surface queries"), ("surface", "input", "svh", "svh, input order"),
-              ("uniform", "spatial", "svh", "svh, uniform queries"), ("surface", "spatial", "vvh_r", "vvh at r_q, surface")]
-    for ax, what, title in ((axes[0], "knn1_ratio", "1-NN"), (axes[1], "radius_ratio", "radius count at r_q")):
-        for k, (qs, order, tree, label) in enumerate(series):
+    fig, axes = plt.subplots(1, 3, figsize=(16, 4.8))
+    panels = [
+        (axes[0], "1-NN, surface queries", False,
+         [("surface", "spatial", "svh", "knn1_ratio", "svh"), ("surface", "input", "svh", "knn1_ratio", "svh, input order"),
+          ("surface", "spatial", "vvh_r", "knn1_ratio", "vvh at r_q")]),
+        (axes[1], "radius count at r_q, surface queries", False,
+         [("surface", "spatial", "svh", "radius_ratio", "svh"), ("surface", "input", "svh", "radius_ratio", "svh, input order"),
+          ("surface", "spatial", "vvh_r", "radius_ratio", "vvh at r_q")]),
+        (axes[2], "uniform queries (log)", True,
+         [("uniform", "spatial", "svh", "knn1_ratio", "svh 1-NN"), ("uniform", "spatial", "svh", "radius_ratio", "svh radius"),
+          ("uniform", "spatial", "vvh_r", "knn1_ratio", "vvh at r_q 1-NN")]),
+    ]
+    for ax, title, log, series in panels:
+        for k, (qs, order, tree, what, label) in enumerate(series):
             for ri, r in enumerate(runs):
                 y = [s[qs][order][tree][what] for s in r["scenes"]]
-                x = [i + (k - 1.5) * 0.18 for i in range(len(scenes))]
-                ax.scatter(x, y, s=18, marker="o" if ri == 0 else "x", color=f"C{k}", label=label if ri == 0 else None)
+                x = [i + (k - 1) * 0.22 for i in range(len(scenes))]
+                ax.scatter(x, y, s=20, marker="o" if ri == 0 else "x", color=f"C{k}", label=label if ri == 0 else None)
         ax.axhline(1.0, color="k", lw=0.8)
-        ax.axhline(0.9, color="k", lw=0.6, ls="--")
-        ax.set_yscale("log")
+        if not log:
+            ax.axhline(0.9, color="k", lw=0.6, ls="--")
+            ax.set_ylim(0.6, 1.15)
+        else:
+            ax.set_yscale("log")
         ax.set_xticks(range(len(scenes)))
         ax.set_xticklabels(scenes, rotation=60, ha="right", fontsize=7)
-        ax.set_title(f"{title}: time / greedy VVH tree's (o run 1, x run 2)")
-    axes[0].set_ylabel("query time ratio (log)")
-    axes[0].legend(fontsize=7)
+        ax.set_title(title, fontsize=10)
+        ax.legend(fontsize=7)
+    axes[0].set_ylabel("time / greedy VVH tree's")
+    fig.suptitle("surface VVH against the greedy VVH tree (o run 1, x run 2; dashed: 0.90)", fontsize=10)
     fig.tight_layout()
     fig.savefig(path, dpi=110)
 
