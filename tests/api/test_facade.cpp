@@ -13,6 +13,7 @@
 #include "nkd/io/tree_file.h"
 #include "nkd/nkd.h"
 #include "nkd/nkd_rt.h"
+#include "test_support.h"
 
 using namespace nkd;
 
@@ -54,14 +55,7 @@ TEST(Facade, EveryBuilderAnswersKnnAsBruteForce) {
     std::vector<uint32_t> ids;
     std::vector<float> d2;
     t.knn(qs, 8, ids, d2);
-    for (size_t i = 0; i < qs.size(); ++i) {
-      Neighbor want[8];
-      brute_force_knn(pts, qs[i], 8, want);
-      for (int k = 0; k < 8; ++k) {
-        ASSERT_EQ(ids[i * 8 + size_t(k)], want[k].index) << b << " query " << i;
-        ASSERT_EQ(d2[i * 8 + size_t(k)], want[k].dist2) << b;
-      }
-    }
+    ASSERT_EQ(test::check_knn(pts, qs, 8, ids, d2), "") << b;
     const auto report = nlohmann::json::parse(t.report_json());
     EXPECT_EQ(report["final"]["nodes"].get<size_t>(), t.tree().nodes.size());
     EXPECT_TRUE(report["ms"].contains("build_with_setup"));

@@ -24,11 +24,7 @@ TEST(SvhBuilder, TreesAreValidHoldEveryPointOnceAndAnswerKnnExactly) {
     std::vector<uint32_t> ids;
     std::vector<float> d2;
     ix.knn_batch(qs, 4, ids, d2);
-    for (size_t i = 0; i < qs.size(); ++i) {
-      Neighbor want[4];
-      const int got = brute_force_knn(pts, qs[i], 4, want);
-      for (int k = 0; k < got; ++k) ASSERT_EQ(ids[i * 4 + size_t(k)], want[k].index) << n << " query " << i;
-    }
+    EXPECT_EQ(test::check_knn(pts, qs, 4, ids, d2), "") << n;
   }
 }
 
@@ -73,11 +69,7 @@ TEST(SvhBuilder, ExpandsTheLeavesOfATopTree) {
   std::vector<uint32_t> ids;
   std::vector<float> d2;
   ix.knn_batch(qs, 1, ids, d2);
-  for (size_t i = 0; i < qs.size(); ++i) {
-    Neighbor want[1];
-    brute_force_knn(pts, qs[i], 1, want);
-    ASSERT_EQ(ids[i], want[0].index) << "query " << i;
-  }
+  EXPECT_EQ(test::check_knn(pts, qs, 1, ids, d2), "");
   EXPECT_EQ(parse_split_search_name("surface"), SplitSearch::kSurface);
   EXPECT_THROW(parse_split_search_name("magic"), InvalidArgument);
 }

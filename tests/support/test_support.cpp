@@ -1,6 +1,8 @@
 // SPDX-License-Identifier: MIT
 #include "test_support.h"
 
+#include "nkd/query/point_index.h"
+
 #include "nkd/io/scenes.h"
 #include "nkd/neural/shapes.h"
 
@@ -78,6 +80,19 @@ std::vector<std::vector<double>> random_lambdas(int depth, double lo, double hi,
 }
 
 std::string source_path(const std::string& rel) { return std::string(NKD_SOURCE_DIR) + "/" + rel; }
+
+std::string check_knn(const std::vector<Vec3>& pts, const std::vector<Vec3>& qs, int k,
+                      const std::vector<uint32_t>& ids, const std::vector<float>& dist2) {
+  std::vector<Neighbor> want(static_cast<size_t>(k));
+  for (size_t i = 0; i < qs.size(); ++i) {
+    const size_t got = brute_force_knn(pts, qs[i], k, want.data());
+    for (size_t j = 0; j < got; ++j)
+      if (ids[i * size_t(k) + j] != want[j].index || dist2[i * size_t(k) + j] != want[j].dist2)
+        return "query " + std::to_string(i) + " neighbour " + std::to_string(j) + ": index " +
+               std::to_string(ids[i * size_t(k) + j]) + ", brute force " + std::to_string(want[j].index);
+  }
+  return "";
+}
 
 std::string temp_dir() {
   auto d = std::filesystem::temp_directory_path() / ("nkd_tests_" + std::to_string(::getpid()));

@@ -31,6 +31,10 @@ cl::Context* opencl_device();
 /// Split parameters lambda for every node of levels 0..depth-1 of the expanded tree, uniform in
 /// [lo, hi] (away from the clamp), drawn level by level from one mt19937_64 stream.
 std::vector<std::vector<double>> random_lambdas(int depth, double lo, double hi, uint64_t seed);
+/// kNN answers (row-major qs.size() x k ids and squared distances) against brute force over
+/// `pts`: the first mismatch, or an empty string.
+std::string check_knn(const std::vector<Vec3>& pts, const std::vector<Vec3>& qs, int k,
+                      const std::vector<uint32_t>& ids, const std::vector<float>& dist2);
 /// A writable temporary folder for this test binary.
 std::string temp_dir();
 /// `rel` under the source tree (NKD_SOURCE_DIR), so a test finds its data from any directory.
