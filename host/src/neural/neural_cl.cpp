@@ -4,7 +4,6 @@
 #include "nkd/neural/neural_cl.h"
 
 #include <cmath>
-#include <cstring>
 
 #include "nkd/core/error.h"
 #include "nkd/core/timer.h"
@@ -221,9 +220,8 @@ std::vector<GreedyNode> NeuralCl::Impl::greedy_level(const NeuralConfig& cfg, in
   L.nodes = Np;
   C.nodes = 6 * Np;
   // Asynchronous transfers, one wait per level: PoCL's per-command latency dominates here.
-  std::vector<float> box_f(box.begin(), box.end());
-  const void* box_dev = rs == 8 ? static_cast<const void*>(box.data()) : box_f.data();
-  ctx.write(L.box, box_dev, Np * 6 * rs, 0, true);
+  const std::vector<char> box_dev = x.pack(box);
+  ctx.write(L.box, box_dev.data(), box_dev.size(), 0, true);
   ctx.write(L.count, count.data(), Np * 4, 0, true);
   ctx.write(L.first, first.data(), Np * 4, 0, true);
   ctx.write(L.list, list.data(), list.size() * 4, 0, true);  // fewer than M once leaves are chosen
@@ -236,20 +234,7 @@ std::vector<GreedyNode> NeuralCl::Impl::greedy_level(const NeuralConfig& cfg, in
   ctx.read(C.first, cfirst.data(), 6 * Np * 4, 0, true);
   ctx.read(C.list, clist.data(), 3 * M * 4, 0, true);
   ctx.finish();
-  auto unpack = [rs](const std::vector<char>& bytes) {
-    std::vector<double> out(bytes.size() / rs);
-    for (size_t i = 0; i < out.size(); ++i) {
-      if (rs == 8) {
-        std::memcpy(&out[i], &bytes[i * 8], 8);
-      } else {
-        float f;
-        std::memcpy(&f, &bytes[i * 4], 4);
-        out[i] = f;
-      }
-    }
-    return out;
-  };
-  const std::vector<double> split = unpack(split_dev), cbox = unpack(cbox_dev);
+  const std::vector<double> split = x.unpack(split_dev), cbox = x.unpack(cbox_dev);
   // The next level keeps the two children of each node's axis.
   std::vector<GreedyNode> nodes(N);
   std::vector<double> nbox;

@@ -85,26 +85,39 @@ void Device::need(const char* op, const char* array, const Buffer& b, size_t n, 
                           " values, needs " + std::to_string(n));
 }
 
-void Device::put(const Buffer& b, const std::vector<double>& v) const {
-  if (rs_ == 8) {
-    ctx_.write(b, v.data(), v.size() * 8);
-  } else {
-    std::vector<float> f(v.begin(), v.end());
-    ctx_.write(b, f.data(), f.size() * 4);
+std::vector<char> Device::pack(const std::vector<double>& v) const {
+  std::vector<char> out(v.size() * rs_);
+  for (size_t i = 0; i < v.size(); ++i) {
+    const float f = float(v[i]);
+    std::memcpy(&out[i * rs_], rs_ == 8 ? static_cast<const void*>(&v[i]) : &f, rs_);
   }
+  return out;
+}
+
+std::vector<double> Device::unpack(const std::vector<char>& bytes) const {
+  std::vector<double> v(bytes.size() / rs_);
+  for (size_t i = 0; i < v.size(); ++i) {
+    if (rs_ == 8) {
+      std::memcpy(&v[i], &bytes[i * 8], 8);
+    } else {
+      float f;
+      std::memcpy(&f, &bytes[i * 4], 4);
+      v[i] = f;
+    }
+  }
+  return v;
+}
+
+void Device::put(const Buffer& b, const std::vector<double>& v) const {
+  const std::vector<char> bytes = pack(v);
+  ctx_.write(b, bytes.data(), bytes.size());
 }
 void Device::put_u32(const Buffer& b, const std::vector<uint32_t>& v) const { ctx_.write(b, v.data(), v.size() * 4); }
 
 std::vector<double> Device::get(const Buffer& b, size_t n) const {
-  std::vector<double> v(n);
-  if (rs_ == 8) {
-    ctx_.read(b, v.data(), n * 8);
-  } else {
-    std::vector<float> f(n);
-    ctx_.read(b, f.data(), n * 4);
-    v.assign(f.begin(), f.end());
-  }
-  return v;
+  std::vector<char> bytes(n * rs_);
+  ctx_.read(b, bytes.data(), bytes.size());
+  return unpack(bytes);
 }
 std::vector<uint32_t> Device::get_u32(const Buffer& b, size_t n) const {
   std::vector<uint32_t> v(n);

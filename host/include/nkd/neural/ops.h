@@ -61,6 +61,10 @@ class Device {
   size_t local = 0;
 
   cl::Buffer reals(size_t n) const { return ctx_.alloc(n * rs_); }
+  /// Values as the kernels' reals (float or double), and back: for asynchronous transfers, whose
+  /// host memory must outlive the call.
+  std::vector<char> pack(const std::vector<double>& v) const;
+  std::vector<double> unpack(const std::vector<char>& bytes) const;
   void put(const cl::Buffer& b, const std::vector<double>& v) const;
   void put_u32(const cl::Buffer& b, const std::vector<uint32_t>& v) const;
   std::vector<double> get(const cl::Buffer& b, size_t n) const;
