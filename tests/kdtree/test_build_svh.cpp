@@ -54,6 +54,29 @@ TEST(SvhBuilder, QueryRadiusIsTheMedianNearestDistance) {
   EXPECT_EQ(estimate_query_radius({Vec3(1.0f)}), 0.0f);
 }
 
+// Large sets: a grid stored row by row (an ordered array) gives its spacing; a random sphere's
+// surface the median of other probes within 15 %.
+TEST(SvhBuilder, QueryRadiusOfLargeSetsIsTheirMedianNearestDistance) {
+  std::vector<Vec3> grid;
+  for (int i = 0; i < 500; ++i)
+    for (int j = 0; j < 500; ++j) grid.emplace_back(0.002f * float(i), 0.002f * float(j), 0.0f);
+  EXPECT_NEAR(estimate_query_radius(grid), 0.002f, 1e-6f);
+  std::vector<Vec3> sphere = test::random_points(200000, 12, -1.0f, 1.0f);
+  for (Vec3& p : sphere) p = p / std::sqrt(p.x * p.x + p.y * p.y + p.z * p.z);
+  std::vector<float> d;
+  for (size_t i = 0; i < sphere.size(); i += sphere.size() / 256) {
+    float best = 1e30f;
+    for (size_t j = 0; j < sphere.size(); ++j)
+      if (j != i) {
+        const Vec3 v = sphere[j] - sphere[i];
+        best = std::min(best, v.x * v.x + v.y * v.y + v.z * v.z);
+      }
+    d.push_back(std::sqrt(best));
+  }
+  std::nth_element(d.begin(), d.begin() + long(d.size() / 2), d.end());
+  EXPECT_NEAR(estimate_query_radius(sphere), d[d.size() / 2], 0.15f * d[d.size() / 2]);
+}
+
 // The surface VVH as the expansion of a top tree's leaves (--expansion surface): valid, every point
 // once, exact answers; its radius is estimated once for the build.
 TEST(SvhBuilder, ExpandsTheLeavesOfATopTree) {

@@ -13,44 +13,36 @@
 
 namespace nkd {
 
-namespace {
-
-// The median over `probes` of the distance to the nearest other point among the first m of `sub`.
-float median_nearest(const std::vector<Vec3>& sub, size_t m, const std::vector<size_t>& probes) {
+float estimate_query_radius(const std::vector<Vec3>& points, uint64_t seed) {
+  const size_t n = points.size();
+  if (n < 2) return 0.0f;
+  // Exact nearest distances of 256 probes: the points sorted along their longest axis, each probe
+  // scanning outwards until the gap on that axis alone exceeds its best distance.
+  Bounds box;
+  for (const Vec3& p : points) box.grow(p);
+  const Vec3 e = box.extent();
+  const int axis = e.x >= e.y && e.x >= e.z ? 0 : e.y >= e.z ? 1 : 2;
+  std::vector<Vec3> sorted(points);
+  std::sort(sorted.begin(), sorted.end(), [axis](const Vec3& a, const Vec3& b) { return a[axis] < b[axis]; });
+  Rng rng(seed);
   std::vector<float> d;
-  for (size_t i : probes) {
+  for (int k = 0; k < 256; ++k) {
+    const size_t i = size_t(rng.below(n));
     float best = std::numeric_limits<float>::infinity();
-    for (size_t j = 0; j < m; ++j)
-      if (j != i) {
-        const Vec3 v = sub[j] - sub[i];
-        best = std::min(best, v.x * v.x + v.y * v.y + v.z * v.z);
-      }
+    auto visit = [&](size_t j) {
+      const Vec3 v = sorted[j] - sorted[i];
+      if (v[axis] * v[axis] >= best) return false;
+      best = std::min(best, v.x * v.x + v.y * v.y + v.z * v.z);
+      return true;
+    };
+    for (size_t j = i + 1; j < n && visit(j); ++j) {
+    }
+    for (size_t j = i; j-- > 0 && visit(j);) {
+    }
     d.push_back(std::sqrt(best));
   }
   std::nth_element(d.begin(), d.begin() + long(d.size() / 2), d.end());
   return d[d.size() / 2];
-}
-
-}  // namespace
-
-float estimate_query_radius(const std::vector<Vec3>& points, uint64_t seed) {
-  const size_t n = points.size();
-  if (n < 2) return 0.0f;
-  // Up to 64K points exactly; above, on a random subsample of s and of s / 4 points, whose
-  // distances give the sample's dimension (the distance scales as m^(-1/dim): 2 on a surface),
-  // extrapolated to all n points. 256 probes, taken among the first s / 4.
-  const size_t s = std::min<size_t>(n, 65536), q = std::max<size_t>(2, s / 4);
-  Rng rng(seed);
-  std::vector<Vec3> sub(s);
-  for (size_t i = 0; i < s; ++i) sub[i] = points[s == n ? i : size_t(rng.below(n))];
-  std::vector<size_t> probes;
-  for (int k = 0; k < 256; ++k) probes.push_back(size_t(rng.below(s == n ? n : q)));
-  const float full = median_nearest(sub, s, probes);
-  if (s == n || !(full > 0)) return full;
-  const float quarter = median_nearest(sub, q, probes);
-  const double ratio = quarter > full ? double(quarter) / double(full) : 1.0;
-  const double dim = ratio > 1.0 ? std::clamp(std::log(double(s) / double(q)) / std::log(ratio), 1.0, 3.0) : 3.0;
-  return float(double(full) * std::pow(double(s) / double(n), 1.0 / dim));
 }
 
 namespace {

@@ -34,8 +34,8 @@ struct SvhOptions {
 };
 
 /// The queries' typical search radius for points drawn like `points`: the median distance from 256
-/// of them (seeded) to their nearest other point; above 64K points estimated on subsamples and
-/// extrapolated with the sample's measured dimension (build_svh.cpp).
+/// of them (seeded) to their nearest other point, found exactly on a copy sorted along the longest
+/// axis.
 float estimate_query_radius(const std::vector<Vec3>& points, uint64_t seed = 1);
 
 /// The surface-VVH tree over all points in their bounds; the radius used is written to *radius_used.
