@@ -24,7 +24,8 @@ SCENE = str(ROOT / "data/koala_scan.glb")
 
 # name -> (arguments after the binary, output file suffix, depends on the device kind)
 CASES = {
-    "nn_neural_recursive": (["build", SCENE, "--task", "nn", "--builder", "neural"], ".nkdt", True),
+    # --json: its report names the OpenCL device (the output file is the same with or without it).
+    "nn_neural_recursive": (["build", SCENE, "--task", "nn", "--builder", "neural", "--json"], ".nkdt", True),
     "nn_neural_greedy": (["build", SCENE, "--task", "nn", "--builder", "neural", "--inference", "greedy"], ".nkdt", True),
     "nn_neural_no_check": (["build", SCENE, "--task", "nn", "--builder", "neural", "--check", "0"], ".nkdt", True),
     "nn_greedy": (["build", SCENE, "--task", "nn", "--builder", "greedy"], ".nkdt", False),
@@ -46,6 +47,7 @@ def out_flag(args):
 
 
 def run(nkd, tmp, name):
+    """(SHA-256 of the output, the command's stdout)."""
     args, suffix, _ = CASES[name]
     out = pathlib.Path(tmp) / (name + suffix)
     cmd = [nkd] + args + out_flag(args) + [str(out)]
@@ -57,13 +59,7 @@ def run(nkd, tmp, name):
         d = out.with_name(name + "_d.npy")
         subprocess.run(cmd + ["--out-dists", str(d)], capture_output=True, check=True, timeout=600)
         digest += ":" + hashlib.sha256(d.read_bytes()).hexdigest()
-    return digest
-
-
-def device_name(nkd):
-    r = subprocess.run([nkd, "build", SCENE, "--task", "nn", "--builder", "neural", "--points", "300000", "--json"],
-                       capture_output=True, text=True, timeout=600)
-    return json.loads(r.stdout).get("neural", {}).get("device", "") if r.returncode == 0 else ""
+    return digest, r.stdout
 
 
 def device_kind(name):
@@ -77,9 +73,10 @@ def main():
         print(__doc__)
         return 2
     nkd, record = sys.argv[1], "--record" in sys.argv[2:]
-    device = device_name(nkd)
     with tempfile.TemporaryDirectory() as tmp:
-        got = {name: run(nkd, tmp, name) for name in CASES}
+        runs = {name: run(nkd, tmp, name) for name in CASES}
+    got = {name: digest for name, (digest, _) in runs.items()}
+    device = json.loads(runs["nn_neural_recursive"][1]).get("neural", {}).get("device", "")
     if record:
         GOLDEN.write_text(json.dumps({"device": device, "sha256": got}, indent=2) + "\n")
         print(f"recorded {len(got)} outputs on '{device}' to {GOLDEN}")
