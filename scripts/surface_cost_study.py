@@ -72,7 +72,9 @@ def report(args):
              "`build/venv/bin/python3 scripts/surface_cost_study.py` (`nkd_bench_svh`; this 2-core VM, one query "
              "thread; two runs, shown run 1 / run 2). Times relative to today's greedy VVH tree (r = 1e-4, leaves of 16) "
              "in the same run; r_q = the median nearest-neighbour distance of the points, the radius of the surface "
-             "cost and of the radius queries. Every answer of the three trees is equal.", ""]
+             "cost and of the radius queries (these runs estimated it from subsamples, within 5-15 % of the exact median "
+             "on the 4 scenes checked; estimate_query_radius has since computed it exactly). Every answer of the three "
+             "trees is equal.", ""]
     lines += md_table(["scene", "r_q (normalised)", "svh 1-NN surface, spatial", "svh 1-NN surface, input order",
                        "svh radius surface, spatial", "svh radius surface, input order", "svh 1-NN uniform",
                        "vvh at r_q 1-NN surface", "vvh at r_q radius surface", "svh build / vvh build",
