@@ -21,6 +21,10 @@
 #define NKD_LEAF_OPTION_OFF 0
 #define NKD_LEAF_OPTION_ON 1
 
+/* LeafTermKind (nkd/kdtree/leaf_term.h): a top leaf priced ci N (Eq. 4), or at its expansion's cost. */
+#define NKD_LEAF_TERM_LINEAR 0
+#define NKD_LEAF_TERM_EXPANSION 1
+
 /* The one safe-division epsilon: extents and measures below it are treated as zero. */
 #define NKD_SAFE_EPS_VALUE 1e-12
 

@@ -2,7 +2,7 @@
 // Backward pass of the expanded tree (paper §5): soft-min routing (§5.1), re-parameterised bounds
 // (Eqs. 14-16), replacement count gradients (§5.3, Eqs. 18-19), the bound penalty (Eqs. 9-10).
 //   tree_cost_backward [B, N] (top-down):  grad_cost of the 6 children (=), grad_count leaf part (=)
-//   leaf_cost_backward [B, N] (level d):   grad_count = ci grad_cost (=)
+//   leaf_cost_backward [B, N] (level d):   grad_count = dC/dn grad_cost, grad_box = dC/dbox grad_cost (=)
 //   leaf_marginal_backward / point_marginal_backward [B, N] (bottom-up): per list entry, the
 //     marginal dL/d(point) in the node's expanded subtree (=), for the kMarginal count gradient
 //   split_backward     [B, N] (bottom-up): adds the weight numerators to the children's grad_box
@@ -30,17 +30,92 @@ __kernel void tree_cost_backward(const uint N, const int kind, const real radius
   }
 }
 
-__kernel void leaf_cost_backward(const real ci, __global const real* grad_cost, __global real* grad_count) {
+__kernel void leaf_cost_backward(const int term, const real ct, const real ci, const real radius, const real a,
+                                 const real b0, const real b1, const real b2, const real b3, const real b4,
+                                 const real scale, __global const uint* count, __global const real* box,
+                                 __global const real* tight, __global const real* grad_cost,
+                                 __global real* grad_count, __global real* grad_box) {
   const uint i = get_global_id(0);
-  grad_count[i] = ci * grad_cost[i];
+  if (term == NKD_LEAF_TERM_LINEAR) {
+    grad_count[i] = ci * grad_cost[i];
+    for (int q = 0; q < 6; ++q) grad_box[i * 6u + q] = (real)0;  // the box enters through the parent only
+    return;
+  }
+  real d_n, d_box[6];
+  leaf_term(term, ct, ci, radius, a, b0, b1, b2, b3, b4, scale, (real)count[i], box + i * 6u, tight + i * 6u, &d_n,
+            d_box);
+  const real g = grad_cost[i];
+  grad_count[i] = d_n * g;
+  for (int q = 0; q < 6; ++q) grad_box[i * 6u + q] = d_box[q] * g;
 }
 
-__kernel void leaf_marginal_backward(const uint N, const uint S, __global const uint* first, __global const uint* count,
-                                     __global const real* grad_count, __global real* marginal) {
-  const uint bn = get_global_id(0), b = bn / N;
+// Linear term: every point's marginal is the node's count gradient. Expansion term: the removal
+// marginal grad_cost (C(n, T) - C(n - 1, T without the point)); a point on a face of T moves it to
+// the second coordinate of that side (repeats counted).
+__kernel void leaf_marginal_backward(const uint N, const uint M, const uint S, const int term, const real ct,
+                                     const real ci, const real radius, const real a, const real b0, const real b1,
+                                     const real b2, const real b3, const real b4, const real scale,
+                                     __global const real* points, __global const uint* list, __global const uint* first,
+                                     __global const uint* count, __global const real* box, __global const real* tight,
+                                     __global const real* grad_cost, __global const real* grad_count,
+                                     __global real* marginal) {
+  const uint bn = get_global_id(0), b = bn / N, c = count[bn];
   __global real* out = marginal + (size_t)b * S + first[bn];
-  const real g = grad_count[bn];
-  for (uint j = 0; j < count[bn]; ++j) out[j] = g;
+  if (term == NKD_LEAF_TERM_LINEAR) {
+    const real g = grad_count[bn];
+    for (uint j = 0; j < c; ++j) out[j] = g;
+    return;
+  }
+  __global const uint* ids = list + (size_t)b * S + first[bn];
+  __global const real* pb = points + (size_t)b * M * 3u;
+  real bx[6], tb[6];
+  for (int q = 0; q < 6; ++q) {
+    bx[q] = box[bn * 6u + q];
+    tb[q] = tight[bn * 6u + q];
+  }
+  real lo2[3], hi2[3];
+  for (int q = 0; q < 3; ++q) {
+    real m1 = INFINITY, m2 = INFINITY, x1 = -INFINITY, x2 = -INFINITY;
+    for (uint j = 0; j < c; ++j) {
+      const real v = pb[(size_t)ids[j] * 3u + q];
+      if (v < m1) {
+        m2 = m1;
+        m1 = v;
+      } else if (v < m2) {
+        m2 = v;
+      }
+      if (v > x1) {
+        x2 = x1;
+        x1 = v;
+      } else if (v > x2) {
+        x2 = v;
+      }
+    }
+    lo2[q] = m2;
+    hi2[q] = x2;
+  }
+  real d_n, d_box[6];
+  const real all = leaf_term_v(term, ct, ci, radius, a, b0, b1, b2, b3, b4, scale, (real)c, bx, tb, &d_n, d_box);
+  const real g = grad_cost[bn];
+  // A point off every face of T leaves T as it is: one value for all of them.
+  const real inside =
+      c > 1u ? leaf_term_v(term, ct, ci, radius, a, b0, b1, b2, b3, b4, scale, (real)(c - 1u), bx, tb, &d_n, d_box)
+             : (real)0;
+  for (uint j = 0; j < c; ++j) {
+    real t[6];
+    int face = 0;
+    for (int q = 0; q < 3; ++q) {
+      const real v = pb[(size_t)ids[j] * 3u + q];
+      t[q] = v == tb[q] ? lo2[q] : tb[q];
+      t[3 + q] = v == tb[3 + q] ? hi2[q] : tb[3 + q];
+      face |= v == tb[q] || v == tb[3 + q];
+    }
+    const real rest =
+        !face || c < 2u
+            ? inside
+            : leaf_term_v(term, ct, ci, radius, a, b0, b1, b2, b3, b4, scale, (real)(c - 1u), bx, t, &d_n, d_box);
+    out[j] = g * (all - rest);
+  }
 }
 
 // A point's own count term plus its entries in the three children it went to (the children's

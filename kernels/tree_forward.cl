@@ -4,7 +4,7 @@
 //   split_forward      [B, N, A]: lambda' (or a given lambda) -> b clamped into the box (Eqs. 7, 14)
 //   propagate_forward  [B, N, A]: child boxes (Eqs. 15-16), counts and compact point lists
 //   propagate_count_forward:      the same without the lists (last level of an inference)
-//   leaf_cost_forward  [B, N]:    level d: C = ci n
+//   leaf_cost_forward  [B, N]:    level d: C = ci n, or the expansion leaf term (leaf_term.h)
 //   tree_cost_forward  [B, N]:    C = min(leaf?, ct + wL C(L) + wR C(R) per axis), soft-min weights
 // Layouts: points [B, M, 3]; list [B, S] (S = 3^k M ids per cloud); box [B, N, 6]; first, count
 // [B, N]; per-axis arrays [B, N, A]; children of node n on axis a: 6n + 2a (left), 6n + 2a + 1.
@@ -113,9 +113,19 @@ __kernel void propagate_count_forward(const uint N, const uint M, const uint S, 
   child_count[cr] = c - left;
 }
 
-__kernel void leaf_cost_forward(const real ci, __global const uint* count, __global real* cost) {
+// The leaf term (nkd_common.clh leaf_term): ci n, or the expansion's cost from count, box, tight.
+__kernel void leaf_cost_forward(const int term, const real ct, const real ci, const real radius, const real a,
+                                const real b0, const real b1, const real b2, const real b3, const real b4,
+                                const real scale, __global const uint* count, __global const real* box,
+                                __global const real* tight, __global real* cost) {
   const uint i = get_global_id(0);
-  cost[i] = ci * (real)count[i];
+  if (term == NKD_LEAF_TERM_LINEAR) {
+    cost[i] = ci * (real)count[i];
+    return;
+  }
+  real d_n, d_box[6];
+  cost[i] = leaf_term(term, ct, ci, radius, a, b0, b1, b2, b3, b4, scale, (real)count[i], box + i * 6u, tight + i * 6u,
+                      &d_n, d_box);
 }
 
 // option_cost / weight [B, N, 4]: leaf, x, y, z. Infinite options get weight 0; the hard min

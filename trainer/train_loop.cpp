@@ -123,7 +123,7 @@ std::vector<double> greedy_costs(const CloudSet& set, const NeuralConfig& cfg) {
     std::vector<uint32_t> ids(p.size());
     for (size_t j = 0; j < ids.size(); ++j) ids[j] = uint32_t(j);
     KdTree t = build_greedy_points(p, ids, box, cm, g);
-    out.push_back(tree_cost(t, cm, p.size()).normalised);
+    out.push_back(top_tree_cost(t, cm, p).normalised);
   }
   return out;
 }
@@ -246,7 +246,7 @@ TrainResult run_training(const TrainConfig& cfg, const Dataset& ds, NeuralCl& ne
   }
   auto checkpoint = [&](int step) {
     if (opt.checkpoint.empty()) return;
-    Checkpoint c{step,     opt.seed,      cfg.json,   net.params(), net.adam_m(),   net.adam_v(),
+    Checkpoint c{step,     opt.seed,      cfg.json,   net.params(), net.adam_m(),    net.adam_v(),
                  res.loss, res.best_step, since_best, res.best_val, res.best_params, opt.data_key};
     save_checkpoint(c, opt.checkpoint);
   };

@@ -40,7 +40,8 @@ const char* kUsage =
     "  build SCENE --task nn|rt --builder greedy|binned|oracle|full|neural [--model M.nkdm]\n"
     "        [--inference recursive|greedy] [--device SELECTOR] [--points-file pts.npy (nn, instead of SCENE)]\n"
     "        [--depth D] [--samples M] [--seed S] [--points N] [--bins K] [--oracle-bins K]\n"
-    "        [--cost sah|vvh] [--ct X] [--ci X] [--radius R] [--complete] [--expansion fast|exact|binned|surface] "
+    "        [--cost sah|vvh] [--ct X] [--ci X] [--radius R] [--leaf-term linear|expansion (oracle)] [--complete] "
+    "[--expansion fast|exact|binned|surface] "
     "[--bucket B] "
     "[--profile]\n"
     "        [--top-only] [--check N] [--out tree.nkdt] [--dump-json tree.json] [--json]\n"
@@ -191,6 +192,18 @@ BuildRequest request_from_flags(const cli::Args& args, Task task, Builder builde
   req.cost.cost_traversal = args.real("ct", req.cost.cost_traversal, 0, 1e6);
   req.cost.cost_intersect = args.real("ci", req.cost.cost_intersect, 1e-9, 1e6);
   req.cost.radius = args.real("radius", req.cost.radius, 0, 1);
+  if (args.has("leaf-term")) {
+    if (builder != Builder::kOracle)
+      throw cli::UsageError("--leaf-term: for --builder oracle (a neural model carries its own leaf term)");
+    try {
+      if (parse_leaf_term_kind(args.str("leaf-term", "")) == LeafTermKind::kExpansion) {
+        req.cost.leaf = LeafTerm::fitted_vvh();
+        CostModel(req.cost, Bounds{Vec3(0.0f), Vec3(1.0f)});  // refuses the SAH
+      }
+    } catch (const InvalidArgument& e) {
+      throw cli::UsageError(e.what());
+    }
+  }
   return req;
 }
 
@@ -266,9 +279,9 @@ void print_build(const json& j, const BuildReport& r, const BuildRequest& req, B
 
 int cmd_build(int argc, char** argv) {
   cli::Args args(argc, argv, 2, {"json", "complete", "binned-expansion", "top-only", "profile"},
-                 {"expansion", "bucket",      "task",   "builder",     "depth", "samples", "seed", "points",
-                  "bins",      "oracle-bins", "cost",   "ct",          "ci",    "radius",  "out",  "dump-json",
-                  "model",     "inference",   "device", "points-file", "check", "verify"});
+                 {"expansion", "bucket",      "task",   "builder",     "depth", "samples", "seed",     "points",
+                  "bins",      "oracle-bins", "cost",   "ct",          "ci",    "radius",  "out",      "dump-json",
+                  "model",     "inference",   "device", "points-file", "check", "verify",  "leaf-term"});
   const bool from_points = args.has("points-file");
   if (args.positional().size() != (from_points ? 0u : 1u))
     throw cli::UsageError("build: expected one scene file, or --points-file pts.npy (nn) instead");

@@ -251,8 +251,8 @@ void Host::alloc_level(Level& L, size_t B, size_t N, size_t S, bool inner) const
   L.grad_count.assign(BN, 0.0);
   L.grad_box.assign(BN * 6, 0.0);
   L.marginal.assign(B * S, 0.0);
+  L.tight.assign(BN * 6, 0.0);  // the last level's too: the expansion leaf term reads it
   if (!inner) return;
-  L.tight.assign(BN * 6, 0.0);
   for (auto* v : {&L.lambda_local, &L.lambda_in, &L.lambda, &L.split, &L.grad_split, &L.grad_lambda_local, &L.penalty})
     v->assign(BN * 3, 0.0);
   L.clamped.assign(BN * 3, 0);
@@ -394,9 +394,16 @@ void bound_penalty_forward(Host&, double scale, double huber_delta, Level& L) {
     L.penalty[i] = L.count[i / 3] ? scale * bound_penalty(L.lambda_local[i], huber_delta) : 0.0;
 }
 
-void leaf_cost_forward(Host&, double ci, Level& L) {
-  need("leaf_cost_forward", "cost", L.cost.size(), L.batch * L.nodes);
-  for (size_t i = 0; i < L.batch * L.nodes; ++i) L.cost[i] = ci * L.count[i];
+void leaf_cost_forward(Host&, const CostParams& cost, Level& L) {
+  const char* op = "leaf_cost_forward";
+  const size_t BN = L.batch * L.nodes;
+  need(op, "cost", L.cost.size(), BN);
+  need(op, "box", L.box.size(), BN * 6);
+  need(op, "tight", L.tight.size(), BN * 6);
+  for (size_t i = 0; i < BN; ++i)
+    L.cost[i] = leaf_term_value(cost.leaf, cost.cost_traversal, cost.cost_intersect, cost.radius, L.count[i],
+                                &L.box[i * 6], &L.tight[i * 6])
+                    .cost;
 }
 
 // Eq. 4: the min over the options (leaf, split on x, y, z); the soft-min weights for the backward.
@@ -473,19 +480,80 @@ void tree_cost_backward(Host&, const CostParams& cost, Level& L, Level& C) {
   }
 }
 
-void leaf_cost_backward(Host&, double ci, Level& L) {
-  need("leaf_cost_backward", "grad_count", L.grad_count.size(), L.batch * L.nodes);
-  for (size_t i = 0; i < L.batch * L.nodes; ++i) L.grad_count[i] = L.grad_cost[i] * ci;
-  std::fill(L.grad_box.begin(), L.grad_box.end(), 0.0);  // leaf boxes enter the cost through their parents
+void leaf_cost_backward(Host&, const CostParams& cost, Level& L) {
+  const char* op = "leaf_cost_backward";
+  const size_t BN = L.batch * L.nodes;
+  need(op, "grad_count", L.grad_count.size(), BN);
+  need(op, "grad_box", L.grad_box.size(), BN * 6);
+  need(op, "box", L.box.size(), BN * 6);
+  need(op, "tight", L.tight.size(), BN * 6);
+  for (size_t i = 0; i < BN; ++i) {
+    // ci n: the box enters the cost only through the parent's weights (d_box = 0).
+    const LeafTermValue v = leaf_term_value(cost.leaf, cost.cost_traversal, cost.cost_intersect, cost.radius,
+                                            L.count[i], &L.box[i * 6], &L.tight[i * 6]);
+    L.grad_count[i] = L.grad_cost[i] * v.d_n;
+    for (int q = 0; q < 6; ++q) L.grad_box[i * 6 + size_t(q)] = L.grad_cost[i] * v.d_box[q];
+  }
 }
 
-void leaf_marginal_backward(Host&, Level& L) {
+// Linear term: every point's marginal is the node's count gradient. Expansion term: the exact
+// removal marginal, grad_cost (C(n, T) - C(n - 1, T without the point)): a point on a face of the
+// tight box moves that face to the next coordinate when it leaves (points off the faces share one
+// value).
+void leaf_marginal_backward(Host&, const CostParams& cost, const Points& pts, Level& L) {
   const char* op = "leaf_marginal_backward";
   need_level(op, L, false);
   need(op, "marginal", L.marginal.size(), L.batch * L.list_per_cloud);
-  for (size_t bn = 0; bn < L.batch * L.nodes; ++bn)
-    for (uint32_t j = 0; j < L.count[bn]; ++j)
-      L.marginal[bn / L.nodes * L.list_per_cloud + L.first[bn] + j] = L.grad_count[bn];
+  const bool linear = cost.leaf.linear();
+  if (!linear) {
+    need_points(op, pts, L);
+    need(op, "tight", L.tight.size(), L.batch * L.nodes * 6);
+  }
+  const size_t S = L.list_per_cloud;
+  for (size_t bn = 0; bn < L.batch * L.nodes; ++bn) {
+    const size_t b = bn / L.nodes;
+    double* out = &L.marginal[b * S + L.first[bn]];
+    const uint32_t c = L.count[bn];
+    if (linear) {
+      for (uint32_t j = 0; j < c; ++j) out[j] = L.grad_count[bn];
+      continue;
+    }
+    const uint32_t* ids = &L.list[b * S + L.first[bn]];
+    const double* box = &L.box[bn * 6];
+    const double* tight = &L.tight[bn * 6];
+    auto C = [&](double n, const double* t) {
+      return leaf_term_value(cost.leaf, cost.cost_traversal, cost.cost_intersect, cost.radius, n, box, t).cost;
+    };
+    // Second smallest and second largest coordinate per axis, counting repeats.
+    double lo2[3], hi2[3];
+    for (size_t a = 0; a < 3; ++a) {
+      double m1 = kInf, m2 = kInf, x1 = -kInf, x2 = -kInf;
+      for (uint32_t j = 0; j < c; ++j) {
+        const double v = coord(pts, b, ids[j], a);
+        if (v < m1)
+          m2 = m1, m1 = v;
+        else if (v < m2)
+          m2 = v;
+        if (v > x1)
+          x2 = x1, x1 = v;
+        else if (v > x2)
+          x2 = v;
+      }
+      lo2[a] = m2, hi2[a] = x2;
+    }
+    const double all = C(c, tight), g = L.grad_cost[bn], inside = c > 1 ? C(c - 1, tight) : 0.0;
+    for (uint32_t j = 0; j < c; ++j) {
+      double t[6];
+      bool face = false;
+      for (size_t a = 0; a < 3; ++a) {
+        const double v = coord(pts, b, ids[j], a);
+        t[a] = v == tight[a] ? lo2[a] : tight[a];
+        t[3 + a] = v == tight[3 + a] ? hi2[a] : tight[3 + a];
+        face = face || v == tight[a] || v == tight[3 + a];
+      }
+      out[j] = g * (all - (face && c > 1 ? C(c - 1, t) : inside));
+    }
+  }
 }
 
 // A point's own count term plus its entries in the children it went to, one per axis (the

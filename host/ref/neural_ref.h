@@ -58,13 +58,13 @@ void encoder_forward(Host& x, const EncoderConfig& c, const Host::Params& p, con
 void split_forward(Host& x, bool use_lambda, Level& L);
 void propagate_forward(Host& x, const Points& pts, const Level& L, Level& C, bool lists);
 void bound_penalty_forward(Host& x, double scale, double huber_delta, Level& L);
-void leaf_cost_forward(Host& x, double ci, Level& L);
+void leaf_cost_forward(Host& x, const CostParams& cost, Level& L);
 void tree_cost_forward(Host& x, const NeuralConfig& cfg, Level& L, const Level& C);
 void dense_forward(Host& x, const EncoderLayer& layer, size_t rows, const Host::Real& in, const Host::Real& w,
                    const Host::Real& b, Host::Real& out);
 void tree_cost_backward(Host& x, const CostParams& cost, Level& L, Level& C);
-void leaf_cost_backward(Host& x, double ci, Level& L);
-void leaf_marginal_backward(Host& x, Level& L);
+void leaf_cost_backward(Host& x, const CostParams& cost, Level& L);
+void leaf_marginal_backward(Host& x, const CostParams& cost, const Points& pts, Level& L);
 void point_marginal_backward(Host& x, const Points& pts, Level& L, const Level& C);
 void split_backward(Host& x, const NeuralConfig& cfg, double penalty_scale, const Points& pts, Level& L, Level& C);
 void encoder_backward(Host& x, const EncoderConfig& c, const Host::Params& p, Level& L, Host::Params& g);

@@ -67,7 +67,7 @@ State make_state(const NeuralConfig& cfg, size_t B, size_t M, uint64_t seed) {
     for (const auto& p : cloud)
       for (size_t a = 0; a < 3; ++a) root[a] = std::min(root[a], p[a]), root[3 + a] = std::max(root[3 + a], p[a]);
     ExpandedTree t = tree_forward(cfg, cloud, root, s.params);
-    const double g = 2 * t.normalised / (cfg.cost.cost_intersect * double(M)) / double(B);
+    const double g = 2 * t.normalised / top_normaliser(cfg.cost, double(M)) / double(B);
     tree_backward(cfg, cloud, t, g, 1.0 / double(B), s.params, &s.grads);
     for (size_t k = 0; k < t.levels.size(); ++k) per_level[k].push_back(std::move(t.levels[k]));
     for (const auto& p : cloud) xyz.insert(xyz.end(), p.begin(), p.end());
@@ -124,36 +124,39 @@ std::vector<OpCase> tree_op_cases(const NeuralConfig& cfg) {
                           bound_penalty_forward(x, c.bound_weight * level_loop::bound_gamma(d, 1), c.huber_delta, L);
                         }));
   v.push_back(
-      make_case("leaf_cost_forward", d, {"cost"}, {}, [](auto& x, const auto&, auto& L, auto&, const NeuralConfig& c) {
-        leaf_cost_forward(x, c.cost.cost_intersect, L);
-      }));
+      make_case("leaf_cost_forward", d, {"cost"}, {},
+                [](auto& x, const auto&, auto& L, auto&, const NeuralConfig& c) { leaf_cost_forward(x, c.cost, L); }));
   v.push_back(
       make_case("tree_cost_forward", k, {"option_cost", "weight", "cost"}, {},
                 [](auto& x, const auto&, auto& L, auto& C, const NeuralConfig& c) { tree_cost_forward(x, c, L, C); }));
   v.push_back(make_case(
       "tree_cost_backward", 1, {"grad_count", "C.grad_cost"}, {},
       [](auto& x, const auto&, auto& L, auto& C, const NeuralConfig& c) { tree_cost_backward(x, c.cost, L, C); }));
-  v.push_back(make_case("leaf_cost_backward", d, {"grad_count", "grad_box"}, {},
-                        [](auto& x, const auto&, auto& L, auto&, const NeuralConfig& c) {
-                          leaf_cost_backward(x, c.cost.cost_intersect, L);
-                        }));
+  v.push_back(
+      make_case("leaf_cost_backward", d, {"grad_count", "grad_box"}, {},
+                [](auto& x, const auto&, auto& L, auto&, const NeuralConfig& c) { leaf_cost_backward(x, c.cost, L); }));
   v.back().later = {"grad_box"};
   if (cfg.count_gradient == CountGradient::kMarginal) {
-    v.push_back(
-        make_case("leaf_marginal_backward", d, {"marginal"}, {},
-                  [](auto& x, const auto&, auto& L, auto&, const NeuralConfig&) { leaf_marginal_backward(x, L); }));
+    v.push_back(make_case("leaf_marginal_backward", d, {"marginal"}, {},
+                          [](auto& x, const auto& pts, auto& L, auto&, const NeuralConfig& c) {
+                            leaf_marginal_backward(x, c.cost, pts, L);
+                          }));
     v.push_back(make_case("point_marginal_backward", k, {"marginal"}, {},
                           [](auto& x, const auto& pts, auto& L, auto& C, const NeuralConfig&) {
                             point_marginal_backward(x, pts, L, C);
                           }));
   }
-  // The children's grad_box before level k's op: zero (leaf_cost_backward's), plus the numerators
-  // this op adds.
+  // The children's grad_box before level k's op: leaf_cost_backward's (zero under the linear leaf
+  // term), plus the numerators this op adds.
   v.push_back(make_case("split_backward", k, {"grad_box", "grad_split", "grad_lambda_local"}, {"C.grad_box"},
                         [gamma](auto& x, const auto& pts, auto& L, auto& C, const NeuralConfig& c) {
                           split_backward(x, c, (1.0 / double(L.batch)) * c.bound_weight * gamma, pts, L, C);
                         }));
   v.back().later = {"grad_box"};
+  v.back().before = [](const State& s, Level&, Level& C) {
+    Host h;
+    leaf_cost_backward(h, s.cfg.cost, C);
+  };
   return v;
 }
 
@@ -184,6 +187,7 @@ void prepare(const OpCase& c, const State& s, Level& L, Level& C) {
   C = c.level < s.cfg.depth ? s.lv[size_t(c.level) + 1] : L;
   for (const std::string& o : c.outputs) with_array(L, C, o, [](auto& a) { poison(a); });
   for (const std::string& o : c.accumulates) with_array(L, C, o, [](auto& a) { std::fill(a.begin(), a.end(), 0); });
+  if (c.before) c.before(s, L, C);
 }
 
 Level download_all(ops::Device& x, const ops::DeviceLevel& L, bool inner) {

@@ -45,12 +45,14 @@ std::vector<double> host_params(ops::Device& x, const EncoderConfig& c, const op
 /// One tree op on level L = lv[level] and C = lv[level + 1] (C unused by the leaf ops, which run on
 /// the last level with L = C). `outputs` names the arrays it writes, "C." for the child level's;
 /// they are poisoned (NaN, 0xffffffff) before it runs, except those it adds into (`accumulates`),
-/// which start at their values before the op in the whole pass. `later` are outputs that later ops
-/// of the whole pass add into (grad_box): compared between the paths, not with the whole pass.
+/// which start at zero or at what `before` sets, their values before the op in the whole pass. `later` are outputs that
+/// later ops of the whole pass add into (grad_box): compared between the paths, not with the whole pass.
 struct OpCase {
   std::string op;
   int level = 0;
   std::vector<std::string> outputs, accumulates, later;
+  /// Sets what the accumulated outputs held before the op in the whole pass, where not zero.
+  std::function<void(const State&, Level& L, Level& C)> before;
   std::function<void(Host&, const State&, Level&, Level&)> host;
   std::function<void(ops::Device&, const State&, const DeviceState&, ops::DeviceLevel&, ops::DeviceLevel&)> device;
 };

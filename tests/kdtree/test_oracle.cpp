@@ -15,11 +15,15 @@
 using namespace nkd;
 
 namespace {
-// Plain exhaustive recursion: every coordinate on both sides, every axis, leaf option everywhere.
+// Plain exhaustive recursion: every coordinate on both sides, every axis, leaf option everywhere
+// (complete: only where no split exists, and at depth 0); leaves at the top leaf term of cm.
 double brute_force(const std::vector<Vec3>& p, const std::vector<uint32_t>& ids, const Bounds& box, int k,
-                   const CostModel& cm) {
-  double best = cm.leaf_cost(double(ids.size()));
-  if (k == 0 || ids.empty()) return best;
+                   const CostModel& cm, bool complete = false) {
+  Bounds tight;
+  for (uint32_t i : ids) tight.grow(p[i]);
+  const double leaf = cm.top_leaf_cost(double(ids.size()), box, tight);
+  if (k == 0 || ids.empty()) return leaf;
+  double best = complete ? std::numeric_limits<double>::infinity() : leaf;
   double m = cm.measure(box);
   for (int a = 0; a < 3; ++a) {
     for (uint32_t i : ids) {
@@ -28,13 +32,15 @@ double brute_force(const std::vector<Vec3>& p, const std::vector<uint32_t>& ids,
         std::vector<uint32_t> l, r;
         for (uint32_t j : ids) (p[j][a] < s ? l : r).push_back(j);
         double c = cm.params.cost_traversal +
-                   measure_ratio(cm.measure(box.left_of(a, s)), m) * brute_force(p, l, box.left_of(a, s), k - 1, cm) +
-                   measure_ratio(cm.measure(box.right_of(a, s)), m) * brute_force(p, r, box.right_of(a, s), k - 1, cm);
+                   measure_ratio(cm.measure(box.left_of(a, s)), m) *
+                       brute_force(p, l, box.left_of(a, s), k - 1, cm, complete) +
+                   measure_ratio(cm.measure(box.right_of(a, s)), m) *
+                       brute_force(p, r, box.right_of(a, s), k - 1, cm, complete);
         best = std::min(best, c);
       }
     }
   }
-  return best;
+  return std::isinf(best) ? leaf : best;
 }
 CostParams cost(CostKind k) {
   CostParams c;
@@ -123,4 +129,73 @@ TEST(Oracle, RejectsBadOptions) {
   o.depth = 2;
   o.bins = 1;
   EXPECT_THROW(build_oracle(pts, bounds_of(pts), cm, o), InvalidArgument);
+}
+
+// The oracle is the exact reference of the expansion leaf term too (leaf_term.h): equal to the
+// brute force with leaves priced by it, with and without the complete constraint, and the tree
+// it returns costs what it reports.
+TEST(Oracle, EqualsBruteForceUnderTheExpansionLeafTerm) {
+  CostParams c = cost(CostKind::kVvh);
+  c.leaf = LeafTerm::fitted_vvh();
+  c.leaf.scale = 3;
+  for (uint64_t seed = 1; seed <= 5; ++seed) {
+    auto pts = test::clustered_points(7, seed);
+    Bounds box = bounds_of(pts);
+    CostModel cm(c, box);
+    std::vector<uint32_t> ids(pts.size());
+    for (size_t i = 0; i < ids.size(); ++i) ids[i] = uint32_t(i);
+    for (bool complete : {false, true})
+      for (int depth : {1, 2, 3}) {
+        OracleOptions o;
+        o.depth = depth;
+        o.exhaustive = true;
+        o.complete = complete;
+        OracleResult r = build_oracle(pts, box, cm, o);
+        const double bf = brute_force(pts, ids, box, depth, cm, complete);
+        EXPECT_NEAR(r.cost, bf, 1e-9 * bf) << "seed " << seed << " depth " << depth << " complete " << complete;
+        EXPECT_NEAR(top_tree_cost(r.tree, cm, pts).cost, r.cost, 1e-9 * r.cost);
+        EXPECT_EQ(test::check_point_tree(r.tree, pts), "");
+      }
+  }
+}
+
+// Complete tops under the expansion term: never above the greedy builder's complete top priced the
+// same way (its splits are among the oracle's candidates), and every non-empty leaf at the full depth.
+TEST(Oracle, CompleteNeverAboveTheGreedyTopUnderTheExpansionLeafTerm) {
+  CostParams c = cost(CostKind::kVvh);
+  c.leaf = LeafTerm::fitted_vvh();
+  c.leaf.scale = 400;
+  for (uint64_t seed = 1; seed <= 3; ++seed) {
+    auto pts = test::clustered_points(400, seed);
+    Bounds box = bounds_of(pts);
+    CostModel cm(c, box);
+    std::vector<uint32_t> ids(pts.size());
+    for (size_t i = 0; i < ids.size(); ++i) ids[i] = uint32_t(i);
+    for (int depth : {2, 3}) {
+      GreedyOptions g;
+      g.max_depth = depth;
+      g.complete = true;
+      const double greedy = top_tree_cost(build_greedy_points(pts, ids, box, cm, g), cm, pts).cost;
+      OracleOptions o;
+      o.depth = depth;
+      o.bins = 8;
+      o.complete = true;
+      OracleResult r = build_oracle(pts, box, cm, o);
+      EXPECT_LE(r.cost, greedy * (1 + 1e-12)) << "seed " << seed << " depth " << depth;
+      const std::vector<int> d = r.tree.node_depths();
+      for (size_t i = 0; i < r.tree.nodes.size(); ++i)  // leaves above the depth are empty cells
+        if (r.tree.nodes[i].is_leaf()) EXPECT_TRUE(d[i] == depth || r.tree.nodes[i].count() == 0) << i;
+      EXPECT_NEAR(top_tree_cost(r.tree, cm, pts).cost, r.cost, 1e-9 * r.cost);
+    }
+  }
+}
+
+TEST(LeafTermKind, ParsesItsNamesAndRefusesTheSah) {
+  EXPECT_EQ(parse_leaf_term_kind("linear"), LeafTermKind::kLinear);
+  EXPECT_EQ(parse_leaf_term_kind("expansion"), LeafTermKind::kExpansion);
+  EXPECT_STREQ(to_string(LeafTermKind::kExpansion), "expansion");
+  EXPECT_THROW(parse_leaf_term_kind("quadratic"), InvalidArgument);
+  CostParams c = cost(CostKind::kSah);
+  c.leaf = LeafTerm::fitted_vvh();
+  EXPECT_THROW(CostModel(c, Bounds{Vec3(0.0f), Vec3(1.0f)}), InvalidArgument);
 }

@@ -25,9 +25,10 @@ namespace {
   if (!ctx->info().fp64) GTEST_SKIP() << ctx->info().name << ": no fp64"; \
   ops::Device dev(*ctx, true)
 
-// The two configurations of the tests: VVH with the marginal count gradient and the compact
-// encoder with context inputs; SAH with the paper's count gradient and leaf options.
-NeuralConfig op_config(CostKind kind) {
+// The configurations of the tests: VVH with the marginal count gradient and the compact encoder
+// with context inputs; SAH with the paper's count gradient and leaf options; the VVH one with the
+// expansion leaf term (scale 2: some leaves priced ci N, some at their expansion).
+NeuralConfig op_config(CostKind kind, bool expansion = false) {
   NeuralConfig c;
   c.depth = 3;
   c.cost.kind = kind;
@@ -37,14 +38,23 @@ NeuralConfig op_config(CostKind kind) {
   c.encoder.hist_bins = 12;
   c.encoder.hidden = {9, 6};
   c.encoder.context = kind == CostKind::kVvh;
+  if (expansion) {
+    c.cost.leaf = LeafTerm::fitted_vvh();
+    c.cost.leaf.scale = 2;
+  }
   return c;
 }
 
-const cases::State& state(CostKind kind) {
+enum class Setup { kVvh, kSah, kVvhExpansion };
+const char* setup_name(Setup s) { return s == Setup::kVvh ? "vvh" : s == Setup::kSah ? "sah" : "vvh, expansion term"; }
+
+const cases::State& state(Setup setup) {
   static const cases::State vvh = cases::make_state(op_config(CostKind::kVvh), 2, 150, 11);
   static const cases::State sah = cases::make_state(op_config(CostKind::kSah), 2, 150, 11);
-  return kind == CostKind::kVvh ? vvh : sah;
+  static const cases::State vvh_exp = cases::make_state(op_config(CostKind::kVvh, true), 2, 150, 11);
+  return setup == Setup::kVvh ? vvh : setup == Setup::kSah ? sah : vvh_exp;
 }
+const cases::State& state(CostKind kind) { return state(kind == CostKind::kVvh ? Setup::kVvh : Setup::kSah); }
 
 bool close(double a, double b) {
   if (std::isnan(a) || std::isnan(b)) return false;
@@ -78,12 +88,12 @@ void run_tree_op(const std::string& op) {
   if (!ctx) GTEST_SKIP() << "no OpenCL device";
   if (!ctx->info().fp64) GTEST_SKIP() << ctx->info().name << ": no fp64";
   size_t ran = 0;
-  for (CostKind kind : {CostKind::kVvh, CostKind::kSah}) {
-    const cases::State& s = state(kind);
+  for (Setup setup : {Setup::kVvh, Setup::kSah, Setup::kVvhExpansion}) {
+    const cases::State& s = state(setup);
     for (const cases::OpCase& c : cases::tree_op_cases(s.cfg)) {
       if (c.op != op) continue;
       ++ran;
-      const std::string what = op + " (" + to_string(kind) + ", level " + std::to_string(c.level) + ")";
+      const std::string what = op + " (" + setup_name(setup) + ", level " + std::to_string(c.level) + ")";
       ref::Level L, C;
       cases::prepare(c, s, L, C);
       const bool inner = c.level < s.cfg.depth, child_inner = c.level + 1 < s.cfg.depth;

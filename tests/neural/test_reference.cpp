@@ -6,6 +6,7 @@
 #include <gtest/gtest.h>
 
 #include <cmath>
+#include <limits>
 #include <random>
 
 #include "neural_ref.h"
@@ -148,10 +149,11 @@ TEST(EncoderReference, PaperArchitectureHas58113Parameters) {
 
 class TreeReference : public ::testing::TestWithParam<std::tuple<CostKind, int, bool>> {};
 
-TEST_P(TreeReference, CostBackwardMatchesFiniteDifferencesInLambda) {
-  auto [kind, depth, leaf_option] = GetParam();
-  NeuralConfig cfg = small_config(kind, depth);
-  cfg.leaf_option = leaf_option;
+namespace {
+// dC/dlambda of the backward against central differences of the forward, wherever no point
+// crosses a plane (the counts constant).
+void check_lambda_fd(const NeuralConfig& cfg) {
+  const int depth = cfg.depth;
   auto pts = cloud(64, 11);
   Box root = bounds(pts);
   auto lam = test::random_lambdas(depth, 0.2, 0.8, 13);  // splits inside their boxes, away from the clamp
@@ -183,6 +185,110 @@ TEST_P(TreeReference, CostBackwardMatchesFiniteDifferencesInLambda) {
     }
   EXPECT_EQ(bad, 0u);
   EXPECT_GT(checked, size_t(depth));
+}
+}  // namespace
+
+TEST_P(TreeReference, CostBackwardMatchesFiniteDifferencesInLambda) {
+  auto [kind, depth, leaf_option] = GetParam();
+  NeuralConfig cfg = small_config(kind, depth);
+  cfg.leaf_option = leaf_option;
+  check_lambda_fd(cfg);
+}
+
+// The expansion leaf term's value and derivatives (leaf_term.h) against central differences in n
+// and in each of the cell's 6 coordinates, on random cells and tight boxes, in both of its
+// branches (the leaf that stays one, ci N, and the expansion).
+TEST(LeafTerm, DerivativesMatchFiniteDifferences) {
+  LeafTerm t = LeafTerm::fitted_vvh();
+  std::mt19937_64 rng(5);
+  std::uniform_real_distribution<double> u(0.0, 1.0);
+  size_t both[2] = {0, 0};
+  for (int trial = 0; trial < 200; ++trial) {
+    t.scale = trial % 2 ? 1.0 : 300.0;
+    const double r = 1e-3, n = 1 + 40 * u(rng);
+    double box[6], tight[6];
+    for (int a = 0; a < 3; ++a) {
+      box[a] = -u(rng), box[3 + a] = 0.2 + u(rng);
+      tight[a] = box[a] + 0.3 * u(rng) * (box[3 + a] - box[a]);
+      tight[3 + a] = box[3 + a] - 0.3 * u(rng) * (box[3 + a] - box[a]);
+    }
+    const LeafTermValue v = leaf_term_value(t, 1.2, 1.0, r, n, box, tight);
+    ++both[v.cost == 1.0 * t.scale * n ? 0 : 1];
+    const double h = 1e-6;
+    auto at = [&](double nn, const double* b) { return leaf_term_value(t, 1.2, 1.0, r, nn, b, tight).cost; };
+    const double fdn = (at(n + h, box) - at(n - h, box)) / (2 * h);
+    EXPECT_NEAR(v.d_n, fdn, 1e-6 * (1 + std::abs(fdn))) << "trial " << trial;
+    for (int q = 0; q < 6; ++q) {
+      double bp[6], bm[6];
+      std::copy(box, box + 6, bp), std::copy(box, box + 6, bm);
+      bp[q] += h, bm[q] -= h;
+      const double fd = (at(n, bp) - at(n, bm)) / (2 * h);
+      EXPECT_NEAR(v.d_box[q], fd, 1e-6 * (1 + std::abs(fd))) << "trial " << trial << " coordinate " << q;
+    }
+  }
+  EXPECT_GT(both[0], 10u);  // both branches were taken
+  EXPECT_GT(both[1], 10u);
+  // The linear term is Eq. 4's: ci n, derivative ci, no box dependence.
+  LeafTerm lin;
+  double box[6] = {0, 0, 0, 1, 1, 1};
+  const LeafTermValue v = leaf_term_value(lin, 1.2, 2.0, 1e-3, 7, box, box);
+  EXPECT_EQ(v.cost, 14.0);
+  EXPECT_EQ(v.d_n, 2.0);
+  for (double g : v.d_box) EXPECT_EQ(g, 0.0);
+}
+
+// The whole backward with the expansion leaf term (its box gradient at the leaves) against finite
+// differences of the forward, depths 1-3.
+TEST(LeafTerm, TreeBackwardMatchesFiniteDifferencesInLambda) {
+  for (int depth = 1; depth <= 3; ++depth) {
+    NeuralConfig cfg = small_config(CostKind::kVvh, depth);
+    cfg.cost.leaf = LeafTerm::fitted_vvh();
+    cfg.cost.leaf.scale = 50;
+    check_lambda_fd(cfg);
+  }
+}
+
+// The removal marginal of the expansion term (leaf_marginal_backward) is the cost of taking the
+// point out of its leaf: for every point of every leaf, grad_cost (C(leaf) - C(leaf without it)),
+// the latter from a forward over the cloud without the point, with the same splits.
+TEST(LeafTerm, LeafMarginalIsTheCostOfRemovingThePoint) {
+  NeuralConfig cfg = small_config(CostKind::kVvh, 2);
+  cfg.cost.leaf = LeafTerm::fitted_vvh();
+  cfg.cost.leaf.scale = 20;
+  cfg.count_gradient = CountGradient::kMarginal;
+  auto pts = cloud(40, 3);
+  Box root = bounds(pts);
+  auto lam = test::random_lambdas(2, 0.3, 0.7, 4);
+  ExpandedTree t = tree_forward(cfg, pts, root, {}, &lam);
+  tree_backward(cfg, pts, t, 1.0, 0.0, {}, nullptr);
+  const Level& leaves = t.levels[2];
+  size_t checked = 0;
+  for (size_t n = 0; n < leaves.nodes; ++n)
+    for (uint32_t j = 0; j < leaves.count[n]; ++j) {
+      const uint32_t id = leaves.list[leaves.first[n] + j];
+      // The leaf alone without the point: its tight box from the other points.
+      const double inf = std::numeric_limits<double>::infinity();
+      double tb[6] = {inf, inf, inf, -inf, -inf, -inf};
+      for (uint32_t q = 0; q < leaves.count[n]; ++q) {
+        if (q == j) continue;
+        const auto& p = pts[leaves.list[leaves.first[n] + q]];
+        for (int a = 0; a < 3; ++a) tb[a] = std::min(tb[a], p[a]), tb[3 + a] = std::max(tb[3 + a], p[a]);
+      }
+      const double* box = &leaves.box[n * 6];
+      const double with = leaf_term_value(cfg.cost.leaf, cfg.cost.cost_traversal, cfg.cost.cost_intersect,
+                                          cfg.cost.radius, leaves.count[n], box, &leaves.tight[n * 6])
+                              .cost;
+      const double without = leaves.count[n] > 1
+                                 ? leaf_term_value(cfg.cost.leaf, cfg.cost.cost_traversal, cfg.cost.cost_intersect,
+                                                   cfg.cost.radius, leaves.count[n] - 1, box, tb)
+                                       .cost
+                                 : 0.0;
+      EXPECT_NEAR(leaves.marginal[leaves.first[n] + j], leaves.grad_cost[n] * (with - without),
+                  1e-12 * (1 + std::abs(with)))
+          << "leaf " << n << " point " << id;
+      ++checked;
+    }
+  EXPECT_EQ(checked, pts.size() * 9);  // every point is in 3^2 leaves of the expanded tree
 }
 
 INSTANTIATE_TEST_SUITE_P(Costs, TreeReference,
@@ -372,4 +478,32 @@ TEST(AdamReference, FirstStepMovesByLearningRateAgainstTheGradient) {
   // Second step with the same gradient: the bias-corrected moments equal the gradient again.
   adam_step(host, AdamStep{0.01, 2}, p, g, m, v);
   EXPECT_NEAR(p[0], 1.0 - 2 * 0.01 * 0.3 / (0.3 + 1e-7), 1e-9);
+}
+
+// The leaf term in model and trainer files: an expansion term survives the round trip; a linear
+// one writes nothing (the files written before it read the same); bad ones are refused by name.
+TEST(LeafTerm, ConfigRoundTripAndRefusals) {
+  NeuralConfig c;
+  c.cost.leaf = LeafTerm::fitted_vvh();
+  c.cost.leaf.scale = 123;
+  const NeuralConfig back = neural_config_from_json(neural_config_to_json(c), "m.json");
+  EXPECT_EQ(back.cost.leaf.kind, LeafTermKind::kExpansion);
+  EXPECT_EQ(back.cost.leaf.scale, 123);
+  EXPECT_EQ(back.cost.leaf.a, c.cost.leaf.a);
+  EXPECT_EQ(back.cost.leaf.b, c.cost.leaf.b);
+  EXPECT_EQ(neural_config_to_json(NeuralConfig()).find("leaf_term"), std::string::npos);
+  auto refused = [](const std::string& json, const std::string& words) {
+    try {
+      neural_config_from_json(json, "bad.json");
+    } catch (const std::exception& e) {
+      const std::string what = e.what();
+      return what.find("bad.json") != std::string::npos && what.find(words) != std::string::npos;
+    }
+    return false;
+  };
+  EXPECT_TRUE(refused(R"({"cost": "sah", "leaf_term": {"kind": "expansion"}})", "VVH only"));
+  EXPECT_TRUE(refused(R"({"leaf_term": {"kind": "expansion", "b": [1, 2, 3, 4]}})", "leaf_term.b"));
+  EXPECT_TRUE(refused(R"({"leaf_term": {"kind": "expansion", "scale": 0}})", "leaf_term.scale"));
+  EXPECT_TRUE(refused(R"({"leaf_option": true, "leaf_term": {"kind": "expansion"}})", "leaf_option"));
+  EXPECT_TRUE(refused(R"({"leaf_term": {"kind": "cubic"}})", "cubic"));
 }

@@ -136,7 +136,15 @@ json final_split_json(const BuildReport& r) {
   std::sort(e.begin(), e.end());
   const size_t h = e.size() / 2;
   double median = e.empty() ? 0.0 : e.size() % 2 ? e[h] : 0.5 * (e[h - 1] + e[h]);
+  json leaves = json::array();
+  auto box = [](const Bounds& b) {
+    return b.is_empty() ? json() : json{b.lo.x, b.lo.y, b.lo.z, b.hi.x, b.hi.y, b.hi.z};
+  };
+  for (const TopCostSplit::Leaf& l : s.leaves)
+    leaves.push_back(
+        {{"count", l.count}, {"weight", l.weight}, {"cost", l.cost}, {"box", box(l.box)}, {"tight", box(l.tight)}});
   return {{"top_inner", s.inner * inv},
+          {"leaves", leaves},
           {"expanded", s.expanded * inv},
           {"top_leaves_as_leaves", s.as_leaves * inv},
           {"per_primitive",

@@ -65,7 +65,7 @@ class Oracle {
   Result solve(const std::vector<uint32_t>& ids, const Bounds& box, int k, double budget) {
     ++evaluated_;
     size_t n = ids.size();
-    double leaf = cm_.leaf_cost(double(n));
+    double leaf = leaf_cost(ids, box);
     if (k == 0 || n == 0) return {leaf, true, {}};
     Key key = make_key(box, k);
     if (auto it = memo_.find(key); it != memo_.end()) {
@@ -98,8 +98,9 @@ class Oracle {
   // the index of the winning candidate (-1: the leaf).
   Result search(const std::vector<uint32_t>& ids, const Bounds& box, int k, double budget,
                 const std::vector<Candidate>& cands, size_t first, size_t stride, long* winner = nullptr) {
-    size_t n = ids.size();
-    double leaf = cm_.leaf_cost(double(n));
+    // complete: a node with candidates must split (the neural builder's complete tops).
+    const bool must_split = opt_.complete && k > 0 && !ids.empty() && first < cands.size();
+    double leaf = must_split ? kInf : leaf_cost(ids, box);
     Result best{leaf, true, {}};
     if (winner) *winner = -1;
     double target = std::min(leaf, budget);
@@ -115,9 +116,14 @@ class Oracle {
       double m = cm_.measure(box);
       const double ct = cm_.params.cost_traversal;
       std::vector<uint32_t> l, r;
-      // Lower bound of any subtree over n > 0 primitives: a leaf costs ci n, anything else at
-      // least ct for its root; so LB(n) = min(ci n, ct), and 0 for an empty node.
-      auto lower = [&](uint32_t cnt) { return std::min(cm_.leaf_cost(double(cnt)), ct); };
+      // Lower bound of any subtree over n > 0 primitives: a leaf costs ci n (linear term) or at
+      // least min(ci scale n, a ct) (expansion term, leaf_term.h), anything else at least ct for
+      // its root; and 0 for an empty node.
+      const LeafTerm& lt = cm_.params.leaf;
+      auto lower = [&](uint32_t cnt) {
+        if (lt.linear()) return std::min(cm_.leaf_cost(double(cnt)), ct);
+        return cnt == 0 ? 0.0 : std::min({cm_.params.cost_intersect * lt.scale * cnt, lt.a * ct, ct});
+      };
       for (size_t i = first; i < cands.size(); i += stride) {
         const Candidate& c = cands[i];
         if (ct >= target) break;  // children cost >= 0, so nothing later can win either
@@ -167,6 +173,36 @@ class Oracle {
   uint64_t evaluated_ = 0, hits_ = 0;
 
  private:
+  // The top leaf term of a node (the linear term needs no tight box).
+  double leaf_cost(const std::vector<uint32_t>& ids, const Bounds& box) const {
+    if (cm_.params.leaf.linear()) return cm_.leaf_cost(double(ids.size()));
+    Bounds tight;
+    for (uint32_t id : ids) tight.grow(p_[id]);
+    return cm_.top_leaf_cost(double(ids.size()), box, tight);
+  }
+
+  // Cost of splitting at every plane (sorted) of axis a into two leaves priced by the expansion
+  // term, each with the tight box of its side (prefix and suffix bounds along the axis).
+  std::vector<double> expansion_costs1(const std::vector<uint32_t>& ids, const Bounds& box, int a,
+                                       const std::vector<float>& v, const std::vector<float>& planes) const {
+    std::vector<uint32_t> sorted(ids);
+    std::stable_sort(sorted.begin(), sorted.end(), [&](uint32_t x, uint32_t y) { return p_[x][a] < p_[y][a]; });
+    const size_t n = sorted.size();
+    std::vector<Bounds> pre(n + 1), suf(n + 1);
+    for (size_t i = 0; i < n; ++i) pre[i + 1] = pre[i], pre[i + 1].grow(p_[sorted[i]]);
+    for (size_t i = n; i-- > 0;) suf[i] = suf[i + 1], suf[i].grow(p_[sorted[i]]);
+    const double m = cm_.measure(box);
+    std::vector<double> out;
+    for (float s : planes) {
+      const size_t nl = size_t(std::lower_bound(v.begin(), v.end(), s) - v.begin());
+      const Bounds l = box.left_of(a, s), r = box.right_of(a, s);
+      out.push_back(cm_.params.cost_traversal +
+                    measure_ratio(cm_.measure(l), m) * cm_.top_leaf_cost(double(nl), l, pre[nl]) +
+                    measure_ratio(cm_.measure(r), m) * cm_.top_leaf_cost(double(n - nl), r, suf[nl]));
+    }
+    return out;
+  }
+
   static Key make_key(const Bounds& b, int k) { return Key{{b.lo.x, b.lo.y, b.lo.z, b.hi.x, b.hi.y, b.hi.z}, k}; }
   void remember(const Key& key, const Result& r, double budget) {
     auto it = memo_.find(key);
@@ -218,9 +254,13 @@ class Oracle {
       }
       std::sort(planes.begin(), planes.end());
       planes.erase(std::unique(planes.begin(), planes.end()), planes.end());
-      for (float s : planes) {
+      std::vector<double> exp1;
+      if (!cm_.params.leaf.linear()) exp1 = expansion_costs1(ids, box, a, v, planes);
+      for (size_t q = 0; q < planes.size(); ++q) {
+        const float s = planes[q];
         size_t nl = size_t(std::lower_bound(v.begin(), v.end(), s) - v.begin());
-        out.push_back({a, s, uint32_t(nl), uint32_t(n - nl), cm_.split_cost(box, m, a, s, double(nl), double(n - nl))});
+        out.push_back({a, s, uint32_t(nl), uint32_t(n - nl),
+                       exp1.empty() ? cm_.split_cost(box, m, a, s, double(nl), double(n - nl)) : exp1[q]});
       }
     }
     return out;

@@ -16,6 +16,41 @@ CostKind parse_cost_kind(const std::string& s) {
   throw InvalidArgument("cost: unknown cost kind '" + s + "' (expected sah or vvh)");
 }
 
+const char* to_string(LeafTermKind k) { return k == LeafTermKind::kLinear ? "linear" : "expansion"; }
+
+LeafTermKind parse_leaf_term_kind(const std::string& s) {
+  if (s == "linear") return LeafTermKind::kLinear;
+  if (s == "expansion") return LeafTermKind::kExpansion;
+  throw InvalidArgument("leaf term: unknown kind '" + s + "' (expected linear or expansion)");
+}
+
+LeafTerm LeafTerm::fitted_vvh() {
+  // scripts/leaf_term_fit.py over the shared scenes' greedy, binned and neural tops (depth 3 and
+  // 5, 200K and 1M points, fast expansion, bucket 16): docs/results/leaf_term.{md,json}.
+  LeafTerm t;
+  t.kind = LeafTermKind::kExpansion;
+  t.a = 1.657;
+  t.b = {3.706, 0.084, -0.301, -0.109, -0.033};
+  return t;
+}
+
+CostModel::CostModel(const CostParams& p, const Bounds& root)
+    : params(p), radius_world(p.radius * double(root.max_extent())) {
+  if (!p.leaf.linear() && p.kind != CostKind::kVvh)
+    throw InvalidArgument("cost: the expansion leaf term is fitted for VVH only (use --leaf-term linear with sah)");
+}
+
+double CostModel::top_normaliser(double n) const { return nkd::top_normaliser(params, n); }
+
+double CostModel::top_leaf_cost(double n, const Bounds& cell, const Bounds& tight) const {
+  if (params.leaf.linear()) return leaf_cost(n);
+  const double b[6] = {cell.lo.x, cell.lo.y, cell.lo.z, cell.hi.x, cell.hi.y, cell.hi.z};
+  const double t[6] = {tight.lo.x, tight.lo.y, tight.lo.z, tight.hi.x, tight.hi.y, tight.hi.z};
+  return leaf_term_value(params.leaf, params.cost_traversal, params.cost_intersect, radius_world, n, b,
+                         tight.is_empty() ? b : t)
+      .cost;
+}
+
 AxisSplitCost::AxisSplitCost(const CostModel& cm, const Bounds& box, int axis)
     : ct_(cm.params.cost_traversal), ci_(cm.params.cost_intersect), lo_(box.lo[axis]), hi_(box.hi[axis]) {
   double m = cm.measure(box);
@@ -38,14 +73,20 @@ AxisSplitCost::AxisSplitCost(const CostModel& cm, const Bounds& box, int axis)
   ci_over_m_ = ci_ / m;
 }
 
-std::vector<double> node_costs(const KdTree& tree, const CostModel& cm) {
+std::vector<double> node_costs(const KdTree& tree, const CostModel& cm, const std::vector<Vec3>* top_points) {
   auto boxes = tree.node_bounds();
   std::vector<double> c(tree.nodes.size(), 0.0);
   // Reverse pre-order visits children before parents.
   for (size_t k = tree.nodes.size(); k-- > 0;) {
     const KdNode& nd = tree.nodes[k];
     if (nd.is_leaf()) {
-      c[k] = cm.leaf_cost(nd.count());
+      if (!top_points || cm.params.leaf.linear()) {
+        c[k] = cm.leaf_cost(nd.count());
+        continue;
+      }
+      Bounds tight;
+      for (uint32_t j = 0; j < nd.count(); ++j) tight.grow((*top_points)[tree.prim_indices[nd.first() + j]]);
+      c[k] = cm.top_leaf_cost(nd.count(), boxes[k], tight);
       continue;
     }
     double m = cm.measure(boxes[k]);
@@ -67,6 +108,16 @@ TreeCost tree_cost(const KdTree& tree, const CostModel& cm, size_t n, std::vecto
   if (node_costs_out) *node_costs_out = std::move(c);
   double root_leaf = cm.leaf_cost(double(n));
   out.normalised = root_leaf > 0 ? out.cost / root_leaf : 0.0;
+  return out;
+}
+
+TreeCost top_tree_cost(const KdTree& t, const CostModel& cm, const std::vector<Vec3>& points) {
+  TreeCost out;
+  out.primitives = out.references = points.size();
+  if (t.nodes.empty()) return out;
+  out.cost = node_costs(t, cm, &points)[0];
+  const double norm = cm.top_normaliser(double(points.size()));
+  out.normalised = norm > 0 ? out.cost / norm : 0.0;
   return out;
 }
 
@@ -99,8 +150,8 @@ double vvh_query_work(const KdTree& tree, const CostModel& cm, const Vec3& q) {
   return tree.nodes.empty() ? 0.0 : query_work_below(tree, cm, float(cm.radius_world), q, 0);
 }
 
-TopCostSplit split_at_top(const KdTree& tree, const KdTree& top, const CostModel& cm,
-                          const std::vector<double>* costs) {
+TopCostSplit split_at_top(const KdTree& tree, const KdTree& top, const CostModel& cm, const std::vector<double>* costs,
+                          const std::vector<Vec3>* points) {
   if (tree.nodes.empty() || top.nodes.empty()) throw InvalidArgument("split_at_top: empty tree");
   if (costs && costs->size() != tree.nodes.size()) throw InvalidArgument("split_at_top: node costs of another tree");
   std::vector<double> own;
@@ -125,6 +176,10 @@ TopCostSplit split_at_top(const KdTree& tree, const KdTree& top, const CostModel
       out.expanded += w * c[j];
       out.as_leaves += w * ci * t.count();
       if (t.count() > 0 && ci > 0) out.per_primitive.push_back(c[j] / (ci * t.count()));
+      TopCostSplit::Leaf leaf{t.count(), w, c[j], box, Bounds()};
+      if (points)
+        for (uint32_t k = 0; k < t.count(); ++k) leaf.tight.grow((*points)[top.prim_indices[t.first() + k]]);
+      out.leaves.push_back(leaf);
       return;
     }
     if (e.is_leaf() || e.axis != t.axis || e.split != t.split)

@@ -91,10 +91,12 @@ TopBuilder top_builder(const BuildRequest& req) {
   }
   if (req.builder == Builder::kOracle) {
     int bins = req.oracle_bins;
-    return [bins](const std::vector<Vec3>& s, const Bounds& box, const CostModel& cm, int depth) {
+    bool complete = req.complete;
+    return [bins, complete](const std::vector<Vec3>& s, const Bounds& box, const CostModel& cm, int depth) {
       OracleOptions o;
       o.depth = depth;
       o.bins = bins;
+      o.complete = complete;
       return build_oracle(s, box, cm, o).tree;
     };
   }
@@ -205,7 +207,10 @@ BuildReport build_impl(const Scene* scene_ptr, std::vector<Vec3> points, double 
   Bounds sbox = bounds_of(samples);
   TopBuilder builder = top_override ? top_override : top_builder(req);
   t.reset();
-  KdTree top = builder(samples, sbox, cm, depth);
+  // A top leaf priced by the expansion term stands for N / M primitives per sample.
+  CostModel top_cm = cm;
+  top_cm.params.leaf.scale = double(rep.primitives) / double(std::max<size_t>(samples.size(), 1));
+  KdTree top = builder(samples, sbox, top_cm, depth);
   rep.ms_top = t.ms();
   // On the samples themselves (a neural top arrives without primitive references).
   rep.top_cost_samples = tree_cost(populate_points(top, samples), cm, samples.size()).normalised;
@@ -227,7 +232,8 @@ BuildReport build_impl(const Scene* scene_ptr, std::vector<Vec3> points, double 
   rep.ms_expand = t.ms();
   rep.top = std::move(populated);
   finish_report(rep, std::move(tree), cm, &costs);
-  if (req.expand) rep.final_split = split_at_top(rep.tree, rep.top, cm, &costs);
+  if (req.expand)
+    rep.final_split = split_at_top(rep.tree, rep.top, cm, &costs, req.task == Task::kNn ? &points : nullptr);
   return rep;
 }
 }  // namespace

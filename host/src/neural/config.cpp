@@ -1,6 +1,8 @@
 // SPDX-License-Identifier: MIT
 #include "nkd/neural/config.h"
 
+#include <algorithm>
+#include <cmath>
 #include <nlohmann/json.hpp>
 
 #include "nkd/core/error.h"
@@ -65,6 +67,14 @@ void NeuralConfig::validate() const {
     bad("ct", std::to_string(cost.cost_traversal) + " outside [0, 1e6)");
   if (!(cost.cost_intersect > 0 && cost.cost_intersect < 1e6))
     bad("ci", std::to_string(cost.cost_intersect) + " outside (0, 1e6)");
+  if (!cost.leaf.linear()) {
+    if (cost.kind != CostKind::kVvh) bad("leaf_term", "expansion is fitted for VVH only");
+    if (leaf_option) bad("leaf_term", "expansion prices the last level's leaves only: leaf_option must be false");
+    if (!(cost.leaf.scale >= 1 && cost.leaf.scale < 1e9)) bad("leaf_term.scale", "outside [1, 1e9)");
+    for (double v : cost.leaf.b)
+      if (!std::isfinite(v)) bad("leaf_term.b", "not finite");
+    if (!(cost.leaf.a >= 0 && cost.leaf.a < 1e3)) bad("leaf_term.a", "outside [0, 1e3)");
+  }
   if (encoder.arch == EncoderArch::kCompact && (encoder.hist_bins < 2 || encoder.hist_bins > 1024))
     bad("encoder.hist_bins", std::to_string(encoder.hist_bins) + " outside [2, 1024]");
   if (encoder.arch == EncoderArch::kPaper && encoder.context) bad("encoder.context", "is for the compact encoder only");
@@ -91,6 +101,21 @@ NeuralConfig neural_config_from_json(const std::string& text, const std::string&
     c.cost.cost_intersect = j.value("ci", c.cost.cost_intersect);
     c.cost.radius = j.value("radius", c.cost.radius);
     c.leaf_option = j.value("leaf_option", c.leaf_option);
+    if (j.contains("leaf_term")) {
+      // {"kind": "linear"} or {"kind": "expansion"}: the committed fit, whose a, b and the
+      // primitives per sample ("scale") a file may override.
+      const auto& t = j["leaf_term"];
+      if (parse_leaf_term_kind(t.value("kind", std::string("linear"))) == LeafTermKind::kExpansion) {
+        c.cost.leaf = LeafTerm::fitted_vvh();
+        c.cost.leaf.a = t.value("a", c.cost.leaf.a);
+        if (t.contains("b")) {
+          std::vector<double> b = t["b"].get<std::vector<double>>();
+          if (b.size() != c.cost.leaf.b.size()) throw InvalidArgument("neural config: leaf_term.b needs 5 values");
+          std::copy(b.begin(), b.end(), c.cost.leaf.b.begin());
+        }
+        c.cost.leaf.scale = t.value("scale", c.cost.leaf.scale);
+      }
+    }
     c.softmin_t = j.value("softmin_t", c.softmin_t);
     c.count_eps = j.value("count_eps", c.count_eps);
     // Every file written before this field existed was trained with the paper's count gradient.
@@ -145,6 +170,11 @@ std::string neural_config_to_json(const NeuralConfig& c) {
                         {"point_widths", c.encoder.point_widths},
                         {"hidden", c.encoder.hidden},
                         {"context", c.encoder.context}}}};
+  if (!c.cost.leaf.linear())  // absent: linear (the files written before it)
+    j["leaf_term"] = {{"kind", to_string(c.cost.leaf.kind)},
+                      {"a", c.cost.leaf.a},
+                      {"b", std::vector<double>(c.cost.leaf.b.begin(), c.cost.leaf.b.end())},
+                      {"scale", c.cost.leaf.scale}};
   return j.dump(2);
 }
 

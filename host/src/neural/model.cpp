@@ -184,8 +184,9 @@ KdTree infer_top_tree(NeuralCl& net, const std::vector<Vec3>& samples, const Bou
 }
 
 TopBuilder neural_top_builder(NeuralCl& net, Inference mode, double* ms_infer) {
-  return [&net, mode, ms_infer](const std::vector<Vec3>& s, const Bounds& box, const CostModel&, int depth) {
+  return [&net, mode, ms_infer](const std::vector<Vec3>& s, const Bounds& box, const CostModel& cm, int depth) {
     Timer t;
+    net.set_leaf_scale(cm.params.leaf.scale);  // the pipeline's N / M
     KdTree tree = infer_top_tree(net, s, box, mode, std::min(depth, net.config().depth));
     if (ms_infer) *ms_infer = t.ms();
     return tree;

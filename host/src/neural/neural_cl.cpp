@@ -154,11 +154,10 @@ void NeuralCl::Impl::upload(const std::vector<Cloud>& clouds, const std::vector<
 // mean of the bound penalty summed over the levels (Eq. 10).
 LossParts NeuralCl::Impl::loss(const NeuralConfig& cfg, bool penalty) {
   const size_t B = points.batch, M = points.count;
-  const double ci = cfg.cost.cost_intersect;
   LossParts lp;
   root_cost = x.get(lv[0].cost, B);
   for (double c : root_cost) {
-    double nc = c / (ci * double(M));
+    double nc = c / top_normaliser(cfg.cost, double(M));
     lp.normalised.push_back(nc);
     lp.tree += nc * nc / double(B);
   }
@@ -191,7 +190,8 @@ LossParts NeuralCl::forward_impl(const std::vector<Cloud>& clouds, const std::ve
       m.x.need_reals("forward", "lambda_in", m.lv[size_t(k)].lambda_in, batch.size());
       m.x.put(m.lv[size_t(k)].lambda_in, batch);
     }
-  level_loop::tree_forward(m.x, cfg_, m.points, m.lv, fixed_lambda ? nullptr : &m.w, training, training);
+  level_loop::tree_forward(m.x, cfg_, m.points, m.lv, fixed_lambda ? nullptr : &m.w, training,
+                           training || !cfg_.cost.leaf.linear());
   LossParts lp = m.loss(cfg_, !fixed_lambda && training);
   m.have_forward = true;
   m.backward_ready = training;
@@ -298,10 +298,10 @@ void NeuralCl::backward() {
   if (!m.backward_ready) throw InvalidArgument("neural: backward needs a training forward before it");
   const size_t B = m.points.batch, M = m.points.count;
   std::vector<double> g(B);
-  const double ci = cfg_.cost.cost_intersect;
+  const double norm = top_normaliser(cfg_.cost, double(M));
   for (size_t b = 0; b < B; ++b) {
-    double nc = m.root_cost[b] / (ci * double(M));
-    g[b] = 2 * nc / (ci * double(M)) / double(B);  // d(mean nc^2)/dC
+    double nc = m.root_cost[b] / norm;
+    g[b] = 2 * nc / norm / double(B);  // d(mean nc^2)/dC
   }
   backward(g, 1.0 / double(B));
 }

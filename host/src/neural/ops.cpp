@@ -144,8 +144,8 @@ void Device::alloc_level(Level& L, size_t B, size_t N, size_t S, bool inner) con
   L.grad_count = reals(BN);
   L.grad_box = reals(BN * 6);
   L.marginal = reals(B * S);
+  L.tight = reals(BN * 6);  // the last level's too: the expansion leaf term reads it
   if (!inner) return;
-  L.tight = reals(BN * 6);
   for (Buffer* b :
        {&L.lambda_local, &L.lambda_in, &L.lambda, &L.split, &L.grad_split, &L.grad_lambda_local, &L.penalty})
     *b = reals(BN * 3);
@@ -326,13 +326,18 @@ void bound_penalty_forward(Device& x, double scale, double huber_delta, DeviceLe
   x.launch(k, rows);
 }
 
-void leaf_cost_forward(Device& x, double ci, DeviceLevel& L) {
+void leaf_cost_forward(Device& x, const CostParams& cost, DeviceLevel& L) {
   const char* op = "leaf_cost_forward";
-  const size_t BN = L.batch * L.nodes;
+  const size_t BN = L.batch * L.nodes, rs = x.real_size();
   Device::need(op, "count", L.count, BN, 4);
+  x.need_reals(op, "box", L.box, BN * 6);
+  x.need_reals(op, "tight", L.tight, BN * 6);
   x.need_reals(op, "cost", L.cost, BN);
+  const LeafTerm& t = cost.leaf;
   cl_kernel k = x.kernel("tree_forward.cl", op);
-  args(k, RealArg{ci, x.real_size()}, L.count, L.cost);
+  args(k, cl_int(t.kind), RealArg{cost.cost_traversal, rs}, RealArg{cost.cost_intersect, rs}, RealArg{cost.radius, rs},
+       RealArg{t.a, rs}, RealArg{t.b[0], rs}, RealArg{t.b[1], rs}, RealArg{t.b[2], rs}, RealArg{t.b[3], rs},
+       RealArg{t.b[4], rs}, RealArg{t.scale, rs}, L.count, L.box, L.tight, L.cost);
   x.launch(k, BN);
 }
 
@@ -367,25 +372,40 @@ void tree_cost_backward(Device& x, const CostParams& cost, DeviceLevel& L, Devic
   x.launch(k, BN);
 }
 
-void leaf_cost_backward(Device& x, double ci, DeviceLevel& L) {
+void leaf_cost_backward(Device& x, const CostParams& cost, DeviceLevel& L) {
   const char* op = "leaf_cost_backward";
-  const size_t BN = L.batch * L.nodes;
+  const size_t BN = L.batch * L.nodes, rs = x.real_size();
+  Device::need(op, "count", L.count, BN, 4);
+  x.need_reals(op, "box", L.box, BN * 6);
+  x.need_reals(op, "tight", L.tight, BN * 6);
   x.need_reals(op, "grad_cost", L.grad_cost, BN);
   x.need_reals(op, "grad_count", L.grad_count, BN);
+  x.need_reals(op, "grad_box", L.grad_box, BN * 6);
+  const LeafTerm& t = cost.leaf;
   cl_kernel k = x.kernel("tree_backward.cl", op);
-  args(k, RealArg{ci, x.real_size()}, L.grad_cost, L.grad_count);
+  args(k, cl_int(t.kind), RealArg{cost.cost_traversal, rs}, RealArg{cost.cost_intersect, rs}, RealArg{cost.radius, rs},
+       RealArg{t.a, rs}, RealArg{t.b[0], rs}, RealArg{t.b[1], rs}, RealArg{t.b[2], rs}, RealArg{t.b[3], rs},
+       RealArg{t.b[4], rs}, RealArg{t.scale, rs}, L.count, L.box, L.tight, L.grad_cost, L.grad_count, L.grad_box);
   x.launch(k, BN);
-  x.zero(L.grad_box);  // leaf boxes enter the cost only through their parents' weights
 }
 
-void leaf_marginal_backward(Device& x, DeviceLevel& L) {
+void leaf_marginal_backward(Device& x, const CostParams& cost, const DevicePoints& pts, DeviceLevel& L) {
   const char* op = "leaf_marginal_backward";
-  const size_t BN = L.batch * L.nodes;
+  const size_t BN = L.batch * L.nodes, rs = x.real_size();
   need_level(x, op, L, false);
   x.need_reals(op, "grad_count", L.grad_count, BN);
   x.need_reals(op, "marginal", L.marginal, L.batch * L.list_per_cloud);
+  const LeafTerm& t = cost.leaf;
+  if (!t.linear()) {
+    need_points(x, op, pts, L);
+    x.need_reals(op, "tight", L.tight, BN * 6);
+    x.need_reals(op, "grad_cost", L.grad_cost, BN);
+  }
   cl_kernel k = x.kernel("tree_backward.cl", op);
-  args(k, u32(L.nodes), u32(L.list_per_cloud), L.first, L.count, L.grad_count, L.marginal);
+  args(k, u32(L.nodes), u32(pts.count), u32(L.list_per_cloud), cl_int(t.kind), RealArg{cost.cost_traversal, rs},
+       RealArg{cost.cost_intersect, rs}, RealArg{cost.radius, rs}, RealArg{t.a, rs}, RealArg{t.b[0], rs},
+       RealArg{t.b[1], rs}, RealArg{t.b[2], rs}, RealArg{t.b[3], rs}, RealArg{t.b[4], rs}, RealArg{t.scale, rs},
+       pts.xyz, L.list, L.first, L.count, L.box, L.tight, L.grad_cost, L.grad_count, L.marginal);
   x.launch(k, BN);
 }
 

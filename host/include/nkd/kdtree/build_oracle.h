@@ -17,6 +17,7 @@ struct OracleOptions {
   int depth = 4;                ///< maximum depth of the top tree (1..6)
   int bins = 16;                ///< uniform candidates per axis (16..32 in the issue's range)
   bool exhaustive = false;      ///< every point coordinate instead of bins (tiny inputs only)
+  bool complete = false;        ///< no leaves above `depth` where a split exists (complete tops)
   size_t memo_limit = 1 << 22;  ///< entries before the memo stops growing
 };
 

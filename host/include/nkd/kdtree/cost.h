@@ -9,6 +9,7 @@
 
 #include "nkd/geometry/mesh.h"
 #include "nkd/kdtree/kdtree.h"
+#include "nkd/kdtree/leaf_term.h"
 
 namespace nkd {
 
@@ -20,12 +21,23 @@ struct CostParams {
   double cost_traversal = 1.2;  ///< ct
   double cost_intersect = 1.0;  ///< ci
   double radius = 1e-4;         ///< r of Eq. 6, in normalised root units (VVH only)
+  /// The leaf term of a top tree's leaves (leaf_term.h): the top builders that take it (the oracle,
+  /// the neural builder's training and inference) price their leaves with it; a tree's own cost
+  /// (tree_cost) and every expansion keep ci N, the cost of a leaf that stays one.
+  LeafTerm leaf;
 };
 
 const char* to_string(CostKind k);
 CostKind parse_cost_kind(const std::string& s);
 
 struct CostModel;
+
+/// What a top tree's cost is divided by to normalise it: ci n under the linear leaf term (the
+/// root as one leaf, Eq. 8's normalisation) or ct under the expansion term (its costs are absolute,
+/// a few ct, and ci n would make them 1e-5).
+inline double top_normaliser(const CostParams& p, double n) {
+  return p.leaf.linear() ? p.cost_intersect * n : p.cost_traversal;
+}
 
 /// Split cost along one axis of one box as a function of the plane: the child measures are linear
 /// in the plane position, m(child) = k0 + k1 * (child extent on the axis), so a sweep costs a few
@@ -49,12 +61,18 @@ struct CostModel {
   double radius_world = 0.0;
 
   CostModel() = default;
-  CostModel(const CostParams& p, const Bounds& root) : params(p), radius_world(p.radius * double(root.max_extent())) {}
+  /// Throws InvalidArgument for the expansion leaf term with the SAH (it is fitted for VVH only).
+  CostModel(const CostParams& p, const Bounds& root);
 
   double measure(const Bounds& b) const {
     return params.kind == CostKind::kSah ? surface_area(b) : expanded_volume(b, radius_world);
   }
   double leaf_cost(double n) const { return params.cost_intersect * n; }
+  /// The top-tree leaf term of params.leaf for n primitives in `cell` with tight box `tight`.
+  double top_leaf_cost(double n, const Bounds& cell, const Bounds& tight) const;
+  /// What a top tree's cost is divided by to normalise it: ci n (linear; the root as one leaf)
+  /// or ct (expansion: its costs are absolute, a few ct).
+  double top_normaliser(double n) const;
   /// Cost of splitting `box` at (axis, pos) into leaves of nl and nr primitives.
   double split_cost(const Bounds& box, double /*box_measure*/, int axis, float pos, double nl, double nr) const {
     return AxisSplitCost(*this, box, axis)(pos, nl, nr);
@@ -81,7 +99,14 @@ TreeCost tree_cost_with_points(const KdTree& tree, const CostModel& cm, const st
 TreeCost tree_cost_with_mesh(const KdTree& tree, const CostModel& cm, const Mesh& mesh);
 
 /// C(node) of Eq. 4 for every node of `tree` from its own leaf counts (C[0] = tree_cost's cost).
-std::vector<double> node_costs(const KdTree& tree, const CostModel& cm);
+/// With `top_points` (the points its prim_indices index), leaves are priced by the top leaf term
+/// of cm.params.leaf (top_leaf_cost): the tree is a top tree whose leaves will be expanded.
+std::vector<double> node_costs(const KdTree& tree, const CostModel& cm, const std::vector<Vec3>* top_points = nullptr);
+
+/// A top tree populated with `points` (its prim_indices index them) priced as the neural builder's
+/// training prices it: its leaves at the top leaf term of cm.params.leaf, normalised by
+/// top_normaliser (tree_cost's under the linear term).
+TreeCost top_tree_cost(const KdTree& tree, const CostModel& cm, const std::vector<Vec3>& points);
 
 /// Work of one query at q under the VVH's model of a search (Eq. 6, kind kVvh): ct for every inner
 /// node and ci per primitive for every leaf whose box, expanded by r on every side, contains q.
@@ -102,6 +127,15 @@ struct TopCostSplit {
   /// Per non-empty top leaf in pre-order: C(subtree) / (ci n), the expanded cost per primitive
   /// relative to the leaf cost the top tree counts (1: the leaf was not split; empty if ci = 0).
   std::vector<double> per_primitive;
+  /// Per top leaf in pre-order (empty ones too): what an expansion-aware leaf term is fitted on.
+  struct Leaf {
+    uint32_t count = 0;  ///< primitives in the top leaf
+    double weight = 0;   ///< product of the measure ratios from the root (w above)
+    double cost = 0;     ///< C(subtree), relative to the leaf's own measure
+    Bounds box;          ///< the leaf's cell (node_bounds)
+    Bounds tight;        ///< bounds of its points (empty box without points or with no points)
+  };
+  std::vector<Leaf> leaves;
 };
 
 /// `tree` must be `top` (populated) with leaves replaced by subtrees, as expand_leaves_* returns:
@@ -109,7 +143,8 @@ struct TopCostSplit {
 /// subtree's references (triangles may straddle further down). Throws InvalidArgument otherwise.
 /// `costs`: the tree's node_costs() where the caller has them already (tree_cost can return them),
 /// so the bottom-up pass over a large tree runs once.
+/// `points`: the nn tree's points (top's prim_indices index them), for each leaf's tight bounds.
 TopCostSplit split_at_top(const KdTree& tree, const KdTree& top, const CostModel& cm,
-                          const std::vector<double>* costs = nullptr);
+                          const std::vector<double>* costs = nullptr, const std::vector<Vec3>* points = nullptr);
 
 }  // namespace nkd

@@ -84,7 +84,7 @@ void for_each_array(LA& a, LB& b, F&& f) {
   f(ArrayShape{"first", false, 1, false, false}, a.first, b.first);
   f(ArrayShape{"list", true, 1, false, false}, a.list, b.list);
   f(ArrayShape{"cost", false, 1, false, false}, a.cost, b.cost);
-  f(ArrayShape{"tight", false, 6, true, false}, a.tight, b.tight);
+  f(ArrayShape{"tight", false, 6, false, false}, a.tight, b.tight);
   f(ArrayShape{"lambda_local", false, 3, true, false}, a.lambda_local, b.lambda_local);
   f(ArrayShape{"lambda", false, 3, true, false}, a.lambda, b.lambda);
   f(ArrayShape{"split", false, 3, true, false}, a.split, b.split);

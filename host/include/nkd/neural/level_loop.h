@@ -37,7 +37,10 @@ void tree_forward(X& x, const NeuralConfig& cfg, const typename X::Points& pts, 
     level_forward(x, cfg, pts, params ? &(*params)[size_t(k)] : nullptr, L, lv[size_t(k) + 1], last_lists || k + 1 < d);
     if (params && penalty) bound_penalty_forward(x, cfg.bound_weight * bound_gamma(d, k), cfg.huber_delta, L);
   }
-  leaf_cost_forward(x, cfg.cost.cost_intersect, lv[size_t(d)]);
+  // The last level's tight bounds, where it has lists: the expansion leaf term reads them (its
+  // callers ask for the lists then), and both paths then hold the same arrays on every level.
+  if (last_lists) node_tight_bounds(x, pts, lv[size_t(d)]);
+  leaf_cost_forward(x, cfg.cost, lv[size_t(d)]);
   for (int k = d - 1; k >= 0; --k) tree_cost_forward(x, cfg, lv[size_t(k)], lv[size_t(k) + 1]);
 }
 
@@ -51,8 +54,8 @@ void tree_backward(X& x, const NeuralConfig& cfg, const typename X::Points& pts,
   const int d = cfg.depth;
   const bool marginal = cfg.count_gradient == CountGradient::kMarginal;
   for (int k = 0; k < d; ++k) tree_cost_backward(x, cfg.cost, lv[size_t(k)], lv[size_t(k) + 1]);
-  leaf_cost_backward(x, cfg.cost.cost_intersect, lv[size_t(d)]);
-  if (marginal) leaf_marginal_backward(x, lv[size_t(d)]);
+  leaf_cost_backward(x, cfg.cost, lv[size_t(d)]);
+  if (marginal) leaf_marginal_backward(x, cfg.cost, pts, lv[size_t(d)]);
   for (int k = d - 1; k >= 0; --k) {
     typename X::Level& L = lv[size_t(k)];
     typename X::Level& C = lv[size_t(k) + 1];

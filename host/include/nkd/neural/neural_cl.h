@@ -43,6 +43,11 @@ class NeuralCl {
   ~NeuralCl();
 
   const NeuralConfig& config() const { return cfg_; }
+  /// The primitives each sample stands for under the expansion leaf term (N / M of the build at
+  /// hand; training uses the config's); no effect under the linear term.
+  void set_leaf_scale(double scale) {
+    if (!cfg_.cost.leaf.linear()) cfg_.cost.leaf.scale = scale;
+  }
   bool fp64() const { return fp64_; }
 
   /// Parameters per level (flat, EncoderConfig layout: W [in, out] then b per layer).

@@ -110,8 +110,9 @@ void split_forward(Device& x, bool use_lambda, DeviceLevel& L);
 void propagate_forward(Device& x, const DevicePoints& pts, const DeviceLevel& L, DeviceLevel& C, bool lists);
 /// L.penalty = scale Lb(lambda') (Eq. 9) on non-empty nodes; scale = bound weight x gamma (Eq. 10).
 void bound_penalty_forward(Device& x, double scale, double huber_delta, DeviceLevel& L);
-/// Level d: L.cost = ci count.
-void leaf_cost_forward(Device& x, double ci, DeviceLevel& L);
+/// Level d: L.cost = the leaf term of cost.leaf (leaf_term.h): ci count, or the expansion's cost
+/// from count, L.box and L.tight.
+void leaf_cost_forward(Device& x, const CostParams& cost, DeviceLevel& L);
 /// Eq. 4 from the children's costs: L.option_cost, L.weight (soft-min, §5.1), L.cost (hard min).
 void tree_cost_forward(Device& x, const NeuralConfig& cfg, DeviceLevel& L, const DeviceLevel& C);
 /// One dense layer: y [rows, out] = act(x W + b) (encoder_layers).
@@ -122,10 +123,10 @@ void dense_forward(Device& x, const EncoderLayer& layer, size_t rows, const cl::
 
 /// dL/dC top-down through the soft-min weights: C.grad_cost (=), L.grad_count's leaf part (=).
 void tree_cost_backward(Device& x, const CostParams& cost, DeviceLevel& L, DeviceLevel& C);
-/// Level d: L.grad_count = ci L.grad_cost, L.grad_box = 0.
-void leaf_cost_backward(Device& x, double ci, DeviceLevel& L);
+/// Level d: L.grad_count = dC/dn L.grad_cost, L.grad_box = dC/dbox L.grad_cost (0 for ci n).
+void leaf_cost_backward(Device& x, const CostParams& cost, DeviceLevel& L);
 /// Level d, kMarginal: every list entry's marginal dL/d(point) is its node's grad_count.
-void leaf_marginal_backward(Device& x, DeviceLevel& L);
+void leaf_marginal_backward(Device& x, const CostParams& cost, const DevicePoints& pts, DeviceLevel& L);
 /// Inner level, kMarginal: L.marginal per list entry = grad_count + its entries in the children.
 void point_marginal_backward(Device& x, const DevicePoints& pts, DeviceLevel& L, const DeviceLevel& C);
 /// Boxes and splits (Eqs. 14-16, §5.3, Eqs. 9-10): C.grad_box (+= the weights' numerators),

@@ -1,0 +1,83 @@
+// SPDX-License-Identifier: MIT
+// The leaf term of a top tree's cost (issue 20, item 1). Eq. 4 prices a top leaf at ci N as if it
+// stayed one leaf; but every top leaf is expanded, and what its expansion costs per primitive
+// spreads 5-24x between leaves (docs/results/leaf_term.md). kExpansion prices a top leaf of N
+// primitives in the cell B, whose points have the tight box T, at what its greedy VVH expansion
+// costs (relative to B's measure, like every cost of Eq. 4):
+//   C(N, B, T) = min(ci N, a ct + P(T) / P(B) g),
+//   ln g = b0 + b1 ln N + b2 ln(t_max / r) + b3 ln(t_min / t_max) + b4 ln(t_mid / t_max),
+// P the VVH measure (box grown by r), t the sorted extents of T grown by 2r: the expansion first
+// cuts B down to T (a ct), then pays g relative to T, a fit over the shared scenes' greedy trees
+// (scripts/leaf_term_fit.py). N = scale n: a top built on n of the samples stands for scale n
+// primitives. The same function serves the oracle (host), the CPU reference and, as OpenCL C,
+// leaf_cost_forward / leaf_cost_backward (kernels/nkd_common.clh), which the tests compare.
+#pragma once
+#include <algorithm>
+#include <array>
+#include <cmath>
+#include <string>
+
+namespace nkd {
+
+enum class LeafTermKind { kLinear, kExpansion };
+const char* to_string(LeafTermKind k);
+/// InvalidArgument naming the accepted names for any other.
+LeafTermKind parse_leaf_term_kind(const std::string& s);
+
+struct LeafTerm {
+  LeafTermKind kind = LeafTermKind::kLinear;
+  double a = 0;                  ///< the cut to the tight box, in units of ct
+  std::array<double, 5> b = {};  ///< ln g's coefficients (above)
+  double scale = 1;              ///< primitives per counted point
+  /// The committed fit (docs/results/leaf_term.md), scale 1.
+  static LeafTerm fitted_vvh();
+  bool linear() const { return kind == LeafTermKind::kLinear; }
+};
+
+/// C of a leaf and its derivatives in n and in the cell's 6 coordinates (lo xyz, hi xyz); T is
+/// held fixed (it moves only when points cross, where the count gradient takes over).
+struct LeafTermValue {
+  double cost = 0, d_n = 0;
+  double d_box[6] = {0, 0, 0, 0, 0, 0};
+};
+
+/// `box`, `tight`: lo xyz, hi xyz; r the VVH radius in the same units. n = 0 costs 0.
+inline LeafTermValue leaf_term_value(const LeafTerm& t, double ct, double ci, double r, double n, const double* box,
+                                     const double* tight) {
+  LeafTermValue v;
+  if (n <= 0) return v;
+  if (t.linear()) {
+    v.cost = ci * n, v.d_n = ci;
+    return v;
+  }
+  const double N = t.scale * n;
+  double eb[3], et[3], pb = 1, pt = 1;
+  for (int k = 0; k < 3; ++k) {
+    eb[k] = std::max(box[3 + k] - box[k], 0.0) + 2 * r;
+    et[k] = std::max(tight[3 + k] - tight[k], 0.0) + 2 * r;
+    pb *= eb[k], pt *= et[k];
+  }
+  double s[3] = {et[0], et[1], et[2]};
+  std::sort(s, s + 3);  // t_min, t_mid, t_max
+  const double tiny = 1e-30, rs = std::max(r, s[2] * 1e-9 + tiny);
+  const double lg = t.b[0] + t.b[1] * std::log(N) + t.b[2] * std::log(std::max(s[2], tiny) / rs) +
+                    t.b[3] * std::log(std::max(s[0], tiny) / std::max(s[2], tiny)) +
+                    t.b[4] * std::log(std::max(s[1], tiny) / std::max(s[2], tiny));
+  const double rho = pb > tiny ? std::min(pt / pb, 1.0) : 1.0, g = std::exp(lg);
+  const double expanded = t.a * ct + rho * g;
+  if (ci * N <= expanded) {  // the leaf stays a leaf
+    v.cost = ci * N, v.d_n = ci * t.scale;
+    return v;
+  }
+  v.cost = expanded;
+  v.d_n = rho * g * t.b[1] / n;  // d/dn of g = exp(b1 ln(scale n) + ...)
+  if (pb > tiny && pt < pb)      // d rho / d box = -rho / (e_k + 2r) on hi, + on lo
+    for (int k = 0; k < 3; ++k) {
+      const double d = rho * g / eb[k];
+      v.d_box[3 + k] = box[3 + k] > box[k] ? -d : 0.0;
+      v.d_box[k] = box[3 + k] > box[k] ? d : 0.0;
+    }
+  return v;
+}
+
+}  // namespace nkd
