@@ -89,12 +89,14 @@ def training(res):
         ax[0].set_ylabel("training loss (Eq. 11)")
         ax[0].set_yscale("log")
         # The validation history: a full one beside the log, else the run's sidecar beside it or in models/.
-        v = None
+        v, machine = None, MACHINE
         for path, key in ((os.path.join(d, f.replace(".csv", "_validation.json")), None),
                           (os.path.join(d, f.replace(".csv", ".json")), "validation"),
                           (os.path.join("models", f.replace(".csv", ".nkdm.json")), "validation")):
             if os.path.exists(path):
                 v = json.load(open(path))
+                if key and "pthread" in v.get("device", "") and "AMD" in v["device"]:
+                    machine = "2-core AMD EPYC VM, PoCL 3.1 CPU device"  # the run's own device
                 v = v[key] if key else v
                 break
         if v:
@@ -103,7 +105,7 @@ def training(res):
             ax[1].set_xlabel("step")
             ax[1].set_ylabel("test cost: neural / greedy top tree")
         stem = f.replace(".csv", "")
-        save_figure(fig, res, f"training_{stem}.png", f"Training {stem} ({MACHINE})")
+        save_figure(fig, res, f"training_{stem}.png", f"Training {stem} ({machine})")
 
 
 def nn_bench(res):

@@ -56,6 +56,10 @@ STEPS = [
     ("training_stability_md", [PY, "scripts/training_stability.py", "--report"], True, 0),
     ("surface_cost", [PY, "scripts/surface_cost_study.py"], False, 10),
     ("surface_cost_md", [PY, "scripts/surface_cost_study.py", "--report"], True, 0),
+    ("leaf_term", [PY, "scripts/leaf_term_fit.py"], False, 25),
+    ("leaf_term_md", [PY, "scripts/leaf_term_fit.py", "--report"], True, 0),
+    ("leaf_term_models", [PY, "scripts/leaf_term_models.py"], False, 10),
+    ("leaf_term_models_md", [PY, "scripts/leaf_term_models.py", "--report"], True, 0),
     ("charts", [PY, "scripts/plot_results.py"], True, 1),
 ]
 
