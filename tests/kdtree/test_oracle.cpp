@@ -183,8 +183,11 @@ TEST(Oracle, CompleteNeverAboveTheGreedyTopUnderTheExpansionLeafTerm) {
       OracleResult r = build_oracle(pts, box, cm, o);
       EXPECT_LE(r.cost, greedy * (1 + 1e-12)) << "seed " << seed << " depth " << depth;
       const std::vector<int> d = r.tree.node_depths();
-      for (size_t i = 0; i < r.tree.nodes.size(); ++i)  // leaves above the depth are empty cells
-        if (r.tree.nodes[i].is_leaf()) EXPECT_TRUE(d[i] == depth || r.tree.nodes[i].count() == 0) << i;
+      for (size_t i = 0; i < r.tree.nodes.size(); ++i) {  // leaves above the depth are empty cells
+        if (r.tree.nodes[i].is_leaf()) {
+          EXPECT_TRUE(d[i] == depth || r.tree.nodes[i].count() == 0) << i;
+        }
+      }
       EXPECT_NEAR(top_tree_cost(r.tree, cm, pts).cost, r.cost, 1e-9 * r.cost);
     }
   }
