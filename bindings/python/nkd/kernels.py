@@ -177,9 +177,8 @@ class Inference:
             N, S = 6 ** k, M * 3 ** k
             L = {"N": N, "S": S, "box": self._alloc(N * 6), "count": self._alloc(N, np.uint32),
                  "first": self._alloc(N, np.uint32), "list": self._alloc(S, np.uint32), "cost": self._alloc(N)}
+            L["tight"] = self._alloc(N * 6)  # the last level's too: the expansion leaf term reads it
             if k < d:
-                for name in ("tight",):
-                    L[name] = self._alloc(N * 6)
                 for name in ("lambda_local", "lambda_in", "lambda", "split"):
                     L[name] = self._alloc(N * 3)
                 L["clamped"] = self._alloc(N * 3, np.uint8)
@@ -189,6 +188,8 @@ class Inference:
         cl.enqueue_copy(self.queue, lv[0]["count"], np.array([M], np.uint32))
         cl.enqueue_copy(self.queue, lv[0]["first"], np.array([0], np.uint32))
         cl.enqueue_copy(self.queue, lv[0]["list"], np.arange(M, dtype=np.uint32))
+        term = cfg.get("leaf_term", {})
+        expansion = term.get("kind", "linear") == "expansion"
         hist, width = int(self.enc.get("hist_bins", 32)), self.layers[0][0]
         paper = self.enc.get("arch", "compact") == "paper"
         for k in range(d):
@@ -219,7 +220,7 @@ class Inference:
             self._run("encoder_forward.cl", "encoder_output_forward", rows, x, L["lambda_local"])
             self._run("tree_forward.cl", "split_forward", rows, u32(0), L["box"], L["tight"], L["count"],
                       L["lambda_local"], L["lambda_in"], L["split"], L["lambda"], L["clamped"])
-            if k + 1 < d:
+            if k + 1 < d or expansion:  # the expansion leaf term needs the last level's lists
                 self._run("tree_forward.cl", "propagate_forward", rows, u32(N), u32(M), u32(S), points, L["list"],
                           L["first"], L["count"], L["box"], L["split"], C["box"], C["first"], C["count"], C["list"])
             else:
@@ -227,7 +228,15 @@ class Inference:
                           L["first"], L["count"], L["box"], L["split"], C["box"], C["first"], C["count"])
         cost = cfg["cost"]
         ci, ct = _F(cfg.get("ci", 1.0)), _F(cfg.get("ct", 1.2))
-        self._run("tree_forward.cl", "leaf_cost_forward", lv[d]["N"], ci, lv[d]["count"], lv[d]["cost"])
+        radius = _F(cfg.get("radius", 1e-4))
+        if expansion:  # kernels/nkd_common.clh leaf_term: the model's fit and primitives per sample
+            self._run("tree_forward.cl", "node_tight_bounds", lv[d]["N"], u32(lv[d]["N"]), u32(M), u32(lv[d]["S"]),
+                      points, lv[d]["list"], lv[d]["first"], lv[d]["count"], lv[d]["tight"])
+            params = [term["a"]] + list(term["b"]) + [term["scale"]]
+        else:
+            params = [0.0] * 7
+        self._run("tree_forward.cl", "leaf_cost_forward", lv[d]["N"], np.int32(1 if expansion else 0), ct, ci, radius,
+                  *[_F(v) for v in params], lv[d]["count"], lv[d]["box"], lv[d]["tight"], lv[d]["cost"])
         kind = np.int32(0 if cost == "sah" else 1)
         for k in range(d - 1, -1, -1):
             L, C = lv[k], lv[k + 1]
@@ -243,7 +252,8 @@ class Inference:
                 a["split"] = self._read(L["split"], L["N"] * 3).reshape(-1, 3)
                 a["option_cost"] = self._read(L["option_cost"], L["N"] * 4).reshape(-1, 4)
             out.append(a)
-        root_cost = float(self._read(lv[0]["cost"], 1)[0]) / (float(ci) * M)
+        norm = float(ct) if expansion else float(ci) * M  # top_normaliser (nkd/kdtree/cost.h)
+        root_cost = float(self._read(lv[0]["cost"], 1)[0]) / norm
         return out, root_cost
 
     def _dense(self, k, li, x, n):

@@ -333,6 +333,10 @@ def test_infer_top_from_numpy_and_from_a_device_array_through_both_paths():
         assert a.nodes == 2 ** (m.depth + 1) - 1  # complete trees (no leaf option)
         shallow = m.infer_top(samples, depth=3, device=dev)
         assert shallow == kernels.infer_top(m, samples, depth=3, ctx=ctx, queue=queue)
+    # A model on the expansion leaf term (its last level's lists, tight bounds and leaf term).
+    m = nkd.load_model(os.path.join(ROOT, "models", "ablation", "leaf_term", "exp_d3_s1.nkdm"))
+    assert m.config["leaf_term"]["kind"] == "expansion"
+    assert m.infer_top(samples, device=dev) == kernels.Inference(m, ctx, queue).infer_top(samples)
 
 
 # ---------------------------------------------------------------------------------------------
