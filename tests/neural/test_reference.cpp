@@ -504,6 +504,9 @@ TEST(LeafTerm, ConfigRoundTripAndRefusals) {
   EXPECT_TRUE(refused(R"({"cost": "sah", "leaf_term": {"kind": "expansion"}})", "VVH only"));
   EXPECT_TRUE(refused(R"({"leaf_term": {"kind": "expansion", "b": [1, 2, 3, 4]}})", "leaf_term.b"));
   EXPECT_TRUE(refused(R"({"leaf_term": {"kind": "expansion", "scale": 0}})", "leaf_term.scale"));
+  EXPECT_TRUE(refused(R"({"leaf_term": {"kind": "expansion", "b": [1e300, 0, 0, 0, 0]}})", "leaf_term.b"));
+  EXPECT_TRUE(refused(R"({"leaf_term": {"kind": "expansion", "a": -1}})", "leaf_term.a"));
+  EXPECT_TRUE(refused(R"({"leaf_term": 5})", "bad field type"));
   EXPECT_TRUE(refused(R"({"leaf_option": true, "leaf_term": {"kind": "expansion"}})", "leaf_option"));
   EXPECT_TRUE(refused(R"({"leaf_term": {"kind": "cubic"}})", "cubic"));
 }

@@ -71,8 +71,8 @@ void NeuralConfig::validate() const {
     if (cost.kind != CostKind::kVvh) bad("leaf_term", "expansion is fitted for VVH only");
     if (leaf_option) bad("leaf_term", "expansion prices the last level's leaves only: leaf_option must be false");
     if (!(cost.leaf.scale >= 1 && cost.leaf.scale < 1e9)) bad("leaf_term.scale", "outside [1, 1e9)");
-    for (double v : cost.leaf.b)
-      if (!std::isfinite(v)) bad("leaf_term.b", "not finite");
+    for (double v : cost.leaf.b)  // |b| <= 100 keeps g = exp(b . features) finite for any box
+      if (!(std::abs(v) <= 100)) bad("leaf_term.b", "outside [-100, 100]");
     if (!(cost.leaf.a >= 0 && cost.leaf.a < 1e3)) bad("leaf_term.a", "outside [0, 1e3)");
   }
   if (encoder.arch == EncoderArch::kCompact && (encoder.hist_bins < 2 || encoder.hist_bins > 1024))

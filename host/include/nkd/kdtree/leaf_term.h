@@ -63,7 +63,9 @@ inline LeafTermValue leaf_term_value(const LeafTerm& t, double ct, double ci, do
   const double lg = t.b[0] + t.b[1] * std::log(N) + t.b[2] * std::log(std::max(s[2], tiny) / rs) +
                     t.b[3] * std::log(std::max(s[0], tiny) / std::max(s[2], tiny)) +
                     t.b[4] * std::log(std::max(s[1], tiny) / std::max(s[2], tiny));
-  const double rho = pb > tiny ? std::min(pt / pb, 1.0) : 1.0, g = std::exp(lg);
+  // ln g clamped to [-80, 80] (float's exp stays finite; the fit's ln g is 0-6): a hostile model
+  // file cannot turn the costs into inf or NaN.
+  const double rho = pb > tiny ? std::min(pt / pb, 1.0) : 1.0, g = std::exp(std::clamp(lg, -80.0, 80.0));
   const double expanded = t.a * ct + rho * g;
   if (ci * N <= expanded) {  // the leaf stays a leaf
     v.cost = ci * N, v.d_n = ci * t.scale;
