@@ -73,6 +73,15 @@ AxisSplitCost::AxisSplitCost(const CostModel& cm, const Bounds& box, int axis)
   ci_over_m_ = ci_ / m;
 }
 
+namespace {
+// Bounds of the points a leaf holds (its prim_indices range into `points`).
+Bounds leaf_point_bounds(const KdTree& tree, const KdNode& leaf, const std::vector<Vec3>& points) {
+  Bounds b;
+  for (uint32_t j = 0; j < leaf.count(); ++j) b.grow(points[tree.prim_indices[leaf.first() + j]]);
+  return b;
+}
+}  // namespace
+
 std::vector<double> node_costs(const KdTree& tree, const CostModel& cm, const std::vector<Vec3>* top_points) {
   auto boxes = tree.node_bounds();
   std::vector<double> c(tree.nodes.size(), 0.0);
@@ -84,9 +93,7 @@ std::vector<double> node_costs(const KdTree& tree, const CostModel& cm, const st
         c[k] = cm.leaf_cost(nd.count());
         continue;
       }
-      Bounds tight;
-      for (uint32_t j = 0; j < nd.count(); ++j) tight.grow((*top_points)[tree.prim_indices[nd.first() + j]]);
-      c[k] = cm.top_leaf_cost(nd.count(), boxes[k], tight);
+      c[k] = cm.top_leaf_cost(nd.count(), boxes[k], leaf_point_bounds(tree, nd, *top_points));
       continue;
     }
     double m = cm.measure(boxes[k]);
@@ -176,10 +183,7 @@ TopCostSplit split_at_top(const KdTree& tree, const KdTree& top, const CostModel
       out.expanded += w * c[j];
       out.as_leaves += w * ci * t.count();
       if (t.count() > 0 && ci > 0) out.per_primitive.push_back(c[j] / (ci * t.count()));
-      TopCostSplit::Leaf leaf{t.count(), w, c[j], box, Bounds()};
-      if (points)
-        for (uint32_t k = 0; k < t.count(); ++k) leaf.tight.grow((*points)[top.prim_indices[t.first() + k]]);
-      out.leaves.push_back(leaf);
+      out.leaves.push_back({t.count(), w, c[j], box, points ? leaf_point_bounds(top, t, *points) : Bounds()});
       return;
     }
     if (e.is_leaf() || e.axis != t.axis || e.split != t.split)
