@@ -197,3 +197,38 @@ TEST(CheckedBuild, RtIsRefused) {
   r.check = 1000;
   EXPECT_THROW(run_build(s, r), InvalidArgument);
 }
+
+TEST(Populate, EveryPointLandsInTheLeafPointLocationFinds) {
+  // populate_points descends groups of points in lockstep, leaves stepping onto themselves; on a
+  // pruned top (leaves at depths 0-5) and a count that is no multiple of the group size, every
+  // point must land where the one-point descent puts it, in ascending order within its leaf.
+  std::vector<Vec3> pts = test::clustered_points(100003, 5);
+  BuildRequest req = make_request(Task::kNn, Builder::kGreedy);
+  req.depth = 5;
+  BuildReport r = run_build_points(pts, req);
+  std::vector<char> prune(r.top.nodes.size(), 0);
+  for (size_t i = 0; i < prune.size(); i += 5) prune[i] = i > 0 && !r.top.nodes[i].is_leaf();
+  const KdTree uneven = prune_at(r.top, prune);
+  ASSERT_LT(uneven.leaf_count(), r.top.leaf_count());
+  for (const KdTree* t : std::vector<const KdTree*>{&r.top, &uneven}) {
+    std::vector<Bounds> tight;
+    const KdTree pop = populate_points(*t, pts, &tight);
+    std::vector<uint32_t> seen(pts.size(), 0);
+    for (size_t i = 0; i < pop.nodes.size(); ++i) {
+      const KdNode& nd = pop.nodes[i];
+      if (!nd.is_leaf()) continue;
+      Bounds b;
+      for (uint32_t j = 0; j < nd.count(); ++j) {
+        const uint32_t p = pop.prim_indices[nd.first() + j];
+        ASSERT_EQ(locate_leaf(pop, pts[p]), i);
+        if (j > 0) {
+          ASSERT_LT(pop.prim_indices[nd.first() + j - 1], p);
+        }
+        ++seen[p];
+        b.grow(pts[p]);
+      }
+      for (int a = 0; a < 3; ++a) EXPECT_TRUE(b.lo[a] == tight[i].lo[a] && b.hi[a] == tight[i].hi[a]);
+    }
+    EXPECT_TRUE(std::all_of(seen.begin(), seen.end(), [](uint32_t c) { return c == 1; }));
+  }
+}

@@ -44,6 +44,30 @@ TEST(SplitAtTop, PartsAddUpToTheExpandedAndTheTopCostForPoints) {
   EXPECT_THROW(split_at_top(r.tree, r.top, cm, &costs), InvalidArgument);
 }
 
+TEST(SplitAtTop, LeafBoundsFromThePopulationEqualTheGatheredOnes) {
+  // The pipeline passes the bounds populate_points finds in its pass; gathering each leaf's points
+  // again must give the same boxes, bit for bit (min and max are exact).
+  std::vector<Vec3> pts = sample_surface_area_weighted(test::random_triangles(300, 5, 0.05f), 300000, 7);
+  BuildRequest req = make_request(Task::kNn, Builder::kGreedy);
+  req.depth = 5;
+  BuildReport r = run_build_points(pts, req);
+  CostModel cm(req.cost, r.tree.bounds);
+  TopCostSplit gathered = split_at_top(r.tree, r.top, cm, nullptr, &pts);
+  ASSERT_EQ(gathered.leaves.size(), r.final_split.leaves.size());
+  size_t nonempty = 0;
+  for (size_t k = 0; k < gathered.leaves.size(); ++k) {
+    const Bounds &a = gathered.leaves[k].tight, &b = r.final_split.leaves[k].tight;
+    nonempty += !a.is_empty();
+    for (int ax = 0; ax < 3; ++ax) {
+      EXPECT_EQ(a.lo[ax], b.lo[ax]) << "leaf " << k;
+      EXPECT_EQ(a.hi[ax], b.hi[ax]) << "leaf " << k;
+    }
+  }
+  EXPECT_GT(nonempty, 16u);
+  std::vector<Bounds> wrong(r.top.nodes.size() + 1);
+  EXPECT_THROW(split_at_top(r.tree, r.top, cm, nullptr, &pts, &wrong), InvalidArgument);
+}
+
 TEST(SplitAtTop, AnUnexpandedTreeCostsItsLeavesAsLeaves) {
   BuildRequest req = make_request(Task::kNn, Builder::kGreedy);
   req.depth = 3;

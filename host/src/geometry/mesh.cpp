@@ -1,10 +1,12 @@
 // SPDX-License-Identifier: MIT
 #include "nkd/geometry/mesh.h"
 
+#include <algorithm>
 #include <cmath>
 #include <cstdio>
 
 #include "nkd/core/error.h"
+#include "nkd/core/parallel.h"
 
 namespace nkd {
 
@@ -21,8 +23,15 @@ double Mesh::double_area(size_t tri) const {
 }
 
 Bounds bounds_of(const std::vector<Vec3>& points) {
+  // Fixed chunks merged in order (min and max are exact, so the result is the same either way).
+  const size_t n = points.size(), chunks = std::max<size_t>(1, std::min<size_t>(16, n >> 16));
+  std::vector<Bounds> part(chunks);
+  parallel_for(chunks, 1, [&](size_t c0, size_t c1) {
+    for (size_t c = c0; c < c1; ++c)
+      for (size_t i = n * c / chunks, e = n * (c + 1) / chunks; i < e; ++i) part[c].grow(points[i]);
+  });
   Bounds b;
-  for (const Vec3& p : points) b.grow(p);
+  for (const Bounds& p : part) b.grow(p);
   return b;
 }
 
@@ -51,7 +60,27 @@ void check_range(size_t n, Get get, const std::string& path, const char* what, c
 }
 }  // namespace
 
+namespace {
+// Every coordinate finite and within kMaxCoordinate: one pass over the floats, on every thread
+// (|x| <= kMaxCoordinate is false for NaN and Inf as well).
+bool all_in_range(const std::vector<Vec3>& points) {
+  static_assert(sizeof(Vec3) == 3 * sizeof(float), "Vec3 is three packed floats");
+  const size_t n = 3 * points.size(), chunks = std::max<size_t>(1, std::min<size_t>(16, n >> 16));
+  const float* f = points.empty() ? nullptr : &points[0].x;
+  std::vector<char> ok(chunks, 1);
+  parallel_for(chunks, 1, [&](size_t c0, size_t c1) {
+    for (size_t c = c0; c < c1; ++c) {
+      int out = 0;
+      for (size_t i = n * c / chunks, e = n * (c + 1) / chunks; i < e; ++i) out |= !(std::abs(f[i]) <= kMaxCoordinate);
+      ok[c] = !out;
+    }
+  });
+  return std::all_of(ok.begin(), ok.end(), [](char c) { return c != 0; });
+}
+}  // namespace
+
 void validate_points(const std::vector<Vec3>& points, const std::string& path) {
+  if (all_in_range(points)) return;  // the common case; the passes below name what is wrong
   size_t bad = 0, first = 0;
   for (size_t i = 0; i < points.size(); ++i)
     if (!finite3(points[i]) && bad++ == 0) first = i;

@@ -8,6 +8,7 @@
 #include <atomic>
 #include <chrono>
 #include <cmath>
+#include <cstring>
 #include <numeric>
 
 #include "nkd/core/error.h"
@@ -295,13 +296,14 @@ class BinnedPointBuilder {
 };
 
 // ---------------------------------------------------------------------------------------------
-// Fast point builder (SplitSearch::kFast): float32 SoA coordinates ping-ponged between two
-// buffers level by level (a node's points sit in one buffer, its children's in the other), each
-// node binned over the tight bounds of its own points (computed by its parent's partition), with
-// the two empty-space cuts at those bounds offered exactly. A node of more than kSampleAbove points
-// bins a strided sample of about kSampleTarget of them (counts scaled); the partition that follows
-// is exact. Nodes below kAllAxesAbove points bin their widest axis only. No per-node allocation;
-// subtrees fork as in the other builders.
+// Fast point builder (SplitSearch::kFast): each point as one 16-byte record (x, y, z, id),
+// ping-ponged between two buffers level by level (a node's points sit in one buffer, its children's
+// in the other), so a partition moves a point with one load and one store. Each node is binned over
+// the tight bounds of its own points (computed, four lanes at a time, after its parent's
+// partition), with the two empty-space cuts at those bounds offered exactly. A node of more than
+// kSampleAbove points bins a strided sample of about kSampleTarget of them (counts scaled); the
+// partition that follows is exact. Nodes below kAllAxesAbove points bin their widest axis only. No
+// per-node allocation; subtrees fork as in the other builders.
 class FastPointBuilder {
  public:
   static constexpr size_t kSampleAbove = 1 << 15;
@@ -313,51 +315,54 @@ class FastPointBuilder {
 
   KdTree run(const std::vector<uint32_t>& ids, const Bounds& box) {
     const size_t n = ids.size();
-    for (Soa& s : buf_) {
-      for (auto& c : s.c) c.resize(n);
-      s.id.resize(n);
-    }
+    for (auto& s : buf_) s.resize(n);
     for (size_t i = 0; i < n; ++i) {
       const Vec3& q = p_[ids[i]];
-      buf_[0].c[0][i] = q.x, buf_[0].c[1][i] = q.y, buf_[0].c[2][i] = q.z;
-      buf_[0].id[i] = ids[i];
+      buf_[0][i] = {{q.x, q.y, q.z}, ids[i]};
     }
     out_.resize(n);
     KdTree t;
     t.bounds = box;
     t.kind = PrimKind::kPoints;
     t.nodes.reserve(n / std::max<size_t>(1, opt_.min_leaf) * 2 + 16);
-    build(0, n, box, tight_bounds(buf_[0], 0, n), 0, 0, t.nodes);
+    build(0, n, box, tight_bounds(buf_[0].data(), 0, n), 0, 0, t.nodes);
     t.prim_indices = std::move(out_);
     return t;
   }
 
  private:
-  struct Soa {
-    std::vector<float> c[3];
-    std::vector<uint32_t> id;
+  struct alignas(16) Rec {
+    float c[3];
+    uint32_t id;
   };
+  static_assert(sizeof(Rec) == 16, "a point record is one 16-byte vector");
+  // Four float lanes (GCC and Clang vector extensions: SSE on x86, NEON on ARM, scalar elsewhere).
+  typedef float F4 __attribute__((vector_size(16)));
 
-  // Tight bounds of [b, e) of one buffer: one min/max pass per axis over contiguous floats, in
-  // eight independent lanes so the compiler vectorises it (no NaN here: inputs are validated).
-  static Bounds tight_bounds(const Soa& s, size_t b, size_t e) {
-    constexpr size_t kLanes = 8;
-    Bounds t;
-    for (int a = 0; a < 3; ++a) {
-      const float* v = s.c[a].data();
-      float lo[kLanes], hi[kLanes];
-      std::fill(lo, lo + kLanes, INFINITY);
-      std::fill(hi, hi + kLanes, -INFINITY);
-      size_t i = b;
-      for (; i + kLanes <= e; i += kLanes)
-        for (size_t j = 0; j < kLanes; ++j) {
-          lo[j] = v[i + j] < lo[j] ? v[i + j] : lo[j];
-          hi[j] = v[i + j] > hi[j] ? v[i + j] : hi[j];
-        }
-      for (; i < e; ++i) lo[0] = std::min(lo[0], v[i]), hi[0] = std::max(hi[0], v[i]);
-      t.lo[a] = *std::min_element(lo, lo + kLanes);
-      t.hi[a] = *std::max_element(hi, hi + kLanes);
+  // Tight bounds of records [b, e): lanes 0-2 of a min and a max over whole records (lane 3, the
+  // id's bits, is ignored), two accumulators for independent chains. No NaN here: inputs are
+  // validated, and v < m ? v : m is then the exact minimum.
+  static Bounds tight_bounds(const Rec* s, size_t b, size_t e) {
+    const F4 inf = {INFINITY, INFINITY, INFINITY, INFINITY};
+    F4 lo0 = inf, lo1 = inf, hi0 = -inf, hi1 = -inf;
+    auto load = [&](size_t i) {
+      F4 v;
+      std::memcpy(&v, &s[i], sizeof v);
+      return v;
+    };
+    size_t i = b;
+    for (; i + 2 <= e; i += 2) {
+      const F4 v0 = load(i), v1 = load(i + 1);
+      lo0 = v0 < lo0 ? v0 : lo0, hi0 = v0 > hi0 ? v0 : hi0;
+      lo1 = v1 < lo1 ? v1 : lo1, hi1 = v1 > hi1 ? v1 : hi1;
     }
+    if (i < e) {
+      const F4 v0 = load(i);
+      lo0 = v0 < lo0 ? v0 : lo0, hi0 = v0 > hi0 ? v0 : hi0;
+    }
+    lo0 = lo1 < lo0 ? lo1 : lo0, hi0 = hi1 > hi0 ? hi1 : hi0;
+    Bounds t;
+    for (int a = 0; a < 3; ++a) t.lo[a] = lo0[a], t.hi[a] = hi0[a];
     return t;
   }
 
@@ -367,7 +372,7 @@ class FastPointBuilder {
     const size_t stride = n > kSampleAbove ? n / kSampleTarget : 1;
     const size_t ns = (n + stride - 1) / stride;
     const double scale = double(n) / double(ns);
-    const Soa& s = buf_[src];
+    const Rec* s = buf_[src].data();
     // Below kAllAxesAbove points only the widest axis of the tight bounds is binned (every axis
     // keeps its two empty-space cuts): a third of the binning work there, at final VVH costs close
     // to the exact sweeps' (docs/results/build_speed.md has the measurement).
@@ -387,14 +392,19 @@ class FastPointBuilder {
         uint64_t occupied[kMaxBins / 64] = {};
         std::fill(count[0], count[0] + ab.k + 1, 0u);
         std::fill(count[1], count[1] + ab.k + 1, 0u);
-        const float* v = s.c[a].data();
         // The bin in float arithmetic, not exact against the float boundaries (bin_of): a count off
         // by a point near a boundary moves a candidate's estimated cost, never the partition.
         const float l = float(ab.l), sc = float(ab.scale), top = float(ab.k);
-        auto bin = [&](float x) { return size_t(std::min(top, std::max(0.0f, (x - l) * sc))); };
+        // Clamped by selects (maxss, minss) and converted as a 32-bit int: no branch per point.
+        auto bin = [&](float x) {
+          float t = (x - l) * sc;
+          t = t > 0.0f ? t : 0.0f;
+          t = t < top ? t : top;
+          return size_t(int(t));
+        };
         size_t i = b;
-        for (; i + stride < e; i += 2 * stride) ++count[0][bin(v[i])], ++count[1][bin(v[i + stride])];
-        if (i < e) ++count[0][bin(v[i])];
+        for (; i + stride < e; i += 2 * stride) ++count[0][bin(s[i].c[a])], ++count[1][bin(s[i + stride].c[a])];
+        if (i < e) ++count[0][bin(s[i].c[a])];
         for (size_t g = 0; g <= ab.k; ++g) {
           count[0][g] += count[1][g];
           if (count[0][g]) occupied[g >> 6] |= uint64_t(1) << (g & 63);
@@ -408,26 +418,35 @@ class FastPointBuilder {
 
   // Partitions [b, e) of buffer src at the split into buffer 1 - src: left part from b up, right
   // part from e down (its order reversed: no counting pass). Returns the first right index.
+  // Branch-free: every record is stored at both ends, and only the end it belongs to advances. A
+  // store to the other end lands in the unfilled middle [l, r), which a later record of that side
+  // overwrites (the middle is empty at the end), so no side's order is disturbed.
   size_t partition(size_t b, size_t e, const SplitChoice& sp, int src) {
-    const Soa& s = buf_[src];
-    Soa& d = buf_[1 - src];
-    const float* key = s.c[sp.axis].data();
-    const float pos = sp.pos;
+    const Rec* s = buf_[src].data();
+    Rec* d = buf_[1 - src].data();
+    const size_t m = sp.axis == 0   ? partition_axis<0>(s, d, b, e, sp.pos)
+                     : sp.axis == 1 ? partition_axis<1>(s, d, b, e, sp.pos)
+                                    : partition_axis<2>(s, d, b, e, sp.pos);
+    return m;
+  }
+  // The axis as a constant: the key is a load at a fixed offset, the record one 16-byte move.
+  template <int A>
+  static size_t partition_axis(const Rec* s, Rec* d, size_t b, size_t e, float pos) {
     size_t l = b, r = e;
     for (size_t i = b; i < e; ++i) {
-      const bool left = key[i] < pos;
-      const size_t at = left ? l : r - 1;
+      const size_t left = s[i].c[A] < pos;
+      d[l] = s[i];
+      d[r - 1] = s[i];
       l += left;
-      r -= !left;
-      d.c[0][at] = s.c[0][i], d.c[1][at] = s.c[1][i], d.c[2][at] = s.c[2][i];
-      d.id[at] = s.id[i];
+      r -= 1 - left;
     }
     NKD_CHECK(l == r) << "fast partition mismatch";
     return l;
   }
 
   void leaf(size_t b, size_t e, int src, std::vector<KdNode>& nodes) {
-    std::copy(buf_[src].id.begin() + long(b), buf_[src].id.begin() + long(e), out_.begin() + long(b));
+    const Rec* s = buf_[src].data();
+    for (size_t i = b; i < e; ++i) out_[i] = s[i].id;
     nodes.push_back(make_leaf(b, e - b));
   }
 
@@ -447,7 +466,7 @@ class FastPointBuilder {
     if (!split_pays(opt_, cm_, s, n)) return leaf(b, e, src, nodes);
     const size_t m = partition(b, e, s, src);
     const int dst = 1 - src;
-    const Bounds lt = tight_bounds(buf_[dst], b, m), rt = tight_bounds(buf_[dst], m, e);
+    const Bounds lt = tight_bounds(buf_[dst].data(), b, m), rt = tight_bounds(buf_[dst].data(), m, e);
     if (prof)
       prof->ns_partition[depth] +=
           uint64_t(std::chrono::duration_cast<std::chrono::nanoseconds>(std::chrono::steady_clock::now() - t1).count());
@@ -462,7 +481,7 @@ class FastPointBuilder {
   const std::vector<Vec3>& p_;
   const CostModel& cm_;
   const GreedyOptions& opt_;
-  Soa buf_[2];
+  std::vector<Rec> buf_[2];
   std::vector<uint32_t> out_;  // prim_indices, written at the leaves
 };
 

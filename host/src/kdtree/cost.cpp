@@ -4,6 +4,7 @@
 #include <functional>
 
 #include "nkd/core/error.h"
+#include "nkd/core/parallel.h"
 #include "nkd/kdtree/populate.h"
 
 namespace nkd {
@@ -158,8 +159,10 @@ double vvh_query_work(const KdTree& tree, const CostModel& cm, const Vec3& q) {
 }
 
 TopCostSplit split_at_top(const KdTree& tree, const KdTree& top, const CostModel& cm, const std::vector<double>* costs,
-                          const std::vector<Vec3>* points) {
+                          const std::vector<Vec3>* points, const std::vector<Bounds>* top_tight) {
   if (tree.nodes.empty() || top.nodes.empty()) throw InvalidArgument("split_at_top: empty tree");
+  if (top_tight && top_tight->size() != top.nodes.size())
+    throw InvalidArgument("split_at_top: tight bounds of another top tree");
   if (costs && costs->size() != tree.nodes.size()) throw InvalidArgument("split_at_top: node costs of another tree");
   std::vector<double> own;
   if (!costs) own = node_costs(tree, cm);
@@ -170,6 +173,7 @@ TopCostSplit split_at_top(const KdTree& tree, const KdTree& top, const CostModel
     refs[k] = nd.is_leaf() ? nd.count() : refs[k + 1] + refs[nd.right()];
   }
   TopCostSplit out;
+  std::vector<uint32_t> leaf_nodes;  // the top node of each out.leaves entry
   const double ci = cm.params.cost_intersect, ct = cm.params.cost_traversal;
   // Walk both in pre-order with the node boxes as node_bounds() derives them (only the top's
   // nodes are visited); the top is a few levels deep, so recursion is fine.
@@ -183,7 +187,8 @@ TopCostSplit split_at_top(const KdTree& tree, const KdTree& top, const CostModel
       out.expanded += w * c[j];
       out.as_leaves += w * ci * t.count();
       if (t.count() > 0 && ci > 0) out.per_primitive.push_back(c[j] / (ci * t.count()));
-      out.leaves.push_back({t.count(), w, c[j], box, points ? leaf_point_bounds(top, t, *points) : Bounds()});
+      out.leaves.push_back({t.count(), w, c[j], box, Bounds()});
+      leaf_nodes.push_back(i);
       return;
     }
     if (e.is_leaf() || e.axis != t.axis || e.split != t.split)
@@ -195,6 +200,13 @@ TopCostSplit split_at_top(const KdTree& tree, const KdTree& top, const CostModel
     walk(t.right(), e.right(), r, w * measure_ratio(cm.measure(r), m));
   };
   walk(0, 0, tree.bounds, 1.0);
+  // The leaves' tight boxes (a gather over every point) on all threads.
+  if (top_tight)
+    for (size_t k = 0; k < leaf_nodes.size(); ++k) out.leaves[k].tight = (*top_tight)[leaf_nodes[k]];
+  else if (points)
+    parallel_for_dynamic(leaf_nodes.size(), 1, [&](size_t b, size_t e) {
+      for (size_t k = b; k < e; ++k) out.leaves[k].tight = leaf_point_bounds(top, top.nodes[leaf_nodes[k]], *points);
+    });
   return out;
 }
 

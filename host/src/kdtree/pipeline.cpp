@@ -162,8 +162,8 @@ KdTree check_top(KdTree top, const std::vector<Vec3>& points, const BuildRequest
   return std::move(pruned.top);
 }
 
-BuildReport build_impl(const Scene* scene_ptr, std::vector<Vec3> points, double ms_primitives, const BuildRequest& req,
-                       const TopBuilder& top_override, const std::string& source) {
+BuildReport build_impl(const Scene* scene_ptr, const std::vector<Vec3>& points, double ms_primitives,
+                       const BuildRequest& req, const TopBuilder& top_override, const std::string& source) {
   static const Scene kNoScene;
   const Scene& scene = scene_ptr ? *scene_ptr : kNoScene;
   BuildReport rep;
@@ -221,7 +221,9 @@ BuildReport build_impl(const Scene* scene_ptr, std::vector<Vec3> points, double 
 
   // Populate with every primitive (the root box grows to the full scene), then expand.
   t.reset();
-  KdTree populated = req.task == Task::kNn ? populate_points(top, points) : populate_triangles(top, scene.mesh);
+  std::vector<Bounds> top_tight;  // nn: each top leaf's point bounds, for the report (split_at_top)
+  KdTree populated =
+      req.task == Task::kNn ? populate_points(top, points, &top_tight) : populate_triangles(top, scene.mesh);
   rep.ms_populate = t.ms();
   rep.top_cost_all = tree_cost(populated, cm, rep.primitives).normalised;
   rep.kept_top_nodes = populated.nodes.size();
@@ -233,7 +235,8 @@ BuildReport build_impl(const Scene* scene_ptr, std::vector<Vec3> points, double 
   rep.top = std::move(populated);
   finish_report(rep, std::move(tree), cm, &costs);
   if (req.expand)
-    rep.final_split = split_at_top(rep.tree, rep.top, cm, &costs, req.task == Task::kNn ? &points : nullptr);
+    rep.final_split = split_at_top(rep.tree, rep.top, cm, &costs, req.task == Task::kNn ? &points : nullptr,
+                                   req.task == Task::kNn ? &top_tight : nullptr);
   return rep;
 }
 }  // namespace
@@ -242,7 +245,7 @@ BuildReport run_build(const Scene& scene, const BuildRequest& req, const TopBuil
   Timer t;
   std::vector<Vec3> points;
   if (req.task == Task::kNn) points = nn_primitives(scene, req);
-  return build_impl(&scene, std::move(points), t.ms(), req, top_override, scene.path);
+  return build_impl(&scene, points, t.ms(), req, top_override, scene.path);
 }
 
 BuildReport run_build_points(const std::vector<Vec3>& points, const BuildRequest& req, const TopBuilder& top_override,

@@ -29,23 +29,87 @@ uint32_t locate_leaf(const KdTree& tree, const Vec3& p) {
   static_assert(sizeof(Vec3) == 3 * sizeof(float), "Vec3 is three packed floats");
   const float* c = &p.x;
   const KdNode* nodes = tree.nodes.data();
+  // Branch-free step (a select by mask, which compilers keep): the side of a point is random to
+  // the predictor, and a mispredicted branch per level cost more than the whole step.
   uint32_t i = 0;
-  while (!nodes[i].is_leaf()) i = c[nodes[i].axis] < nodes[i].split ? i + 1 : nodes[i].right();
+  while (!nodes[i].is_leaf()) {
+    const uint32_t l = i + 1, r = nodes[i].right();
+    const uint32_t left_mask = 0u - uint32_t(c[nodes[i].axis] < nodes[i].split);
+    i = r ^ ((l ^ r) & left_mask);
+  }
   return i;
 }
 
-KdTree populate_points(const KdTree& tree, const std::vector<Vec3>& points) {
+namespace {
+// Steps of the descent as selects: per node its axis (0 for a leaf), plane (+inf for a leaf, so
+// every point goes "left") and both children (a leaf's are itself), so a point that reached its
+// leaf stays there and every point of a group takes the same number of steps.
+struct Step {
+  float split;
+  uint32_t axis, left, right;
+};
+
+// leaf_of[i] for points [b, e): groups of kLanes points descend in lockstep, each level one
+// independent select per lane, so the loads of the lanes overlap instead of forming one chain of
+// dependent loads per point.
+void locate_range(const std::vector<Step>& steps, int depth, const Vec3* pts, size_t b, size_t e, uint32_t* leaf_of) {
+  constexpr size_t kLanes = 8;
+  const Step* st = steps.data();
+  size_t i = b;
+  for (; i + kLanes <= e; i += kLanes) {
+    uint32_t at[kLanes] = {};
+    for (int d = 0; d < depth; ++d)
+      for (size_t k = 0; k < kLanes; ++k) {
+        const Step& s = st[at[k]];
+        const uint32_t left_mask = 0u - uint32_t((&pts[i + k].x)[s.axis] < s.split);
+        at[k] = s.right ^ ((s.left ^ s.right) & left_mask);
+      }
+    for (size_t k = 0; k < kLanes; ++k) leaf_of[i + k] = at[k];
+  }
+  for (; i < e; ++i) {
+    uint32_t at = 0;
+    for (int d = 0; d < depth; ++d) {
+      const Step& s = st[at];
+      const uint32_t left_mask = 0u - uint32_t((&pts[i].x)[s.axis] < s.split);
+      at = s.right ^ ((s.left ^ s.right) & left_mask);
+    }
+    leaf_of[i] = at;
+  }
+}
+}  // namespace
+
+KdTree populate_points(const KdTree& tree, const std::vector<Vec3>& points, std::vector<Bounds>* leaf_tight) {
   // A stable counting sort by leaf, in fixed chunks: per-chunk counts, then each chunk scatters
   // from its own offsets, so every leaf lists its points ascending whatever the thread count.
+  static_assert(sizeof(Vec3) == 3 * sizeof(float), "Vec3 is three packed floats");
   const size_t n = points.size(), nodes = tree.nodes.size();
   const size_t chunks = std::max<size_t>(1, std::min<size_t>(64, n >> 15));
+  std::vector<Step> steps(nodes);
+  for (size_t i = 0; i < nodes; ++i) {
+    const KdNode& nd = tree.nodes[i];
+    steps[i] = nd.is_leaf() ? Step{INFINITY, 0, uint32_t(i), uint32_t(i)}
+                            : Step{nd.split, nd.axis, uint32_t(i + 1), nd.right()};
+  }
+  const int depth = tree.depth();
   std::vector<uint32_t> leaf_of(n);
   std::vector<std::vector<uint32_t>> count(chunks, std::vector<uint32_t>(nodes, 0));
+  std::vector<std::vector<Bounds>> tight(leaf_tight ? chunks : 0);
   parallel_for(chunks, 1, [&](size_t c0, size_t c1) {
-    for (size_t c = c0; c < c1; ++c)
-      for (size_t i = n * c / chunks, e = n * (c + 1) / chunks; i < e; ++i)
-        ++count[c][leaf_of[i] = locate_leaf(tree, points[i])];
+    for (size_t c = c0; c < c1; ++c) {
+      const size_t b = n * c / chunks, e = n * (c + 1) / chunks;
+      locate_range(steps, depth, points.data(), b, e, leaf_of.data());
+      for (size_t i = b; i < e; ++i) ++count[c][leaf_of[i]];
+      if (leaf_tight) {
+        tight[c].assign(nodes, Bounds());
+        for (size_t i = b; i < e; ++i) tight[c][leaf_of[i]].grow(points[i]);
+      }
+    }
   });
+  if (leaf_tight) {
+    leaf_tight->assign(nodes, Bounds());
+    for (const auto& t : tight)
+      for (size_t i = 0; i < nodes; ++i) (*leaf_tight)[i].grow(t[i]);
+  }
   KdTree out = tree;
   out.prim_indices.resize(n);
   uint32_t at = 0;

@@ -143,8 +143,11 @@ struct TopCostSplit {
 /// subtree's references (triangles may straddle further down). Throws InvalidArgument otherwise.
 /// `costs`: the tree's node_costs() where the caller has them already (tree_cost can return them),
 /// so the bottom-up pass over a large tree runs once.
-/// `points`: the nn tree's points (top's prim_indices index them), for each leaf's tight bounds.
+/// `points`: the nn tree's points (top's prim_indices index them), for each leaf's tight bounds;
+/// `top_tight`: those bounds per top node where the caller has them (populate_points finds them
+/// in its pass), used instead of gathering the points again.
 TopCostSplit split_at_top(const KdTree& tree, const KdTree& top, const CostModel& cm,
-                          const std::vector<double>* costs = nullptr, const std::vector<Vec3>* points = nullptr);
+                          const std::vector<double>* costs = nullptr, const std::vector<Vec3>* points = nullptr,
+                          const std::vector<Bounds>* top_tight = nullptr);
 
 }  // namespace nkd

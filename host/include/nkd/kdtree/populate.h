@@ -11,7 +11,9 @@
 namespace nkd {
 
 /// Same structure, leaves refilled with `points` (indices into it); bounds grow to contain them.
-KdTree populate_points(const KdTree& tree, const std::vector<Vec3>& points);
+/// `leaf_tight`, where given, receives per node the bounds of the points in it (leaves; inner
+/// nodes get an empty box), found in the same pass.
+KdTree populate_points(const KdTree& tree, const std::vector<Vec3>& points, std::vector<Bounds>* leaf_tight = nullptr);
 
 /// Same structure, leaves refilled with the triangles of `mesh` their node-clipped bounds reach.
 KdTree populate_triangles(const KdTree& tree, const Mesh& mesh);
