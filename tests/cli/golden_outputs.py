@@ -7,10 +7,13 @@ per-op units, the level loop) by the binary of commit 6fb3787.
 
 The neural outputs depend on the OpenCL device (its compiled kernels), and the renders on the CPU
 (the ray-triangle test takes the FMA path where the CPU has it): these are compared only on a
-device of the kind that recorded them (PoCL's CPU devices: the same LLVM target, which implies the
+device of a kind that recorded them (PoCL's CPU devices: the same LLVM target, which implies the
 CPU's features), and skipped, with the reason printed, on another. The others must match anywhere.
+Device kinds recorded: 'pthread-skylake-avx512' (commit 6fb3787), and 'pthread-haswell' (by the
+binary of commit 2c8017f; every one of its outputs, the neural ones and the renders included, equals
+the skylake-avx512 recording to the bit).
 
-Usage: golden_outputs.py NKD [--record]   (--record rewrites the file from NKD's outputs)"""
+Usage: golden_outputs.py NKD [--record]   (--record adds or replaces this device kind's outputs)"""
 import hashlib
 import json
 import pathlib
@@ -77,22 +80,29 @@ def main():
         runs = {name: run(nkd, tmp, name) for name in CASES}
     got = {name: digest for name, (digest, _) in runs.items()}
     device = json.loads(runs["nn_neural_recursive"][1]).get("neural", {}).get("device", "")
+    # {"devices": {kind: {"device": name, "sha256": {...}}}}; the device-independent outputs of every
+    # kind must agree.
+    data = json.loads(GOLDEN.read_text()) if GOLDEN.exists() else {"devices": {}}
+    kind = device_kind(device)
     if record:
-        GOLDEN.write_text(json.dumps({"device": device, "sha256": got}, indent=2) + "\n")
+        data["devices"][kind] = {"device": device, "sha256": got}
+        GOLDEN.write_text(json.dumps(data, indent=2) + "\n")
         print(f"recorded {len(got)} outputs on '{device}' to {GOLDEN}")
         return 0
-    want = json.loads(GOLDEN.read_text())
-    same_kind = device_kind(device) == device_kind(want["device"])
+    any_kind = next(iter(data["devices"].values()))
+    want = data["devices"].get(kind)
     bad, skipped = [], []
     for name, (_, _, machine) in CASES.items():
-        if machine and not same_kind:
+        if machine and want is None:
             skipped.append(name)
-        elif got[name] != want["sha256"].get(name):
+        elif got[name] != (want or any_kind)["sha256"].get(name):
             bad.append(name)
+    recorded = (want or any_kind)["sha256"]
     for name in bad:
-        print(f"CHANGED {name}: {got[name][:16]}... recorded {want['sha256'].get(name, 'nothing')[:16]}...")
+        print(f"CHANGED {name}: {got[name][:16]}... recorded {recorded.get(name, 'nothing')[:16]}...")
     if skipped:
-        print(f"skipped {len(skipped)} device-dependent outputs: recorded on '{want['device']}', this device is '{device}'")
+        kinds = ", ".join(f"'{k}'" for k in data["devices"])
+        print(f"skipped {len(skipped)} device-dependent outputs: recorded on {kinds}, this device is '{device}'")
     print(f"{len(CASES) - len(bad) - len(skipped)} of {len(CASES)} outputs equal to the recorded ones")
     return 1 if bad else 0
 

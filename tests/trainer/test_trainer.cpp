@@ -349,7 +349,8 @@ TEST(TrainerGuards, EarlyStoppingKeepsTheBestEvaluationAndResumesWithIt) {
 // with the paper's) before the shared constants header and the named count-gradient functions.
 // Bit-exactness holds on one kind of device: on another the test is skipped with the reason. PoCL's
 // CPU devices are named "pthread-<LLVM target>-<CPU brand>"; the code is compiled for the target,
-// so the brand does not count (the files, recorded on an Intel Xeon, hold on an AMD EPYC too).
+// so the brand does not count (the files, recorded on an Intel Xeon, hold on an AMD EPYC too), and
+// the files hold on the haswell target as well.
 namespace {
 std::string device_kind(const std::string& name) {
   const size_t dash = name.rfind('-');
@@ -367,7 +368,10 @@ TEST(TrainerGolden, TwentyStepsGiveTheRecordedParametersBitForBit) {
     const std::string base = test::source_path(std::string("tests/trainer/golden/tiny_") + task);
     NeuralModel want = load_model(base + ".nkdm", task);
     const std::string recorded_on = nlohmann::json::parse(want.metadata).value("device", "");
-    if (device_kind(recorded_on) != device_kind(ctx->info().name))
+    // The kinds the recording holds on: its own, and pthread-haswell (run there at commit 2c8017f:
+    // both files equal to the bit).
+    const std::string kind = device_kind(ctx->info().name);
+    if (kind != device_kind(recorded_on) && kind != "pthread-haswell")
       GTEST_SKIP() << "recorded on '" << recorded_on << "', this device is '" << ctx->info().name << "'";
     TrainConfig cfg = load_train_config(base + ".json");
     Dataset ds = build_dataset(cfg, scenes, 1, false);
