@@ -101,6 +101,12 @@ struct TreeOut {
 // join. The layout is the same either way; only forked levels copy.
 template <class Left, class Right>
 void build_children(bool fork, TreeOut out, size_t self, const Left& left, const Right& right) {
+  if (!fork) {  // the layout fork_join gives when nothing forks, without its std::function wrappers
+    left(out);
+    out.nodes[self].a = uint32_t(out.nodes.size());
+    right(out);
+    return;
+  }
   std::atomic<bool> left_done{false};
   bool direct = false;
   std::vector<KdNode> rn;
