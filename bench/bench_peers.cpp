@@ -128,7 +128,7 @@ int main(int argc, char** argv) {
         if (use_model) req.check = kCheckPointsNn;
         BuildReport r = run_build_points(pts, req, use_model ? nb->top : TopBuilder());
         neural_used_ = neural ? use_model : neural_used_;
-        index[tname] = std::make_unique<PointIndex>(r.tree, pts);
+        index[tname] = std::make_unique<PointIndex>(std::move(r.tree), pts);
         r.tree = KdTree();
         report[tname] = std::move(r);
       };

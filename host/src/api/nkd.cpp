@@ -273,7 +273,7 @@ PointTree::PointTree(const std::vector<Vec3>& points, const TreeOptions& options
   BuildReport r = run_build_points(points, p.req, p.top, source);
   p.lock = {};
   report_ = full_report(p, r);
-  index_ = std::make_unique<PointIndex>(r.tree, points);
+  index_ = std::make_unique<PointIndex>(std::move(r.tree), points);
 }
 
 PointTree PointTree::load(const std::vector<Vec3>& points, const std::string& path, bool trust,
@@ -289,7 +289,7 @@ PointTree PointTree::load(const std::vector<Vec3>& points, const std::string& pa
     throw InputError(path, problem);
   }
   t.report_ = json{{"loaded", path}}.dump();
-  t.index_ = std::make_unique<PointIndex>(tree, points);
+  t.index_ = std::make_unique<PointIndex>(std::move(tree), points);
   return t;
 }
 

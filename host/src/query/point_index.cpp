@@ -50,7 +50,10 @@ std::vector<Vec3> PointIndex::points() const {
   return out;
 }
 
-PointIndex::PointIndex(const KdTree& tree, const std::vector<Vec3>& points) : tree_(tree) {
+PointIndex::PointIndex(const KdTree& tree, const std::vector<Vec3>& points) : PointIndex(KdTree(tree), points) {}
+
+PointIndex::PointIndex(KdTree&& moved, const std::vector<Vec3>& points) : tree_(std::move(moved)) {
+  const KdTree& tree = tree_;
   if (tree.kind != PrimKind::kPoints) throw InvalidArgument("point index: the tree is not over points");
   if (tree.nodes.empty()) throw InvalidArgument("point index: empty tree");
   if (tree.depth() >= 127)

@@ -39,6 +39,8 @@ class PointIndex {
   /// Keeps a copy of the points in leaf order for locality. Throws InvalidArgument when the tree is
   /// not a point tree over exactly these points (each index < points.size()).
   PointIndex(const KdTree& tree, const std::vector<Vec3>& points);
+  /// The same, taking the tree over instead of copying it.
+  PointIndex(KdTree&& tree, const std::vector<Vec3>& points);
 
   /// Population of the leaf holding q (points on a plane belong to the right side).
   uint32_t locate(const Vec3& q) const;
