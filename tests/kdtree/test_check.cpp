@@ -10,6 +10,7 @@
 
 #include "nkd/core/error.h"
 #include "nkd/geometry/sampling.h"
+#include "nkd/kdtree/build_svh.h"
 #include "nkd/kdtree/check.h"
 #include "nkd/kdtree/pipeline.h"
 #include "nkd/kdtree/populate.h"
@@ -119,6 +120,64 @@ TEST(CheckTop, KeepsTheCheapestOfAllPrunings) {
       EXPECT_LT(p.cost, p.cost_unpruned);
     }
   }
+}
+
+TEST(CheckTop, UnderTheSurfaceCostKeepsTheCheapestPruningInThatCost) {
+  // With the surface-VVH expansion the check scores every pruning by the surface cost of its
+  // expanded tree, the points as the query sample (surface_node_costs): the kept top's cost is
+  // the least of the 26 prunings' and that of its own expansion, and it differs from the VVH
+  // check's choice at least in the figures.
+  std::vector<Vec3> pts = cloud(6000);
+  CostModel cm = vvh(pts);
+  GreedyOptions surf;
+  surf.search = SplitSearch::kSurface;
+  surf.min_leaf = kDefaultBucket;
+  surf.surface_radius = estimate_query_radius(pts);
+  const float r = surf.surface_radius;
+  auto surface_cost = [&](const KdTree& top) {
+    KdTree t = expand_leaves_points(populate_points(top, pts), pts, cm, surf);
+    return surface_node_costs(t, pts, r, cm.params.cost_traversal, cm.params.cost_intersect).cost[0] /
+           (cm.params.cost_intersect * double(pts.size()));
+  };
+  for (int variant = 0; variant < 2; ++variant) {
+    KdTree top = variant == 0 ? sample_top(pts, cm, 3) : skewed_top(pts, bounds_of(pts), cm, 3);
+    TopCheck p = check_top_points(top, pts, cm, surf);
+    std::vector<double> costs;
+    for (const auto& m : all_prunings(top)) costs.push_back(surface_cost(prune_at(top, m)));
+    const double best = *std::min_element(costs.begin(), costs.end());
+    EXPECT_NEAR(p.cost, best, 1e-12 * best) << variant;
+    EXPECT_NEAR(p.cost, surface_cost(p.top), 1e-12 * best) << variant;
+    EXPECT_NEAR(p.cost_unpruned, surface_cost(top), 1e-12 * best) << variant;
+    EXPECT_LE(p.cost, p.cost_greedy);
+    EXPECT_NE(p.cost, check_top_points(top, pts, cm, GreedyOptions{}).cost);
+  }
+}
+
+TEST(SurfaceCost, NodeCostsFollowTheirDefinition) {
+  // hits: the queries whose r-ball meets the box, counted directly; C from them bottom-up.
+  std::vector<Vec3> pts = cloud(3000);
+  const float r = estimate_query_radius(pts);
+  KdTree t = build_svh_points(pts, SvhOptions{});
+  std::vector<Vec3> queries = subsample(pts, 700, 5);
+  SurfaceCosts sc = surface_node_costs(t, queries, r, 1.2, 1.0);
+  const auto boxes = t.node_bounds();
+  for (size_t i = 0; i < t.nodes.size(); ++i) {
+    uint32_t h = 0;
+    for (const Vec3& q : queries) h += ball_meets_box(q, r, boxes[i]);
+    ASSERT_EQ(sc.hits[i], h) << i;
+    const KdNode& nd = t.nodes[i];
+    const double want = nd.is_leaf() ? double(nd.count())
+                        : h == 0
+                            ? 1.2
+                            : 1.2 + (sc.hits[i + 1] * sc.cost[i + 1] + sc.hits[nd.right()] * sc.cost[nd.right()]) / h;
+    ASSERT_DOUBLE_EQ(sc.cost[i], want) << i;
+  }
+  EXPECT_EQ(sc.hits[0], queries.size());
+  // A ball touching a box at distance exactly r meets it; a hair further does not.
+  Bounds b{Vec3(0.0f), Vec3(1.0f)};
+  EXPECT_TRUE(ball_meets_box(Vec3(1.5f, 0.5f, 0.5f), 0.5f, b));
+  EXPECT_FALSE(ball_meets_box(Vec3(1.5f, 0.5f, 0.5f), 0.49f, b));
+  EXPECT_TRUE(ball_meets_box(Vec3(0.5f), 0.0f, b));
 }
 
 TEST(CheckTop, TheGreedyBuildersOwnTopIsKeptWhole) {

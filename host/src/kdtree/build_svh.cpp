@@ -5,6 +5,7 @@
 
 #include <algorithm>
 #include <cmath>
+#include <functional>
 #include <limits>
 
 #include "nkd/core/error.h"
@@ -187,6 +188,57 @@ KdTree build_svh_points(const std::vector<Vec3>& points, const std::vector<uint3
   b.build(0, ids.size(), box, 0, t.nodes);
   t.prim_indices = b.ids();
   return t;
+}
+
+bool ball_meets_box(const Vec3& q, float r, const Bounds& b) {
+  double d2 = 0;
+  for (int a = 0; a < 3; ++a) {
+    const double d = std::max({double(b.lo[a]) - double(q[a]), 0.0, double(q[a]) - double(b.hi[a])});
+    d2 += d * d;
+  }
+  return d2 <= double(r) * double(r);
+}
+
+SurfaceCosts surface_node_costs(const KdTree& tree, const std::vector<Vec3>& queries, float r, double cost_traversal,
+                                double cost_intersect) {
+  SurfaceCosts out;
+  const size_t n = tree.nodes.size();
+  out.cost.assign(n, 0.0);
+  out.hits.assign(n, 0);
+  if (n == 0) return out;
+  const std::vector<Bounds> boxes = tree.node_bounds();
+  // Hits: the query list filtered down the tree (a query near a child's box is near its parent's),
+  // one buffer per depth.
+  std::vector<std::vector<uint32_t>> level(1);
+  for (uint32_t i = 0; i < queries.size(); ++i)
+    if (ball_meets_box(queries[i], r, boxes[0])) level[0].push_back(i);
+  std::function<void(uint32_t, size_t)> visit = [&](uint32_t i, size_t d) {
+    out.hits[i] = uint32_t(level[d].size());
+    const KdNode& nd = tree.nodes[i];
+    if (nd.is_leaf()) return;
+    if (level.size() <= d + 1) level.emplace_back();
+    for (uint32_t c : {i + 1, nd.right()}) {
+      std::vector<uint32_t>& sub = level[d + 1];
+      sub.clear();
+      for (uint32_t q : level[d])
+        if (ball_meets_box(queries[q], r, boxes[c])) sub.push_back(q);
+      visit(c, d + 1);
+    }
+  };
+  visit(0, 0);
+  for (size_t k = n; k-- > 0;) {
+    const KdNode& nd = tree.nodes[k];
+    if (nd.is_leaf()) {
+      out.cost[k] = cost_intersect * double(nd.count());
+    } else {
+      const double h = out.hits[k];
+      out.cost[k] = h > 0 ? cost_traversal + (double(out.hits[k + 1]) * out.cost[k + 1] +
+                                              double(out.hits[nd.right()]) * out.cost[nd.right()]) /
+                                                 h
+                          : cost_traversal;
+    }
+  }
+  return out;
 }
 
 KdTree build_svh_points(const std::vector<Vec3>& points, const SvhOptions& opt, float* radius_used) {

@@ -6,6 +6,7 @@
 
 #include "nkd/core/error.h"
 #include "nkd/core/parallel.h"
+#include "nkd/kdtree/build_svh.h"
 #include "nkd/kdtree/populate.h"
 
 namespace nkd {
@@ -57,6 +58,14 @@ TopCheck check_top_points(const KdTree& top, const std::vector<Vec3>& points, co
   std::vector<size_t> order(n);
   for (size_t i = 0; i < n; ++i) order[i] = i;
   std::stable_sort(order.begin(), order.end(), [&](size_t a, size_t b) { return count[a] > count[b]; });
+  // Under the surface VVH (expand.search kSurface) the subtrees are surface-VVH trees and every
+  // cost is the surface one (build_svh.h), the points themselves the query sample: a node's weight
+  // is the share of them within r of its box instead of its measure.
+  const bool surface = expand.search == SplitSearch::kSurface;
+  const float r = !surface ? 0.0f : expand.surface_radius > 0 ? expand.surface_radius : estimate_query_radius(points);
+  const double ct = cm.params.cost_traversal, ci = cm.params.cost_intersect;
+  const std::vector<uint32_t> hits =
+      surface ? surface_node_costs(pop, points, r, ct, ci).hits : std::vector<uint32_t>();
   std::vector<double> greedy(n, 0.0);
   parallel_for_dynamic(n, 1, [&](size_t b, size_t e) {
     for (size_t k = b; k < e; ++k) {
@@ -65,23 +74,33 @@ TopCheck check_top_points(const KdTree& top, const std::vector<Vec3>& points, co
       std::sort(ids.begin(), ids.end());
       GreedyOptions o = expand;
       o.max_depth = std::max(0, expand.max_depth - depths[i]);
+      o.surface_radius = r;
       KdTree sub = build_greedy_points(points, ids, boxes[i], cm, o);
-      greedy[i] = node_costs(sub, cm)[0];
+      if (!surface) {
+        greedy[i] = node_costs(sub, cm)[0];
+        continue;
+      }
+      std::vector<Vec3> near;  // the queries that reach node i
+      for (const Vec3& q : points)
+        if (ball_meets_box(q, r, boxes[i])) near.push_back(q);
+      greedy[i] = surface_node_costs(sub, near, r, ct, ci).cost[0];
     }
   });
   // Bottom-up: best[i] = min(greedy from i, ct + wl best[l] + wr best[r]), and the same without
   // pruning for the report.
   std::vector<double> best(n), kept(n);
   std::vector<char> prune(n, 0);
-  const double ct = cm.params.cost_traversal;
+  auto weight = [&](size_t child, size_t parent) {
+    if (surface) return hits[parent] > 0 ? double(hits[child]) / double(hits[parent]) : 0.0;
+    return measure_ratio(cm.measure(boxes[child]), cm.measure(boxes[parent]));
+  };
   for (size_t k = n; k-- > 0;) {
     const KdNode& nd = pop.nodes[k];
     if (nd.is_leaf()) {
       best[k] = kept[k] = greedy[k];
       continue;
     }
-    const double m = cm.measure(boxes[k]);
-    const double wl = measure_ratio(cm.measure(boxes[k + 1]), m), wr = measure_ratio(cm.measure(boxes[nd.right()]), m);
+    const double wl = weight(k + 1, k), wr = weight(nd.right(), k);
     const double split = ct + wl * best[k + 1] + wr * best[nd.right()];
     kept[k] = ct + wl * kept[k + 1] + wr * kept[nd.right()];
     prune[k] = greedy[k] < split;

@@ -38,6 +38,20 @@ struct SvhOptions {
 /// axis.
 float estimate_query_radius(const std::vector<Vec3>& points, uint64_t seed = 1);
 
+/// A tree's cost under the surface VVH with `queries` as the query sample: per node the queries
+/// whose r-ball meets its box (hits), and C(node) = ci n for a leaf of n points, ct +
+/// (hits(L) C(L) + hits(R) C(R)) / hits(node) for an inner node (ct where no query reaches it).
+/// C(root) is in the units of the root's own hits, as node_costs' are of its measure.
+struct SurfaceCosts {
+  std::vector<double> cost;
+  std::vector<uint32_t> hits;
+};
+SurfaceCosts surface_node_costs(const KdTree& tree, const std::vector<Vec3>& queries, float r, double cost_traversal,
+                                double cost_intersect);
+
+/// Whether the ball of radius r around q meets box b (squared distance to the box <= r^2).
+bool ball_meets_box(const Vec3& q, float r, const Bounds& b);
+
 /// The surface-VVH tree over all points in their bounds; the radius used is written to *radius_used.
 KdTree build_svh_points(const std::vector<Vec3>& points, const SvhOptions& opt, float* radius_used = nullptr);
 /// The subtree over points[ids[i]] inside `box` (prim_indices hold the ids): the expansion of a

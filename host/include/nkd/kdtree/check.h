@@ -28,6 +28,9 @@ KdTree prune_at(const KdTree& top, const std::vector<char>& leaf);
 /// Prunes `top` (any tree of the point layout; its leaves are ignored) against greedy expansion
 /// on `points`, expanded with `expand` as expand_leaves_points does: expanding the returned top
 /// on the same points gives a tree of exactly `cost` (up to rounding). Ties keep the split.
+/// With expand.search kSurface the costs are the surface VVH's (build_svh.h surface_node_costs,
+/// `points` the query sample, r = expand.surface_radius or estimated from them), so the check
+/// judges the tops on the cost the surface expansion minimises; TopCheck's costs are then those.
 TopCheck check_top_points(const KdTree& top, const std::vector<Vec3>& points, const CostModel& cm,
                           const GreedyOptions& expand);
 
