@@ -9,7 +9,11 @@
 // median of the per-round ratios. Every answer of the two trees must be equal (exact searches,
 // ties by index).
 //
-//   nkd_bench_svh [--scenes DIR] [--scene FILE] [--points N] [--queries Q] [--rounds R] [--json F]
+// With --model, also the neural hybrid expanded by the surface VVH, checked in the surface cost
+// (hyb_svh) and unchecked (hyb_svh_nocheck).
+//
+//   nkd_bench_svh [--scenes DIR] [--scene FILE] [--points N] [--queries Q] [--rounds R] [--model M.nkdm]
+//                 [--json F]
 #include <cstdio>
 #include <functional>
 #include <nlohmann/json.hpp>
@@ -22,6 +26,8 @@
 #include "nkd/io/gltf.h"
 #include "nkd/kdtree/build_greedy.h"
 #include "nkd/kdtree/build_svh.h"
+#include "nkd/kdtree/pipeline.h"
+#include "nkd/neural/policy.h"
 #include "nkd/query/point_index.h"
 
 using namespace nkd;
@@ -107,7 +113,8 @@ json compare(const std::vector<const PointIndex*>& ix, const std::vector<std::st
 
 int main(int argc, char** argv) {
   return bench::run_main("nkd_bench_svh", [&] {
-    cli::Args args(argc, argv, 1, {}, {"scenes", "scene", "points", "queries", "rounds", "json"});
+    cli::Args args(argc, argv, 1, {}, {"scenes", "scene", "points", "queries", "rounds", "json", "model", "inference"});
+    std::unique_ptr<bench::NeuralBench> nb = bench::neural_from_args(args, "nn");
     const std::string dir = args.str("scenes", shared_scenes_dir());
     const size_t n = size_t(args.integer("points", 1000000, 1000, 1 << 26));
     const size_t q = size_t(args.integer("queries", 100000, 100, 1 << 24));
@@ -120,8 +127,28 @@ int main(int argc, char** argv) {
       const std::vector<Vec3> uniform = uniform_in(bounds_of(pts), q, 2000);
       Trees t = build_both(pts);
       PointIndex vvh(t.vvh, pts), vvh_r(t.vvh_r, pts), svh(t.svh, pts);
-      const std::vector<const PointIndex*> ix = {&vvh, &vvh_r, &svh};
-      const std::vector<std::string> names = {"vvh", "vvh_r", "svh"};
+      std::vector<const PointIndex*> ix = {&vvh, &vvh_r, &svh};
+      std::vector<std::string> names = {"vvh", "vvh_r", "svh"};
+      // With --model: the neural hybrid expanded by the surface VVH, its top checked on 8192 points
+      // in the surface cost (hyb_svh) and unchecked (hyb_svh_nocheck).
+      std::vector<std::unique_ptr<PointIndex>> hybrids;
+      json hybrid_info = json::object();
+      if (nb->top)
+        for (int checked = 1; checked >= 0; --checked) {
+          BuildRequest req = make_request(Task::kNn, Builder::kGreedy);
+          req.expansion = SplitSearch::kSurface;
+          req.depth = nb->depth;
+          req.check = checked ? kCheckPointsNn : 0;
+          BuildReport r = run_build_points(pts, req, nb->top);
+          const std::string name = checked ? "hyb_svh" : "hyb_svh_nocheck";
+          hybrid_info[name] = {{"build_ms", r.ms_top + r.ms_check + r.ms_populate + r.ms_expand},
+                               {"check_pruned", r.check_pruned},
+                               {"check_replaced", r.check_replaced},
+                               {"leaves", r.leaves}};
+          hybrids.push_back(std::make_unique<PointIndex>(std::move(r.tree), pts));
+          ix.push_back(hybrids.back().get());
+          names.push_back(name);
+        }
       set_thread_count(1);
       json js = {
           {"scene", e.file},
@@ -131,6 +158,7 @@ int main(int argc, char** argv) {
           {"vvh_cost", {{"vvh", t.cost_vvh}, {"vvh_r", t.cost_vvh_r}, {"svh", t.cost_svh}}},
           {"leaves", {{"vvh", t.vvh.leaf_count()}, {"vvh_r", t.vvh_r.leaf_count()}, {"svh", t.svh.leaf_count()}}},
           {"depth", {{"vvh", t.vvh.depth()}, {"vvh_r", t.vvh_r.depth()}, {"svh", t.svh.depth()}}},
+          {"hybrids", hybrid_info},
           {"surface", compare(ix, names, surface, t.radius, rounds, e.file.c_str())},
           {"uniform", compare(ix, names, uniform, t.radius, rounds, e.file.c_str())}};
       set_thread_count(0);
