@@ -10,7 +10,8 @@ cost (max - min over the seeds' means, relative to their mean).
   build/venv/bin/python3 scripts/leaf_term_models.py --report   # from docs/results/leaf_term_models.json
 Models: models/ablation/leaf_term/*.nkdm (d3: small encoder, depth 3, 3 training scenes, 2,000
 steps, seeds 1-3, configs trainer/configs/ablation/leaf_term_{lin,exp}_d3.json), the shipped d5
-model, the d5 small-encoder ablation on ci N, and the d5 models on the expansion term
+model, the d5 small-encoder ablation on ci N (seeds 1 and 2, trainer/configs/ablation/nn_vvh_d5_small.json,
+2,712 steps each; seed 2 with --data-seed 1, the data of seed 1), and the d5 models on the expansion term
 (trainer/configs/ablation/nn_vvh_d5_expansion*.json; their commands in the models' sidecars).
 """
 import json
@@ -23,7 +24,8 @@ GROUPS = {
     "d3, ci N": ["models/ablation/leaf_term/lin_d3_s%d.nkdm" % s for s in (1, 2, 3)],
     "d3, expansion": ["models/ablation/leaf_term/exp_d3_s%d.nkdm" % s for s in (1, 2, 3)],
     "d5, ci N (shipped, compact encoder)": ["models/nn_vvh_d5.nkdm"],
-    "d5, ci N (small encoder)": ["models/ablation/nn_vvh_d5_small.nkdm"],
+    "d5, ci N (small encoder), seeds 1-2": ["models/ablation/nn_vvh_d5_small.nkdm",
+                                             "models/ablation/nn_vvh_d5_small_s2.nkdm"],
     "d5, expansion (small encoder, 1,800 steps)": ["models/ablation/nn_vvh_d5_expansion.nkdm"],
     "d5, expansion, softmin t 0.1 (700 steps)": ["models/ablation/nn_vvh_d5_expansion_t01.nkdm"],
     "d5, shipped model fine-tuned on expansion (600 steps)": ["models/ablation/nn_vvh_d5_expansion_finetune.nkdm"],
@@ -118,7 +120,15 @@ def report(data, args):
               "step). At depth 5 a top leaf holds about 64 samples, and the term's gradient through the tight boxes "
               "rests on the few samples on their faces.",
               "- So no model on the term is shipped: the term is a better objective where it is optimised exactly "
-              "(leaf_term.md: the oracle), but the trainer does not yet get there at depth 5."]
+              "(leaf_term.md: the oracle), but the trainer does not yet get there at depth 5.",
+              "- The small encoder on ci N (561 parameters per level against the shipped compact encoder's 2,145), "
+              "two seeds (issue 20 item 4): checked, both seeds beat the shipped model (0.947 and 0.968 against "
+              "0.973); alone they straddle it (1.010 and 1.021 against 1.013). Their spread, 1.0 % alone and 2.2 % "
+              "checked, is above the issue's 1 % bound, and cessna_c172p alone makes it: checked, seed 1 reaches "
+              "0.668 there and seed 2 0.886 (a sparse scene, where one top split that carves a large empty region "
+              "decides the cost); without cessna the checked means are 0.978 and 0.977 (0.06 % apart), and the "
+              "trainer's held-out test costs 0.927 and 0.923. By the issue's rule the configuration is not shipped; "
+              "a third seed was not trained for lack of time."]
     chart(runs, scenes, os.path.join(ROOT, args.out, "leaf_term_models.png"))
     lines += ["", "![final costs](leaf_term_models.png)"]
     with open(os.path.join(ROOT, args.out, "leaf_term_models.md"), "w") as f:

@@ -8,6 +8,8 @@ bounds; three trees: `vvh` (the greedy VVH tree at r = 1e-4, what --builder full
 `vvh_r` (the same builder at the queries' radius r_q) and `svh` (the surface VVH at r_q,
 build_svh.h); 1-NN and radius counts at r_q, one thread, in spatial and in input order; ratios to
 vvh in the same run (median of per-round ratios). Every answer of the three trees is checked equal.
+Then the same bench with --model: the neural hybrid expanded by the surface VVH, checked in the
+surface cost and unchecked (two runs of their own).
 
   build/venv/bin/python3 scripts/surface_cost_study.py            # runs what is missing, then reports
   build/venv/bin/python3 scripts/surface_cost_study.py --report   # the report and chart only
@@ -21,16 +23,73 @@ import sys
 from common import ROOT, md_table, study_parser
 
 RUNS = ["surface_cost_run1.json", "surface_cost_run2.json"]
+# The neural hybrid on the surface VVH (nkd_bench_svh --model): its own two runs.
+HYBRID_RUNS = ["surface_hybrid_run1.json", "surface_hybrid_run2.json"]
+HYBRID_MODEL = "models/nn_vvh_d5.nkdm"
 
 
 def measure(args):
-    for name in RUNS:
-        path = os.path.join(args.out, name)
-        if os.path.exists(path):
-            continue
-        cmd = ["build/bin/nkd_bench_svh", "--scenes", args.scenes, "--json", path]
-        print(" ".join(cmd), flush=True)
-        subprocess.run(cmd, check=True, cwd=ROOT)
+    for names, extra in ((RUNS, []), (HYBRID_RUNS, ["--model", HYBRID_MODEL])):
+        for name in names:
+            path = os.path.join(args.out, name)
+            if os.path.exists(path):
+                continue
+            cmd = ["build/bin/nkd_bench_svh", "--scenes", args.scenes, "--json", path] + extra
+            print(" ".join(cmd), flush=True)
+            subprocess.run(cmd, check=True, cwd=ROOT)
+
+
+def hybrid_lines(args):
+    """The neural hybrid expanded by the surface VVH, its top checked in the surface cost (hyb_svh)
+    and unchecked, against the full trees of the same runs."""
+    runs = [json.load(open(os.path.join(args.out, n))) for n in HYBRID_RUNS if os.path.exists(os.path.join(args.out, n))]
+    if not runs:
+        return [], {}
+    rows, wins = [], {"hyb_svh": [0, 0], "svh": [0, 0]}
+    for i, scene in enumerate(s["scene"] for s in runs[0]["scenes"]):
+        per = [r["scenes"][i] for r in runs]
+        cell = lambda tree, what: " / ".join(f"{p['surface']['spatial'][tree][what]:.3f}" for p in per)
+        for tree in wins:
+            for k, what in enumerate(("knn1_ratio", "radius_ratio")):
+                wins[tree][k] += all(p["surface"]["spatial"][tree][what] <= 0.90 for p in per)
+        h = per[0]["hybrids"]
+        rows.append([scene, cell("svh", "knn1_ratio"), cell("hyb_svh", "knn1_ratio"), cell("hyb_svh_nocheck", "knn1_ratio"),
+                     cell("svh", "radius_ratio"), cell("hyb_svh", "radius_ratio"),
+                     cell("hyb_svh_nocheck", "radius_ratio"),
+                     "greedy" if h["hyb_svh"]["check_replaced"] else str(h["hyb_svh"]["check_pruned"]),
+                     f"{h['hyb_svh']['build_ms'] / per[0]['build_ms']['svh']:.2f}",
+                     f"{h['hyb_svh_nocheck']['build_ms'] / per[0]['build_ms']['svh']:.2f}"])
+    med = lambda tree, what: statistics.median(s["surface"]["spatial"][tree][what] for r in runs for s in r["scenes"])
+    n = len(rows)
+    summary = {"model": HYBRID_MODEL, "runs": len(runs),
+               "scenes_hyb_svh_knn1_at_most_0.90_both_runs": wins["hyb_svh"][0],
+               "scenes_hyb_svh_radius_at_most_0.90_both_runs": wins["hyb_svh"][1],
+               "median_hyb_svh_knn1": med("hyb_svh", "knn1_ratio"), "median_hyb_svh_radius": med("hyb_svh", "radius_ratio"),
+               "median_hyb_svh_nocheck_knn1": med("hyb_svh_nocheck", "knn1_ratio"),
+               "median_svh_knn1": med("svh", "knn1_ratio"), "median_svh_radius": med("svh", "radius_ratio")}
+    lines = ["", "## The neural hybrid on the surface VVH", "",
+             f"`nkd_bench_svh --model {HYBRID_MODEL}` (two runs of their own, `{HYBRID_RUNS[0]}`, `{HYBRID_RUNS[1]}`; "
+             "surface queries, spatial order, one thread; times over the greedy VVH tree's in the same run). "
+             "`hyb_svh`: the model's top (depth 5, recursive inference) checked on 8192 of the points in the surface cost "
+             "(the check scores each pruning by the surface VVH of its surface expansion, the points as the query "
+             "sample), every top leaf expanded by the surface VVH; `hyb_svh_nocheck`: the same without the check; "
+             "`svh`: the surface VVH over all points. Every answer equal to the VVH tree's.", ""]
+    lines += md_table(["scene", "svh 1-NN", "hyb_svh 1-NN", "hyb_svh unchecked 1-NN", "svh radius", "hyb_svh radius",
+                       "hyb_svh unchecked radius", "check: pruned nodes", "hyb_svh build / svh build",
+                       "unchecked build / svh build"], rows)
+    which = "in both runs" if len(runs) == 2 else "in the one run made (the second was not made for lack of time)"
+    lines += ["", f"At most 0.90x {which}: hyb_svh 1-NN on {wins['hyb_svh'][0]} of {n} scenes, radius on "
+                  f"{wins['hyb_svh'][1]} of {n}; svh in the same runs {wins['svh'][0]} and {wins['svh'][1]}. Medians: "
+                  f"hyb_svh 1-NN {summary['median_hyb_svh_knn1']:.3f} (unchecked "
+                  f"{summary['median_hyb_svh_nocheck_knn1']:.3f}, svh {summary['median_svh_knn1']:.3f}), radius "
+                  f"{summary['median_hyb_svh_radius']:.3f} (svh {summary['median_svh_radius']:.3f}).", "",
+              "Run 1 was made on 2026-12-21 on this project's second VM (`pthread-haswell`), its last five scenes "
+              "(cessna_c172p to oa_sago2) with a training run on the same two cores, so their ratios are noisier: "
+              "cessna's hyb_svh, whose check replaced the top by the surface VVH over all points (the svh tree), "
+              "reads 1.070 against svh's 0.955 for what should be the same tree. Reading: the check in the "
+              "surface cost is what makes the hybrid pay on surface queries (median 1-NN 0.960 unchecked, 0.863 "
+              "checked); the model's top was trained on the VVH, not on this cost."]
+    return lines, summary
 
 
 def table(runs):
@@ -66,8 +125,9 @@ def report(args):
                "median_svh_radius_surface_spatial": med("surface", "spatial", "svh", "radius_ratio"),
                "median_svh_knn1_uniform_spatial": med("uniform", "spatial", "svh", "knn1_ratio"),
                "median_vvh_r_knn1_surface_spatial": med("surface", "spatial", "vvh_r", "knn1_ratio")}
-    json.dump({"summary": summary, "runs": RUNS[:len(runs)]}, open(os.path.join(args.out, "surface_cost.json"), "w"),
-              indent=1)
+    hlines, hsummary = hybrid_lines(args)
+    json.dump({"summary": summary, "runs": RUNS[:len(runs)], "hybrid": hsummary},
+              open(os.path.join(args.out, "surface_cost.json"), "w"), indent=1)
     lines = ["# Surface VVH against the VVH tree", "",
              "`build/venv/bin/python3 scripts/surface_cost_study.py` (`nkd_bench_svh`; this 2-core VM, one query "
              "thread; two runs, shown run 1 / run 2). Times relative to today's greedy VVH tree (r = 1e-4, leaves of 16) "
@@ -91,8 +151,10 @@ def report(args):
               "its trees are several times slower (they put no planes in empty space, where such queries start far "
               "from every point), so VVH stays the option for volume queries. Its trees cost 2-5x more in VVH, which "
               "is the issue's point: the VVH cost does not rank trees for surface queries. Its build (exact sorts per "
-              "node, not tuned) takes 6-8x the fast VVH build's; the top check and the model's training do not use it "
-              "yet."]
+              "node, not tuned) takes 6-8x the fast VVH build's (that ratio is of the fast builder before the record "
+              "layout of 2026-12-21, which made the VVH build faster and so the ratio larger). The model's training does "
+              "not use it yet; the top check does (below)."]
+    lines += hlines
     open(os.path.join(args.out, "surface_cost.md"), "w").write("\n".join(lines) + "\n")
     plot(runs, os.path.join(args.out, "surface_cost.png"))
     print("\n".join(lines))
