@@ -1,7 +1,7 @@
 #!/usr/bin/env python3
 # SPDX-License-Identifier: MIT
 """Validation report of a trained model (issue 4): per scene, the normalised top-tree cost on the
-samples and the final cost (populated with every primitive, expanded by the exact greedy builder)
+samples and the final cost (populated with every primitive, expanded by the default greedy expansion, fast)
 for the neural top with greedy and with recursive inference, the greedy top tree on the same
 samples, and the greedy builder on all primitives, with inference and build times; the oracle
 (depth 4) comes from docs/results/core_builders.json. The neural columns are the model's own top
@@ -61,11 +61,12 @@ def write_md(a, model, meta, depth, rows):
                 + (f" --model {model} --suffix {a.suffix}" if a.suffix else "") + "`. Model trained for "
                 f"{meta.get('total_steps', meta['steps'])} steps, {meta.get('total_wall_min', meta['wall_s'] / 60):.0f} min in all on this 2-core "
                 f"machine ({meta['device']}). Costs normalised (Eq. 4 / root as one leaf); 'top' on the 2048 samples, "
-                "'final' after populating with every primitive and expanding every leaf with the exact greedy builder. "
+                "'final' after populating with every primitive and expanding every leaf with the default greedy expansion (fast, leaves of 16). "
                 "Inference times are from one build per process (the first recursive one of a run includes kernel warm-up). "
                 "Held-out scenes (never in training) are marked *. The oracle columns are the depth-4 oracle from "
                 "core_builders.json (exact minimum of Eq. 4 over binned candidates on the same samples, populated and "
-                "expanded the same way)"
+                "expanded by the exact expansion of before 2026-12-15: its final costs are not of the fast expansion the "
+                "other columns use)"
                 + (": the model's own depth.\n\n" if depth == 4 else
                    f", one or more levels shallower than the model's {depth} (the oracle at depth 5 is out of reach here), "
                    "so not comparable in depth.\n\n"))
