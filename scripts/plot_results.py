@@ -9,7 +9,7 @@ import matplotlib
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt
 
-MACHINE = "2-core Xeon VM, PoCL 3.1 CPU device"
+MACHINE = "2-core shared VM, PoCL 3.1 CPU device"
 
 
 def save_figure(fig, res, name, title):
