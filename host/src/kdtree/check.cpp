@@ -32,6 +32,53 @@ KdTree prune_at(const KdTree& top, const std::vector<char>& leaf) {
   return t;
 }
 
+namespace {
+// How the check prices a node's greedy subtree: VVH (node_costs), or under the surface VVH
+// (expand.search kSurface) the surface cost with the points themselves as the query sample, a
+// node's weight then the share of them within r of its box instead of its measure.
+struct CheckCost {
+  bool surface = false;
+  float r = 0;
+  std::vector<uint32_t> hits;  // surface: per node of the populated top
+};
+
+// C(node) of the greedy subtree from every node of `pop`, in the node's own units, built as
+// expand_leaves_points builds a leaf: the node's ids ascending (populate's order), its box, max
+// depth reduced by its depth. The biggest first, for the threads' balance.
+std::vector<double> greedy_subtree_costs(const KdTree& pop, const std::vector<Vec3>& points, const CostModel& cm,
+                                         const GreedyOptions& expand, const CheckCost& cc,
+                                         const std::vector<uint32_t>& first, const std::vector<uint32_t>& count) {
+  const size_t n = pop.nodes.size();
+  const auto boxes = pop.node_bounds();
+  const auto depths = pop.node_depths();
+  const double ct = cm.params.cost_traversal, ci = cm.params.cost_intersect;
+  std::vector<size_t> order(n);
+  for (size_t i = 0; i < n; ++i) order[i] = i;
+  std::stable_sort(order.begin(), order.end(), [&](size_t a, size_t b) { return count[a] > count[b]; });
+  std::vector<double> greedy(n, 0.0);
+  parallel_for_dynamic(n, 1, [&](size_t b, size_t e) {
+    for (size_t k = b; k < e; ++k) {
+      size_t i = order[k];
+      std::vector<uint32_t> ids(pop.prim_indices.begin() + first[i], pop.prim_indices.begin() + first[i] + count[i]);
+      std::sort(ids.begin(), ids.end());
+      GreedyOptions o = expand;
+      o.max_depth = std::max(0, expand.max_depth - depths[i]);
+      o.surface_radius = cc.r;
+      KdTree sub = build_greedy_points(points, ids, boxes[i], cm, o);
+      if (!cc.surface) {
+        greedy[i] = node_costs(sub, cm)[0];
+        continue;
+      }
+      std::vector<Vec3> near;  // the queries that reach node i
+      for (const Vec3& q : points)
+        if (ball_meets_box(q, cc.r, boxes[i])) near.push_back(q);
+      greedy[i] = surface_node_costs(sub, near, cc.r, ct, ci).cost[0];
+    }
+  });
+  return greedy;
+}
+}  // namespace
+
 TopCheck check_top_points(const KdTree& top, const std::vector<Vec3>& points, const CostModel& cm,
                           const GreedyOptions& expand) {
   if (top.nodes.empty()) throw InvalidArgument("prune: empty top tree");
@@ -39,7 +86,6 @@ TopCheck check_top_points(const KdTree& top, const std::vector<Vec3>& points, co
   const KdTree pop = populate_points(top, points);
   const size_t n = pop.nodes.size();
   const auto boxes = pop.node_bounds();
-  const auto depths = pop.node_depths();
   // A node's points: the leaves below it are contiguous in pre-order, and so are their ranges.
   std::vector<uint32_t> first(n), count(n);
   for (size_t k = n; k-- > 0;) {
@@ -52,46 +98,20 @@ TopCheck check_top_points(const KdTree& top, const std::vector<Vec3>& points, co
       count[k] = count[k + 1] + count[nd.right()];
     }
   }
-  // C(node) of the greedy subtree from every node, in the node's own units (Eq. 4 relative to its
-  // measure), built as expand_leaves_points builds a leaf: the node's ids ascending (populate's
-  // order), its box, max depth reduced by its depth. The biggest first, for the threads' balance.
-  std::vector<size_t> order(n);
-  for (size_t i = 0; i < n; ++i) order[i] = i;
-  std::stable_sort(order.begin(), order.end(), [&](size_t a, size_t b) { return count[a] > count[b]; });
-  // Under the surface VVH (expand.search kSurface) the subtrees are surface-VVH trees and every
-  // cost is the surface one (build_svh.h), the points themselves the query sample: a node's weight
-  // is the share of them within r of its box instead of its measure.
-  const bool surface = expand.search == SplitSearch::kSurface;
-  const float r = !surface ? 0.0f : expand.surface_radius > 0 ? expand.surface_radius : estimate_query_radius(points);
-  const double ct = cm.params.cost_traversal, ci = cm.params.cost_intersect;
-  const std::vector<uint32_t> hits =
-      surface ? surface_node_costs(pop, points, r, ct, ci).hits : std::vector<uint32_t>();
-  std::vector<double> greedy(n, 0.0);
-  parallel_for_dynamic(n, 1, [&](size_t b, size_t e) {
-    for (size_t k = b; k < e; ++k) {
-      size_t i = order[k];
-      std::vector<uint32_t> ids(pop.prim_indices.begin() + first[i], pop.prim_indices.begin() + first[i] + count[i]);
-      std::sort(ids.begin(), ids.end());
-      GreedyOptions o = expand;
-      o.max_depth = std::max(0, expand.max_depth - depths[i]);
-      o.surface_radius = r;
-      KdTree sub = build_greedy_points(points, ids, boxes[i], cm, o);
-      if (!surface) {
-        greedy[i] = node_costs(sub, cm)[0];
-        continue;
-      }
-      std::vector<Vec3> near;  // the queries that reach node i
-      for (const Vec3& q : points)
-        if (ball_meets_box(q, r, boxes[i])) near.push_back(q);
-      greedy[i] = surface_node_costs(sub, near, r, ct, ci).cost[0];
-    }
-  });
+  CheckCost cc;
+  cc.surface = expand.search == SplitSearch::kSurface;
+  if (cc.surface) {
+    cc.r = expand.surface_radius > 0 ? expand.surface_radius : estimate_query_radius(points);
+    cc.hits = surface_node_costs(pop, points, cc.r, cm.params.cost_traversal, cm.params.cost_intersect).hits;
+  }
+  const std::vector<double> greedy = greedy_subtree_costs(pop, points, cm, expand, cc, first, count);
   // Bottom-up: best[i] = min(greedy from i, ct + wl best[l] + wr best[r]), and the same without
   // pruning for the report.
   std::vector<double> best(n), kept(n);
   std::vector<char> prune(n, 0);
+  const double ct = cm.params.cost_traversal;
   auto weight = [&](size_t child, size_t parent) {
-    if (surface) return hits[parent] > 0 ? double(hits[child]) / double(hits[parent]) : 0.0;
+    if (cc.surface) return cc.hits[parent] > 0 ? double(cc.hits[child]) / double(cc.hits[parent]) : 0.0;
     return measure_ratio(cm.measure(boxes[child]), cm.measure(boxes[parent]));
   };
   for (size_t k = n; k-- > 0;) {
