@@ -114,6 +114,7 @@ int main(int argc, char** argv) {
     std::vector<Tool> tools;
     std::map<std::string, std::unique_ptr<PointIndex>> index;
     std::map<std::string, BuildReport> report;
+    std::map<std::string, double> ms_index;  // the PointIndex's construction, last round
     auto nkd_tool = [&](const std::string& tname, const std::string& builder, SplitSearch search, bool neural) {
       Tool t;
       t.name = "nkd_" + tname;
@@ -128,7 +129,9 @@ int main(int argc, char** argv) {
         if (use_model) req.check = kCheckPointsNn;
         BuildReport r = run_build_points(pts, req, use_model ? nb->top : TopBuilder());
         neural_used_ = neural ? use_model : neural_used_;
+        Timer ti;
         index[tname] = std::make_unique<PointIndex>(std::move(r.tree), pts);
+        ms_index[tname] = ti.ms();
         r.tree = KdTree();
         report[tname] = std::move(r);
       };
@@ -141,7 +144,11 @@ int main(int argc, char** argv) {
                     {"nodes", r.nodes},
                     {"leaves", r.leaves},
                     {"ms_parts",
-                     {{"top", r.ms_top}, {"check", r.ms_check}, {"populate", r.ms_populate}, {"expand", r.ms_expand}}},
+                     {{"top", r.ms_top},
+                      {"check", r.ms_check},
+                      {"populate", r.ms_populate},
+                      {"expand", r.ms_expand},
+                      {"index", ms_index[tname]}}},
                     {"top_depth", r.top_depth},
                     {"neural_used", tname == "neural" ? json(neural_used_) : json()}};
       };

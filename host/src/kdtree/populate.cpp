@@ -22,6 +22,10 @@ KdTree with_leaf_lists(const KdTree& tree, const std::vector<std::vector<uint32_
   return out;
 }
 
+// The child a descent step takes, as a select by mask (which compilers keep as such): the side of
+// a point is random to the branch predictor, and a mispredicted branch per level cost more than
+// the whole step.
+inline uint32_t pick_child(bool left, uint32_t l, uint32_t r) { return r ^ ((l ^ r) & (0u - uint32_t(left))); }
 }  // namespace
 
 uint32_t locate_leaf(const KdTree& tree, const Vec3& p) {
@@ -29,14 +33,8 @@ uint32_t locate_leaf(const KdTree& tree, const Vec3& p) {
   static_assert(sizeof(Vec3) == 3 * sizeof(float), "Vec3 is three packed floats");
   const float* c = &p.x;
   const KdNode* nodes = tree.nodes.data();
-  // Branch-free step (a select by mask, which compilers keep): the side of a point is random to
-  // the predictor, and a mispredicted branch per level cost more than the whole step.
   uint32_t i = 0;
-  while (!nodes[i].is_leaf()) {
-    const uint32_t l = i + 1, r = nodes[i].right();
-    const uint32_t left_mask = 0u - uint32_t(c[nodes[i].axis] < nodes[i].split);
-    i = r ^ ((l ^ r) & left_mask);
-  }
+  while (!nodes[i].is_leaf()) i = pick_child(c[nodes[i].axis] < nodes[i].split, i + 1, nodes[i].right());
   return i;
 }
 
@@ -55,24 +53,20 @@ struct Step {
 void locate_range(const std::vector<Step>& steps, int depth, const Vec3* pts, size_t b, size_t e, uint32_t* leaf_of) {
   constexpr size_t kLanes = 8;
   const Step* st = steps.data();
+  auto step = [&](uint32_t at, const Vec3& p) {
+    const Step& s = st[at];
+    return pick_child((&p.x)[s.axis] < s.split, s.left, s.right);
+  };
   size_t i = b;
   for (; i + kLanes <= e; i += kLanes) {
     uint32_t at[kLanes] = {};
     for (int d = 0; d < depth; ++d)
-      for (size_t k = 0; k < kLanes; ++k) {
-        const Step& s = st[at[k]];
-        const uint32_t left_mask = 0u - uint32_t((&pts[i + k].x)[s.axis] < s.split);
-        at[k] = s.right ^ ((s.left ^ s.right) & left_mask);
-      }
+      for (size_t k = 0; k < kLanes; ++k) at[k] = step(at[k], pts[i + k]);
     for (size_t k = 0; k < kLanes; ++k) leaf_of[i + k] = at[k];
   }
   for (; i < e; ++i) {
     uint32_t at = 0;
-    for (int d = 0; d < depth; ++d) {
-      const Step& s = st[at];
-      const uint32_t left_mask = 0u - uint32_t((&pts[i].x)[s.axis] < s.split);
-      at = s.right ^ ((s.left ^ s.right) & left_mask);
-    }
+    for (int d = 0; d < depth; ++d) at = step(at, pts[i]);
     leaf_of[i] = at;
   }
 }

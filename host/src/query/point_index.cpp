@@ -2,7 +2,6 @@
 #include "nkd/query/point_index.h"
 
 #include <algorithm>
-#include <atomic>
 #include <cmath>
 #include <limits>
 #include <string>
@@ -60,23 +59,15 @@ PointIndex::PointIndex(KdTree&& moved, const std::vector<Vec3>& points) : tree_(
     throw InvalidArgument("point index: tree depth " + std::to_string(tree.depth()) + " above 126");
   pts_.resize(tree.prim_indices.size());
   ids_ = tree.prim_indices;
-  // The points in leaf order, gathered on every thread (a random read per point); a reference
-  // out of range is reported by the first one found in index order, whatever the thread count.
-  std::atomic<size_t> first_bad{SIZE_MAX};
-  parallel_for(ids_.size(), 1 << 14, [&](size_t b, size_t e) {
-    for (size_t i = b; i < e; ++i) {
-      if (ids_[i] >= points.size()) {
-        size_t seen = first_bad.load();
-        while (i < seen && !first_bad.compare_exchange_weak(seen, i)) {
-        }
-        return;
-      }
-      pts_[i] = points[ids_[i]];
-    }
-  });
-  if (first_bad.load() != SIZE_MAX)
-    throw InvalidArgument("point index: tree references point " + std::to_string(ids_[first_bad.load()]) + " of " +
+  // References checked first (one sequential pass; the message names the first bad one), then the
+  // points gathered in leaf order on every thread (a random read per point).
+  const auto bad = std::find_if(ids_.begin(), ids_.end(), [&](uint32_t id) { return id >= points.size(); });
+  if (bad != ids_.end())
+    throw InvalidArgument("point index: tree references point " + std::to_string(*bad) + " of " +
                           std::to_string(points.size()));
+  parallel_for(ids_.size(), 1 << 14, [&](size_t b, size_t e) {
+    for (size_t i = b; i < e; ++i) pts_[i] = points[ids_[i]];
+  });
   // The search tree: the same tree with every subtree of at most kBucket points collapsed into one
   // leaf over its (contiguous, pre-order) range. A handful of distance tests is cheaper than
   // descending the last levels of a VVH tree, whose leaves hold about one point each. The answers
