@@ -9,6 +9,7 @@
 
 #include "embree_device.h"
 #include "nkd/core/error.h"
+#include "nkd/geometry/clip.h"
 
 namespace nkd {
 namespace {
@@ -68,55 +69,19 @@ void* create_leaf(RTCThreadLocalAllocator alloc, const RTCBuildPrimitive* prims,
   return l;
 }
 
-// Spatial split of a reference at a plane, the way Embree splits its own triangles: each side's
-// bounds are its vertices and the edge crossings of the plane, intersected with the reference's
-// box. Embree calls this for every reference at every bin boundary it crosses, so it is three
-// edges in float; a crossing point is widened by a few ulps of its edge's magnitude so the bounds
-// stay conservative. (The exact polygon clip is for the top tree's cells, build_from_kdtree.cpp.)
+// Spatial split of a reference at a plane (clip.h: the way Embree splits its own triangles).
 void split_primitive(const RTCBuildPrimitive* p, unsigned int dim, float pos, RTCBounds* left, RTCBounds* right,
                      void* user) {
-  // Plain float arrays indexed by axis (glm's operator[] is a switch per access, and this runs for
-  // every reference at every bin boundary: most of a HIGH build). Same operations, same order, as
-  // the vector form, so the bounds are the same to the bit.
   const Mesh& mesh = *static_cast<Context*>(user)->mesh;
-  const int d = int(dim);
   const UVec3 t = mesh.triangles[p->primID];
-  const float* v[3] = {&mesh.positions[t[0]].x, &mesh.positions[t[1]].x, &mesh.positions[t[2]].x};
-  float lo[2][3], hi[2][3];
-  for (int s = 0; s < 2; ++s)
-    for (int k = 0; k < 3; ++k) lo[s][k] = INFINITY, hi[s][k] = -INFINITY;
-  auto grow = [&](int s, const float* x) {
-    for (int k = 0; k < 3; ++k) lo[s][k] = std::min(lo[s][k], x[k]), hi[s][k] = std::max(hi[s][k], x[k]);
-  };
-  for (int i = 0; i < 3; ++i) {
-    const float* a = v[i];
-    const float* b = v[i == 2 ? 0 : i + 1];
-    if (a[d] <= pos) grow(0, a);
-    if (a[d] >= pos) grow(1, a);
-    if ((a[d] < pos && b[d] > pos) || (a[d] > pos && b[d] < pos)) {
-      const float f = (pos - a[d]) / (b[d] - a[d]);
-      float xl[3], xh[3];
-      for (int k = 0; k < 3; ++k) {
-        const float x = k == d ? pos : a[k] + f * (b[k] - a[k]);
-        const float slack = k == d ? 0.0f : (std::abs(a[k]) + std::abs(b[k])) * 0x1.0p-21f;
-        xl[k] = x - slack, xh[k] = x + slack;
-      }
-      for (int s = 0; s < 2; ++s)
-        for (int k = 0; k < 3; ++k) lo[s][k] = std::min(lo[s][k], xl[k]), hi[s][k] = std::max(hi[s][k], xh[k]);
-    }
-  }
-  const float blo[3] = {p->lower_x, p->lower_y, p->lower_z}, bhi[3] = {p->upper_x, p->upper_y, p->upper_z};
+  const Vec3 v[3] = {mesh.positions[t[0]], mesh.positions[t[1]], mesh.positions[t[2]]};
+  const Bounds box{Vec3(p->lower_x, p->lower_y, p->lower_z), Vec3(p->upper_x, p->upper_y, p->upper_z)};
+  Bounds side[2];
+  split_triangle_bounds(v, box, int(dim), pos, side[0], side[1]);
   RTCBounds* out[2] = {left, right};
   for (int s = 0; s < 2; ++s) {
-    float clo[3] = {blo[0], blo[1], blo[2]}, chi[3] = {bhi[0], bhi[1], bhi[2]};  // the box cut at the plane
-    (s == 0 ? chi : clo)[d] = pos;
-    float rlo[3], rhi[3];
-    for (int k = 0; k < 3; ++k) rlo[k] = std::max(clo[k], lo[s][k]), rhi[k] = std::min(chi[k], hi[s][k]);
-    // The triangle only touches this side (or rounding emptied it): keep the cut box.
-    if (rlo[0] > rhi[0] || rlo[1] > rhi[1] || rlo[2] > rhi[2])
-      for (int k = 0; k < 3; ++k) rlo[k] = clo[k], rhi[k] = chi[k];
-    out[s]->lower_x = rlo[0], out[s]->lower_y = rlo[1], out[s]->lower_z = rlo[2];
-    out[s]->upper_x = rhi[0], out[s]->upper_y = rhi[1], out[s]->upper_z = rhi[2];
+    out[s]->lower_x = side[s].lo.x, out[s]->lower_y = side[s].lo.y, out[s]->lower_z = side[s].lo.z;
+    out[s]->upper_x = side[s].hi.x, out[s]->upper_y = side[s].hi.y, out[s]->upper_z = side[s].hi.z;
     out[s]->align0 = out[s]->align1 = 0;
   }
 }

@@ -1,6 +1,7 @@
 // SPDX-License-Identifier: MIT
 #include "nkd/geometry/clip.h"
 
+#include <algorithm>
 #include <cmath>
 
 namespace nkd {
@@ -57,6 +58,48 @@ Bounds clip_triangle_bounds(const Vec3& a, const Vec3& b, const Vec3& c, const B
     out.hi[ax] = std::min(h, std::min(box.hi[ax], tb.hi[ax]));
   }
   return out;
+}
+
+void split_triangle_bounds(const Vec3 (&v)[3], const Bounds& box, int d, float pos, Bounds& left, Bounds& right) {
+  // Plain float arrays indexed by axis (glm's operator[] is a switch per access). A branch-free
+  // SSE2 form of the same operations (equal to the bit) measured 10 % slower in a HIGH build:
+  // without blends, its selects cost more than the branches they replace.
+  float lo[2][3], hi[2][3];
+  for (int s = 0; s < 2; ++s)
+    for (int k = 0; k < 3; ++k) lo[s][k] = INFINITY, hi[s][k] = -INFINITY;
+  auto grow = [&](int s, const float* x) {
+    for (int k = 0; k < 3; ++k) lo[s][k] = std::min(lo[s][k], x[k]), hi[s][k] = std::max(hi[s][k], x[k]);
+  };
+  for (int i = 0; i < 3; ++i) {
+    const float* a = &v[i].x;
+    const float* b = &v[i == 2 ? 0 : i + 1].x;
+    if (a[d] <= pos) grow(0, a);
+    if (a[d] >= pos) grow(1, a);
+    if ((a[d] < pos && b[d] > pos) || (a[d] > pos && b[d] < pos)) {
+      const float f = (pos - a[d]) / (b[d] - a[d]);
+      float xl[3], xh[3];
+      for (int k = 0; k < 3; ++k) {
+        const float x = k == d ? pos : a[k] + f * (b[k] - a[k]);
+        const float slack = k == d ? 0.0f : (std::abs(a[k]) + std::abs(b[k])) * 0x1.0p-21f;
+        xl[k] = x - slack, xh[k] = x + slack;
+      }
+      for (int s = 0; s < 2; ++s)
+        for (int k = 0; k < 3; ++k) lo[s][k] = std::min(lo[s][k], xl[k]), hi[s][k] = std::max(hi[s][k], xh[k]);
+    }
+  }
+  const float blo[3] = {box.lo.x, box.lo.y, box.lo.z}, bhi[3] = {box.hi.x, box.hi.y, box.hi.z};
+  Bounds* out[2] = {&left, &right};
+  for (int s = 0; s < 2; ++s) {
+    float clo[3] = {blo[0], blo[1], blo[2]}, chi[3] = {bhi[0], bhi[1], bhi[2]};  // the box cut at the plane
+    (s == 0 ? chi : clo)[d] = pos;
+    float rlo[3], rhi[3];
+    for (int k = 0; k < 3; ++k) rlo[k] = std::max(clo[k], lo[s][k]), rhi[k] = std::min(chi[k], hi[s][k]);
+    // The triangle only touches this side (or rounding emptied it): keep the cut box.
+    if (rlo[0] > rhi[0] || rlo[1] > rhi[1] || rlo[2] > rhi[2])
+      for (int k = 0; k < 3; ++k) rlo[k] = clo[k], rhi[k] = chi[k];
+    out[s]->lo = Vec3(rlo[0], rlo[1], rlo[2]);
+    out[s]->hi = Vec3(rhi[0], rhi[1], rhi[2]);
+  }
 }
 
 }  // namespace nkd
