@@ -36,7 +36,7 @@ add_test(NAME python_bindings COMMAND ${PROJECT_SOURCE_DIR}/scripts/python_tests
 set_tests_properties(python_bindings PROPERTIES LABELS python SKIP_RETURN_CODE 77 TIMEOUT 600)
 if(TARGET nkd_rt)
   nkd_test_suite(api opencl nkd_rt nlohmann_json::nlohmann_json)
-  nkd_test_suite(bvh cpu nkd_rt)
+  nkd_test_suite(bvh cpu nkd_rt nlohmann_json::nlohmann_json)
   # The rays again on the portable (unfused) triangle test, which FMA machines otherwise skip.
   add_test(NAME bvh_without_fma COMMAND nkd_tests_bvh
            --gtest_filter=BvhTraverse.*:Pathological.*:BvhEmbreeScene.HitsEqualEmbreesOnTheDefaultScene:PathTracer.*)

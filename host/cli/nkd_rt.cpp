@@ -28,13 +28,15 @@ const char* kRtCommands =
     "  trace SCENE --rays rays.npy --out hits.npy [--out-tri tri.npy] [--any] [BVH options] [--threads T] [--json]\n"
     "BVH options: --builder neural|greedy|binned|oracle|full|embree (default neural) [--model M.nkdm]\n"
     "        [--inference recursive|greedy] [--device SELECTOR] [--depth D] [--samples M] [--seed S]\n"
-    "        [--quality high|medium] [--max-leaf K]\n";
+    "        [--quality high|medium] [--leaves bvh|scene] [--max-leaf K]\n";
 
 const char* kRtNotes =
     "render/trace: hybrids put a top k-d tree (neural from the SAH model, depth by the policy, or\n"
     "greedy/binned/oracle on M triangle samples) over leaves built by Embree's rtcBuildBVH at\n"
     "--quality (high: spatial splits; medium: binned SAH); 'full' is that Embree build over the whole\n"
-    "scene; 'embree' is Embree's own scene and rtcIntersect1 (the reference). render: path tracing\n"
+    "scene; 'embree' is Embree's own scene and rtcIntersect1 (the reference). --leaves scene: below\n"
+    "a hybrid's top, one Embree scene per cell (Embree's native build, traced by rtcIntersect1 per\n"
+    "cell: faster to build at high, no SAH cost reported). render: path tracing\n"
     "with B diffuse bounces (default 4) from the scene's glTF cameras or automatic views ('outside',\n"
     "'inside'), P paths per pixel, PNG output, ray time per bounce. trace: rays float32 (N, 6) =\n"
     "origin, direction (tnear 0, tfar inf); --out: hit distance float32 (N, 1), inf on a miss;\n"
@@ -44,8 +46,8 @@ const char* kRtNotes =
 
 namespace {
 
-const std::set<std::string> kBvhOptions = {"builder", "model", "inference", "device",   "depth",
-                                           "samples", "seed",  "quality",   "max-leaf", "threads"};
+const std::set<std::string> kBvhOptions = {"builder", "model",   "inference", "device",   "depth",  "samples",
+                                           "seed",    "quality", "leaves",    "max-leaf", "threads"};
 
 // The BVH of the BVH options (RayScene, nkd/nkd_rt.h), its report printed unless `quiet`.
 struct Backend {
@@ -62,6 +64,7 @@ std::unique_ptr<Backend> make_backend(const Args& args, const Scene& scene, bool
   if (args.has("threads")) set_thread_count(int(args.integer("threads", 0, 1, 1024)));
   try {
     o.quality = parse_bvh_quality(args.str("quality", "high"));
+    o.leaves = parse_ray_leaves(args.str("leaves", "bvh"));
   } catch (const InvalidArgument& e) {
     throw UsageError(e.what());
   }
@@ -88,7 +91,11 @@ void print_backend(const json& i) {
                 i["quality"].get<std::string>().c_str(), i["sah_cost"].get<double>(), i["nodes"].get<size_t>(),
                 i["references"].get<size_t>(), i["depth"].get<int>());
   std::printf("\nbuild ms          %.2f", i["ms_build"].get<double>());
-  if (i.contains("ms"))
+  if (i.contains("ms") && i.value("expansion", "") == "scene")
+    std::printf(" = top %.2f + distribute %.2f + leaf scenes %.2f (duplication %.2f %%)", i["ms"]["top"].get<double>(),
+                i["ms"]["distribute"].get<double>(), i["ms"]["leaf_builds"].get<double>(),
+                100.0 * i["duplication"].get<double>());
+  else if (i.contains("ms"))
     std::printf(" = top %.2f + distribute/clip %.2f + leaf builds %.2f + assemble %.2f (duplication %.2f %%)",
                 i["ms"]["top"].get<double>(), i["ms"]["distribute_clip"].get<double>(),
                 i["ms"]["leaf_builds"].get<double>(), i["ms"]["assemble"].get<double>(),

@@ -116,6 +116,8 @@ def main():
          ["would overwrite the input"], [rays]),
         ("render --out is the scene", [nkd, "render", scene, "--out", scene, "--width", "8", "--height", "8"], 1,
          ["would overwrite the input"], [scene]),
+        ("render --leaves unknown", [nkd, "render", scene, "--leaves", "scenes", "--width", "8", "--height", "8"], 2,
+         ["unknown leaves", "scenes"]),
         ("tree over other points", [nkd, "query", "--points-file", other_pts, "--tree", tree, "--k", "1"], 1,
          ["t.nkdt", "built over other points"]),
         ("tree is a scene", [nkd, "query", "--points-file", pts, "--tree", scene, "--k", "1"], 1,

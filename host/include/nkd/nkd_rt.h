@@ -24,12 +24,21 @@ namespace nkd {
 inline const std::vector<Builder> kRayBuilders = {Builder::kNeural, Builder::kGreedy, Builder::kBinned,
                                                   Builder::kOracle, Builder::kFull,   Builder::kEmbree};
 
+/// How a hybrid's top cells are built below the top (leaf_scenes.h): kBvh, Embree's custom-BVH
+/// builder per cell into nkd's layout over cell-clipped triangles, traced by nkd (its SAH cost is
+/// reported); kScene, an Embree scene per cell (Embree's native builder, 2-3x faster at HIGH),
+/// traced by nkd's walk of the top and rtcIntersect1 per cell (no SAH cost: the trees are Embree's).
+enum class RayLeaves { kBvh, kScene };
+RayLeaves parse_ray_leaves(const std::string& s);  ///< "bvh" | "scene"
+const char* to_string(RayLeaves l);
+
 struct RayOptions {
   /// neural | greedy | binned | oracle (hybrids: top k-d tree, Embree's builder per leaf) | full
   /// (Embree's builder over the whole scene into nkd's layout) | embree (Embree's own scene and
   /// rtcIntersect1, the reference).
   Builder builder = Builder::kNeural;
   BvhQuality quality = BvhQuality::kHigh;  ///< high: spatial splits; medium: binned SAH
+  RayLeaves leaves = RayLeaves::kBvh;      ///< hybrids: what is built below the top
   uint32_t max_leaf = 8;                   ///< 1..32
   int depth = -1;                          ///< top depth; -1: the policy (neural) or 4
   size_t samples = 2048;
@@ -57,7 +66,7 @@ class RayScene {
   size_t triangles() const { return triangles_; }
   /// What the build cost and made: builder, quality, sah_cost, nodes, ms_build, top, neural, ...
   const std::string& report_json() const { return report_; }
-  /// The BVH (nullptr for builder embree).
+  /// The BVH (nullptr for builder embree and for leaves kScene).
   const Bvh* bvh() const;
 
  private:

@@ -6,6 +6,7 @@
 #include <nlohmann/json.hpp>
 
 #include "nkd/bvh/embree_scene.h"
+#include "nkd/bvh/leaf_scenes.h"
 #include "nkd/bvh/pipeline.h"
 #include "nkd/core/error.h"
 #include "nkd/core/parallel.h"
@@ -21,6 +22,28 @@ struct RayScene::Impl {
   RtBuildReport rep;
   std::unique_ptr<BvhTracer> tracer;
   std::unique_ptr<EmbreeScene> embree;
+  std::unique_ptr<LeafScenes> scenes;
+
+  // A hybrid with Embree scenes below its top (leaf_scenes.h); returns its report.
+  json build_scenes(const RtBuildRequest& req, const TopBuilder& top) {
+    rep.request = req;
+    rep.triangles = mesh.triangle_count();
+    KdTree kd = build_rt_top(mesh, req, top, rep);
+    LeafScenesReport ls;
+    scenes = std::make_unique<LeafScenes>(kd, mesh, req.bvh.quality, &ls);
+    return {{"builder", to_string(req.builder)},
+            {"quality", to_string(req.bvh.quality)},
+            {"expansion", "scene"},
+            {"ms_build", rep.ms_top + ls.ms_total()},
+            {"top", {{"depth", rep.top_depth}, {"leaves", rep.top_leaves}, {"empty", ls.empty_leaves}}},
+            {"duplication", ls.duplication()},
+            {"references", ls.references},
+            {"ms",
+             {{"samples", rep.ms_samples},
+              {"top", rep.ms_top},
+              {"distribute", ls.ms_distribute},
+              {"leaf_builds", ls.ms_leaves}}}};
+  }
 
   void map(Hit& h) const {
     if (h.hit() && !ids.empty()) h.tri = ids[h.tri];
@@ -43,7 +66,36 @@ bool embree_can_trace(const Ray& r) {
   return r.dir != Vec3(0.0f) && r.tnear >= 0.0f && !(r.tfar < r.tnear) && !std::isnan(r.tfar);
 }
 
+// The report of a BVH in nkd's layout (builder full or a hybrid with leaves kBvh).
+json bvh_info(const RtBuildReport& r, Builder b) {
+  const RtBuildRequest& req = r.request;
+  json info = {{"builder", to_string(b)},      {"quality", to_string(req.bvh.quality)},
+               {"max_leaf", req.bvh.max_leaf}, {"sah_cost", r.cost.normalised},
+               {"nodes", r.bvh.nodes.size()},  {"leaves", r.bvh.leaf_count()},
+               {"depth", r.bvh.depth()},       {"references", r.bvh.prim_indices.size()},
+               {"ms_build", r.ms_build()}};
+  if (req.builder != Builder::kFull) {
+    info["top"] = {{"depth", r.top_depth}, {"leaves", r.top_leaves}, {"kd_nodes", r.bvh.kd_nodes}};
+    info["expansion"] = "bvh";
+    info["duplication"] = r.hybrid.duplication();
+    info["ms"] = {{"samples", r.ms_samples},
+                  {"top", r.ms_top},
+                  {"distribute_clip", r.hybrid.ms_distribute},
+                  {"leaf_builds", r.hybrid.ms_leaves},
+                  {"assemble", r.hybrid.ms_assemble}};
+  }
+  return info;
+}
+
 }  // namespace
+
+RayLeaves parse_ray_leaves(const std::string& s) {
+  if (s == "bvh") return RayLeaves::kBvh;
+  if (s == "scene") return RayLeaves::kScene;
+  throw InvalidArgument("unknown leaves '" + s + "' (expected bvh or scene)");
+}
+
+const char* to_string(RayLeaves l) { return l == RayLeaves::kScene ? "scene" : "bvh"; }
 
 std::vector<Ray> rays_from_rows(const float* rows, size_t n, float tnear, float tfar, const std::string& source,
                                 size_t* zero_directions) {
@@ -116,25 +168,17 @@ RayScene::RayScene(const Mesh& mesh, const RayOptions& o, Device* device, const 
         req.builder = Builder::kFull;  // the policy's fallback: Embree's builder over the whole scene
       }
     }
-    m.rep = build_rt(m.mesh, req, neural && neural->choice.neural ? neural->top : TopBuilder());
-    lock = {};
-    const RtBuildReport& r = m.rep;
-    info = {{"builder", to_string(b)},      {"quality", to_string(req.bvh.quality)},
-            {"max_leaf", req.bvh.max_leaf}, {"sah_cost", r.cost.normalised},
-            {"nodes", r.bvh.nodes.size()},  {"leaves", r.bvh.leaf_count()},
-            {"depth", r.bvh.depth()},       {"references", r.bvh.prim_indices.size()},
-            {"ms_build", r.ms_build()}};
-    if (req.builder != Builder::kFull) {
-      info["top"] = {{"depth", r.top_depth}, {"leaves", r.top_leaves}, {"kd_nodes", r.bvh.kd_nodes}};
-      info["duplication"] = r.hybrid.duplication();
-      info["ms"] = {{"samples", r.ms_samples},
-                    {"top", r.ms_top},
-                    {"distribute_clip", r.hybrid.ms_distribute},
-                    {"leaf_builds", r.hybrid.ms_leaves},
-                    {"assemble", r.hybrid.ms_assemble}};
+    const TopBuilder top = neural && neural->choice.neural ? neural->top : TopBuilder();
+    if (o.leaves == RayLeaves::kScene && req.builder != Builder::kFull) {
+      info = m.build_scenes(req, top);
+      lock = {};
+    } else {
+      m.rep = build_rt(m.mesh, req, top);
+      lock = {};
+      info = bvh_info(m.rep, b);
+      m.tracer = std::make_unique<BvhTracer>(m.rep.bvh, m.mesh);
     }
     if (neural) info["neural"] = json::parse(neural->info_json());
-    m.tracer = std::make_unique<BvhTracer>(m.rep.bvh, m.mesh);
   }
   info["triangles"] = triangles_;
   info["zero_area_triangles"] = report.zero_area_dropped;
@@ -155,7 +199,7 @@ void RayScene::intersect(const std::vector<Ray>& rays, std::vector<Hit>& hits, i
     hits.assign(rays.size(), Hit());
     parallel_for_dynamic(rays.size(), 1024, [&](size_t b, size_t e) {
       for (size_t i = b; i < e; ++i)
-        if (embree_can_trace(rays[i])) hits[i] = m.embree->intersect(rays[i]);
+        if (embree_can_trace(rays[i])) hits[i] = m.scenes ? m.scenes->intersect(rays[i]) : m.embree->intersect(rays[i]);
     });
   }
   if (!m.ids.empty())
@@ -170,7 +214,7 @@ void RayScene::occluded(const std::vector<Ray>& rays, std::vector<uint8_t>& occ,
   occ.assign(rays.size(), 0);
   parallel_for_dynamic(rays.size(), 1024, [&](size_t b, size_t e) {
     for (size_t i = b; i < e; ++i)
-      if (embree_can_trace(rays[i])) occ[i] = m.embree->occluded(rays[i]);
+      if (embree_can_trace(rays[i])) occ[i] = m.scenes ? m.scenes->occluded(rays[i]) : m.embree->occluded(rays[i]);
   });
 }
 

@@ -11,9 +11,16 @@
 namespace nkd {
 
 Bounds Mesh::bounds() const {
+  // Fixed chunks merged in order (min and max are exact: the same result on any thread count).
+  const size_t n = triangles.size(), chunks = std::max<size_t>(1, std::min<size_t>(16, n >> 15));
+  std::vector<Bounds> part(chunks);
+  parallel_for(chunks, 1, [&](size_t c0, size_t c1) {
+    for (size_t c = c0; c < c1; ++c)
+      for (size_t i = n * c / chunks, e = n * (c + 1) / chunks; i < e; ++i)
+        for (int k = 0; k < 3; ++k) part[c].grow(positions[triangles[i][k]]);
+  });
   Bounds b;
-  for (const UVec3& t : triangles)
-    for (int k = 0; k < 3; ++k) b.grow(positions[t[k]]);
+  for (const Bounds& p : part) b.grow(p);
   return b;
 }
 

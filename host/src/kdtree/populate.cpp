@@ -3,24 +3,12 @@
 
 #include <algorithm>
 
+#include "nkd/core/error.h"
 #include "nkd/core/parallel.h"
 #include "nkd/geometry/clip.h"
 
 namespace nkd {
 namespace {
-
-// Rewrites leaf ranges from per-leaf lists, in node order.
-KdTree with_leaf_lists(const KdTree& tree, const std::vector<std::vector<uint32_t>>& lists) {
-  KdTree out = tree;
-  out.prim_indices.clear();
-  for (size_t i = 0; i < out.nodes.size(); ++i) {
-    if (!out.nodes[i].is_leaf()) continue;
-    out.nodes[i].a = uint32_t(out.prim_indices.size());
-    out.nodes[i].b = uint32_t(lists[i].size());
-    out.prim_indices.insert(out.prim_indices.end(), lists[i].begin(), lists[i].end());
-  }
-  return out;
-}
 
 // The child a descent step takes, as a select by mask (which compilers keep as such): the side of
 // a point is random to the branch predictor, and a mispredicted branch per level cost more than
@@ -127,45 +115,73 @@ KdTree populate_points(const KdTree& tree, const std::vector<Vec3>& points, std:
   return out;
 }
 
-KdTree populate_triangles(const KdTree& tree, const Mesh& mesh) {
+KdTree populate_triangles(const KdTree& tree, const Mesh& mesh, std::vector<Bounds>* leaf_reach) {
   KdTree grown = tree;
   grown.bounds.grow(mesh.bounds());
-  auto boxes = grown.node_bounds();
-  std::vector<std::vector<uint32_t>> lists(tree.nodes.size());
-  // Walk each triangle down with its bounds clipped to each node it reaches (exact: a convex
-  // polygon inside the node meets the half-space p[axis] < s iff its clipped min < s).
-  std::vector<std::vector<std::pair<uint32_t, uint32_t>>> hits{size_t(thread_count())};
-  size_t nt = mesh.triangle_count();
-  size_t chunks = std::min<size_t>(hits.size(), std::max<size_t>(1, nt / 4096));
-  parallel_for(chunks, 1, [&](size_t c0, size_t c1) {
+  const std::vector<Bounds> boxes = grown.node_bounds();
+  const size_t nodes = tree.nodes.size(), nt = mesh.triangle_count();
+  // Fixed chunks of triangles, each with its own list per leaf: a chunk's lists are in triangle
+  // order and the chunks are concatenated in order, so every leaf's list comes out sorted.
+  const size_t chunks = std::min<size_t>(64, std::max<size_t>(1, nt / 16384));
+  std::vector<std::vector<std::vector<uint32_t>>> lists(chunks, std::vector<std::vector<uint32_t>>(nodes));
+  std::vector<std::vector<Bounds>> reach(leaf_reach ? chunks : 0, std::vector<Bounds>(nodes));
+  parallel_for_dynamic(chunks, 1, [&](size_t c0, size_t c1) {
+    std::vector<uint32_t> stack;
     for (size_t c = c0; c < c1; ++c) {
-      std::vector<uint32_t> stack;
-      for (size_t t = nt * c / chunks; t < nt * (c + 1) / chunks; ++t) {
-        Vec3 a = mesh.vertex(t, 0), b = mesh.vertex(t, 1), d = mesh.vertex(t, 2);
+      for (size_t t = nt * c / chunks, e = nt * (c + 1) / chunks; t < e; ++t) {
+        // The vertices of a triangle a few ahead: their loads are most of the walk otherwise.
+        if (t + 8 < e)
+          for (int k = 0; k < 3; ++k) __builtin_prefetch(&mesh.positions[mesh.triangles[t + 8][k]]);
+        const Vec3 a = mesh.vertex(t, 0), b = mesh.vertex(t, 1), d = mesh.vertex(t, 2);
+        // Walk the triangle down with its bounds clipped to each node it reaches (exact: a convex
+        // polygon inside the node meets the half-space p[axis] < s iff its clipped min < s).
         stack.assign(1, 0);
         while (!stack.empty()) {
-          uint32_t i = stack.back();
+          const uint32_t i = stack.back();
           stack.pop_back();
           const KdNode& n = grown.nodes[i];
           if (n.is_leaf()) {
-            hits[c].emplace_back(i, uint32_t(t));
+            lists[c][i].push_back(uint32_t(t));
+            if (leaf_reach) reach[c][i].grow(Bounds{glm::min(a, glm::min(b, d)), glm::max(a, glm::max(b, d))});
             continue;
           }
-          Bounds cb = clip_triangle_bounds(a, b, d, boxes[i]);
+          const Bounds cb = clip_triangle_bounds(a, b, d, boxes[i]);
           if (cb.is_empty()) continue;
-          float lo = cb.lo[int(n.axis)], hi = cb.hi[int(n.axis)];
-          bool left = lo < n.split;
-          bool right = hi > n.split || (lo == n.split && hi == n.split);
+          const float lo = cb.lo[int(n.axis)], hi = cb.hi[int(n.axis)];
+          const bool left = lo < n.split;
+          const bool right = hi > n.split || (lo == n.split && hi == n.split);
           if (right) stack.push_back(n.right());
           if (left) stack.push_back(i + 1);
         }
       }
     }
   });
-  for (auto& h : hits)
-    for (auto [leaf, t] : h) lists[leaf].push_back(t);
-  for (auto& l : lists) std::sort(l.begin(), l.end());
-  KdTree out = with_leaf_lists(grown, lists);
+  KdTree out = grown;
+  size_t total = 0;
+  std::vector<std::vector<size_t>> at(chunks, std::vector<size_t>(nodes, 0));  // each chunk's first slot per leaf
+  for (size_t i = 0; i < nodes; ++i) {
+    if (!out.nodes[i].is_leaf()) continue;
+    out.nodes[i].a = uint32_t(total);
+    for (size_t c = 0; c < chunks; ++c) at[c][i] = total, total += lists[c][i].size();
+    out.nodes[i].b = uint32_t(total - out.nodes[i].a);
+  }
+  NKD_CHECK(total < (size_t(1) << 32)) << "populate_triangles: more than 2^32 references";
+  out.prim_indices.resize(total);
+  parallel_for_dynamic(chunks, 1, [&](size_t c0, size_t c1) {
+    for (size_t c = c0; c < c1; ++c)
+      for (size_t i = 0; i < nodes; ++i)
+        std::copy(lists[c][i].begin(), lists[c][i].end(), out.prim_indices.begin() + at[c][i]);
+  });
+  if (leaf_reach) {
+    // The bounds of the triangles that reach each leaf, cut to its cell.
+    leaf_reach->assign(nodes, Bounds());
+    for (size_t i = 0; i < nodes; ++i) {
+      if (!out.nodes[i].is_leaf()) continue;
+      Bounds r;
+      for (size_t c = 0; c < chunks; ++c) r.grow(reach[c][i]);
+      if (!r.is_empty()) (*leaf_reach)[i] = Bounds{glm::max(r.lo, boxes[i].lo), glm::min(r.hi, boxes[i].hi)};
+    }
+  }
   out.kind = PrimKind::kTriangles;
   return out;
 }

@@ -32,6 +32,10 @@ struct RtBuildReport {
   double ms_build() const { return request.builder == Builder::kFull ? ms_full : ms_top + hybrid.ms_total(); }
 };
 
+/// The top k-d tree of a hybrid (req.builder greedy | binned | oracle, or `top` for the neural
+/// one) over the request's samples; fills rep's ms_samples, ms_top, top_depth and top_leaves.
+KdTree build_rt_top(const Mesh& mesh, const RtBuildRequest& req, const TopBuilder& top, RtBuildReport& rep);
+
 /// Builds a BVH of `mesh`; `top` replaces the named top builder (the neural one is passed here).
 RtBuildReport build_rt(const Mesh& mesh, const RtBuildRequest& req, const TopBuilder& top = {});
 
