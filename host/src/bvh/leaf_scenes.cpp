@@ -30,8 +30,11 @@ struct Scene {
 
 // Where the ray is inside `b` within [t0, t1] (false if nowhere). Conservative as the tracer's:
 // the exit distance is widened, so rounding never loses a cell the ray touches.
+constexpr float kGamma3 = (3.0f * 0x1.0p-24f) / (1.0f - 3.0f * 0x1.0p-24f);
+constexpr float kStretchSlack = 0x1.0p-10f;  // see LeafScenes::intersect
+
 bool slab(const Bounds& b, const Vec3& org, const Vec3& inv, float& t0, float& t1) {
-  constexpr float kExitScale = 1.0f + 2.0f * (3.0f * 0x1.0p-24f) / (1.0f - 3.0f * 0x1.0p-24f);  // traverse.cpp's
+  constexpr float kExitScale = 1.0f + 2.0f * kGamma3;  // traverse.cpp's
   if (b.is_empty()) return false;
   for (int a = 0; a < 3; ++a) {
     float n = (b.lo[a] - org[a]) * inv[a], f = (b.hi[a] - org[a]) * inv[a];
@@ -162,48 +165,53 @@ struct Walk {
 
 }  // namespace
 
+// Each scene is asked only for the ray's stretch inside its cell's box, widened by 2^-10 of the
+// distances either way: Embree's hit distance on a triangle in a cell's face (walls on split
+// planes in game levels) can round outside the box's slab distances by more than their own
+// rounding. The walk then goes on to the cells that start before the best hit so far, so the
+// widening only costs work, never a hit.
 Hit LeafScenes::intersect(const Ray& ray) const {
   const Impl& m = *impl_;
   const Walk w(ray);
   Hit best;
-  float tfar = ray.tfar;
   struct Item {
     uint32_t node;
-    float t;
+    float t0, t1;
   } stack[64];
   int top = 0;
-  float t0 = ray.tnear, t1 = tfar;
+  float t0 = ray.tnear, t1 = ray.tfar;
   if (!slab(m.nodes[0].box, ray.org, w.inv, t0, t1)) return best;
-  stack[top++] = {0, t0};
+  stack[top++] = {0, t0, t1};
   RTCIntersectContext ctx;
   rtcInitIntersectContext(&ctx);
   while (top > 0) {
     const Item it = stack[--top];
-    if (it.t > tfar) continue;
+    const float lo = std::max(ray.tnear, it.t0 - std::fabs(it.t0) * kStretchSlack);
+    if (lo > best.t) continue;
     const TopNode& n = m.nodes[it.node];
     if (n.scene >= 0) {
       const Scene& s = m.scenes[size_t(n.scene)];
-      RTCRayHit rh = embree_ray(ray, tfar);
+      RTCRayHit rh = embree_ray(ray, std::min(best.t, std::min(ray.tfar, it.t1 + std::fabs(it.t1) * kStretchSlack)));
+      rh.ray.tnear = lo;
       rtcIntersect1(s.scene, &ctx, &rh);
       if (rh.hit.geomID == RTC_INVALID_GEOMETRY_ID) continue;
       const uint32_t tri = s.ids[rh.hit.primID];
-      if (rh.ray.tfar < best.t || (rh.ray.tfar == best.t && tri < best.tri)) {
-        best.t = tfar = rh.ray.tfar;
+      if (rh.ray.tfar < best.t || tri < best.tri) {  // Embree's hit is at or before the best
+        best.t = rh.ray.tfar;
         best.tri = tri, best.u = rh.hit.u, best.v = rh.hit.v;
       }
       continue;
     }
     if (n.scene == -1) continue;
-    float e[2];
+    Item child[2];
     bool in[2];
     for (int c = 0; c < 2; ++c) {
-      float a0 = ray.tnear, a1 = tfar;
-      in[c] = slab(m.nodes[n.child[c]].box, ray.org, w.inv, a0, a1);
-      e[c] = a0;
+      child[c] = {n.child[c], ray.tnear, ray.tfar};
+      in[c] = slab(m.nodes[n.child[c]].box, ray.org, w.inv, child[c].t0, child[c].t1);
     }
-    const int near = e[1] < e[0] ? 1 : 0;  // the far child below the near one on the stack
+    const int near = child[1].t0 < child[0].t0 ? 1 : 0;  // the far child below the near one on the stack
     for (int c : {1 - near, near})
-      if (in[c]) stack[top++] = {n.child[c], e[c]};
+      if (in[c]) stack[top++] = child[c];
   }
   return best;
 }
@@ -221,7 +229,8 @@ bool LeafScenes::occluded(const Ray& ray) const {
     float t0 = ray.tnear, t1 = ray.tfar;
     if (n.scene == -1 || !slab(n.box, ray.org, w.inv, t0, t1)) continue;
     if (n.scene >= 0) {
-      RTCRay r = embree_ray(ray, ray.tfar).ray;
+      RTCRay r = embree_ray(ray, std::min(ray.tfar, t1 + std::fabs(t1) * kStretchSlack)).ray;
+      r.tnear = std::max(ray.tnear, t0 - std::fabs(t0) * kStretchSlack);
       rtcOccluded1(m.scenes[size_t(n.scene)].scene, &ctx, &r);
       if (r.tfar == -std::numeric_limits<float>::infinity()) return true;
       continue;

@@ -169,7 +169,14 @@ RayScene::RayScene(const Mesh& mesh, const RayOptions& o, Device* device, const 
       }
     }
     const TopBuilder top = neural && neural->choice.neural ? neural->top : TopBuilder();
-    if (o.leaves == RayLeaves::kScene && req.builder != Builder::kFull) {
+    if (o.leaves == RayLeaves::kScene && req.builder == Builder::kFull) {
+      // The policy's fallback for this expansion: Embree's own scene over the whole mesh.
+      m.embree = std::make_unique<EmbreeScene>(m.mesh, o.quality);
+      info = {{"builder", to_string(b)},
+              {"quality", to_string(o.quality)},
+              {"expansion", "scene"},
+              {"ms_build", m.embree->build_ms()}};
+    } else if (o.leaves == RayLeaves::kScene) {
       info = m.build_scenes(req, top);
       lock = {};
     } else {
