@@ -479,12 +479,48 @@ def training_stability(res):
     save_figure(fig, res, "training_stability.png", f"Training stability ({MACHINE})")
 
 
+RT_BUILD_STYLE = {"neural": ("o", "C3", "hybrid (neural top, rtcBuildBVH per cell)"),
+                  "scene": ("D", "C2", "hybrid (neural top, Embree scene per cell)"),
+                  "full": ("s", "C1", "whole scene (rtcBuildBVH into nkd's layout)"),
+                  "embree": ("*", "C0", "Embree's own scene")}
+
+
+def rt_builds(res):
+    """Build time against ray time per scene, each over Embree's own scene's, at MEDIUM and HIGH."""
+    d = load_result(res, "rt_builds.json")
+    if d is None:
+        return
+    fig, axes = plt.subplots(1, 2, figsize=(12, 5.2))
+    for ax, q in zip(axes, ("medium", "high")):
+        for cfg, (mark, col, label) in RT_BUILD_STYLE.items():
+            xs, ys = [], []
+            for r in d["rows"]:
+                if f"{cfg}_{q}" not in r:
+                    continue
+                e = r[f"embree_{q}"]
+                xs.append(r[f"{cfg}_{q}"]["ms_build"] / e["ms_build"])
+                ys.append(r[f"{cfg}_{q}"]["ms_rays"] / e["ms_rays"])
+            if xs:
+                ax.scatter(xs, ys, marker=mark, color=col, label=label, alpha=0.8, s=60 if cfg == "embree" else 30)
+        ax.axvline(1.0, color="k", lw=0.6)
+        ax.axhline(1.0, color="k", lw=0.6)
+        label_axes(ax, "build time / Embree's own scene's", "ray time / Embree's own scene's",
+                   f"{q.upper()}, one point per shared scene: lower left is better", fontsize=10)
+        from matplotlib.ticker import FixedLocator, NullFormatter, ScalarFormatter
+        for axis in (ax.xaxis, ax.yaxis):
+            axis.set_major_locator(FixedLocator([0.7, 0.8, 0.9, 1.0, 1.2, 1.5, 2.0, 3.0, 4.0]))
+            axis.set_major_formatter(ScalarFormatter())
+            axis.set_minor_formatter(NullFormatter())
+        ax.legend(fontsize=7)
+    save_figure(fig, res, "rt_builds.png", f"Ray-tracing builds against rays, 650K path-traced rays ({MACHINE})")
+
+
 def main():
     ap = argparse.ArgumentParser(description=__doc__)
     ap.add_argument("--results", default="docs/results")
     a = ap.parse_args()
-    for f in (core, training, nn_bench, depth_study, rt_bench, capacity, neural, peers, python_bench, failure_study,
-              training_stability):
+    for f in (core, training, nn_bench, depth_study, rt_bench, rt_builds, capacity, neural, peers, python_bench,
+              failure_study, training_stability):
         f(a.results)
     return 0
 
