@@ -83,12 +83,15 @@ def hybrid_lines(args):
                   f"hyb_svh 1-NN {summary['median_hyb_svh_knn1']:.3f} (unchecked "
                   f"{summary['median_hyb_svh_nocheck_knn1']:.3f}, svh {summary['median_svh_knn1']:.3f}), radius "
                   f"{summary['median_hyb_svh_radius']:.3f} (svh {summary['median_svh_radius']:.3f}).", "",
-              "Run 1 was made on 2026-12-21 on this project's second VM (`pthread-haswell`), its last five scenes "
-              "(cessna_c172p to oa_sago2) with a training run on the same two cores, so their ratios are noisier: "
-              "cessna's hyb_svh, whose check replaced the top by the surface VVH over all points (the svh tree), "
-              "reads 1.070 against svh's 0.955 for what should be the same tree. Reading: the check in the "
-              "surface cost is what makes the hybrid pay on surface queries (median 1-NN 0.960 unchecked, 0.863 "
-              "checked); the model's top was trained on the VVH, not on this cost."]
+              "Both runs were made on 2026-12-21 on this project's second VM (`pthread-haswell`); run 1's last "
+              "five scenes (cessna_c172p to oa_sago2) with a training run on the same two cores, so their ratios "
+              "are noisier (cessna's hyb_svh, whose check replaced the top by the surface VVH over all points, the "
+              "svh tree, reads 1.070 against svh's 0.955 for what should be the same tree; run 2, on a quiet "
+              "machine, 0.906 against 0.931). Reading: the check in the surface cost is what makes the hybrid "
+              "pay on surface queries (the unchecked top is near the VVH tree's time); the model's top was "
+              "trained on the VVH, not on this cost. The radius target (0.90x on 7 of 10 in two runs) is met; "
+              "the 1-NN one is not: in both runs the hybrid is at most 0.90x on 4 scenes; in run 2, the quiet "
+              "one, at most 0.92x on 9 of 10 (the surface VVH over all points: 4 of 10 in both runs too)."]
     return lines, summary
 
 
