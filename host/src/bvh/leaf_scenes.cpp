@@ -5,6 +5,7 @@
 
 #include <algorithm>
 #include <cmath>
+#include <string>
 
 #include "embree_device.h"
 #include "nkd/core/error.h"
@@ -32,6 +33,7 @@ struct Scene {
 // the exit distance is widened, so rounding never loses a cell the ray touches.
 constexpr float kGamma3 = (3.0f * 0x1.0p-24f) / (1.0f - 3.0f * 0x1.0p-24f);
 constexpr float kStretchSlack = 0x1.0p-10f;  // see LeafScenes::intersect
+constexpr int kMaxTopDepth = 60;             // the walks' stacks hold depth + 1 entries
 
 bool slab(const Bounds& b, const Vec3& org, const Vec3& inv, float& t0, float& t1) {
   constexpr float kExitScale = 1.0f + 2.0f * kGamma3;  // traverse.cpp's
@@ -94,6 +96,9 @@ struct LeafScenes::Impl {
 LeafScenes::LeafScenes(const KdTree& top, const Mesh& mesh, BvhQuality quality, LeafScenesReport* report)
     : impl_(new Impl) {
   if (mesh.triangle_count() == 0) throw InvalidArgument("LeafScenes: the mesh has no triangles");
+  if (top.depth() > kMaxTopDepth)
+    throw InvalidArgument("LeafScenes: a top of depth " + std::to_string(top.depth()) + " (at most " +
+                          std::to_string(kMaxTopDepth) + ")");
   embree_device();  // start-up outside the timed build
   LeafScenesReport rep;
   rep.triangles = mesh.triangle_count();
@@ -177,7 +182,7 @@ Hit LeafScenes::intersect(const Ray& ray) const {
   struct Item {
     uint32_t node;
     float t0, t1;
-  } stack[64];
+  } stack[kMaxTopDepth + 4];
   int top = 0;
   float t0 = ray.tnear, t1 = ray.tfar;
   if (!slab(m.nodes[0].box, ray.org, w.inv, t0, t1)) return best;
@@ -219,7 +224,7 @@ Hit LeafScenes::intersect(const Ray& ray) const {
 bool LeafScenes::occluded(const Ray& ray) const {
   const Impl& m = *impl_;
   const Walk w(ray);
-  uint32_t stack[64];
+  uint32_t stack[kMaxTopDepth + 4];
   int top = 0;
   stack[top++] = 0;
   RTCIntersectContext ctx;

@@ -120,10 +120,11 @@ KdTree populate_triangles(const KdTree& tree, const Mesh& mesh, std::vector<Boun
   grown.bounds.grow(mesh.bounds());
   const std::vector<Bounds> boxes = grown.node_bounds();
   const size_t nodes = tree.nodes.size(), nt = mesh.triangle_count();
-  // Fixed chunks of triangles, each with its own list per leaf: a chunk's lists are in triangle
-  // order and the chunks are concatenated in order, so every leaf's list comes out sorted.
-  const size_t chunks = std::min<size_t>(64, std::max<size_t>(1, nt / 16384));
-  std::vector<std::vector<std::vector<uint32_t>>> lists(chunks, std::vector<std::vector<uint32_t>>(nodes));
+  // Fixed chunks of triangles, each with its (leaf, triangle) pairs in triangle order; the reach
+  // per chunk and node only for as many chunks as 2^20 boxes allow (deep trees get one).
+  const size_t chunks = std::min<size_t>(
+      {64, std::max<size_t>(1, nt / 16384), leaf_reach ? std::max<size_t>(1, (size_t(1) << 20) / nodes) : 64});
+  std::vector<std::vector<std::pair<uint32_t, uint32_t>>> hits(chunks);
   std::vector<std::vector<Bounds>> reach(leaf_reach ? chunks : 0, std::vector<Bounds>(nodes));
   parallel_for_dynamic(chunks, 1, [&](size_t c0, size_t c1) {
     std::vector<uint32_t> stack;
@@ -141,7 +142,7 @@ KdTree populate_triangles(const KdTree& tree, const Mesh& mesh, std::vector<Boun
           stack.pop_back();
           const KdNode& n = grown.nodes[i];
           if (n.is_leaf()) {
-            lists[c][i].push_back(uint32_t(t));
+            hits[c].emplace_back(i, uint32_t(t));
             if (leaf_reach) reach[c][i].grow(Bounds{glm::min(a, glm::min(b, d)), glm::max(a, glm::max(b, d))});
             continue;
           }
@@ -156,22 +157,23 @@ KdTree populate_triangles(const KdTree& tree, const Mesh& mesh, std::vector<Boun
       }
     }
   });
+  // A counting sort by leaf, stable: the chunks in order, so every leaf's list is in triangle order.
   KdTree out = grown;
+  std::vector<size_t> at(nodes, 0);
+  for (const auto& h : hits)
+    for (const auto& lt : h) ++at[lt.first];
   size_t total = 0;
-  std::vector<std::vector<size_t>> at(chunks, std::vector<size_t>(nodes, 0));  // each chunk's first slot per leaf
   for (size_t i = 0; i < nodes; ++i) {
     if (!out.nodes[i].is_leaf()) continue;
-    out.nodes[i].a = uint32_t(total);
-    for (size_t c = 0; c < chunks; ++c) at[c][i] = total, total += lists[c][i].size();
-    out.nodes[i].b = uint32_t(total - out.nodes[i].a);
+    const size_t count = at[i];
+    out.nodes[i].a = uint32_t(total), out.nodes[i].b = uint32_t(count);
+    at[i] = total;  // the leaf's next free slot
+    total += count;
   }
   NKD_CHECK(total < (size_t(1) << 32)) << "populate_triangles: more than 2^32 references";
   out.prim_indices.resize(total);
-  parallel_for_dynamic(chunks, 1, [&](size_t c0, size_t c1) {
-    for (size_t c = c0; c < c1; ++c)
-      for (size_t i = 0; i < nodes; ++i)
-        std::copy(lists[c][i].begin(), lists[c][i].end(), out.prim_indices.begin() + at[c][i]);
-  });
+  for (const auto& h : hits)
+    for (const auto& lt : h) out.prim_indices[at[lt.first]++] = lt.second;
   if (leaf_reach) {
     // The bounds of the triangles that reach each leaf, cut to its cell.
     leaf_reach->assign(nodes, Bounds());

@@ -33,7 +33,7 @@ class LeafScenes {
  public:
   /// Distributes the mesh's triangles to the cells of `top` (populate_triangles) and builds one
   /// Embree scene per non-empty cell at `quality`. `mesh` must outlive the object (its vertices
-  /// are copied once, its triangles per cell).
+  /// are copied once, its triangles per cell). A top deeper than 60 levels is an InvalidArgument.
   LeafScenes(const KdTree& top, const Mesh& mesh, BvhQuality quality, LeafScenesReport* report = nullptr);
   ~LeafScenes();
   LeafScenes(const LeafScenes&) = delete;
