@@ -404,17 +404,20 @@ class RayScene:
     builder: 'neural' (default: the shipped SAH model infers a top k-d tree, Embree builds each
     leaf's BVH), 'greedy' | 'binned' | 'oracle' (other tops), 'full' (Embree's builder over the
     whole scene into nkd's layout) or 'embree' (Embree's own scene, the reference).
-    quality: 'high' (spatial splits) or 'medium'. Triangle ids are the caller's.
+    quality: 'high' (spatial splits) or 'medium'. leaves (the hybrids): 'bvh' (Embree's rtcBuildBVH
+    per top cell into nkd's layout, traced by nkd) or 'scene' (an Embree scene per top cell, about
+    Embree's own build time at 'high', rays about 1.16x slower: docs/results/rt_builds.md).
+    Triangle ids are the caller's.
     """
 
     INVALID_ID = INVALID_ID
 
-    def __init__(self, vertices, triangles, builder="neural", quality="high", device=None, *, max_leaf=8,
-                 depth=None, samples=2048, seed=1, model=None, inference="recursive", workers=-1):
+    def __init__(self, vertices, triangles, builder="neural", quality="high", device=None, *, leaves="bvh",
+                 max_leaf=8, depth=None, samples=2048, seed=1, model=None, inference="recursive", workers=-1):
         v, _ = _array(vertices, "vertices", 3)
         t, _ = _array(triangles, "triangles", 3, dtype=np.uint32)
         self.vertices, self.triangles = v, t
-        self._s = _nkd.RayScene(v, t, builder, quality, int(max_leaf), -1 if depth is None else int(depth),
+        self._s = _nkd.RayScene(v, t, builder, quality, leaves, int(max_leaf), -1 if depth is None else int(depth),
                                 int(samples), int(seed), _model_path(model, "rt") if builder == "neural" else "",
                                 inference, _threads(workers), _device(device))
         self._report = None

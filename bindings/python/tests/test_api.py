@@ -358,13 +358,14 @@ def random_rays(mesh, n, seed):
     return np.hstack([org, target - org]).astype(np.float32)
 
 
-@pytest.mark.parametrize("builder", ["neural", "full", "embree"])
-def test_rays_equal_embreex(koala, builder):
+@pytest.mark.parametrize("builder,leaves", [("neural", "bvh"), ("neural", "scene"), ("full", "bvh"),
+                                            ("embree", "bvh")])
+def test_rays_equal_embreex(koala, builder, leaves):
     embreex = pytest.importorskip("embreex")
     from embreex import rtcore_scene as rtcs
     from embreex.mesh_construction import TriangleMesh
     rays = random_rays(koala, 20000, 4)
-    scene = nkd.RayScene(koala.vertices, koala.triangles, builder=builder)
+    scene = nkd.RayScene(koala.vertices, koala.triangles, builder=builder, leaves=leaves)
     hits = scene.cast_rays(rays)
     es = rtcs.EmbreeScene()
     TriangleMesh(es, koala.vertices[koala.triangles])
@@ -426,6 +427,8 @@ def test_bad_meshes_and_rays_raise():
         s.cast_rays(np.array([[1e30, 0, 0, 1, 0, 0]]))
     with pytest.raises(ValueError, match="quality"):
         nkd.RayScene(v, np.array([[0, 1, 2]]), builder="full", quality="ultra")
+    with pytest.raises(ValueError, match="leaves"):
+        nkd.RayScene(v, np.array([[0, 1, 2]]), builder="greedy", leaves="scenes")
 
 
 def test_load_scene_gives_the_cli_counts(koala):
