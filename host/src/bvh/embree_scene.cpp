@@ -49,18 +49,7 @@ EmbreeScene::~EmbreeScene() = default;
 Hit EmbreeScene::intersect(const Ray& ray) const {
   RTCIntersectContext ctx;
   rtcInitIntersectContext(&ctx);
-  RTCRayHit rh;
-  rh.ray.org_x = ray.org.x, rh.ray.org_y = ray.org.y, rh.ray.org_z = ray.org.z;
-  rh.ray.dir_x = ray.dir.x, rh.ray.dir_y = ray.dir.y, rh.ray.dir_z = ray.dir.z;
-  rh.ray.tnear = ray.tnear;
-  rh.ray.tfar = ray.tfar;
-  rh.ray.time = 0.0f;
-  rh.ray.mask = 0xffffffffu;
-  rh.ray.id = 0;
-  rh.ray.flags = 0;
-  rh.hit.geomID = RTC_INVALID_GEOMETRY_ID;
-  rh.hit.primID = RTC_INVALID_GEOMETRY_ID;
-  rh.hit.instID[0] = RTC_INVALID_GEOMETRY_ID;
+  RTCRayHit rh = embree_ray(ray, ray.tnear, ray.tfar);
   rtcIntersect1(impl_->scene, &ctx, &rh);
   Hit h;
   if (rh.hit.geomID != RTC_INVALID_GEOMETRY_ID) {
@@ -75,15 +64,7 @@ Hit EmbreeScene::intersect(const Ray& ray) const {
 bool EmbreeScene::occluded(const Ray& ray) const {
   RTCIntersectContext ctx;
   rtcInitIntersectContext(&ctx);
-  RTCRay r;
-  r.org_x = ray.org.x, r.org_y = ray.org.y, r.org_z = ray.org.z;
-  r.dir_x = ray.dir.x, r.dir_y = ray.dir.y, r.dir_z = ray.dir.z;
-  r.tnear = ray.tnear;
-  r.tfar = ray.tfar;
-  r.time = 0.0f;
-  r.mask = 0xffffffffu;
-  r.id = 0;
-  r.flags = 0;
+  RTCRay r = embree_ray(ray, ray.tnear, ray.tfar).ray;
   rtcOccluded1(impl_->scene, &ctx, &r);
   return r.tfar == -std::numeric_limits<float>::infinity();
 }

@@ -47,22 +47,6 @@ bool slab(const Bounds& b, const Vec3& org, const Vec3& inv, float& t0, float& t
   return t0 <= t1;
 }
 
-RTCRayHit embree_ray(const Ray& ray, float tfar) {
-  RTCRayHit rh;
-  rh.ray.org_x = ray.org.x, rh.ray.org_y = ray.org.y, rh.ray.org_z = ray.org.z;
-  rh.ray.dir_x = ray.dir.x, rh.ray.dir_y = ray.dir.y, rh.ray.dir_z = ray.dir.z;
-  rh.ray.tnear = ray.tnear;
-  rh.ray.tfar = tfar;
-  rh.ray.time = 0.0f;
-  rh.ray.mask = 0xffffffffu;
-  rh.ray.id = 0;
-  rh.ray.flags = 0;
-  rh.hit.geomID = RTC_INVALID_GEOMETRY_ID;
-  rh.hit.primID = RTC_INVALID_GEOMETRY_ID;
-  rh.hit.instID[0] = RTC_INVALID_GEOMETRY_ID;
-  return rh;
-}
-
 }  // namespace
 
 struct LeafScenes::Impl {
@@ -196,8 +180,8 @@ Hit LeafScenes::intersect(const Ray& ray) const {
     const TopNode& n = m.nodes[it.node];
     if (n.scene >= 0) {
       const Scene& s = m.scenes[size_t(n.scene)];
-      RTCRayHit rh = embree_ray(ray, std::min(best.t, std::min(ray.tfar, it.t1 + std::fabs(it.t1) * kStretchSlack)));
-      rh.ray.tnear = lo;
+      RTCRayHit rh =
+          embree_ray(ray, lo, std::min(best.t, std::min(ray.tfar, it.t1 + std::fabs(it.t1) * kStretchSlack)));
       rtcIntersect1(s.scene, &ctx, &rh);
       if (rh.hit.geomID == RTC_INVALID_GEOMETRY_ID) continue;
       const uint32_t tri = s.ids[rh.hit.primID];
@@ -234,8 +218,9 @@ bool LeafScenes::occluded(const Ray& ray) const {
     float t0 = ray.tnear, t1 = ray.tfar;
     if (n.scene == -1 || !slab(n.box, ray.org, w.inv, t0, t1)) continue;
     if (n.scene >= 0) {
-      RTCRay r = embree_ray(ray, std::min(ray.tfar, t1 + std::fabs(t1) * kStretchSlack)).ray;
-      r.tnear = std::max(ray.tnear, t0 - std::fabs(t0) * kStretchSlack);
+      RTCRay r = embree_ray(ray, std::max(ray.tnear, t0 - std::fabs(t0) * kStretchSlack),
+                            std::min(ray.tfar, t1 + std::fabs(t1) * kStretchSlack))
+                     .ray;
       rtcOccluded1(m.scenes[size_t(n.scene)].scene, &ctx, &r);
       if (r.tfar == -std::numeric_limits<float>::infinity()) return true;
       continue;
