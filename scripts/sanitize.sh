@@ -23,4 +23,17 @@ ctest -N -L python | grep -E "Test +#" | sed 's/^/  /' >&2 || true
 export ASAN_OPTIONS=detect_leaks=1:abort_on_error=0:strict_string_checks=1:use_sigaltstack=0
 export LSAN_OPTIONS="suppressions=$root/scripts/lsan.supp:print_suppressions=0"
 export UBSAN_OPTIONS=print_stacktrace=1:halt_on_error=1
-ctest --output-on-failure -j "$(nproc)" -LE python --timeout 1800
+log=$(mktemp)
+trap 'rm -f "$log"' EXIT
+if ctest --output-on-failure -j "$(nproc)" -LE python --timeout 1800 2>&1 | tee "$log"; then exit 0; fi
+# LeakSanitizer's own tracer now and then crashes at a test's exit (it stops every thread with
+# ptrace while PoCL's worker threads are exiting): "LeakSanitizer has encountered a fatal error",
+# with no report and the test's own checks passed. Only when that is the whole story do the failed
+# tests run once more; any sanitizer report or failed check fails the run at once.
+if grep -q "LeakSanitizer has encountered a fatal error" "$log" &&
+   ! grep -qE "ERROR: (AddressSanitizer|LeakSanitizer): |runtime error: |\[  FAILED  \]" "$log"; then
+  echo "sanitize: LeakSanitizer's tracer crashed (no report); the failed tests once more:" >&2
+  ctest --rerun-failed --output-on-failure --timeout 1800
+else
+  exit 1
+fi
