@@ -29,12 +29,12 @@ struct Scene {
   std::vector<uint32_t> ids;  // Embree's primID -> the mesh's triangle
 };
 
-// Where the ray is inside `b` within [t0, t1] (false if nowhere). Conservative as the tracer's:
-// the exit distance is widened, so rounding never loses a cell the ray touches.
 constexpr float kGamma3 = (3.0f * 0x1.0p-24f) / (1.0f - 3.0f * 0x1.0p-24f);
 constexpr float kStretchSlack = 0x1.0p-10f;  // see LeafScenes::intersect
 constexpr int kMaxTopDepth = 60;             // the walks' stacks hold depth + 1 entries
 
+// Where the ray is inside `b` within [t0, t1] (false if nowhere). Conservative as the tracer's:
+// the exit distance is widened, so rounding never loses a cell the ray touches.
 bool slab(const Bounds& b, const Vec3& org, const Vec3& inv, float& t0, float& t1) {
   constexpr float kExitScale = 1.0f + 2.0f * kGamma3;  // traverse.cpp's
   if (b.is_empty()) return false;

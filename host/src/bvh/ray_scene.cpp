@@ -45,6 +45,12 @@ struct RayScene::Impl {
               {"leaf_builds", ls.ms_leaves}}}};
   }
 
+  // Embree's own scene over the whole mesh (builder embree, and the scene expansion's fallback).
+  json build_embree_scene(Builder b, BvhQuality q) {
+    embree = std::make_unique<EmbreeScene>(mesh, q);
+    return {{"builder", to_string(b)}, {"quality", to_string(q)}, {"ms_build", embree->build_ms()}};
+  }
+
   void map(Hit& h) const {
     if (h.hit() && !ids.empty()) h.tri = ids[h.tri];
   }
@@ -146,8 +152,7 @@ RayScene::RayScene(const Mesh& mesh, const RayOptions& o, Device* device, const 
   if (m.mesh.triangle_count() == 0) throw InputError(source, "no triangle of non-zero area");
   json info;
   if (b == Builder::kEmbree) {
-    m.embree = std::make_unique<EmbreeScene>(m.mesh, o.quality);
-    info = {{"builder", to_string(b)}, {"quality", to_string(o.quality)}, {"ms_build", m.embree->build_ms()}};
+    info = m.build_embree_scene(b, o.quality);
   } else {
     RtBuildRequest req;
     req.builder = b;
@@ -171,11 +176,8 @@ RayScene::RayScene(const Mesh& mesh, const RayOptions& o, Device* device, const 
     const TopBuilder top = neural && neural->choice.neural ? neural->top : TopBuilder();
     if (o.leaves == RayLeaves::kScene && req.builder == Builder::kFull) {
       // The policy's fallback for this expansion: Embree's own scene over the whole mesh.
-      m.embree = std::make_unique<EmbreeScene>(m.mesh, o.quality);
-      info = {{"builder", to_string(b)},
-              {"quality", to_string(o.quality)},
-              {"expansion", "scene"},
-              {"ms_build", m.embree->build_ms()}};
+      info = m.build_embree_scene(b, o.quality);
+      info["expansion"] = "scene";
     } else if (o.leaves == RayLeaves::kScene) {
       info = m.build_scenes(req, top);
       lock = {};

@@ -10,18 +10,29 @@
 
 namespace nkd {
 
-Bounds Mesh::bounds() const {
-  // Fixed chunks merged in order (min and max are exact: the same result on any thread count).
-  const size_t n = triangles.size(), chunks = std::max<size_t>(1, std::min<size_t>(16, n >> 15));
+namespace {
+
+// The union of grow(i, part) over i < n, on every thread: fixed chunks of at least 2^min_log2
+// items merged in order (min and max are exact, so the result is the same on any thread count).
+template <class Grow>
+Bounds chunked_bounds(size_t n, int min_log2, Grow grow) {
+  const size_t chunks = std::max<size_t>(1, std::min<size_t>(16, n >> min_log2));
   std::vector<Bounds> part(chunks);
   parallel_for(chunks, 1, [&](size_t c0, size_t c1) {
     for (size_t c = c0; c < c1; ++c)
-      for (size_t i = n * c / chunks, e = n * (c + 1) / chunks; i < e; ++i)
-        for (int k = 0; k < 3; ++k) part[c].grow(positions[triangles[i][k]]);
+      for (size_t i = n * c / chunks, e = n * (c + 1) / chunks; i < e; ++i) grow(i, part[c]);
   });
   Bounds b;
   for (const Bounds& p : part) b.grow(p);
   return b;
+}
+
+}  // namespace
+
+Bounds Mesh::bounds() const {
+  return chunked_bounds(triangles.size(), 15, [&](size_t i, Bounds& b) {
+    for (int k = 0; k < 3; ++k) b.grow(positions[triangles[i][k]]);
+  });
 }
 
 double Mesh::double_area(size_t tri) const {
@@ -30,16 +41,7 @@ double Mesh::double_area(size_t tri) const {
 }
 
 Bounds bounds_of(const std::vector<Vec3>& points) {
-  // Fixed chunks merged in order (min and max are exact, so the result is the same either way).
-  const size_t n = points.size(), chunks = std::max<size_t>(1, std::min<size_t>(16, n >> 16));
-  std::vector<Bounds> part(chunks);
-  parallel_for(chunks, 1, [&](size_t c0, size_t c1) {
-    for (size_t c = c0; c < c1; ++c)
-      for (size_t i = n * c / chunks, e = n * (c + 1) / chunks; i < e; ++i) part[c].grow(points[i]);
-  });
-  Bounds b;
-  for (const Bounds& p : part) b.grow(p);
-  return b;
+  return chunked_bounds(points.size(), 16, [&](size_t i, Bounds& b) { b.grow(points[i]); });
 }
 
 static bool finite3(const Vec3& p) { return std::isfinite(p.x) && std::isfinite(p.y) && std::isfinite(p.z); }
