@@ -329,3 +329,87 @@ TEST(GreedyBuilder, SameTreeForAnyThreadCount) {
   expect_same_tree(a, b);
   EXPECT_EQ(a.prim_indices, b.prim_indices);
 }
+
+namespace nkd {
+namespace {
+// The fast expansion three ways: on populate's records, on records it gathers itself, and leaf by
+// leaf through build_greedy_points (each leaf its own build, its ids appended): one tree, one
+// reference list, and the records are the points in reference order.
+TEST(FastExpansion, PopulateRecordsGatheredRecordsAndPerLeafBuildsAgree) {
+  auto pts = test::clustered_points(150000, 21);
+  CostParams c = cost_of(CostKind::kVvh);
+  GreedyOptions top_opt;
+  top_opt.search = SplitSearch::kFast;
+  top_opt.max_depth = 4;
+  top_opt.complete = true;
+  const KdTree top = build_greedy_points(pts, c, top_opt);
+  PointRecords records;
+  std::vector<Bounds> tight;
+  const KdTree pop = populate_points(top, pts, &tight, &records);
+  ASSERT_EQ(records.size(), pts.size());
+  for (size_t i = 0; i < pts.size(); i += 97) {
+    const uint32_t id = pop.prim_indices[i];
+    EXPECT_EQ(records[i].id, id);
+    EXPECT_EQ(records[i].c[0], pts[id].x);
+    EXPECT_EQ(records[i].c[1], pts[id].y);
+    EXPECT_EQ(records[i].c[2], pts[id].z);
+  }
+  const KdTree plain = populate_points(top, pts);
+  EXPECT_EQ(plain.prim_indices, pop.prim_indices);
+  EXPECT_EQ(plain.bounds.lo, pop.bounds.lo);
+  EXPECT_EQ(plain.bounds.hi, pop.bounds.hi);
+  CostModel cm(c, pop.bounds);
+  GreedyOptions fast;
+  fast.search = SplitSearch::kFast;
+  fast.min_leaf = kDefaultBucket;
+  const KdTree from_records = expand_leaves_points(pop, pts, cm, fast, &records);
+  const KdTree gathered = expand_leaves_points(pop, pts, cm, fast);
+  expect_same_tree(from_records, gathered);
+  EXPECT_EQ(from_records.prim_indices, gathered.prim_indices);
+  EXPECT_EQ(check_point_tree(from_records, pts), "");
+  // Leaf by leaf, through the public per-build entry (the path a non-tiling top takes).
+  auto boxes = pop.node_bounds();
+  auto depths = pop.node_depths();
+  std::vector<uint32_t> ids;
+  size_t leaves = 0;
+  for (size_t i = 0; i < pop.nodes.size(); ++i) {
+    const KdNode& l = pop.nodes[i];
+    if (!l.is_leaf()) continue;
+    ++leaves;
+    GreedyOptions o = fast;
+    o.max_depth = fast.max_depth - depths[i];
+    const std::vector<uint32_t> mine(pop.prim_indices.begin() + l.first(),
+                                     pop.prim_indices.begin() + l.first() + l.count());
+    const KdTree sub = build_greedy_points(pts, mine, boxes[i], cm, o);
+    ids.insert(ids.end(), sub.prim_indices.begin(), sub.prim_indices.end());
+  }
+  EXPECT_EQ(leaves, 16u);
+  EXPECT_EQ(ids, from_records.prim_indices);
+}
+
+// A top whose leaves do not list their references in one pre-order run (here: the same points
+// listed in two orders) is expanded leaf by leaf, not on shared ranges, and stays valid.
+TEST(FastExpansion, TopWithoutTilingLeavesIsExpandedLeafByLeaf) {
+  auto pts = test::clustered_points(40000, 5);
+  CostParams c = cost_of(CostKind::kVvh);
+  GreedyOptions top_opt;
+  top_opt.max_depth = 1;
+  top_opt.complete = true;
+  KdTree top = populate_points(build_greedy_points(pts, c, top_opt), pts);
+  ASSERT_EQ(top.nodes.size(), 3u);
+  // The right leaf's range moved in front of the left one's.
+  std::vector<uint32_t> left(top.prim_indices.begin(), top.prim_indices.begin() + top.nodes[1].count());
+  std::vector<uint32_t> right(top.prim_indices.begin() + top.nodes[1].count(), top.prim_indices.end());
+  top.prim_indices = right;
+  top.prim_indices.insert(top.prim_indices.end(), left.begin(), left.end());
+  top.nodes[2].a = 0;
+  top.nodes[1].a = uint32_t(right.size());
+  CostModel cm(c, top.bounds);
+  GreedyOptions fast;
+  fast.search = SplitSearch::kFast;
+  fast.min_leaf = kDefaultBucket;
+  const KdTree t = expand_leaves_points(top, pts, cm, fast);
+  EXPECT_EQ(check_point_tree(t, pts), "");
+}
+}  // namespace
+}  // namespace nkd

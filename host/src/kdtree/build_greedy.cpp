@@ -11,6 +11,7 @@
 #include <cstring>
 #include <numeric>
 
+#include "nkd/core/buffer.h"
 #include "nkd/core/error.h"
 #include "nkd/core/parallel.h"
 #include "nkd/geometry/clip.h"
@@ -310,38 +311,63 @@ class BinnedPointBuilder {
 // kSampleAbove points bins a strided sample of about kSampleTarget of them (counts scaled); the
 // partition that follows is exact. Nodes below kAllAxesAbove points bin their widest axis only. No
 // per-node allocation; subtrees fork as in the other builders.
+// A fast build's working set over a range of points: two record buffers (uninitialised, huge
+// pages where offered: nkd/core/buffer.h), the first holding the points, and where each point's id
+// goes in leaf order. The per-leaf expansion shares one for all its leaves, each on its own range.
+struct FastBuffers {
+  FastBuffers(PointRecords points, uint32_t* ids_out) : out(ids_out) {
+    rec[1] = PointRecords(points.size());
+    rec[0] = std::move(points);
+  }
+  PointRecords rec[2];
+  uint32_t* out;
+};
+
+// Record i = (points[ids[i]], ids[i]) for i in [0, n), on every thread.
+PointRecords gather_records(const std::vector<Vec3>& points, const uint32_t* ids, size_t n) {
+  PointRecords out(n);
+  PointRecord* rec = out.data();
+  parallel_for(n, size_t(1) << 15, [&](size_t b, size_t e) {
+    for (size_t i = b; i < e; ++i) {
+      const Vec3& q = points[ids[i]];
+      rec[i] = {{q.x, q.y, q.z}, ids[i]};
+    }
+  });
+  return out;
+}
+
 class FastPointBuilder {
  public:
   static constexpr size_t kSampleAbove = 1 << 15;
   static constexpr size_t kSampleTarget = 1 << 13;
   static constexpr size_t kAllAxesAbove = 1 << 16;
 
-  FastPointBuilder(const std::vector<Vec3>& pts, const CostModel& cm, const GreedyOptions& opt)
-      : p_(pts), cm_(cm), opt_(opt) {}
+  FastPointBuilder(const CostModel& cm, const GreedyOptions& opt, FastBuffers& buf)
+      : cm_(cm), opt_(opt), buf_{buf.rec[0].data(), buf.rec[1].data()}, out_(buf.out) {}
 
-  KdTree run(const std::vector<uint32_t>& ids, const Bounds& box) {
-    const size_t n = ids.size();
-    for (auto& s : buf_) s.resize(n);
-    for (size_t i = 0; i < n; ++i) {
-      const Vec3& q = p_[ids[i]];
-      buf_[0][i] = {{q.x, q.y, q.z}, ids[i]};
-    }
-    out_.resize(n);
+  // The whole build over ids: a tree whose references are ids in leaf order.
+  static KdTree run(const std::vector<Vec3>& pts, const std::vector<uint32_t>& ids, const Bounds& box,
+                    const CostModel& cm, const GreedyOptions& opt) {
     KdTree t;
     t.bounds = box;
     t.kind = PrimKind::kPoints;
-    t.nodes.reserve(n / std::max<size_t>(1, opt_.min_leaf) * 2 + 16);
-    build(0, n, box, tight_bounds(buf_[0].data(), 0, n), 0, 0, t.nodes);
-    t.prim_indices = std::move(out_);
+    t.prim_indices.resize(ids.size());
+    FastBuffers buf(gather_records(pts, ids.data(), ids.size()), t.prim_indices.data());
+    t.nodes = FastPointBuilder(cm, opt, buf).build_range(0, ids.size(), box);
     return t;
   }
 
+  // The subtree over records [b, e) of buffer 0 in `box`; its leaves reference [b, e) of the ids
+  // written to buf.out.
+  std::vector<KdNode> build_range(size_t b, size_t e, const Bounds& box) {
+    std::vector<KdNode> nodes;
+    nodes.reserve((e - b) / std::max<size_t>(1, opt_.min_leaf) * 2 + 16);
+    build(b, e, box, tight_bounds(buf_[0], b, e), 0, 0, nodes);
+    return nodes;
+  }
+
  private:
-  struct alignas(16) Rec {
-    float c[3];
-    uint32_t id;
-  };
-  static_assert(sizeof(Rec) == 16, "a point record is one 16-byte vector");
+  using Rec = PointRecord;
   // Four float lanes (GCC and Clang vector extensions: SSE on x86, NEON on ARM, scalar elsewhere).
   typedef float F4 __attribute__((vector_size(16)));
 
@@ -378,7 +404,7 @@ class FastPointBuilder {
     const size_t stride = n > kSampleAbove ? n / kSampleTarget : 1;
     const size_t ns = (n + stride - 1) / stride;
     const double scale = double(n) / double(ns);
-    const Rec* s = buf_[src].data();
+    const Rec* s = buf_[src];
     // Below kAllAxesAbove points only the widest axis of the tight bounds is binned (every axis
     // keeps its two empty-space cuts): a third of the binning work there, at final VVH costs close
     // to the exact sweeps' (docs/results/build_speed.md has the measurement).
@@ -428,8 +454,8 @@ class FastPointBuilder {
   // store to the other end lands in the unfilled middle [l, r), which a later record of that side
   // overwrites (the middle is empty at the end), so no side's order is disturbed.
   size_t partition(size_t b, size_t e, const SplitChoice& sp, int src) {
-    const Rec* s = buf_[src].data();
-    Rec* d = buf_[1 - src].data();
+    const Rec* s = buf_[src];
+    Rec* d = buf_[1 - src];
     const size_t m = sp.axis == 0   ? partition_axis<0>(s, d, b, e, sp.pos)
                      : sp.axis == 1 ? partition_axis<1>(s, d, b, e, sp.pos)
                                     : partition_axis<2>(s, d, b, e, sp.pos);
@@ -451,7 +477,7 @@ class FastPointBuilder {
   }
 
   void leaf(size_t b, size_t e, int src, std::vector<KdNode>& nodes) {
-    const Rec* s = buf_[src].data();
+    const Rec* s = buf_[src];
     for (size_t i = b; i < e; ++i) out_[i] = s[i].id;
     nodes.push_back(make_leaf(b, e - b));
   }
@@ -472,7 +498,7 @@ class FastPointBuilder {
     if (!split_pays(opt_, cm_, s, n)) return leaf(b, e, src, nodes);
     const size_t m = partition(b, e, s, src);
     const int dst = 1 - src;
-    const Bounds lt = tight_bounds(buf_[dst].data(), b, m), rt = tight_bounds(buf_[dst].data(), m, e);
+    const Bounds lt = tight_bounds(buf_[dst], b, m), rt = tight_bounds(buf_[dst], m, e);
     if (prof)
       prof->ns_partition[depth] +=
           uint64_t(std::chrono::duration_cast<std::chrono::nanoseconds>(std::chrono::steady_clock::now() - t1).count());
@@ -484,11 +510,10 @@ class FastPointBuilder {
         [&](TreeOut o) { build(m, e, rb, rt, depth + 1, dst, o.nodes); });
   }
 
-  const std::vector<Vec3>& p_;
   const CostModel& cm_;
   const GreedyOptions& opt_;
-  std::vector<Rec> buf_[2];
-  std::vector<uint32_t> out_;  // prim_indices, written at the leaves
+  Rec* buf_[2];
+  uint32_t* out_;  // the ids in leaf order, written at the leaves
 };
 
 // ---------------------------------------------------------------------------------------------
@@ -800,7 +825,7 @@ KdTree build_greedy_points(const std::vector<Vec3>& points, const std::vector<ui
   check_options(opt);
   if (opt.search == SplitSearch::kExact && opt.presorted) return PresortedPointBuilder(points, cm, opt).run(ids, box);
   if (opt.search == SplitSearch::kBinned && opt.presorted) return BinnedPointBuilder(points, cm, opt).run(ids, box);
-  if (opt.search == SplitSearch::kFast) return FastPointBuilder(points, cm, opt).run(ids, box);
+  if (opt.search == SplitSearch::kFast) return FastPointBuilder::run(points, ids, box, cm, opt);
   if (opt.search == SplitSearch::kSurface) {
     SvhOptions s;
     s.min_leaf = opt.min_leaf;
@@ -833,28 +858,37 @@ KdTree build_greedy_triangles(const Mesh& mesh, const CostParams& cost, const Gr
 }
 
 namespace {
-// Splices one subtree per top leaf into the top tree, in pre-order.
+// Splices one subtree per top leaf into the top tree, in pre-order. build_leaf(leaf node, box,
+// options) returns the leaf's subtree. Without `in_place` each subtree lists its own references,
+// appended in turn; with it (the references every subtree wrote at its leaf's own range of
+// *in_place, which becomes the tree's) only the nodes are spliced.
 template <class BuildLeaf>
-KdTree expand_leaves(const KdTree& top, const GreedyOptions& opt, BuildLeaf build_leaf) {
+KdTree expand_leaves(const KdTree& top, const GreedyOptions& opt, std::vector<uint32_t>* in_place,
+                     BuildLeaf build_leaf) {
   auto boxes = top.node_bounds();
   auto depths = top.node_depths();
   std::vector<size_t> leaves;
   for (size_t i = 0; i < top.nodes.size(); ++i)
     if (top.nodes[i].is_leaf()) leaves.push_back(i);
+  // Leaves differ in size by orders of magnitude: threads take them one at a time, largest first,
+  // so no large one starts last (the order of the work only; each subtree is the same).
+  std::vector<size_t> order(leaves.size());
+  std::iota(order.begin(), order.end(), size_t(0));
+  std::stable_sort(order.begin(), order.end(),
+                   [&](size_t x, size_t y) { return top.nodes[leaves[x]].count() > top.nodes[leaves[y]].count(); });
   std::vector<KdTree> subs(leaves.size());
-  // Leaves differ in size by orders of magnitude: threads take them one at a time.
   parallel_for_dynamic(leaves.size(), 1, [&](size_t b, size_t e) {
-    for (size_t k = b; k < e; ++k) {
-      const KdNode& l = top.nodes[leaves[k]];
-      std::vector<uint32_t> ids(top.prim_indices.begin() + l.first(), top.prim_indices.begin() + l.first() + l.count());
+    for (size_t j = b; j < e; ++j) {
+      const size_t k = order[j];
       GreedyOptions o = opt;
       o.max_depth = std::max(0, opt.max_depth - depths[leaves[k]]);
-      subs[k] = build_leaf(ids, boxes[leaves[k]], o);
+      subs[k] = build_leaf(top.nodes[leaves[k]], boxes[leaves[k]], o);
     }
   });
   KdTree out;
   out.bounds = top.bounds;
   out.kind = top.kind;
+  if (in_place) out.prim_indices = std::move(*in_place);
   // Map old node index -> new index while copying in pre-order; leaves become subtrees.
   std::vector<uint32_t> new_index(top.nodes.size());
   size_t leaf_k = 0;
@@ -862,8 +896,8 @@ KdTree expand_leaves(const KdTree& top, const GreedyOptions& opt, BuildLeaf buil
     new_index[i] = uint32_t(out.nodes.size());
     if (top.nodes[i].is_leaf()) {
       const KdTree& s = subs[leaf_k++];
-      append_subtree(out.nodes, s.nodes, out.prim_indices.size());
-      out.prim_indices.insert(out.prim_indices.end(), s.prim_indices.begin(), s.prim_indices.end());
+      append_subtree(out.nodes, s.nodes, in_place ? 0 : out.prim_indices.size());
+      if (!in_place) out.prim_indices.insert(out.prim_indices.end(), s.prim_indices.begin(), s.prim_indices.end());
     } else {
       out.nodes.push_back(top.nodes[i]);
     }
@@ -872,18 +906,50 @@ KdTree expand_leaves(const KdTree& top, const GreedyOptions& opt, BuildLeaf buil
     if (!top.nodes[i].is_leaf()) out.nodes[new_index[i]].a = new_index[top.nodes[i].right()];
   return out;
 }
+
+// Whether the leaves' reference ranges follow one another in pre-order and cover every reference
+// once (as populate writes them), so each leaf's subtree can be built in its range.
+bool leaves_tile(const KdTree& top) {
+  size_t at = 0;
+  for (const KdNode& n : top.nodes) {
+    if (!n.is_leaf()) continue;
+    if (n.first() != at) return false;
+    at += n.count();
+  }
+  return at == top.prim_indices.size();
+}
+
+// A leaf's references as their own list.
+std::vector<uint32_t> leaf_ids(const KdTree& top, const KdNode& l) {
+  return std::vector<uint32_t>(top.prim_indices.begin() + l.first(), top.prim_indices.begin() + l.first() + l.count());
+}
 }  // namespace
 
 KdTree expand_leaves_points(const KdTree& top, const std::vector<Vec3>& points, const CostModel& cm,
-                            const GreedyOptions& opt) {
-  return expand_leaves(top, opt, [&](const std::vector<uint32_t>& ids, const Bounds& box, const GreedyOptions& o) {
-    return build_greedy_points(points, ids, box, cm, o);
+                            const GreedyOptions& opt, PointRecords* records) {
+  const size_t n = top.prim_indices.size();
+  if (opt.search == SplitSearch::kFast && leaves_tile(top)) {
+    // One working set for every leaf: the records in the top's order (populate's, or gathered
+    // here), each leaf built on its own range, the ids written straight into the tree's references.
+    check_options(opt);
+    std::vector<uint32_t> ids(n);
+    FastBuffers buf(
+        records && records->size() == n ? std::move(*records) : gather_records(points, top.prim_indices.data(), n),
+        ids.data());
+    return expand_leaves(top, opt, &ids, [&](const KdNode& l, const Bounds& box, const GreedyOptions& o) {
+      KdTree t;
+      t.nodes = FastPointBuilder(cm, o, buf).build_range(l.first(), l.first() + l.count(), box);
+      return t;
+    });
+  }
+  return expand_leaves(top, opt, nullptr, [&](const KdNode& l, const Bounds& box, const GreedyOptions& o) {
+    return build_greedy_points(points, leaf_ids(top, l), box, cm, o);
   });
 }
 
 KdTree expand_leaves_triangles(const KdTree& top, const Mesh& mesh, const CostModel& cm, const GreedyOptions& opt) {
-  return expand_leaves(top, opt, [&](const std::vector<uint32_t>& ids, const Bounds& box, const GreedyOptions& o) {
-    return build_greedy_triangles(mesh, ids, box, cm, o);
+  return expand_leaves(top, opt, nullptr, [&](const KdNode& l, const Bounds& box, const GreedyOptions& o) {
+    return build_greedy_triangles(mesh, leaf_ids(top, l), box, cm, o);
   });
 }
 

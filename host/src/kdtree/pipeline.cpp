@@ -222,14 +222,16 @@ BuildReport build_impl(const Scene* scene_ptr, const std::vector<Vec3>& points, 
   // Populate with every primitive (the root box grows to the full scene), then expand.
   t.reset();
   std::vector<Bounds> top_tight;  // nn: each top leaf's point bounds, for the report (split_at_top)
-  KdTree populated =
-      req.task == Task::kNn ? populate_points(top, points, &top_tight) : populate_triangles(top, scene.mesh);
+  PointRecords records;           // nn, fast expansion: the points in leaf order, from the same scatter
+  const bool fast_nn = req.task == Task::kNn && req.expand && expand.search == SplitSearch::kFast;
+  KdTree populated = req.task == Task::kNn ? populate_points(top, points, &top_tight, fast_nn ? &records : nullptr)
+                                           : populate_triangles(top, scene.mesh);
   rep.ms_populate = t.ms();
   rep.top_cost_all = tree_cost(populated, cm, rep.primitives).normalised;
   rep.kept_top_nodes = populated.nodes.size();
   t.reset();
   KdTree tree = !req.expand             ? populated
-                : req.task == Task::kNn ? expand_leaves_points(populated, points, cm, expand)
+                : req.task == Task::kNn ? expand_leaves_points(populated, points, cm, expand, &records)
                                         : expand_leaves_triangles(populated, scene.mesh, cm, expand);
   rep.ms_expand = t.ms();
   rep.top = std::move(populated);

@@ -60,7 +60,8 @@ void locate_range(const std::vector<Step>& steps, int depth, const Vec3* pts, si
 }
 }  // namespace
 
-KdTree populate_points(const KdTree& tree, const std::vector<Vec3>& points, std::vector<Bounds>* leaf_tight) {
+KdTree populate_points(const KdTree& tree, const std::vector<Vec3>& points, std::vector<Bounds>* leaf_tight,
+                       PointRecords* records) {
   // A stable counting sort by leaf, in fixed chunks: per-chunk counts, then each chunk scatters
   // from its own offsets, so every leaf lists its points ascending whatever the thread count.
   static_assert(sizeof(Vec3) == 3 * sizeof(float), "Vec3 is three packed floats");
@@ -75,23 +76,20 @@ KdTree populate_points(const KdTree& tree, const std::vector<Vec3>& points, std:
   const int depth = tree.depth();
   std::vector<uint32_t> leaf_of(n);
   std::vector<std::vector<uint32_t>> count(chunks, std::vector<uint32_t>(nodes, 0));
-  std::vector<std::vector<Bounds>> tight(leaf_tight ? chunks : 0);
+  // Per chunk and node the bounds of its points: the leaves' tight bounds, and their union the
+  // points' bounds (no second pass over the points for the root box).
+  std::vector<std::vector<Bounds>> tight(chunks, std::vector<Bounds>(nodes));
   parallel_for(chunks, 1, [&](size_t c0, size_t c1) {
     for (size_t c = c0; c < c1; ++c) {
       const size_t b = n * c / chunks, e = n * (c + 1) / chunks;
       locate_range(steps, depth, points.data(), b, e, leaf_of.data());
       for (size_t i = b; i < e; ++i) ++count[c][leaf_of[i]];
-      if (leaf_tight) {
-        tight[c].assign(nodes, Bounds());
-        for (size_t i = b; i < e; ++i) tight[c][leaf_of[i]].grow(points[i]);
-      }
+      for (size_t i = b; i < e; ++i) tight[c][leaf_of[i]].grow(points[i]);
     }
   });
-  if (leaf_tight) {
-    leaf_tight->assign(nodes, Bounds());
-    for (const auto& t : tight)
-      for (size_t i = 0; i < nodes; ++i) (*leaf_tight)[i].grow(t[i]);
-  }
+  std::vector<Bounds> merged(nodes);
+  for (const auto& t : tight)
+    for (size_t i = 0; i < nodes; ++i) merged[i].grow(t[i]);
   KdTree out = tree;
   out.prim_indices.resize(n);
   uint32_t at = 0;
@@ -105,13 +103,19 @@ KdTree populate_points(const KdTree& tree, const std::vector<Vec3>& points, std:
     }
     out.nodes[i].b = at - out.nodes[i].a;
   }
+  if (records) *records = PointRecords(n);
+  PointRecord* rec = records ? records->data() : nullptr;
   parallel_for(chunks, 1, [&](size_t c0, size_t c1) {
     for (size_t c = c0; c < c1; ++c)
-      for (size_t i = n * c / chunks, e = n * (c + 1) / chunks; i < e; ++i)
-        out.prim_indices[count[c][leaf_of[i]]++] = uint32_t(i);
+      for (size_t i = n * c / chunks, e = n * (c + 1) / chunks; i < e; ++i) {
+        const uint32_t to = count[c][leaf_of[i]]++;
+        out.prim_indices[to] = uint32_t(i);
+        if (rec) rec[to] = {{points[i].x, points[i].y, points[i].z}, uint32_t(i)};
+      }
   });
   // Points outside the original root box (a top tree built on samples) widen it.
-  out.bounds.grow(bounds_of(points));
+  for (const Bounds& b : merged) out.bounds.grow(b);
+  if (leaf_tight) *leaf_tight = std::move(merged);
   return out;
 }
 

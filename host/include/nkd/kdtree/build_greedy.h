@@ -15,6 +15,7 @@
 #include <vector>
 
 #include "nkd/kdtree/cost.h"
+#include "nkd/kdtree/point_record.h"
 
 namespace nkd {
 
@@ -97,9 +98,11 @@ SplitChoice best_split_brute_force(const std::vector<float> lo[3], const std::ve
                                    const CostModel& cm, int axis_mask = 7);
 
 /// Replaces every leaf of `top` by a greedy subtree over its primitives, built in parallel, with
-/// depth limits counted from the root. `top` must already be populated (populate.h).
+/// depth limits counted from the root. `top` must already be populated (populate.h). `records`
+/// (optional): the top's points as records in its reference order, as populate_points writes
+/// them; the fast search builds on them (and takes them over) instead of gathering the points.
 KdTree expand_leaves_points(const KdTree& top, const std::vector<Vec3>& points, const CostModel& cm,
-                            const GreedyOptions& opt);
+                            const GreedyOptions& opt, PointRecords* records = nullptr);
 KdTree expand_leaves_triangles(const KdTree& top, const Mesh& mesh, const CostModel& cm, const GreedyOptions& opt);
 
 }  // namespace nkd

@@ -7,13 +7,17 @@
 
 #include "nkd/geometry/mesh.h"
 #include "nkd/kdtree/kdtree.h"
+#include "nkd/kdtree/point_record.h"
 
 namespace nkd {
 
 /// Same structure, leaves refilled with `points` (indices into it); bounds grow to contain them.
 /// `leaf_tight`, where given, receives per node the bounds of the points in it (leaves; inner
-/// nodes get an empty box), found in the same pass.
-KdTree populate_points(const KdTree& tree, const std::vector<Vec3>& points, std::vector<Bounds>* leaf_tight = nullptr);
+/// nodes get an empty box), found in the same pass. `records`, where given, receives the points as
+/// records in the same order as the references (for expand_leaves_points), written by the same
+/// scatter instead of gathered again later.
+KdTree populate_points(const KdTree& tree, const std::vector<Vec3>& points, std::vector<Bounds>* leaf_tight = nullptr,
+                       PointRecords* records = nullptr);
 
 /// Same structure, leaves refilled with the triangles of `mesh` their node-clipped bounds reach
 /// (each leaf's list in triangle order), the root box grown to the mesh's bounds. `leaf_reach`

@@ -1,0 +1,29 @@
+// SPDX-License-Identifier: MIT
+#include "nkd/core/buffer.h"
+
+#include <cstdlib>
+#include <new>
+#if defined(__linux__)
+#include <sys/mman.h>
+#endif
+
+namespace nkd {
+namespace {
+constexpr size_t kHuge = size_t(1) << 21;  // the x86-64 and arm64 transparent huge page
+}
+
+void* raw_allocate(size_t bytes) {
+  if (bytes == 0) bytes = 1;
+  const size_t align = bytes >= kHuge ? kHuge : 64;
+  const size_t size = (bytes + align - 1) / align * align;  // aligned_alloc wants a multiple
+  void* p = std::aligned_alloc(align, size);
+  if (!p) throw std::bad_alloc();
+#if defined(__linux__) && defined(MADV_HUGEPAGE)
+  if (align == kHuge) madvise(p, size, MADV_HUGEPAGE);  // advice only: a refusal changes nothing
+#endif
+  return p;
+}
+
+void raw_free(void* p) { std::free(p); }
+
+}  // namespace nkd
