@@ -45,7 +45,8 @@ struct KBest {
 
 std::vector<Vec3> PointIndex::points() const {
   std::vector<Vec3> out(pts_.size());
-  for (size_t i = 0; i < ids_.size(); ++i) out[ids_[i]] = pts_[i];
+  const std::vector<uint32_t>& ids = tree_.prim_indices;
+  for (size_t i = 0; i < ids.size(); ++i) out[ids[i]] = pts_[i];
   return out;
 }
 
@@ -57,16 +58,16 @@ PointIndex::PointIndex(KdTree&& moved, const std::vector<Vec3>& points) : tree_(
   if (tree.nodes.empty()) throw InvalidArgument("point index: empty tree");
   if (tree.depth() >= 127)
     throw InvalidArgument("point index: tree depth " + std::to_string(tree.depth()) + " above 126");
-  pts_.resize(tree.prim_indices.size());
-  ids_ = tree.prim_indices;
+  const std::vector<uint32_t>& ids = tree.prim_indices;
   // References checked first (one sequential pass; the message names the first bad one), then the
   // points gathered in leaf order on every thread (a random read per point).
-  const auto bad = std::find_if(ids_.begin(), ids_.end(), [&](uint32_t id) { return id >= points.size(); });
-  if (bad != ids_.end())
+  const auto bad = std::find_if(ids.begin(), ids.end(), [&](uint32_t id) { return id >= points.size(); });
+  if (bad != ids.end())
     throw InvalidArgument("point index: tree references point " + std::to_string(*bad) + " of " +
                           std::to_string(points.size()));
-  parallel_for(ids_.size(), 1 << 14, [&](size_t b, size_t e) {
-    for (size_t i = b; i < e; ++i) pts_[i] = points[ids_[i]];
+  pts_ = RawBuffer<Vec3>(ids.size());
+  parallel_for(ids.size(), 1 << 14, [&](size_t b, size_t e) {
+    for (size_t i = b; i < e; ++i) pts_[i] = points[ids[i]];
   });
   // The search tree: the same tree with every subtree of at most kBucket points collapsed into one
   // leaf over its (contiguous, pre-order) range. A handful of distance tests is cheaper than
@@ -175,8 +176,8 @@ struct NearestOne {
 size_t PointIndex::knn(const Vec3& q, int k, Neighbor* out) const {
   if (k < 1 || k > kMaxK) throw InvalidArgument("knn: k = " + std::to_string(k) + " outside [1, 64]");
   if (k == 1) {
-    if (pts_.empty()) return 0;
-    NearestOne s{search_.data(), pts_.data(), ids_.data(), q};
+    if (pts_.size() == 0) return 0;
+    NearestOne s{search_.data(), pts_.data(), tree_.prim_indices.data(), q};
     s.search(0, 0.0f);
     out[0] = {s.best, s.best_id};
     return 1;
@@ -197,6 +198,7 @@ size_t PointIndex::knn(const Vec3& q, int k, Neighbor* out) const {
 template <class Bound, class Leaf>
 void PointIndex::traverse(const Vec3& q, Bound&& bound, Leaf&& leaf) const {
   const KdNode* nodes = search_.data();
+  const uint32_t* ids = tree_.prim_indices.data();
   struct Item {
     uint32_t node;
     float rd;
@@ -226,7 +228,7 @@ void PointIndex::traverse(const Vec3& q, Bound&& bound, Leaf&& leaf) const {
       i = near_child;
     }
     const KdNode& l = nodes[i];
-    for (uint32_t j = l.first(), e = l.first() + l.count(); j < e; ++j) leaf(distance2(q, pts_[j]), ids_[j]);
+    for (uint32_t j = l.first(), e = l.first() + l.count(); j < e; ++j) leaf(distance2(q, pts_[j]), ids[j]);
   }
 }
 

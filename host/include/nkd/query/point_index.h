@@ -13,6 +13,7 @@
 #include <vector>
 
 #include "nkd/core/bbox.h"
+#include "nkd/core/buffer.h"
 #include "nkd/kdtree/kdtree.h"
 
 namespace nkd {
@@ -74,10 +75,9 @@ class PointIndex {
   void radius_visit(const Vec3& q, float r2, Visit&& visit) const;
 
   static constexpr uint32_t kBucket = 16;  // search-tree leaves hold up to this many points (measured 6-24)
-  KdTree tree_;                            // leaf ranges index pts_/ids_ directly
+  KdTree tree_;                            // leaf ranges index pts_ and tree_.prim_indices directly
   std::vector<KdNode> search_;             // tree_ with small subtrees collapsed into leaves (knn, radius)
-  std::vector<Vec3> pts_;                  // points in leaf order
-  std::vector<uint32_t> ids_;              // original index of pts_[i]
+  RawBuffer<Vec3> pts_;                    // points in leaf order: point tree_.prim_indices[i] at i
 };
 
 /// The queries' indices in Morton order of their position in `box` (10 bits per axis; ties by
