@@ -42,20 +42,24 @@ def main():
                 "greedy builder's on all points: unchecked (`--check 0`, the model's top alone) and with the top pruned "
                 "on N of the points (`--check N`: bottom-up, a split kept only where it costs less, populated and "
                 "expanded, than the greedy builder's subtree from its node). In brackets: inner nodes pruned and the "
-                "check's ms. One build each on this 2-core machine (times are noisy).\n\n")
+                "check's ms. The last row: the whole build's time (sampling apart) over the full build's, median over "
+                "the scenes. One build each on this 2-core machine (times are noisy).\n\n")
         o.write("| scene | unchecked | " + " | ".join(f"N = {n}" for n in sizes) + " |\n|---|---|"
                 + "---|" * len(sizes) + "\n")
         ratios = {n: [] for n in sizes}
         ms = {n: [] for n in sizes}
-        un = []
+        build = {n: [] for n in sizes}  # the whole build's ms over the full build's, same scene
+        un, un_build = [], []
         for r in rows:
             full = r["full"]["final"]["cost"]
             un.append(r["unchecked"]["final"]["cost"] / full)
+            un_build.append(r["unchecked"]["ms"]["build"] / r["full"]["ms"]["build"])
             cells = []
             for n in sizes:
                 c = r["checked"][str(n)]
                 ratios[n].append(c["final"]["cost"] / full)
                 ms[n].append(c["ms"]["check"])
+                build[n].append(c["ms"]["build"] / r["full"]["ms"]["build"])
                 pr = "root" if c["check"]["replaced"] else str(c["check"]["pruned"])
                 cells.append(f"{ratios[n][-1]:.4f} ({pr}, {c['ms']['check']:.0f})")
             o.write(f"| {r['scene']} | {un[-1]:.4f} | " + " | ".join(cells) + " |\n")
@@ -64,6 +68,8 @@ def main():
                 + " |\n")
         o.write("| worst | " + f"{max(un):.4f} | " + " | ".join(f"{max(ratios[n]):.4f}" for n in sizes) + " |\n")
         o.write("| median check ms | - | " + " | ".join(f"{statistics.median(ms[n]):.0f}" for n in sizes) + " |\n")
+        o.write(f"| median build / full build | {statistics.median(un_build):.2f} | "
+                + " | ".join(f"{statistics.median(build[n]):.2f}" for n in sizes) + " |\n")
 
 
 if __name__ == "__main__":
