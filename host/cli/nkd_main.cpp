@@ -44,7 +44,7 @@ const char* kUsage =
     "[--expansion fast|exact|binned|surface] "
     "[--bucket B] "
     "[--profile]\n"
-    "        [--top-only] [--check N] [--out tree.nkdt] [--dump-json tree.json] [--json]\n"
+    "        [--top-only] [--check N] [--threads T] [--out tree.nkdt] [--dump-json tree.json] [--json]\n"
     "  query SCENE | --points-file pts.npy [--tree tree.nkdt [--trust-tree]] [--builder neural|greedy|binned|full]\n"
     "        [--model M.nkdm] [--inference recursive|greedy] [--check N] [--depth D] [--expansion "
     "fast|exact|binned|surface]\n"
@@ -281,7 +281,8 @@ int cmd_build(int argc, char** argv) {
   cli::Args args(argc, argv, 2, {"json", "complete", "binned-expansion", "top-only", "profile"},
                  {"expansion", "bucket",      "task",   "builder",     "depth", "samples", "seed",     "points",
                   "bins",      "oracle-bins", "cost",   "ct",          "ci",    "radius",  "out",      "dump-json",
-                  "model",     "inference",   "device", "points-file", "check", "verify",  "leaf-term"});
+                  "model",     "inference",   "device", "points-file", "check", "verify",  "leaf-term", "threads"});
+  if (args.has("threads")) set_thread_count(int(args.integer("threads", 0, 1, 1024)));
   const bool from_points = args.has("points-file");
   if (args.positional().size() != (from_points ? 0u : 1u))
     throw cli::UsageError("build: expected one scene file, or --points-file pts.npy (nn) instead");
@@ -345,6 +346,7 @@ int cmd_build(int argc, char** argv) {
   // What a caller pays for the tree: the set-up (device, model, programs) and the build parts.
   j["ms"]["setup"] = ms_setup;
   j["ms"]["build_with_setup"] = ms_setup + r.ms_build();
+  j["threads"] = thread_count();
   if (neural) j["neural"] = json::parse(neural->info_json());
   if (req.profile) j["profile"] = profile_json(profile);
   if (args.flag("json")) {
