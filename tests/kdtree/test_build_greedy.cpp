@@ -25,6 +25,15 @@ CostParams cost_of(CostKind k) {
   c.radius = 1e-2;
   return c;
 }
+// A top tree: the greedy tree over pts split completely to `depth`.
+KdTree complete_top(const std::vector<Vec3>& pts, const CostParams& c, int depth,
+                    SplitSearch search = SplitSearch::kExact) {
+  GreedyOptions o;
+  o.search = search;
+  o.max_depth = depth;
+  o.complete = true;
+  return build_greedy_points(pts, c, o);
+}
 void expect_same_tree(const KdTree& a, const KdTree& b) {
   ASSERT_EQ(a.nodes.size(), b.nodes.size());
   for (size_t i = 0; i < a.nodes.size(); ++i) {
@@ -299,10 +308,7 @@ TEST(GreedyBuilder, TrianglesCoverEveryTriangleAndLeafBoxesTouchTheirTriangles) 
 TEST(GreedyBuilder, ExpansionOfATopTreeIsValidAndHasTheTopAsPrefix) {
   auto pts = test::clustered_points(20000, 9);
   CostParams c = cost_of(CostKind::kVvh);
-  GreedyOptions top;
-  top.max_depth = 3;
-  top.complete = true;
-  KdTree t = build_greedy_points(pts, c, top);
+  KdTree t = complete_top(pts, c, 3);
   CostModel cm(c, t.bounds);
   KdTree full = expand_leaves_points(t, pts, cm, GreedyOptions());
   EXPECT_EQ(check_point_tree(full, pts), "");
@@ -330,7 +336,6 @@ TEST(GreedyBuilder, SameTreeForAnyThreadCount) {
   EXPECT_EQ(a.prim_indices, b.prim_indices);
 }
 
-namespace nkd {
 namespace {
 // The fast expansion three ways: on populate's records, on records it gathers itself, and leaf by
 // leaf through build_greedy_points (each leaf its own build, its ids appended): one tree, one
@@ -338,11 +343,7 @@ namespace {
 TEST(FastExpansion, PopulateRecordsGatheredRecordsAndPerLeafBuildsAgree) {
   auto pts = test::clustered_points(150000, 21);
   CostParams c = cost_of(CostKind::kVvh);
-  GreedyOptions top_opt;
-  top_opt.search = SplitSearch::kFast;
-  top_opt.max_depth = 4;
-  top_opt.complete = true;
-  const KdTree top = build_greedy_points(pts, c, top_opt);
+  const KdTree top = complete_top(pts, c, 4, SplitSearch::kFast);
   PointRecords records;
   std::vector<Bounds> tight;
   const KdTree pop = populate_points(top, pts, &tight, &records);
@@ -392,10 +393,7 @@ TEST(FastExpansion, PopulateRecordsGatheredRecordsAndPerLeafBuildsAgree) {
 TEST(FastExpansion, TopWithoutTilingLeavesIsExpandedLeafByLeaf) {
   auto pts = test::clustered_points(40000, 5);
   CostParams c = cost_of(CostKind::kVvh);
-  GreedyOptions top_opt;
-  top_opt.max_depth = 1;
-  top_opt.complete = true;
-  KdTree top = populate_points(build_greedy_points(pts, c, top_opt), pts);
+  KdTree top = populate_points(complete_top(pts, c, 1), pts);
   ASSERT_EQ(top.nodes.size(), 3u);
   // The right leaf's range moved in front of the left one's.
   std::vector<uint32_t> left(top.prim_indices.begin(), top.prim_indices.begin() + top.nodes[1].count());
@@ -412,4 +410,3 @@ TEST(FastExpansion, TopWithoutTilingLeavesIsExpandedLeafByLeaf) {
   EXPECT_EQ(check_point_tree(t, pts), "");
 }
 }  // namespace
-}  // namespace nkd

@@ -74,7 +74,7 @@ KdTree populate_points(const KdTree& tree, const std::vector<Vec3>& points, std:
                             : Step{nd.split, nd.axis, uint32_t(i + 1), nd.right()};
   }
   const int depth = tree.depth();
-  std::vector<uint32_t> leaf_of(n);
+  RawBuffer<uint32_t> leaf_of(n);  // every entry written by locate_range
   std::vector<std::vector<uint32_t>> count(chunks, std::vector<uint32_t>(nodes, 0));
   // Per chunk and node the bounds of its points: the leaves' tight bounds, and their union the
   // points' bounds (no second pass over the points for the root box).

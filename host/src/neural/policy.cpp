@@ -19,17 +19,19 @@ NeuralChoice choose_neural(Task task, size_t primitives, int model_depth, int de
         (depth_override > model_depth ? " (capped at the model's depth " + std::to_string(model_depth) + ")" : "");
     return c;
   }
-  // docs/results/policy_study.md (nn, recursive inference): below about 300K points the hybrid
-  // with a neural top (checked, the default) builds slower than the greedy builder on all points
-  // (inference and check dominate) and its final cost is not reliably lower; from 300K on the
-  // model's top alone builds faster, the checked one from 1M.
+  // docs/results/policy_study.md (nn, recursive inference, rerun 2026-12-21 with the fast
+  // expansion): the checked hybrid's final cost is 0.82-0.99x the greedy builder's from 10K to 1M
+  // points, but its top costs a fixed 15-20 ms (inference, check, populate). Below 300K points
+  // that is 1.4-15x the greedy build on all points; from 300K on, 1.15-1.8x. The threshold keeps
+  // the model where its fixed cost is below the build it replaces.
   // rt: 50K triangles, where the shared scenes start; not measured below that.
   const size_t small = nn ? 300000 : 50000;
   if (primitives < small) {
     c.neural = false;
     c.depth = std::min(model_depth, cap);
     c.reason = std::to_string(primitives) + " primitives < " + std::to_string(small) +
-               ": a neural top does not pay for so few (the greedy builder on every primitive instead" +
+               ": a neural top's fixed cost (inference and check, about 15 ms) is more than the greedy build of so few "
+               "(the greedy builder on every primitive instead" +
                (nn ? "; docs/results/policy_study.md, failure_study.md)" : ")");
     return c;
   }

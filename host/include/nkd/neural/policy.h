@@ -19,8 +19,8 @@ struct NeuralChoice {
 /// Policy from the primitive count and task. `depth_override` >= 0 forces the depth (and a
 /// neural top). Depth caps from docs/results/depth_study.md (2048 samples represent VVH trees to
 /// depth 5 and SAH trees over triangles to depth 4 on the shared scenes); the small-scene
-/// thresholds: 300K points from docs/results/policy_study.md (below it the neural hybrid builds
-/// slower than the greedy builder and is not reliably cheaper), 50K triangles after the paper's
+/// thresholds: 300K points from docs/results/policy_study.md (below it the neural top's fixed
+/// cost exceeds the greedy build on all points it replaces), 50K triangles after the paper's
 /// note that small populations do not pay (§6.1), not measured below the shared scenes' sizes.
 NeuralChoice choose_neural(Task task, size_t primitives, int model_depth, int depth_override);
 
