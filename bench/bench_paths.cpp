@@ -14,18 +14,22 @@
 //
 //   nkd_bench_paths [--scenes DIR] [--scene FILE] [--points N] [--queries Q] [--model nn.nkdm]
 //                   [--json out.json]
+//   nkd_bench_paths --points-file P.npy --queries-file Q.npy [--queries Q] [--model nn.nkdm] [--json out.json]
 #include <algorithm>
 #include <cstdio>
 #include <fstream>
+#include <functional>
 #include <limits>
 #include <nlohmann/json.hpp>
 #include <stdexcept>
 
 #include "bench_common.h"
 #include "nkd/app/args.h"
+#include "nkd/core/error.h"
 #include "nkd/core/rng.h"
 #include "nkd/geometry/sampling.h"
 #include "nkd/io/gltf.h"
+#include "nkd/io/npy.h"
 #include "nkd/kdtree/pipeline.h"
 #include "nkd/neural/policy.h"
 #include "nkd/query/point_index.h"
@@ -125,68 +129,93 @@ json search_work(const KdTree& t, const std::vector<Vec3>& pts, const std::vecto
           {"radius_points", rad.tests / n}};
 }
 
+// The hybrid and the greedy tree over `pts` (built by `build`, one request each), compared on the
+// queries `qs`.
+json compare_trees(const std::vector<Vec3>& pts, const std::vector<Vec3>& qs, const bench::NeuralBench& nb,
+                   const std::function<BuildReport(const BuildRequest&, const TopBuilder&)>& build) {
+  BuildRequest req;
+  req.task = Task::kNn;
+  req.nn_points = pts.size();
+  req.depth = nb.top ? nb.depth : 5;
+  req.builder = nb.top ? Builder::kNeural : Builder::kGreedy;
+  req.check = nb.top ? kCheckPointsNn : 0;  // as nkd build and nkd_bench_nn
+  BuildReport hyb = build(req, nb.top);
+  BuildRequest full_req = req;
+  full_req.builder = Builder::kFull;
+  full_req.depth = -1;
+  full_req.check = 0;
+  BuildReport full = build(full_req, TopBuilder());
+  std::vector<uint32_t> order = spatial_order(qs, full.tree.bounds);
+  const CostModel cm(req.cost, full.tree.bounds);
+  const float r = float(cm.radius_world);  // the VVH's r, world units
+  json hj = path_stats(hyb.tree, qs, order), gj = path_stats(full.tree, qs, order);
+  hj["work"] = search_work(hyb.tree, pts, qs, r);
+  gj["work"] = search_work(full.tree, pts, qs, r);
+  // The VVH's own model of a search (vvh_query_work), normalised like the cost: over queries
+  // uniform in the root box expanded by r (its mean is the VVH cost) and over the given queries.
+  std::vector<Vec3> uniform(qs.size());
+  Rng rng(4242);
+  const Vec3 lo = full.tree.bounds.lo - Vec3(r), ext = full.tree.bounds.hi - full.tree.bounds.lo + Vec3(2 * r);
+  for (Vec3& u : uniform) u = lo + Vec3(float(rng.uniform()), float(rng.uniform()), float(rng.uniform())) * ext;
+  for (auto [tree, j] : {std::pair<const KdTree*, json*>{&hyb.tree, &hj}, {&full.tree, &gj}}) {
+    double su = 0, ss = 0;
+    for (const Vec3& u : uniform) su += vvh_query_work(*tree, cm, u);
+    for (const Vec3& q : qs) ss += vvh_query_work(*tree, cm, q);
+    const double norm = cm.leaf_cost(double(pts.size())) * double(qs.size());
+    (*j)["work"]["vvh_uniform"] = su / norm;
+    (*j)["work"]["vvh_surface"] = ss / norm;
+  }
+  return json{{"hybrid", hj},
+              {"greedy", gj},
+              {"radius", r},
+              {"hybrid_top_replaced_by_check", hyb.check_replaced},
+              {"hybrid_top_pruned", hyb.check_pruned}};
+}
 }  // namespace
 
 int main(int argc, char** argv) {
   return bench::run_main("nkd_bench_paths", [&] {
-    cli::Args args(argc, argv, 1, {"help"}, {"scenes", "scene", "points", "queries", "model", "inference", "json"});
+    cli::Args args(
+        argc, argv, 1, {"help"},
+        {"scenes", "scene", "points", "queries", "model", "inference", "json", "points-file", "queries-file"});
     if (args.flag("help")) {
       std::puts(
           "nkd_bench_paths [--scenes DIR] [--scene FILE] [--points N] [--queries Q] [--model nn.nkdm] "
-          "[--json out.json]\nPer scene: mean leaf depth of surface queries and, in spatial order, the "
+          "[--json out.json]\n  or --points-file P.npy --queries-file Q.npy (a point set and its queries "
+          "instead of scenes)\nPer scene: mean leaf depth of surface queries and, in spatial order, the "
           "path each query shares\nwith the one before it, for the hybrid and the greedy tree.");
+      return 0;
+    }
+    std::unique_ptr<bench::NeuralBench> nb = bench::neural_from_args(args, "nn");
+    json out;
+    out["hybrid_top"] = args.has("model") ? "neural:" + args.str("model", "") : std::string("greedy");
+    if (args.has("points-file")) {
+      if (!args.has("queries-file")) throw InvalidArgument("--points-file needs --queries-file");
+      const std::vector<Vec3> pts = load_npy_points(args.str("points-file", ""));
+      std::vector<Vec3> qs = load_npy_points(args.str("queries-file", ""));
+      if (args.has("queries")) qs.resize(std::min(qs.size(), size_t(args.integer("queries", 0, 1, 1LL << 32))));
+      out["config"] = {{"points", pts.size()}, {"queries", qs.size()}};
+      json js = compare_trees(pts, qs, *nb, [&](const BuildRequest& req, const TopBuilder& top) {
+        return run_build_points(pts, req, top, args.str("points-file", ""));
+      });
+      js["scene"] = args.str("points-file", "");
+      out["scenes"].push_back(js);
+      bench::write_json(args, out);
       return 0;
     }
     std::string dir = args.str("scenes", shared_scenes_dir());
     const auto [n_points, n_queries] = bench::nn_sizes(args);
     std::vector<SceneEntry> scenes = bench::selected_scenes(args, dir);
-    std::unique_ptr<bench::NeuralBench> nb = bench::neural_from_args(args, "nn");
-    json out;
-    out["hybrid_top"] = args.has("model") ? "neural:" + args.str("model", "") : std::string("greedy");
     out["config"] = {{"points", n_points}, {"queries", n_queries}};
     for (const SceneEntry& e : scenes) {
       std::fprintf(stderr, "%s\n", e.file.c_str());
       Scene scene = load_gltf(e.path);
-      BuildRequest req;
-      req.task = Task::kNn;
-      req.nn_points = n_points;
-      req.depth = nb->top ? nb->depth : 5;
-      req.builder = nb->top ? Builder::kNeural : Builder::kGreedy;
-      req.check = nb->top ? kCheckPointsNn : 0;  // as nkd build and nkd_bench_nn
-      BuildReport hyb = run_build(scene, req, nb->top);
-      BuildRequest full_req = req;
-      full_req.builder = Builder::kFull;
-      full_req.depth = -1;
-      full_req.check = 0;
-      BuildReport full = run_build(scene, full_req);
-      std::vector<Vec3> qs = sample_surface_area_weighted(scene.mesh, n_queries, 1000);  // nkd_bench_nn's batch 0
-      std::vector<uint32_t> order = spatial_order(qs, full.tree.bounds);
-      std::vector<Vec3> pts = sample_surface_area_weighted(scene.mesh, n_points, req.seed);  // the trees' points
-      const CostModel cm(req.cost, full.tree.bounds);
-      const float r = float(cm.radius_world);  // the VVH's r, world units
-      json hj = path_stats(hyb.tree, qs, order), gj = path_stats(full.tree, qs, order);
-      hj["work"] = search_work(hyb.tree, pts, qs, r);
-      gj["work"] = search_work(full.tree, pts, qs, r);
-      // The VVH's own model of a search (vvh_query_work), normalised like the cost: over queries
-      // uniform in the root box expanded by r (its mean is the VVH cost) and over the surface queries.
-      std::vector<Vec3> uniform(qs.size());
-      Rng rng(4242);
-      const Vec3 lo = full.tree.bounds.lo - Vec3(r), ext = full.tree.bounds.hi - full.tree.bounds.lo + Vec3(2 * r);
-      for (Vec3& u : uniform) u = lo + Vec3(float(rng.uniform()), float(rng.uniform()), float(rng.uniform())) * ext;
-      for (auto [tree, j] : {std::pair<const KdTree*, json*>{&hyb.tree, &hj}, {&full.tree, &gj}}) {
-        double su = 0, ss = 0;
-        for (const Vec3& u : uniform) su += vvh_query_work(*tree, cm, u);
-        for (const Vec3& q : qs) ss += vvh_query_work(*tree, cm, q);
-        const double norm = cm.leaf_cost(double(pts.size())) * double(qs.size());
-        (*j)["work"]["vvh_uniform"] = su / norm;
-        (*j)["work"]["vvh_surface"] = ss / norm;
-      }
-      json js{{"scene", e.file},
-              {"hybrid", hj},
-              {"greedy", gj},
-              {"radius", r},
-              {"hybrid_top_replaced_by_check", hyb.check_replaced},
-              {"hybrid_top_pruned", hyb.check_pruned}};
+      const std::vector<Vec3> qs = sample_surface_area_weighted(scene.mesh, n_queries, 1000);  // nkd_bench_nn's batch 0
+      const std::vector<Vec3> pts =
+          sample_surface_area_weighted(scene.mesh, n_points, BuildRequest().seed);  // the trees' points
+      json js = compare_trees(
+          pts, qs, *nb, [&](const BuildRequest& req, const TopBuilder& top) { return run_build(scene, req, top); });
+      js["scene"] = e.file;
       out["scenes"].push_back(js);
     }
     bench::write_json(args, out);
