@@ -303,14 +303,6 @@ class BinnedPointBuilder {
 };
 
 // ---------------------------------------------------------------------------------------------
-// Fast point builder (SplitSearch::kFast): each point as one 16-byte record (x, y, z, id),
-// ping-ponged between two buffers level by level (a node's points sit in one buffer, its children's
-// in the other), so a partition moves a point with one load and one store. Each node is binned over
-// the tight bounds of its own points (computed, four lanes at a time, after its parent's
-// partition), with the two empty-space cuts at those bounds offered exactly. A node of more than
-// kSampleAbove points bins a strided sample of about kSampleTarget of them (counts scaled); the
-// partition that follows is exact. Nodes below kAllAxesAbove points bin their widest axis only. No
-// per-node allocation; subtrees fork as in the other builders.
 // A fast build's working set over a range of points: two record buffers (uninitialised, huge
 // pages where offered: nkd/core/buffer.h), the first holding the points, and where each point's id
 // goes in leaf order. The per-leaf expansion shares one for all its leaves, each on its own range.
@@ -336,6 +328,14 @@ PointRecords gather_records(const std::vector<Vec3>& points, const uint32_t* ids
   return out;
 }
 
+// Fast point builder (SplitSearch::kFast): each point as one 16-byte record (x, y, z, id),
+// ping-ponged between two buffers level by level (a node's points sit in one buffer, its children's
+// in the other), so a partition moves a point with one load and one store. Each node is binned over
+// the tight bounds of its own points (computed, four lanes at a time, after its parent's
+// partition), with the two empty-space cuts at those bounds offered exactly. A node of more than
+// kSampleAbove points bins a strided sample of about kSampleTarget of them (counts scaled); the
+// partition that follows is exact. Nodes below kAllAxesAbove points bin their widest axis only. No
+// per-node allocation; subtrees fork as in the other builders.
 class FastPointBuilder {
  public:
   static constexpr size_t kSampleAbove = 1 << 15;
