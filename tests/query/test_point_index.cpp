@@ -220,6 +220,37 @@ TEST(PointIndex, RejectsBadInput) {
   EXPECT_THROW(PointIndex(tri, pts), InvalidArgument);
 }
 
+// The documented order, computed the plain way: a 30-bit Morton code (x highest, 10 bits per axis
+// of the clamped position in the box) bit by bit, then a stable sort by code.
+std::vector<uint32_t> reference_spatial_order(const std::vector<Vec3>& qs, const Bounds& box) {
+  std::vector<uint32_t> code(qs.size()), ref(qs.size());
+  for (size_t i = 0; i < qs.size(); ++i) {
+    uint32_t x[3];
+    for (int a = 0; a < 3; ++a) {
+      float u = (qs[i][a] - box.lo[a]) * (1024.0f / box.extent()[a]);
+      x[a] = uint32_t(std::min(1023.0f, std::max(0.0f, u)));
+    }
+    for (int bit = 9; bit >= 0; --bit)
+      for (int a = 0; a < 3; ++a) code[i] = (code[i] << 1) | ((x[a] >> bit) & 1u);
+    ref[i] = uint32_t(i);
+  }
+  std::stable_sort(ref.begin(), ref.end(), [&](uint32_t a, uint32_t b) { return code[a] < code[b]; });
+  return ref;
+}
+
+// Large batches sort in chunks on the threads: the same documented order at any thread count,
+// clustered queries (many equal codes, kept in index order) included.
+TEST(PointIndex, SpatialOrderOfLargeBatchesIsTheSameOnAnyThreadCount) {
+  auto qs = test::clustered_points(150000, 23);
+  const Bounds box = bounds_of(qs);
+  const std::vector<uint32_t> ref = reference_spatial_order(qs, box);
+  for (int threads : {1, 2, 5}) {
+    set_thread_count(threads);
+    EXPECT_EQ(spatial_order(qs, box), ref) << threads << " threads";
+  }
+  set_thread_count(0);
+}
+
 TEST(PointIndex, SpatialOrderIsAPermutationAndBatchesAnswerAsSingleQueries) {
   auto pts = test::clustered_points(20000, 17);
   auto qs = test::random_points(6000, 18);   // above the size from which batches search in spatial order
@@ -232,24 +263,7 @@ TEST(PointIndex, SpatialOrderIsAPermutationAndBatchesAnswerAsSingleQueries) {
   for (size_t i = 0; i < sorted.size(); ++i) ASSERT_EQ(sorted[i], i);
   EXPECT_NE(order, sorted) << "random queries should be reordered";
   EXPECT_EQ(order, spatial_order(qs, ix.tree().bounds));
-  // The documented order, computed the plain way: a 30-bit Morton code (x highest, 10 bits per
-  // axis of the clamped position in the box) bit by bit, then a stable sort by code.
-  {
-    const Bounds& box = ix.tree().bounds;
-    std::vector<uint32_t> code(qs.size()), ref(qs.size());
-    for (size_t i = 0; i < qs.size(); ++i) {
-      uint32_t x[3];
-      for (int a = 0; a < 3; ++a) {
-        float u = (qs[i][a] - box.lo[a]) * (1024.0f / box.extent()[a]);
-        x[a] = uint32_t(std::min(1023.0f, std::max(0.0f, u)));
-      }
-      for (int bit = 9; bit >= 0; --bit)
-        for (int a = 0; a < 3; ++a) code[i] = (code[i] << 1) | ((x[a] >> bit) & 1u);
-      ref[i] = uint32_t(i);
-    }
-    std::stable_sort(ref.begin(), ref.end(), [&](uint32_t a, uint32_t b) { return code[a] < code[b]; });
-    EXPECT_EQ(order, ref);
-  }
+  EXPECT_EQ(order, reference_spatial_order(qs, ix.tree().bounds));
   // Neighbours in the order are near in space: the mean step is far below that of the input order.
   double step_sorted = 0, step_input = 0;
   for (size_t i = 13; i + 1 < qs.size(); ++i) {
