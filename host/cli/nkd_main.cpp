@@ -277,10 +277,39 @@ void print_build(const json& j, const BuildReport& r, const BuildRequest& req, B
       r.ms_primitives + r.ms_samples);
 }
 
+// nkd build's input: a scene, or (nn) the points of a .npy file. An nn build over a scene gets its
+// points sampled here, while the OpenCL runtime still starts (as nkd query does), not inside the
+// build after it; ms_sampling is that sampling's time (0 for a file).
+struct BuildInput {
+  Scene scene;
+  std::vector<Vec3> points;
+  double ms_sampling = 0;
+};
+
+BuildInput load_build_input(const cli::Args& args, Task task, BuildRequest& req) {
+  BuildInput in;
+  if (args.has("points-file")) {
+    if (task != Task::kNn) throw cli::UsageError("build: --points-file builds nn trees only");
+    std::string note;
+    in.points = load_npy_points(args.str("points-file", ""), &note);
+    cli::print_conversion(args.str("points-file", ""), note);
+    in.scene.path = args.str("points-file", "");
+    req.nn_points = in.points.size();
+    return in;
+  }
+  in.scene = load_gltf(args.positional()[0]);
+  if (task == Task::kNn) {
+    Timer t;
+    in.points = nn_primitives(in.scene, req);
+    in.ms_sampling = t.ms();
+  }
+  return in;
+}
+
 int cmd_build(int argc, char** argv) {
   cli::Args args(argc, argv, 2, {"json", "complete", "binned-expansion", "top-only", "profile"},
-                 {"expansion", "bucket",      "task",   "builder",     "depth", "samples", "seed",     "points",
-                  "bins",      "oracle-bins", "cost",   "ct",          "ci",    "radius",  "out",      "dump-json",
+                 {"expansion", "bucket",      "task",   "builder",     "depth", "samples", "seed",      "points",
+                  "bins",      "oracle-bins", "cost",   "ct",          "ci",    "radius",  "out",       "dump-json",
                   "model",     "inference",   "device", "points-file", "check", "verify",  "leaf-term", "threads"});
   if (args.has("threads")) set_thread_count(int(args.integer("threads", 0, 1, 1024)));
   const bool from_points = args.has("points-file");
@@ -304,18 +333,8 @@ int cmd_build(int argc, char** argv) {
 
   Device device(args.str("device", ""));
   if (builder == Builder::kNeural) device.start();  // the OpenCL runtime starts while the input loads
-  Scene scene;
-  std::vector<Vec3> point_file;
-  if (from_points) {
-    if (task != Task::kNn) throw cli::UsageError("build: --points-file builds nn trees only");
-    std::string note;
-    point_file = load_npy_points(args.str("points-file", ""), &note);
-    cli::print_conversion(args.str("points-file", ""), note);
-    scene.path = args.str("points-file", "");
-    req.nn_points = point_file.size();
-  } else {
-    scene = load_gltf(args.positional()[0]);
-  }
+  BuildInput in = load_build_input(args, task, req);
+  const Scene& scene = in.scene;
   // The neural top: a trained model on the OpenCL device, depth by the policy unless --depth.
   std::unique_ptr<NeuralTop> neural;
   TopBuilder top;
@@ -337,7 +356,8 @@ int cmd_build(int argc, char** argv) {
   if (args.flag("profile")) req.profile = &profile;
   req.fingerprint = args.has("out");
   const double ms_setup = setup.ms();  // OpenCL context, model, program build (from the cache when warm)
-  BuildReport r = from_points ? run_build_points(point_file, req, top, scene.path) : run_build(scene, req, top);
+  BuildReport r = task == Task::kNn ? run_build_points(in.points, req, top, scene.path) : run_build(scene, req, top);
+  if (task == Task::kNn) r.ms_primitives = in.ms_sampling;
   if (neural && neural->net && !device.context().profile().empty()) device.context().print_profile();
   if (args.has("out")) save_tree(r.tree, args.str("out", ""), r.fingerprint);
   if (args.has("dump-json")) write_file_atomic(args.str("dump-json", ""), tree_to_json(r.tree));
