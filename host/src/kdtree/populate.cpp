@@ -62,8 +62,8 @@ void locate_range(const std::vector<Step>& steps, int depth, const Vec3* pts, si
 
 KdTree populate_points(const KdTree& tree, const std::vector<Vec3>& points, std::vector<Bounds>* leaf_tight,
                        PointRecords* records) {
-  // A stable counting sort by leaf, in fixed chunks: per-chunk counts, then each chunk scatters
-  // from its own offsets, so every leaf lists its points ascending whatever the thread count.
+  // A stable counting sort by leaf in fixed chunks (stable_scatter), so every leaf lists its
+  // points ascending whatever the thread count.
   static_assert(sizeof(Vec3) == 3 * sizeof(float), "Vec3 is three packed floats");
   const size_t n = points.size(), nodes = tree.nodes.size();
   const size_t chunks = std::max<size_t>(1, std::min<size_t>(64, n >> 15));
@@ -75,7 +75,6 @@ KdTree populate_points(const KdTree& tree, const std::vector<Vec3>& points, std:
   }
   const int depth = tree.depth();
   RawBuffer<uint32_t> leaf_of(n);  // every entry written by locate_range
-  std::vector<std::vector<uint32_t>> count(chunks, std::vector<uint32_t>(nodes, 0));
   // Per chunk and node the bounds of its points: the leaves' tight bounds, and their union the
   // points' bounds (no second pass over the points for the root box).
   std::vector<std::vector<Bounds>> tight(chunks, std::vector<Bounds>(nodes));
@@ -83,7 +82,6 @@ KdTree populate_points(const KdTree& tree, const std::vector<Vec3>& points, std:
     for (size_t c = c0; c < c1; ++c) {
       const size_t b = n * c / chunks, e = n * (c + 1) / chunks;
       locate_range(steps, depth, points.data(), b, e, leaf_of.data());
-      for (size_t i = b; i < e; ++i) ++count[c][leaf_of[i]];
       for (size_t i = b; i < e; ++i) tight[c][leaf_of[i]].grow(points[i]);
     }
   });
@@ -92,27 +90,16 @@ KdTree populate_points(const KdTree& tree, const std::vector<Vec3>& points, std:
     for (size_t i = 0; i < nodes; ++i) merged[i].grow(t[i]);
   KdTree out = tree;
   out.prim_indices.resize(n);
-  uint32_t at = 0;
-  for (size_t i = 0; i < nodes; ++i) {
-    if (!out.nodes[i].is_leaf()) continue;
-    out.nodes[i].a = at;
-    for (size_t c = 0; c < chunks; ++c) {
-      const uint32_t k = count[c][i];
-      count[c][i] = at;  // the chunk's first slot in this leaf
-      at += k;
-    }
-    out.nodes[i].b = at - out.nodes[i].a;
-  }
   if (records) *records = PointRecords(n);
   PointRecord* rec = records ? records->data() : nullptr;
-  parallel_for(chunks, 1, [&](size_t c0, size_t c1) {
-    for (size_t c = c0; c < c1; ++c)
-      for (size_t i = n * c / chunks, e = n * (c + 1) / chunks; i < e; ++i) {
-        const uint32_t to = count[c][leaf_of[i]]++;
+  const std::vector<size_t> first = stable_scatter(
+      n, nodes, chunks, [&](size_t i) { return leaf_of[i]; },
+      [&](size_t i, size_t to) {
         out.prim_indices[to] = uint32_t(i);
         if (rec) rec[to] = {{points[i].x, points[i].y, points[i].z}, uint32_t(i)};
-      }
-  });
+      });
+  for (size_t i = 0; i < nodes; ++i)
+    if (out.nodes[i].is_leaf()) out.nodes[i].a = uint32_t(first[i]), out.nodes[i].b = uint32_t(first[i + 1] - first[i]);
   // Points outside the original root box (a top tree built on samples) widen it.
   for (const Bounds& b : merged) out.bounds.grow(b);
   if (leaf_tight) *leaf_tight = std::move(merged);

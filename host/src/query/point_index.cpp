@@ -269,70 +269,33 @@ std::vector<uint32_t> spatial_order(const std::vector<Vec3>& qs, const Bounds& b
   // 10 bits per axis of the position in the box (clamped; NaN and outside points go to a face),
   // interleaved into a 30-bit Morton code (x highest); keys (code << 32 | index) sorted by two
   // stable counting passes over the code's 15-bit halves (LSD radix), so equal codes keep index
-  // order (faster here than three 10-bit passes over codes read through the index array). Every
-  // pass runs over fixed chunks on the threads, each chunk scattering from its own offsets; the
-  // keys are unique, so the order is the same for any number of chunks.
+  // order (faster here than three 10-bit passes over codes read through the index array). Both
+  // passes run on the threads (stable_scatter); the keys are unique, so the order is the same for
+  // any number of chunks.
   if (qs.size() > UINT32_MAX) throw InvalidArgument("spatial_order: more than 2^32 - 1 queries");
   Vec3 scale = box.is_empty() ? Vec3(0.0f) : 1024.0f / glm::max(box.extent(), Vec3(1e-30f));
   const size_t n = qs.size();
   constexpr uint32_t kDigits = 1u << 15;
   const size_t chunks = std::max<size_t>(1, std::min<size_t>(size_t(thread_count()), n >> 15));
   std::vector<uint64_t> key(n), tmp(n);
-  std::vector<std::vector<uint32_t>> count(chunks, std::vector<uint32_t>(kDigits));
-  auto chunk = [&](size_t c, size_t& b, size_t& e) { b = n * c / chunks, e = n * (c + 1) / chunks; };
-  auto digit_lo = [](uint64_t k) { return uint32_t(k >> 32) & (kDigits - 1); };
-  auto digit_hi = [](uint64_t k) { return uint32_t(k >> 47) & (kDigits - 1); };
-  // Per digit and chunk the chunk's first slot: digits in order, chunks in order within a digit.
-  auto offsets = [&] {
-    uint32_t at = 0;
-    for (uint32_t d = 0; d < kDigits; ++d)
-      for (size_t c = 0; c < chunks; ++c) {
-        const uint32_t k = count[c][d];
-        count[c][d] = at;
-        at += k;
+  parallel_for(n, size_t(1) << 15, [&](size_t b, size_t e) {
+    for (size_t i = b; i < e; ++i) {
+      uint32_t x[3];
+      for (int a = 0; a < 3; ++a) {
+        float u = (qs[i][a] - box.lo[a]) * scale[a];
+        x[a] = uint32_t(std::min(1023.0f, std::max(0.0f, u)));  // max(0, NaN) is 0
       }
-  };
-  parallel_for(chunks, 1, [&](size_t c0, size_t c1) {
-    for (size_t c = c0; c < c1; ++c) {
-      size_t b, e;
-      chunk(c, b, e);
-      for (size_t i = b; i < e; ++i) {
-        uint32_t x[3];
-        for (int a = 0; a < 3; ++a) {
-          float u = (qs[i][a] - box.lo[a]) * scale[a];
-          x[a] = uint32_t(std::min(1023.0f, std::max(0.0f, u)));  // max(0, NaN) is 0
-        }
-        const uint32_t code = (spread_bits10(x[0]) << 2) | (spread_bits10(x[1]) << 1) | spread_bits10(x[2]);
-        key[i] = (uint64_t(code) << 32) | i;
-        ++count[c][digit_lo(key[i])];
-      }
+      const uint32_t code = (spread_bits10(x[0]) << 2) | (spread_bits10(x[1]) << 1) | spread_bits10(x[2]);
+      key[i] = (uint64_t(code) << 32) | i;
     }
   });
-  offsets();
-  parallel_for(chunks, 1, [&](size_t c0, size_t c1) {
-    for (size_t c = c0; c < c1; ++c) {
-      size_t b, e;
-      chunk(c, b, e);
-      for (size_t i = b; i < e; ++i) tmp[count[c][digit_lo(key[i])]++] = key[i];
-      std::fill(count[c].begin(), count[c].end(), 0u);
-    }
-  });
-  parallel_for(chunks, 1, [&](size_t c0, size_t c1) {
-    for (size_t c = c0; c < c1; ++c) {
-      size_t b, e;
-      chunk(c, b, e);
-      for (size_t i = b; i < e; ++i) ++count[c][digit_hi(tmp[i])];
-    }
-  });
-  offsets();
+  stable_scatter(
+      n, kDigits, chunks, [&](size_t i) { return uint32_t(key[i] >> 32) & (kDigits - 1); },
+      [&](size_t i, size_t to) { tmp[to] = key[i]; });
+  stable_scatter(
+      n, kDigits, chunks, [&](size_t i) { return uint32_t(tmp[i] >> 47) & (kDigits - 1); },
+      [&](size_t i, size_t to) { key[to] = tmp[i]; });
   std::vector<uint32_t> order(n);
-  parallel_for(chunks, 1, [&](size_t c0, size_t c1) {
-    for (size_t c = c0; c < c1; ++c) {
-      size_t b, e;
-      chunk(c, b, e);
-      for (size_t i = b; i < e; ++i) key[count[c][digit_hi(tmp[i])]++] = tmp[i];
-    }
-  });
   parallel_for(n, size_t(1) << 15, [&](size_t b, size_t e) {
     for (size_t i = b; i < e; ++i) order[i] = uint32_t(key[i]);
   });
