@@ -22,6 +22,7 @@
 #include "nkd/io/scenes.h"
 #include "nkd/kdtree/build_greedy.h"
 #include "nkd/kdtree/build_oracle.h"
+#include "nkd/kdtree/populate.h"
 #include "nkd/neural/model.h"
 
 namespace {
@@ -102,6 +103,33 @@ BENCHMARK(BM_BucketVvhPoints)
     ->Unit(benchmark::kMillisecond)
     ->UseRealTime()
     ->Iterations(5);
+
+// The hybrid's populate step over 1M surface samples: a complete depth-5 fast VVH top of the same
+// points (the shape a neural top has), with the leaves' bounds; range(0) = 1 also writes the
+// expansion's point records (what nkd build does), range(1) the threads.
+void BM_PopulatePoints(benchmark::State& st) {
+  const auto& pts = points_1m();
+  GreedyOptions o;
+  o.search = SplitSearch::kFast;
+  o.max_depth = 5;
+  o.complete = true;
+  static const KdTree top = build_greedy_points(pts, CostParams{}, o);
+  set_thread_count(int(st.range(1)));
+  for (auto _ : st) {
+    std::vector<Bounds> tight;
+    PointRecords records;
+    KdTree t = populate_points(top, pts, &tight, st.range(0) ? &records : nullptr);
+    benchmark::DoNotOptimize(t.prim_indices.data());
+  }
+  st.counters["threads"] = double(thread_count());
+  set_thread_count(0);
+  st.SetLabel(st.range(0) ? "with records" : "references only");
+}
+BENCHMARK(BM_PopulatePoints)
+    ->ArgsProduct({{0, 1}, {1, 2}})
+    ->Unit(benchmark::kMillisecond)
+    ->UseRealTime()
+    ->Iterations(10);
 
 void BM_GreedyVvhPoints(benchmark::State& st) { greedy_points(st, CostKind::kVvh); }
 void BM_GreedySahPoints(benchmark::State& st) { greedy_points(st, CostKind::kSah); }
