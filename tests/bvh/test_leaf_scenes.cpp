@@ -1,8 +1,8 @@
 // SPDX-License-Identifier: MIT
 // The hybrid with Embree scenes below its top (leaf_scenes.h): closest and any hits equal those of
 // Embree's own scene over the whole mesh, on the default scene and the shared ones, for tops with
-// empty cells, axis-parallel rays and rays that start inside cells; the populated cells' boxes hold
-// every part of their triangles in the cell; and the facade's option.
+// empty cells, a triangle across many cells, axis-parallel rays and rays that start inside cells;
+// each triangle in one cell; and the facade's option.
 #include <gtest/gtest.h>
 
 #include <nlohmann/json.hpp>
@@ -11,10 +11,8 @@
 #include "nkd/bvh/leaf_scenes.h"
 #include "nkd/bvh/pipeline.h"
 #include "nkd/core/rng.h"
-#include "nkd/geometry/clip.h"
 #include "nkd/io/gltf.h"
 #include "nkd/io/scenes.h"
-#include "nkd/kdtree/populate.h"
 #include "nkd/nkd_rt.h"
 #include "nkd/render/path_tracer.h"
 #include "test_support.h"
@@ -82,7 +80,8 @@ TEST(LeafScenes, HitsEqualEmbreesOwnSceneOnTheDefaultScene) {
       LeafScenesReport rep;
       LeafScenes ls(greedy_top(scene.mesh, depth), scene.mesh, q, &rep);
       EXPECT_EQ(rep.top_leaves, size_t(1) << depth);
-      EXPECT_GE(rep.references, scene.mesh.triangle_count());
+      EXPECT_EQ(rep.references, scene.mesh.triangle_count());  // each triangle in one cell
+      EXPECT_EQ(rep.duplication(), 0.0);
       std::vector<Ray> rays = rays_for(scene.mesh, 6000, 3 + depth);
       for (const Camera& c : scene_views(scene)) {
         auto p = primary_rays(c, 48, 32, 1, 2);
@@ -94,7 +93,8 @@ TEST(LeafScenes, HitsEqualEmbreesOwnSceneOnTheDefaultScene) {
 
 TEST(LeafScenes, CellsWithoutTrianglesAndTrianglesInManyCells) {
   // Two far-apart clusters of small triangles and one big triangle across the gap: a top built on
-  // the clusters' samples has cells with nothing in them and the big triangle in most cells.
+  // the clusters' samples has cells with nothing in them, and the big triangle crosses most cells
+  // (its cell's scene then overlaps the others).
   Mesh m;
   Rng rng(5);
   for (int cluster = 0; cluster < 2; ++cluster)
@@ -110,36 +110,9 @@ TEST(LeafScenes, CellsWithoutTrianglesAndTrianglesInManyCells) {
   KdTree top = greedy_top(m, 4);
   LeafScenesReport rep;
   LeafScenes ls(top, m, BvhQuality::kHigh, &rep);
-  EXPECT_GT(rep.references, m.triangle_count() + 4);  // the big triangle in several cells
+  EXPECT_EQ(rep.references, m.triangle_count());
+  EXPECT_GT(rep.empty_leaves, 0u);
   expect_embree_hits(m, ls, rays_for(m, 8000, 9), "clusters");
-}
-
-TEST(LeafScenes, CellBoxesHoldEveryPartOfTheirTriangles) {
-  const Scene scene = load_gltf("data/koala_scan.glb");
-  const Mesh& mesh = scene.mesh;
-  std::vector<Bounds> reach;
-  KdTree pop = populate_triangles(greedy_top(mesh, 4), mesh, &reach);
-  KdTree plain = populate_triangles(greedy_top(mesh, 4), mesh);
-  EXPECT_EQ(pop.prim_indices, plain.prim_indices);  // the option changes nothing else
-  const std::vector<Bounds> cells = pop.node_bounds();
-  size_t checked = 0;
-  for (uint32_t i = 0; i < pop.nodes.size(); ++i) {
-    const KdNode& n = pop.nodes[i];
-    if (!n.is_leaf()) continue;
-    for (uint32_t k = 0; k < n.count(); ++k) {
-      const uint32_t t = pop.prim_indices[n.first() + k];
-      if (k > 0) {
-        ASSERT_LT(pop.prim_indices[n.first() + k - 1], t) << "leaf lists are in triangle order";
-      }
-      const Bounds part = clip_triangle_bounds(mesh.vertex(t, 0), mesh.vertex(t, 1), mesh.vertex(t, 2), cells[i]);
-      Bounds grown = reach[i];  // the exact clip rounds outwards by an ulp
-      for (int a = 0; a < 3; ++a)
-        grown.lo[a] = std::nextafter(grown.lo[a], -INFINITY), grown.hi[a] = std::nextafter(grown.hi[a], INFINITY);
-      ASSERT_TRUE(part.is_empty() || grown.contains(part)) << "leaf " << i << " triangle " << t;
-      ++checked;
-    }
-  }
-  EXPECT_GE(checked, mesh.triangle_count());
 }
 
 TEST(LeafScenes, HitsEqualEmbreesOwnSceneOnSharedScenes) {

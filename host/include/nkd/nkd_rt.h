@@ -26,8 +26,9 @@ inline const std::vector<Builder> kRayBuilders = {Builder::kNeural, Builder::kGr
 
 /// How a hybrid's top cells are built below the top (leaf_scenes.h): kBvh, Embree's custom-BVH
 /// builder per cell into nkd's layout over cell-clipped triangles, traced by nkd (its SAH cost is
-/// reported); kScene, an Embree scene per cell (Embree's native builder, 2-3x faster at HIGH),
-/// traced by nkd's walk of the top and rtcIntersect1 per cell (no SAH cost: the trees are Embree's).
+/// reported); kScene, the cells as a partition of the triangles by centroid, an Embree scene per
+/// cell (Embree's native builder, 2-3x faster at HIGH) under one Embree scene of their instances,
+/// traced by rtcIntersect1 (no SAH cost: the trees are Embree's).
 enum class RayLeaves { kBvh, kScene };
 RayLeaves parse_ray_leaves(const std::string& s);  ///< "bvh" | "scene"
 const char* to_string(RayLeaves l);

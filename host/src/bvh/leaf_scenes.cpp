@@ -4,7 +4,7 @@
 #include <embree3/rtcore.h>
 
 #include <algorithm>
-#include <cmath>
+#include <limits>
 #include <string>
 
 #include "embree_device.h"
@@ -16,44 +16,21 @@
 namespace nkd {
 namespace {
 
-// A node of the top: its box (the cell, cut to the bounds of the triangles that reach it) and
-// either two children or a scene.
-struct TopNode {
-  Bounds box;
-  uint32_t child[2] = {0, 0};
-  int scene = -1;  // leaf: index into scenes, -1 for an empty cell; inner: -2
-};
-
 struct Scene {
   RTCScene scene = nullptr;
   std::vector<uint32_t> ids;  // Embree's primID -> the mesh's triangle
 };
 
-constexpr float kGamma3 = (3.0f * 0x1.0p-24f) / (1.0f - 3.0f * 0x1.0p-24f);
-constexpr float kStretchSlack = 0x1.0p-10f;  // see LeafScenes::intersect
-constexpr int kMaxTopDepth = 60;             // the walks' stacks hold depth + 1 entries
-
-// Where the ray is inside `b` within [t0, t1] (false if nowhere). Conservative as the tracer's:
-// the exit distance is widened, so rounding never loses a cell the ray touches.
-bool slab(const Bounds& b, const Vec3& org, const Vec3& inv, float& t0, float& t1) {
-  constexpr float kExitScale = 1.0f + 2.0f * kGamma3;  // traverse.cpp's
-  if (b.is_empty()) return false;
-  for (int a = 0; a < 3; ++a) {
-    float n = (b.lo[a] - org[a]) * inv[a], f = (b.hi[a] - org[a]) * inv[a];
-    if (n > f) std::swap(n, f);
-    t0 = std::max(t0, n);
-    t1 = std::min(t1, f * kExitScale);
-  }
-  return t0 <= t1;
-}
+constexpr int kMaxTopDepth = 60;  // as the other expansion's limit
 
 }  // namespace
 
 struct LeafScenes::Impl {
   std::vector<float> vertices;  // the mesh's, padded for Embree's 16-byte loads; shared by all
-  std::vector<TopNode> nodes;   // pre-order, root 0
-  std::vector<Scene> scenes;
+  std::vector<Scene> scenes;    // the non-empty cells, in the top's leaf order
+  RTCScene root = nullptr;      // one instance per cell scene; instance k is scenes[k]
   ~Impl() {
+    if (root) rtcReleaseScene(root);
     for (Scene& s : scenes)
       if (s.scene) rtcReleaseScene(s.scene);
   }
@@ -75,8 +52,29 @@ struct LeafScenes::Impl {
     rtcReleaseGeometry(geom);
     rtcCommitScene(s.scene);
   }
+
+  // The scene of instances (identity transforms: Embree's hits in an instance are those of its
+  // scene to the bit), at the cells' quality.
+  void build_root(RTCBuildQuality q) {
+    RTCDevice device = embree_device();
+    root = rtcNewScene(device);
+    rtcSetSceneBuildQuality(root, q);
+    const float identity[12] = {1, 0, 0, 0, 1, 0, 0, 0, 1, 0, 0, 0};
+    for (size_t k = 0; k < scenes.size(); ++k) {
+      RTCGeometry g = rtcNewGeometry(device, RTC_GEOMETRY_TYPE_INSTANCE);
+      rtcSetGeometryInstancedScene(g, scenes[k].scene);
+      rtcSetGeometryTransform(g, 0, RTC_FORMAT_FLOAT3X4_COLUMN_MAJOR, identity);
+      rtcCommitGeometry(g);
+      rtcAttachGeometryByID(root, g, unsigned(k));
+      rtcReleaseGeometry(g);
+    }
+    rtcCommitScene(root);
+  }
 };
 
+// Each triangle goes to the cell of its centroid, found by populate_points over the centroids
+// (the same descent, a point on a plane going right), so every cell lists its triangles ascending
+// and each triangle is in exactly one scene.
 LeafScenes::LeafScenes(const KdTree& top, const Mesh& mesh, BvhQuality quality, LeafScenesReport* report)
     : impl_(new Impl) {
   if (mesh.triangle_count() == 0) throw InvalidArgument("LeafScenes: the mesh has no triangles");
@@ -88,26 +86,25 @@ LeafScenes::LeafScenes(const KdTree& top, const Mesh& mesh, BvhQuality quality, 
   rep.triangles = mesh.triangle_count();
   Impl& m = *impl_;
   Timer t;
-  std::vector<Bounds> reach;  // each cell cut to its triangles' bounds: where they can be hit in it
-  KdTree pop = populate_triangles(top, mesh, &reach);
-  m.nodes.resize(pop.nodes.size());
-  std::vector<uint32_t> leaves;
-  for (uint32_t i = 0; i < pop.nodes.size(); ++i) {
-    const KdNode& n = pop.nodes[i];
-    m.nodes[i].scene = -2;
-    if (!n.is_leaf()) {
-      m.nodes[i].child[0] = i + 1, m.nodes[i].child[1] = n.right();
-      continue;
+  const size_t nt = mesh.triangle_count();
+  std::vector<Vec3> centroids(nt);
+  parallel_for(nt, 1 << 14, [&](size_t b, size_t e) {
+    for (size_t i = b; i < e; ++i) {
+      // The vertices a few triangles ahead: their loads are most of the time otherwise.
+      if (i + 8 < e)
+        for (int k = 0; k < 3; ++k) __builtin_prefetch(&mesh.positions[mesh.triangles[i + 8][k]]);
+      centroids[i] = (mesh.vertex(i, 0) + mesh.vertex(i, 1) + mesh.vertex(i, 2)) * (1.0f / 3.0f);
     }
-    m.nodes[i].scene = -1;
+  });
+  const KdTree pop = populate_points(top, centroids);
+  for (const KdNode& n : pop.nodes) {
+    if (!n.is_leaf()) continue;
     if (n.count() == 0) {
       ++rep.empty_leaves;
       continue;
     }
-    m.nodes[i].scene = int(m.scenes.size());
     m.scenes.emplace_back();
     m.scenes.back().ids.assign(pop.prim_indices.begin() + n.first(), pop.prim_indices.begin() + n.first() + n.count());
-    leaves.push_back(i);
     rep.references += n.count();
   }
   rep.top_leaves = pop.leaf_count();
@@ -115,10 +112,6 @@ LeafScenes::LeafScenes(const KdTree& top, const Mesh& mesh, BvhQuality quality, 
   parallel_for(mesh.positions.size(), 1 << 16, [&](size_t b, size_t e) {
     std::copy(&mesh.positions[b].x, &mesh.positions[b].x + 3 * (e - b), m.vertices.begin() + 3 * b);
   });
-  for (uint32_t i : leaves) m.nodes[i].box = reach[i];  // inner boxes: their children's union
-  for (size_t i = m.nodes.size(); i-- > 0;)
-    if (m.nodes[i].scene == -2)
-      for (uint32_t c : m.nodes[i].child) m.nodes[i].box.grow(m.nodes[c].box);
   rep.ms_distribute = t.ms();
 
   // The scenes, largest first, on every thread; each commit also uses Embree's own threads.
@@ -132,6 +125,7 @@ LeafScenes::LeafScenes(const KdTree& top, const Mesh& mesh, BvhQuality quality, 
   parallel_for_dynamic(order.size(), 1, [&](size_t b, size_t e) {
     for (size_t k = b; k < e; ++k) m.build_scene(mesh, m.scenes[order[k]], q);
   });
+  m.build_root(q);
   embree_check("rtcCommitScene (leaf scenes)");
   rep.ms_leaves = t.ms();
   if (report) *report = rep;
@@ -139,96 +133,26 @@ LeafScenes::LeafScenes(const KdTree& top, const Mesh& mesh, BvhQuality quality, 
 
 LeafScenes::~LeafScenes() = default;
 
-namespace {
-
-struct Walk {
-  Vec3 inv;
-  explicit Walk(const Ray& r) {
-    for (int a = 0; a < 3; ++a) {
-      float d = r.dir[a];
-      if (std::fabs(d) < 1e-30f) d = std::copysign(1e-30f, d);  // as the tracer: a far slab, no NaN
-      inv[a] = 1.0f / d;
-    }
-  }
-};
-
-}  // namespace
-
-// Each scene is asked only for the ray's stretch inside its cell's box, widened by 2^-10 of the
-// distances either way: Embree's hit distance on a triangle in a cell's face (walls on split
-// planes in game levels) can round outside the box's slab distances by more than their own
-// rounding. The walk then goes on to the cells that start before the best hit so far, so the
-// widening only costs work, never a hit.
 Hit LeafScenes::intersect(const Ray& ray) const {
   const Impl& m = *impl_;
-  const Walk w(ray);
-  Hit best;
-  struct Item {
-    uint32_t node;
-    float t0, t1;
-  } stack[kMaxTopDepth + 4];
-  int top = 0;
-  float t0 = ray.tnear, t1 = ray.tfar;
-  if (!slab(m.nodes[0].box, ray.org, w.inv, t0, t1)) return best;
-  stack[top++] = {0, t0, t1};
   RTCIntersectContext ctx;
   rtcInitIntersectContext(&ctx);
-  while (top > 0) {
-    const Item it = stack[--top];
-    const float lo = std::max(ray.tnear, it.t0 - std::fabs(it.t0) * kStretchSlack);
-    if (lo > best.t) continue;
-    const TopNode& n = m.nodes[it.node];
-    if (n.scene >= 0) {
-      const Scene& s = m.scenes[size_t(n.scene)];
-      RTCRayHit rh =
-          embree_ray(ray, lo, std::min(best.t, std::min(ray.tfar, it.t1 + std::fabs(it.t1) * kStretchSlack)));
-      rtcIntersect1(s.scene, &ctx, &rh);
-      if (rh.hit.geomID == RTC_INVALID_GEOMETRY_ID) continue;
-      const uint32_t tri = s.ids[rh.hit.primID];
-      if (rh.ray.tfar < best.t || tri < best.tri) {  // Embree's hit is at or before the best
-        best.t = rh.ray.tfar;
-        best.tri = tri, best.u = rh.hit.u, best.v = rh.hit.v;
-      }
-      continue;
-    }
-    if (n.scene == -1) continue;
-    Item child[2];
-    bool in[2];
-    for (int c = 0; c < 2; ++c) {
-      child[c] = {n.child[c], ray.tnear, ray.tfar};
-      in[c] = slab(m.nodes[n.child[c]].box, ray.org, w.inv, child[c].t0, child[c].t1);
-    }
-    const int near = child[1].t0 < child[0].t0 ? 1 : 0;  // the far child below the near one on the stack
-    for (int c : {1 - near, near})
-      if (in[c]) stack[top++] = child[c];
-  }
-  return best;
+  RTCRayHit rh = embree_ray(ray, ray.tnear, ray.tfar);
+  rtcIntersect1(m.root, &ctx, &rh);
+  Hit h;
+  if (rh.hit.geomID == RTC_INVALID_GEOMETRY_ID) return h;
+  h.t = rh.ray.tfar;
+  h.tri = m.scenes[rh.hit.instID[0]].ids[rh.hit.primID];
+  h.u = rh.hit.u, h.v = rh.hit.v;
+  return h;
 }
 
 bool LeafScenes::occluded(const Ray& ray) const {
-  const Impl& m = *impl_;
-  const Walk w(ray);
-  uint32_t stack[kMaxTopDepth + 4];
-  int top = 0;
-  stack[top++] = 0;
   RTCIntersectContext ctx;
   rtcInitIntersectContext(&ctx);
-  while (top > 0) {
-    const TopNode& n = m.nodes[stack[--top]];
-    float t0 = ray.tnear, t1 = ray.tfar;
-    if (n.scene == -1 || !slab(n.box, ray.org, w.inv, t0, t1)) continue;
-    if (n.scene >= 0) {
-      RTCRay r = embree_ray(ray, std::max(ray.tnear, t0 - std::fabs(t0) * kStretchSlack),
-                            std::min(ray.tfar, t1 + std::fabs(t1) * kStretchSlack))
-                     .ray;
-      rtcOccluded1(m.scenes[size_t(n.scene)].scene, &ctx, &r);
-      if (r.tfar == -std::numeric_limits<float>::infinity()) return true;
-      continue;
-    }
-    stack[top++] = n.child[1];
-    stack[top++] = n.child[0];
-  }
-  return false;
+  RTCRay r = embree_ray(ray, ray.tnear, ray.tfar).ray;
+  rtcOccluded1(impl_->root, &ctx, &r);
+  return r.tfar == -std::numeric_limits<float>::infinity();
 }
 
 }  // namespace nkd

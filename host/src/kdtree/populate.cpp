@@ -106,17 +106,14 @@ KdTree populate_points(const KdTree& tree, const std::vector<Vec3>& points, std:
   return out;
 }
 
-KdTree populate_triangles(const KdTree& tree, const Mesh& mesh, std::vector<Bounds>* leaf_reach) {
+KdTree populate_triangles(const KdTree& tree, const Mesh& mesh) {
   KdTree grown = tree;
   grown.bounds.grow(mesh.bounds());
   const std::vector<Bounds> boxes = grown.node_bounds();
   const size_t nodes = tree.nodes.size(), nt = mesh.triangle_count();
-  // Fixed chunks of triangles, each with its (leaf, triangle) pairs in triangle order; the reach
-  // per chunk and node only for as many chunks as 2^20 boxes allow (deep trees get one).
-  const size_t chunks = std::min<size_t>(
-      {64, std::max<size_t>(1, nt / 16384), leaf_reach ? std::max<size_t>(1, (size_t(1) << 20) / nodes) : 64});
+  // Fixed chunks of triangles, each with its (leaf, triangle) pairs in triangle order.
+  const size_t chunks = std::min<size_t>(64, std::max<size_t>(1, nt / 16384));
   std::vector<std::vector<std::pair<uint32_t, uint32_t>>> hits(chunks);
-  std::vector<std::vector<Bounds>> reach(leaf_reach ? chunks : 0, std::vector<Bounds>(nodes));
   parallel_for_dynamic(chunks, 1, [&](size_t c0, size_t c1) {
     std::vector<uint32_t> stack;
     for (size_t c = c0; c < c1; ++c) {
@@ -134,7 +131,6 @@ KdTree populate_triangles(const KdTree& tree, const Mesh& mesh, std::vector<Boun
           const KdNode& n = grown.nodes[i];
           if (n.is_leaf()) {
             hits[c].emplace_back(i, uint32_t(t));
-            if (leaf_reach) reach[c][i].grow(Bounds{glm::min(a, glm::min(b, d)), glm::max(a, glm::max(b, d))});
             continue;
           }
           const Bounds cb = clip_triangle_bounds(a, b, d, boxes[i]);
@@ -165,16 +161,6 @@ KdTree populate_triangles(const KdTree& tree, const Mesh& mesh, std::vector<Boun
   out.prim_indices.resize(total);
   for (const auto& h : hits)
     for (const auto& lt : h) out.prim_indices[at[lt.first]++] = lt.second;
-  if (leaf_reach) {
-    // The bounds of the triangles that reach each leaf, cut to its cell.
-    leaf_reach->assign(nodes, Bounds());
-    for (size_t i = 0; i < nodes; ++i) {
-      if (!out.nodes[i].is_leaf()) continue;
-      Bounds r;
-      for (size_t c = 0; c < chunks; ++c) r.grow(reach[c][i]);
-      if (!r.is_empty()) (*leaf_reach)[i] = Bounds{glm::max(r.lo, boxes[i].lo), glm::min(r.hi, boxes[i].hi)};
-    }
-  }
   out.kind = PrimKind::kTriangles;
   return out;
 }

@@ -20,10 +20,8 @@ KdTree populate_points(const KdTree& tree, const std::vector<Vec3>& points, std:
                        PointRecords* records = nullptr);
 
 /// Same structure, leaves refilled with the triangles of `mesh` their node-clipped bounds reach
-/// (each leaf's list in triangle order), the root box grown to the mesh's bounds. `leaf_reach`
-/// (optional, per node, leaves only): the bounds of the triangles in each leaf, cut to its cell
-/// (a box that holds every part of them in the cell).
-KdTree populate_triangles(const KdTree& tree, const Mesh& mesh, std::vector<Bounds>* leaf_reach = nullptr);
+/// (each leaf's list in triangle order), the root box grown to the mesh's bounds.
+KdTree populate_triangles(const KdTree& tree, const Mesh& mesh);
 
 /// The leaf of `tree` a point falls in (point location, no backtracking).
 uint32_t locate_leaf(const KdTree& tree, const Vec3& p);
