@@ -405,8 +405,9 @@ class RayScene:
     leaf's BVH), 'greedy' | 'binned' | 'oracle' (other tops), 'full' (Embree's builder over the
     whole scene into nkd's layout) or 'embree' (Embree's own scene, the reference).
     quality: 'high' (spatial splits) or 'medium'. leaves (the hybrids): 'bvh' (Embree's rtcBuildBVH
-    per top cell into nkd's layout, traced by nkd) or 'scene' (an Embree scene per top cell, about
-    Embree's own build time at 'high', rays about 1.16x slower: docs/results/rt_builds.md).
+    per top cell into nkd's layout, traced by nkd) or 'scene' (an Embree scene per top cell under
+    one scene of their instances, about Embree's own build time at 'high', rays about 1.08x
+    slower: docs/results/rt_builds.md).
     Triangle ids are the caller's.
     """
 
