@@ -479,6 +479,60 @@ def training_stability(res):
     save_figure(fig, res, "training_stability.png", f"Training stability ({MACHINE})")
 
 
+def seed_study(res):
+    """Per shipped model with a seed study: each seed's test-cost curve (the fine-tune's steps after
+    the run's), and each seed's final cost per scene over the full greedy build (issue 20)."""
+    for f in sorted(os.listdir(res)):
+        if not (f.startswith("seed_study_") and f.endswith(".json")):
+            continue
+        d = load_result(res, f)
+        name = d["model"]
+        fig, ax = plt.subplots(1, 2, figsize=(12, 4.5))
+        runs = os.path.join(res, "training", "seeds")
+        for s in d["seeds"]:
+            seed = s["seed"]
+            steps, ratios = [], []
+            if seed == 1:  # the shipped run
+                hist = os.path.join(res, "training", f"{name}_validation.json")
+                # its record holds the last stage's evaluations: a fine-tune's start after the run's steps
+                from seed_study import RECIPES
+                ph = RECIPES[name]["phases"]
+                inits = [k for k, p in enumerate(ph) if p["start"] == "init"]
+                offset = ph[inits[-1] - 1]["steps"] if inits else 0
+                for v in json.load(open(hist)) if os.path.exists(hist) else []:
+                    steps.append(v["step"] + offset)
+                    ratios.append(v["ratio"])
+            else:
+                offset, k = 0, 1
+                while os.path.exists(os.path.join(runs, f"{name}_seed{seed}.phase{k}.json")):
+                    ph = json.load(open(os.path.join(runs, f"{name}_seed{seed}.phase{k}.json")))
+                    if "--init" in ph["command"].split():
+                        offset = steps[-1] if steps else 0
+                    for v in ph["validation"]:
+                        if not steps or v["step"] + offset > steps[-1]:
+                            steps.append(v["step"] + offset)
+                            ratios.append(v["ratio"])
+                    k += 1
+            ax[0].plot(steps, ratios, marker=".", label=f"seed {seed}" + (" (shipped)" if seed == 1 else ""))
+        ax[0].axhline(1, color="gray", lw=0.5)
+        label_axes(ax[0], "step (a fine-tune's after its run's)", "test cost / greedy top",
+                   "test cost during training (lower is better)", logx=False, logy=False)
+        ax[0].legend(fontsize=8)
+        scenes = d["scenes"]
+        for i, s in enumerate(d["seeds"]):
+            ax[1].scatter([k + 0.12 * (i - 1) for k in range(len(scenes))], [s["final_ratio"][f2] for f2 in scenes],
+                          s=22, label=f"seed {s['seed']}: mean {s['mean_final_ratio']:.4f}")
+        ax[1].axhline(1, color="gray", lw=0.5)
+        ax[1].set_xticks(range(len(scenes)))
+        ax[1].set_xticklabels([short(f2) + (" *" if f2 in d["held_out"] else "") for f2 in scenes], rotation=40,
+                              ha="right", fontsize=7)
+        label_axes(ax[1], "", "final cost / full greedy build",
+                   f"model alone, per scene (* held out); mean spread {100 * d['mean_final_spread']:.2f} %",
+                   logx=False, logy=False)
+        ax[1].legend(fontsize=8)
+        save_figure(fig, res, f"seed_study_{name}.png", f"Seeds of {name} ({MACHINE})")
+
+
 RT_BUILD_STYLE = {"neural": ("o", "C3", "hybrid (neural top, rtcBuildBVH per cell)"),
                   "scene": ("D", "C2", "hybrid (neural top, Embree scene per cell)"),
                   "full": ("s", "C1", "whole scene (rtcBuildBVH into nkd's layout)"),
@@ -520,7 +574,7 @@ def main():
     ap.add_argument("--results", default="docs/results")
     a = ap.parse_args()
     for f in (core, training, nn_bench, depth_study, rt_bench, rt_builds, capacity, neural, peers, python_bench,
-              failure_study, training_stability):
+              failure_study, training_stability, seed_study):
         f(a.results)
     return 0
 
