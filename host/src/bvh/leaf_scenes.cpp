@@ -5,7 +5,6 @@
 
 #include <algorithm>
 #include <limits>
-#include <string>
 
 #include "embree_device.h"
 #include "nkd/core/error.h"
@@ -20,8 +19,6 @@ struct Scene {
   RTCScene scene = nullptr;
   std::vector<uint32_t> ids;  // Embree's primID -> the mesh's triangle
 };
-
-constexpr int kMaxTopDepth = 60;  // as the other expansion's limit
 
 }  // namespace
 
@@ -78,9 +75,6 @@ struct LeafScenes::Impl {
 LeafScenes::LeafScenes(const KdTree& top, const Mesh& mesh, BvhQuality quality, LeafScenesReport* report)
     : impl_(new Impl) {
   if (mesh.triangle_count() == 0) throw InvalidArgument("LeafScenes: the mesh has no triangles");
-  if (top.depth() > kMaxTopDepth)
-    throw InvalidArgument("LeafScenes: a top of depth " + std::to_string(top.depth()) + " (at most " +
-                          std::to_string(kMaxTopDepth) + ")");
   embree_device();  // start-up outside the timed build
   LeafScenesReport rep;
   rep.triangles = mesh.triangle_count();

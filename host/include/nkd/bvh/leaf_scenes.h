@@ -34,8 +34,8 @@ struct LeafScenesReport {
 class LeafScenes {
  public:
   /// Distributes the mesh's triangles to the cells of `top` by centroid and builds one Embree
-  /// scene per non-empty cell at `quality`, and the scene of their instances. `mesh` must outlive the object (its
-  /// vertices are copied once, its triangles per cell). A top deeper than 60 levels is an InvalidArgument.
+  /// scene per non-empty cell at `quality`, and the scene of their instances. The mesh's vertices
+  /// are copied once (shared by the cells' scenes), its triangles per cell.
   LeafScenes(const KdTree& top, const Mesh& mesh, BvhQuality quality, LeafScenesReport* report = nullptr);
   ~LeafScenes();
   LeafScenes(const LeafScenes&) = delete;
