@@ -82,14 +82,31 @@ def train_minutes(name, seed, side):
                for k in range(len(RECIPES[name]["phases"]))) / 60
 
 
-def score(a, model, task, depth, files):
+def score(a, model, task, depth, files, check=False):
+    """Final cost per scene of the model alone (`--check 0` for nn) or, with `check`, of nkd build's
+    default for nn (the model's top pruned on its check points)."""
     rows = {}
-    extra = ["--check", "0"] if task == "nn" else []
+    extra = ["--check", "0"] if task == "nn" and not check else []
     for f in files:
         r = nkd_build(a.nkd, [os.path.join(a.scenes, f), "--task", task, "--builder", "neural", "--model", model,
                               "--depth", depth, "--inference", "recursive"] + extra)
         rows[f] = r["final"]["cost"]
     return rows
+
+
+def spread(values):
+    return (max(values) - min(values)) / statistics.mean(values)
+
+
+def scene_table(d, key, mean_key):
+    """Rows per scene of each seed's final cost ratio under `key`, its spread, and the means."""
+    seeds, body = d["seeds"], []
+    for f in d["scenes"]:
+        v = [s[key][f] for s in seeds]
+        body.append([f + (" *" if f in d["held_out"] else "")] + [f"{x:.4f}" for x in v] + [f"{100 * spread(v):.2f} %"])
+    means = [s[mean_key] for s in seeds]
+    body.append(["**mean**"] + [f"**{x:.4f}**" for x in means] + [f"**{100 * spread(means):.2f} %**"])
+    return body
 
 
 def write_md(a, d):
@@ -105,24 +122,22 @@ def write_md(a, d):
              "Final cost: `nkd build SCENE --builder neural --model M` (recursive inference, model alone) over the "
              "greedy builder on all primitives (`--builder full`); held-out scenes marked *.", ""]
     head = ["scene"] + [f"seed {n}" for n in names] + ["spread"]
-    body = []
-    for f in d["scenes"]:
-        v = [s["final_ratio"][f] for s in seeds]
-        mark = " *" if f in d["held_out"] else ""
-        body.append([f + mark] + [f"{x:.4f}" for x in v] + [f"{100 * (max(v) - min(v)) / statistics.mean(v):.2f} %"])
-    means = [s["mean_final_ratio"] for s in seeds]
-    body.append(["**mean**"] + [f"**{x:.4f}**" for x in means] +
-                [f"**{100 * (max(means) - min(means)) / statistics.mean(means):.2f} %**"])
+    body = scene_table(d, "final_ratio", "mean_final_ratio")
     tests = [s["test_ratio"] for s in seeds]
     body.append(["test cost (trainer's held-out clouds, over the greedy top)"] + [f"{x:.4f}" for x in tests] +
-                [f"{100 * (max(tests) - min(tests)) / statistics.mean(tests):.2f} %"])
+                [f"{100 * spread(tests):.2f} %"])
     body.append(["training minutes (this VM; seed 1: its sidecar's machine)"] +
                 [f"{s['train_minutes']:.1f}" for s in seeds] + [""])
-    lines += md_table(head, body)
-    spread = d["mean_final_spread"]
-    lines += ["", f"Spread of the mean final cost over the seeds: {100 * spread:.2f} % "
-              f"({'within' if spread <= 0.01 else 'above'} the issue's 1 %); of the test cost "
-              f"{100 * (max(tests) - min(tests)) / statistics.mean(tests):.2f} %. Worst scene spread: "
+    lines += ["Model alone:", ""] + md_table(head, body)
+    checked = "final_ratio_checked" in seeds[0]
+    if checked:
+        lines += ["", "Checked (`nkd build`'s default for nn: the model's top pruned on its check points):", ""]
+        lines += md_table(head, scene_table(d, "final_ratio_checked", "mean_final_ratio_checked"))
+    sp = d["mean_final_spread"]
+    lines += ["", f"Spread of the mean final cost over the seeds, model alone: {100 * sp:.2f} % "
+              f"({'within' if sp <= 0.01 else 'above'} the issue's 1 %)" +
+              (f"; checked: {100 * d['mean_final_spread_checked']:.2f} %" if checked else "") +
+              f". Of the test cost: {100 * spread(tests):.2f} %. Worst scene spread (model alone): "
               f"{d['worst_scene']} ({100 * d['worst_scene_spread']:.2f} %)."]
     with open(os.path.join(a.out, f"seed_study_{d['model']}.md"), "w") as o:
         o.write("\n".join(lines) + "\n")
@@ -154,16 +169,21 @@ def main():
         seeds.append({"seed": seed, "model": path, "test_ratio": side["validation"][-1]["ratio"],
                       "final_cost": cost, "final_ratio": ratio, "mean_final_ratio": statistics.mean(ratio.values()),
                       "train_minutes": train_minutes(a.model, seed, side)})
+        if task == "nn":
+            checked = score(a, path, task, depth, files, check=True)
+            seeds[-1]["final_ratio_checked"] = {f: checked[f] / full[f] for f in files}
+            seeds[-1]["mean_final_ratio_checked"] = statistics.mean(seeds[-1]["final_ratio_checked"].values())
         print(f"seed {seed}: mean final {seeds[-1]['mean_final_ratio']:.4f}, test {seeds[-1]['test_ratio']:.4f}",
               file=sys.stderr, flush=True)
     means = [s["mean_final_ratio"] for s in seeds]
-    per_scene = {f: (max(s["final_ratio"][f] for s in seeds) - min(s["final_ratio"][f] for s in seeds)) /
-                 statistics.mean(s["final_ratio"][f] for s in seeds) for f in files}
+    per_scene = {f: spread([s["final_ratio"][f] for s in seeds]) for f in files}
     worst = max(per_scene, key=per_scene.get)
     d = {"model": a.model, "task": task, "depth": int(depth), "scenes": files,
          "held_out": meta["config"].get("test_scenes", []), "full_cost": full, "seeds": seeds,
-         "mean_final_spread": (max(means) - min(means)) / statistics.mean(means), "scene_spread": per_scene,
+         "mean_final_spread": spread(means), "scene_spread": per_scene,
          "worst_scene": worst, "worst_scene_spread": per_scene[worst]}
+    if task == "nn":
+        d["mean_final_spread_checked"] = spread([s["mean_final_ratio_checked"] for s in seeds])
     json.dump(d, open(out_json, "w"), indent=1)
     write_md(a, d)
     return 0
