@@ -11,8 +11,8 @@ the final cost of `nkd build SCENE --builder neural --model M` (recursive infere
 The issue's rule: a configuration whose seeds differ by more than 1 % in mean final cost is not
 stable enough to ship.
 
-Runs go to docs/results/training/seeds/ (a run whose model and sidecar are there is not run
-again); the report to docs/results/seed_study_<model>.{json,md}:
+Runs go to docs/results/training/seeds/ (a run whose last phase's summary is there is not run
+again; an interrupted one starts over); the report to docs/results/seed_study_<model>.{json,md}:
 
   python3 scripts/seed_study.py --model rt_sah_d4            # trains what is missing, then scores
   python3 scripts/seed_study.py --model rt_sah_d4 --report   # the report from the .json only
@@ -51,7 +51,8 @@ def train(trainer, name, seed):
     rec = RECIPES[name]
     base = os.path.join(RUNS_DIR, f"{name}_seed{seed}")
     model = base + ".nkdm"
-    if os.path.exists(model) and os.path.exists(model + ".json"):
+    last = f"{base}.phase{len(rec['phases'])}.json"  # written when the recipe's last phase ends
+    if os.path.exists(model) and os.path.exists(last) and os.path.getsize(last) > 0:
         return model
     os.makedirs(RUNS_DIR, exist_ok=True)
     stage = ""  # "" for the run, "_ft1", ... for each fine-tune (its own checkpoint and log)
