@@ -86,13 +86,15 @@ def train_minutes(name, seed, side):
 def score(a, model, task, depth, files, check=False):
     """Final cost per scene of the model alone (`--check 0` for nn) or, with `check`, of nkd build's
     default for nn (the model's top pruned on its check points)."""
-    rows = {}
+    rows, estimate = {}, {}
     extra = ["--check", "0"] if task == "nn" and not check else []
     for f in files:
         r = nkd_build(a.nkd, [os.path.join(a.scenes, f), "--task", task, "--builder", "neural", "--model", model,
                               "--depth", depth, "--inference", "recursive"] + extra)
         rows[f] = r["final"]["cost"]
-    return rows
+        if check:  # the check's own estimate: the kept tree over the greedy one, both on its points
+            estimate[f] = r["check"]["cost_kept"] / r["check"]["cost_greedy"]
+    return (rows, estimate) if check else rows
 
 
 def spread(values):
@@ -134,6 +136,11 @@ def write_md(a, d):
     if checked:
         lines += ["", "Checked (`nkd build`'s default for nn: the model's top pruned on its check points):", ""]
         lines += md_table(head, scene_table(d, "final_ratio_checked", "mean_final_ratio_checked"))
+        lines += ["", "The check's own estimate of the same trees: the kept top over the greedy builder's, both "
+                  "populated and expanded on the check's points (nkd build's `check.cost_kept / check.cost_greedy`). "
+                  "Where it is below 1 and the checked final cost above, the check's points did not predict the "
+                  "tree on all points:", ""]
+        lines += md_table(head, scene_table(d, "check_estimate", "mean_check_estimate"))
     sp = d["mean_final_spread"]
     lines += ["", f"Spread of the mean final cost over the seeds, model alone: {100 * sp:.2f} % "
               f"({'within' if sp <= 0.01 else 'above'} the issue's 1 %)" +
@@ -171,8 +178,10 @@ def main():
                       "final_cost": cost, "final_ratio": ratio, "mean_final_ratio": statistics.mean(ratio.values()),
                       "train_minutes": train_minutes(a.model, seed, side)})
         if task == "nn":
-            checked = score(a, path, task, depth, files, check=True)
+            checked, estimate = score(a, path, task, depth, files, check=True)
             seeds[-1]["final_ratio_checked"] = {f: checked[f] / full[f] for f in files}
+            seeds[-1]["check_estimate"] = estimate
+            seeds[-1]["mean_check_estimate"] = statistics.mean(estimate.values())
             seeds[-1]["mean_final_ratio_checked"] = statistics.mean(seeds[-1]["final_ratio_checked"].values())
         print(f"seed {seed}: mean final {seeds[-1]['mean_final_ratio']:.4f}, test {seeds[-1]['test_ratio']:.4f}",
               file=sys.stderr, flush=True)
