@@ -50,8 +50,8 @@ def main():
                 f"Top trees at depth {a.depth} on M = 2048 samples (nn: 1M area-weighted surface samples, VVH r = 1e-4; "
                 "rt: triangles, SAH); costs are normalised (Eq. 4 over the cost of the root as one leaf). "
                 "'top' is the cost on the samples (what the top builders minimise), 'final' the cost after populating "
-                "with every primitive and expanding every leaf with the exact greedy builder; 'full' is the greedy "
-                "builder on all primitives. Times in ms, wall clock, 2 threads.\n\n")
+                "with every primitive and expanding every leaf with the greedy builder (nkd build's default expansion, "
+                "`--expansion fast`: leaves of at most 16 points for nn); 'full' is that builder on all primitives. Times in ms, wall clock, 2 threads.\n\n")
         f.write("| scene | task | top greedy | top oracle | oracle/greedy | oracle ms | final greedy | final oracle | final full | build ms greedy | build ms full |\n")
         f.write("|---|---|---|---|---|---|---|---|---|---|---|\n")
         for r in rows:
