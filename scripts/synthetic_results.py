@@ -47,16 +47,19 @@ def write_md(out, model, depth, points, rows):
                 "`--expansion fast`). 'checked' is "
                 "nkd build's default: the recursive model top pruned on 8192 of the points (a split kept only where it "
                 "costs less, populated and expanded, than the greedy builder's subtree from its node; in brackets the "
-                "inner nodes pruned, 'root': the greedy builder's tree).\n\n"
+                "inner nodes pruned, 'root': the greedy builder's tree). The ratios are over the greedy top's final "
+                "tree, the last column over the greedy builder on all points.\n\n"
                 "| cloud | top neural (greedy inf.) | top neural (recursive) | top greedy | final neural (greedy inf.) | "
                 "final neural (recursive) | final greedy top | final full greedy | neural/greedy final, greedy inf. | "
-                "recursive | checked (pruned) |\n|---|---|---|---|---|---|---|---|---|---|---|\n")
+                "recursive | checked (pruned) | checked / full greedy |\n|---|---|---|---|---|---|---|---|---|---|---|---|\n")
         for r in rows:
             ng, nr, g, f = r["neural_greedy"], r["neural_recursive"], r["greedy"], r["full"]
             o.write(f"| {r['cloud']} | {ng['top']['cost_samples']:.5f} | {nr['top']['cost_samples']:.5f} | "
                     f"{g['top']['cost_samples']:.5f} | {ng['final']['cost']:.5g} | {nr['final']['cost']:.5g} | "
                     f"{g['final']['cost']:.5g} | {f['final']['cost']:.5g} | {ng['final']['cost'] / g['final']['cost']:.4f} | "
-                    f"{nr['final']['cost'] / g['final']['cost']:.4f} | {checked(r)} |\n")
+                    f"{nr['final']['cost'] / g['final']['cost']:.4f} | {checked(r)} | "
+                    + (f"{r['neural_checked']['final']['cost'] / f['final']['cost']:.4f}" if r.get("neural_checked") else "-")
+                    + " |\n")
 
 
 def main():
