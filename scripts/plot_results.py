@@ -9,6 +9,8 @@ import matplotlib
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt
 
+from seed_study import RECIPES  # the shipped recipes: where a fine-tune's steps begin
+
 MACHINE = "2-core shared VM, PoCL 3.1 CPU device"
 
 
@@ -495,7 +497,6 @@ def seed_study(res):
             if seed == 1:  # the shipped run
                 hist = os.path.join(res, "training", f"{name}_validation.json")
                 # its record holds the last stage's evaluations: a fine-tune's start after the run's steps
-                from seed_study import RECIPES
                 ph = RECIPES[name]["phases"]
                 inits = [k for k, p in enumerate(ph) if p["start"] == "init"]
                 offset = ph[inits[-1] - 1]["steps"] if inits else 0

@@ -85,7 +85,8 @@ def train_minutes(name, seed, side):
 
 def score(a, model, task, depth, files, check=False):
     """Final cost per scene of the model alone (`--check 0` for nn) or, with `check`, of nkd build's
-    default for nn (the model's top pruned on its check points)."""
+    default for nn (the model's top pruned on its check points); and, with `check`, the check's own
+    estimate per scene (empty without)."""
     rows, estimate = {}, {}
     extra = ["--check", "0"] if task == "nn" and not check else []
     for f in files:
@@ -94,7 +95,7 @@ def score(a, model, task, depth, files, check=False):
         rows[f] = r["final"]["cost"]
         if check:  # the check's own estimate: the kept tree over the greedy one, both on its points
             estimate[f] = r["check"]["cost_kept"] / r["check"]["cost_greedy"]
-    return (rows, estimate) if check else rows
+    return rows, estimate
 
 
 def spread(values):
@@ -172,7 +173,7 @@ def main():
     seeds = []
     for seed, path in models:
         side = json.load(open(path + ".json"))
-        cost = score(a, path, task, depth, files)
+        cost, _ = score(a, path, task, depth, files)
         ratio = {f: cost[f] / full[f] for f in files}
         seeds.append({"seed": seed, "model": path, "test_ratio": side["validation"][-1]["ratio"],
                       "final_cost": cost, "final_ratio": ratio, "mean_final_ratio": statistics.mean(ratio.values()),

@@ -20,54 +20,18 @@ struct EmbreeScene::Impl {
 };
 
 EmbreeScene::EmbreeScene(const Mesh& mesh, BvhQuality quality) : impl_(new Impl) {
-  RTCDevice device = embree_device();  // start-up outside the timed build, as for our builds
+  embree_device();  // start-up outside the timed build, as for our builds
   Timer t;
-  impl_->scene = rtcNewScene(device);
-  const RTCBuildQuality q = quality == BvhQuality::kHigh ? RTC_BUILD_QUALITY_HIGH : RTC_BUILD_QUALITY_MEDIUM;
-  rtcSetSceneBuildQuality(impl_->scene, q);
-  RTCGeometry geom = rtcNewGeometry(device, RTC_GEOMETRY_TYPE_TRIANGLE);
-  rtcSetGeometryBuildQuality(geom, q);
-  auto* v = static_cast<float*>(rtcSetNewGeometryBuffer(geom, RTC_BUFFER_TYPE_VERTEX, 0, RTC_FORMAT_FLOAT3,
-                                                        3 * sizeof(float), mesh.positions.size()));
-  auto* ix = static_cast<uint32_t*>(rtcSetNewGeometryBuffer(geom, RTC_BUFFER_TYPE_INDEX, 0, RTC_FORMAT_UINT3,
-                                                            3 * sizeof(uint32_t), mesh.triangles.size()));
-  embree_check("rtcSetNewGeometryBuffer");
-  for (size_t i = 0; i < mesh.positions.size(); ++i)
-    for (int a = 0; a < 3; ++a) v[3 * i + a] = mesh.positions[i][a];
-  for (size_t i = 0; i < mesh.triangles.size(); ++i)
-    for (int a = 0; a < 3; ++a) ix[3 * i + a] = mesh.triangles[i][a];
-  rtcCommitGeometry(geom);
-  rtcAttachGeometry(impl_->scene, geom);
-  rtcReleaseGeometry(geom);
-  rtcCommitScene(impl_->scene);
+  impl_->scene = embree_triangle_scene(mesh, nullptr, mesh.triangles.size(), nullptr, quality);
   embree_check("rtcCommitScene");
   build_ms_ = t.ms();
 }
 
 EmbreeScene::~EmbreeScene() = default;
 
-Hit EmbreeScene::intersect(const Ray& ray) const {
-  RTCIntersectContext ctx;
-  rtcInitIntersectContext(&ctx);
-  RTCRayHit rh = embree_ray(ray, ray.tnear, ray.tfar);
-  rtcIntersect1(impl_->scene, &ctx, &rh);
-  Hit h;
-  if (rh.hit.geomID != RTC_INVALID_GEOMETRY_ID) {
-    h.t = rh.ray.tfar;
-    h.tri = rh.hit.primID;
-    h.u = rh.hit.u;
-    h.v = rh.hit.v;
-  }
-  return h;
-}
+Hit EmbreeScene::intersect(const Ray& ray) const { return embree_intersect(impl_->scene, ray); }
 
-bool EmbreeScene::occluded(const Ray& ray) const {
-  RTCIntersectContext ctx;
-  rtcInitIntersectContext(&ctx);
-  RTCRay r = embree_ray(ray, ray.tnear, ray.tfar).ray;
-  rtcOccluded1(impl_->scene, &ctx, &r);
-  return r.tfar == -std::numeric_limits<float>::infinity();
-}
+bool EmbreeScene::occluded(const Ray& ray) const { return embree_occluded(impl_->scene, ray); }
 
 EmbreeAgreement compare_with_embree(const Mesh& mesh, const EmbreeScene& embree, const std::vector<Ray>& rays,
                                     const std::vector<Hit>& ours) {

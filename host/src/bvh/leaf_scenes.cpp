@@ -4,7 +4,6 @@
 #include <embree3/rtcore.h>
 
 #include <algorithm>
-#include <limits>
 
 #include "embree_device.h"
 #include "nkd/core/error.h"
@@ -32,30 +31,12 @@ struct LeafScenes::Impl {
       if (s.scene) rtcReleaseScene(s.scene);
   }
 
-  void build_scene(const Mesh& mesh, Scene& s, RTCBuildQuality q) {
-    RTCDevice device = embree_device();
-    s.scene = rtcNewScene(device);
-    rtcSetSceneBuildQuality(s.scene, q);
-    RTCGeometry geom = rtcNewGeometry(device, RTC_GEOMETRY_TYPE_TRIANGLE);
-    rtcSetGeometryBuildQuality(geom, q);
-    rtcSetSharedGeometryBuffer(geom, RTC_BUFFER_TYPE_VERTEX, 0, RTC_FORMAT_FLOAT3, vertices.data(), 0,
-                               3 * sizeof(float), mesh.positions.size());
-    auto* ix = static_cast<uint32_t*>(
-        rtcSetNewGeometryBuffer(geom, RTC_BUFFER_TYPE_INDEX, 0, RTC_FORMAT_UINT3, 3 * sizeof(uint32_t), s.ids.size()));
-    for (size_t i = 0; i < s.ids.size(); ++i)
-      for (int a = 0; a < 3; ++a) ix[3 * i + a] = mesh.triangles[s.ids[i]][a];
-    rtcCommitGeometry(geom);
-    rtcAttachGeometry(s.scene, geom);
-    rtcReleaseGeometry(geom);
-    rtcCommitScene(s.scene);
-  }
-
   // The scene of instances (identity transforms: Embree's hits in an instance are those of its
   // scene to the bit), at the cells' quality.
-  void build_root(RTCBuildQuality q) {
+  void build_root(BvhQuality quality) {
     RTCDevice device = embree_device();
     root = rtcNewScene(device);
-    rtcSetSceneBuildQuality(root, q);
+    rtcSetSceneBuildQuality(root, embree_quality(quality));
     const float identity[12] = {1, 0, 0, 0, 1, 0, 0, 0, 1, 0, 0, 0};
     for (size_t k = 0; k < scenes.size(); ++k) {
       RTCGeometry g = rtcNewGeometry(device, RTC_GEOMETRY_TYPE_INSTANCE);
@@ -114,12 +95,14 @@ LeafScenes::LeafScenes(const KdTree& top, const Mesh& mesh, BvhQuality quality, 
   for (size_t k = 0; k < order.size(); ++k) order[k] = k;
   std::sort(order.begin(), order.end(),
             [&](size_t a, size_t b) { return m.scenes[a].ids.size() > m.scenes[b].ids.size(); });
-  const RTCBuildQuality q = quality == BvhQuality::kHigh ? RTC_BUILD_QUALITY_HIGH : RTC_BUILD_QUALITY_MEDIUM;
   // (One commit at a time, each on Embree's threads, measured the same.)
   parallel_for_dynamic(order.size(), 1, [&](size_t b, size_t e) {
-    for (size_t k = b; k < e; ++k) m.build_scene(mesh, m.scenes[order[k]], q);
+    for (size_t k = b; k < e; ++k) {
+      Scene& s = m.scenes[order[k]];
+      s.scene = embree_triangle_scene(mesh, s.ids.data(), s.ids.size(), m.vertices.data(), quality);
+    }
   });
-  m.build_root(q);
+  m.build_root(quality);
   embree_check("rtcCommitScene (leaf scenes)");
   rep.ms_leaves = t.ms();
   if (report) *report = rep;
@@ -128,25 +111,12 @@ LeafScenes::LeafScenes(const KdTree& top, const Mesh& mesh, BvhQuality quality, 
 LeafScenes::~LeafScenes() = default;
 
 Hit LeafScenes::intersect(const Ray& ray) const {
-  const Impl& m = *impl_;
-  RTCIntersectContext ctx;
-  rtcInitIntersectContext(&ctx);
-  RTCRayHit rh = embree_ray(ray, ray.tnear, ray.tfar);
-  rtcIntersect1(m.root, &ctx, &rh);
-  Hit h;
-  if (rh.hit.geomID == RTC_INVALID_GEOMETRY_ID) return h;
-  h.t = rh.ray.tfar;
-  h.tri = m.scenes[rh.hit.instID[0]].ids[rh.hit.primID];
-  h.u = rh.hit.u, h.v = rh.hit.v;
+  uint32_t inst = 0;
+  Hit h = embree_intersect(impl_->root, ray, &inst);
+  if (h.hit()) h.tri = impl_->scenes[inst].ids[h.tri];  // the instance is the cell's scene
   return h;
 }
 
-bool LeafScenes::occluded(const Ray& ray) const {
-  RTCIntersectContext ctx;
-  rtcInitIntersectContext(&ctx);
-  RTCRay r = embree_ray(ray, ray.tnear, ray.tfar).ray;
-  rtcOccluded1(impl_->root, &ctx, &r);
-  return r.tfar == -std::numeric_limits<float>::infinity();
-}
+bool LeafScenes::occluded(const Ray& ray) const { return embree_occluded(impl_->root, ray); }
 
 }  // namespace nkd
