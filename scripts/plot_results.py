@@ -570,12 +570,36 @@ def rt_builds(res):
     save_figure(fig, res, "rt_builds.png", f"Ray-tracing builds against rays, 650K path-traced rays ({MACHINE})")
 
 
+def check_density(res):
+    """The nn check's estimate against the final tree it leads to, per pricing (issue 20)."""
+    d = load_result(res, "check_density.json")
+    if d is None:
+        return
+    keys = list(d["rows"][0]["ratios"])
+    models = list(dict.fromkeys(k.rsplit(" ", 1)[0] for k in keys))
+    fig, axes = plt.subplots(1, len(models), figsize=(4.6 * len(models), 4.4), squeeze=False)
+    for ax, m in zip(axes[0], models):
+        for pricing, mark in (("sample", "o"), ("expansion", "^")):
+            est = [r["ratios"][f"{m} {pricing}"]["estimate"] for r in d["rows"]]
+            fin = [r["ratios"][f"{m} {pricing}"]["final"] for r in d["rows"]]
+            ax.scatter(est, fin, marker=mark, s=22, alpha=0.75, label=f"check priced '{pricing}'")
+        ex = [r["ratios"][f"{m} exact"]["final"] for r in d["rows"]]
+        ax.scatter(ex, ex, marker="x", s=18, c="k", alpha=0.6, label="check on every point (exact)")
+        ax.plot([0.5, 1.3], [0.5, 1.3], "k:", lw=0.8)
+        ax.axhline(1.0, c="r", lw=0.8)
+        label_axes(ax, "the check's estimate (kept / greedy on its points)",
+                   "final cost / greedy builder on all points", f"{m} model; above the red line: worse than greedy",
+                   logx=False, logy=False, fontsize=8)
+        ax.legend(fontsize=7)
+    save_figure(fig, res, "check_density.png", f"What the nn check on 8192 points predicts and what it gets ({MACHINE})")
+
+
 def main():
     ap = argparse.ArgumentParser(description=__doc__)
     ap.add_argument("--results", default="docs/results")
     a = ap.parse_args()
     for f in (core, training, nn_bench, depth_study, rt_bench, rt_builds, capacity, neural, peers, python_bench,
-              failure_study, training_stability, seed_study):
+              failure_study, training_stability, seed_study, check_density):
         f(a.results)
     return 0
 

@@ -58,6 +58,8 @@ STEPS = [
     ("seed_study_rt_md", [PY, "scripts/seed_study.py", "--model", "rt_sah_d4", "--report"], True, 0),
     ("seed_study_nn", [PY, "scripts/seed_study.py", "--model", "nn_vvh_d5"], False, 80),
     ("seed_study_nn_md", [PY, "scripts/seed_study.py", "--model", "nn_vvh_d5", "--report"], True, 0),
+    ("check_density", [PY, "scripts/check_density.py"], False, 12),
+    ("check_density_md", [PY, "scripts/check_density.py", "--report"], True, 0),
     ("surface_cost", [PY, "scripts/surface_cost_study.py"], False, 10),
     ("surface_cost_md", [PY, "scripts/surface_cost_study.py", "--report"], True, 0),
     ("leaf_term", [PY, "scripts/leaf_term_fit.py"], False, 25),

@@ -44,7 +44,8 @@ const char* kUsage =
     "[--expansion fast|exact|binned|surface] "
     "[--bucket B] "
     "[--profile]\n"
-    "        [--top-only] [--check N] [--threads T] [--out tree.nkdt] [--dump-json tree.json] [--json]\n"
+    "        [--top-only] [--check N] [--check-pricing sample|expansion] [--threads T] [--out tree.nkdt]\n"
+    "        [--dump-json tree.json] [--json]\n"
     "  query SCENE | --points-file pts.npy [--tree tree.nkdt [--trust-tree]] [--builder neural|greedy|binned|full]\n"
     "        [--model M.nkdm] [--inference recursive|greedy] [--check N] [--depth D] [--expansion "
     "fast|exact|binned|surface]\n"
@@ -65,7 +66,8 @@ const char* kUsageNotes =
     "build checks its top on 8192 of the points: a split of the top is kept only where it costs\n"
     "less, expanded, than the greedy builder's subtree from its node, else the node becomes a leaf\n"
     "of the top (--check N: on N points, 0: off; any nn top builder takes it; --verify N, its old\n"
-    "name, is read too). --expansion surface (nn): the leaves are expanded with the surface VVH,\n"
+    "name, is read too; --check-pricing expansion: its subsample's trees priced as the full set's,\n"
+    "docs/results/check_density.md). --expansion surface (nn): the leaves are expanded with the surface VVH,\n"
     "where a node's weight is the share of the points within r_q of it (r_q: their median\n"
     "nearest-neighbour distance), not its volume: for queries drawn like the points\n"
     "(docs/results/surface_cost.md); the costs reported stay VVH.\n"
@@ -310,7 +312,8 @@ int cmd_build(int argc, char** argv) {
   cli::Args args(argc, argv, 2, {"json", "complete", "binned-expansion", "top-only", "profile"},
                  {"expansion", "bucket",      "task",   "builder",     "depth", "samples", "seed",      "points",
                   "bins",      "oracle-bins", "cost",   "ct",          "ci",    "radius",  "out",       "dump-json",
-                  "model",     "inference",   "device", "points-file", "check", "verify",  "leaf-term", "threads"});
+                  "model",     "inference",   "device", "points-file", "check", "verify",  "leaf-term", "threads",
+                  "check-pricing"});
   if (args.has("threads")) set_thread_count(int(args.integer("threads", 0, 1, 1024)));
   const bool from_points = args.has("points-file");
   if (args.positional().size() != (from_points ? 0u : 1u))
@@ -351,6 +354,15 @@ int cmd_build(int argc, char** argv) {
       throw cli::UsageError("build: --check checks the top tree of an nn build (not with --builder full or --task rt)");
     if (req.builder != Builder::kFull)
       req.check = size_t(check);  // a declined model: the full build has no top to check
+  }
+  if (args.has("check-pricing")) {
+    if (builder == Builder::kFull || task != Task::kNn)
+      throw cli::UsageError("build: --check-pricing prices the check of an nn build's top (not with --builder full or --task rt)");
+    try {
+      req.check_pricing = parse_check_pricing(args.str("check-pricing", ""));
+    } catch (const InvalidArgument& e) {
+      throw cli::UsageError(std::string("--check-pricing: ") + e.what());
+    }
   }
   BuildProfile profile;
   if (args.flag("profile")) req.profile = &profile;

@@ -114,6 +114,24 @@ TEST(Facade, ADeviceBuildsItsProgramsOnce) {
   for (size_t i = 0; i < a.tree().nodes.size(); ++i) EXPECT_EQ(a.tree().nodes[i].split, b.tree().nodes[i].split);
 }
 
+TEST(Facade, TheCheckPricingReachesTheBuild) {
+  const auto pts = slab(40000, 8);
+  TreeOptions o;
+  o.depth = 5;
+  o.check = 4096;
+  PointTree sample(pts, o);
+  o.check_pricing = CheckPricing::kExpansion;
+  PointTree expansion(pts, o);
+  const auto a = nlohmann::json::parse(sample.report_json())["check"];
+  const auto b = nlohmann::json::parse(expansion.report_json())["check"];
+  EXPECT_EQ(a["pricing"], "sample");
+  EXPECT_EQ(b["pricing"], "expansion");
+  EXPECT_EQ(b["points"].get<size_t>(), 4096u);
+  // The expansion pricing estimates the final tree's normalised cost (ci N), the sample's its own
+  // (ci 4096): several times apart here.
+  EXPECT_LT(b["cost_greedy"].get<double>(), 0.5 * a["cost_greedy"].get<double>());
+}
+
 TEST(Facade, SharedContextGivesTheSameTopAsItsOwn) {
   Device own;
   Device shared(own.context().context(), own.context().queue());  // retained, released with it

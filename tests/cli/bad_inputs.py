@@ -89,6 +89,8 @@ def main():
         ("ct negative", build + ["--ct", "-1"], 2, ["--ct"]),
         ("bins too many", build + ["--bins", "100000"], 2, ["--bins"]),
         ("bucket zero", build + ["--bucket", "0"], 2, ["--bucket"]),
+        ("check pricing unknown", build + ["--builder", "neural", "--check-pricing", "dense"], 2,
+         ["--check-pricing", "dense", "sample or expansion"]),
         ("build threads zero", build + ["--threads", "0"], 2, ["--threads", "outside"]),
         ("bad expansion", build + ["--expansion", "magic"], 2, ["--expansion", "magic"]),
         ("bad leaf term", build + ["--builder", "oracle", "--leaf-term", "cubic"], 2, ["leaf term", "cubic"]),

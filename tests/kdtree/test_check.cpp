@@ -6,9 +6,11 @@
 #include <gtest/gtest.h>
 
 #include <algorithm>
+#include <cmath>
 #include <functional>
 
 #include "nkd/core/error.h"
+#include "nkd/core/rng.h"
 #include "nkd/geometry/sampling.h"
 #include "nkd/kdtree/build_svh.h"
 #include "nkd/kdtree/check.h"
@@ -195,6 +197,56 @@ TEST(CheckTop, TheGreedyBuildersOwnTopIsKeptWhole) {
   EXPECT_EQ(p.top.nodes.size(), top.nodes.size());
   EXPECT_NEAR(p.cost, p.cost_greedy, 1e-12 * p.cost);
   EXPECT_NEAR(p.cost, p.cost_unpruned, 1e-12 * p.cost);
+}
+
+TEST(CheckTop, ASubsamplesLeavesArePricedAtTheirExpansion) {
+  // scale > 1: the greedy tree of the root, split as the full set would be (count_scale), with its
+  // leaves at the fitted expansion cost of scale times their count, normalised by ci scale n.
+  std::vector<Vec3> pts = cloud(8000);
+  CostModel cm = vvh(pts);
+  GreedyOptions fast;
+  fast.search = SplitSearch::kFast;
+  fast.min_leaf = 16;
+  const double scale = 125;
+  KdTree top = skewed_top(pts, bounds_of(pts), cm, 3);
+  TopCheck p = check_top_points(top, pts, cm, fast, scale);
+  std::vector<uint32_t> ids(pts.size());
+  for (size_t i = 0; i < ids.size(); ++i) ids[i] = uint32_t(i);
+  GreedyOptions as_full = fast;
+  as_full.count_scale = scale;
+  KdTree g = build_greedy_points(pts, ids, bounds_of(pts), cm, as_full);
+  CostModel priced = cm;
+  priced.params.leaf = LeafTerm::fitted_vvh();
+  priced.params.leaf.scale = scale;
+  const double want = node_costs(g, priced, &pts)[0] / (cm.params.cost_intersect * double(pts.size()) * scale);
+  EXPECT_NEAR(p.cost_greedy, want, 1e-12 * want);
+  // A subtree of leaves of 16 points each priced as ci n at scale would cost far more: the
+  // expansion term prices what those leaves become, a few ct each.
+  EXPECT_LT(p.cost_greedy, node_costs(g, cm)[0] / (cm.params.cost_intersect * double(pts.size())));
+  EXPECT_LE(p.cost, p.cost_greedy);
+  EXPECT_LE(p.cost, p.cost_unpruned);
+  EXPECT_THROW(check_top_points(top, pts, cm, fast, 0.5), InvalidArgument);
+  EXPECT_THROW(check_top_points(top, pts, cm, fast, std::nan("")), InvalidArgument);
+}
+
+TEST(CheckTop, CountScaleSplitsASubsampleAsTheFullSet) {
+  // Points wide in x with an empty slab across the middle of y: binning x alone (a small node's
+  // widest axis) cannot see the slab; a node standing for 64K or more points bins every axis.
+  std::vector<Vec3> pts;
+  Rng rng(5);
+  for (int i = 0; i < 4000; ++i) {
+    const double y = rng.uniform() < 0.5 ? 0.2 * rng.uniform() : 0.8 + 0.2 * rng.uniform();
+    pts.emplace_back(float(4.0 * rng.uniform()), float(y), float(rng.uniform()));
+  }
+  CostModel cm = vvh(pts);
+  std::vector<uint32_t> ids(pts.size());
+  for (size_t i = 0; i < ids.size(); ++i) ids[i] = uint32_t(i);
+  GreedyOptions fast;
+  fast.search = SplitSearch::kFast;
+  fast.min_leaf = 16;
+  EXPECT_EQ(build_greedy_points(pts, ids, bounds_of(pts), cm, fast).nodes[0].axis, 0);
+  fast.count_scale = 64;
+  EXPECT_EQ(build_greedy_points(pts, ids, bounds_of(pts), cm, fast).nodes[0].axis, 1);
 }
 
 TEST(CheckTop, RefusesBadInput) {

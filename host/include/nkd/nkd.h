@@ -140,6 +140,8 @@ struct TreeOptions {
   /// nn: the top check on this many points (check.h); -1: 8192 for a neural top the policy
   /// accepted, 0 otherwise.
   long long check = -1;
+  /// nn: how the check prices its subsample's trees (BuildRequest::check_pricing).
+  CheckPricing check_pricing = CheckPricing::kSample;
   int threads = 0;  ///< 0: thread_count()
 };
 

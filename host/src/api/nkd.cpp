@@ -193,6 +193,7 @@ Prepared prepare(Task task, const TreeOptions& o, Device* device, size_t primiti
     if (!p.neural->choice.neural) p.lock = {};
   }
   if (o.check >= 0 && p.req.builder != Builder::kFull) p.req.check = size_t(o.check);
+  p.req.check_pricing = o.check_pricing;
   p.ms_setup = t.ms();
   return p;
 }
@@ -245,6 +246,7 @@ std::string build_report_json(const BuildReport& r) {
                 {"build", r.ms_build()}}},
               {"check",
                {{"points", q.check},
+                {"pricing", to_string(q.check_pricing)},
                 {"cost_top", r.check_cost_top},
                 {"cost_kept", r.check_cost},
                 {"cost_greedy", r.check_cost_greedy},

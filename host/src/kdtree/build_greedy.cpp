@@ -417,7 +417,7 @@ class FastPointBuilder {
       const float lo = tight.lo[a], hi = tight.hi[a];
       best.offer(a, lo, 0, n);  // empty space below the points: every point goes right
       const AxisBins ab(tight, a, bins);
-      if (ab.k && (n >= kAllAxesAbove || a == widest)) {
+      if (ab.k && (double(n) * opt_.count_scale >= double(kAllAxesAbove) || a == widest)) {
         // Two interleaved histograms: consecutive points of a partitioned range often share a
         // bin, and one array would serialise those increments through memory.
         uint32_t count[2][kMaxBins];

@@ -2,6 +2,7 @@
 #include "nkd/kdtree/check.h"
 
 #include <algorithm>
+#include <cmath>
 #include <functional>
 
 #include "nkd/core/error.h"
@@ -40,6 +41,9 @@ struct CheckCost {
   bool surface = false;
   float r = 0;
   std::vector<uint32_t> hits;  // surface: per node of the populated top
+  // A subsample's VVH leaves priced at their expansion at full density (check.h, `scale`).
+  bool expanded_leaves = false;
+  CostModel priced;
 };
 
 // C(node) of the greedy subtree from every node of `pop`, in the node's own units, built as
@@ -66,7 +70,7 @@ std::vector<double> greedy_subtree_costs(const KdTree& pop, const std::vector<Ve
       o.surface_radius = cc.r;
       KdTree sub = build_greedy_points(points, ids, boxes[i], cm, o);
       if (!cc.surface) {
-        greedy[i] = node_costs(sub, cm)[0];
+        greedy[i] = cc.expanded_leaves ? node_costs(sub, cc.priced, &points)[0] : node_costs(sub, cm)[0];
         continue;
       }
       std::vector<Vec3> near;  // the queries that reach node i
@@ -80,8 +84,9 @@ std::vector<double> greedy_subtree_costs(const KdTree& pop, const std::vector<Ve
 }  // namespace
 
 TopCheck check_top_points(const KdTree& top, const std::vector<Vec3>& points, const CostModel& cm,
-                          const GreedyOptions& expand) {
+                          const GreedyOptions& expand_full, double scale) {
   if (top.nodes.empty()) throw InvalidArgument("prune: empty top tree");
+  if (!(scale >= 1) || !std::isfinite(scale)) throw InvalidArgument("prune: the subsample's scale must be at least 1");
   if (top.kind != PrimKind::kPoints) throw InvalidArgument("prune: a top tree over points is needed");
   const KdTree pop = populate_points(top, points);
   const size_t n = pop.nodes.size();
@@ -98,8 +103,16 @@ TopCheck check_top_points(const KdTree& top, const std::vector<Vec3>& points, co
       count[k] = count[k + 1] + count[nd.right()];
     }
   }
+  GreedyOptions expand = expand_full;
+  expand.count_scale = scale;
   CheckCost cc;
   cc.surface = expand.search == SplitSearch::kSurface;
+  if (scale > 1 && !cc.surface && cm.params.kind == CostKind::kVvh) {
+    cc.expanded_leaves = true;
+    cc.priced = cm;
+    cc.priced.params.leaf = LeafTerm::fitted_vvh();
+    cc.priced.params.leaf.scale = scale;
+  }
   if (cc.surface) {
     cc.r = expand.surface_radius > 0 ? expand.surface_radius : estimate_query_radius(points);
     cc.hits = surface_node_costs(pop, points, cc.r, cm.params.cost_traversal, cm.params.cost_intersect).hits;
@@ -139,7 +152,7 @@ TopCheck check_top_points(const KdTree& top, const std::vector<Vec3>& points, co
     count_pruned(nd.right());
   };
   count_pruned(0);
-  const double root_leaf = cm.leaf_cost(double(points.size()));
+  const double root_leaf = cm.leaf_cost(double(points.size()) * (cc.expanded_leaves ? scale : 1.0));
   auto normalised = [&](double c) { return root_leaf > 0 ? c / root_leaf : 0.0; };
   out.cost = normalised(best[0]);
   out.cost_unpruned = normalised(kept[0]);

@@ -21,6 +21,14 @@ Task parse_task(const std::string& s) {
 
 const char* to_string(Task t) { return t == Task::kNn ? "nn" : "rt"; }
 
+const char* to_string(CheckPricing p) { return p == CheckPricing::kSample ? "sample" : "expansion"; }
+
+CheckPricing parse_check_pricing(const std::string& s) {
+  if (s == "sample") return CheckPricing::kSample;
+  if (s == "expansion") return CheckPricing::kExpansion;
+  throw InvalidArgument("unknown check pricing '" + s + "' (sample or expansion)");
+}
+
 namespace {
 constexpr Builder kAllBuilders[] = {Builder::kNeural, Builder::kGreedy, Builder::kBinned,
                                     Builder::kOracle, Builder::kFull,   Builder::kEmbree};
@@ -152,7 +160,10 @@ KdTree check_top(KdTree top, const std::vector<Vec3>& points, const BuildRequest
   Timer t;
   std::vector<Vec3> subset = req.check >= points.size() ? points : subsample(points, req.check, req.seed ^ 0xc4ecull);
   check.profile = nullptr;  // the profile is of the final tree's build
-  TopCheck pruned = check_top_points(top, subset, cm, check);
+  // kExpansion: each check point stands for points/subset of the set the top is built on (check.h).
+  const double scale =
+      req.check_pricing == CheckPricing::kExpansion ? double(points.size()) / double(subset.size()) : 1.0;
+  TopCheck pruned = check_top_points(top, subset, cm, check, scale);
   rep.check_cost_top = pruned.cost_unpruned;
   rep.check_cost = pruned.cost;
   rep.check_cost_greedy = pruned.cost_greedy;

@@ -52,6 +52,9 @@ struct GreedyOptions {
   bool cost_termination = true;     ///< leaf when no split costs less than the leaf
   bool complete = false;            ///< split every non-empty node down to max_depth (top-tree mode)
   float surface_radius = 0;         ///< kSurface: the queries' radius, world units (0: estimated from the points)
+  /// Primitives each given point stands for (the top check's subsample): kFast's choice of axes by
+  /// node size compares count x this, so a subsample is split as the full set would be.
+  double count_scale = 1;
   bool presorted =
       true;  ///< points: presorted exact / in-place binned builders; false: the generic list builder (slow twin)
 };

@@ -28,10 +28,17 @@ KdTree prune_at(const KdTree& top, const std::vector<char>& leaf);
 /// Prunes `top` (any tree of the point layout; its leaves are ignored) against greedy expansion
 /// on `points`, expanded with `expand` as expand_leaves_points does: expanding the returned top
 /// on the same points gives a tree of exactly `cost` (up to rounding). Ties keep the split.
+/// `scale` > 1: `points` are a subsample, each standing for `scale` primitives of the set the top
+/// will be built on. A subsample's greedy trees are then priced as the full set's would be
+/// (docs/results/check_density.md): its nodes are split as nodes of scale times their count are
+/// (GreedyOptions::count_scale), and under the VVH each of its leaves costs what the fitted
+/// expansion term (leaf_term.h, LeafTerm::fitted_vvh) says a leaf of scale times its count
+/// costs once expanded, not ci n: at full density that leaf is a subtree. `cost` is then that
+/// estimate, normalised by ci scale n (the final tree's normalisation), not exact.
 /// With expand.search kSurface the costs are the surface VVH's (build_svh.h surface_node_costs,
 /// `points` the query sample, r = expand.surface_radius or estimated from them), so the check
 /// judges the tops on the cost the surface expansion minimises; TopCheck's costs are then those.
 TopCheck check_top_points(const KdTree& top, const std::vector<Vec3>& points, const CostModel& cm,
-                          const GreedyOptions& expand);
+                          const GreedyOptions& expand, double scale = 1);
 
 }  // namespace nkd

@@ -37,6 +37,11 @@ CostParams default_cost(Task t);
 using TopBuilder =
     std::function<KdTree(const std::vector<Vec3>& samples, const Bounds& box, const CostModel& cm, int depth)>;
 
+enum class CheckPricing { kSample, kExpansion };
+const char* to_string(CheckPricing p);
+/// InvalidArgument naming the accepted names for any other.
+CheckPricing parse_check_pricing(const std::string& s);
+
 struct BuildRequest {
   Task task = Task::kNn;
   Builder builder = Builder::kGreedy;  ///< kNeural needs a TopBuilder (run_build's top_override)
@@ -58,6 +63,10 @@ struct BuildRequest {
   /// > 0 (nn only): check the top tree on this many of the primitives and prune it where its
   /// splits cost more, expanded, than the greedy builder's subtree from the same node (check.h).
   size_t check = 0;
+  /// How the check prices its subsample's greedy trees (check.h): kSample as they stand (ci n per
+  /// leaf, the default); kExpansion as the full set's would be (split as full-size nodes, leaves at
+  /// their fitted expansion cost). docs/results/check_density.md measures the two.
+  CheckPricing check_pricing = CheckPricing::kSample;
   CostParams cost;  ///< set from the task by make_request
 };
 
