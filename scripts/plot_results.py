@@ -576,14 +576,15 @@ def check_density(res):
     if d is None:
         return
     keys = list(d["rows"][0]["ratios"])
-    models = list(dict.fromkeys(k.rsplit(" ", 1)[0] for k in keys))
+    models = list(dict.fromkeys(k.split(": ")[0] for k in keys))
+    checks = [k.split(": ")[1] for k in keys if k.startswith(models[0] + ": ") and not k.endswith(": exact")]
     fig, axes = plt.subplots(1, len(models), figsize=(4.6 * len(models), 4.4), squeeze=False)
     for ax, m in zip(axes[0], models):
-        for pricing, mark in (("sample", "o"), ("expansion", "^")):
-            est = [r["ratios"][f"{m} {pricing}"]["estimate"] for r in d["rows"]]
-            fin = [r["ratios"][f"{m} {pricing}"]["final"] for r in d["rows"]]
-            ax.scatter(est, fin, marker=mark, s=22, alpha=0.75, label=f"check priced '{pricing}'")
-        ex = [r["ratios"][f"{m} exact"]["final"] for r in d["rows"]]
+        for c, mark in zip(checks, "o^sv"):
+            est = [r["ratios"][f"{m}: {c}"]["estimate"] for r in d["rows"]]
+            fin = [r["ratios"][f"{m}: {c}"]["final"] for r in d["rows"]]
+            ax.scatter(est, fin, marker=mark, s=20, alpha=0.7, label=f"check '{c}'")
+        ex = [r["ratios"][f"{m}: exact"]["final"] for r in d["rows"]]
         ax.scatter(ex, ex, marker="x", s=18, c="k", alpha=0.6, label="check on every point (exact)")
         ax.plot([0.5, 1.3], [0.5, 1.3], "k:", lw=0.8)
         ax.axhline(1.0, c="r", lw=0.8)
@@ -591,7 +592,7 @@ def check_density(res):
                    "final cost / greedy builder on all points", f"{m} model; above the red line: worse than greedy",
                    logx=False, logy=False, fontsize=8)
         ax.legend(fontsize=7)
-    save_figure(fig, res, "check_density.png", f"What the nn check on 8192 points predicts and what it gets ({MACHINE})")
+    save_figure(fig, res, "check_density.png", f"What the nn check predicts and what it gets ({MACHINE})")
 
 
 def main():
