@@ -292,7 +292,7 @@ NB_MODULE(_nkd, m) {
           "__init__",
           [](nkd::PointTree* self, const Points& points, const std::string& builder, const std::string& model,
              int depth, size_t samples, uint64_t seed, const std::string& inference, const std::string& expansion,
-             uint32_t bucket, long long check, int threads, nkd::Device* device) {
+             uint32_t bucket, long long check, const std::string& check_pricing, int threads, nkd::Device* device) {
             nkd::TreeOptions o;
             o.builder = nkd::parse_builder(builder, nkd::kTreeBuilders);
             o.model = model;
@@ -303,6 +303,7 @@ NB_MODULE(_nkd, m) {
             o.expansion = expansion_of(expansion);
             o.bucket = bucket;
             o.check = check;
+            o.check_pricing = nkd::parse_check_pricing(check_pricing);
             o.threads = threads;
             std::vector<nkd::Vec3> pts = to_points(points);
             nb::gil_scoped_release release;
@@ -311,7 +312,7 @@ NB_MODULE(_nkd, m) {
           },
           "points"_a, "builder"_a = "neural", "model"_a = "", "depth"_a = -1, "samples"_a = 2048, "seed"_a = 1,
           "inference"_a = "recursive", "expansion"_a = "fast", "bucket"_a = nkd::kDefaultBucket, "check"_a = -1,
-          "threads"_a = 0, "device"_a.none() = nb::none())
+          "check_pricing"_a = "sample", "threads"_a = 0, "device"_a.none() = nb::none())
       .def_static(
           "load",
           [](const Points& points, const std::string& path, bool trust) {
