@@ -89,6 +89,14 @@ long long check_flag(const Args& args) {
   return args.has(key) ? args.integer(key, 0, 0, 1ll << 31) : -1;
 }
 
+CheckPricing check_pricing_flag(const Args& args) {
+  try {
+    return parse_check_pricing(args.str("check-pricing", "sample"));
+  } catch (const InvalidArgument& e) {
+    throw UsageError(std::string("--check-pricing: ") + e.what());
+  }
+}
+
 std::string with_npy(const std::string& p) {
   return p.size() >= 4 && p.compare(p.size() - 4, 4, ".npy") == 0 ? p : p + ".npy";
 }

@@ -47,8 +47,8 @@ const char* kUsage =
     "        [--top-only] [--check N] [--check-pricing sample|expansion] [--threads T] [--out tree.nkdt]\n"
     "        [--dump-json tree.json] [--json]\n"
     "  query SCENE | --points-file pts.npy [--tree tree.nkdt [--trust-tree]] [--builder neural|greedy|binned|full]\n"
-    "        [--model M.nkdm] [--inference recursive|greedy] [--check N] [--depth D] [--expansion "
-    "fast|exact|binned|surface]\n"
+    "        [--model M.nkdm] [--inference recursive|greedy] [--check N] [--check-pricing sample|expansion]\n"
+    "        [--depth D] [--expansion fast|exact|binned|surface]\n"
     "        [--bucket B]\n"
     "        [--points N] [--seed S] [--queries q.npy | --num-queries Q] (--k K | --radius R | --locate)\n"
     "        [--out-indices i.npy] [--out-dists d.npy] [--out-counts c.npy] [--squared] [--threads T]\n"
@@ -349,21 +349,13 @@ int cmd_build(int argc, char** argv) {
     // greedy builder on every primitive.
     top = apply_choice(*neural, req);
   }
-  if (const long long check = cli::check_flag(args); check >= 0) {
-    if (builder == Builder::kFull || task != Task::kNn)
-      throw cli::UsageError("build: --check checks the top tree of an nn build (not with --builder full or --task rt)");
-    if (req.builder != Builder::kFull)
-      req.check = size_t(check);  // a declined model: the full build has no top to check
-  }
-  if (args.has("check-pricing")) {
-    if (builder == Builder::kFull || task != Task::kNn)
-      throw cli::UsageError("build: --check-pricing prices the check of an nn build's top (not with --builder full or --task rt)");
-    try {
-      req.check_pricing = parse_check_pricing(args.str("check-pricing", ""));
-    } catch (const InvalidArgument& e) {
-      throw cli::UsageError(std::string("--check-pricing: ") + e.what());
-    }
-  }
+  const long long check = cli::check_flag(args);
+  if ((check >= 0 || args.has("check-pricing")) && (builder == Builder::kFull || task != Task::kNn))
+    throw cli::UsageError(
+        "build: --check and --check-pricing check the top tree of an nn build (not with --builder full or --task rt)");
+  if (check >= 0 && req.builder != Builder::kFull)
+    req.check = size_t(check);  // a declined model: the full build has no top to check
+  req.check_pricing = cli::check_pricing_flag(args);
   BuildProfile profile;
   if (args.flag("profile")) req.profile = &profile;
   req.fingerprint = args.has("out");
@@ -408,6 +400,7 @@ std::unique_ptr<PointTree> query_tree(const cli::Args& args, const std::vector<V
     o.model = args.str("model", "");
     o.inference = cli::inference_flag(args);
     o.check = cli::check_flag(args);
+    o.check_pricing = cli::check_pricing_flag(args);
     ptree = std::make_unique<PointTree>(points, o, &device, source);
     const json r = json::parse(ptree->report_json());
     build = {{"builder", to_string(builder)},
@@ -535,7 +528,7 @@ int cmd_query(int argc, char** argv) {
       argc, argv, 2, {"json", "squared", "locate", "trust-tree"},
       {"points-file", "tree",   "builder",     "depth",     "points",     "seed",    "queries", "num-queries",
        "k",           "radius", "out-indices", "out-dists", "out-counts", "threads", "order",   "expansion",
-       "bucket",      "model",  "inference",   "device",    "check",      "verify"});
+       "bucket",      "model",  "inference",   "device",    "check",      "verify", "check-pricing"});
   bool from_file = args.has("points-file");
   if (from_file == (args.positional().size() == 1) || args.positional().size() > 1)
     throw cli::UsageError("query: give one scene file or --points-file, not both");

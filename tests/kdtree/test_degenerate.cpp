@@ -2,6 +2,8 @@
 // Degenerate inputs: every builder still gives a valid tree (or a clear error where one is due).
 #include <gtest/gtest.h>
 
+#include <cmath>
+
 #include "nkd/core/error.h"
 #include "nkd/geometry/sampling.h"
 #include "nkd/kdtree/build_greedy.h"
@@ -97,4 +99,10 @@ TEST(Degenerate, BadOptionsAreInvalidArguments) {
   o.search = SplitSearch::kBinned;
   o.bins = 1;
   EXPECT_THROW(build_greedy_points(test::random_points(5, 1), CostParams(), o), InvalidArgument);
+  o.bins = 32;
+  o.search = SplitSearch::kFast;
+  for (double scale : {0.5, std::nan(""), double(INFINITY)}) {
+    o.count_scale = scale;
+    EXPECT_THROW(build_greedy_points(test::random_points(5, 1), CostParams(), o), InvalidArgument) << scale;
+  }
 }

@@ -49,6 +49,8 @@ void check_options(const GreedyOptions& opt) {
   if (opt.max_depth < 0) throw InvalidArgument("greedy builder: negative max_depth " + std::to_string(opt.max_depth));
   if (opt.search != SplitSearch::kExact && (opt.bins < 2 || opt.bins > kMaxBins))
     throw InvalidArgument("greedy builder: bins " + std::to_string(opt.bins) + " outside [2, 256]");
+  if (!(opt.count_scale >= 1) || !std::isfinite(opt.count_scale))
+    throw InvalidArgument("greedy builder: count_scale " + std::to_string(opt.count_scale) + " below 1 or not finite");
 }
 
 bool stop_here(const GreedyOptions& opt, const CostModel& cm, size_t n, int depth) {
