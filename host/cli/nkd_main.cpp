@@ -415,6 +415,7 @@ std::unique_ptr<PointTree> query_tree(const cli::Args& args, const std::vector<V
                {"populate", r["ms"]["populate"]},
                {"expand", r["ms"]["expand"]}}}};
     if (r.contains("neural")) build["neural"] = r["neural"];
+    if (r["check"]["points"].get<size_t>() > 0) build["check"] = r["check"];  // points, pricing, its costs
   }
   return ptree;
 }

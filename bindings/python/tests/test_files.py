@@ -40,6 +40,19 @@ def test_query_answers_equal_numpy_brute_force(workdir, queries, order):
     np.testing.assert_array_equal(idx, want_i)
 
 
+def test_query_json_names_the_check_its_tree_was_built_with(workdir):
+    rng = np.random.default_rng(8)
+    np.save(workdir / "pc.npy", rng.random((20000, 3)).astype(np.float32))
+    base = [NKD, "query", "--points-file", str(workdir / "pc.npy"), "--k", "1", "--num-queries", "100",
+            "--builder", "neural", "--depth", "4", "--check", "4096", "--json"]
+    for pricing in ("sample", "expansion"):
+        r = subprocess.run(base + ["--check-pricing", pricing], check=True, capture_output=True, text=True)
+        check = json.loads(r.stdout)["build"]["check"]
+        assert check["points"] == 4096 and check["pricing"] == pricing
+    r = subprocess.run(base[:8] + ["--builder", "greedy", "--json"], check=True, capture_output=True, text=True)
+    assert "check" not in json.loads(r.stdout)["build"]  # no top check, no section
+
+
 def test_built_tree_is_valid(workdir):
     scene = os.path.join(os.path.dirname(__file__), "..", "..", "..", "data", "koala_scan.glb")
     out = workdir / "t.nkdt"
