@@ -578,9 +578,12 @@ def check_density(res):
     keys = list(d["rows"][0]["ratios"])
     models = list(dict.fromkeys(k.split(": ")[0] for k in keys))
     checks = [k.split(": ")[1] for k in keys if k.startswith(models[0] + ": ") and not k.endswith(": exact")]
+    # The old default, the default and the check on n/32 points (the 16K and 32K runs in the table).
+    shown = [c for c in ("sample 8K", "expansion 8K", "expansion n/32") if c in checks]
+    checks = shown or checks
     fig, axes = plt.subplots(1, len(models), figsize=(4.6 * len(models), 4.4), squeeze=False)
     for ax, m in zip(axes[0], models):
-        for c, mark in zip(checks, "o^sv"):
+        for c, mark in zip(checks, "o^svD"):
             est = [r["ratios"][f"{m}: {c}"]["estimate"] for r in d["rows"]]
             fin = [r["ratios"][f"{m}: {c}"]["final"] for r in d["rows"]]
             ax.scatter(est, fin, marker=mark, s=20, alpha=0.7, label=f"check '{c}'")

@@ -91,7 +91,7 @@ long long check_flag(const Args& args) {
 
 CheckPricing check_pricing_flag(const Args& args) {
   try {
-    return parse_check_pricing(args.str("check-pricing", "sample"));
+    return parse_check_pricing(args.str("check-pricing", to_string(BuildRequest{}.check_pricing)));
   } catch (const InvalidArgument& e) {
     throw UsageError(std::string("--check-pricing: ") + e.what());
   }

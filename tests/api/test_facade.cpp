@@ -119,9 +119,9 @@ TEST(Facade, TheCheckPricingReachesTheBuild) {
   TreeOptions o;
   o.depth = 5;
   o.check = 4096;
+  PointTree expansion(pts, o);  // the default
+  o.check_pricing = CheckPricing::kSample;
   PointTree sample(pts, o);
-  o.check_pricing = CheckPricing::kExpansion;
-  PointTree expansion(pts, o);
   const auto a = nlohmann::json::parse(sample.report_json())["check"];
   const auto b = nlohmann::json::parse(expansion.report_json())["check"];
   EXPECT_EQ(a["pricing"], "sample");

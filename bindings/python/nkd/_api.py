@@ -274,15 +274,15 @@ class KDTree:
     same expansion) or 'full' (the greedy builder on every point). model: a path or Model
     (default the bundled one); depth None lets the policy decide; samples, seed: the top's input.
     check: the nn top check's point count (None: 8192 for a neural top the policy keeps; 0: off;
-    `verify` is its old name). check_pricing: 'sample' (default) or 'expansion' (the check's
-    subsample priced as the full set's; docs/results/check_density.md). expansion: 'fast' (default), 'exact', 'binned' or 'surface' (the
+    `verify` is its old name). check_pricing: 'expansion' (default: the check's
+    subsample priced as the full set's) or 'sample' (as it stands; docs/results/check_density.md). expansion: 'fast' (default), 'exact', 'binned' or 'surface' (the
     surface VVH: a node weighs the share of the points within their median nearest-neighbour
     distance of it, not its volume; for queries drawn like the points).
     """
 
     def __init__(self, data, builder="neural", model=None, depth=None, samples=2048, seed=1, device=None, *,
                  inference="recursive", expansion="fast", bucket=16, check=None, workers=-1, verify=None,
-                 check_pricing="sample"):
+                 check_pricing="expansion"):
         self.data, _ = _array(data, "data", 3)
         self.n, self.m = len(self.data), 3
         if self.n == 0:

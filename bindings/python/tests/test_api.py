@@ -245,9 +245,9 @@ def test_same_seed_same_tree_bit_for_bit(cloud):
 
 def test_check_pricing_reaches_the_build_and_keeps_the_answers(cloud, brute64):
     pts, qs = cloud
-    t = nkd.KDTree(pts, depth=5, check=4096, check_pricing="expansion")
-    assert t.report["check"]["pricing"] == "expansion"
-    assert nkd.KDTree(pts, depth=5, check=4096).report["check"]["pricing"] == "sample"
+    t = nkd.KDTree(pts, depth=5, check=4096, check_pricing="sample")
+    assert t.report["check"]["pricing"] == "sample"
+    assert nkd.KDTree(pts, depth=5, check=4096).report["check"]["pricing"] == "expansion"
     _, i = t.query(qs, k=1)
     assert np.array_equal(i, brute64[1][:, 0])
     with pytest.raises(ValueError, match="sample or expansion"):

@@ -141,7 +141,7 @@ struct TreeOptions {
   /// accepted, 0 otherwise.
   long long check = -1;
   /// nn: how the check prices its subsample's trees (BuildRequest::check_pricing).
-  CheckPricing check_pricing = CheckPricing::kSample;
+  CheckPricing check_pricing = CheckPricing::kExpansion;
   int threads = 0;  ///< 0: thread_count()
 };
 

@@ -63,10 +63,11 @@ struct BuildRequest {
   /// > 0 (nn only): check the top tree on this many of the primitives and prune it where its
   /// splits cost more, expanded, than the greedy builder's subtree from the same node (check.h).
   size_t check = 0;
-  /// How the check prices its subsample's greedy trees (check.h): kSample as they stand (ci n per
-  /// leaf, the default); kExpansion as the full set's would be (split as full-size nodes, leaves at
-  /// their fitted expansion cost). docs/results/check_density.md measures the two.
-  CheckPricing check_pricing = CheckPricing::kSample;
+  /// How the check prices its subsample's greedy trees (check.h): kExpansion (the default) as the
+  /// full set's would be (split as full-size nodes, leaves at their fitted expansion cost);
+  /// kSample as they stand (ci n per leaf; its estimate is biased low by 0.08 on hard cases).
+  /// docs/results/check_density.md measures the two.
+  CheckPricing check_pricing = CheckPricing::kExpansion;
   CostParams cost;  ///< set from the task by make_request
 };
 

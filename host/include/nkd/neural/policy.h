@@ -26,9 +26,10 @@ NeuralChoice choose_neural(Task task, size_t primitives, int model_depth, int de
 
 /// The neural nn builder checks its top tree on this many of the points (BuildRequest::check,
 /// check.h): each split is kept only where it costs less, populated and expanded, than the greedy
-/// builder's subtree from its node. 8192 points choose as well as 16384-65536 on the shared
-/// scenes at a fraction of their time (docs/results/check_study.md). 0 (--check 0) turns the
-/// check off.
+/// builder's subtree from its node. Priced as the full set's (CheckPricing::kExpansion), 8192
+/// points end within the noise of 16384-32768 on 28 hard cases at 1M-2M points, at a quarter of
+/// their time (docs/results/check_density.md; check_study.md for the sample pricing). 0
+/// (--check 0) turns the check off.
 constexpr size_t kCheckPointsNn = 8192;
 
 }  // namespace nkd

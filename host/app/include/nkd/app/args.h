@@ -53,7 +53,7 @@ SplitSearch parse_split_search(const std::string& s);
 /// neither is given. Both at once is a UsageError.
 long long check_flag(const Args& args);
 
-/// --check-pricing sample|expansion (BuildRequest::check_pricing); kSample when not given, a
+/// --check-pricing sample|expansion (BuildRequest::check_pricing); its default when not given, a
 /// UsageError naming the flag for any other name.
 CheckPricing check_pricing_flag(const Args& args);
 
