@@ -6,8 +6,9 @@ for the neural top with greedy and with recursive inference, the greedy top tree
 samples, and the greedy builder on all primitives, with inference and build times; the oracle
 (depth 4) comes from docs/results/core_builders.json. The neural columns are the model's own top
 (--check 0); for nn also 'checked': nkd build's default, which prunes the model's top on 8192 of
-the points, their trees priced as the full set's (a split is kept only where it costs less, populated and expanded, than the greedy
-builder's subtree from its node), and the greedy top checked the same way.
+the points, their trees priced as the full set's (a split is kept only where it costs less,
+populated and expanded, than the greedy builder's subtree from its node), and the greedy top
+checked the same way.
 Writes docs/results/neural_<task><suffix>.{json,md}.
 
   python3 scripts/neural_results.py --task nn [--model models/nn_vvh_d5.nkdm] [--nkd build/bin/nkd]
@@ -104,9 +105,9 @@ def write_md(a, model, meta, depth, rows):
             pts = rows[0]["neural_checked"]["check"]["points"]
             pricing = rows[0]["neural_checked"]["check"].get("pricing", "sample")
             o.write(f"\nChecked (nkd build's default for nn): the model's top (recursive inference) pruned on {pts} of the "
-                    f"points, priced '{pricing}' (`--check-pricing`): bottom-up, each split is kept only where it costs less, populated and expanded, than the greedy "
-                    "builder's subtree from its node (the node then becomes a leaf of the top; the root pruned is the greedy "
-                    "builder's tree). 'on the subset' are the check's own estimates; the rest are final costs on all "
+                    f"points, priced '{pricing}' (`--check-pricing`): bottom-up, each split is kept only where it "
+                    "costs less, populated and expanded, than the greedy builder's subtree from its node (the node "
+                    "then becomes a leaf of the top; the root pruned is the greedy builder's tree). 'on the subset' are the check's own estimates; the rest are final costs on all "
                     "points. The last two columns prune the greedy top on the same samples the same way: what the check "
                     "makes of a top that is not the model's.\n\n"
                     "| scene | on the subset: model top, pruned / greedy builder | nodes pruned | final checked | "

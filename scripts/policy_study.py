@@ -3,8 +3,8 @@
 """Where a neural top pays (issue 4.5, "model no more than a scene needs"), nn task: per scene and
 point count N, the final VVH cost and the build time of the hybrid with the neural top (depth 5,
 forced; the model's top alone, --check 0, and checked, i.e. pruned on 8192 of the points, their
-trees priced as the full set's, as nkd build does by default), of the hybrid with the greedy top (what the policy falls
-back to) and of the greedy builder on all N points. Build times exclude the one-off OpenCL program build (reported apart);
+trees priced as the full set's, as nkd build does by default), of the hybrid with the greedy top
+(what the policy falls back to) and of the greedy builder on all N points. Build times exclude the one-off OpenCL program build (reported apart);
 run on a quiet machine, one process per build. Writes docs/results/policy_study.{json,md}.
 
   python3 scripts/policy_study.py [--scenes-list stanford_bunny.glb,koala_scan.glb] [--points 10000,30000,...]
