@@ -312,7 +312,8 @@ NB_MODULE(_nkd, m) {
           },
           "points"_a, "builder"_a = "neural", "model"_a = "", "depth"_a = -1, "samples"_a = 2048, "seed"_a = 1,
           "inference"_a = "recursive", "expansion"_a = "fast", "bucket"_a = nkd::kDefaultBucket, "check"_a = -1,
-          "check_pricing"_a = "expansion", "threads"_a = 0, "device"_a.none() = nb::none())
+          "check_pricing"_a = nkd::to_string(nkd::TreeOptions{}.check_pricing), "threads"_a = 0,
+          "device"_a.none() = nb::none())
       .def_static(
           "load",
           [](const Points& points, const std::string& path, bool trust) {
