@@ -598,12 +598,43 @@ def check_density(res):
     save_figure(fig, res, "check_density.png", f"What the nn check predicts and what it gets ({MACHINE})")
 
 
+DRAW_LABELS = {"binned": "greedy, binned", "exact": "greedy, exact sweeps", "default": "nkd build's default",
+               "checked_all": "neural top checked on every point"}
+
+
+def draw_study(res):
+    """Each builder's final cost over the fast greedy build, per draw of each synthetic set (issue 20)."""
+    d = load_result(res, "draw_study.json")
+    if d is None:
+        return
+    sets = list(dict.fromkeys(r["set"] for r in d["rows"]))
+    builders = [b for b in d["rows"][0]["builders"] if b != "fast"]
+    fig, ax = plt.subplots(figsize=(11, 4.6))
+    width = 0.8 / len(builders)
+    for bi, (b, mark) in enumerate(zip(builders, "sv^oD")):
+        xs, ys = [], []
+        for si, name in enumerate(sets):
+            for r in d["rows"]:
+                if r["set"] == name:
+                    xs.append(si + (bi - (len(builders) - 1) / 2) * width)
+                    ys.append(r["builders"][b]["cost"] / r["builders"]["fast"]["cost"])
+        ax.scatter(xs, ys, marker=mark, s=18, alpha=0.7, label=DRAW_LABELS.get(b, b))
+    ax.axhline(1.0, c="r", lw=0.8)
+    ax.set_xticks(range(len(sets)))
+    ax.set_xticklabels(sets)
+    label_axes(ax, "", "final VVH cost / fast greedy build of the same draw",
+               f"one marker per draw ({d['points']} points); below the red line: better than the greedy builder",
+               logx=False, logy=False)
+    ax.legend(fontsize=8, ncol=4)
+    save_figure(fig, res, "draw_study.png", f"The draw against the builder ({MACHINE})")
+
+
 def main():
     ap = argparse.ArgumentParser(description=__doc__)
     ap.add_argument("--results", default="docs/results")
     a = ap.parse_args()
     for f in (core, training, nn_bench, depth_study, rt_bench, rt_builds, capacity, neural, peers, python_bench,
-              failure_study, training_stability, seed_study, check_density):
+              failure_study, training_stability, seed_study, check_density, draw_study):
         f(a.results)
     return 0
 
