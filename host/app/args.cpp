@@ -5,6 +5,7 @@
 #include <cstdlib>
 
 #include "nkd/app/neural_flags.h"
+#include "nkd/neural/policy.h"
 
 namespace nkd::cli {
 
@@ -86,7 +87,13 @@ SplitSearch parse_split_search(const std::string& s) {
 long long check_flag(const Args& args) {
   if (args.has("check") && args.has("verify")) throw UsageError("--check and --verify (its old name) given together");
   const char* key = args.has("verify") ? "verify" : "check";
-  return args.has(key) ? args.integer(key, 0, 0, 1ll << 31) : -1;
+  if (!args.has(key)) return -1;
+  if (args.str(key, "") == "all") return kCheckEveryPoint;
+  try {
+    return args.integer(key, 0, 0, 1ll << 31);
+  } catch (const UsageError& e) {
+    throw UsageError(std::string(e.what()) + " (a point count, 0 for off, or 'all')");
+  }
 }
 
 CheckPricing check_pricing_flag(const Args& args) {

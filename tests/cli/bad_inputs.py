@@ -89,6 +89,7 @@ def main():
         ("ct negative", build + ["--ct", "-1"], 2, ["--ct"]),
         ("bins too many", build + ["--bins", "100000"], 2, ["--bins"]),
         ("bucket zero", build + ["--bucket", "0"], 2, ["--bucket"]),
+        ("check not a count", build + ["--builder", "neural", "--check", "most"], 2, ["--check", "'all'"]),
         ("check pricing unknown", build + ["--builder", "neural", "--check-pricing", "dense"], 2,
          ["--check-pricing", "dense", "sample or expansion"]),
         ("check pricing with full", build + ["--builder", "full", "--check-pricing", "expansion"], 2,

@@ -263,6 +263,10 @@ def _check_points(check, verify):
     if check is not None and verify is not None:
         raise ValueError("check and verify (its old name) given together")
     given = check if check is not None else verify
+    if isinstance(given, str):
+        if given != "all":
+            raise ValueError(f"check: {given!r} is not a point count or 'all'")
+        return _nkd.CHECK_EVERY_POINT
     return -1 if given is None else int(given)
 
 
@@ -274,7 +278,8 @@ class KDTree:
     same expansion) or 'full' (the greedy builder on every point). model: a path or Model
     (default the bundled one); depth None lets the policy decide; samples, seed: the top's input.
     check: the nn top check's point count (None: 8192 for a neural top the policy keeps; 0: off;
-    `verify` is its old name). check_pricing: 'expansion' (default: the check's
+    'all': every point, the best pruning of the top at 6-8x the default build's time,
+    docs/results/draw_study.md; `verify` is its old name). check_pricing: 'expansion' (default: the check's
     subsample priced as the full set's) or 'sample' (as it stands; docs/results/check_density.md). expansion: 'fast' (default), 'exact', 'binned' or 'surface' (the
     surface VVH: a node weighs the share of the points within their median nearest-neighbour
     distance of it, not its volume; for queries drawn like the points).

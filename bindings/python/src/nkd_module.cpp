@@ -23,6 +23,7 @@
 #include "nkd/io/gltf.h"
 #include "nkd/nkd.h"
 #include "nkd/nkd_rt.h"
+#include "nkd/neural/policy.h"
 
 namespace nb = nanobind;
 using namespace nb::literals;
@@ -129,6 +130,7 @@ NB_MODULE(_nkd, m) {
   m.def("program_source", &nkd::cl::program_source, "file"_a,
         "The text kernels/FILE is built from (the embedded copy, its includes inlined).");
   m.attr("MAX_K") = nkd::kMaxK;
+  m.attr("CHECK_EVERY_POINT") = nkd::kCheckEveryPoint;  // check="all"
   m.attr("MAX_COORDINATE") = double(nkd::kMaxCoordinate);
 
   nb::class_<nkd::Device>(m, "Device")

@@ -254,6 +254,16 @@ def test_check_pricing_reaches_the_build_and_keeps_the_answers(cloud, brute64):
         nkd.KDTree(pts, depth=5, check_pricing="dense")
 
 
+def test_check_all_checks_on_every_point(cloud, brute64):
+    pts, qs = cloud
+    t = nkd.KDTree(pts, depth=5, check="all")
+    assert t.report["check"]["points"] == len(pts)
+    _, i = t.query(qs, k=1)
+    assert np.array_equal(i, brute64[1][:, 0])
+    with pytest.raises(ValueError, match="point count or 'all'"):
+        nkd.KDTree(pts, depth=5, check="most")
+
+
 # ---------------------------------------------------------------------------------------------
 # Bad input: an exception that names the problem, never a crash.
 

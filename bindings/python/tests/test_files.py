@@ -79,10 +79,30 @@ def test_build_checks_the_top_and_refuses_bad_check_flags(workdir):
     old = json.loads(subprocess.run(base + ["--verify", "4000", "--json"], check=True, capture_output=True,
                                     text=True).stdout)
     assert old["check"] == report["check"]
-    for bad in (["--check", "-1"], ["--check", "x"], ["--check", "10", "--task", "rt"], ["--verify", "x"],
+    for bad in (["--check", "-1"], ["--check", "x"], ["--check", "most"], ["--check", "10", "--task", "rt"], ["--verify", "x"],
                 ["--check", "10", "--verify", "10"]):
         r = subprocess.run(base + bad, capture_output=True, text=True)
         assert r.returncode == 2 and ("--check" in r.stderr or "--verify" in r.stderr), bad
+
+
+def test_check_all_is_the_best_pruning_and_never_above_the_greedy_builder(workdir):
+    # On every point the check's greedy alternative at the root is the greedy builder's own tree,
+    # so the kept top expands to at most its cost; the flag means the same as the point count.
+    rng = np.random.default_rng(11)
+    centres = rng.random((12, 3))
+    pts = (centres[rng.integers(0, 12, 20000)] + 0.02 * rng.standard_normal((20000, 3))).astype(np.float32)
+    np.save(workdir / "clusters.npy", pts)
+    base = [NKD, "build", "--points-file", str(workdir / "clusters.npy"), "--task", "nn", "--json"]
+
+    def run(extra):
+        return json.loads(subprocess.run(base + extra, check=True, capture_output=True, text=True).stdout)
+
+    full = run(["--builder", "full"])["final"]["cost"]
+    every = run(["--builder", "neural", "--depth", "4", "--check", "all"])
+    assert every["check"]["points"] == 20000
+    assert every["final"]["cost"] <= full * (1 + 1e-9)
+    assert every["final"]["cost"] == pytest.approx(every["check"]["cost_kept"], rel=1e-9)
+    assert run(["--builder", "neural", "--depth", "4", "--check", "20000"])["final"] == every["final"]
 
 
 def test_bad_query_order_is_a_usage_error(workdir):

@@ -245,7 +245,7 @@ std::string build_report_json(const BuildReport& r) {
                 {"expand", r.ms_expand},
                 {"build", r.ms_build()}}},
               {"check",
-               {{"points", q.check},
+               {{"points", std::min(q.check, r.primitives)},  // the points it ran on (--check all: every one)
                 {"pricing", to_string(q.check_pricing)},
                 {"cost_top", r.check_cost_top},
                 {"cost_kept", r.check_cost},

@@ -1,6 +1,7 @@
 // SPDX-License-Identifier: MIT
 // "Model no more than a scene needs": whether a neural top tree pays for a scene, and how deep.
 #pragma once
+#include <limits>
 #include <string>
 
 #include "nkd/kdtree/pipeline.h"
@@ -31,5 +32,11 @@ NeuralChoice choose_neural(Task task, size_t primitives, int model_depth, int de
 /// their time (docs/results/check_density.md; check_study.md for the sample pricing). 0
 /// (--check 0) turns the check off.
 constexpr size_t kCheckPointsNn = 8192;
+
+/// A check on every point (`--check all`, Python check="all"): the best pruning of the top, exact;
+/// on 48 draws of 6 synthetic sets it always beat the greedy builder on all points (0.934-0.994x)
+/// where the 8192-point check ended above it on 9 (above 1.02x on 3), at 6-8x the default build's time
+/// (docs/results/draw_study.md). Any count at or above the point count means the same.
+constexpr long long kCheckEveryPoint = std::numeric_limits<long long>::max();
 
 }  // namespace nkd
