@@ -117,10 +117,12 @@ def write_md(path, a, rows, summ):
              "failure_study.py); every draw is built by: the greedy builder on all points with the fast split "
              "search (`--builder full`, the baseline of every other study), with binned and with exact sweeps "
              "(`--expansion binned|exact`); nkd build's default (`--builder neural`: the policy, the neural top, "
-             "the check on 8192 points); the neural top (depth 5) checked on every point (`--depth 5 --check 1000000000`, the best "
-             "pruning of the model's top). Ratios are final VVH costs over the fast greedy build of the same draw.",
+             "the check on 8192 points); the neural top (depth 5) checked on every point "
+             "(`--depth 5 --check 1000000000`, the best pruning of the model's top). Ratios are final VVH costs "
+             "over the fast greedy build of the same draw.",
              "", "## Findings", ""] + findings(rows) + ["", "## Over the draws", ""]
-    head = ["set", "builder", "mean", "min", "max", "draws > 1.00", "draws > 1.02", "own cost spread", "build ms (median)"]
+    head = ["set", "builder", "mean", "min", "max", "draws > 1.00", "draws > 1.02", "own cost spread",
+            "build ms (median)"]
     body = []
     for s in summ:
         for b, v in s["builders"].items():

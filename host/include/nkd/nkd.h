@@ -138,7 +138,8 @@ struct TreeOptions {
   SplitSearch expansion = SplitSearch::kFast;
   uint32_t bucket = kDefaultBucket;  ///< nn: leaves hold up to this many points
   /// nn: the top check on this many points (check.h); -1: 8192 for a neural top the policy
-  /// accepted, 0 otherwise.
+  /// accepted, 0 otherwise; kCheckEveryPoint (policy.h), or any count at or above the points:
+  /// every point, the best pruning of the top.
   long long check = -1;
   /// nn: how the check prices its subsample's trees (BuildRequest::check_pricing).
   CheckPricing check_pricing = CheckPricing::kExpansion;
