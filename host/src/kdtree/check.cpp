@@ -46,6 +46,18 @@ struct CheckCost {
   CostModel priced;
 };
 
+// Sorts node i's ids at `at` (a copy of its range of prim_indices) ascending, as populate lists a
+// leaf's. The range is its leaves' ranges in pre-order, each ascending (populate's stable
+// scatter), so merging the children's sorted halves bottom-up sorts it in O(n depth).
+void sort_node_ids(const KdTree& pop, const std::vector<uint32_t>& count, uint32_t i, uint32_t* at) {
+  const KdNode& nd = pop.nodes[i];
+  if (nd.is_leaf()) return;
+  uint32_t* mid = at + count[i + 1];
+  sort_node_ids(pop, count, i + 1, at);
+  sort_node_ids(pop, count, nd.right(), mid);
+  std::inplace_merge(at, mid, at + count[i]);
+}
+
 // C(node) of the greedy subtree from every node of `pop`, in the node's own units, built as
 // expand_leaves_points builds a leaf: the node's ids ascending (populate's order), its box, max
 // depth reduced by its depth. The biggest first, for the threads' balance.
@@ -64,7 +76,7 @@ std::vector<double> greedy_subtree_costs(const KdTree& pop, const std::vector<Ve
     for (size_t k = b; k < e; ++k) {
       size_t i = order[k];
       std::vector<uint32_t> ids(pop.prim_indices.begin() + first[i], pop.prim_indices.begin() + first[i] + count[i]);
-      std::sort(ids.begin(), ids.end());
+      sort_node_ids(pop, count, uint32_t(i), ids.data());
       GreedyOptions o = expand;
       o.max_depth = std::max(0, expand.max_depth - depths[i]);
       o.surface_radius = cc.r;
