@@ -66,7 +66,7 @@ const char* kUsageNotes =
     "build checks its top on 8192 of the points: a split of the top is kept only where it costs\n"
     "less, expanded, than the greedy builder's subtree from its node, else the node becomes a leaf\n"
     "of the top (--check N: on N points, 0: off, all: on every point, the best pruning of the top at\n"
-    "6-8x the default build's time, docs/results/draw_study.md; any nn top builder takes it; --verify N, its old\n"
+    "about 5x the default build's time, docs/results/draw_study.md; any nn top builder takes it; --verify N, its old\n"
     "name, is read too; --check-pricing: its subsample's trees priced as the full set's would be,\n"
     "'expansion', the default, or as they stand, 'sample'; docs/results/check_density.md).\n"
     "--expansion surface (nn): the leaves are expanded with the surface VVH,\n"

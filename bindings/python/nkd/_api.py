@@ -278,7 +278,7 @@ class KDTree:
     same expansion) or 'full' (the greedy builder on every point). model: a path or Model
     (default the bundled one); depth None lets the policy decide; samples, seed: the top's input.
     check: the nn top check's point count (None: 8192 for a neural top the policy keeps; 0: off;
-    'all': every point, the best pruning of the top at 6-8x the default build's time,
+    'all': every point, the best pruning of the top at about 5x the default build's time,
     docs/results/draw_study.md; `verify` is its old name). check_pricing: 'expansion' (default:
     the check's subsample priced as the full set's) or 'sample' (as it stands;
     docs/results/check_density.md). expansion: 'fast' (default), 'exact', 'binned' or 'surface' (the

@@ -35,7 +35,7 @@ constexpr size_t kCheckPointsNn = 8192;
 
 /// A check on every point (`--check all`, Python check="all"): the best pruning of the top, exact;
 /// on 48 draws of 6 synthetic sets it always beat the greedy builder on all points (0.934-0.994x)
-/// where the 8192-point check ended above it on 9 (above 1.02x on 3), at 6-8x the default build's time
+/// where the 8192-point check ended above it on 9 (above 1.02x on 3), at about 5x the default build's time
 /// (docs/results/draw_study.md). Any count at or above the point count means the same.
 constexpr long long kCheckEveryPoint = std::numeric_limits<long long>::max();
 
