@@ -11,6 +11,7 @@
 
 #include "nkd/core/parallel.h"
 #include "nkd/io/tree_file.h"
+#include "nkd/neural/policy.h"
 #include "nkd/nkd.h"
 #include "nkd/nkd_rt.h"
 #include "test_support.h"
@@ -130,6 +131,25 @@ TEST(Facade, TheCheckPricingReachesTheBuild) {
   // The expansion pricing estimates the final tree's normalised cost (ci N), the sample's its own
   // (ci 4096): several times apart here.
   EXPECT_LT(b["cost_greedy"].get<double>(), 0.5 * a["cost_greedy"].get<double>());
+}
+
+TEST(Facade, TheCheckOnEveryPointIsNeverAboveTheGreedyBuilder) {
+  const auto pts = slab(30000, 9);
+  TreeOptions o;
+  o.depth = 4;
+  o.check = kCheckEveryPoint;
+  PointTree every(pts, o);
+  TreeOptions g;
+  g.builder = Builder::kFull;
+  PointTree full(pts, g);
+  const auto r = nlohmann::json::parse(every.report_json());
+  EXPECT_EQ(r["check"]["points"].get<size_t>(), pts.size());  // the points it ran on, not the count asked for
+  const double cost = r["final"]["cost"].get<double>();
+  EXPECT_LE(cost, nlohmann::json::parse(full.report_json())["final"]["cost"].get<double>() * (1 + 1e-9));
+  EXPECT_NEAR(cost, r["check"]["cost_kept"].get<double>(), 1e-9 * cost);
+  o.check = static_cast<long long>(pts.size());  // the same as a count at the point count
+  PointTree counted(pts, o);
+  EXPECT_EQ(nlohmann::json::parse(counted.report_json())["final"], r["final"]);
 }
 
 TEST(Facade, SharedContextGivesTheSameTopAsItsOwn) {
