@@ -11,6 +11,7 @@
 
 #include "nkd/core/error.h"
 #include "nkd/core/rng.h"
+#include "nkd/io/json_int.h"
 #include "nkd/geometry/sampling.h"
 #include "nkd/io/gltf.h"
 #include "nkd/kdtree/build_greedy.h"
@@ -34,14 +35,14 @@ TrainConfig load_train_config(const std::string& path) {
     c.task = j.value("task", c.task);
     c.train_scenes = j.at("train_scenes").get<std::vector<std::string>>();
     c.test_scenes = j.value("test_scenes", c.test_scenes);
-    c.scene_points = j.value("scene_points", c.scene_points);
-    c.dataset_depth = j.value("dataset_depth", c.dataset_depth);
-    c.samples = j.value("samples", c.samples);
-    c.rotations = j.value("rotations", c.rotations);
-    c.batch = j.value("batch", c.batch);
+    c.scene_points = json_int(j, "scene_points", c.scene_points);
+    c.dataset_depth = json_int(j, "dataset_depth", c.dataset_depth);
+    c.samples = json_int(j, "samples", c.samples);
+    c.rotations = json_int(j, "rotations", c.rotations);
+    c.batch = json_int(j, "batch", c.batch);
     c.lr = j.value("lr", c.lr);
-    c.steps = j.value("steps", c.steps);
-    c.eval_every = j.value("eval_every", c.eval_every);
+    c.steps = json_int(j, "steps", c.steps);
+    c.eval_every = json_int(j, "eval_every", c.eval_every);
   } catch (const std::exception& e) {
     throw InputError(path, std::string("bad field: ") + e.what());
   }

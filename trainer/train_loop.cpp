@@ -11,6 +11,7 @@
 #include "nkd/core/error.h"
 #include "nkd/core/rng.h"
 #include "nkd/core/timer.h"
+#include "nkd/io/json_int.h"
 #include "nkd/io/json_blob.h"
 #include "nkd/kdtree/build_greedy.h"
 #include "nkd/neural/model.h"
@@ -66,17 +67,17 @@ Checkpoint load_checkpoint(const std::string& path) {
   bool best = false;
   try {
     auto j = nlohmann::json::parse(blob.json);
-    c.step = j.at("step");
-    c.seed = j.at("seed");
+    c.step = json_int_value<decltype(c.step)>(j.at("step"), "step");
+    c.seed = json_int_value<decltype(c.seed)>(j.at("seed"), "seed");
     c.config_json = j.at("config");
     c.loss = j.at("loss").get<std::vector<double>>();
-    levels = j.at("levels");
-    P = j.at("parameters");
+    levels = json_int_value<size_t>(j.at("levels"), "levels");
+    P = json_int_value<size_t>(j.at("parameters"), "parameters");
     c.data_key = j.value("data", "");
     if (j.contains("best")) {
       best = true;
-      c.best_step = j["best"].at("step");
-      c.since_best = j["best"].at("since");
+      c.best_step = json_int_value<decltype(c.best_step)>(j["best"].at("step"), "best.step");
+      c.since_best = json_int_value<decltype(c.since_best)>(j["best"].at("since"), "best.since");
       c.best_val = j["best"].at("val");
     }
   } catch (const std::exception& e) {

@@ -212,6 +212,18 @@ TEST(ModelFile, RoundTripAndBadFilesGiveClearErrors) {
   std::string bad_json = bytes;
   bad_json[12] = '#';
   expect_error("json.nkdm", bad_json, "malformed model header");
+  // A float where an integer belongs (the fuzzer's "hidden": [1.7e113], undefined behaviour in
+  // nlohmann's conversion), written over the same bytes so the header's length holds.
+  NeuralModel w = m;
+  w.config.encoder.hidden = {1000};
+  w.params = init_params(w.config, 5);
+  save_model(w, p);
+  std::ifstream win(p, std::ios::binary);
+  std::string wide((std::istreambuf_iterator<char>(win)), {});
+  const size_t at = wide.find("\"hidden\":[1000]");
+  ASSERT_NE(at, std::string::npos);
+  wide.replace(at + 10, 4, "1e99");
+  expect_error("float.nkdm", wide, "hidden[0]: 1e+99 is not an integer");
 }
 
 TEST(TrainConfig, BadConfigsNameTheProblem) {
@@ -232,6 +244,17 @@ TEST(TrainConfig, BadConfigsNameTheProblem) {
   expect_error(R"({"task": "rt", "train_scenes": ["a"], "model": {"cost": "vvh"}})", "nn trains VVH");
   expect_error(R"({"task": "nn", "train_scenes": ["a"], "model": {"depth": 9}})", "depth 9 outside");
   expect_error(R"({"task": "nn", "train_scenes": ["a"], "batch": 0})", "batch outside");
+  // Integer fields are integers in range: nlohmann's own conversion of 2.5 or 1e300 to an int is
+  // undefined behaviour (the model-file fuzzer found "hidden": [1.7e113]).
+  expect_error(R"({"task": "nn", "train_scenes": ["a"], "steps": 1e300})", "steps: 1e+300 is not an integer");
+  expect_error(R"({"task": "nn", "train_scenes": ["a"], "scene_points": -5})", "scene_points: -5 is out of range");
+  expect_error(R"({"task": "nn", "train_scenes": ["a"], "model": {"depth": 2.5}})", "depth: 2.5 is not an integer");
+  expect_error(R"({"task": "nn", "train_scenes": ["a"], "model": {"encoder": {"hidden": [1.7e113, 16]}}})",
+               "hidden[0]: 1.7e+113 is not an integer");
+  expect_error(R"({"task": "nn", "train_scenes": ["a"], "model": {"encoder": {"hidden": [16, 99999999999]}}})",
+               "hidden[1]: 99999999999 is out of range");
+  expect_error(R"({"task": "nn", "train_scenes": ["a"], "model": {"encoder": {"point_widths": 3}}})",
+               "point_widths: 3 is not a list");
 }
 
 TEST(TrainerGuards, CosineScheduleRunsFromTheRateToItsFloor) {

@@ -6,6 +6,7 @@
 #include <nlohmann/json.hpp>
 
 #include "nkd/core/error.h"
+#include "nkd/io/json_int.h"
 
 namespace nkd {
 
@@ -95,7 +96,7 @@ NeuralConfig neural_config_from_json(const std::string& text, const std::string&
   }
   NeuralConfig c;
   try {
-    c.depth = j.value("depth", c.depth);
+    c.depth = json_int(j, "depth", c.depth);
     c.cost.kind = parse_cost_kind(j.value("cost", std::string(to_string(c.cost.kind))));
     c.cost.cost_traversal = j.value("ct", c.cost.cost_traversal);
     c.cost.cost_intersect = j.value("ci", c.cost.cost_intersect);
@@ -133,10 +134,10 @@ NeuralConfig neural_config_from_json(const std::string& text, const std::string&
     if (j.contains("encoder")) {
       const auto& e = j["encoder"];
       c.encoder.arch = parse_encoder_arch(e.value("arch", std::string(to_string(c.encoder.arch))));
-      c.encoder.hist_bins = e.value("hist_bins", c.encoder.hist_bins);
+      c.encoder.hist_bins = json_int(e, "hist_bins", c.encoder.hist_bins);
       if (c.encoder.arch == EncoderArch::kPaper) c.encoder.point_widths = {128, 128, 128}, c.encoder.hidden = {128, 64};
-      c.encoder.point_widths = e.value("point_widths", c.encoder.point_widths);
-      c.encoder.hidden = e.value("hidden", c.encoder.hidden);
+      c.encoder.point_widths = json_int_list(e, "point_widths", c.encoder.point_widths);
+      c.encoder.hidden = json_int_list(e, "hidden", c.encoder.hidden);
       c.encoder.context = e.value("context", c.encoder.context);
     }
   } catch (const InvalidArgument& e) {
