@@ -42,6 +42,20 @@ CONFIGS = [(b, d) for b in ("greedy", "binned", "neural") for d in (3, 5) if not
 POINTS = [200000, 1000000]
 
 
+def run_record(j):
+    """What the fit reads of one `nkd build --json` report: the cost parameters, the top's inner
+    and Eq. 4 costs, the final cost, and each non-empty top leaf's count, weight, expanded cost,
+    cell and tight box."""
+    fs = j["final_split"]
+    n = j["primitives"]
+    boxes = np.array([l["box"] for l in fs["leaves"]])
+    ext = (boxes[:, 3:].max(0) - boxes[:, :3].min(0)).max()
+    return {"points": n, "radius_world": j["cost"]["radius"] * ext, "ct": j["cost"]["ct"], "ci": j["cost"]["ci"],
+            "inner": fs["top_inner"] * n, "eq4": (fs["top_inner"] + fs["top_leaves_as_leaves"]) * n,
+            "final": j["final"]["cost_abs"],
+            "leaves": [[l["count"], l["weight"], l["cost"]] + l["box"] + l["tight"] for l in fs["leaves"] if l["count"] > 0]}
+
+
 def collect(args):
     runs = []
     for f in scene_files(args.scenes):
@@ -50,15 +64,7 @@ def collect(args):
                 extra = ["--check", 0] if b == "neural" else []
                 j = nkd_build(args.nkd, [os.path.join(args.scenes, f), "--task", "nn", "--builder", b, "--depth", d,
                                          "--points", pts] + extra)
-                fs = j["final_split"]
-                n = j["primitives"]
-                boxes = np.array([l["box"] for l in fs["leaves"]])
-                ext = (boxes[:, 3:].max(0) - boxes[:, :3].min(0)).max()
-                runs.append({"scene": f, "builder": b, "depth": d, "points": n, "radius_world": j["cost"]["radius"] * ext,
-                             "ct": j["cost"]["ct"], "ci": j["cost"]["ci"], "inner": fs["top_inner"] * n,
-                             "eq4": (fs["top_inner"] + fs["top_leaves_as_leaves"]) * n, "final": j["final"]["cost_abs"],
-                             "leaves": [[l["count"], l["weight"], l["cost"]] + l["box"] + l["tight"]
-                                        for l in fs["leaves"] if l["count"] > 0]})
+                runs.append({"scene": f, "builder": b, "depth": d, **run_record(j)})
                 print(f, pts, b, d, "final %.4g" % runs[-1]["final"], flush=True)
     return {"command": " ".join(sys.argv), "runs": runs}
 

@@ -4,7 +4,8 @@
 point count N, the final VVH cost and the build time of the hybrid with the neural top (depth 5,
 forced; the model's top alone, --check 0, and checked, i.e. pruned on 8192 of the points, their
 trees priced as the full set's, as nkd build does by default), of the hybrid with the greedy top
-(what the policy falls back to) and of the greedy builder on all N points. Build times exclude the one-off OpenCL program build (reported apart);
+(what the policy falls back to) and of the greedy builder on all N points. Build times exclude the
+one-off OpenCL program build (reported apart);
 run on a quiet machine, one process per build. Writes docs/results/policy_study.{json,md}.
 
   python3 scripts/policy_study.py [--scenes-list stanford_bunny.glb,koala_scan.glb] [--points 10000,30000,...]
@@ -41,7 +42,8 @@ def main():
                 "population + parallel expansion (2 threads), against the greedy builder on all N points; the one-off "
                 "OpenCL program build of the neural process is the last column. 'checked': nkd build's default, the model's "
                 "top pruned on 8192 of the points (on all of them below 8192; their trees priced as the full set's): a "
-                "split is kept only where it costs less, populated and expanded, than the greedy builder's subtree from its node; in brackets the inner nodes "
+                "split is kept only where it costs less, populated and expanded, than the greedy builder's subtree "
+                "from its node; in brackets the inner nodes "
                 "pruned ('root': the greedy builder's tree). Its build ms include the check. One run each on this 2-core "
                 "machine.\n\n")
         o.write("| scene | N | neural / full cost | checked / full cost (pruned) | greedy top / full cost | neural build ms | "

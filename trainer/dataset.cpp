@@ -11,9 +11,9 @@
 
 #include "nkd/core/error.h"
 #include "nkd/core/rng.h"
-#include "nkd/io/json_int.h"
 #include "nkd/geometry/sampling.h"
 #include "nkd/io/gltf.h"
+#include "nkd/io/json_int.h"
 #include "nkd/kdtree/build_greedy.h"
 
 namespace nkd::train {

@@ -11,8 +11,8 @@
 #include "nkd/core/error.h"
 #include "nkd/core/rng.h"
 #include "nkd/core/timer.h"
-#include "nkd/io/json_int.h"
 #include "nkd/io/json_blob.h"
+#include "nkd/io/json_int.h"
 #include "nkd/kdtree/build_greedy.h"
 #include "nkd/neural/model.h"
 

@@ -19,8 +19,6 @@ import os
 import subprocess
 import sys
 
-import numpy as np
-
 sys.path.insert(0, os.path.join(os.path.dirname(os.path.abspath(__file__)), "..", "..", "..", "scripts"))
 import leaf_term_fit  # noqa: E402
 from common import nkd_build  # noqa: E402
@@ -29,15 +27,8 @@ NKD = "build/bin/nkd"
 
 
 def refit(path, depths=(5, 7, 9, 11)):
-    runs = []
-    for d in depths:
-        j = nkd_build(NKD, ["--points-file", path, "--task", "nn", "--builder", "greedy", "--depth", d])
-        leaves = j["final_split"]["leaves"]
-        boxes = np.array([leaf["box"] for leaf in leaves])
-        ext = (boxes[:, 3:].max(0) - boxes[:, :3].min(0)).max()
-        runs.append({"radius_world": j["cost"]["radius"] * ext, "ct": j["cost"]["ct"], "ci": j["cost"]["ci"],
-                     "leaves": [[x["count"], x["weight"], x["cost"]] + x["box"] + x["tight"]
-                                for x in leaves if x["count"] > 0]})
+    runs = [leaf_term_fit.run_record(nkd_build(NKD, ["--points-file", path, "--task", "nn", "--builder", "greedy",
+                                                     "--depth", d])) for d in depths]
     theta, r2, rms = leaf_term_fit.fit(runs)
     term = ",".join(["%.4f" % math.exp(theta[0])] + ["%.4f" % x for x in theta[1:]])
     print(f"fit on {os.path.basename(path)}: a,b = {term}; R^2 {r2:.3f}, rms of ln C {rms:.3f}", flush=True)
@@ -49,7 +40,8 @@ def main():
     for f in sys.argv[2:]:
         full = nkd_build(NKD, ["--points-file", f, "--task", "nn", "--builder", "full"])["final"]["cost"]
         out = []
-        for label, env, extra in [("committed", None, []), ("refit", term, []), ("refit, 32K", term, ["--check", "32768"])]:
+        variants = [("committed", None, []), ("refit", term, []), ("refit, 32K", term, ["--check", "32768"])]
+        for label, env, extra in variants:
             e = dict(os.environ)
             if env:
                 e["NKD_LEAF_TERM"] = env

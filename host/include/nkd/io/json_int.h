@@ -26,11 +26,10 @@ template <class T, class Json>
 T json_int_value(const Json& v, const std::string& what) {
   static_assert(std::is_integral<T>::value, "an integer type");
   if (!v.is_number_integer()) throw InvalidArgument(what + ": " + json_brief(v) + " is not an integer");
+  // nlohmann keeps non-negative integers as uint64 and negative ones as int64.
   const bool fits = v.is_number_unsigned()
                         ? v.template get<uint64_t>() <= uint64_t(std::numeric_limits<T>::max())
-                        : v.template get<int64_t>() >= int64_t(std::numeric_limits<T>::min()) &&
-                              (v.template get<int64_t>() < 0 ||
-                               uint64_t(v.template get<int64_t>()) <= uint64_t(std::numeric_limits<T>::max()));
+                        : std::is_signed<T>::value && v.template get<int64_t>() >= int64_t(std::numeric_limits<T>::min());
   if (!fits) throw InvalidArgument(what + ": " + json_brief(v) + " is out of range");
   return v.is_number_unsigned() ? T(v.template get<uint64_t>()) : T(v.template get<int64_t>());
 }
