@@ -9,6 +9,10 @@
 /* The node measure (CostKind): SAH surface area, or VVH volume of the box grown by the radius. */
 #define NKD_COST_SAH 0
 #define NKD_COST_VVH 1
+/* The top's surface weights (NeuralConfig::surface_radius > 0; a kernel argument only, never a
+   CostKind): a child's weight is the share of its parent's points within r of the child's box
+   along the split axis (surface_weight_forward), the queries taken to be drawn like the points. */
+#define NKD_COST_SURFACE 2
 
 /* The replacement gradient of the piecewise-constant child counts (CountGradient, paper §5.3):
    none, the paper's (nearest coordinates on either side of the split), or the marginal one (the

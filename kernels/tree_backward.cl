@@ -5,7 +5,8 @@
 //   leaf_cost_backward [B, N] (level d):   grad_count = dC/dn grad_cost, grad_box = dC/dbox grad_cost (=)
 //   leaf_marginal_backward / point_marginal_backward [B, N] (bottom-up): per list entry, the
 //     marginal dL/d(point) in the node's expanded subtree (=), for the kMarginal count gradient
-//   split_backward     [B, N] (bottom-up): adds the weight numerators to the children's grad_box
+//   split_backward     [B, N] (bottom-up): adds the weight numerators (surface weights: their
+//     replacement derivatives in b instead) to the children's grad_box
 //     (+=, each child has one parent), writes grad_box of the node (=), grad_split and
 //     grad_lambda_local (=, the penalty's gradient included)
 // Same layouts as tree_forward.cl. No atomics: bit-reproducible.
@@ -13,7 +14,8 @@
 
 __kernel void tree_cost_backward(const uint N, const int kind, const real radius, const real ci,
                                  __global const uint* count, __global const real* box, __global const real* child_box,
-                                 __global const real* weight, __global const real* grad_cost, __global real* grad_count,
+                                 __global const real* surface, __global const real* weight,
+                                 __global const real* grad_cost, __global real* grad_count,
                                  __global real* child_grad_cost) {
   const uint bn = get_global_id(0), b = bn / N, n = bn % N;
   const real G = grad_cost[bn];
@@ -22,8 +24,9 @@ __kernel void tree_cost_backward(const uint N, const int kind, const real radius
   grad_count[bn] = empty ? (real)0 : weight[bn * 4u] * G * ci;
   for (uint a = 0; a < 3u; ++a) {
     const uint cl = b * 6u * N + child_index(n, a, 0u), cr = cl + 1u;
-    const real wl = mp > NKD_SAFE_EPS ? node_measure(kind, radius, child_box + cl * 6u) / mp : (real)1;
-    const real wr = mp > NKD_SAFE_EPS ? node_measure(kind, radius, child_box + cr * 6u) / mp : (real)1;
+    real wl, wr;
+    child_weights(kind, radius, mp, child_box + cl * 6u, child_box + cr * 6u, surface + (size_t)bn * 12u + 4u * a, &wl,
+                  &wr);
     const real ga = empty ? (real)0 : weight[bn * 4u + 1u + a] * G;
     child_grad_cost[cl] = ga * wl;
     child_grad_cost[cr] = ga * wr;
@@ -164,30 +167,6 @@ inline real bound_penalty_grad(real x, real delta) {
   return (real)0;
 }
 
-// The paper's replacement count gradient (§5.3) of a split at s over the node's c points (ids;
-// pa: coordinate a of point 0, stride 3): d count(left) / ds from the nearest coordinate at or
-// above s, d count(right) / ds from the nearest below, each over its distance plus eps (0 when
-// there is none). host/ref/neural_ref.cpp count_gradient_paper is the same.
-inline void count_gradient_paper(const real s, const real count_eps, __global const real* pa, __global const uint* ids,
-                                 const uint c, real* dl, real* dr) {
-  real up = INFINITY, down = INFINITY;
-  for (uint j = 0; j < c; ++j) {
-    real p = pa[(size_t)ids[j] * 3u];
-    if (p >= s)
-      up = fmin(up, p - s);
-    else
-      down = fmin(down, s - p);
-  }
-  real nu = (real)0, nd = (real)0;
-  for (uint j = 0; j < c; ++j) {
-    real p = pa[(size_t)ids[j] * 3u];
-    if (p >= s && p - s == up) nu += (real)1;
-    if (p < s && s - p == down) nd += (real)1;
-  }
-  *dl = isinf(up) ? (real)0 : nu / (up + count_eps);
-  *dr = isinf(down) ? (real)0 : -nd / (down + count_eps);
-}
-
 // The marginal count gradient (§5.3, our form) of a split at s with two non-empty children (their
 // lists at cids[fl..fl+nl_all), cids[fr..fr+nr_all) with the points' marginal costs cm): the cost's
 // change as the nearest point of either child crosses s, (mean marginal left - right) times the
@@ -214,14 +193,35 @@ inline real count_gradient_marginal(const real g, const real s, const real count
   return g + (ml / nl - mr / nr) * rho;
 }
 
+// The measure weights m(child) / m(node) of one axis's children cl, cl + 1 with dL/d(option) ga:
+// their numerators to the children's boxes (+= : the children's own terms are already there), the
+// denominator to the node's (gbox, with gmp = dm/dbox of the node).
+inline void measure_weight_backward(const int kind, const real radius, const real mp, const real* gmp, const real ga,
+                                    __global const real* child_box, __global const real* child_cost, const uint cl,
+                                    __global real* child_grad_box, real* gbox) {
+  const uint cr = cl + 1u;
+  real lb[6], rb[6], gl[6], gr[6];
+  for (int q = 0; q < 6; ++q) lb[q] = child_box[cl * 6u + q], rb[q] = child_box[cr * 6u + q];
+  const real ml = node_measure_p(kind, radius, lb), mr = node_measure_p(kind, radius, rb);
+  node_measure_grad(kind, radius, lb, gl);
+  node_measure_grad(kind, radius, rb, gr);
+  const real dml = ga * child_cost[cl] / mp, dmr = ga * child_cost[cr] / mp;
+  const real dmp = -ga * (ml * child_cost[cl] + mr * child_cost[cr]) / (mp * mp);
+  for (int q = 0; q < 6; ++q) {
+    child_grad_box[cl * 6u + q] += dml * gl[q];
+    child_grad_box[cr * 6u + q] += dmr * gr[q];
+    gbox[q] += dmp * gmp[q];
+  }
+}
+
 __kernel void split_backward(const uint N, const uint M, const uint S, const int kind, const real radius,
                              const uint count_gradient, const real count_eps, const real penalty_scale,
                              const real huber_delta, __global const real* points, __global const uint* list,
                              __global const uint* first, __global const uint* count, __global const real* box,
                              __global const real* tight, __global const real* split, __global const real* lambda,
                              __global const uchar* clamped, __global const real* lambda_local,
-                             __global const real* weight, __global const real* grad_cost,
-                             __global const real* child_box, __global const real* child_cost,
+                             __global const real* surface, __global const real* weight,
+                             __global const real* grad_cost, __global const real* child_box, __global const real* child_cost,
                              __global const real* child_grad_count, __global const uint* child_list,
                              __global const uint* child_first, __global const uint* child_count,
                              __global const real* child_marginal, __global real* child_grad_box,
@@ -244,21 +244,9 @@ __kernel void split_backward(const uint N, const uint M, const uint S, const int
     const uint i = bn * 3u + a;
     const uint cl = b * 6u * N + child_index(n, a, 0u), cr = cl + 1u;
     const real ga = weight[bn * 4u + 1u + a] * G;
-    real lb[6], rb[6], gl[6], gr[6];
-    for (int q = 0; q < 6; ++q) lb[q] = child_box[cl * 6u + q], rb[q] = child_box[cr * 6u + q];
-    // Weights m(child) / m(node): numerators to the children's boxes, the denominator to ours.
-    if (mp > NKD_SAFE_EPS && ga != (real)0) {
-      const real ml = node_measure_p(kind, radius, lb), mr = node_measure_p(kind, radius, rb);
-      node_measure_grad(kind, radius, lb, gl);
-      node_measure_grad(kind, radius, rb, gr);
-      const real dml = ga * child_cost[cl] / mp, dmr = ga * child_cost[cr] / mp;
-      const real dmp = -ga * (ml * child_cost[cl] + mr * child_cost[cr]) / (mp * mp);
-      for (int q = 0; q < 6; ++q) {
-        child_grad_box[cl * 6u + q] += dml * gl[q];  // += : the child's own terms are already there
-        child_grad_box[cr * 6u + q] += dmr * gr[q];
-        gbox[q] += dmp * gmp[q];
-      }
-    }
+    // Surface weights do not depend on the boxes: their derivatives in b are added below.
+    if (kind != NKD_COST_SURFACE && mp > NKD_SAFE_EPS && ga != (real)0)
+      measure_weight_backward(kind, radius, mp, gmp, ga, child_box, child_cost, cl, child_grad_box, gbox);
     // The children's boxes are ours except the split face, which is b.
     real gb = (real)0;
     for (uint q = 0; q < 6u; ++q) {
@@ -282,6 +270,11 @@ __kernel void split_backward(const uint N, const uint M, const uint S, const int
       real dl, dr;
       count_gradient_paper(s, count_eps, points + (size_t)b * M * 3u + a, ids, c, &dl, &dr);
       gb += child_grad_count[cl] * dl + child_grad_count[cr] * dr;
+    }
+    // The surface weights' replacement derivatives (surface_weight_forward), with the counts'.
+    if (kind == NKD_COST_SURFACE && count_gradient != NKD_COUNT_GRADIENT_NONE) {
+      __global const real* sw = surface + (size_t)bn * 12u + 4u * a;
+      gb += ga * (child_cost[cl] * sw[2] + child_cost[cr] * sw[3]);
     }
     if (clamped[i]) gb = (real)0;  // an offset outside its node gets no cost gradient
     grad_split[i] = gb;

@@ -4,6 +4,7 @@
 //   split_forward      [B, N, A]: lambda' (or a given lambda) -> b clamped into the box (Eqs. 7, 14)
 //   propagate_forward  [B, N, A]: child boxes (Eqs. 15-16), counts and compact point lists
 //   propagate_count_forward:      the same without the lists (last level of an inference)
+//   surface_weight_forward [B, N, A]: the surface weights of the children and their derivatives
 //   leaf_cost_forward  [B, N]:    level d: C = ci n, or the expansion leaf term (leaf_term.h)
 //   tree_cost_forward  [B, N]:    C = min(leaf?, ct + wL C(L) + wR C(R) per axis), soft-min weights
 // Layouts: points [B, M, 3]; list [B, S] (S = 3^k M ids per cloud); box [B, N, 6]; first, count
@@ -113,6 +114,44 @@ __kernel void propagate_count_forward(const uint N, const uint M, const uint S, 
   child_count[cr] = c - left;
 }
 
+// The surface VVH's child weights (issue 20 item 2; the greedy form: nkd/kdtree/build_svh.h) for
+// the split at b on axis a over the node's n points: the share of them whose query ball of radius r
+// meets the child's box along the axis, the queries drawn like the points,
+//   wL = #{p_a < b + r} / n,   wR = #{p_a >= b - r} / n   (r = 0: the count shares),
+// and their replacement derivatives in b, the paper's count gradient (count_gradient_paper) at the
+// shifted planes: dwL/db from the nearest coordinate at or above b + r, dwR/db from the nearest
+// below b - r, each divided by n. surface [B, N, 12]: per axis a at 4a: wL, wR, dwL/db, dwR/db
+// (0 for an empty node, which is a leaf of cost 0).
+__kernel void surface_weight_forward(const uint N, const uint M, const uint S, const real radius,
+                                     const real count_eps, __global const real* points, __global const uint* list,
+                                     __global const uint* first, __global const uint* count,
+                                     __global const real* split, __global real* surface) {
+  const uint i = get_global_id(0), bn = i / 3u, a = i % 3u, b = bn / N;
+  const uint c = count[bn];
+  __global real* out = surface + (size_t)bn * 12u + 4u * a;
+  if (c == 0u) {
+    for (int q = 0; q < 4; ++q) out[q] = (real)0;
+    return;
+  }
+  const real s = split[i], up = s + radius, down = s - radius;
+  __global const uint* ids = list + (size_t)b * S + first[bn];
+  __global const real* pa = points + (size_t)b * M * 3u + a;
+  uint nl = 0, nr = 0;
+  for (uint j = 0; j < c; ++j) {
+    const real p = pa[(size_t)ids[j] * 3u];
+    nl += p < up ? 1u : 0u;
+    nr += p >= down ? 1u : 0u;
+  }
+  real dl, dr, unused;
+  count_gradient_paper(up, count_eps, pa, ids, c, &dl, &unused);
+  count_gradient_paper(down, count_eps, pa, ids, c, &unused, &dr);
+  const real n = (real)c;
+  out[0] = (real)nl / n;
+  out[1] = (real)nr / n;
+  out[2] = dl / n;
+  out[3] = dr / n;
+}
+
 // The leaf term (nkd_common.clh leaf_term): ci n, or the expansion's cost from count, box, tight.
 __kernel void leaf_cost_forward(const int term, const real ct, const real ci, const real radius, const real a,
                                 const real b0, const real b1, const real b2, const real b3, const real b4,
@@ -128,13 +167,14 @@ __kernel void leaf_cost_forward(const int term, const real ct, const real ci, co
                       &d_n, d_box);
 }
 
-// option_cost / weight [B, N, 4]: leaf, x, y, z. Infinite options get weight 0; the hard min
+// option_cost / weight [B, N, 4]: leaf, x, y, z; surface: surface_weight_forward's, read only when
+// kind is NKD_COST_SURFACE. Infinite options get weight 0; the hard min
 // keeps the first of equal options.
 __kernel void tree_cost_forward(const uint N, const int kind, const real radius, const real ct, const real ci,
                                 const uint leaf_option, const real softmin_t, __global const uint* count,
                                 __global const real* box, __global const real* child_box,
-                                __global const real* child_cost, __global real* option_cost, __global real* weight,
-                                __global real* cost) {
+                                __global const real* child_cost, __global const real* surface,
+                                __global real* option_cost, __global real* weight, __global real* cost) {
   const uint bn = get_global_id(0), b = bn / N, n = bn % N;
   real oc[4] = {INFINITY, INFINITY, INFINITY, INFINITY};
   if (count[bn] == 0u) {
@@ -144,8 +184,9 @@ __kernel void tree_cost_forward(const uint N, const int kind, const real radius,
     const real mp = node_measure(kind, radius, box + bn * 6u);
     for (uint a = 0; a < 3u; ++a) {
       const uint cl = b * 6u * N + child_index(n, a, 0u), cr = cl + 1u;
-      const real wl = mp > NKD_SAFE_EPS ? node_measure(kind, radius, child_box + cl * 6u) / mp : (real)1;
-      const real wr = mp > NKD_SAFE_EPS ? node_measure(kind, radius, child_box + cr * 6u) / mp : (real)1;
+      real wl, wr;
+      child_weights(kind, radius, mp, child_box + cl * 6u, child_box + cr * 6u, surface + (size_t)bn * 12u + 4u * a,
+                    &wl, &wr);
       oc[a + 1u] = ct + wl * child_cost[cl] + wr * child_cost[cr];
     }
   }

@@ -14,6 +14,7 @@
 #include "nkd/io/json_blob.h"
 #include "nkd/io/json_int.h"
 #include "nkd/kdtree/build_greedy.h"
+#include "nkd/kdtree/build_svh.h"
 #include "nkd/neural/model.h"
 
 namespace nkd::train {
@@ -123,6 +124,18 @@ std::vector<double> greedy_costs(const CloudSet& set, const NeuralConfig& cfg) {
     g.complete = !cfg.leaf_option;
     std::vector<uint32_t> ids(p.size());
     for (size_t j = 0; j < ids.size(); ++j) ids[j] = uint32_t(j);
+    if (cfg.surface_radius > 0) {
+      // The model's own objective: the greedy surface-VVH top, priced with the same weights.
+      SvhOptions s;
+      s.radius = float(cfg.surface_radius);
+      s.max_depth = cfg.depth;
+      s.min_leaf = 1;
+      s.cost_traversal = cfg.cost.cost_traversal;
+      s.cost_intersect = cfg.cost.cost_intersect;
+      KdTree t = build_svh_points(p, ids, box, s);
+      out.push_back(surface_local_cost(t, p, s.radius, s.cost_traversal, s.cost_intersect));
+      continue;
+    }
     KdTree t = build_greedy_points(p, ids, box, cm, g);
     out.push_back(top_tree_cost(t, cm, p).normalised);
   }

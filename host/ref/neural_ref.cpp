@@ -236,6 +236,21 @@ double count_gradient_marginal(double b, double e, double x_below, double n_belo
   return (m_below - m_above) * rho;
 }
 
+namespace {
+// The two children's weights of node bn on axis a: m(child) / m(node), or the surface weights.
+void child_weights(const NeuralConfig& cfg, const Level& L, const Level& C, size_t bn, size_t cl, size_t a,
+                   double& wl, double& wr) {
+  if (cfg.surface_radius > 0) {
+    wl = L.surface[bn * 12 + 4 * a];
+    wr = L.surface[bn * 12 + 4 * a + 1];
+    return;
+  }
+  const double mp = box_measure(cfg.cost, &L.box[bn * 6]);
+  wl = mp > kSafeEps ? box_measure(cfg.cost, &C.box[cl * 6]) / mp : 1.0;
+  wr = mp > kSafeEps ? box_measure(cfg.cost, &C.box[(cl + 1) * 6]) / mp : 1.0;
+}
+}  // namespace
+
 void Host::alloc_level(Level& L, size_t B, size_t N, size_t S, bool inner) const {
   L = Level();
   L.batch = B;
@@ -258,6 +273,7 @@ void Host::alloc_level(Level& L, size_t B, size_t N, size_t S, bool inner) const
   L.clamped.assign(BN * 3, 0);
   L.option_cost.assign(BN * 4, 0.0);
   L.weight.assign(BN * 4, 0.0);
+  L.surface.assign(BN * 12, 0.0);
 }
 
 Points Host::points(const std::vector<double>& xyz, size_t B, size_t M) const {
@@ -384,6 +400,40 @@ void propagate_forward(Host&, const Points& pts, const Level& L, Level& C, bool 
   }
 }
 
+// The surface weights of each split (kernels/tree_forward.cl surface_weight_forward, the same
+// math): wL = #{p_a < b + r} / n, wR = #{p_a >= b - r} / n and their replacement derivatives,
+// the paper's count gradient at b + r (left) and b - r (right), over n.
+void surface_weight_forward(Host&, const NeuralConfig& cfg, const Points& pts, Level& L) {
+  const char* op = "surface_weight_forward";
+  need_level(op, L, true);
+  need_points(op, pts, L);
+  need(op, "surface", L.surface.size(), L.batch * L.nodes * 12);
+  const double r = cfg.surface_radius;
+  for (size_t bn = 0; bn < L.batch * L.nodes; ++bn) {
+    const size_t b = bn / L.nodes, c = L.count[bn];
+    for (size_t a = 0; a < 3; ++a) {
+      double* out = &L.surface[bn * 12 + 4 * a];
+      std::fill(out, out + 4, 0.0);
+      if (c == 0) continue;
+      const double s = L.split[bn * 3 + a], up = s + r, down = s - r;
+      std::vector<double> coords(c);
+      double nl = 0, nr = 0;
+      for (size_t j = 0; j < c; ++j) {
+        coords[j] = coord(pts, b, L.list[b * L.list_per_cloud + L.first[bn] + j], a);
+        nl += coords[j] < up ? 1 : 0;
+        nr += coords[j] >= down ? 1 : 0;
+      }
+      double dl, dr, unused;
+      count_gradient_paper(coords, up, cfg.count_eps, dl, unused);
+      count_gradient_paper(coords, down, cfg.count_eps, unused, dr);
+      out[0] = nl / double(c);
+      out[1] = nr / double(c);
+      out[2] = dl / double(c);
+      out[3] = dr / double(c);
+    }
+  }
+}
+
 void bound_penalty_forward(Host&, double scale, double huber_delta, Level& L) {
   const char* op = "bound_penalty_forward";
   const size_t rows = L.batch * L.nodes * 3;
@@ -422,11 +472,10 @@ void tree_cost_forward(Host&, const NeuralConfig& cfg, Level& L, const Level& C)
       oc[0] = 0;  // an empty node is a leaf of cost 0
     } else {
       if (cfg.leaf_option) oc[0] = ci * L.count[bn];
-      const double mp = box_measure(cfg.cost, &L.box[bn * 6]);
       for (int a = 0; a < 3; ++a) {
         const size_t cl = b * 6 * L.nodes + child_index(n, a, 0), cr = cl + 1;
-        const double wl = mp > kSafeEps ? box_measure(cfg.cost, &C.box[cl * 6]) / mp : 1.0;
-        const double wr = mp > kSafeEps ? box_measure(cfg.cost, &C.box[cr * 6]) / mp : 1.0;
+        double wl, wr;
+        child_weights(cfg, L, C, bn, cl, size_t(a), wl, wr);
         oc[size_t(a) + 1] = ct + wl * C.cost[cl] + wr * C.cost[cr];
       }
     }
@@ -458,21 +507,21 @@ void dense_forward(Host&, const EncoderLayer& l, size_t rows, const Host::Real& 
 }
 
 // dL/dC top-down through the soft-min weights: each child belongs to one option of one parent.
-void tree_cost_backward(Host&, const CostParams& cost, Level& L, Level& C) {
+void tree_cost_backward(Host&, const NeuralConfig& cfg, Level& L, Level& C) {
   const char* op = "tree_cost_backward";
   need_level(op, L, false);
   need_children(op, L, C);
   need(op, "weight", L.weight.size(), L.batch * L.nodes * 4);
-  const double ci = cost.cost_intersect;
+  const double ci = cfg.cost.cost_intersect;
   for (size_t bn = 0; bn < L.batch * L.nodes; ++bn) {
     const size_t b = bn / L.nodes, n = bn % L.nodes;
     const bool empty = L.count[bn] == 0;
-    const double G = L.grad_cost[bn], mp = box_measure(cost, &L.box[bn * 6]);
+    const double G = L.grad_cost[bn];
     L.grad_count[bn] = empty ? 0.0 : L.weight[bn * 4] * G * ci;  // the leaf option (weight 0 when not allowed)
     for (int a = 0; a < 3; ++a) {
       const size_t cl = b * 6 * L.nodes + child_index(n, a, 0), cr = cl + 1;
-      const double wl = mp > kSafeEps ? box_measure(cost, &C.box[cl * 6]) / mp : 1.0;
-      const double wr = mp > kSafeEps ? box_measure(cost, &C.box[cr * 6]) / mp : 1.0;
+      double wl, wr;
+      child_weights(cfg, L, C, bn, cl, size_t(a), wl, wr);
       const double ga = empty ? 0.0 : L.weight[bn * 4 + size_t(a) + 1] * G;
       C.grad_cost[cl] = ga * wl;
       C.grad_cost[cr] = ga * wr;
@@ -638,7 +687,8 @@ void split_backward(Host&, const NeuralConfig& cfg, double penalty_scale, const 
       double* gcr = &C.grad_box[cr * 6];
       const double ga = L.weight[bn * 4 + a + 1] * G;
       // Weights m(child) / m(node): numerators to the children's boxes, denominator to ours.
-      if (mp > kSafeEps && ga != 0) {
+      // Surface weights do not depend on the boxes: their derivatives in b are added below.
+      if (!(cfg.surface_radius > 0) && mp > kSafeEps && ga != 0) {
         const double ml = box_measure(cfg.cost, &C.box[cl * 6]), mr = box_measure(cfg.cost, &C.box[cr * 6]);
         double gl[6], gr[6];
         node_measure_grad(cfg.cost, &C.box[cl * 6], gl);
@@ -664,6 +714,9 @@ void split_backward(Host&, const NeuralConfig& cfg, double penalty_scale, const 
           gbox[q] += gcr[q];
       }
       gb += split_count_gradient(cfg, pts, L, C, bn, a);  // replacement gradient of the counts (§5.3)
+      // The surface weights' replacement derivatives (surface_weight_forward), with the counts'.
+      if (cfg.surface_radius > 0 && cfg.count_gradient != CountGradient::kNone)
+        gb += ga * (C.cost[cl] * L.surface[bn * 12 + 4 * a + 2] + C.cost[cr] * L.surface[bn * 12 + 4 * a + 3]);
       // An offset outside its node gets no cost gradient (§5.3); only the penalty moves it.
       if (L.clamped[i]) gb = 0;
       L.grad_split[i] = gb;

@@ -57,12 +57,13 @@ void node_tight_bounds(Host& x, const Points& pts, Level& L);
 void encoder_forward(Host& x, const EncoderConfig& c, const Host::Params& p, const Points& pts, Level& L);
 void split_forward(Host& x, bool use_lambda, Level& L);
 void propagate_forward(Host& x, const Points& pts, const Level& L, Level& C, bool lists);
+void surface_weight_forward(Host& x, const NeuralConfig& cfg, const Points& pts, Level& L);
 void bound_penalty_forward(Host& x, double scale, double huber_delta, Level& L);
 void leaf_cost_forward(Host& x, const CostParams& cost, Level& L);
 void tree_cost_forward(Host& x, const NeuralConfig& cfg, Level& L, const Level& C);
 void dense_forward(Host& x, const EncoderLayer& layer, size_t rows, const Host::Real& in, const Host::Real& w,
                    const Host::Real& b, Host::Real& out);
-void tree_cost_backward(Host& x, const CostParams& cost, Level& L, Level& C);
+void tree_cost_backward(Host& x, const NeuralConfig& cfg, Level& L, Level& C);
 void leaf_cost_backward(Host& x, const CostParams& cost, Level& L);
 void leaf_marginal_backward(Host& x, const CostParams& cost, const Points& pts, Level& L);
 void point_marginal_backward(Host& x, const Points& pts, Level& L, const Level& C);

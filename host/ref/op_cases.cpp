@@ -119,6 +119,11 @@ std::vector<OpCase> tree_op_cases(const NeuralConfig& cfg) {
   v.push_back(make_case(
       "propagate_forward", 1, {"C.box", "C.first", "C.count", "C.list"}, {},
       [](auto& x, const auto& pts, auto& L, auto& C, const NeuralConfig&) { propagate_forward(x, pts, L, C, true); }));
+  if (cfg.surface_radius > 0)
+    v.push_back(make_case("surface_weight_forward", k, {"surface"}, {},
+                          [](auto& x, const auto& pts, auto& L, auto&, const NeuralConfig& c) {
+                            surface_weight_forward(x, c, pts, L);
+                          }));
   v.push_back(make_case("bound_penalty_forward", 1, {"penalty"}, {},
                         [d](auto& x, const auto&, auto& L, auto&, const NeuralConfig& c) {
                           bound_penalty_forward(x, c.bound_weight * level_loop::bound_gamma(d, 1), c.huber_delta, L);
@@ -131,7 +136,7 @@ std::vector<OpCase> tree_op_cases(const NeuralConfig& cfg) {
                 [](auto& x, const auto&, auto& L, auto& C, const NeuralConfig& c) { tree_cost_forward(x, c, L, C); }));
   v.push_back(make_case(
       "tree_cost_backward", 1, {"grad_count", "C.grad_cost"}, {},
-      [](auto& x, const auto&, auto& L, auto& C, const NeuralConfig& c) { tree_cost_backward(x, c.cost, L, C); }));
+      [](auto& x, const auto&, auto& L, auto& C, const NeuralConfig& c) { tree_cost_backward(x, c, L, C); }));
   v.push_back(
       make_case("leaf_cost_backward", d, {"grad_count", "grad_box"}, {},
                 [](auto& x, const auto&, auto& L, auto&, const NeuralConfig& c) { leaf_cost_backward(x, c.cost, L); }));

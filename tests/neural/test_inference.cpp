@@ -57,6 +57,33 @@ TEST(Inference, GreedyOnChosenNodesEqualsGreedyOnTheExpandedTree) {
   }
 }
 
+// A model on the surface weights (NeuralConfig::surface_radius) chooses greedy axes by them, on the
+// chosen nodes as on the whole expanded tree, and so not as the same parameters do on VVH weights.
+TEST(Inference, GreedyOnSurfaceWeightsEqualsTheExpandedTreeAndDiffersFromVvh) {
+  cl::Context* ctx = device();
+  if (!ctx) GTEST_SKIP() << "no OpenCL device";
+  auto pts = test::clustered_points(1500, 4);
+  Bounds box = bounds_of(pts);
+  NeuralConfig vvh = cfg(false), surface = vvh;
+  surface.surface_radius = 0.02;
+  NeuralCl net_v(*ctx, vvh), net_s(*ctx, surface);
+  net_v.set_params(init_params(vvh, 3));
+  net_s.set_params(init_params(surface, 3));
+  for (int depth : {1, 4}) {
+    KdTree fast = infer_top_tree(net_s, pts, box, Inference::kGreedy, depth);
+    KdTree slow = infer_top_tree(net_s, pts, box, Inference::kGreedy, depth, true);
+    expect_same_tree(fast, slow);
+    EXPECT_EQ(check_structure(fast), "");
+  }
+  const KdTree a = infer_top_tree(net_s, pts, box, Inference::kGreedy, 4);
+  const KdTree b = infer_top_tree(net_v, pts, box, Inference::kGreedy, 4);
+  size_t differ = 0;
+  for (size_t i = 0; i < std::min(a.nodes.size(), b.nodes.size()); ++i) differ += a.nodes[i].axis != b.nodes[i].axis;
+  EXPECT_GT(differ, 0u);
+  // Recursive inference too: a valid tree from the forward's minimum.
+  EXPECT_EQ(check_structure(infer_top_tree(net_s, pts, box, Inference::kRecursive, 4)), "");
+}
+
 TEST(Inference, RecursiveTreeCostsTheForwardMinimum) {
   cl::Context* ctx = device();
   if (!ctx) GTEST_SKIP() << "no OpenCL device";

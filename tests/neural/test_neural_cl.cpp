@@ -207,6 +207,31 @@ INSTANTIATE_TEST_SUITE_P(All, NeuralClVsReference,
                                   (std::get<2>(i.param) ? "_fp64" : "_fp32") + (std::get<3>(i.param) ? "_tiled" : "");
                          });
 
+// The surface weights (NeuralConfig::surface_radius): the whole training pass and the inference
+// forward against the reference, in both precisions.
+TEST(NeuralCl, SurfaceWeightsMatchReference) {
+  NKD_REQUIRE_DEVICE(false);
+  for (bool fp64 : {false, true}) {
+    if (fp64 && !ctx->info().fp64) continue;
+    NeuralConfig cfg = config(CostKind::kVvh, 3, "compact");
+    cfg.surface_radius = 0.03;
+    compare(cfg, fp64);
+    std::vector<std::vector<double>> params;
+    for (int k = 0; k < cfg.depth; ++k) params.push_back(init(cfg.encoder, 21 + uint64_t(k)));
+    Cloud cloud = make_cloud(200, 31);
+    Box6 root = bounds(cloud);
+    ref::ExpandedTree r = ref::tree_forward(cfg, cloud, root, params);
+    NeuralCl net(*ctx, cfg, fp64);
+    net.set_params(params);
+    EXPECT_NEAR(net.forward_inference(cloud, root), r.normalised, (fp64 ? 1e-9 : 2e-3) * r.normalised);
+    for (int k = 0; k < cfg.depth; ++k) {
+      LevelArrays a = net.level(k, false);
+      EXPECT_EQ(a.surface.size(), a.nodes * 12) << k;
+      expect_level_close(a, r.levels[size_t(k)], fp64, std::string(fp64 ? "fp64" : "fp32") + " surface level " + std::to_string(k));
+    }
+  }
+}
+
 TEST(NeuralCl, BackwardKernelsMatchFiniteDifferencesOfForwardKernels) {
   NKD_REQUIRE_DEVICE(true);
   NeuralConfig cfg = config(CostKind::kVvh, 3, "compact");

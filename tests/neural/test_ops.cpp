@@ -28,7 +28,7 @@ namespace {
 // The configurations of the tests: VVH with the marginal count gradient and the compact encoder
 // with context inputs; SAH with the paper's count gradient and leaf options; the VVH one with the
 // expansion leaf term (scale 2: some leaves priced ci N, some at their expansion).
-NeuralConfig op_config(CostKind kind, bool expansion = false) {
+NeuralConfig op_config(CostKind kind, bool expansion = false, bool surface = false) {
   NeuralConfig c;
   c.depth = 3;
   c.cost.kind = kind;
@@ -42,17 +42,21 @@ NeuralConfig op_config(CostKind kind, bool expansion = false) {
     c.cost.leaf = LeafTerm::fitted_vvh();
     c.cost.leaf.scale = 2;
   }
+  if (surface) c.surface_radius = 0.03;
   return c;
 }
 
-enum class Setup { kVvh, kSah, kVvhExpansion };
-const char* setup_name(Setup s) { return s == Setup::kVvh ? "vvh" : s == Setup::kSah ? "sah" : "vvh, expansion term"; }
+enum class Setup { kVvh, kSah, kVvhExpansion, kVvhSurface };
+const char* setup_name(Setup s) {
+  return s == Setup::kVvh ? "vvh" : s == Setup::kSah ? "sah" : s == Setup::kVvhExpansion ? "vvh, expansion term" : "vvh, surface weights";
+}
 
 const cases::State& state(Setup setup) {
   static const cases::State vvh = cases::make_state(op_config(CostKind::kVvh), 2, 150, 11);
   static const cases::State sah = cases::make_state(op_config(CostKind::kSah), 2, 150, 11);
   static const cases::State vvh_exp = cases::make_state(op_config(CostKind::kVvh, true), 2, 150, 11);
-  return setup == Setup::kVvh ? vvh : setup == Setup::kSah ? sah : vvh_exp;
+  static const cases::State vvh_surf = cases::make_state(op_config(CostKind::kVvh, false, true), 2, 150, 11);
+  return setup == Setup::kVvh ? vvh : setup == Setup::kSah ? sah : setup == Setup::kVvhExpansion ? vvh_exp : vvh_surf;
 }
 const cases::State& state(CostKind kind) { return state(kind == CostKind::kVvh ? Setup::kVvh : Setup::kSah); }
 
@@ -88,7 +92,7 @@ void run_tree_op(const std::string& op) {
   if (!ctx) GTEST_SKIP() << "no OpenCL device";
   if (!ctx->info().fp64) GTEST_SKIP() << ctx->info().name << ": no fp64";
   size_t ran = 0;
-  for (Setup setup : {Setup::kVvh, Setup::kSah, Setup::kVvhExpansion}) {
+  for (Setup setup : {Setup::kVvh, Setup::kSah, Setup::kVvhExpansion, Setup::kVvhSurface}) {
     const cases::State& s = state(setup);
     for (const cases::OpCase& c : cases::tree_op_cases(s.cfg)) {
       if (c.op != op) continue;
@@ -146,6 +150,7 @@ void run_tree_op(const std::string& op) {
 TEST(NodeTightBounds, DeviceEqualsReferenceAndTheWholePass) { run_tree_op("node_tight_bounds"); }
 TEST(SplitForward, DeviceEqualsReferenceAndTheWholePass) { run_tree_op("split_forward"); }
 TEST(PropagateForward, DeviceEqualsReferenceAndTheWholePass) { run_tree_op("propagate_forward"); }
+TEST(SurfaceWeightForward, DeviceEqualsReferenceAndTheWholePass) { run_tree_op("surface_weight_forward"); }
 TEST(BoundPenaltyForward, DeviceEqualsReferenceAndTheWholePass) { run_tree_op("bound_penalty_forward"); }
 TEST(LeafCostForward, DeviceEqualsReferenceAndTheWholePass) { run_tree_op("leaf_cost_forward"); }
 TEST(TreeCostForward, DeviceEqualsReferenceAndTheWholePass) { run_tree_op("tree_cost_forward"); }

@@ -11,6 +11,7 @@
 
 #include "neural_ref.h"
 #include "nkd/core/rng.h"
+#include "nkd/kdtree/build_svh.h"
 #include "op_cases.h"
 #include "test_support.h"
 
@@ -509,4 +510,113 @@ TEST(LeafTerm, ConfigRoundTripAndRefusals) {
   EXPECT_TRUE(refused(R"({"leaf_term": 5})", "bad field type"));
   EXPECT_TRUE(refused(R"({"leaf_option": true, "leaf_term": {"kind": "expansion"}})", "leaf_option"));
   EXPECT_TRUE(refused(R"({"leaf_term": {"kind": "cubic"}})", "cubic"));
+}
+
+// The surface weights (NeuralConfig::surface_radius, issue 20 item 2) in closed form on one split:
+// six points along x, the split at 0.42, r = 0.05. The left child's query balls reach the points
+// below 0.47, the right child's those at or above 0.37; the derivatives are the paper's count
+// gradient at the shifted planes, over n.
+TEST(SurfaceWeights, ClosedFormOnOneSplit) {
+  NeuralConfig cfg = small_config(CostKind::kVvh, 1);
+  cfg.surface_radius = 0.05;
+  cfg.count_eps = 0.01;
+  std::vector<std::array<double, 3>> pts = {{0.1, 0.1, 0.1}, {0.2, 0.9, 0.2}, {0.4, 0.5, 0.9},
+                                            {0.45, 0.3, 0.4}, {0.6, 0.7, 0.6}, {0.9, 0.2, 0.3}};
+  const Box root = bounds(pts);
+  // y and z split at their boxes' low faces: all 6 points right, 1.2 + 6 > x's 1.2 + 4.
+  std::vector<std::vector<double>> lam = {{(0.42 - 0.1) / 0.8, 0.0, 0.0}};
+  ExpandedTree t = tree_forward(cfg, pts, root, {}, &lam);
+  const Level& L = t.levels[0];
+  ASSERT_EQ(L.surface.size(), 12u);
+  EXPECT_NEAR(L.split[0], 0.42, 1e-12);
+  EXPECT_NEAR(L.surface[0], 4.0 / 6, 1e-12);  // 0.1, 0.2, 0.4, 0.45 < 0.47
+  EXPECT_NEAR(L.surface[1], 4.0 / 6, 1e-12);  // 0.4, 0.45, 0.6, 0.9 >= 0.37
+  EXPECT_NEAR(L.surface[2], 1 / (0.13 + 0.01) / 6, 1e-12);   // 0.6 joins the left's balls first
+  EXPECT_NEAR(L.surface[3], -1 / (0.17 + 0.01) / 6, 1e-12);  // 0.2 joins the right's going down
+  // Eq. 4 with these weights: children of 3 and 3 points.
+  EXPECT_NEAR(L.option_cost[1], cfg.cost.cost_traversal + (4.0 / 6) * 3 + (4.0 / 6) * 3, 1e-12);
+  // The host's form of the same cost (the trainer's greedy reference): one split at 0.42 on x.
+  KdTree tree;
+  tree.nodes.resize(3);
+  tree.nodes[0].axis = 0, tree.nodes[0].split = 0.42f, tree.nodes[0].a = 2;
+  tree.nodes[1].a = 0, tree.nodes[1].b = 3;
+  tree.nodes[2].a = 3, tree.nodes[2].b = 3;
+  tree.prim_indices = {0, 1, 2, 3, 4, 5};
+  std::vector<Vec3> world;
+  for (const auto& p : pts) world.push_back(Vec3(float(p[0]), float(p[1]), float(p[2])));
+  EXPECT_NEAR(surface_local_cost(tree, world, 0.05f, cfg.cost.cost_traversal, cfg.cost.cost_intersect),
+              L.option_cost[1] / 6, 1e-6);
+  // r = 0: the weights are the count shares.
+  cfg.surface_radius = 1e-300;
+  ExpandedTree t0 = tree_forward(cfg, pts, root, {}, &lam);
+  EXPECT_NEAR(t0.levels[0].surface[0], 3.0 / 6, 1e-12);
+  EXPECT_NEAR(t0.levels[0].surface[1], 3.0 / 6, 1e-12);
+  // The split's gradient is the weights' derivatives times the children's costs (hard min on x),
+  // no measure term.
+  cfg.surface_radius = 0.05;
+  cfg.count_gradient = CountGradient::kPaper;
+  tree_backward(cfg, pts, t, 1.0, 0.0, {}, nullptr);
+  const double* w = &L.weight[0];
+  EXPECT_GT(w[1], 0.0);
+  const double expect = w[1] * (3 * L.surface[2] + 3 * L.surface[3]);
+  // The paper's count gradient at the last level adds dC/dN(child) = ci times dN/db.
+  double dl, dr;
+  count_gradient_paper({0.1, 0.2, 0.4, 0.45, 0.6, 0.9}, 0.42, cfg.count_eps, dl, dr);
+  const Level& C = t.levels[1];
+  EXPECT_NEAR(L.grad_split[0],
+              expect + C.grad_count[child_index(0, 0, 0)] * dl + C.grad_count[child_index(0, 0, 1)] * dr, 1e-9);
+  EXPECT_NE(L.surface[2], 0.0);
+}
+
+// Without a count gradient the surface weights are constant in the splits and add nothing: the
+// backward is the finite difference of the forward wherever no point crosses a plane, here with
+// the expansion leaf term so the boxes carry gradient (the measure weights' paths are off).
+TEST(SurfaceWeights, TreeBackwardMatchesFiniteDifferencesInLambda) {
+  for (int depth : {1, 3}) {
+    NeuralConfig cfg = small_config(CostKind::kVvh, depth);
+    cfg.surface_radius = 0.03;
+    cfg.cost.leaf = LeafTerm::fitted_vvh();
+    cfg.cost.leaf.scale = 1000;
+    check_lambda_fd(cfg);
+  }
+}
+
+// Descent on the split parameters of one cloud with the surface weights' replacement derivatives
+// and the marginal count gradient lowers the surface cost.
+TEST(SurfaceWeights, DescentLowersTheSurfaceCost) {
+  auto pts = cloud(1024, 53);
+  Box root = bounds(pts);
+  NeuralConfig cfg = small_config(CostKind::kVvh, 3);
+  cfg.softmin_t = 1.0;
+  cfg.count_gradient = CountGradient::kMarginal;
+  cfg.surface_radius = 0.02;
+  DescentResult r = descend_split_parameters(cfg, pts, root, 200, 1e-3);
+  std::printf("surface VVH depth 3, 1024 points: start %.5f, after 200 steps %.5f (best %.5f)\n", r.start, r.last,
+              r.best);
+  EXPECT_LT(r.last, r.start);
+}
+
+TEST(SurfaceWeights, ConfigRoundTripAndRefusals) {
+  NeuralConfig c;
+  c.surface_radius = 0.002;
+  NeuralConfig back = neural_config_from_json(neural_config_to_json(c), "mem.json");
+  EXPECT_EQ(back.surface_radius, 0.002);
+  // The kernels' NKD_COST_SURFACE, neither CostKind.
+  EXPECT_NE(back.top_kind(), int(CostKind::kVvh));
+  EXPECT_NE(back.top_kind(), int(CostKind::kSah));
+  EXPECT_EQ(neural_config_from_json(neural_config_to_json(NeuralConfig()), "mem.json").top_kind(), int(CostKind::kVvh));
+  EXPECT_EQ(neural_config_to_json(NeuralConfig()).find("surface_radius"), std::string::npos);  // older files unchanged
+  auto refused = [](const std::string& json, const std::string& says) {
+    try {
+      neural_config_from_json(json, "bad.json");
+      ADD_FAILURE() << json;
+    } catch (const InputError& e) {
+      EXPECT_NE(std::string(e.what()).find(says), std::string::npos) << e.what();
+      EXPECT_NE(std::string(e.what()).find("bad.json"), std::string::npos) << e.what();
+    }
+  };
+  refused(R"({"surface_radius": -0.1})", "surface_radius");
+  refused(R"({"surface_radius": 2})", "surface_radius");
+  refused(R"({"surface_radius": "x"})", "type");
+  refused(R"({"cost": "sah", "surface_radius": 0.01})", "VVH");
 }

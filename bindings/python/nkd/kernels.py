@@ -183,6 +183,7 @@ class Inference:
                     L[name] = self._alloc(N * 3)
                 L["clamped"] = self._alloc(N * 3, np.uint8)
                 L["option_cost"], L["weight"] = self._alloc(N * 4), self._alloc(N * 4)
+                L["surface"] = self._alloc(N * 12)  # read only with surface weights (surface_radius > 0)
             lv.append(L)
         cl.enqueue_copy(self.queue, lv[0]["box"], np.asarray(root, _F))
         cl.enqueue_copy(self.queue, lv[0]["count"], np.array([M], np.uint32))
@@ -190,6 +191,7 @@ class Inference:
         cl.enqueue_copy(self.queue, lv[0]["list"], np.arange(M, dtype=np.uint32))
         term = cfg.get("leaf_term", {})
         expansion = term.get("kind", "linear") == "expansion"
+        surface_radius = float(cfg.get("surface_radius", 0.0))
         hist, width = int(self.enc.get("hist_bins", 32)), self.layers[0][0]
         paper = self.enc.get("arch", "compact") == "paper"
         for k in range(d):
@@ -220,6 +222,10 @@ class Inference:
             self._run("encoder_forward.cl", "encoder_output_forward", rows, x, L["lambda_local"])
             self._run("tree_forward.cl", "split_forward", rows, u32(0), L["box"], L["tight"], L["count"],
                       L["lambda_local"], L["lambda_in"], L["split"], L["lambda"], L["clamped"])
+            if surface_radius > 0:  # the surface weights (docs/EQUATIONS.md)
+                self._run("tree_forward.cl", "surface_weight_forward", rows, u32(N), u32(M), u32(S),
+                          _F(surface_radius), _F(cfg.get("count_eps", 1e-3)), points, L["list"], L["first"],
+                          L["count"], L["split"], L["surface"])
             if k + 1 < d or expansion:  # the expansion leaf term needs the last level's lists
                 self._run("tree_forward.cl", "propagate_forward", rows, u32(N), u32(M), u32(S), points, L["list"],
                           L["first"], L["count"], L["box"], L["split"], C["box"], C["first"], C["count"], C["list"])
@@ -237,12 +243,12 @@ class Inference:
             params = [0.0] * 7
         self._run("tree_forward.cl", "leaf_cost_forward", lv[d]["N"], np.int32(1 if expansion else 0), ct, ci, radius,
                   *[_F(v) for v in params], lv[d]["count"], lv[d]["box"], lv[d]["tight"], lv[d]["cost"])
-        kind = np.int32(0 if cost == "sah" else 1)
+        kind = np.int32(2 if surface_radius > 0 else 0 if cost == "sah" else 1)  # NKD_COST_* (nkd_constants.h)
         for k in range(d - 1, -1, -1):
             L, C = lv[k], lv[k + 1]
             self._run("tree_forward.cl", "tree_cost_forward", L["N"], u32(L["N"]), kind, _F(cfg.get("radius", 1e-4)),
                       ct, ci, u32(1 if cfg.get("leaf_option", False) else 0), _F(cfg.get("softmin_t", 1.0)), L["count"],
-                      L["box"], C["box"], C["cost"], L["option_cost"], L["weight"], L["cost"])
+                      L["box"], C["box"], C["cost"], L["surface"], L["option_cost"], L["weight"], L["cost"])
         out = []
         for k in range(d + 1):
             L = lv[k]
@@ -251,6 +257,8 @@ class Inference:
             if k < d:
                 a["split"] = self._read(L["split"], L["N"] * 3).reshape(-1, 3)
                 a["option_cost"] = self._read(L["option_cost"], L["N"] * 4).reshape(-1, 4)
+                if surface_radius > 0:
+                    a["surface"] = self._read(L["surface"], L["N"] * 12).reshape(-1, 12)
             out.append(a)
         norm = float(ct) if expansion else float(ci) * M  # top_normaliser (nkd/kdtree/cost.h)
         root_cost = float(self._read(lv[0]["cost"], 1)[0]) / norm
@@ -304,6 +312,8 @@ class Inference:
                 cl_, cr = 6 * n + 2 * a, 6 * n + 2 * a + 1
                 wl = measure(C["box"][cl_]) / mp if mp > 1e-12 else 1.0
                 wr = measure(C["box"][cr]) / mp if mp > 1e-12 else 1.0
+                if "surface" in L:  # the surface weights (greedy_axis, nkd/neural/shapes.h)
+                    wl, wr = float(L["surface"][n][4 * a]), float(L["surface"][n][4 * a + 1])
                 c = ct + ci * (wl * float(C["count"][cl_]) + wr * float(C["count"][cr]))
                 if c < best:
                     best, ax = c, a

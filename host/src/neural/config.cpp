@@ -7,6 +7,7 @@
 
 #include "nkd/core/error.h"
 #include "nkd/io/json_int.h"
+#include "nkd_constants.h"  // kernels/: NKD_COST_SURFACE
 
 namespace nkd {
 
@@ -68,6 +69,9 @@ void NeuralConfig::validate() const {
     bad("ct", std::to_string(cost.cost_traversal) + " outside [0, 1e6)");
   if (!(cost.cost_intersect > 0 && cost.cost_intersect < 1e6))
     bad("ci", std::to_string(cost.cost_intersect) + " outside (0, 1e6)");
+  if (!(surface_radius >= 0 && surface_radius <= 1))
+    bad("surface_radius", std::to_string(surface_radius) + " outside [0, 1] (normalised units)");
+  if (surface_radius > 0 && cost.kind != CostKind::kVvh) bad("surface_radius", "is for the VVH (nn) cost only");
   if (!cost.leaf.linear()) {
     if (cost.kind != CostKind::kVvh) bad("leaf_term", "expansion is fitted for VVH only");
     if (leaf_option) bad("leaf_term", "expansion prices the last level's leaves only: leaf_option must be false");
@@ -102,6 +106,7 @@ NeuralConfig neural_config_from_json(const std::string& text, const std::string&
     c.cost.cost_intersect = j.value("ci", c.cost.cost_intersect);
     c.cost.radius = j.value("radius", c.cost.radius);
     c.leaf_option = j.value("leaf_option", c.leaf_option);
+    c.surface_radius = j.value("surface_radius", c.surface_radius);
     if (j.contains("leaf_term")) {
       // {"kind": "linear"} or {"kind": "expansion"}: the committed fit, whose a, b and the
       // primitives per sample ("scale") a file may override.
@@ -176,7 +181,13 @@ std::string neural_config_to_json(const NeuralConfig& c) {
                       {"a", c.cost.leaf.a},
                       {"b", std::vector<double>(c.cost.leaf.b.begin(), c.cost.leaf.b.end())},
                       {"scale", c.cost.leaf.scale}};
+  if (c.surface_radius > 0) j["surface_radius"] = c.surface_radius;  // absent: the measure weights
   return j.dump(2);
+}
+
+int NeuralConfig::top_kind() const {
+  static_assert(NKD_COST_SAH == int(CostKind::kSah) && NKD_COST_VVH == int(CostKind::kVvh));
+  return surface_radius > 0 ? NKD_COST_SURFACE : int(cost.kind);
 }
 
 }  // namespace nkd

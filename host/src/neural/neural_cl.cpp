@@ -226,22 +226,25 @@ std::vector<GreedyNode> NeuralCl::Impl::greedy_level(const NeuralConfig& cfg, in
   ctx.write(L.first, first.data(), Np * 4, 0, true);
   ctx.write(L.list, list.data(), list.size() * 4, 0, true);  // fewer than M once leaves are chosen
   level_loop::level_forward(x, cfg, points, &w[size_t(k)], L, C, true);
-  std::vector<char> split_dev(Np * 3 * rs), cbox_dev(6 * Np * 6 * rs);
+  const bool surface = cfg.surface_radius > 0;
+  std::vector<char> split_dev(Np * 3 * rs), cbox_dev(6 * Np * 6 * rs), surface_dev(surface ? Np * 12 * rs : 0);
   std::vector<uint32_t> ccount(6 * Np), cfirst(6 * Np), clist(3 * M);
   ctx.read(L.split, split_dev.data(), split_dev.size(), 0, true);
   ctx.read(C.box, cbox_dev.data(), cbox_dev.size(), 0, true);
   ctx.read(C.count, ccount.data(), 6 * Np * 4, 0, true);
   ctx.read(C.first, cfirst.data(), 6 * Np * 4, 0, true);
   ctx.read(C.list, clist.data(), 3 * M * 4, 0, true);
+  if (surface) ctx.read(L.surface, surface_dev.data(), surface_dev.size(), 0, true);
   ctx.finish();
-  const std::vector<double> split = x.unpack(split_dev), cbox = x.unpack(cbox_dev);
+  const std::vector<double> split = x.unpack(split_dev), cbox = x.unpack(cbox_dev), sw = x.unpack(surface_dev);
   // The next level keeps the two children of each node's axis.
   std::vector<GreedyNode> nodes(N);
   std::vector<double> nbox;
   std::vector<uint32_t> ncount, nfirst, nlist;
   for (size_t n = 0; n < N; ++n) {
     if (count[n] == 0) continue;
-    const int axis = greedy_axis(cfg, n, count[n], &box[n * 6], cbox.data(), ccount.data());
+    const int axis =
+        greedy_axis(cfg, n, count[n], &box[n * 6], cbox.data(), ccount.data(), surface ? &sw[n * 12] : nullptr);
     if (axis < 0) continue;
     nodes[n] = {axis, split[n * 3 + size_t(axis)], int(ncount.size()), int(ncount.size() + 1)};
     for (int side = 0; side < 2; ++side) {
@@ -350,6 +353,7 @@ LevelArrays NeuralCl::level(int k, bool full) {
   if (inner) {
     a.split = m.x.get(L.split, BN * 3);
     a.option_cost = m.x.get(L.option_cost, BN * 4);
+    if (cfg_.surface_radius > 0) a.surface = m.x.get(L.surface, BN * 12);
   }
   return a;
 }

@@ -152,6 +152,8 @@ void Device::alloc_level(Level& L, size_t B, size_t N, size_t S, bool inner) con
   L.clamped = ctx_.alloc(BN * 3);
   L.option_cost = reals(BN * 4);
   L.weight = reals(BN * 4);
+  L.surface = reals(BN * 12);
+  ctx_.fill_zero(L.surface);  // zero unless surface_weight_forward runs, as the reference's
 }
 
 DevicePoints Device::points(const std::vector<double>& xyz, size_t B, size_t M) const {
@@ -315,6 +317,18 @@ void propagate_forward(Device& x, const DevicePoints& pts, const DeviceLevel& L,
   }
 }
 
+void surface_weight_forward(Device& x, const NeuralConfig& cfg, const DevicePoints& pts, DeviceLevel& L) {
+  const char* op = "surface_weight_forward";
+  need_level(x, op, L, true);
+  need_points(x, op, pts, L);
+  const size_t BN = L.batch * L.nodes, rs = x.real_size();
+  x.need_reals(op, "surface", L.surface, BN * 12);
+  cl_kernel k = x.kernel("tree_forward.cl", op);
+  args(k, u32(L.nodes), u32(pts.count), u32(L.list_per_cloud), RealArg{cfg.surface_radius, rs},
+       RealArg{cfg.count_eps, rs}, pts.xyz, L.list, L.first, L.count, L.split, L.surface);
+  x.launch(k, BN * 3);
+}
+
 void bound_penalty_forward(Device& x, double scale, double huber_delta, DeviceLevel& L) {
   const char* op = "bound_penalty_forward";
   const size_t rows = L.batch * L.nodes * 3;
@@ -351,13 +365,14 @@ void tree_cost_forward(Device& x, const NeuralConfig& cfg, DeviceLevel& L, const
   x.need_reals(op, "weight", L.weight, BN * 4);
   x.need_reals(op, "cost", L.cost, BN);
   cl_kernel k = x.kernel("tree_forward.cl", op);
-  args(k, u32(L.nodes), cl_int(cfg.cost.kind), RealArg{cfg.cost.radius, rs}, RealArg{cfg.cost.cost_traversal, rs},
+  x.need_reals(op, "surface", L.surface, BN * 12);
+  args(k, u32(L.nodes), cl_int(cfg.top_kind()), RealArg{cfg.cost.radius, rs}, RealArg{cfg.cost.cost_traversal, rs},
        RealArg{cfg.cost.cost_intersect, rs}, u32(cfg.leaf_option), RealArg{cfg.softmin_t, rs}, L.count, L.box, C.box,
-       C.cost, L.option_cost, L.weight, L.cost);
+       C.cost, L.surface, L.option_cost, L.weight, L.cost);
   x.launch(k, BN);
 }
 
-void tree_cost_backward(Device& x, const CostParams& cost, DeviceLevel& L, DeviceLevel& C) {
+void tree_cost_backward(Device& x, const NeuralConfig& cfg, DeviceLevel& L, DeviceLevel& C) {
   const char* op = "tree_cost_backward";
   need_level(x, op, L, false);
   need_children(x, op, L, C);
@@ -366,9 +381,11 @@ void tree_cost_backward(Device& x, const CostParams& cost, DeviceLevel& L, Devic
   x.need_reals(op, "grad_cost", L.grad_cost, BN);
   x.need_reals(op, "grad_count", L.grad_count, BN);
   x.need_reals(op, "child grad_cost", C.grad_cost, BN * 6);
+  x.need_reals(op, "surface", L.surface, BN * 12);
+  const CostParams& cost = cfg.cost;
   cl_kernel k = x.kernel("tree_backward.cl", op);
-  args(k, u32(L.nodes), cl_int(cost.kind), RealArg{cost.radius, rs}, RealArg{cost.cost_intersect, rs}, L.count, L.box,
-       C.box, L.weight, L.grad_cost, L.grad_count, C.grad_cost);
+  args(k, u32(L.nodes), cl_int(cfg.top_kind()), RealArg{cost.radius, rs}, RealArg{cost.cost_intersect, rs}, L.count,
+       L.box, C.box, L.surface, L.weight, L.grad_cost, L.grad_count, C.grad_cost);
   x.launch(k, BN);
 }
 
@@ -438,10 +455,11 @@ void split_backward(Device& x, const NeuralConfig& cfg, double penalty_scale, co
   x.need_reals(op, "child grad_box", C.grad_box, BN * 36);
   Device::need(op, "child list", C.list, L.batch * 3 * L.list_per_cloud, 4);
   cl_kernel k = x.kernel("tree_backward.cl", op);
-  args(k, u32(L.nodes), u32(pts.count), u32(L.list_per_cloud), cl_int(cfg.cost.kind), RealArg{cfg.cost.radius, rs},
+  x.need_reals(op, "surface", L.surface, BN * 12);
+  args(k, u32(L.nodes), u32(pts.count), u32(L.list_per_cloud), cl_int(cfg.top_kind()), RealArg{cfg.cost.radius, rs},
        u32(size_t(cfg.count_gradient)), RealArg{cfg.count_eps, rs}, RealArg{penalty_scale, rs},
        RealArg{cfg.huber_delta, rs}, pts.xyz, L.list, L.first, L.count, L.box, L.tight, L.split, L.lambda, L.clamped,
-       L.lambda_local, L.weight, L.grad_cost, C.box, C.cost, C.grad_count, C.list, C.first, C.count, C.marginal,
+       L.lambda_local, L.surface, L.weight, L.grad_cost, C.box, C.cost, C.grad_count, C.list, C.first, C.count, C.marginal,
        C.grad_box, L.grad_box, L.grad_split, L.grad_lambda_local);
   x.launch(k, BN);
 }

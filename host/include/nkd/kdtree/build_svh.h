@@ -49,6 +49,14 @@ struct SurfaceCosts {
 SurfaceCosts surface_node_costs(const KdTree& tree, const std::vector<Vec3>& queries, float r, double cost_traversal,
                                 double cost_intersect);
 
+/// C(root) / (ci N) of a tree over `points` (prim_indices into them) with the surface VVH's local
+/// weights, as the neural top's training prices a tree (NeuralConfig::surface_radius, the kernels'
+/// surface_weight_forward): C = ci n for a leaf, ct + w_L C(L) + w_R C(R) for an inner node of n
+/// points, w_L = #{p_a < b + r} / n and w_R = #{p_a >= b - r} / n over its points; the same
+/// weights as build_svh_points' split cost. r in the points' units.
+double surface_local_cost(const KdTree& tree, const std::vector<Vec3>& points, float r, double cost_traversal,
+                          double cost_intersect);
+
 /// Whether the ball of radius r around q meets box b (squared distance to the box <= r^2).
 bool ball_meets_box(const Vec3& q, float r, const Bounds& b);
 

@@ -58,6 +58,15 @@ struct NeuralConfig {
   double huber_delta = 0.1;   ///< Eq. 9's Huber parameter
   double bound_weight = 1.0;  ///< extra factor on Eq. 10 (gamma = 2^(d-k) - 1 is applied inside)
   CountGradient count_gradient = CountGradient::kMarginal;  ///< JSON "count_gradient"; absent: "paper" (older files)
+  /// The surface VVH in the top's cost (issue 20 item 2; VVH only): > 0 replaces each child's
+  /// weight m(child) / m(node) by the share of its parent's points within this radius of the
+  /// child's box along the split axis (the queries drawn like the points: nkd/kdtree/build_svh.h),
+  /// with the count gradient's replacement derivatives (kernels/tree_forward.cl
+  /// surface_weight_forward). Root units (the root's largest extent 1), as cost.radius. JSON
+  /// "surface_radius"; absent or 0: the measure weights.
+  double surface_radius = 0;
+  /// The kind the tree kernels are given: NKD_COST_SURFACE with surface weights, else cost.kind.
+  int top_kind() const;
   EncoderConfig encoder;
 
   static NeuralConfig paper_architecture();

@@ -55,6 +55,9 @@ struct LevelT {
   typename A::U8 clamped;         ///< [B, N, 3] 1: the raw offset left the box (no cost gradient)
   typename A::Real option_cost;   ///< [B, N, 4] leaf, x, y, z (inf where not an option)
   typename A::Real weight;        ///< [B, N, 4] soft-min weights of the options (§5.1)
+  /// [B, N, 12] per axis a at 4a: the surface weights wL, wR and dwL/db, dwR/db
+  /// (NeuralConfig::surface_radius > 0; zero otherwise)
+  typename A::Real surface;
   typename A::Real penalty;       ///< [B, N, 3] the bound penalty's terms (Eqs. 9-10)
   // The backward pass.
   typename A::Real grad_cost, grad_count;  ///< [B, N] dL/dC, dL/dN
@@ -91,6 +94,7 @@ void for_each_array(LA& a, LB& b, F&& f) {
   f(ArrayShape{"clamped", false, 3, true, false}, a.clamped, b.clamped);
   f(ArrayShape{"option_cost", false, 4, true, false}, a.option_cost, b.option_cost);
   f(ArrayShape{"weight", false, 4, true, false}, a.weight, b.weight);
+  f(ArrayShape{"surface", false, 12, true, false}, a.surface, b.surface);
   f(ArrayShape{"grad_cost", false, 1, false, true}, a.grad_cost, b.grad_cost);
   f(ArrayShape{"grad_count", false, 1, false, true}, a.grad_count, b.grad_count);
   f(ArrayShape{"grad_box", false, 6, false, true}, a.grad_box, b.grad_box);

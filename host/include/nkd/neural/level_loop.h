@@ -15,13 +15,15 @@ namespace nkd::level_loop {
 inline double bound_gamma(int d, int k) { return std::pow(2.0, d - k) - 1; }
 
 /// One inner level, L -> C: tight bounds, the encoder (none: the splits come from L.lambda_in),
-/// splits, children (with their point lists unless !lists).
+/// splits, their surface weights (cfg.surface_radius > 0), children (with their point lists unless
+/// !lists).
 template <class X>
 void level_forward(X& x, const NeuralConfig& cfg, const typename X::Points& pts, const typename X::Params* params,
                    typename X::Level& L, typename X::Level& C, bool lists) {
   node_tight_bounds(x, pts, L);
   if (params) encoder_forward(x, cfg.encoder, *params, pts, L);
   split_forward(x, params == nullptr, L);
+  if (cfg.surface_radius > 0) surface_weight_forward(x, cfg, pts, L);
   propagate_forward(x, pts, L, C, lists);
 }
 
@@ -53,7 +55,7 @@ void tree_backward(X& x, const NeuralConfig& cfg, const typename X::Points& pts,
                    double bound_scale) {
   const int d = cfg.depth;
   const bool marginal = cfg.count_gradient == CountGradient::kMarginal;
-  for (int k = 0; k < d; ++k) tree_cost_backward(x, cfg.cost, lv[size_t(k)], lv[size_t(k) + 1]);
+  for (int k = 0; k < d; ++k) tree_cost_backward(x, cfg, lv[size_t(k)], lv[size_t(k) + 1]);
   leaf_cost_backward(x, cfg.cost, lv[size_t(d)]);
   if (marginal) leaf_marginal_backward(x, cfg.cost, pts, lv[size_t(d)]);
   for (int k = d - 1; k >= 0; --k) {

@@ -108,12 +108,15 @@ void encoder_forward(Device& x, const EncoderConfig& c, const DeviceParams& p, c
 void split_forward(Device& x, bool use_lambda, DeviceLevel& L);
 /// Children (Eqs. 15-16): C.box, C.first, C.count and, with `lists`, C.list.
 void propagate_forward(Device& x, const DevicePoints& pts, const DeviceLevel& L, DeviceLevel& C, bool lists);
+/// The surface weights of L's splits (cfg.surface_radius > 0): L.surface [B, N, 12]
+/// (kernels/tree_forward.cl surface_weight_forward).
+void surface_weight_forward(Device& x, const NeuralConfig& cfg, const DevicePoints& pts, DeviceLevel& L);
 /// L.penalty = scale Lb(lambda') (Eq. 9) on non-empty nodes; scale = bound weight x gamma (Eq. 10).
 void bound_penalty_forward(Device& x, double scale, double huber_delta, DeviceLevel& L);
 /// Level d: L.cost = the leaf term of cost.leaf (leaf_term.h): ci count, or the expansion's cost
 /// from count, L.box and L.tight.
 void leaf_cost_forward(Device& x, const CostParams& cost, DeviceLevel& L);
-/// Eq. 4 from the children's costs: L.option_cost, L.weight (soft-min, §5.1), L.cost (hard min).
+/// Eq. 4 from the children's costs (the surface weights L.surface with cfg.surface_radius > 0): L.option_cost, L.weight (soft-min, §5.1), L.cost (hard min).
 void tree_cost_forward(Device& x, const NeuralConfig& cfg, DeviceLevel& L, const DeviceLevel& C);
 /// One dense layer: y [rows, out] = act(x W + b) (encoder_layers).
 void dense_forward(Device& x, const EncoderLayer& layer, size_t rows, const cl::Buffer& in, const cl::Buffer& w,
@@ -122,7 +125,7 @@ void dense_forward(Device& x, const EncoderLayer& layer, size_t rows, const cl::
 // Backward (kernels/tree_backward.cl, encoder_backward.cl, adam.cl).
 
 /// dL/dC top-down through the soft-min weights: C.grad_cost (=), L.grad_count's leaf part (=).
-void tree_cost_backward(Device& x, const CostParams& cost, DeviceLevel& L, DeviceLevel& C);
+void tree_cost_backward(Device& x, const NeuralConfig& cfg, DeviceLevel& L, DeviceLevel& C);
 /// Level d: L.grad_count = dC/dn L.grad_cost, L.grad_box = dC/dbox L.grad_cost (0 for ci n).
 void leaf_cost_backward(Device& x, const CostParams& cost, DeviceLevel& L);
 /// Level d, kMarginal: every list entry's marginal dL/d(point) is its node's grad_count.

@@ -39,10 +39,11 @@ inline double box_measure(const CostParams& c, const double* b) {
 /// The greedy choice of §4.3 at node n: the axis whose inferred offset has the lowest one-level
 /// cost (Eq. 4 with leaf children, ct + ci (m(l)/m(n) N(l) + m(r)/m(n) N(r))), or -1 (a leaf) where
 /// leaves are allowed (cfg.leaf_option) and ci N(n) costs no more. `box`: the node's [lo, hi];
-/// `child_box` and `child_count`: the level below's 6-way arrays (child_index). Greedy inference
+/// `child_box` and `child_count`: the level below's 6-way arrays (child_index); `surface`: the
+/// node's 12 surface weights (NeuralConfig::surface_radius > 0) in place of the measure ratios. Greedy inference
 /// and a top read out shallower than trained both choose with it.
 inline int greedy_axis(const NeuralConfig& cfg, size_t n, uint32_t count, const double* box, const double* child_box,
-                       const uint32_t* child_count) {
+                       const uint32_t* child_count, const double* surface = nullptr) {
   const double ct = cfg.cost.cost_traversal, ci = cfg.cost.cost_intersect;
   double mp = box_measure(cfg.cost, box), best = std::numeric_limits<double>::infinity();
   int axis = -1;
@@ -50,6 +51,7 @@ inline int greedy_axis(const NeuralConfig& cfg, size_t n, uint32_t count, const 
     size_t cl = child_index(n, a, 0), cr = cl + 1;
     double wl = mp > kSafeEps ? box_measure(cfg.cost, &child_box[cl * 6]) / mp : 1.0,
            wr = mp > kSafeEps ? box_measure(cfg.cost, &child_box[cr * 6]) / mp : 1.0;
+    if (surface) wl = surface[4 * a], wr = surface[4 * a + 1];
     double c = ct + ci * (wl * child_count[cl] + wr * child_count[cr]);
     if (c < best) best = c, axis = a;
   }
