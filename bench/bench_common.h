@@ -85,10 +85,12 @@ struct NeuralBench {
   int depth = 0;        ///< the model's depth
   std::string inference;
 };
-inline std::unique_ptr<NeuralBench> neural_from_args(const cli::Args& args, const std::string& task) {
+/// The model of the flag `flag` (default --model), none (top empty) without it.
+inline std::unique_ptr<NeuralBench> neural_from_args(const cli::Args& args, const std::string& task,
+                                                     const char* flag = "model") {
   auto nb = std::make_unique<NeuralBench>();
-  if (!args.has("model")) return nb;
-  NeuralModel m = load_model(args.str("model", ""), task);
+  if (!args.has(flag)) return nb;
+  NeuralModel m = load_model(args.str(flag, ""), task);
   nb->net = std::make_unique<NeuralCl>(cl::Context::shared(), m.config, false, NeuralCl::Programs::kInference);
   nb->net->set_params(m.params);
   nb->inference = args.str("inference", kDefaultInference);

@@ -10,10 +10,11 @@
 // ties by index).
 //
 // With --model, also the neural hybrid expanded by the surface VVH, checked in the surface cost
-// (hyb_svh) and unchecked (hyb_svh_nocheck).
+// (hyb_svh) and unchecked (hyb_svh_nocheck); with --model2 a second model's in the same run
+// (hyb2_svh, hyb2_svh_nocheck), e.g. one trained on the surface cost against one trained on VVH.
 //
 //   nkd_bench_svh [--scenes DIR] [--scene FILE] [--points N] [--queries Q] [--rounds R] [--model M.nkdm]
-//                 [--json F]
+//                 [--model2 M2.nkdm] [--json F]
 #include <cstdio>
 #include <functional>
 #include <nlohmann/json.hpp>
@@ -113,8 +114,11 @@ json compare(const std::vector<const PointIndex*>& ix, const std::vector<std::st
 
 int main(int argc, char** argv) {
   return bench::run_main("nkd_bench_svh", [&] {
-    cli::Args args(argc, argv, 1, {}, {"scenes", "scene", "points", "queries", "rounds", "json", "model", "inference"});
+    cli::Args args(argc, argv, 1, {}, {"scenes", "scene", "points", "queries", "rounds", "json", "model", "model2",
+                                          "inference"});
     std::unique_ptr<bench::NeuralBench> nb = bench::neural_from_args(args, "nn");
+    std::unique_ptr<bench::NeuralBench> nb2 = bench::neural_from_args(args, "nn", "model2");
+    if (nb2->top && !nb->top) throw cli::UsageError("--model2 needs --model");
     const std::string dir = args.str("scenes", shared_scenes_dir());
     const size_t n = size_t(args.integer("points", 1000000, 1000, 1 << 26));
     const size_t q = size_t(args.integer("queries", 100000, 100, 1 << 24));
@@ -129,19 +133,25 @@ int main(int argc, char** argv) {
       PointIndex vvh(t.vvh, pts), vvh_r(t.vvh_r, pts), svh(t.svh, pts);
       std::vector<const PointIndex*> ix = {&vvh, &vvh_r, &svh};
       std::vector<std::string> names = {"vvh", "vvh_r", "svh"};
+      // A tree's cost in the surface VVH over the surface queries at r (surface_node_costs): the
+      // measure the surface trees minimise, deterministic where the times are not.
+      auto surface_cost = [&](const KdTree& tree) {
+        return surface_node_costs(tree, surface, t.radius, 1.2, 1.0).cost[0];
+      };
       // With --model: the neural hybrid expanded by the surface VVH, its top checked on 8192 points
       // in the surface cost (hyb_svh) and unchecked (hyb_svh_nocheck).
       std::vector<std::unique_ptr<PointIndex>> hybrids;
       json hybrid_info = json::object();
-      if (nb->top)
-        for (int checked = 1; checked >= 0; --checked) {
+      for (const bench::NeuralBench* model : {nb.get(), nb2.get()})
+        for (int checked = 1; checked >= 0 && model->top; --checked) {
           BuildRequest req = make_request(Task::kNn, Builder::kGreedy);
           req.expansion = SplitSearch::kSurface;
-          req.depth = nb->depth;
+          req.depth = model->depth;
           req.check = checked ? kCheckPointsNn : 0;
-          BuildReport r = run_build_points(pts, req, nb->top);
-          const std::string name = checked ? "hyb_svh" : "hyb_svh_nocheck";
+          BuildReport r = run_build_points(pts, req, model->top);
+          const std::string name = std::string(model == nb.get() ? "hyb" : "hyb2") + (checked ? "_svh" : "_svh_nocheck");
           hybrid_info[name] = {{"build_ms", r.ms_top + r.ms_check + r.ms_populate + r.ms_expand},
+                               {"surface_cost", surface_cost(r.tree)},
                                {"check_pruned", r.check_pruned},
                                {"check_replaced", r.check_replaced},
                                {"leaves", r.leaves}};
@@ -156,6 +166,7 @@ int main(int argc, char** argv) {
           {"radius_normalised", t.radius / bounds_of(pts).max_extent()},
           {"build_ms", {{"vvh", t.ms_vvh}, {"vvh_r", t.ms_vvh_r}, {"svh", t.ms_svh}}},
           {"vvh_cost", {{"vvh", t.cost_vvh}, {"vvh_r", t.cost_vvh_r}, {"svh", t.cost_svh}}},
+          {"surface_cost", {{"vvh", surface_cost(t.vvh)}, {"vvh_r", surface_cost(t.vvh_r)}, {"svh", surface_cost(t.svh)}}},
           {"leaves", {{"vvh", t.vvh.leaf_count()}, {"vvh_r", t.vvh_r.leaf_count()}, {"svh", t.svh.leaf_count()}}},
           {"depth", {{"vvh", t.vvh.depth()}, {"vvh_r", t.vvh_r.depth()}, {"svh", t.svh.depth()}}},
           {"hybrids", hybrid_info},
