@@ -13,8 +13,10 @@
 // (hyb_svh) and unchecked (hyb_svh_nocheck); with --model2 a second model's in the same run
 // (hyb2_svh, hyb2_svh_nocheck), e.g. one trained on the surface cost against one trained on VVH.
 //
+// --costs-only: the trees and their costs, no query timing (scoring models, e.g. seeds).
+//
 //   nkd_bench_svh [--scenes DIR] [--scene FILE] [--points N] [--queries Q] [--rounds R] [--model M.nkdm]
-//                 [--model2 M2.nkdm] [--json F]
+//                 [--model2 M2.nkdm] [--costs-only] [--json F]
 #include <cstdio>
 #include <functional>
 #include <nlohmann/json.hpp>
@@ -114,7 +116,7 @@ json compare(const std::vector<const PointIndex*>& ix, const std::vector<std::st
 
 int main(int argc, char** argv) {
   return bench::run_main("nkd_bench_svh", [&] {
-    cli::Args args(argc, argv, 1, {}, {"scenes", "scene", "points", "queries", "rounds", "json", "model", "model2",
+    cli::Args args(argc, argv, 1, {"costs-only"}, {"scenes", "scene", "points", "queries", "rounds", "json", "model", "model2",
                                           "inference"});
     std::unique_ptr<bench::NeuralBench> nb = bench::neural_from_args(args, "nn");
     std::unique_ptr<bench::NeuralBench> nb2 = bench::neural_from_args(args, "nn", "model2");
@@ -159,7 +161,6 @@ int main(int argc, char** argv) {
           ix.push_back(hybrids.back().get());
           names.push_back(name);
         }
-      set_thread_count(1);
       json js = {
           {"scene", e.file},
           {"radius", t.radius},
@@ -169,9 +170,16 @@ int main(int argc, char** argv) {
           {"surface_cost", {{"vvh", surface_cost(t.vvh)}, {"vvh_r", surface_cost(t.vvh_r)}, {"svh", surface_cost(t.svh)}}},
           {"leaves", {{"vvh", t.vvh.leaf_count()}, {"vvh_r", t.vvh_r.leaf_count()}, {"svh", t.svh.leaf_count()}}},
           {"depth", {{"vvh", t.vvh.depth()}, {"vvh_r", t.vvh_r.depth()}, {"svh", t.svh.depth()}}},
-          {"hybrids", hybrid_info},
-          {"surface", compare(ix, names, surface, t.radius, rounds, e.file.c_str())},
-          {"uniform", compare(ix, names, uniform, t.radius, rounds, e.file.c_str())}};
+          {"hybrids", hybrid_info}};
+      if (args.flag("costs-only")) {
+        std::fprintf(stderr, "%-28s surface VVH cost: svh %.4f, vvh %.4f\n", e.file.c_str(),
+                     js["surface_cost"]["svh"].get<double>(), js["surface_cost"]["vvh"].get<double>());
+        out["scenes"].push_back(js);
+        continue;
+      }
+      set_thread_count(1);
+      js["surface"] = compare(ix, names, surface, t.radius, rounds, e.file.c_str());
+      js["uniform"] = compare(ix, names, uniform, t.radius, rounds, e.file.c_str());
       set_thread_count(0);
       auto ratio = [&](const char* qs, const char* order, const char* tree, const char* what) {
         return js[qs][order][tree][what].get<double>();

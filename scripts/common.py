@@ -31,6 +31,21 @@ def study_parser(doc, nkd=True, scenes=True, out=True):
     return ap
 
 
+def study_main(doc, measure, report, add_args=None):
+    """A study's command line: the study flags, --report (the report from the committed results
+    only) and any of its own (add_args(parser)); runs measure(args) unless --report, then report(args),
+    from the repository's root."""
+    ap = study_parser(doc, nkd=False)
+    ap.add_argument("--report", action="store_true", help="the report and chart only")
+    if add_args:
+        add_args(ap)
+    args = ap.parse_args()
+    os.chdir(ROOT)
+    if not args.report:
+        measure(args)
+    report(args)
+
+
 def manifest(scenes_dir):
     """The rows of SCENES/MANIFEST.tsv as dicts keyed by its header (file, name, kind, triangles, ...);
     triangles as an int."""

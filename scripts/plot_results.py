@@ -629,12 +629,42 @@ def draw_study(res):
     save_figure(fig, res, "draw_study.png", f"The draw against the builder ({MACHINE})")
 
 
+SURFACE_TREES = [("svh", "surface VVH, all points"), ("hyb_svh", "VVH model, checked"),
+                 ("hyb2_svh", "surface model, checked"), ("hyb_svh_nocheck", "VVH model, unchecked"),
+                 ("hyb2_svh_nocheck", "surface model, unchecked")]
+
+
+def surface_model(res):
+    """A top trained on the surface cost against the VVH-trained one, per scene (issue 20 item 2)."""
+    d = load_result(res, "surface_model.json")
+    if d is None:
+        return
+    scenes = [short(p["scene"]) for p in d["scenes"]]
+    fig, axes = plt.subplots(1, 2, figsize=(12, 4.4))
+    panels = (("surface_cost_over_svh", "surface VVH cost / svh's", SURFACE_TREES[1:]),
+              ("knn1_over_vvh", "1-NN time / greedy VVH tree's", SURFACE_TREES))
+    for ax, (key, ylabel, trees) in zip(axes, panels):
+        width = 0.8 / len(trees)
+        for ti, (t, label) in enumerate(trees):
+            k = [x for x, _ in SURFACE_TREES].index(t)  # one marker and colour per tree in both panels
+            xs = [si + (ti - (len(trees) - 1) / 2) * width for si in range(len(scenes))]
+            ax.scatter(xs, [p[key][t] for p in d["scenes"]], marker="os^vD"[k], color=f"C{k}", s=22, label=label)
+        ax.axhline(1.0, c="gray", lw=0.6)
+        if key == "knn1_over_vvh":
+            ax.axhline(0.90, c="r", lw=0.8, ls="--")
+        ax.set_xticks(range(len(scenes)))
+        ax.set_xticklabels(scenes, rotation=60, ha="right", fontsize=7)
+        label_axes(ax, "", ylabel, "", logx=False, logy=False)
+        ax.legend(fontsize=7)
+    save_figure(fig, res, "surface_model.png", f"A top trained on the surface cost, 1M points ({MACHINE})")
+
+
 def main():
     ap = argparse.ArgumentParser(description=__doc__)
     ap.add_argument("--results", default="docs/results")
     a = ap.parse_args()
     for f in (core, training, nn_bench, depth_study, rt_bench, rt_builds, capacity, neural, peers, python_bench,
-              failure_study, training_stability, seed_study, check_density, draw_study):
+              failure_study, training_stability, seed_study, check_density, draw_study, surface_model):
         f(a.results)
     return 0
 

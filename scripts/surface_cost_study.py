@@ -20,7 +20,7 @@ import statistics
 import subprocess
 import sys
 
-from common import ROOT, md_table, study_parser
+from common import ROOT, md_table, study_main
 
 RUNS = ["surface_cost_run1.json", "surface_cost_run2.json"]
 # The neural hybrid on the surface VVH (nkd_bench_svh --model): its own two runs.
@@ -203,14 +203,4 @@ def plot(runs, path):
 
 
 def main():
-    ap = study_parser(__doc__, nkd=False)
-    ap.add_argument("--report", action="store_true", help="the report and chart only")
-    args = ap.parse_args()
-    os.chdir(ROOT)
-    if not args.report:
-        measure(args)
-    report(args)
-
-
-if __name__ == "__main__":
-    main()
+    study_main(__doc__, measure, report)

@@ -207,8 +207,8 @@ INSTANTIATE_TEST_SUITE_P(All, NeuralClVsReference,
                                   (std::get<2>(i.param) ? "_fp64" : "_fp32") + (std::get<3>(i.param) ? "_tiled" : "");
                          });
 
-// The surface weights (NeuralConfig::surface_radius): the whole training pass and the inference
-// forward against the reference, in both precisions.
+// The surface weights (NeuralConfig::surface_radius): the whole training pass against the
+// reference, in both precisions (the inference forward: InferenceForwardMatchesReference).
 TEST(NeuralCl, SurfaceWeightsMatchReference) {
   NKD_REQUIRE_DEVICE(false);
   for (bool fp64 : {false, true}) {
@@ -216,19 +216,6 @@ TEST(NeuralCl, SurfaceWeightsMatchReference) {
     NeuralConfig cfg = config(CostKind::kVvh, 3, "compact");
     cfg.surface_radius = 0.03;
     compare(cfg, fp64);
-    std::vector<std::vector<double>> params;
-    for (int k = 0; k < cfg.depth; ++k) params.push_back(init(cfg.encoder, 21 + uint64_t(k)));
-    Cloud cloud = make_cloud(200, 31);
-    Box6 root = bounds(cloud);
-    ref::ExpandedTree r = ref::tree_forward(cfg, cloud, root, params);
-    NeuralCl net(*ctx, cfg, fp64);
-    net.set_params(params);
-    EXPECT_NEAR(net.forward_inference(cloud, root), r.normalised, (fp64 ? 1e-9 : 2e-3) * r.normalised);
-    for (int k = 0; k < cfg.depth; ++k) {
-      LevelArrays a = net.level(k, false);
-      EXPECT_EQ(a.surface.size(), a.nodes * 12) << k;
-      expect_level_close(a, r.levels[size_t(k)], fp64, std::string(fp64 ? "fp64" : "fp32") + " surface level " + std::to_string(k));
-    }
   }
 }
 
@@ -269,13 +256,16 @@ TEST(NeuralCl, BackwardKernelsMatchFiniteDifferencesOfForwardKernels) {
 }
 
 // The inference forward (no lists on the last level: propagate_count_forward; one-work-item
-// launches on a CPU device) against the reference directly: counts, boxes, splits, options.
+// launches on a CPU device) against the reference directly: counts, boxes, splits, options, and
+// the surface weights where the config has them (VVH, then VVH with surface_radius).
 TEST(NeuralCl, InferenceForwardMatchesReference) {
   NKD_REQUIRE_DEVICE(false);
   for (bool fp64 : {false, true}) {
     if (fp64 && !ctx->info().fp64) continue;
-    for (CostKind kind : {CostKind::kSah, CostKind::kVvh}) {
+    for (int which = 0; which < 3; ++which) {
+      const CostKind kind = which == 0 ? CostKind::kSah : CostKind::kVvh;
       NeuralConfig cfg = config(kind, 3, "compact");
+      if (which == 2) cfg.surface_radius = 0.03;
       std::vector<std::vector<double>> params;
       for (int k = 0; k < cfg.depth; ++k) params.push_back(init(cfg.encoder, 21 + uint64_t(k)));
       Cloud cloud = make_cloud(200, 31);
@@ -286,8 +276,13 @@ TEST(NeuralCl, InferenceForwardMatchesReference) {
       const double rtol = fp64 ? 1e-9 : 2e-3;
       EXPECT_NEAR(net.forward_inference(cloud, root), r.normalised, rtol * r.normalised);
       for (int k = 0; k <= cfg.depth; ++k) {
-        std::string lvl = std::string(to_string(kind)) + (fp64 ? " fp64" : " fp32") + " level " + std::to_string(k);
-        expect_level_close(net.level(k, false), r.levels[size_t(k)], fp64, lvl);
+        std::string lvl = std::string(to_string(kind)) + (which == 2 ? " surface" : "") + (fp64 ? " fp64" : " fp32") +
+                          " level " + std::to_string(k);
+        const LevelArrays a = net.level(k, false);
+        if (which == 2 && k < cfg.depth) {
+          EXPECT_EQ(a.surface.size(), a.nodes * 12) << lvl;
+        }
+        expect_level_close(a, r.levels[size_t(k)], fp64, lvl);
       }
     }
   }

@@ -358,6 +358,11 @@ def test_infer_top_from_numpy_and_from_a_device_array_through_both_paths():
     m = nkd.load_model(os.path.join(ROOT, "models", "ablation", "leaf_term", "exp_d3_s1.nkdm"))
     assert m.config["leaf_term"]["kind"] == "expansion"
     assert m.infer_top(samples, device=dev) == kernels.Inference(m, ctx, queue).infer_top(samples)
+    # A model on the surface weights (surface_weight_forward; the shallow read-out chooses by them).
+    m = nkd.load_model(os.path.join(ROOT, "models", "nn_svh_d5.nkdm"))
+    assert m.config["surface_radius"] > 0
+    assert m.infer_top(samples, device=dev) == kernels.Inference(m, ctx, queue).infer_top(samples)
+    assert m.infer_top(samples, depth=3, device=dev) == kernels.infer_top(m, samples, depth=3, ctx=ctx, queue=queue)
 
 
 # ---------------------------------------------------------------------------------------------
