@@ -71,8 +71,10 @@ def report(args):
                "surface_model_cost_lower_checked": lower("hyb2_svh", "hyb_svh"),
                "knn1_at_most_0.90": {t: at_most(t, "knn1_over_vvh") for t, _ in TREES},
                "radius_at_most_0.90": {t: at_most(t, "radius_over_vvh") for t, _ in TREES}}
-    json.dump({"summary": summary, "scenes": per_scene}, open(os.path.join(args.out, "surface_model.json"), "w"),
-              indent=1)
+    # The run's conditions: --note, else the note the last report kept (so --report regenerates it).
+    out_json = os.path.join(args.out, "surface_model.json")
+    note = args.note or (json.load(open(out_json)).get("note", "") if os.path.exists(out_json) else "")
+    json.dump({"summary": summary, "scenes": per_scene, "note": note}, open(out_json, "w"), indent=1)
     names = [n for _, n in TREES]
     lines = ["# A top trained on the surface cost", "",
              "`build/venv/bin/python3 scripts/surface_model_study.py` (one run of `nkd_bench_svh --model "
@@ -105,8 +107,8 @@ def report(args):
               f"{m('hyb_svh', 'build_over_svh')} checked, {m('hyb_svh_nocheck', 'build_over_svh')} unchecked; surface "
               f"model {m('hyb2_svh', 'build_over_svh')} checked, {m('hyb2_svh_nocheck', 'build_over_svh')} unchecked.",
               ""]
-    if args.note:
-        lines += [args.note, ""]
+    if note:
+        lines += [note, ""]
     open(os.path.join(args.out, "surface_model.md"), "w").write("\n".join(lines))
     print("\n".join(lines))
 
