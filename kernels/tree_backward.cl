@@ -5,10 +5,10 @@
 //   leaf_cost_backward [B, N] (level d):   grad_count = dC/dn grad_cost, grad_box = dC/dbox grad_cost (=)
 //   leaf_marginal_backward / point_marginal_backward [B, N] (bottom-up): per list entry, the
 //     marginal dL/d(point) in the node's expanded subtree (=), for the kMarginal count gradient
-//   split_backward     [B, N] (bottom-up): adds the weight numerators (surface weights: their
-//     replacement derivatives in b instead) to the children's grad_box
+//   split_backward     [B, N] (bottom-up): adds the weight numerators to the children's grad_box
 //     (+=, each child has one parent), writes grad_box of the node (=), grad_split and
-//     grad_lambda_local (=, the penalty's gradient included)
+//     grad_lambda_local (=, the penalty's gradient included); surface weights add nothing to the
+//     boxes, their replacement derivatives in b go to grad_split
 // Same layouts as tree_forward.cl. No atomics: bit-reproducible.
 #include "nkd_common.clh"
 

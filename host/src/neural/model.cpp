@@ -130,7 +130,7 @@ void emit_expanded(const std::vector<LevelArrays>& lv, const NeuralConfig& cfg, 
     } else {
       const LevelArrays& C = lv[size_t(k) + 1];
       axis = greedy_axis(cfg, n, L.count[n], &L.box[n * 6], C.box.data(), C.count.data(),
-                         cfg.surface_radius > 0 && !L.surface.empty() ? &L.surface[n * 12] : nullptr);
+                         cfg.surface_radius > 0 ? &L.surface.at(n * 12) : nullptr);  // level() reads them
     }
   }
   if (axis < 0) {
