@@ -28,6 +28,7 @@
 /* LeafTermKind (nkd/kdtree/leaf_term.h): a top leaf priced ci N (Eq. 4), or at its expansion's cost. */
 #define NKD_LEAF_TERM_LINEAR 0
 #define NKD_LEAF_TERM_EXPANSION 1
+#define NKD_LEAF_TERM_EXPANSION_AREA 2 /* the SAH term: P the surface area (LeafTerm::area) */
 
 /* The one safe-division epsilon: extents and measures below it are treated as zero. */
 #define NKD_SAFE_EPS_VALUE 1e-12

@@ -203,8 +203,7 @@ BuildRequest request_from_flags(const cli::Args& args, Task task, Builder builde
       throw cli::UsageError("--leaf-term: for --builder oracle (a neural model carries its own leaf term)");
     try {
       if (parse_leaf_term_kind(args.str("leaf-term", "")) == LeafTermKind::kExpansion) {
-        req.cost.leaf = LeafTerm::fitted_vvh();
-        CostModel(req.cost, Bounds{Vec3(0.0f), Vec3(1.0f)});  // refuses the SAH
+        req.cost.leaf = fitted_leaf_term(req.cost.kind);
       }
     } catch (const InvalidArgument& e) {
       throw cli::UsageError(e.what());

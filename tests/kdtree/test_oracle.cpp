@@ -135,8 +135,9 @@ TEST(Oracle, RejectsBadOptions) {
 // brute force with leaves priced by it, with and without the complete constraint, and the tree
 // it returns costs what it reports.
 TEST(Oracle, EqualsBruteForceUnderTheExpansionLeafTerm) {
-  CostParams c = cost(CostKind::kVvh);
-  c.leaf = LeafTerm::fitted_vvh();
+  for (CostKind kind : {CostKind::kVvh, CostKind::kSah}) {
+  CostParams c = cost(kind);
+  c.leaf = fitted_leaf_term(kind);  // SAH: the area term
   c.leaf.scale = 3;
   for (uint64_t seed = 1; seed <= 5; ++seed) {
     auto pts = test::clustered_points(7, seed);
@@ -156,6 +157,7 @@ TEST(Oracle, EqualsBruteForceUnderTheExpansionLeafTerm) {
         EXPECT_NEAR(top_tree_cost(r.tree, cm, pts).cost, r.cost, 1e-9 * r.cost);
         EXPECT_EQ(test::check_point_tree(r.tree, pts), "");
       }
+  }
   }
 }
 
@@ -193,12 +195,16 @@ TEST(Oracle, CompleteNeverAboveTheGreedyTopUnderTheExpansionLeafTerm) {
   }
 }
 
-TEST(LeafTermKind, ParsesItsNamesAndRefusesTheSah) {
+TEST(LeafTermKind, ParsesItsNamesAndRefusesAnotherCostsMeasure) {
   EXPECT_EQ(parse_leaf_term_kind("linear"), LeafTermKind::kLinear);
   EXPECT_EQ(parse_leaf_term_kind("expansion"), LeafTermKind::kExpansion);
   EXPECT_STREQ(to_string(LeafTermKind::kExpansion), "expansion");
   EXPECT_THROW(parse_leaf_term_kind("quadratic"), InvalidArgument);
   CostParams c = cost(CostKind::kSah);
   c.leaf = LeafTerm::fitted_vvh();
+  EXPECT_THROW(CostModel(c, Bounds{Vec3(0.0f), Vec3(1.0f)}), InvalidArgument);
+  c.leaf = LeafTerm::fitted_sah();
+  EXPECT_NO_THROW(CostModel(c, Bounds{Vec3(0.0f), Vec3(1.0f)}));
+  c.kind = CostKind::kVvh;
   EXPECT_THROW(CostModel(c, Bounds{Vec3(0.0f), Vec3(1.0f)}), InvalidArgument);
 }

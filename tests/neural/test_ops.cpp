@@ -33,22 +33,23 @@ NeuralConfig op_config(CostKind kind, bool expansion = false, bool surface = fal
   c.depth = 3;
   c.cost.kind = kind;
   c.cost.radius = 1e-2;
-  c.leaf_option = kind == CostKind::kSah;
+  c.leaf_option = kind == CostKind::kSah && !expansion;  // the expansion term prices the last level only
   c.count_gradient = kind == CostKind::kSah ? CountGradient::kPaper : CountGradient::kMarginal;
   c.encoder.hist_bins = 12;
   c.encoder.hidden = {9, 6};
   c.encoder.context = kind == CostKind::kVvh;
   if (expansion) {
-    c.cost.leaf = LeafTerm::fitted_vvh();
+    c.cost.leaf = fitted_leaf_term(kind);  // SAH: the area term
     c.cost.leaf.scale = 2;
   }
   if (surface) c.surface_radius = 0.03;
   return c;
 }
 
-enum class Setup { kVvh, kSah, kVvhExpansion, kVvhSurface };
+enum class Setup { kVvh, kSah, kVvhExpansion, kVvhSurface, kSahExpansion };
 const char* setup_name(Setup s) {
-  return s == Setup::kVvh ? "vvh" : s == Setup::kSah ? "sah" : s == Setup::kVvhExpansion ? "vvh, expansion term" : "vvh, surface weights";
+  static const char* names[] = {"vvh", "sah", "vvh, expansion term", "vvh, surface weights", "sah, area expansion term"};
+  return names[int(s)];
 }
 
 const cases::State& state(Setup setup) {
@@ -56,7 +57,9 @@ const cases::State& state(Setup setup) {
   static const cases::State sah = cases::make_state(op_config(CostKind::kSah), 2, 150, 11);
   static const cases::State vvh_exp = cases::make_state(op_config(CostKind::kVvh, true), 2, 150, 11);
   static const cases::State vvh_surf = cases::make_state(op_config(CostKind::kVvh, false, true), 2, 150, 11);
-  return setup == Setup::kVvh ? vvh : setup == Setup::kSah ? sah : setup == Setup::kVvhExpansion ? vvh_exp : vvh_surf;
+  static const cases::State sah_exp = cases::make_state(op_config(CostKind::kSah, true), 2, 150, 11);
+  const cases::State* states[] = {&vvh, &sah, &vvh_exp, &vvh_surf, &sah_exp};
+  return *states[int(setup)];
 }
 const cases::State& state(CostKind kind) { return state(kind == CostKind::kVvh ? Setup::kVvh : Setup::kSah); }
 
@@ -92,7 +95,7 @@ void run_tree_op(const std::string& op) {
   if (!ctx) GTEST_SKIP() << "no OpenCL device";
   if (!ctx->info().fp64) GTEST_SKIP() << ctx->info().name << ": no fp64";
   size_t ran = 0;
-  for (Setup setup : {Setup::kVvh, Setup::kSah, Setup::kVvhExpansion, Setup::kVvhSurface}) {
+  for (Setup setup : {Setup::kVvh, Setup::kSah, Setup::kVvhExpansion, Setup::kVvhSurface, Setup::kSahExpansion}) {
     const cases::State& s = state(setup);
     for (const cases::OpCase& c : cases::tree_op_cases(s.cfg)) {
       if (c.op != op) continue;

@@ -200,19 +200,21 @@ TEST_P(TreeReference, CostBackwardMatchesFiniteDifferencesInLambda) {
 // and in each of the cell's 6 coordinates, on random cells and tight boxes, in both of its
 // branches (the leaf that stays one, ci N, and the expansion).
 TEST(LeafTerm, DerivativesMatchFiniteDifferences) {
-  LeafTerm t = LeafTerm::fitted_vvh();
+  for (bool area : {false, true}) {  // the VVH term and the SAH's area term
+  LeafTerm t = area ? LeafTerm::fitted_sah() : LeafTerm::fitted_vvh();
   std::mt19937_64 rng(5);
   std::uniform_real_distribution<double> u(0.0, 1.0);
   size_t both[2] = {0, 0};
   for (int trial = 0; trial < 200; ++trial) {
     t.scale = trial % 2 ? 1.0 : 300.0;
-    const double r = 1e-3, n = 1 + 40 * u(rng);
+    const double r = area ? 0.0 : 1e-3, n = 1 + 40 * u(rng);
     double box[6], tight[6];
     for (int a = 0; a < 3; ++a) {
       box[a] = -u(rng), box[3 + a] = 0.2 + u(rng);
       tight[a] = box[a] + 0.3 * u(rng) * (box[3 + a] - box[a]);
       tight[3 + a] = box[3 + a] - 0.3 * u(rng) * (box[3 + a] - box[a]);
     }
+    if (area && trial % 3 == 0) tight[3 + trial % 3] = tight[trial % 3];  // a flat tight box: the floored ratio
     const LeafTermValue v = leaf_term_value(t, 1.2, 1.0, r, n, box, tight);
     ++both[v.cost == 1.0 * t.scale * n ? 0 : 1];
     const double h = 1e-6;
@@ -227,8 +229,9 @@ TEST(LeafTerm, DerivativesMatchFiniteDifferences) {
       EXPECT_NEAR(v.d_box[q], fd, 1e-6 * (1 + std::abs(fd))) << "trial " << trial << " coordinate " << q;
     }
   }
-  EXPECT_GT(both[0], 10u);  // both branches were taken
-  EXPECT_GT(both[1], 10u);
+  EXPECT_GT(both[0], 10u) << "area " << area;  // both branches were taken
+  EXPECT_GT(both[1], 10u) << "area " << area;
+  }
   // The linear term is Eq. 4's: ci n, derivative ci, no box dependence.
   LeafTerm lin;
   double box[6] = {0, 0, 0, 1, 1, 1};
@@ -239,13 +242,16 @@ TEST(LeafTerm, DerivativesMatchFiniteDifferences) {
 }
 
 // The whole backward with the expansion leaf term (its box gradient at the leaves) against finite
-// differences of the forward, depths 1-3.
+// differences of the forward, depths 1-3, with the VVH term and the SAH's area term.
 TEST(LeafTerm, TreeBackwardMatchesFiniteDifferencesInLambda) {
   for (int depth = 1; depth <= 3; ++depth) {
-    NeuralConfig cfg = small_config(CostKind::kVvh, depth);
-    cfg.cost.leaf = LeafTerm::fitted_vvh();
-    cfg.cost.leaf.scale = 50;
-    check_lambda_fd(cfg);
+    for (CostKind kind : {CostKind::kVvh, CostKind::kSah}) {
+      NeuralConfig cfg = small_config(kind, depth);
+      cfg.leaf_option = false;
+      cfg.cost.leaf = fitted_leaf_term(kind);
+      cfg.cost.leaf.scale = 50;
+      check_lambda_fd(cfg);
+    }
   }
 }
 
@@ -502,7 +508,12 @@ TEST(LeafTerm, ConfigRoundTripAndRefusals) {
     }
     return false;
   };
-  EXPECT_TRUE(refused(R"({"cost": "sah", "leaf_term": {"kind": "expansion"}})", "VVH only"));
+  // The SAH's expansion term is the area one (LeafTerm::fitted_sah), whatever the file says of a and b.
+  const NeuralConfig sah = neural_config_from_json(R"({"cost": "sah", "leaf_term": {"kind": "expansion"}})", "s.json");
+  EXPECT_TRUE(sah.cost.leaf.area);
+  EXPECT_EQ(sah.cost.leaf.b, LeafTerm::fitted_sah().b);
+  EXPECT_TRUE(neural_config_from_json(neural_config_to_json(sah), "s.json").cost.leaf.area);
+  EXPECT_FALSE(back.cost.leaf.area);
   EXPECT_TRUE(refused(R"({"leaf_term": {"kind": "expansion", "b": [1, 2, 3, 4]}})", "leaf_term.b"));
   EXPECT_TRUE(refused(R"({"leaf_term": {"kind": "expansion", "scale": 0}})", "leaf_term.scale"));
   EXPECT_TRUE(refused(R"({"leaf_term": {"kind": "expansion", "b": [1e300, 0, 0, 0, 0]}})", "leaf_term.b"));

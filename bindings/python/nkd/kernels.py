@@ -241,7 +241,9 @@ class Inference:
             params = [term["a"]] + list(term["b"]) + [term["scale"]]
         else:
             params = [0.0] * 7
-        self._run("tree_forward.cl", "leaf_cost_forward", lv[d]["N"], np.int32(1 if expansion else 0), ct, ci, radius,
+        # NKD_LEAF_TERM_* (nkd_constants.h): the expansion term's measure follows the cost (SAH: area)
+        term_code = (2 if cost == "sah" else 1) if expansion else 0
+        self._run("tree_forward.cl", "leaf_cost_forward", lv[d]["N"], np.int32(term_code), ct, ci, radius,
                   *[_F(v) for v in params], lv[d]["count"], lv[d]["box"], lv[d]["tight"], lv[d]["cost"])
         kind = np.int32(2 if surface_radius > 0 else 0 if cost == "sah" else 1)  # NKD_COST_* (nkd_constants.h)
         for k in range(d - 1, -1, -1):

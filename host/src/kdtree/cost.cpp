@@ -5,6 +5,7 @@
 
 #include "nkd/core/error.h"
 #include "nkd/core/parallel.h"
+#include "nkd/geometry/clip.h"
 #include "nkd/kdtree/populate.h"
 
 namespace nkd {
@@ -35,10 +36,22 @@ LeafTerm LeafTerm::fitted_vvh() {
   return t;
 }
 
+LeafTerm LeafTerm::fitted_sah() {
+  // scripts/leaf_term_fit.py --task rt over the shared scenes' rt tops (greedy at depth 3-5, binned
+  // at 4, rt_sah_d4 and rt_sah_d6; exact SAH expansion): docs/results/leaf_term_rt.{md,json}.
+  LeafTerm t;
+  t.kind = LeafTermKind::kExpansion;
+  t.area = true;
+  t.a = 2.029;
+  t.b = {1.412, 0.277, 0.0, 0.205, 0.253};
+  return t;
+}
+
 CostModel::CostModel(const CostParams& p, const Bounds& root)
     : params(p), radius_world(p.radius * double(root.max_extent())) {
-  if (!p.leaf.linear() && p.kind != CostKind::kVvh)
-    throw InvalidArgument("cost: the expansion leaf term is fitted for VVH only (use --leaf-term linear with sah)");
+  if (!p.leaf.linear() && p.leaf.area != (p.kind == CostKind::kSah))
+    throw InvalidArgument(std::string("cost: the expansion leaf term's measure is not the ") + to_string(p.kind) +
+                          " cost's (the area term is for SAH, the volume term for VVH)");
 }
 
 double CostModel::top_normaliser(double n) const { return nkd::top_normaliser(params, n); }
@@ -79,6 +92,16 @@ namespace {
 Bounds leaf_point_bounds(const KdTree& tree, const KdNode& leaf, const std::vector<Vec3>& points) {
   Bounds b;
   for (uint32_t j = 0; j < leaf.count(); ++j) b.grow(points[tree.prim_indices[leaf.first() + j]]);
+  return b;
+}
+
+// The bounds of a triangle leaf's references clipped exactly to its cell.
+Bounds leaf_clipped_bounds(const KdTree& tree, const KdNode& leaf, const Bounds& cell, const Mesh& mesh) {
+  Bounds b;
+  for (uint32_t j = 0; j < leaf.count(); ++j) {
+    const size_t tri = tree.prim_indices[leaf.first() + j];
+    b.grow(clip_triangle_bounds(mesh.vertex(tri, 0), mesh.vertex(tri, 1), mesh.vertex(tri, 2), cell));
+  }
   return b;
 }
 }  // namespace
@@ -159,7 +182,7 @@ double vvh_query_work(const KdTree& tree, const CostModel& cm, const Vec3& q) {
 }
 
 TopCostSplit split_at_top(const KdTree& tree, const KdTree& top, const CostModel& cm, const std::vector<double>* costs,
-                          const std::vector<Vec3>* points, const std::vector<Bounds>* top_tight) {
+                          const std::vector<Vec3>* points, const std::vector<Bounds>* top_tight, const Mesh* mesh) {
   if (tree.nodes.empty() || top.nodes.empty()) throw InvalidArgument("split_at_top: empty tree");
   if (top_tight && top_tight->size() != top.nodes.size())
     throw InvalidArgument("split_at_top: tight bounds of another top tree");
@@ -200,12 +223,17 @@ TopCostSplit split_at_top(const KdTree& tree, const KdTree& top, const CostModel
     walk(t.right(), e.right(), r, w * measure_ratio(cm.measure(r), m));
   };
   walk(0, 0, tree.bounds, 1.0);
-  // The leaves' tight boxes (a gather over every point) on all threads.
+  // The leaves' tight boxes (a gather over every point, or a clip of every triangle) on all threads.
   if (top_tight)
     for (size_t k = 0; k < leaf_nodes.size(); ++k) out.leaves[k].tight = (*top_tight)[leaf_nodes[k]];
   else if (points)
     parallel_for_dynamic(leaf_nodes.size(), 1, [&](size_t b, size_t e) {
       for (size_t k = b; k < e; ++k) out.leaves[k].tight = leaf_point_bounds(top, top.nodes[leaf_nodes[k]], *points);
+    });
+  else if (mesh && top.kind == PrimKind::kTriangles)
+    parallel_for_dynamic(leaf_nodes.size(), 1, [&](size_t b, size_t e) {
+      for (size_t k = b; k < e; ++k)
+        out.leaves[k].tight = leaf_clipped_bounds(top, top.nodes[leaf_nodes[k]], out.leaves[k].box, *mesh);
     });
   return out;
 }

@@ -249,7 +249,8 @@ BuildReport build_impl(const Scene* scene_ptr, const std::vector<Vec3>& points, 
   finish_report(rep, std::move(tree), cm, &costs);
   if (req.expand)
     rep.final_split = split_at_top(rep.tree, rep.top, cm, &costs, req.task == Task::kNn ? &points : nullptr,
-                                   req.task == Task::kNn ? &top_tight : nullptr);
+                                   req.task == Task::kNn ? &top_tight : nullptr,
+                                   req.task == Task::kRt ? &scene.mesh : nullptr);
   return rep;
 }
 }  // namespace

@@ -73,7 +73,7 @@ void NeuralConfig::validate() const {
     bad("surface_radius", std::to_string(surface_radius) + " outside [0, 1] (normalised units)");
   if (surface_radius > 0 && cost.kind != CostKind::kVvh) bad("surface_radius", "is for the VVH (nn) cost only");
   if (!cost.leaf.linear()) {
-    if (cost.kind != CostKind::kVvh) bad("leaf_term", "expansion is fitted for VVH only");
+    if (cost.leaf.area != (cost.kind == CostKind::kSah)) bad("leaf_term", "its measure is not the cost's");
     if (leaf_option) bad("leaf_term", "expansion prices the last level's leaves only: leaf_option must be false");
     if (!(cost.leaf.scale >= 1 && cost.leaf.scale < 1e9)) bad("leaf_term.scale", "outside [1, 1e9)");
     for (double v : cost.leaf.b)  // |b| <= 100 keeps g = exp(b . features) finite for any box
@@ -112,7 +112,7 @@ NeuralConfig neural_config_from_json(const std::string& text, const std::string&
       // primitives per sample ("scale") a file may override.
       const auto& t = j["leaf_term"];
       if (parse_leaf_term_kind(t.value("kind", std::string("linear"))) == LeafTermKind::kExpansion) {
-        c.cost.leaf = LeafTerm::fitted_vvh();
+        c.cost.leaf = fitted_leaf_term(c.cost.kind);  // its measure follows "cost"
         c.cost.leaf.a = t.value("a", c.cost.leaf.a);
         if (t.contains("b")) {
           std::vector<double> b = t["b"].get<std::vector<double>>();

@@ -349,7 +349,7 @@ void leaf_cost_forward(Device& x, const CostParams& cost, DeviceLevel& L) {
   x.need_reals(op, "cost", L.cost, BN);
   const LeafTerm& t = cost.leaf;
   cl_kernel k = x.kernel("tree_forward.cl", op);
-  args(k, cl_int(t.kind), RealArg{cost.cost_traversal, rs}, RealArg{cost.cost_intersect, rs}, RealArg{cost.radius, rs},
+  args(k, cl_int(t.code()), RealArg{cost.cost_traversal, rs}, RealArg{cost.cost_intersect, rs}, RealArg{cost.radius, rs},
        RealArg{t.a, rs}, RealArg{t.b[0], rs}, RealArg{t.b[1], rs}, RealArg{t.b[2], rs}, RealArg{t.b[3], rs},
        RealArg{t.b[4], rs}, RealArg{t.scale, rs}, L.count, L.box, L.tight, L.cost);
   x.launch(k, BN);
@@ -400,7 +400,7 @@ void leaf_cost_backward(Device& x, const CostParams& cost, DeviceLevel& L) {
   x.need_reals(op, "grad_box", L.grad_box, BN * 6);
   const LeafTerm& t = cost.leaf;
   cl_kernel k = x.kernel("tree_backward.cl", op);
-  args(k, cl_int(t.kind), RealArg{cost.cost_traversal, rs}, RealArg{cost.cost_intersect, rs}, RealArg{cost.radius, rs},
+  args(k, cl_int(t.code()), RealArg{cost.cost_traversal, rs}, RealArg{cost.cost_intersect, rs}, RealArg{cost.radius, rs},
        RealArg{t.a, rs}, RealArg{t.b[0], rs}, RealArg{t.b[1], rs}, RealArg{t.b[2], rs}, RealArg{t.b[3], rs},
        RealArg{t.b[4], rs}, RealArg{t.scale, rs}, L.count, L.box, L.tight, L.grad_cost, L.grad_count, L.grad_box);
   x.launch(k, BN);
@@ -419,7 +419,7 @@ void leaf_marginal_backward(Device& x, const CostParams& cost, const DevicePoint
     x.need_reals(op, "grad_cost", L.grad_cost, BN);
   }
   cl_kernel k = x.kernel("tree_backward.cl", op);
-  args(k, u32(L.nodes), u32(pts.count), u32(L.list_per_cloud), cl_int(t.kind), RealArg{cost.cost_traversal, rs},
+  args(k, u32(L.nodes), u32(pts.count), u32(L.list_per_cloud), cl_int(t.code()), RealArg{cost.cost_traversal, rs},
        RealArg{cost.cost_intersect, rs}, RealArg{cost.radius, rs}, RealArg{t.a, rs}, RealArg{t.b[0], rs},
        RealArg{t.b[1], rs}, RealArg{t.b[2], rs}, RealArg{t.b[3], rs}, RealArg{t.b[4], rs}, RealArg{t.scale, rs},
        pts.xyz, L.list, L.first, L.count, L.box, L.tight, L.grad_cost, L.grad_count, L.marginal);

@@ -30,6 +30,11 @@ struct CostParams {
 const char* to_string(CostKind k);
 CostKind parse_cost_kind(const std::string& s);
 
+/// The committed expansion leaf term of a cost kind: LeafTerm::fitted_vvh or fitted_sah.
+inline LeafTerm fitted_leaf_term(CostKind k) {
+  return k == CostKind::kSah ? LeafTerm::fitted_sah() : LeafTerm::fitted_vvh();
+}
+
 struct CostModel;
 
 /// What a top tree's cost is divided by to normalise it: ci n under the linear leaf term (the
@@ -133,7 +138,7 @@ struct TopCostSplit {
     double weight = 0;   ///< product of the measure ratios from the root (w above)
     double cost = 0;     ///< C(subtree), relative to the leaf's own measure
     Bounds box;          ///< the leaf's cell (node_bounds)
-    Bounds tight;        ///< bounds of its points (empty box without points or with no points)
+    Bounds tight;        ///< bounds of its points, or of its triangles clipped to `box` (empty without them)
   };
   std::vector<Leaf> leaves;
 };
@@ -145,9 +150,10 @@ struct TopCostSplit {
 /// so the bottom-up pass over a large tree runs once.
 /// `points`: the nn tree's points (top's prim_indices index them), for each leaf's tight bounds;
 /// `top_tight`: those bounds per top node where the caller has them (populate_points finds them
-/// in its pass), used instead of gathering the points again.
+/// in its pass), used instead of gathering the points again; `mesh`: the rt tree's triangles, for
+/// each leaf's tight bounds as the union of its triangles clipped exactly to its cell.
 TopCostSplit split_at_top(const KdTree& tree, const KdTree& top, const CostModel& cm,
                           const std::vector<double>* costs = nullptr, const std::vector<Vec3>* points = nullptr,
-                          const std::vector<Bounds>* top_tight = nullptr);
+                          const std::vector<Bounds>* top_tight = nullptr, const Mesh* mesh = nullptr);
 
 }  // namespace nkd

@@ -9,7 +9,9 @@
 // P the VVH measure (box grown by r), t the sorted extents of T grown by 2r: the expansion first
 // cuts B down to T (a ct), then pays g relative to T, a fit over the shared scenes' greedy trees
 // (scripts/leaf_term_fit.py). N = scale n: a top built on n of the samples stands for scale n
-// primitives. The same function serves the oracle (host), the CPU reference and, as OpenCL C,
+// primitives. The SAH term (`area`, LeafTerm::fitted_sah) takes P the surface area and t the
+// extents of T without r; it has no ln(t_max / r) (b2 = 0), and floors t_min and t_mid at
+// 1e-3 t_max in the shape ratios (a flat wall's cell is no singularity). The same function serves the oracle (host), the CPU reference and, as OpenCL C,
 // leaf_cost_forward / leaf_cost_backward (kernels/nkd_common.clh), which the tests compare.
 #pragma once
 #include <algorithm>
@@ -29,9 +31,13 @@ struct LeafTerm {
   double a = 0;                  ///< the cut to the tight box, in units of ct
   std::array<double, 5> b = {};  ///< ln g's coefficients (above)
   double scale = 1;              ///< primitives per counted point
-  /// The committed fit (docs/results/leaf_term.md), scale 1.
+  bool area = false;             ///< P the surface area (the SAH term), else the VVH measure
+  /// The committed fits (docs/results/leaf_term.md, leaf_term_rt.md), scale 1.
   static LeafTerm fitted_vvh();
+  static LeafTerm fitted_sah();
   bool linear() const { return kind == LeafTermKind::kLinear; }
+  /// The kernels' term (NKD_LEAF_TERM_*, kernels/nkd_constants.h).
+  int code() const { return linear() ? 0 : area ? 2 : 1; }
 };
 
 /// C of a leaf and its derivatives in n and in the cell's 6 coordinates (lo xyz, hi xyz); T is
@@ -50,17 +56,21 @@ inline LeafTermValue leaf_term_value(const LeafTerm& t, double ct, double ci, do
     v.cost = ci * n, v.d_n = ci;
     return v;
   }
-  const double N = t.scale * n;
-  double eb[3], et[3], pb = 1, pt = 1;
+  const double N = t.scale * n, grow = t.area ? 0.0 : 2 * r;
+  double eb[3], et[3];
   for (int k = 0; k < 3; ++k) {
-    eb[k] = std::max(box[3 + k] - box[k], 0.0) + 2 * r;
-    et[k] = std::max(tight[3 + k] - tight[k], 0.0) + 2 * r;
-    pb *= eb[k], pt *= et[k];
+    eb[k] = std::max(box[3 + k] - box[k], 0.0) + grow;
+    et[k] = std::max(tight[3 + k] - tight[k], 0.0) + grow;
   }
+  // P: the volume, or the half surface area.
+  const double pb = t.area ? eb[0] * eb[1] + eb[1] * eb[2] + eb[2] * eb[0] : eb[0] * eb[1] * eb[2];
+  const double pt = t.area ? et[0] * et[1] + et[1] * et[2] + et[2] * et[0] : et[0] * et[1] * et[2];
   double s[3] = {et[0], et[1], et[2]};
   std::sort(s, s + 3);  // t_min, t_mid, t_max
   const double tiny = 1e-30, rs = std::max(r, s[2] * 1e-9 + tiny);
-  const double lg = t.b[0] + t.b[1] * std::log(N) + t.b[2] * std::log(std::max(s[2], tiny) / rs) +
+  if (t.area) s[0] = std::max(s[0], 1e-3 * s[2]), s[1] = std::max(s[1], 1e-3 * s[2]);
+  const double scale_term = t.area ? 0.0 : t.b[2] * std::log(std::max(s[2], tiny) / rs);
+  const double lg = t.b[0] + t.b[1] * std::log(N) + scale_term +
                     t.b[3] * std::log(std::max(s[0], tiny) / std::max(s[2], tiny)) +
                     t.b[4] * std::log(std::max(s[1], tiny) / std::max(s[2], tiny));
   // ln g clamped to [-80, 80] (float's exp stays finite; the fit's ln g is 0-6): a hostile model
@@ -73,9 +83,9 @@ inline LeafTermValue leaf_term_value(const LeafTerm& t, double ct, double ci, do
   }
   v.cost = expanded;
   v.d_n = rho * g * t.b[1] / n;  // d/dn of g = exp(b1 ln(scale n) + ...)
-  if (pb > tiny && pt < pb)      // d rho / d box = -rho / (e_k + 2r) on hi, + on lo
+  if (pb > tiny && pt < pb)      // d rho / d box = -rho (d ln P / d e_k) on hi, + on lo
     for (int k = 0; k < 3; ++k) {
-      const double d = rho * g / eb[k];
+      const double d = t.area ? rho * g * (eb[(k + 1) % 3] + eb[(k + 2) % 3]) / pb : rho * g / eb[k];
       v.d_box[3 + k] = box[3 + k] > box[k] ? -d : 0.0;
       v.d_box[k] = box[3 + k] > box[k] ? d : 0.0;
     }
