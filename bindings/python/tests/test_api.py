@@ -358,6 +358,10 @@ def test_infer_top_from_numpy_and_from_a_device_array_through_both_paths():
     m = nkd.load_model(os.path.join(ROOT, "models", "ablation", "leaf_term", "exp_d3_s1.nkdm"))
     assert m.config["leaf_term"]["kind"] == "expansion"
     assert m.infer_top(samples, device=dev) == kernels.Inference(m, ctx, queue).infer_top(samples)
+    # An rt model on the SAH's area expansion term (NKD_LEAF_TERM_EXPANSION_AREA).
+    m = nkd.load_model(os.path.join(ROOT, "models", "ablation", "rt_sah_d4_expansion.nkdm"))
+    assert m.config["cost"] == "sah" and m.config["leaf_term"]["kind"] == "expansion"
+    assert m.infer_top(samples, device=dev) == kernels.Inference(m, ctx, queue).infer_top(samples)
     # A model on the surface weights (surface_weight_forward; the shallow read-out chooses by them).
     m = nkd.load_model(os.path.join(ROOT, "models", "nn_svh_d5.nkdm"))
     assert m.config["surface_radius"] > 0
