@@ -69,6 +69,8 @@ const char* kUsageNotes =
     "about 5x the default build's time, docs/results/draw_study.md; any nn top builder takes it; --verify N, its old\n"
     "name, is read too; --check-pricing: its subsample's trees priced as the full set's would be,\n"
     "'expansion', the default, or as they stand, 'sample'; docs/results/check_density.md).\n"
+    "rt builds are not checked by default; --check N checks an rt top on N of the triangles,\n"
+    "their trees priced as they stand (docs/results/rt_check.md).\n"
     "--expansion surface (nn): the leaves are expanded with the surface VVH,\n"
     "where a node's weight is the share of the points within r_q of it (r_q: their median\n"
     "nearest-neighbour distance), not its volume: for queries drawn like the points\n"
@@ -353,12 +355,14 @@ int cmd_build(int argc, char** argv) {
     top = apply_choice(*neural, req);
   }
   const long long check = cli::check_flag(args);
-  if ((check >= 0 || args.has("check-pricing")) && (builder == Builder::kFull || task != Task::kNn))
-    throw cli::UsageError(
-        "build: --check and --check-pricing check the top tree of an nn build (not with --builder full or --task rt)");
+  if (check >= 0 && builder == Builder::kFull)
+    throw cli::UsageError("build: --check checks a top tree (not with --builder full)");
+  if (args.has("check-pricing") && (builder == Builder::kFull || task != Task::kNn))
+    throw cli::UsageError("build: --check-pricing prices the check of an nn build (not with --builder full or --task rt)");
   if (check >= 0 && req.builder != Builder::kFull)
     req.check = size_t(check);  // a declined model: the full build has no top to check
   req.check_pricing = cli::check_pricing_flag(args);
+  if (task == Task::kRt) req.check_pricing = CheckPricing::kSample;  // its subset's trees as they stand (check.h)
   BuildProfile profile;
   if (args.flag("profile")) req.profile = &profile;
   req.fingerprint = args.has("out");

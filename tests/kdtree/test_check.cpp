@@ -301,12 +301,74 @@ TEST(CheckedBuild, ARootPrunedIsTheGreedyBuildersTree) {
   EXPECT_EQ(checked.final_cost, full.final_cost);
 }
 
-TEST(CheckedBuild, RtIsRefused) {
-  Scene s;
-  s.mesh = test::random_triangles(200, 2);
+// The rt check (check_top_triangles): on every triangle, the kept top is the cheapest of all the
+// prunings of the given one, each priced by its expansion over the triangles, and its costs are
+// those of the expanded trees; the pipeline's check on every triangle ends at that minimum.
+namespace {
+Mesh rt_mesh() { return test::random_triangles(1500, 7, 0.08f); }
+double expanded_rt_cost(const KdTree& top, const Mesh& m, const CostModel& cm) {
+  KdTree framed = top;
+  framed.bounds = m.bounds();
+  KdTree t = expand_leaves_triangles(populate_triangles(framed, m), m, cm, GreedyOptions{});
+  return tree_cost(t, cm, m.triangle_count()).normalised;
+}
+}  // namespace
+
+TEST(CheckTopTriangles, KeepsTheCheapestOfAllPruningsAndReportsTheExpandedCosts) {
+  const Mesh m = rt_mesh();
+  const CostModel cm(default_cost(Task::kRt), m.bounds());
+  std::vector<uint32_t> all(m.triangle_count());
+  for (size_t i = 0; i < all.size(); ++i) all[i] = uint32_t(i);
+  for (int variant = 0; variant < 2; ++variant) {
+    std::vector<Vec3> s = rt_top_samples(m, 2048, 3);
+    KdTree top = variant == 0 ? top_builder(make_request(Task::kRt, Builder::kGreedy))(s, bounds_of(s), cm, 3)
+                              : skewed_top(s, m.bounds(), cm, 3);
+    TopCheck p = check_top_triangles(top, m, all, m.bounds(), cm, GreedyOptions{});
+    std::vector<double> costs;
+    for (const auto& pr : all_prunings(top)) costs.push_back(expanded_rt_cost(prune_at(top, pr), m, cm));
+    const double best = *std::min_element(costs.begin(), costs.end());
+    EXPECT_NEAR(p.cost, best, 1e-12 * best) << variant;
+    EXPECT_NEAR(p.cost, expanded_rt_cost(p.top, m, cm), 1e-12 * best) << variant;
+    EXPECT_NEAR(p.cost_unpruned, expanded_rt_cost(top, m, cm), 1e-12 * best) << variant;
+    KdTree greedy = build_greedy_triangles(m, all, m.bounds(), cm, GreedyOptions{});
+    EXPECT_NEAR(p.cost_greedy, tree_cost(greedy, cm, m.triangle_count()).normalised, 1e-12 * best);
+    EXPECT_EQ(p.top.kind, PrimKind::kTriangles);
+    if (variant == 1) {  // the skewed splits pay nowhere
+      EXPECT_GT(p.pruned, 0u);
+      EXPECT_LT(p.cost, p.cost_unpruned);
+    }
+  }
+  EXPECT_THROW(check_top_triangles(KdTree{}, m, all, m.bounds(), cm, GreedyOptions{}), InvalidArgument);
+  EXPECT_THROW(check_top_triangles(build_greedy_triangles(m, all, m.bounds(), cm, GreedyOptions{}), m, {}, m.bounds(),
+                                   cm, GreedyOptions{}),
+               InvalidArgument);
+  EXPECT_THROW(check_top_triangles(build_greedy_triangles(m, all, m.bounds(), cm, GreedyOptions{}), m,
+                                   {uint32_t(m.triangle_count())}, m.bounds(), cm, GreedyOptions{}),
+               InvalidArgument);
+}
+
+TEST(CheckedBuild, AnRtCheckOnEveryTriangleIsTheFinalCostAndNeverAboveTheFullBuild) {
+  Scene sc;
+  sc.mesh = rt_mesh();
   BuildRequest r = make_request(Task::kRt, Builder::kGreedy);
-  r.check = 1000;
-  EXPECT_THROW(run_build(s, r), InvalidArgument);
+  r.depth = 4;
+  r.check = 1u << 30;  // more than there are triangles: all of them
+  BuildReport all = run_build(sc, r);
+  EXPECT_NEAR(all.check_cost, all.final_cost, 1e-12 * all.final_cost);
+  r.check = 0;
+  BuildReport plain = run_build(sc, r);
+  EXPECT_NEAR(all.check_cost_top, plain.final_cost, 1e-12 * plain.final_cost);
+  EXPECT_LE(all.final_cost, plain.final_cost);
+  BuildReport full = run_build(sc, make_request(Task::kRt, Builder::kFull));
+  EXPECT_NEAR(all.check_cost_greedy, full.final_cost, 1e-12 * full.final_cost);
+  EXPECT_LE(all.final_cost, full.final_cost * (1 + 1e-12));
+  // A skewed one-split top: the root is pruned and the tree is the full build's, bit for bit.
+  r.depth = 1;
+  r.check = 1u << 30;
+  BuildReport replaced = run_build(sc, r, skewed_top);
+  ASSERT_TRUE(replaced.check_replaced);
+  EXPECT_TRUE(same_nodes(replaced.tree, full.tree));
+  EXPECT_EQ(replaced.final_cost, full.final_cost);
 }
 
 TEST(Populate, EveryPointLandsInTheLeafPointLocationFinds) {

@@ -79,7 +79,7 @@ def test_build_checks_the_top_and_refuses_bad_check_flags(workdir):
     old = json.loads(subprocess.run(base + ["--verify", "4000", "--json"], check=True, capture_output=True,
                                     text=True).stdout)
     assert old["check"] == report["check"]
-    for bad in (["--check", "-1"], ["--check", "x"], ["--check", "most"], ["--check", "10", "--task", "rt"],
+    for bad in (["--check", "-1"], ["--check", "x"], ["--check", "most"], ["--check", "10", "--builder", "full"],
                 ["--verify", "x"], ["--check", "10", "--verify", "10"]):
         r = subprocess.run(base + bad, capture_output=True, text=True)
         assert r.returncode == 2 and ("--check" in r.stderr or "--verify" in r.stderr), bad

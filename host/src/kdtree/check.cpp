@@ -93,6 +93,44 @@ std::vector<double> greedy_subtree_costs(const KdTree& pop, const std::vector<Ve
   });
   return greedy;
 }
+
+// Bottom-up over the populated top: best[i] = min(greedy from i, ct + wl best[l] + wr best[r])
+// (ties keep the split), kept[i] the same without pruning, and the outermost pruned nodes.
+struct Pruning {
+  std::vector<double> best, kept;
+  std::vector<char> prune;
+  size_t pruned = 0;
+};
+Pruning prune_bottom_up(const KdTree& pop, const std::vector<double>& greedy, double ct,
+                        const std::function<double(size_t, size_t)>& weight) {
+  const size_t n = pop.nodes.size();
+  Pruning p;
+  p.best.resize(n), p.kept.resize(n), p.prune.assign(n, 0);
+  for (size_t k = n; k-- > 0;) {
+    const KdNode& nd = pop.nodes[k];
+    if (nd.is_leaf()) {
+      p.best[k] = p.kept[k] = greedy[k];
+      continue;
+    }
+    const double wl = weight(k + 1, k), wr = weight(nd.right(), k);
+    const double split = ct + wl * p.best[k + 1] + wr * p.best[nd.right()];
+    p.kept[k] = ct + wl * p.kept[k + 1] + wr * p.kept[nd.right()];
+    p.prune[k] = greedy[k] < split;
+    p.best[k] = p.prune[k] ? greedy[k] : split;
+  }
+  std::function<void(uint32_t)> count_pruned = [&](uint32_t i) {
+    const KdNode& nd = pop.nodes[i];
+    if (nd.is_leaf()) return;
+    if (p.prune[i]) {
+      ++p.pruned;
+      return;
+    }
+    count_pruned(i + 1);
+    count_pruned(nd.right());
+  };
+  count_pruned(0);
+  return p;
+}
 }  // namespace
 
 TopCheck check_top_points(const KdTree& top, const std::vector<Vec3>& points, const CostModel& cm,
@@ -130,44 +168,75 @@ TopCheck check_top_points(const KdTree& top, const std::vector<Vec3>& points, co
     cc.hits = surface_node_costs(pop, points, cc.r, cm.params.cost_traversal, cm.params.cost_intersect).hits;
   }
   const std::vector<double> greedy = greedy_subtree_costs(pop, points, cm, expand, cc, first, count);
-  // Bottom-up: best[i] = min(greedy from i, ct + wl best[l] + wr best[r]), and the same without
-  // pruning for the report.
-  std::vector<double> best(n), kept(n);
-  std::vector<char> prune(n, 0);
-  const double ct = cm.params.cost_traversal;
   auto weight = [&](size_t child, size_t parent) {
     if (cc.surface) return cc.hits[parent] > 0 ? double(cc.hits[child]) / double(cc.hits[parent]) : 0.0;
     return measure_ratio(cm.measure(boxes[child]), cm.measure(boxes[parent]));
   };
+  const Pruning pr = prune_bottom_up(pop, greedy, cm.params.cost_traversal, weight);
+  TopCheck out;
+  out.top = populate_points(prune_at(top, pr.prune), points);
+  out.pruned = pr.pruned;
+  const double root_leaf = cm.leaf_cost(double(points.size()) * (cc.expanded_leaves ? scale : 1.0));
+  auto normalised = [&](double c) { return root_leaf > 0 ? c / root_leaf : 0.0; };
+  out.cost = normalised(pr.best[0]);
+  out.cost_unpruned = normalised(pr.kept[0]);
+  out.cost_greedy = normalised(greedy[0]);
+  return out;
+}
+
+TopCheck check_top_triangles(const KdTree& top, const Mesh& mesh, const std::vector<uint32_t>& subset,
+                             const Bounds& world, const CostModel& cm, const GreedyOptions& expand) {
+  if (top.nodes.empty()) throw InvalidArgument("prune: empty top tree");
+  if (subset.empty()) throw InvalidArgument("prune: no triangles to check the top on");
+  Mesh sub;  // the subset as a mesh of its own (its triangles renumbered 0..m-1)
+  sub.positions = mesh.positions;
+  sub.triangles.reserve(subset.size());
+  for (uint32_t t : subset) {
+    if (t >= mesh.triangle_count()) throw InvalidArgument("prune: a triangle id beyond the mesh");
+    sub.triangles.push_back(mesh.triangles[t]);
+  }
+  KdTree framed = top;
+  framed.bounds = world;  // the final tree's root box, so the top's measures are the final tree's
+  const KdTree pop = populate_triangles(framed, sub);
+  const size_t n = pop.nodes.size();
+  const auto boxes = pop.node_bounds();
+  const auto depths = pop.node_depths();
+  // A node's triangles: the union of its leaves' lists (a triangle across a plane is in both).
+  std::vector<std::vector<uint32_t>> ids(n);
   for (size_t k = n; k-- > 0;) {
     const KdNode& nd = pop.nodes[k];
     if (nd.is_leaf()) {
-      best[k] = kept[k] = greedy[k];
+      ids[k].assign(pop.prim_indices.begin() + nd.first(), pop.prim_indices.begin() + nd.first() + nd.count());
       continue;
     }
-    const double wl = weight(k + 1, k), wr = weight(nd.right(), k);
-    const double split = ct + wl * best[k + 1] + wr * best[nd.right()];
-    kept[k] = ct + wl * kept[k + 1] + wr * kept[nd.right()];
-    prune[k] = greedy[k] < split;
-    best[k] = prune[k] ? greedy[k] : split;
+    ids[k].resize(ids[k + 1].size() + ids[nd.right()].size());
+    auto end = std::set_union(ids[k + 1].begin(), ids[k + 1].end(), ids[nd.right()].begin(), ids[nd.right()].end(),
+                              ids[k].begin());
+    ids[k].resize(size_t(end - ids[k].begin()));
   }
-  TopCheck out;
-  out.top = populate_points(prune_at(top, prune), points);
-  std::function<void(uint32_t)> count_pruned = [&](uint32_t i) {  // the outermost pruned nodes
-    const KdNode& nd = pop.nodes[i];
-    if (nd.is_leaf()) return;
-    if (prune[i]) {
-      ++out.pruned;
-      return;
+  std::vector<size_t> order(n);  // the biggest first, for the threads' balance
+  for (size_t i = 0; i < n; ++i) order[i] = i;
+  std::stable_sort(order.begin(), order.end(), [&](size_t a, size_t b) { return ids[a].size() > ids[b].size(); });
+  std::vector<double> greedy(n, 0.0);
+  parallel_for_dynamic(n, 1, [&](size_t b, size_t e) {
+    for (size_t k = b; k < e; ++k) {
+      const size_t i = order[k];
+      GreedyOptions o = expand;
+      o.max_depth = std::max(0, expand.max_depth - depths[i]);
+      greedy[i] = node_costs(build_greedy_triangles(sub, ids[i], boxes[i], cm, o), cm)[0];
     }
-    count_pruned(i + 1);
-    count_pruned(nd.right());
+  });
+  auto weight = [&](size_t child, size_t parent) {
+    return measure_ratio(cm.measure(boxes[child]), cm.measure(boxes[parent]));
   };
-  count_pruned(0);
-  const double root_leaf = cm.leaf_cost(double(points.size()) * (cc.expanded_leaves ? scale : 1.0));
+  const Pruning pr = prune_bottom_up(pop, greedy, cm.params.cost_traversal, weight);
+  TopCheck out;
+  out.top = populate_triangles(prune_at(framed, pr.prune), sub);
+  out.pruned = pr.pruned;
+  const double root_leaf = cm.leaf_cost(double(subset.size()));
   auto normalised = [&](double c) { return root_leaf > 0 ? c / root_leaf : 0.0; };
-  out.cost = normalised(best[0]);
-  out.cost_unpruned = normalised(kept[0]);
+  out.cost = normalised(pr.best[0]);
+  out.cost_unpruned = normalised(pr.kept[0]);
   out.cost_greedy = normalised(greedy[0]);
   return out;
 }

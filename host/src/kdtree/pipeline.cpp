@@ -154,16 +154,22 @@ KdTree build_full(const Scene& scene, const std::vector<Vec3>& points, const Bou
 // The check of the top tree on the cost it leads to (check.h): on a subset of the primitives,
 // every split of the top is kept only where it costs less, expanded, than handing its node to the
 // greedy builder. Returns the checked top; the report gets its figures.
-KdTree check_top(KdTree top, const std::vector<Vec3>& points, const BuildRequest& req, const CostModel& cm,
-                 GreedyOptions check, BuildReport& rep) {
-  if (req.task != Task::kNn) throw InvalidArgument("build: the top check is implemented for the nn task only");
+KdTree check_top(KdTree top, const Scene& scene, const std::vector<Vec3>& points, const BuildRequest& req,
+                 const CostModel& cm, GreedyOptions check, BuildReport& rep) {
   Timer t;
-  std::vector<Vec3> subset = req.check >= points.size() ? points : subsample(points, req.check, req.seed ^ 0xc4ecull);
   check.profile = nullptr;  // the profile is of the final tree's build
-  // kExpansion: each check point stands for points/subset of the set the top is built on (check.h).
-  const double scale =
-      req.check_pricing == CheckPricing::kExpansion ? double(points.size()) / double(subset.size()) : 1.0;
-  TopCheck pruned = check_top_points(top, subset, cm, check, scale);
+  TopCheck pruned;
+  if (req.task == Task::kRt) {  // on req.check of the triangles, priced as they stand
+    const size_t n = scene.mesh.triangle_count();
+    const std::vector<uint32_t> subset = subsample_indices(n, std::min(req.check, n), req.seed ^ 0xc4ecull);
+    pruned = check_top_triangles(top, scene.mesh, subset, scene.mesh.bounds(), cm, check);
+  } else {
+    std::vector<Vec3> subset = req.check >= points.size() ? points : subsample(points, req.check, req.seed ^ 0xc4ecull);
+    // kExpansion: each check point stands for points/subset of the set the top is built on (check.h).
+    const double scale =
+        req.check_pricing == CheckPricing::kExpansion ? double(points.size()) / double(subset.size()) : 1.0;
+    pruned = check_top_points(top, subset, cm, check, scale);
+  }
   rep.check_cost_top = pruned.cost_unpruned;
   rep.check_cost = pruned.cost;
   rep.check_cost_greedy = pruned.cost_greedy;
@@ -228,7 +234,7 @@ BuildReport build_impl(const Scene* scene_ptr, const std::vector<Vec3>& points, 
   rep.top_nodes = top.nodes.size();
   rep.top_leaves = top.leaf_count();
   rep.top_depth = top.depth();
-  if (req.check > 0) top = check_top(std::move(top), points, req, cm, expand, rep);
+  if (req.check > 0) top = check_top(std::move(top), scene, points, req, cm, expand, rep);
 
   // Populate with every primitive (the root box grows to the full scene), then expand.
   t.reset();

@@ -41,4 +41,12 @@ KdTree prune_at(const KdTree& top, const std::vector<char>& leaf);
 TopCheck check_top_points(const KdTree& top, const std::vector<Vec3>& points, const CostModel& cm,
                           const GreedyOptions& expand, double scale = 1);
 
+/// The same for an rt top over triangles: judged on the mesh triangles `subset` (ids, ascending,
+/// unique), each node's greedy subtree built over the subset's triangles reaching it (clipped to
+/// its cell) as expand_leaves_triangles builds a leaf, in the root box `world` (the final tree's).
+/// Expanding the returned top (populated with the subset) on the subset gives a tree of exactly
+/// `cost`. The subset's trees are priced as they stand (no rescaling to the full mesh).
+TopCheck check_top_triangles(const KdTree& top, const Mesh& mesh, const std::vector<uint32_t>& subset,
+                             const Bounds& world, const CostModel& cm, const GreedyOptions& expand);
+
 }  // namespace nkd
