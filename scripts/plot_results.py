@@ -488,6 +488,8 @@ def seed_study(res):
         if not (f.startswith("seed_study_") and f.endswith(".json")):
             continue
         d = load_result(res, f)
+        if "model" not in d or "seeds" not in d:  # a study's raw cost runs (seed_study_*_costs_*.json)
+            continue
         name = d["model"]
         fig, ax = plt.subplots(1, 2, figsize=(12, 4.5))
         runs = os.path.join(res, "training", "seeds")
@@ -659,12 +661,38 @@ def surface_model(res):
     save_figure(fig, res, "surface_model.png", f"A top trained on the surface cost, 1M points ({MACHINE})")
 
 
+def rt_check(res):
+    """The rt check: final SAH cost against build time, each over the full greedy build's, per scene
+    and check size (issue 20)."""
+    d = load_result(res, "rt_check.json")
+    if d is None:
+        return
+    fig, ax = plt.subplots(figsize=(7.5, 4.8))
+    top = 1.06  # above it (cessna alone): drawn at the edge, its value written beside it
+    for k, n in enumerate(d["checks"]):
+        v = [(r[str(n)]["ms_build"] / r["full"]["ms_build"], r[str(n)]["cost"] / r["full"]["cost"], r["scene"])
+             for r in d["scenes"]]
+        ax.scatter([x for x, _, _ in v], [min(y, top) for _, y, _ in v], marker="os^vD"[k], color=f"C{k}", s=24,
+                   label="model alone" if n == 0 else f"checked on {n} triangles")
+        for x, y, sc in v:
+            if y > top:
+                ax.annotate(f"{short(sc)} {y:.3f}", (x, top), textcoords="offset points", xytext=(6, -4), fontsize=7)
+    ax.set_ylim(0.975, top + 0.004)
+    ax.axhline(1.0, c="gray", lw=0.6)
+    ax.axvline(1.0, c="gray", lw=0.6)
+    ax.axhline(1.02, c="r", lw=0.8, ls="--")
+    label_axes(ax, "build time / full greedy build's", "final SAH cost / full greedy build's", "", logx=False,
+               logy=False)
+    ax.legend(fontsize=8)
+    save_figure(fig, res, "rt_check.png", f"The rt check, rt_sah_d4 at depth 4, 10 scenes ({MACHINE})")
+
+
 def main():
     ap = argparse.ArgumentParser(description=__doc__)
     ap.add_argument("--results", default="docs/results")
     a = ap.parse_args()
     for f in (core, training, nn_bench, depth_study, rt_bench, rt_builds, capacity, neural, peers, python_bench,
-              failure_study, training_stability, seed_study, check_density, draw_study, surface_model):
+              failure_study, training_stability, seed_study, check_density, draw_study, surface_model, rt_check):
         f(a.results)
     return 0
 

@@ -154,15 +154,15 @@ KdTree build_full(const Scene& scene, const std::vector<Vec3>& points, const Bou
 // The check of the top tree on the cost it leads to (check.h): on a subset of the primitives,
 // every split of the top is kept only where it costs less, expanded, than handing its node to the
 // greedy builder. Returns the checked top; the report gets its figures.
-KdTree check_top(KdTree top, const Scene& scene, const std::vector<Vec3>& points, const BuildRequest& req,
-                 const CostModel& cm, GreedyOptions check, BuildReport& rep) {
+KdTree check_top(KdTree top, const Scene& scene, const std::vector<Vec3>& points, const Bounds& world,
+                 const BuildRequest& req, const CostModel& cm, GreedyOptions check, BuildReport& rep) {
   Timer t;
   check.profile = nullptr;  // the profile is of the final tree's build
   TopCheck pruned;
   if (req.task == Task::kRt) {  // on req.check of the triangles, priced as they stand
     const size_t n = scene.mesh.triangle_count();
     const std::vector<uint32_t> subset = subsample_indices(n, std::min(req.check, n), req.seed ^ 0xc4ecull);
-    pruned = check_top_triangles(top, scene.mesh, subset, scene.mesh.bounds(), cm, check);
+    pruned = check_top_triangles(top, scene.mesh, subset, world, cm, check);
   } else {
     std::vector<Vec3> subset = req.check >= points.size() ? points : subsample(points, req.check, req.seed ^ 0xc4ecull);
     // kExpansion: each check point stands for points/subset of the set the top is built on (check.h).
@@ -234,7 +234,7 @@ BuildReport build_impl(const Scene* scene_ptr, const std::vector<Vec3>& points, 
   rep.top_nodes = top.nodes.size();
   rep.top_leaves = top.leaf_count();
   rep.top_depth = top.depth();
-  if (req.check > 0) top = check_top(std::move(top), scene, points, req, cm, expand, rep);
+  if (req.check > 0) top = check_top(std::move(top), scene, points, world, req, cm, expand, rep);
 
   // Populate with every primitive (the root box grows to the full scene), then expand.
   t.reset();
