@@ -11,7 +11,9 @@ by), and its 1-NN and radius-count times on one thread, spatial order, over the 
 the same run (median of per-round ratios). Every answer of every tree is checked equal in the bench.
 
   build/venv/bin/python3 scripts/surface_model_study.py            # runs what is missing, then reports
+  build/venv/bin/python3 scripts/surface_model_study.py --run 2    # a second run (surface_model_run2.json)
   build/venv/bin/python3 scripts/surface_model_study.py --report   # the report only
+The tables are run 1's; every run's counts, and the scenes at most 0.90x in every run, follow them.
 """
 import json
 import os
@@ -22,6 +24,7 @@ import sys
 from common import ROOT, md_table, study_main
 
 RUN = "surface_model_run1.json"
+run_file = lambda k: f"surface_model_run{k}.json"
 MODELS = {"hyb": "models/nn_vvh_d5.nkdm", "hyb2": "models/nn_svh_d5.nkdm"}
 TREES = [("svh", "surface VVH, all points"), ("hyb_svh", "VVH model, checked"),
          ("hyb2_svh", "surface model, checked"), ("hyb_svh_nocheck", "VVH model, unchecked"),
@@ -29,7 +32,7 @@ TREES = [("svh", "surface VVH, all points"), ("hyb_svh", "VVH model, checked"),
 
 
 def measure(args):
-    path = os.path.join(args.out, RUN)
+    path = os.path.join(args.out, run_file(args.run))
     if os.path.exists(path):
         return
     cmd = ["build/bin/nkd_bench_svh", "--scenes", args.scenes, "--rounds", str(args.rounds), "--model", MODELS["hyb"],
@@ -40,6 +43,40 @@ def measure(args):
 
 def surface_cost(scene, tree):
     return scene["hybrids"][tree]["surface_cost"] if tree in scene["hybrids"] else scene["surface_cost"][tree]
+
+
+def per_run_ratios(run):
+    """Per scene of one run: the 1-NN and radius-count ratios over the VVH tree of every tree."""
+    return {s["scene"]: {t: (s["surface"]["spatial"][t]["knn1_ratio"], s["surface"]["spatial"][t]["radius_ratio"])
+                         for t, _ in TREES} for s in run["scenes"]}
+
+
+def runs_lines(args):
+    """Every run's counts at most 0.90x, and the scenes at most 0.90x in all of them (the issue's
+    "in two runs")."""
+    runs = []
+    k = 1
+    while os.path.exists(os.path.join(args.out, run_file(k))):
+        runs.append(per_run_ratios(json.load(open(os.path.join(args.out, run_file(k))))))
+        k += 1
+    if len(runs) < 2:
+        return [], {}
+    rows, both = [], {}
+    for t, name in TREES:
+        cells = []
+        for what in (0, 1):
+            counts = [sum(r[s][t][what] <= 0.90 for s in r) for r in runs]
+            every = sum(all(r[s][t][what] <= 0.90 for r in runs) for s in runs[0])
+            meds = [statistics.median(r[s][t][what] for s in r) for r in runs]
+            cells.append(" / ".join(map(str, counts)) + f" ({every} in every run)")
+            cells.append(" / ".join(f"{x:.3f}" for x in meds))
+            both[f"{t}_{'knn1' if what == 0 else 'radius'}"] = {"counts": counts, "every_run": every, "medians": meds}
+        rows.append([name] + cells)
+    lines = ["", f"## {len(runs)} runs", "", f"Scenes at most 0.90x the VVH tree's time in each run (of "
+             f"{len(runs[0])}), and the medians, runs 1 / 2{' / ...' if len(runs) > 2 else ''} "
+             f"(`{run_file(1)}`, `{run_file(2)}`):", ""]
+    lines += md_table(["tree", "1-NN <= 0.90x", "1-NN median", "radius <= 0.90x", "radius median"], rows)
+    return lines, both
 
 
 def report(args):
@@ -74,6 +111,7 @@ def report(args):
     # The run's conditions: --note, else the note the last report kept (so --report regenerates it).
     out_json = os.path.join(args.out, "surface_model.json")
     note = args.note or (json.load(open(out_json)).get("note", "") if os.path.exists(out_json) else "")
+    more, summary["runs"] = runs_lines(args)
     json.dump({"summary": summary, "scenes": per_scene, "note": note}, open(out_json, "w"), indent=1)
     names = [n for _, n in TREES]
     lines = ["# A top trained on the surface cost", "",
@@ -109,6 +147,7 @@ def report(args):
               ""]
     if note:
         lines += [note, ""]
+    lines += more + ([""] if more else [])
     open(os.path.join(args.out, "surface_model.md"), "w").write("\n".join(lines))
     print("\n".join(lines))
 
@@ -117,6 +156,7 @@ def main():
     def own(ap):
         ap.add_argument("--rounds", type=int, default=3, help="interleaved timing rounds per query kind")
         ap.add_argument("--note", default="", help="a paragraph appended to the report (the run's conditions)")
+        ap.add_argument("--run", type=int, default=1, help="which run to measure (surface_model_runN.json)")
     study_main(__doc__, measure, report, own)
 
 
