@@ -362,7 +362,6 @@ int cmd_build(int argc, char** argv) {
   if (check >= 0 && req.builder != Builder::kFull)
     req.check = size_t(check);  // a declined model: the full build has no top to check
   req.check_pricing = cli::check_pricing_flag(args);
-  if (task == Task::kRt) req.check_pricing = CheckPricing::kSample;  // its subset's trees as they stand (check.h)
   BuildProfile profile;
   if (args.flag("profile")) req.profile = &profile;
   req.fingerprint = args.has("out");

@@ -355,6 +355,7 @@ TEST(CheckedBuild, AnRtCheckOnEveryTriangleIsTheFinalCostAndNeverAboveTheFullBui
   r.check = 1u << 30;  // more than there are triangles: all of them
   BuildReport all = run_build(sc, r);
   EXPECT_NEAR(all.check_cost, all.final_cost, 1e-12 * all.final_cost);
+  EXPECT_EQ(all.request.check_pricing, CheckPricing::kSample);  // the rt check prices its trees as they stand
   r.check = 0;
   BuildReport plain = run_build(sc, r);
   EXPECT_NEAR(all.check_cost_top, plain.final_cost, 1e-12 * plain.final_cost);

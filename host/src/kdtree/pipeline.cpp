@@ -163,6 +163,7 @@ KdTree check_top(KdTree top, const Scene& scene, const std::vector<Vec3>& points
     const size_t n = scene.mesh.triangle_count();
     const std::vector<uint32_t> subset = subsample_indices(n, std::min(req.check, n), req.seed ^ 0xc4ecull);
     pruned = check_top_triangles(top, scene.mesh, subset, world, cm, check);
+    rep.request.check_pricing = CheckPricing::kSample;  // what it priced by, whatever was asked
   } else {
     std::vector<Vec3> subset = req.check >= points.size() ? points : subsample(points, req.check, req.seed ^ 0xc4ecull);
     // kExpansion: each check point stands for points/subset of the set the top is built on (check.h).
