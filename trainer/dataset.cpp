@@ -5,7 +5,6 @@
 #include <cmath>
 #include <cstdio>
 #include <fstream>
-#include <functional>
 #include <nlohmann/json.hpp>
 #include <sstream>
 
@@ -113,18 +112,11 @@ Dataset build_dataset(const TrainConfig& cfg, const std::string& dir, uint64_t s
     g.max_depth = cfg.dataset_depth;
     g.complete = true;
     KdTree t = build_greedy_points(pts, cfg.model.cost, g);
-    std::vector<std::pair<size_t, size_t>> range(t.nodes.size());
-    std::function<std::pair<size_t, size_t>(size_t)> walk = [&](size_t i) -> std::pair<size_t, size_t> {
-      if (t.nodes[i].is_leaf()) return range[i] = {t.nodes[i].first(), t.nodes[i].first() + t.nodes[i].count()};
-      auto l = walk(i + 1);
-      auto r = walk(t.nodes[i].right());
-      return range[i] = {std::min(l.first, r.first), std::max(l.second, r.second)};
-    };
-    walk(0);
+    const std::vector<PrimRange> range = node_prim_ranges(t);
     CloudSet& set = training ? ds.train : ds.test;
     size_t made = 0;
     for (size_t i = 1; i < t.nodes.size(); ++i) {
-      auto [b, e] = range[i];
+      const size_t b = range[i].begin, e = range[i].end;
       if (e - b < cfg.samples / 8) continue;  // too few points to describe the node
       std::vector<Vec3> node(e - b);
       for (size_t j = b; j < e; ++j) node[j - b] = pts[t.prim_indices[j]];

@@ -3,6 +3,10 @@
 // equals the per-node-sort twin; every tree is valid; binned search never beats exact.
 #include <gtest/gtest.h>
 
+#include <algorithm>
+#include <functional>
+
+#include "nkd/core/error.h"
 #include "nkd/core/parallel.h"
 #include "nkd/kdtree/build_greedy.h"
 #include "nkd/kdtree/populate.h"
@@ -145,6 +149,50 @@ TEST(GreedyBuilder, EveryTreeIsValid) {
       EXPECT_EQ(check_point_tree(t, pts), "");
       EXPECT_GT(t.leaf_count(), 1u);
     }
+}
+
+// node_prim_ranges: every node's range is exactly the indices of its leaves (checked as sets
+// against a walk), empty leaves anywhere are skipped, and a tree whose leaves are out of pre-order
+// is refused rather than given another node's points.
+TEST(KdTreeLayout, NodePrimRangesCoverEachNodesLeaves) {
+  auto pts = test::clustered_points(3000, 5);
+  const KdTree t = complete_top(pts, cost_of(CostKind::kVvh), 5);  // complete: empty leaves likely
+  const std::vector<PrimRange> r = node_prim_ranges(t);
+  ASSERT_EQ(r.size(), t.nodes.size());
+  std::function<void(uint32_t, std::vector<uint32_t>&)> leaves = [&](uint32_t i, std::vector<uint32_t>& out) {
+    const KdNode& nd = t.nodes[i];
+    if (nd.is_leaf()) {
+      out.insert(out.end(), t.prim_indices.begin() + nd.first(), t.prim_indices.begin() + nd.first() + nd.count());
+      return;
+    }
+    leaves(i + 1, out);
+    leaves(nd.right(), out);
+  };
+  for (size_t i = 0; i < t.nodes.size(); ++i) {
+    std::vector<uint32_t> want, got(t.prim_indices.begin() + r[i].begin, t.prim_indices.begin() + r[i].end);
+    leaves(uint32_t(i), want);
+    std::sort(want.begin(), want.end());
+    std::sort(got.begin(), got.end());
+    EXPECT_EQ(got, want) << "node " << i;
+  }
+  EXPECT_EQ(r[0].size(), pts.size());
+  // Root, left leaf (2 points), right inner with an empty leaf whose first index is stale (99)
+  // and a leaf of 3: the empty leaf is skipped.
+  KdTree h;
+  h.prim_indices = {0, 1, 2, 3, 4};
+  h.nodes.resize(5);
+  h.nodes[0] = {0.5f, 0, 2, 0};
+  h.nodes[1] = {0, KdNode::kLeaf, 0, 2};
+  h.nodes[2] = {0.7f, 0, 4, 0};
+  h.nodes[3] = {0, KdNode::kLeaf, 99, 0};
+  h.nodes[4] = {0, KdNode::kLeaf, 2, 3};
+  const auto hr = node_prim_ranges(h);
+  EXPECT_EQ(hr[2].begin, 2u);
+  EXPECT_EQ(hr[2].end, 5u);
+  EXPECT_EQ(hr[0].begin, 0u);
+  EXPECT_EQ(hr[0].end, 5u);
+  h.nodes[1] = {0, KdNode::kLeaf, 3, 2};  // [3, 5) and [2, 5) overlap: not the pre-order layout
+  EXPECT_THROW(node_prim_ranges(h), InvalidArgument);
 }
 
 // The fast search on large inputs: sampled nodes, the two-buffer partition and forks all run.

@@ -244,27 +244,18 @@ SurfaceCosts surface_node_costs(const KdTree& tree, const std::vector<Vec3>& que
 double surface_local_cost(const KdTree& tree, const std::vector<Vec3>& points, float r, double cost_traversal,
                           double cost_intersect) {
   if (tree.nodes.empty() || points.empty()) return 0.0;
-  // Each node's points: the range of prim_indices its leaves cover (pre-order: contiguous).
-  std::vector<uint32_t> lo(tree.nodes.size()), hi(tree.nodes.size());
-  for (size_t k = tree.nodes.size(); k-- > 0;) {
-    const KdNode& nd = tree.nodes[k];
-    if (nd.is_leaf()) {
-      lo[k] = nd.first(), hi[k] = nd.first() + nd.count();
-    } else {
-      lo[k] = std::min(lo[k + 1], lo[nd.right()]), hi[k] = std::max(hi[k + 1], hi[nd.right()]);
-    }
-  }
+  const std::vector<PrimRange> range = node_prim_ranges(tree);
   std::vector<double> cost(tree.nodes.size());
   for (size_t k = tree.nodes.size(); k-- > 0;) {
     const KdNode& nd = tree.nodes[k];
-    const double n = double(hi[k] - lo[k]);
+    const double n = double(range[k].size());
     if (nd.is_leaf() || n == 0) {
       cost[k] = cost_intersect * n;
       continue;
     }
     const float up = nd.split + r, down = nd.split - r;
     double nl = 0, nr = 0;
-    for (uint32_t j = lo[k]; j < hi[k]; ++j) {
+    for (uint32_t j = range[k].begin; j < range[k].end; ++j) {
       const float c = points[tree.prim_indices[j]][int(nd.axis)];
       nl += c < up ? 1 : 0;
       nr += c >= down ? 1 : 0;

@@ -49,13 +49,13 @@ struct CheckCost {
 // Sorts node i's ids at `at` (a copy of its range of prim_indices) ascending, as populate lists a
 // leaf's. The range is its leaves' ranges in pre-order, each ascending (populate's stable
 // scatter), so merging the children's sorted halves bottom-up sorts it in O(n depth).
-void sort_node_ids(const KdTree& pop, const std::vector<uint32_t>& count, uint32_t i, uint32_t* at) {
+void sort_node_ids(const KdTree& pop, const std::vector<PrimRange>& range, uint32_t i, uint32_t* at) {
   const KdNode& nd = pop.nodes[i];
   if (nd.is_leaf()) return;
-  uint32_t* mid = at + count[i + 1];
-  sort_node_ids(pop, count, i + 1, at);
-  sort_node_ids(pop, count, nd.right(), mid);
-  std::inplace_merge(at, mid, at + count[i]);
+  uint32_t* mid = at + range[i + 1].size();
+  sort_node_ids(pop, range, i + 1, at);
+  sort_node_ids(pop, range, nd.right(), mid);
+  std::inplace_merge(at, mid, at + range[i].size());
 }
 
 // C(node) of the greedy subtree from every node of `pop`, in the node's own units, built as
@@ -63,20 +63,20 @@ void sort_node_ids(const KdTree& pop, const std::vector<uint32_t>& count, uint32
 // depth reduced by its depth. The biggest first, for the threads' balance.
 std::vector<double> greedy_subtree_costs(const KdTree& pop, const std::vector<Vec3>& points, const CostModel& cm,
                                          const GreedyOptions& expand, const CheckCost& cc,
-                                         const std::vector<uint32_t>& first, const std::vector<uint32_t>& count) {
+                                         const std::vector<PrimRange>& range) {
   const size_t n = pop.nodes.size();
   const auto boxes = pop.node_bounds();
   const auto depths = pop.node_depths();
   const double ct = cm.params.cost_traversal, ci = cm.params.cost_intersect;
   std::vector<size_t> order(n);
   for (size_t i = 0; i < n; ++i) order[i] = i;
-  std::stable_sort(order.begin(), order.end(), [&](size_t a, size_t b) { return count[a] > count[b]; });
+  std::stable_sort(order.begin(), order.end(), [&](size_t a, size_t b) { return range[a].size() > range[b].size(); });
   std::vector<double> greedy(n, 0.0);
   parallel_for_dynamic(n, 1, [&](size_t b, size_t e) {
     for (size_t k = b; k < e; ++k) {
       size_t i = order[k];
-      std::vector<uint32_t> ids(pop.prim_indices.begin() + first[i], pop.prim_indices.begin() + first[i] + count[i]);
-      sort_node_ids(pop, count, uint32_t(i), ids.data());
+      std::vector<uint32_t> ids(pop.prim_indices.begin() + range[i].begin, pop.prim_indices.begin() + range[i].end);
+      sort_node_ids(pop, range, uint32_t(i), ids.data());
       GreedyOptions o = expand;
       o.max_depth = std::max(0, expand.max_depth - depths[i]);
       o.surface_radius = cc.r;
@@ -139,20 +139,7 @@ TopCheck check_top_points(const KdTree& top, const std::vector<Vec3>& points, co
   if (!(scale >= 1) || !std::isfinite(scale)) throw InvalidArgument("prune: the subsample's scale must be at least 1");
   if (top.kind != PrimKind::kPoints) throw InvalidArgument("prune: a top tree over points is needed");
   const KdTree pop = populate_points(top, points);
-  const size_t n = pop.nodes.size();
   const auto boxes = pop.node_bounds();
-  // A node's points: the leaves below it are contiguous in pre-order, and so are their ranges.
-  std::vector<uint32_t> first(n), count(n);
-  for (size_t k = n; k-- > 0;) {
-    const KdNode& nd = pop.nodes[k];
-    if (nd.is_leaf()) {
-      first[k] = nd.first();
-      count[k] = nd.count();
-    } else {
-      first[k] = first[k + 1];
-      count[k] = count[k + 1] + count[nd.right()];
-    }
-  }
   GreedyOptions expand = expand_full;
   expand.count_scale = scale;
   CheckCost cc;
@@ -167,7 +154,7 @@ TopCheck check_top_points(const KdTree& top, const std::vector<Vec3>& points, co
     cc.r = expand.surface_radius > 0 ? expand.surface_radius : estimate_query_radius(points);
     cc.hits = surface_node_costs(pop, points, cc.r, cm.params.cost_traversal, cm.params.cost_intersect).hits;
   }
-  const std::vector<double> greedy = greedy_subtree_costs(pop, points, cm, expand, cc, first, count);
+  const std::vector<double> greedy = greedy_subtree_costs(pop, points, cm, expand, cc, node_prim_ranges(pop));
   auto weight = [&](size_t child, size_t parent) {
     if (cc.surface) return cc.hits[parent] > 0 ? double(cc.hits[child]) / double(cc.hits[parent]) : 0.0;
     return measure_ratio(cm.measure(boxes[child]), cm.measure(boxes[parent]));

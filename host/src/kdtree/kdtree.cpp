@@ -8,6 +8,7 @@
 #include <cmath>
 #include <sstream>
 
+#include "nkd/core/error.h"
 #include "nkd/core/hash.h"
 #include "nkd/geometry/mesh.h"
 
@@ -44,6 +45,29 @@ std::vector<Bounds> KdTree::node_bounds() const {
     b[n.right()] = b[i].right_of(int(n.axis), n.split);
   }
   return b;
+}
+
+std::vector<PrimRange> node_prim_ranges(const KdTree& t) {
+  std::vector<PrimRange> r(t.nodes.size());
+  for (size_t k = t.nodes.size(); k-- > 0;) {  // children after their parent in pre-order
+    const KdNode& nd = t.nodes[k];
+    if (nd.is_leaf()) {
+      r[k] = {nd.first(), nd.first() + nd.count()};
+      continue;
+    }
+    const PrimRange& lo = r[k + 1];
+    const PrimRange& hi = r[nd.right()];
+    if (lo.size() == 0 || hi.size() == 0) {
+      r[k] = lo.size() == 0 ? hi : lo;
+      continue;
+    }
+    if (lo.end != hi.begin)
+      throw InvalidArgument("node " + std::to_string(k) + ": its children's primitives [" + std::to_string(lo.begin) +
+                            ", " + std::to_string(lo.end) + ") and [" + std::to_string(hi.begin) + ", " +
+                            std::to_string(hi.end) + ") are not adjacent in pre-order");
+    r[k] = {lo.begin, hi.end};
+  }
+  return r;
 }
 
 std::string check_structure(const KdTree& t) {

@@ -48,6 +48,17 @@ struct KdTree {
   std::vector<int> node_depths() const;
 };
 
+/// The primitives below a node: the range [begin, end) of prim_indices its leaves cover.
+struct PrimRange {
+  uint32_t begin = 0, end = 0;
+  uint32_t size() const { return end - begin; }
+};
+/// Every node's range, for a tree whose non-empty leaves' ranges follow one another in pre-order
+/// (every builder's and populate's layout). Empty leaves may hold any first index and are skipped.
+/// Throws InvalidArgument where two non-empty siblings' ranges are not adjacent (a tree read from
+/// elsewhere, or triangles listed out of order), rather than give a node another node's primitives.
+std::vector<PrimRange> node_prim_ranges(const KdTree& tree);
+
 /// Structural checks: pre-order layout, children in range, leaf ranges inside prim_indices,
 /// finite splits inside their node boxes. Returns an empty string when valid, else the first problem.
 std::string check_structure(const KdTree& tree);
