@@ -96,9 +96,9 @@ long long check_flag(const Args& args) {
   }
 }
 
-CheckPricing check_pricing_flag(const Args& args) {
+CheckPricing check_pricing_flag(const Args& args, CheckPricing fallback) {
   try {
-    return parse_check_pricing(args.str("check-pricing", to_string(BuildRequest{}.check_pricing)));
+    return parse_check_pricing(args.str("check-pricing", to_string(fallback)));
   } catch (const InvalidArgument& e) {
     throw UsageError(std::string("--check-pricing: ") + e.what());
   }

@@ -70,7 +70,8 @@ const char* kUsageNotes =
     "name, is read too; --check-pricing: its subsample's trees priced as the full set's would be,\n"
     "'expansion', the default, or as they stand, 'sample'; docs/results/check_density.md).\n"
     "rt builds are not checked by default; --check N checks an rt top on N of the triangles,\n"
-    "their trees priced as they stand (docs/results/rt_check.md).\n"
+    "their trees priced as they stand ('sample', rt's default; 'expansion' is measured worse\n"
+    "for rt: docs/results/rt_check.md).\n"
     "--expansion surface (nn): the leaves are expanded with the surface VVH,\n"
     "where a node's weight is the share of the points within r_q of it (r_q: their median\n"
     "nearest-neighbour distance), not its volume: for queries drawn like the points\n"
@@ -357,11 +358,13 @@ int cmd_build(int argc, char** argv) {
   const long long check = cli::check_flag(args);
   if (check >= 0 && builder == Builder::kFull)
     throw cli::UsageError("build: --check checks a top tree (not with --builder full)");
-  if (args.has("check-pricing") && (builder == Builder::kFull || task != Task::kNn))
-    throw cli::UsageError("build: --check-pricing prices the check of an nn build (not with --builder full or --task rt)");
+  if (args.has("check-pricing") && (builder == Builder::kFull || (task == Task::kRt && check < 0)))
+    throw cli::UsageError(
+        "build: --check-pricing prices the top check (not with --builder full; rt builds are checked with --check N)");
   if (check >= 0 && req.builder != Builder::kFull)
     req.check = size_t(check);  // a declined model: the full build has no top to check
-  req.check_pricing = cli::check_pricing_flag(args);
+  req.check_pricing = cli::check_pricing_flag(args, req.check_pricing);  // the task's default (make_request)
+  req.leaf_tight = args.flag("json");  // the fit's data (scripts/leaf_term_fit.py); text does not print it
   BuildProfile profile;
   if (args.flag("profile")) req.profile = &profile;
   req.fingerprint = args.has("out");

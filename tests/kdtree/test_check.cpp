@@ -347,6 +347,50 @@ TEST(CheckTopTriangles, KeepsTheCheapestOfAllPruningsAndReportsTheExpandedCosts)
                InvalidArgument);
 }
 
+// scale > 1: the subset's greedy tree from the root stops at buckets of 16 triangles and each of
+// its leaves costs the fitted SAH expansion of scale times its triangles (tight box: the leaf's
+// triangles clipped to its cell), normalised by ci scale n; the pipeline passes triangles/subset.
+TEST(CheckTopTriangles, ASubsetsLeavesArePricedAtTheirExpansion) {
+  const Mesh m = rt_mesh();
+  const CostModel cm(default_cost(Task::kRt), m.bounds());
+  std::vector<uint32_t> all(m.triangle_count());
+  for (size_t i = 0; i < all.size(); ++i) all[i] = uint32_t(i);
+  std::vector<Vec3> s = rt_top_samples(m, 2048, 3);
+  const KdTree top = skewed_top(s, m.bounds(), cm, 3);
+  const double scale = 200;
+  TopCheck p = check_top_triangles(top, m, all, m.bounds(), cm, GreedyOptions{}, scale);
+  GreedyOptions bucketed;
+  bucketed.min_leaf = kDefaultBucket;
+  const KdTree g = build_greedy_triangles(m, all, m.bounds(), cm, bucketed);
+  CostModel priced = cm;
+  priced.params.leaf = LeafTerm::fitted_sah();
+  priced.params.leaf.scale = scale;
+  const double norm = cm.params.cost_intersect * double(m.triangle_count()) * scale;
+  const double want = node_costs(g, priced, m)[0] / norm;
+  EXPECT_NEAR(p.cost_greedy, want, 1e-12 * want);
+  // Priced as they stand the same leaves would cost ci n each at scale: far more.
+  EXPECT_LT(p.cost_greedy, node_costs(g, cm)[0] / (cm.params.cost_intersect * double(m.triangle_count())));
+  EXPECT_LE(p.cost, p.cost_greedy);
+  EXPECT_LE(p.cost, p.cost_unpruned);
+  EXPECT_THROW(check_top_triangles(top, m, all, m.bounds(), cm, GreedyOptions{}, 0.5), InvalidArgument);
+  // Through the pipeline: a subset of a quarter of the triangles is priced at scale 4 and says so;
+  // the check on every triangle has nothing to rescale and is priced as it stands.
+  Scene sc;
+  sc.mesh = m;
+  BuildRequest r = make_request(Task::kRt, Builder::kGreedy);
+  EXPECT_EQ(r.check_pricing, CheckPricing::kSample);  // rt's default: measured better (rt_check.md)
+  EXPECT_EQ(make_request(Task::kNn, Builder::kGreedy).check_pricing, CheckPricing::kExpansion);
+  r.depth = 3;
+  r.check = m.triangle_count() / 4;
+  r.check_pricing = CheckPricing::kExpansion;
+  BuildReport q = run_build(sc, r);
+  EXPECT_EQ(q.request.check_pricing, CheckPricing::kExpansion);
+  r.check_pricing = CheckPricing::kSample;
+  BuildReport qs = run_build(sc, r);
+  EXPECT_EQ(qs.request.check_pricing, CheckPricing::kSample);
+  EXPECT_NE(q.check_cost_greedy, qs.check_cost_greedy);
+}
+
 TEST(CheckedBuild, AnRtCheckOnEveryTriangleIsTheFinalCostAndNeverAboveTheFullBuild) {
   Scene sc;
   sc.mesh = rt_mesh();
@@ -355,7 +399,7 @@ TEST(CheckedBuild, AnRtCheckOnEveryTriangleIsTheFinalCostAndNeverAboveTheFullBui
   r.check = 1u << 30;  // more than there are triangles: all of them
   BuildReport all = run_build(sc, r);
   EXPECT_NEAR(all.check_cost, all.final_cost, 1e-12 * all.final_cost);
-  EXPECT_EQ(all.request.check_pricing, CheckPricing::kSample);  // the rt check prices its trees as they stand
+  EXPECT_EQ(all.request.check_pricing, CheckPricing::kSample);  // every triangle: priced as they stand
   r.check = 0;
   BuildReport plain = run_build(sc, r);
   EXPECT_NEAR(all.check_cost_top, plain.final_cost, 1e-12 * plain.final_cost);

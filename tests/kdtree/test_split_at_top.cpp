@@ -90,6 +90,20 @@ TEST(SplitAtTop, TrianglesMayStraddleBelowTheTop) {
   double final_cost = tree_cost(r.tree, cm, scene.mesh.triangle_count()).cost;
   EXPECT_NEAR(r.final_split.inner + r.final_split.expanded, final_cost, 1e-9 * final_cost);
   EXPECT_EQ(r.final_split.per_primitive.size(), nonempty_leaves(r.top));
+  // The leaves' tight boxes (a clip of every reference) only when asked for, the tree the same.
+  for (const auto& l : r.final_split.leaves) EXPECT_TRUE(l.tight.is_empty());
+  req.leaf_tight = true;
+  BuildReport t = run_build(scene, req);
+  ASSERT_EQ(t.tree.nodes.size(), r.tree.nodes.size());
+  EXPECT_EQ(t.final_cost, r.final_cost);
+  for (const auto& l : t.final_split.leaves) {
+    EXPECT_EQ(l.tight.is_empty(), l.count == 0);
+    if (l.count == 0) continue;
+    for (int a = 0; a < 3; ++a) {
+      EXPECT_GE(l.tight.lo[a], l.box.lo[a]);
+      EXPECT_LE(l.tight.hi[a], l.box.hi[a]);
+    }
+  }
 }
 
 TEST(SplitAtTop, RefusesATreeThatDoesNotStartWithTheTop) {

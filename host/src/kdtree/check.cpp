@@ -172,15 +172,38 @@ TopCheck check_top_points(const KdTree& top, const std::vector<Vec3>& points, co
 }
 
 TopCheck check_top_triangles(const KdTree& top, const Mesh& mesh, const std::vector<uint32_t>& subset,
-                             const Bounds& world, const CostModel& cm, const GreedyOptions& expand) {
+                             const Bounds& world, const CostModel& cm, const GreedyOptions& expand, double scale) {
   if (top.nodes.empty()) throw InvalidArgument("prune: empty top tree");
   if (subset.empty()) throw InvalidArgument("prune: no triangles to check the top on");
-  Mesh sub;  // the subset as a mesh of its own (its triangles renumbered 0..m-1)
-  sub.positions = mesh.positions;
-  sub.triangles.reserve(subset.size());
+  if (!(scale >= 1) || !std::isfinite(scale)) throw InvalidArgument("prune: the subsample's scale must be at least 1");
+  // scale > 1 under the SAH: the subset's trees stop at buckets and their leaves cost the fitted
+  // expansion of scale times their triangles (check.h).
+  const bool expanded = scale > 1 && cm.params.kind == CostKind::kSah;
+  CostModel priced = cm;
+  GreedyOptions sub_expand = expand;
+  if (expanded) {
+    priced.params.leaf = LeafTerm::fitted_sah();
+    priced.params.leaf.scale = scale;
+    sub_expand.min_leaf = std::max(sub_expand.min_leaf, kDefaultBucket);
+  }
+  // The subset as a mesh of its own: its triangles renumbered 0..m-1 over only the vertices they
+  // use (ascending, so the clipped boxes are the full mesh's to the bit).
+  std::vector<uint32_t> used;
+  used.reserve(3 * subset.size());
   for (uint32_t t : subset) {
     if (t >= mesh.triangle_count()) throw InvalidArgument("prune: a triangle id beyond the mesh");
-    sub.triangles.push_back(mesh.triangles[t]);
+    for (int c = 0; c < 3; ++c) used.push_back(mesh.triangles[t][c]);
+  }
+  std::sort(used.begin(), used.end());
+  used.erase(std::unique(used.begin(), used.end()), used.end());
+  Mesh sub;
+  sub.positions.reserve(used.size());
+  for (uint32_t v : used) sub.positions.push_back(mesh.positions[v]);
+  sub.triangles.reserve(subset.size());
+  auto local = [&](uint32_t v) { return uint32_t(std::lower_bound(used.begin(), used.end(), v) - used.begin()); };
+  for (uint32_t t : subset) {
+    const auto& tri = mesh.triangles[t];
+    sub.triangles.push_back({local(tri[0]), local(tri[1]), local(tri[2])});
   }
   KdTree framed = top;
   framed.bounds = world;  // the final tree's root box, so the top's measures are the final tree's
@@ -208,9 +231,10 @@ TopCheck check_top_triangles(const KdTree& top, const Mesh& mesh, const std::vec
   parallel_for_dynamic(n, 1, [&](size_t b, size_t e) {
     for (size_t k = b; k < e; ++k) {
       const size_t i = order[k];
-      GreedyOptions o = expand;
+      GreedyOptions o = sub_expand;
       o.max_depth = std::max(0, expand.max_depth - depths[i]);
-      greedy[i] = node_costs(build_greedy_triangles(sub, ids[i], boxes[i], cm, o), cm)[0];
+      const KdTree t = build_greedy_triangles(sub, ids[i], boxes[i], cm, o);
+      greedy[i] = expanded ? node_costs(t, priced, sub)[0] : node_costs(t, cm)[0];
     }
   });
   auto weight = [&](size_t child, size_t parent) {
@@ -220,7 +244,7 @@ TopCheck check_top_triangles(const KdTree& top, const Mesh& mesh, const std::vec
   TopCheck out;
   out.top = populate_triangles(prune_at(framed, pr.prune), sub);
   out.pruned = pr.pruned;
-  const double root_leaf = cm.leaf_cost(double(subset.size()));
+  const double root_leaf = cm.leaf_cost((expanded ? scale : 1.0) * double(subset.size()));
   auto normalised = [&](double c) { return root_leaf > 0 ? c / root_leaf : 0.0; };
   out.cost = normalised(pr.best[0]);
   out.cost_unpruned = normalised(pr.kept[0]);

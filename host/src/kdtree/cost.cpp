@@ -106,18 +106,17 @@ Bounds leaf_clipped_bounds(const KdTree& tree, const KdNode& leaf, const Bounds&
 }
 }  // namespace
 
-std::vector<double> node_costs(const KdTree& tree, const CostModel& cm, const std::vector<Vec3>* top_points) {
+namespace {
+// C(node) of every node, bottom-up, each leaf at leaf(k, node, cell).
+template <class Leaf>
+std::vector<double> node_costs_with(const KdTree& tree, const CostModel& cm, const Leaf& leaf) {
   auto boxes = tree.node_bounds();
   std::vector<double> c(tree.nodes.size(), 0.0);
   // Reverse pre-order visits children before parents.
   for (size_t k = tree.nodes.size(); k-- > 0;) {
     const KdNode& nd = tree.nodes[k];
     if (nd.is_leaf()) {
-      if (!top_points || cm.params.leaf.linear()) {
-        c[k] = cm.leaf_cost(nd.count());
-        continue;
-      }
-      c[k] = cm.top_leaf_cost(nd.count(), boxes[k], leaf_point_bounds(tree, nd, *top_points));
+      c[k] = leaf(nd, boxes[k]);
       continue;
     }
     double m = cm.measure(boxes[k]);
@@ -126,6 +125,21 @@ std::vector<double> node_costs(const KdTree& tree, const CostModel& cm, const st
     c[k] = cm.params.cost_traversal + wl * c[k + 1] + wr * c[nd.right()];
   }
   return c;
+}
+}  // namespace
+
+std::vector<double> node_costs(const KdTree& tree, const CostModel& cm, const std::vector<Vec3>* top_points) {
+  return node_costs_with(tree, cm, [&](const KdNode& nd, const Bounds& cell) {
+    if (!top_points || cm.params.leaf.linear()) return cm.leaf_cost(nd.count());
+    return cm.top_leaf_cost(nd.count(), cell, leaf_point_bounds(tree, nd, *top_points));
+  });
+}
+
+std::vector<double> node_costs(const KdTree& tree, const CostModel& cm, const Mesh& top_mesh) {
+  return node_costs_with(tree, cm, [&](const KdNode& nd, const Bounds& cell) {
+    if (cm.params.leaf.linear()) return cm.leaf_cost(nd.count());
+    return cm.top_leaf_cost(nd.count(), cell, leaf_clipped_bounds(tree, nd, cell, top_mesh));
+  });
 }
 
 TreeCost tree_cost(const KdTree& tree, const CostModel& cm, size_t n, std::vector<double>* node_costs_out) {

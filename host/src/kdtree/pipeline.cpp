@@ -78,6 +78,9 @@ BuildRequest make_request(Task task, Builder builder) {
   r.task = task;
   r.builder = builder;
   r.cost = default_cost(task);
+  // rt: the check's trees priced as they stand; the expansion pricing is measured worse there
+  // (docs/results/rt_check.md), where it is better for nn (check_density.md).
+  if (task == Task::kRt) r.check_pricing = CheckPricing::kSample;
   return r;
 }
 
@@ -159,11 +162,14 @@ KdTree check_top(KdTree top, const Scene& scene, const std::vector<Vec3>& points
   Timer t;
   check.profile = nullptr;  // the profile is of the final tree's build
   TopCheck pruned;
-  if (req.task == Task::kRt) {  // on req.check of the triangles, priced as they stand
+  if (req.task == Task::kRt) {  // on req.check of the triangles
     const size_t n = scene.mesh.triangle_count();
     const std::vector<uint32_t> subset = subsample_indices(n, std::min(req.check, n), req.seed ^ 0xc4ecull);
-    pruned = check_top_triangles(top, scene.mesh, subset, world, cm, check);
-    rep.request.check_pricing = CheckPricing::kSample;  // what it priced by, whatever was asked
+    const double scale =
+        req.check_pricing == CheckPricing::kExpansion ? double(n) / double(subset.size()) : 1.0;
+    pruned = check_top_triangles(top, scene.mesh, subset, world, cm, check, scale);
+    // Every triangle checked: nothing to rescale, the trees priced as they stand.
+    if (!(scale > 1)) rep.request.check_pricing = CheckPricing::kSample;
   } else {
     std::vector<Vec3> subset = req.check >= points.size() ? points : subsample(points, req.check, req.seed ^ 0xc4ecull);
     // kExpansion: each check point stands for points/subset of the set the top is built on (check.h).
@@ -257,7 +263,7 @@ BuildReport build_impl(const Scene* scene_ptr, const std::vector<Vec3>& points, 
   if (req.expand)
     rep.final_split = split_at_top(rep.tree, rep.top, cm, &costs, req.task == Task::kNn ? &points : nullptr,
                                    req.task == Task::kNn ? &top_tight : nullptr,
-                                   req.task == Task::kRt ? &scene.mesh : nullptr);
+                                   req.task == Task::kRt && req.leaf_tight ? &scene.mesh : nullptr);
   return rep;
 }
 }  // namespace

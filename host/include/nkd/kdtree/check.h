@@ -45,8 +45,14 @@ TopCheck check_top_points(const KdTree& top, const std::vector<Vec3>& points, co
 /// unique), each node's greedy subtree built over the subset's triangles reaching it (clipped to
 /// its cell) as expand_leaves_triangles builds a leaf, in the root box `world` (the final tree's).
 /// Expanding the returned top (populated with the subset) on the subset gives a tree of exactly
-/// `cost`. The subset's trees are priced as they stand (no rescaling to the full mesh).
+/// `cost`, when `scale` is 1: the subset's trees priced as they stand.
+/// `scale` > 1 (the SAH): each subset triangle stands for `scale` of the mesh the top will be built
+/// on. The subset's trees then stop at buckets of kDefaultBucket triangles, and each leaf costs
+/// what the fitted SAH expansion term (LeafTerm::fitted_sah, its tight box the leaf's triangles
+/// clipped to its cell) says a leaf of scale times its count costs once expanded; `cost` is that
+/// estimate, normalised by ci scale n, not exact (docs/results/rt_check.md measures both).
 TopCheck check_top_triangles(const KdTree& top, const Mesh& mesh, const std::vector<uint32_t>& subset,
-                             const Bounds& world, const CostModel& cm, const GreedyOptions& expand);
+                             const Bounds& world, const CostModel& cm, const GreedyOptions& expand,
+                             double scale = 1);
 
 }  // namespace nkd

@@ -107,6 +107,9 @@ TreeCost tree_cost_with_mesh(const KdTree& tree, const CostModel& cm, const Mesh
 /// With `top_points` (the points its prim_indices index), leaves are priced by the top leaf term
 /// of cm.params.leaf (top_leaf_cost): the tree is a top tree whose leaves will be expanded.
 std::vector<double> node_costs(const KdTree& tree, const CostModel& cm, const std::vector<Vec3>* top_points = nullptr);
+/// The same for a triangle tree whose leaves are priced at cm.params.leaf with tight boxes their
+/// triangles (of `top_mesh`, which prim_indices index) clipped to the cell.
+std::vector<double> node_costs(const KdTree& tree, const CostModel& cm, const Mesh& top_mesh);
 
 /// A top tree populated with `points` (its prim_indices index them) priced as the neural builder's
 /// training prices it: its leaves at the top leaf term of cm.params.leaf, normalised by

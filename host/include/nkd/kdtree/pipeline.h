@@ -60,13 +60,18 @@ struct BuildRequest {
   BuildProfile* profile = nullptr;  ///< fast expansion: per-level time (build_greedy.h)
   bool fingerprint = false;         ///< fill BuildReport::fingerprint (for a .nkdt file)
   bool expand = true;               ///< false: stop after populating the top tree (studies)
+  /// rt: give each top leaf of final_split its tight box, a clip of its triangles to the cell
+  /// (a pass over every reference, after the timed build; nn leaves get theirs free from populate).
+  /// For the leaf-term fit's data (nkd build --json sets it); off, `tight` stays empty.
+  bool leaf_tight = false;
   /// > 0 (nn only): check the top tree on this many of the primitives and prune it where its
   /// splits cost more, expanded, than the greedy builder's subtree from the same node (check.h).
   size_t check = 0;
-  /// How the check prices its subsample's greedy trees (check.h): kExpansion (the default) as the
+  /// How the check prices its subsample's greedy trees (check.h): kExpansion (nn's default) as the
   /// full set's would be (split as full-size nodes, leaves at their fitted expansion cost);
   /// kSample as they stand (ci n per leaf; its estimate is biased low by 0.08 on hard cases).
-  /// docs/results/check_density.md measures the two.
+  /// docs/results/check_density.md measures the two for nn, rt_check.md for rt, where kSample
+  /// is better and make_request's default.
   CheckPricing check_pricing = CheckPricing::kExpansion;
   CostParams cost;  ///< set from the task by make_request
 };

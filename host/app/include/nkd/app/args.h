@@ -53,9 +53,9 @@ SplitSearch parse_split_search(const std::string& s);
 /// neither is given. Both at once is a UsageError.
 long long check_flag(const Args& args);
 
-/// --check-pricing sample|expansion (BuildRequest::check_pricing); its default when not given, a
-/// UsageError naming the flag for any other name.
-CheckPricing check_pricing_flag(const Args& args);
+/// --check-pricing sample|expansion (BuildRequest::check_pricing); `fallback` (the task's request's
+/// default) when not given, a UsageError naming the flag for any other name.
+CheckPricing check_pricing_flag(const Args& args, CheckPricing fallback = BuildRequest{}.check_pricing);
 
 /// An output path as numpy's save takes it: a name without .npy gets the extension.
 std::string with_npy(const std::string& path);
