@@ -482,7 +482,7 @@ def training_stability(res):
 
 
 def seed_study(res):
-    """Per shipped model with a seed study: each seed's test-cost curve (the fine-tune's steps after
+    """Per shipped model (or candidate configuration) with a seed study: each seed's test-cost curve (the fine-tune's steps after
     the run's), and each seed's final cost per scene over the full greedy build (issue 20)."""
     for f in sorted(os.listdir(res)):
         if not (f.startswith("seed_study_") and f.endswith(".json")):
@@ -496,7 +496,8 @@ def seed_study(res):
         for s in d["seeds"]:
             seed = s["seed"]
             steps, ratios = [], []
-            if seed == 1:  # the shipped run
+            shipped = seed == 1 and not RECIPES[name].get("candidate")  # a candidate's seed 1 is a seed run
+            if shipped:
                 hist = os.path.join(res, "training", f"{name}_validation.json")
                 # its record holds the last stage's evaluations: a fine-tune's start after the run's steps
                 ph = RECIPES[name]["phases"]
@@ -516,7 +517,7 @@ def seed_study(res):
                             steps.append(v["step"] + offset)
                             ratios.append(v["ratio"])
                     k += 1
-            ax[0].plot(steps, ratios, marker=".", label=f"seed {seed}" + (" (shipped)" if seed == 1 else ""))
+            ax[0].plot(steps, ratios, marker=".", label=f"seed {seed}" + (" (shipped)" if shipped else ""))
         ax[0].axhline(1, color="gray", lw=0.5)
         label_axes(ax[0], "step (a fine-tune's after its run's)", "test cost / greedy top",
                    "test cost during training (lower is better)", logx=False, logy=False)
@@ -669,11 +670,16 @@ def rt_check(res):
         return
     fig, ax = plt.subplots(figsize=(7.5, 4.8))
     top = 1.06  # above it (cessna alone): drawn at the edge, its value written beside it
-    for k, n in enumerate(d["checks"]):
-        v = [(r[str(n)]["ms_build"] / r["full"]["ms_build"], r[str(n)]["cost"] / r["full"]["cost"], r["scene"])
+    for k, key in enumerate(d["checks"]):  # "0", then "N" (priced as they stand) and "Nx" (as the full mesh's)
+        v = [(r[key]["ms_build"] / r["full"]["ms_build"], r[key]["cost"] / r["full"]["cost"], r["scene"])
              for r in d["scenes"]]
-        ax.scatter([x for x, _, _ in v], [min(y, top) for _, y, _ in v], marker="os^vD"[k], color=f"C{k}", s=24,
-                   label="model alone" if n == 0 else f"checked on {n} triangles")
+        size = "" if key == "0" else key.rstrip("x")
+        hollow = key != "0" and not key.endswith("x")
+        colour = "C0" if key == "0" else f"C{['1024', '2048', '8192'].index(size) + 1}"
+        ax.scatter([x for x, _, _ in v], [min(y, top) for _, y, _ in v], marker="o" if key == "0" else "s^D"[
+            ['1024', '2048', '8192'].index(size)], s=26, facecolors="none" if hollow else colour, edgecolors=colour,
+                   label="model alone" if key == "0" else
+                   f"checked on {size} triangles, {'as they stand' if hollow else 'expansion-priced'}")
         for x, y, sc in v:
             if y > top:
                 ax.annotate(f"{short(sc)} {y:.3f}", (x, top), textcoords="offset points", xytext=(6, -4), fontsize=7)
