@@ -5,10 +5,10 @@ samples and the final cost (populated with every primitive, expanded by the defa
 for the neural top with greedy and with recursive inference, the greedy top tree on the same
 samples, and the greedy builder on all primitives, with inference and build times; the oracle
 (depth 4) comes from docs/results/core_builders.json. The neural columns are the model's own top
-(--check 0); for nn also 'checked': nkd build's default, which prunes the model's top on 8192 of
+(--check 0); also 'checked': for nn nkd build's default, which prunes the model's top on 8192 of
 the points, their trees priced as the full set's (a split is kept only where it costs less,
-populated and expanded, than the greedy builder's subtree from its node), and the greedy top
-checked the same way.
+populated and expanded, than the greedy builder's subtree from its node), for rt the opt-in
+`--check 8192` on the triangles, priced as they stand; and the greedy top checked the same way.
 Writes docs/results/neural_<task><suffix>.{json,md}.
 
   python3 scripts/neural_results.py --task nn [--model models/nn_vvh_d5.nkdm] [--nkd build/bin/nkd]
@@ -16,6 +16,9 @@ Writes docs/results/neural_<task><suffix>.{json,md}.
 import argparse, json, os, sys
 
 from common import nkd_build, scene_files
+
+
+RT_CHECK = 8192  # rt's checked columns: `--check 8192` (rt_check.md: the size that keeps the model's gains)
 
 
 def build(nkd, scene, task, builder, extra):
@@ -62,12 +65,13 @@ def write_md(a, model, meta, depth, rows):
                 + (f" --model {model} --suffix {a.suffix}" if a.suffix else "") + "`. Model trained for "
                 f"{meta.get('total_steps', meta['steps'])} steps, {meta.get('total_wall_min', meta['wall_s'] / 60):.0f} min in all on this 2-core "
                 f"machine ({meta['device']}). Costs normalised (Eq. 4 / root as one leaf); 'top' on the 2048 samples, "
-                "'final' after populating with every primitive and expanding every leaf with the default greedy expansion (fast, leaves of 16). "
+                "'final' after populating with every primitive and expanding every leaf with the default greedy expansion (" +
+                ("fast, leaves of 16" if a.task == "nn" else "the exact SAH event sweeps over the clipped triangles") + "). "
                 "Inference times are from one build per process (the first recursive one of a run includes kernel warm-up). "
                 "Held-out scenes (never in training) are marked *. The oracle columns are the depth-4 oracle from "
-                "core_builders.json (exact minimum of Eq. 4 over binned candidates on the same samples, populated and "
-                "expanded by the exact expansion of before 2026-12-15: its final costs are not of the fast expansion the "
-                "other columns use)"
+                "core_builders.json (exact minimum of Eq. 4 over binned candidates on the same samples, populated and " +
+                ("expanded by the exact expansion of before 2026-12-15: its final costs are not of the fast expansion the "
+                 "other columns use)" if a.task == "nn" else "expanded the same way)")
                 + (": the model's own depth.\n\n" if depth == 4 else
                    f", one or more levels shallower than the model's {depth} (the oracle at depth 5 is out of reach here), "
                    "so not comparable in depth.\n\n"))
@@ -104,12 +108,14 @@ def write_md(a, model, meta, depth, rows):
         if all("neural_checked" in r and "greedy_checked" in r for r in rows):
             pts = rows[0]["neural_checked"]["check"]["points"]
             pricing = rows[0]["neural_checked"]["check"].get("pricing", "sample")
-            o.write(f"\nChecked (nkd build's default for nn): the model's top (recursive inference) pruned on {pts} of the "
-                    f"points, priced '{pricing}' (`--check-pricing`): bottom-up, each split is kept only where it "
+            prims = "points" if a.task == "nn" else "triangles"
+            which = "nkd build's default for nn" if a.task == "nn" else f"`--check {pts}`, opt-in for rt"
+            o.write(f"\nChecked ({which}): the model's top (recursive inference) pruned on {pts} of the "
+                    f"{prims}, priced '{pricing}' (`--check-pricing`): bottom-up, each split is kept only where it "
                     "costs less, populated and expanded, than the greedy builder's subtree from its node (the node "
                     "then becomes a leaf of the top; the root pruned is the greedy builder's tree). 'on the subset' "
                     "are the check's own estimates; the rest are final costs on all "
-                    "points. The last two columns prune the greedy top on the same samples the same way: what the check "
+                    f"{prims}. The last two columns prune the greedy top on the same samples the same way: what the check "
                     "makes of a top that is not the model's.\n\n"
                     "| scene | on the subset: model top, pruned / greedy builder | nodes pruned | final checked | "
                     "checked / full greedy | checked / greedy top | model alone / full greedy | greedy top checked / "
@@ -189,10 +195,11 @@ def main():
              "neural_recursive": build(a.nkd, path, a.task, "neural", pure + ["--inference", "recursive"]),
              "greedy": build(a.nkd, path, a.task, "greedy", d),
              "full": build(a.nkd, path, a.task, "full", [])}
-        if a.task == "nn":
-            r["neural_checked"] = build(a.nkd, path, a.task, "neural", d + ["--model", model, "--inference", "recursive"])
-            r["greedy_checked"] = build(a.nkd, path, a.task, "greedy", d + ["--check", str(r["neural_checked"]["check"]["points"])])
-            r["neural_greedy_checked"] = build(a.nkd, path, a.task, "neural", d + ["--model", model, "--inference", "greedy"])
+        # nn: nkd build's default check; rt: the opt-in check on RT_CHECK triangles (rt_check.md).
+        check = [] if a.task == "nn" else ["--check", str(RT_CHECK)]
+        r["neural_checked"] = build(a.nkd, path, a.task, "neural", d + ["--model", model, "--inference", "recursive"] + check)
+        r["greedy_checked"] = build(a.nkd, path, a.task, "greedy", d + ["--check", str(r["neural_checked"]["check"]["points"])])
+        r["neural_greedy_checked"] = build(a.nkd, path, a.task, "neural", d + ["--model", model, "--inference", "greedy"] + check)
         if f in oracle:
             r["oracle_d4"] = oracle[f]
         rows.append(r)

@@ -295,7 +295,8 @@ def neural(res):
         kinds = [("neural_greedy", "neural, greedy inference"), ("neural_recursive", "neural, recursive inference")]
         if all("neural_checked" in r for r in rows):
             pruned = all("pruned" in r["neural_checked"]["check"] for r in rows)  # else the former check
-            kinds.append(("neural_checked", "neural recursive, checked: pruned (nkd default)" if pruned
+            default = "nkd default" if task == "nn" else f"--check {rows[0]['neural_checked']['check']['points']}, opt-in"
+            kinds.append(("neural_checked", f"neural recursive, checked: pruned ({default})" if pruned
                           else "neural recursive, checked against the greedy top (former check)"))
         if all("greedy_checked" in r for r in rows):
             kinds.append(("greedy_checked", "greedy top, checked the same way"))
