@@ -99,6 +99,37 @@ TEST_P(GreedySplit, SweepEqualsBruteForceOnTriangles) {
   }
 }
 
+// Bounds on a coarse grid: many equal mins and maxs, planar primitives (lo == hi) on the same
+// values, the box's own faces among them. The sweep's counts are brute force's, candidate by
+// candidate (the best's position, cost and both counts).
+TEST_P(GreedySplit, SweepEqualsBruteForceWithTiesAndPlanarPrimitives) {
+  const Bounds box{Vec3(0.0f), Vec3(1.0f)};
+  CostModel cm(cost_of(GetParam()), box);
+  for (uint64_t seed = 1; seed <= 60; ++seed) {
+    Rng rng(seed);
+    std::vector<float> lo[3], hi[3];
+    const size_t n = 1 + seed % 40;
+    for (size_t i = 0; i < n; ++i)
+      for (int a = 0; a < 3; ++a) {
+        float u = float(rng.next_u64() % 9) / 8.0f, v = float(rng.next_u64() % 9) / 8.0f;
+        if (rng.next_u64() % 3 == 0) v = u;  // planar on this axis
+        lo[a].push_back(std::min(u, v));
+        hi[a].push_back(std::max(u, v));
+      }
+    for (int mask : {1, 2, 4, 7}) {
+      SplitChoice s = best_split_exact(lo, hi, box, cm, mask);
+      SplitChoice b = best_split_brute_force(lo, hi, box, cm, mask);
+      ASSERT_EQ(s.valid(), b.valid()) << "seed " << seed;
+      if (!s.valid()) continue;
+      EXPECT_EQ(s.axis, b.axis) << "seed " << seed;
+      EXPECT_EQ(s.pos, b.pos) << "seed " << seed;
+      EXPECT_EQ(s.cost, b.cost) << "seed " << seed;
+      EXPECT_EQ(s.nl, b.nl) << "seed " << seed;
+      EXPECT_EQ(s.nr, b.nr) << "seed " << seed;
+    }
+  }
+}
+
 TEST_P(GreedySplit, BinnedNeverBeatsExact) {
   for (uint64_t seed = 1; seed <= 20; ++seed) {
     auto pts = test::clustered_points(200, seed);

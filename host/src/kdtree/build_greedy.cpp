@@ -708,7 +708,8 @@ std::vector<uint32_t> iota_ids(size_t n) {
   return ids;
 }
 
-// Sorted values and a merged, de-duplicated candidate list for one axis.
+// Sorted values and a merged, de-duplicated candidate list for one axis. A split s counts
+// nl = #{lo < s}, nr = #{hi > s} + #{lo == hi == s} (the layout's rule, kdtree.h).
 struct AxisEvents {
   std::vector<float> mins, maxs, planar, values;
   AxisEvents(const std::vector<float>& lo, const std::vector<float>& hi) : mins(lo), maxs(hi) {
@@ -720,13 +721,6 @@ struct AxisEvents {
     values.resize(mins.size() + maxs.size());
     std::merge(mins.begin(), mins.end(), maxs.begin(), maxs.end(), values.begin());
     values.erase(std::unique(values.begin(), values.end()), values.end());
-  }
-  // nl = #{lo < s}; nr = #{hi > s} + #{lo == hi == s} (the layout's rule, kdtree.h).
-  void counts(float s, size_t& nl, size_t& nr) const {
-    nl = size_t(std::lower_bound(mins.begin(), mins.end(), s) - mins.begin());
-    nr = size_t(maxs.end() - std::upper_bound(maxs.begin(), maxs.end(), s));
-    auto r = std::equal_range(planar.begin(), planar.end(), s);
-    nr += size_t(r.second - r.first);
   }
 };
 
@@ -746,13 +740,22 @@ SplitChoice best_split_exact(const std::vector<float> lo[3], const std::vector<f
   for (int a = 0; a < 3; ++a) {
     if (!(axis_mask & (1 << a))) continue;
     AxisEvents ev(lo[a], hi[a]);
+    // The candidates v0, up(v0), v1, up(v1), ... never decrease (the values are distinct, so
+    // up(v_k) <= v_k+1): one sweep of four cursors counts each, in order (O(n) after the sorts,
+    // where a binary search per candidate took most of the build).
+    const size_t nmin = ev.mins.size(), nmax = ev.maxs.size(), np = ev.planar.size();
+    size_t below = 0, ended = 0, planar_lt = 0, planar_le = 0;  // mins < s, maxs <= s, planar < s, <= s
+    auto offer = [&](float s) {
+      while (below < nmin && ev.mins[below] < s) ++below;
+      while (ended < nmax && ev.maxs[ended] <= s) ++ended;
+      while (planar_lt < np && ev.planar[planar_lt] < s) ++planar_lt;
+      if (planar_le < planar_lt) planar_le = planar_lt;
+      while (planar_le < np && ev.planar[planar_le] <= s) ++planar_le;
+      best.offer(a, s, below, nmax - ended + (planar_le - planar_lt));
+    };
     for (float v : ev.values) {
-      size_t nl, nr;
-      ev.counts(v, nl, nr);
-      best.offer(a, v, nl, nr);
-      float u = next_up(v);
-      ev.counts(u, nl, nr);
-      best.offer(a, u, nl, nr);
+      offer(v);
+      offer(next_up(v));
     }
   }
   return best.best;
