@@ -708,19 +708,18 @@ std::vector<uint32_t> iota_ids(size_t n) {
   return ids;
 }
 
-// Sorted values and a merged, de-duplicated candidate list for one axis. A split s counts
-// nl = #{lo < s}, nr = #{hi > s} + #{lo == hi == s} (the layout's rule, kdtree.h).
+// One axis's sorted mins, maxs and planar values (lo == hi). A split s counts
+// nl = #{lo < s}, nr = #{hi > s} + #{lo == hi == s} (the layout's rule, kdtree.h); the
+// candidates are the distinct values of mins and maxs, merged (std::merge's order) and each with
+// its next float up.
 struct AxisEvents {
-  std::vector<float> mins, maxs, planar, values;
+  std::vector<float> mins, maxs, planar;
   AxisEvents(const std::vector<float>& lo, const std::vector<float>& hi) : mins(lo), maxs(hi) {
     for (size_t i = 0; i < lo.size(); ++i)
       if (lo[i] == hi[i]) planar.push_back(lo[i]);
     std::sort(mins.begin(), mins.end());
     std::sort(maxs.begin(), maxs.end());
     std::sort(planar.begin(), planar.end());
-    values.resize(mins.size() + maxs.size());
-    std::merge(mins.begin(), mins.end(), maxs.begin(), maxs.end(), values.begin());
-    values.erase(std::unique(values.begin(), values.end()), values.end());
   }
 };
 
@@ -753,7 +752,14 @@ SplitChoice best_split_exact(const std::vector<float> lo[3], const std::vector<f
       while (planar_le < np && ev.planar[planar_le] <= s) ++planar_le;
       best.offer(a, s, below, nmax - ended + (planar_le - planar_lt));
     };
-    for (float v : ev.values) {
+    // The distinct values of the merge, in order (a min before an equal max, as std::merge and
+    // std::unique keep them), without building the merged list.
+    bool any = false;
+    float last = 0;
+    for (size_t i = 0, j = 0; i < nmin || j < nmax;) {
+      const float v = j >= nmax || (i < nmin && !(ev.maxs[j] < ev.mins[i])) ? ev.mins[i++] : ev.maxs[j++];
+      if (any && v == last) continue;
+      any = true, last = v;
       offer(v);
       offer(next_up(v));
     }
