@@ -643,7 +643,7 @@ class ListBuilder {
   // Per-axis bounds of each primitive inside `box`; triangles that miss the box are dropped.
   void prim_bounds(std::vector<uint32_t>& ids, const Bounds& box, std::vector<float> lo[3],
                    std::vector<float> hi[3]) const {
-    for (int a = 0; a < 3; ++a) lo[a].clear(), hi[a].clear();
+    for (int a = 0; a < 3; ++a) lo[a].clear(), hi[a].clear(), lo[a].reserve(ids.size()), hi[a].reserve(ids.size());
     size_t out = 0;
     for (size_t k = 0; k < ids.size(); ++k) {
       uint32_t id = ids[k];
@@ -676,6 +676,7 @@ class ListBuilder {
     if (!split_pays(opt_, cm_, s, n)) return leaf();
 
     std::vector<uint32_t> left, right;
+    left.reserve(s.nl), right.reserve(s.nr);  // the split's own counts (a hint: exact for both searches)
     const std::vector<float>& l = lo[s.axis];
     const std::vector<float>& h = hi[s.axis];
     for (size_t k = 0; k < n; ++k) {
