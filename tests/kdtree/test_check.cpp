@@ -389,6 +389,13 @@ TEST(CheckTopTriangles, ASubsetsLeavesArePricedAtTheirExpansion) {
   BuildReport qs = run_build(sc, r);
   EXPECT_EQ(qs.request.check_pricing, CheckPricing::kSample);
   EXPECT_NE(q.check_cost_greedy, qs.check_cost_greedy);
+  // Under the VVH there is no term for triangles: priced as they stand, and reported so.
+  r.cost.kind = CostKind::kVvh;
+  r.check_pricing = CheckPricing::kExpansion;
+  BuildReport qv = run_build(sc, r);
+  EXPECT_EQ(qv.request.check_pricing, CheckPricing::kSample);
+  r.check_pricing = CheckPricing::kSample;
+  EXPECT_EQ(run_build(sc, r).check_cost_greedy, qv.check_cost_greedy);
 }
 
 TEST(CheckedBuild, AnRtCheckOnEveryTriangleIsTheFinalCostAndNeverAboveTheFullBuild) {

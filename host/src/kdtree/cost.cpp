@@ -107,7 +107,7 @@ Bounds leaf_clipped_bounds(const KdTree& tree, const KdNode& leaf, const Bounds&
 }  // namespace
 
 namespace {
-// C(node) of every node, bottom-up, each leaf at leaf(k, node, cell).
+// C(node) of every node, bottom-up, each leaf at leaf(node, cell).
 template <class Leaf>
 std::vector<double> node_costs_with(const KdTree& tree, const CostModel& cm, const Leaf& leaf) {
   auto boxes = tree.node_bounds();

@@ -165,10 +165,11 @@ KdTree check_top(KdTree top, const Scene& scene, const std::vector<Vec3>& points
   if (req.task == Task::kRt) {  // on req.check of the triangles
     const size_t n = scene.mesh.triangle_count();
     const std::vector<uint32_t> subset = subsample_indices(n, std::min(req.check, n), req.seed ^ 0xc4ecull);
-    const double scale =
-        req.check_pricing == CheckPricing::kExpansion ? double(n) / double(subset.size()) : 1.0;
+    // The expansion pricing has an SAH term only (leaf_term_rt.md).
+    const bool rescale = req.check_pricing == CheckPricing::kExpansion && cm.params.kind == CostKind::kSah;
+    const double scale = rescale ? double(n) / double(subset.size()) : 1.0;
     pruned = check_top_triangles(top, scene.mesh, subset, world, cm, check, scale);
-    // Every triangle checked: nothing to rescale, the trees priced as they stand.
+    // Every triangle checked, or no term for the cost: the trees priced as they stand.
     if (!(scale > 1)) rep.request.check_pricing = CheckPricing::kSample;
   } else {
     std::vector<Vec3> subset = req.check >= points.size() ? points : subsample(points, req.check, req.seed ^ 0xc4ecull);
