@@ -144,7 +144,8 @@ def write_md(a, d):
     tests = [s["test_ratio"] for s in seeds]
     body.append(["test cost (trainer's held-out clouds, over the greedy top)"] + [f"{x:.4f}" for x in tests] +
                 [f"{100 * spread(tests):.2f} %"])
-    body.append(["training minutes (this VM; seed 1: its sidecar's machine)"] +
+    body.append(["training minutes (this VM" + ("" if RECIPES[d["model"]].get("candidate") else
+                                             "; seed 1: its sidecar's machine") + ")"] +
                 [f"{s['train_minutes']:.1f}" for s in seeds] + [""])
     lines += ["Model alone:", ""] + md_table(head, body)
     checked = "final_ratio_checked" in seeds[0]
