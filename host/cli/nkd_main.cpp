@@ -262,8 +262,8 @@ void print_build(const json& j, const BuildReport& r, const BuildRequest& req, B
       std::printf(
           "top check         on %zu %s, expanded: this top %.6g, pruned %.6g (%zu inner nodes to "
           "leaves%s, %zu nodes kept), greedy builder %.6g\n",
-          std::min(req.check, r.primitives), req.task == Task::kRt ? "triangles" : "points", r.check_cost_top, r.check_cost, r.check_pruned,
-          r.check_replaced ? ": the root, the greedy builder's tree" : "", r.kept_top_nodes, r.check_cost_greedy);
+          std::min(req.check, r.primitives), req.task == Task::kRt ? "triangles" : "points", r.check_cost_top,
+          r.check_cost, r.check_pruned, r.check_replaced ? ": the root, the greedy builder's tree" : "", r.kept_top_nodes, r.check_cost_greedy);
     std::printf("top cost          %.6g on samples, %.6g on all primitives%s (normalised)\n", r.top_cost_samples,
                 r.top_cost_all, r.check_pruned > 0 ? " (the kept top)" : "");
   }

@@ -278,6 +278,9 @@ TEST(CheckedBuild, TheCheckOnEveryPointIsTheFinalCost) {
   r.check = 1u << 30;  // more than there are points: all of them
   BuildReport all = run_build_points(cloud(), r);
   EXPECT_NEAR(all.check_cost, all.final_cost, 1e-12 * all.final_cost);
+  // Nothing to rescale on every point: reported as priced as they stand, though nn asks 'expansion'.
+  EXPECT_EQ(r.check_pricing, CheckPricing::kExpansion);
+  EXPECT_EQ(all.request.check_pricing, CheckPricing::kSample);
   r.check = 0;
   BuildReport plain = run_build_points(cloud(), r);
   EXPECT_NEAR(all.check_cost_top, plain.final_cost, 1e-12 * plain.final_cost);

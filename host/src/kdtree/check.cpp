@@ -131,6 +131,28 @@ Pruning prune_bottom_up(const KdTree& pop, const std::vector<double>& greedy, do
   count_pruned(0);
   return p;
 }
+// The triangles `subset` of `mesh` as a mesh of their own: renumbered 0..m-1 over only the
+// vertices they use (the same coordinates, so their clipped boxes are the full mesh's to the bit).
+Mesh subset_mesh(const Mesh& mesh, const std::vector<uint32_t>& subset) {
+  std::vector<uint32_t> used;
+  used.reserve(3 * subset.size());
+  for (uint32_t t : subset) {
+    if (t >= mesh.triangle_count()) throw InvalidArgument("prune: a triangle id beyond the mesh");
+    for (int c = 0; c < 3; ++c) used.push_back(mesh.triangles[t][c]);
+  }
+  std::sort(used.begin(), used.end());
+  used.erase(std::unique(used.begin(), used.end()), used.end());
+  Mesh sub;
+  sub.positions.reserve(used.size());
+  for (uint32_t v : used) sub.positions.push_back(mesh.positions[v]);
+  sub.triangles.reserve(subset.size());
+  auto local = [&](uint32_t v) { return uint32_t(std::lower_bound(used.begin(), used.end(), v) - used.begin()); };
+  for (uint32_t t : subset) {
+    const auto& tri = mesh.triangles[t];
+    sub.triangles.push_back({local(tri[0]), local(tri[1]), local(tri[2])});
+  }
+  return sub;
+}
 }  // namespace
 
 TopCheck check_top_points(const KdTree& top, const std::vector<Vec3>& points, const CostModel& cm,
@@ -163,6 +185,7 @@ TopCheck check_top_points(const KdTree& top, const std::vector<Vec3>& points, co
   TopCheck out;
   out.top = populate_points(prune_at(top, pr.prune), points);
   out.pruned = pr.pruned;
+  out.scale = scale;  // count_scale splits the subsample as the full set whatever the cost
   const double root_leaf = cm.leaf_cost(double(points.size()) * (cc.expanded_leaves ? scale : 1.0));
   auto normalised = [&](double c) { return root_leaf > 0 ? c / root_leaf : 0.0; };
   out.cost = normalised(pr.best[0]);
@@ -186,25 +209,7 @@ TopCheck check_top_triangles(const KdTree& top, const Mesh& mesh, const std::vec
     priced.params.leaf.scale = scale;
     sub_expand.min_leaf = std::max(sub_expand.min_leaf, kDefaultBucket);
   }
-  // The subset as a mesh of its own: its triangles renumbered 0..m-1 over only the vertices they
-  // use (ascending, so the clipped boxes are the full mesh's to the bit).
-  std::vector<uint32_t> used;
-  used.reserve(3 * subset.size());
-  for (uint32_t t : subset) {
-    if (t >= mesh.triangle_count()) throw InvalidArgument("prune: a triangle id beyond the mesh");
-    for (int c = 0; c < 3; ++c) used.push_back(mesh.triangles[t][c]);
-  }
-  std::sort(used.begin(), used.end());
-  used.erase(std::unique(used.begin(), used.end()), used.end());
-  Mesh sub;
-  sub.positions.reserve(used.size());
-  for (uint32_t v : used) sub.positions.push_back(mesh.positions[v]);
-  sub.triangles.reserve(subset.size());
-  auto local = [&](uint32_t v) { return uint32_t(std::lower_bound(used.begin(), used.end(), v) - used.begin()); };
-  for (uint32_t t : subset) {
-    const auto& tri = mesh.triangles[t];
-    sub.triangles.push_back({local(tri[0]), local(tri[1]), local(tri[2])});
-  }
+  const Mesh sub = subset_mesh(mesh, subset);
   KdTree framed = top;
   framed.bounds = world;  // the final tree's root box, so the top's measures are the final tree's
   const KdTree pop = populate_triangles(framed, sub);
@@ -244,7 +249,8 @@ TopCheck check_top_triangles(const KdTree& top, const Mesh& mesh, const std::vec
   TopCheck out;
   out.top = populate_triangles(prune_at(framed, pr.prune), sub);
   out.pruned = pr.pruned;
-  const double root_leaf = cm.leaf_cost((expanded ? scale : 1.0) * double(subset.size()));
+  out.scale = expanded ? scale : 1.0;
+  const double root_leaf = cm.leaf_cost(out.scale * double(subset.size()));
   auto normalised = [&](double c) { return root_leaf > 0 ? c / root_leaf : 0.0; };
   out.cost = normalised(pr.best[0]);
   out.cost_unpruned = normalised(pr.kept[0]);

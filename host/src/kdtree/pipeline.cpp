@@ -162,22 +162,21 @@ KdTree check_top(KdTree top, const Scene& scene, const std::vector<Vec3>& points
   Timer t;
   check.profile = nullptr;  // the profile is of the final tree's build
   TopCheck pruned;
+  // kExpansion: each checked primitive stands for all/checked of the set the top is built on (check.h).
+  auto scale = [&](size_t all, size_t checked) {
+    return req.check_pricing == CheckPricing::kExpansion ? double(all) / double(checked) : 1.0;
+  };
   if (req.task == Task::kRt) {  // on req.check of the triangles
     const size_t n = scene.mesh.triangle_count();
     const std::vector<uint32_t> subset = subsample_indices(n, std::min(req.check, n), req.seed ^ 0xc4ecull);
-    // The expansion pricing has an SAH term only (leaf_term_rt.md).
-    const bool rescale = req.check_pricing == CheckPricing::kExpansion && cm.params.kind == CostKind::kSah;
-    const double scale = rescale ? double(n) / double(subset.size()) : 1.0;
-    pruned = check_top_triangles(top, scene.mesh, subset, world, cm, check, scale);
-    // Every triangle checked, or no term for the cost: the trees priced as they stand.
-    if (!(scale > 1)) rep.request.check_pricing = CheckPricing::kSample;
+    pruned = check_top_triangles(top, scene.mesh, subset, world, cm, check, scale(n, subset.size()));
   } else {
     std::vector<Vec3> subset = req.check >= points.size() ? points : subsample(points, req.check, req.seed ^ 0xc4ecull);
-    // kExpansion: each check point stands for points/subset of the set the top is built on (check.h).
-    const double scale =
-        req.check_pricing == CheckPricing::kExpansion ? double(points.size()) / double(subset.size()) : 1.0;
-    pruned = check_top_points(top, subset, cm, check, scale);
+    pruned = check_top_points(top, subset, cm, check, scale(points.size(), subset.size()));
   }
+  // What it priced by: every primitive checked, or (rt) a cost without an expansion term, is
+  // priced as it stands whatever was asked.
+  if (!(pruned.scale > 1)) rep.request.check_pricing = CheckPricing::kSample;
   rep.check_cost_top = pruned.cost_unpruned;
   rep.check_cost = pruned.cost;
   rep.check_cost_greedy = pruned.cost_greedy;

@@ -19,6 +19,9 @@ struct TopCheck {
   double cost_unpruned = 0;  ///< the same for the given top tree, unpruned
   double cost_greedy = 0;    ///< the same for the root pruned: the greedy builder on the points
   size_t pruned = 0;         ///< inner nodes of the given top that became leaves (outermost only)
+  /// The primitives each checked one stood for in the pricing: `scale` where the check rescaled
+  /// (CheckPricing::kExpansion), 1 where its trees were priced as they stand.
+  double scale = 1;
 };
 
 /// `top` with every node marked in `leaf` (one flag per node) made a leaf, the nodes below it
