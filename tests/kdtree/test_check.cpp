@@ -438,7 +438,17 @@ TEST(Populate, EveryPointLandsInTheLeafPointLocationFinds) {
   for (size_t i = 0; i < prune.size(); i += 5) prune[i] = i > 0 && !r.top.nodes[i].is_leaf();
   const KdTree uneven = prune_at(r.top, prune);
   ASSERT_LT(uneven.leaf_count(), r.top.leaf_count());
-  for (const KdTree* t : std::vector<const KdTree*>{&r.top, &uneven}) {
+  // Whole trees too, whose leaves take the wider ranks (more than 256, more than 65,536 leaves).
+  GreedyOptions o;
+  o.search = SplitSearch::kFast;
+  o.min_leaf = 64;
+  const KdTree buckets = build_greedy_points(pts, req.cost, o);
+  o.min_leaf = 1;
+  const KdTree singles = build_greedy_points(pts, req.cost, o);
+  ASSERT_GT(buckets.leaf_count(), 256u);
+  ASSERT_LE(buckets.leaf_count(), 65536u);
+  ASSERT_GT(singles.leaf_count(), 65536u);
+  for (const KdTree* t : std::vector<const KdTree*>{&r.top, &uneven, &buckets, &singles}) {
     std::vector<Bounds> tight;
     const KdTree pop = populate_points(*t, pts, &tight);
     std::vector<uint32_t> seen(pts.size(), 0);

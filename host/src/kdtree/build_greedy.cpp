@@ -353,7 +353,7 @@ class FastPointBuilder {
     KdTree t;
     t.bounds = box;
     t.kind = PrimKind::kPoints;
-    t.prim_indices.resize(ids.size());
+    resize_huge(t.prim_indices, ids.size());
     FastBuffers buf(gather_records(pts, ids.data(), ids.size()), t.prim_indices.data());
     t.nodes = FastPointBuilder(cm, opt, buf).build_range(0, ids.size(), box);
     return t;
@@ -944,7 +944,8 @@ KdTree expand_leaves_points(const KdTree& top, const std::vector<Vec3>& points, 
     // One working set for every leaf: the records in the top's order (populate's, or gathered
     // here), each leaf built on its own range, the ids written straight into the tree's references.
     check_options(opt);
-    std::vector<uint32_t> ids(n);
+    std::vector<uint32_t> ids;
+    resize_huge(ids, n);
     FastBuffers buf(
         records && records->size() == n ? std::move(*records) : gather_records(points, top.prim_indices.data(), n),
         ids.data());

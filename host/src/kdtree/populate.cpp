@@ -3,6 +3,7 @@
 
 #include <algorithm>
 
+#include "nkd/core/buffer.h"
 #include "nkd/core/error.h"
 #include "nkd/core/parallel.h"
 #include "nkd/geometry/clip.h"
@@ -89,7 +90,7 @@ KdTree populate_points(const KdTree& tree, const std::vector<Vec3>& points, std:
   for (const auto& t : tight)
     for (size_t i = 0; i < nodes; ++i) merged[i].grow(t[i]);
   KdTree out = tree;
-  out.prim_indices.resize(n);
+  resize_huge(out.prim_indices, n);
   if (records) *records = PointRecords(n);
   PointRecord* rec = records ? records->data() : nullptr;
   const std::vector<size_t> first = stable_scatter(

@@ -15,6 +15,20 @@ namespace nkd {
 /// system allows. Throws std::bad_alloc when the memory is not there.
 void* raw_allocate(size_t bytes);
 void raw_free(void* p);
+/// Asks for huge pages over the whole 2 MiB pages inside [p, p + bytes) (advice only; nothing where
+/// the range holds none or the system has no such advice).
+void advise_huge_pages(void* p, size_t bytes);
+
+/// v.resize(n) for a large, fresh std::vector: its storage reserved first and advised to huge pages
+/// before resize zero-fills it, so its first touch costs a fault per 2 MiB instead of per 4 KiB.
+template <class V>
+void resize_huge(V& v, size_t n) {
+  if (v.capacity() < n) {
+    v.reserve(n);
+    advise_huge_pages(v.data(), v.capacity() * sizeof(*v.data()));
+  }
+  v.resize(n);
+}
 
 /// n elements of a trivially copyable T, not initialised; movable, not copyable.
 template <class T>
