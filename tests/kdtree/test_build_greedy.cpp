@@ -130,6 +130,38 @@ TEST_P(GreedySplit, SweepEqualsBruteForceWithTiesAndPlanarPrimitives) {
   }
 }
 
+// The sizes at which the sweep's sorts are radix sorts (64-4,095 values: 8-bit digits; from 4,096:
+// 11-bit), over negative and positive values, both zeros, ties on a grid and planar primitives:
+// still brute force's candidate, cost and counts.
+TEST_P(GreedySplit, SweepEqualsBruteForceAtRadixSortSizes) {
+  const Bounds box{Vec3(-1.0f), Vec3(1.0f)};
+  CostModel cm(cost_of(GetParam()), box);
+  for (size_t n : {size_t(64), size_t(300), size_t(4150)}) {
+    Rng rng(n);
+    std::vector<float> lo[3], hi[3];
+    for (size_t i = 0; i < n; ++i)
+      for (int a = 0; a < 3; ++a) {
+        auto value = [&] {
+          const uint64_t r = rng.next_u64() % 4;
+          if (r == 0) return (rng.next_u64() % 2) ? 0.0f : -0.0f;
+          if (r == 1) return float(int(rng.next_u64() % 17) - 8) / 8.0f;  // ties on a grid
+          return float(rng.uniform() * 2.0 - 1.0);
+        };
+        float u = value(), v = rng.next_u64() % 5 == 0 ? u : value();
+        lo[a].push_back(std::min(u, v));
+        hi[a].push_back(std::max(u, v));
+      }
+    SplitChoice s = best_split_exact(lo, hi, box, cm);
+    SplitChoice b = best_split_brute_force(lo, hi, box, cm);
+    ASSERT_TRUE(s.valid() && b.valid()) << n;
+    EXPECT_EQ(s.axis, b.axis) << n;
+    EXPECT_EQ(s.pos, b.pos) << n;
+    EXPECT_EQ(s.cost, b.cost) << n;
+    EXPECT_EQ(s.nl, b.nl) << n;
+    EXPECT_EQ(s.nr, b.nr) << n;
+  }
+}
+
 TEST_P(GreedySplit, BinnedNeverBeatsExact) {
   for (uint64_t seed = 1; seed <= 20; ++seed) {
     auto pts = test::clustered_points(200, seed);

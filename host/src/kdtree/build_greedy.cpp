@@ -10,6 +10,7 @@
 #include <cmath>
 #include <cstring>
 #include <numeric>
+#include <utility>
 
 #include "nkd/core/buffer.h"
 #include "nkd/core/error.h"
@@ -709,6 +710,51 @@ std::vector<uint32_t> iota_ids(size_t n) {
   return ids;
 }
 
+// LSD radix sort of keys[0, n) through tmp (both n long), kPasses digits of kBits bits from the
+// lowest; the result is left in keys.
+template <int kBits, int kPasses>
+void radix_sort_keys(std::vector<uint32_t>& keys, std::vector<uint32_t>& tmp, size_t n) {
+  constexpr uint32_t kBuckets = 1u << kBits, kMask = kBuckets - 1;
+  uint32_t count[kPasses][kBuckets] = {};
+  for (size_t i = 0; i < n; ++i)
+    for (int p = 0; p < kPasses; ++p) ++count[p][(keys[i] >> (kBits * p)) & kMask];
+  for (int p = 0; p < kPasses; ++p) {
+    uint32_t at = 0;
+    for (uint32_t& c : count[p]) at += std::exchange(c, at);
+    for (size_t i = 0; i < n; ++i) tmp[count[p][(keys[i] >> (kBits * p)) & kMask]++] = keys[i];
+    keys.swap(tmp);
+  }
+}
+
+// Ascending order of finite floats: std::sort below 64 values, above it an LSD radix sort on the
+// order-preserving integer image of each float (sign flipped, negatives inverted) through
+// per-thread scratch buffers: four 8-bit passes below 4,096 values (small histograms), three
+// 11-bit ones from there. Only the values are sorted, so the result is std::sort's but for the
+// order of -0 and +0, which compare equal. The per-node sorts of the exact triangle sweep were
+// most of its time after the clip: 0.7-0.8x the build time with this (build_speed.md).
+void sort_floats(std::vector<float>& v) {
+  const size_t n = v.size();
+  if (n < 64) {
+    std::sort(v.begin(), v.end());
+    return;
+  }
+  thread_local std::vector<uint32_t> key, tmp;
+  if (key.size() < n) key.resize(n), tmp.resize(n);
+  for (size_t i = 0; i < n; ++i) {
+    uint32_t u;
+    std::memcpy(&u, &v[i], 4);
+    key[i] = u ^ (uint32_t(-int32_t(u >> 31)) | 0x80000000u);
+  }
+  if (n < 4096)
+    radix_sort_keys<8, 4>(key, tmp, n);
+  else
+    radix_sort_keys<11, 3>(key, tmp, n);
+  for (size_t i = 0; i < n; ++i) {
+    const uint32_t k = key[i], u = k ^ ((k >> 31) ? 0x80000000u : 0xffffffffu);
+    std::memcpy(&v[i], &u, 4);
+  }
+}
+
 // One axis's sorted mins, maxs and planar values (lo == hi). A split s counts
 // nl = #{lo < s}, nr = #{hi > s} + #{lo == hi == s} (the layout's rule, kdtree.h); the
 // candidates are the distinct values of mins and maxs, merged (std::merge's order) and each with
@@ -718,9 +764,9 @@ struct AxisEvents {
   AxisEvents(const std::vector<float>& lo, const std::vector<float>& hi) : mins(lo), maxs(hi) {
     for (size_t i = 0; i < lo.size(); ++i)
       if (lo[i] == hi[i]) planar.push_back(lo[i]);
-    std::sort(mins.begin(), mins.end());
-    std::sort(maxs.begin(), maxs.end());
-    std::sort(planar.begin(), planar.end());
+    sort_floats(mins);
+    sort_floats(maxs);
+    sort_floats(planar);
   }
 };
 
