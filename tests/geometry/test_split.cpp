@@ -4,8 +4,10 @@
 #include <gtest/gtest.h>
 
 #include <algorithm>
+#include <array>
 #include <cmath>
 #include <random>
+#include <vector>
 
 #include "nkd/geometry/clip.h"
 
@@ -74,4 +76,70 @@ TEST(SplitTriangle, EachSideHoldsTheExactPartOfTheTriangleOnIt) {
     }
   }
   EXPECT_GT(nonempty, 50000);
+}
+
+namespace {
+// The triangle clipped to the box by all six planes in long double (Sutherland-Hodgman): the
+// reference bounds of the part of the triangle inside the box, before any rounding to float.
+bool reference_clip(const Vec3 (&v)[3], const Bounds& box, long double lo[3], long double hi[3]) {
+  std::vector<std::array<long double, 3>> poly, next;
+  for (const Vec3& p : v) poly.push_back({p.x, p.y, p.z});
+  for (int ax = 0; ax < 3; ++ax)
+    for (int side = 0; side < 2; ++side) {
+      const long double plane = side == 0 ? box.lo[ax] : box.hi[ax];
+      auto inside = [&](const std::array<long double, 3>& p) { return side == 0 ? p[ax] >= plane : p[ax] <= plane; };
+      next.clear();
+      for (size_t i = 0; i < poly.size(); ++i) {
+        const auto& p = poly[i];
+        const auto& q = poly[(i + 1) % poly.size()];
+        if (inside(p)) next.push_back(p);
+        if (inside(p) != inside(q)) {
+          const long double t = (plane - p[ax]) / (q[ax] - p[ax]);
+          std::array<long double, 3> x;
+          for (int k = 0; k < 3; ++k) x[k] = p[k] + t * (q[k] - p[k]);
+          x[ax] = plane;
+          next.push_back(x);
+        }
+      }
+      poly.swap(next);
+      if (poly.empty()) return false;
+    }
+  for (int k = 0; k < 3; ++k) {
+    lo[k] = hi[k] = poly[0][k];
+    for (const auto& p : poly) lo[k] = std::min(lo[k], p[k]), hi[k] = std::max(hi[k], p[k]);
+  }
+  return true;
+}
+}  // namespace
+
+// clip_triangle_bounds against the long-double clip by all six planes: it contains the exact part
+// of the triangle in the box, stays in the box and the triangle's own bounds, and is at most two
+// float ulps wider on any side (it skips the planes the whole triangle lies inside).
+TEST(ClipTriangle, BoundsAreTheExactClipRoundedOutwards) {
+  std::mt19937 rng(5);
+  std::uniform_real_distribution<float> u(0.0f, 1.0f);
+  int clipped = 0;
+  for (const Case& c : cases(20000, 17)) {
+    Bounds tb, box = c.box;
+    for (const Vec3& p : c.v) tb.grow(p);
+    for (int a = 0; a < 3; ++a) {  // a box cutting the triangle on some sides, or around it
+      const float e = tb.hi[a] - tb.lo[a];
+      if (rng() % 2) box.lo[a] = tb.lo[a] + (u(rng) - 0.2f) * e;
+      if (rng() % 2) box.hi[a] = tb.hi[a] - (u(rng) - 0.2f) * e;
+      if (box.lo[a] > box.hi[a]) std::swap(box.lo[a], box.hi[a]);
+    }
+    long double lo[3], hi[3];
+    const bool hit = reference_clip(c.v, box, lo, hi);
+    const Bounds b = clip_triangle_bounds(c.v[0], c.v[1], c.v[2], box);
+    if (!hit || b.is_empty()) continue;  // a touch at a corner may round either way
+    ++clipped;
+    for (int k = 0; k < 3; ++k) {
+      ASSERT_LE((long double)b.lo[k], lo[k]) << k;
+      ASSERT_GE((long double)b.hi[k], hi[k]) << k;
+      ASSERT_TRUE(box.contains(b) && tb.contains(b));
+      ASSERT_GE(b.lo[k], std::nextafter(std::nextafter(float(lo[k]), -INFINITY), -INFINITY)) << k;
+      ASSERT_LE(b.hi[k], std::nextafter(std::nextafter(float(hi[k]), INFINITY), INFINITY)) << k;
+    }
+  }
+  EXPECT_GT(clipped, 10000);
 }

@@ -23,6 +23,9 @@ Bounds clip_triangle_bounds(const Vec3& a, const Vec3& b, const Vec3& c, const B
   poly[0] = DVec3(a), poly[1] = DVec3(b), poly[2] = DVec3(c);
   for (int ax = 0; ax < 3 && n > 0; ++ax) {
     for (int side = 0; side < 2 && n > 0; ++side) {
+      // A plane the whole triangle lies inside cuts nothing (the polygon is part of the triangle);
+      // skipping it also keeps the vertices of earlier cuts from being cut again by rounding.
+      if (side == 0 ? tb.lo[ax] >= box.lo[ax] : tb.hi[ax] <= box.hi[ax]) continue;
       double plane = side == 0 ? box.lo[ax] : box.hi[ax];
       auto inside = [&](const DVec3& p) { return side == 0 ? p[ax] >= plane : p[ax] <= plane; };
       int m = 0;
