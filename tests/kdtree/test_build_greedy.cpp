@@ -162,6 +162,30 @@ TEST_P(GreedySplit, SweepEqualsBruteForceAtRadixSortSizes) {
   }
 }
 
+// A cluster of equal points at v with empty space above it: the best cut is the float just above
+// v (every point of the cluster left), for v negative, zero (either sign) and positive, as
+// std::nextafter gives it, the denormal above zero included.
+TEST_P(GreedySplit, BestCutIsTheFloatJustAboveACluster) {
+  for (float v : {-0.5f, -1e-30f, -0.0f, 0.0f, 1e-30f, 0.25f}) {
+    // One point a little below the cluster, the box reaching far above it.
+    const Bounds box{Vec3(v - 0.002f, -1.0f, -1.0f), Vec3(v + 1.0f, 1.0f, 1.0f)};
+    CostModel cm(cost_of(GetParam()), box);
+    std::vector<float> lo[3], hi[3];
+    for (int i = 0; i < 200; ++i)
+      for (int a = 0; a < 3; ++a) {
+        const float x = a == 0 ? (i < 199 ? v : v - 0.001f) : 0.1f * float(i % 7) - 0.3f;
+        lo[a].push_back(x), hi[a].push_back(x);
+      }
+    SplitChoice s = best_split_exact(lo, hi, box, cm, 1);
+    SplitChoice b = best_split_brute_force(lo, hi, box, cm, 1);
+    ASSERT_TRUE(s.valid()) << v;
+    EXPECT_EQ(s.pos, std::nextafter(v, INFINITY)) << v;
+    EXPECT_EQ(s.pos, b.pos) << v;
+    EXPECT_EQ(s.nl, 200u) << v;
+    EXPECT_EQ(s.nr, 0u) << v;
+  }
+}
+
 TEST_P(GreedySplit, BinnedNeverBeatsExact) {
   for (uint64_t seed = 1; seed <= 20; ++seed) {
     auto pts = test::clustered_points(200, seed);

@@ -9,6 +9,7 @@
 #include <chrono>
 #include <cmath>
 #include <cstring>
+#include <limits>
 #include <numeric>
 #include <utility>
 
@@ -24,7 +25,17 @@ namespace {
 constexpr size_t kForkMin = 1 << 15;  // fork subtrees larger than this onto another thread
 constexpr int kMaxBins = 256;         // binned search: most bins per axis
 
-float next_up(float v) { return std::nextafter(v, INFINITY); }
+// std::nextafter(v, +inf) without the library call, for the finite values the builders see (inputs
+// are validated; NaN and +inf are returned as they are).
+inline float next_up(float v) {
+  if (!(v < INFINITY)) return v;
+  if (v == 0.0f) return std::numeric_limits<float>::denorm_min();  // from either zero
+  uint32_t u;
+  std::memcpy(&u, &v, 4);
+  u += (u >> 31) ? uint32_t(-1) : 1u;  // away from zero above it, towards zero below
+  std::memcpy(&v, &u, 4);
+  return v;
+}
 
 // Keeps the cheapest candidate; ties keep the earlier one.
 struct BestSplit {
@@ -824,7 +835,7 @@ SplitChoice best_split_brute_force(const std::vector<float> lo[3], const std::ve
     std::sort(vals.begin(), vals.end());
     vals.erase(std::unique(vals.begin(), vals.end()), vals.end());
     for (float v : vals) {
-      for (float s : {v, next_up(v)}) {
+      for (float s : {v, std::nextafter(v, INFINITY)}) {  // the library's, as a reference for next_up
         uint32_t nl, nr;
         count_sides(lo[a], hi[a], s, nl, nr);
         best.offer(a, s, nl, nr);
