@@ -738,18 +738,24 @@ void radix_sort_keys(std::vector<uint32_t>& keys, std::vector<uint32_t>& tmp, si
 }
 
 // Ascending order of finite floats: std::sort below 64 values, above it an LSD radix sort on the
-// order-preserving integer image of each float (sign flipped, negatives inverted) through
-// per-thread scratch buffers: four 8-bit passes below 4,096 values (small histograms), three
-// 11-bit ones from there. Only the values are sorted, so the result is std::sort's but for the
-// order of -0 and +0, which compare equal. The per-node sorts of the exact triangle sweep were
-// most of its time after the clip: 0.7-0.8x the build time with this (build_speed.md).
+// order-preserving integer image of each float (sign flipped, negatives inverted): four 8-bit
+// passes below 4,096 values (small histograms), three 11-bit ones from there. Only the values
+// are sorted, so the result is std::sort's but for the order of -0 and +0, which compare equal.
+// The per-node sorts of the exact triangle sweep were most of its time after the clip: 0.7-0.8x
+// the build time with this (build_speed.md).
 void sort_floats(std::vector<float>& v) {
   const size_t n = v.size();
   if (n < 64) {
     std::sort(v.begin(), v.end());
     return;
   }
-  thread_local std::vector<uint32_t> key, tmp;
+  // Scratch for the keys: per thread and kept for the small sorts (most of them), the call's own
+  // for large ones, so a thread holds no more than 512 KiB of it between builds.
+  constexpr size_t kKeep = size_t(1) << 16;
+  thread_local std::vector<uint32_t> kept_key, kept_tmp;
+  std::vector<uint32_t> own_key, own_tmp;
+  std::vector<uint32_t>& key = n <= kKeep ? kept_key : own_key;
+  std::vector<uint32_t>& tmp = n <= kKeep ? kept_tmp : own_tmp;
   if (key.size() < n) key.resize(n), tmp.resize(n);
   for (size_t i = 0; i < n; ++i) {
     uint32_t u;
