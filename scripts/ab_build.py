@@ -3,18 +3,40 @@
 """A/B of two nkd binaries on the same builds: each scene built by the old and the new binary in
 turn, for --rounds rounds, with the same flags (`nkd build SCENE ARGS --json`). Reports each
 binary's median `ms.build` and their ratio, and checks that both gave the same tree (final cost,
-nodes and references equal), so a speed change that alters a tree is caught.
+nodes and references equal), so a speed change that alters a tree is caught. With --render, the
+same for BVHs: `nkd render SCENE ARGS` on a 128x128 image, its `bvh.ms_build` timed, and the SAH
+cost, nodes, leaves, references and the image's bytes compared.
 
   build/venv/bin/python3 scripts/ab_build.py --old /tmp/nkd_old --new build/bin/nkd \\
       --args "--task rt --builder full" --rounds 3 --out docs/results/ab_rt_sweep.json
 """
+import hashlib
 import json
 import os
 import shlex
 import statistics
+import subprocess
 import sys
 
 from common import md_table, nkd_build, scene_files, study_parser
+
+
+def build_once(nkd, args):
+    """`nkd build ARGS`: its build ms and the tree's identity (final cost, nodes, references)."""
+    j = nkd_build(nkd, args)
+    return j["ms"]["build"], (j["final"]["cost"], j["final"]["nodes"], j["references"])
+
+
+def render_once(nkd, args):
+    """`nkd render ARGS` on a small image: its BVH build ms and the BVH's identity (SAH cost, nodes,
+    leaves, references, the image's bytes)."""
+    out = f"/tmp/nkd_ab_render_{os.getpid()}.png"
+    cmd = [nkd, "render"] + args + ["--width", "128", "--height", "128", "--paths", "1", "--bounces", "1",
+                                   "--out", out, "--json"]
+    b = json.loads(subprocess.run(cmd, check=True, capture_output=True, text=True).stdout)["bvh"]
+    image = hashlib.sha256(open(out, "rb").read()).hexdigest()
+    os.remove(out)
+    return b["ms_build"], (b.get("sah_cost"), b.get("nodes"), b.get("leaves"), b.get("references"), image)
 
 
 def main():
@@ -25,6 +47,7 @@ def main():
     ap.add_argument("--rounds", type=int, default=3)
     ap.add_argument("--only", default="", help="comma-separated scene files (default: every shared scene)")
     ap.add_argument("--name", default="ab_build", help="the results' name under --out (.json and .md)")
+    ap.add_argument("--render", action="store_true", help="BVH builds through `nkd render` (see above)")
     a = ap.parse_args()
     files = a.only.split(",") if a.only else scene_files(a.scenes)
     rows, same = [], True
@@ -33,9 +56,9 @@ def main():
         tree = {}
         for _ in range(a.rounds):
             for which in ("old", "new"):
-                j = nkd_build(getattr(a, which), [os.path.join(a.scenes, f)] + shlex.split(a.args))
-                ms[which].append(j["ms"]["build"])
-                tree[which] = (j["final"]["cost"], j["final"]["nodes"], j["references"])
+                ms_build, tree[which] = (render_once if a.render else build_once)(
+                    getattr(a, which), [os.path.join(a.scenes, f)] + shlex.split(a.args))
+                ms[which].append(ms_build)
         equal = tree["old"] == tree["new"]
         same &= equal
         old, new = statistics.median(ms["old"]), statistics.median(ms["new"])
@@ -46,10 +69,12 @@ def main():
     d = {"old": a.old, "new": a.new, "args": a.args, "rounds": a.rounds, "rows": rows,
          "median_ratio": statistics.median(ratios), "same_trees": same}
     json.dump(d, open(os.path.join(a.out, a.name + ".json"), "w"), indent=1)
-    lines = [f"# A/B: `nkd build SCENE {a.args}`", "",
+    verb = "render" if a.render else "build"
+    lines = [f"# A/B: `nkd {verb} SCENE {a.args}`", "",
              f"`build/venv/bin/python3 scripts/ab_build.py --old {a.old} --new {a.new} --args \"{a.args}\" "
-             f"--rounds {a.rounds}" + (f" --only {a.only}" if a.only else "") + f" --name {a.name}` (this 2-core VM; the two binaries alternate per round). Median `ms.build` of "
-             "each, their ratio, and whether both built the same tree (final cost, nodes, references).", ""]
+             f"--rounds {a.rounds}" + (" --render" if a.render else "") + (f" --only {a.only}" if a.only else "") + f" --name {a.name}` (this 2-core VM; the two binaries alternate per round). Median build ms of "
+             "each, their ratio, and whether both built the same tree (" + ("SAH cost, nodes, leaves, references, image"
+             if a.render else "final cost, nodes, references") + ").", ""]
     lines += md_table(["scene", "old ms", "new ms", "new / old", "same tree"],
                       [[r["scene"], f"{r['median_old']:.0f}", f"{r['median_new']:.0f}", f"{r['ratio']:.2f}",
                         "yes" if r["same_tree"] else "NO"] for r in rows])

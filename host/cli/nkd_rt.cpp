@@ -28,7 +28,7 @@ const char* kRtCommands =
     "  trace SCENE --rays rays.npy --out hits.npy [--out-tri tri.npy] [--any] [BVH options] [--threads T] [--json]\n"
     "BVH options: --builder neural|greedy|binned|oracle|full|embree (default neural) [--model M.nkdm]\n"
     "        [--inference recursive|greedy] [--device SELECTOR] [--depth D] [--samples M] [--seed S]\n"
-    "        [--quality high|medium] [--leaves bvh|scene] [--max-leaf K]\n";
+    "        [--quality high|medium] [--leaves bvh|scene] [--max-leaf K] [--split-capacity C]\n";
 
 const char* kRtNotes =
     "render/trace: hybrids put a top k-d tree (neural from the SAH model, depth by the policy, or\n"
@@ -37,7 +37,8 @@ const char* kRtNotes =
     "scene; 'embree' is Embree's own scene and rtcIntersect1 (the reference). --leaves scene: below\n"
     "a hybrid's top, its cells partition the triangles by centroid, one Embree scene per cell\n"
     "(Embree's native build) under one scene of their instances, traced by rtcIntersect1 (faster\n"
-    "to build at high, no SAH cost reported). render: path tracing\n"
+    "to build at high, no SAH cost reported). --split-capacity: high's spatial-split budget per\n"
+    "Embree build, extra references x its references (default 0.2, Embree's own). render: path tracing\n"
     "with B diffuse bounces (default 4) from the scene's glTF cameras or automatic views ('outside',\n"
     "'inside'), P paths per pixel, PNG output, ray time per bounce. trace: rays float32 (N, 6) =\n"
     "origin, direction (tnear 0, tfar inf); --out: hit distance float32 (N, 1), inf on a miss;\n"
@@ -48,7 +49,7 @@ const char* kRtNotes =
 namespace {
 
 const std::set<std::string> kBvhOptions = {"builder", "model",   "inference", "device",   "depth",  "samples",
-                                           "seed",    "quality", "leaves",    "max-leaf", "threads"};
+                                           "seed",    "quality", "leaves",    "max-leaf", "threads", "split-capacity"};
 
 // The BVH of the BVH options (RayScene, nkd/nkd_rt.h), its report printed unless `quiet`.
 struct Backend {
@@ -70,6 +71,7 @@ std::unique_ptr<Backend> make_backend(const Args& args, const Scene& scene, bool
     throw UsageError(e.what());
   }
   o.max_leaf = uint32_t(args.integer("max-leaf", 8, 1, 32));
+  o.split_capacity = args.real("split-capacity", RayOptions{}.split_capacity, 0.0, 4.0);
   o.depth = int(args.integer("depth", -1, -1, b == Builder::kOracle ? 6 : 12));
   o.samples = size_t(args.integer("samples", 2048, 1, 1 << 24));
   o.seed = uint64_t(args.integer("seed", 1, 0, 1ll << 62));

@@ -118,6 +118,31 @@ TEST(BvhEmbree, HighQualityMakesSpatialSplitsAndMediumDoesNot) {
   EXPECT_LT(bvh_cost(h, mesh.triangle_count()).cost, bvh_cost(m, mesh.triangle_count()).cost);
 }
 
+TEST(BvhEmbree, SplitCapacityBoundsTheSplitReferences) {
+  Mesh mesh = test::random_triangles(2000, 11, 0.8f);
+  const size_t n = mesh.triangle_count();
+  BvhBuildOptions o;
+  o.quality = BvhQuality::kHigh;
+  size_t refs_at_02 = 0;
+  for (double c : {0.0, 0.05, 0.2, 1.0}) {
+    o.split_capacity = c;
+    BvhBuildStats st;
+    Bvh b = build_bvh_embree(mesh, o, &st);
+    EXPECT_EQ(check_structure(b, n), "") << c;
+    EXPECT_EQ(referenced(b).size(), n) << c;
+    if (c == 0.0) {
+      EXPECT_EQ(st.leaf_refs, n) << "no room, no spatial split";
+    }
+    EXPECT_LE(st.leaf_refs, n + size_t(double(n) * c) + 1) << c;
+    if (c == 0.2) refs_at_02 = st.leaf_refs;
+  }
+  EXPECT_GT(refs_at_02, n);
+  for (double bad : {-0.01, 4.5, double(NAN)}) {
+    o.split_capacity = bad;
+    EXPECT_THROW(build_bvh_embree(mesh, o), InvalidArgument) << bad;
+  }
+}
+
 TEST(BvhEmbree, SameInputSameTree) {
   const Mesh& mesh = koala().mesh;
   BvhBuildOptions o;

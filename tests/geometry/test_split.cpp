@@ -6,6 +6,7 @@
 #include <algorithm>
 #include <array>
 #include <cmath>
+#include <cstring>
 #include <random>
 #include <vector>
 
@@ -76,6 +77,27 @@ TEST(SplitTriangle, EachSideHoldsTheExactPartOfTheTriangleOnIt) {
     }
   }
   EXPECT_GT(nonempty, 50000);
+}
+
+// The SSE2 form (where built) against the scalar reference: the same bounds to the bit, signed
+// zeros included, on the cases above and on splits of the fragments already split.
+TEST(SplitTriangle, EqualsTheScalarFormToTheBit) {
+  size_t compared = 0;
+  for (const Case& c : cases(50000, 23)) {
+    Bounds box = c.box;
+    float pos = c.pos;
+    for (int round = 0; round < 3; ++round) {
+      Bounds fast[2], ref[2];
+      split_triangle_bounds(c.v, box, c.dim, pos, fast[0], fast[1]);
+      split_triangle_bounds_scalar(c.v, box, c.dim, pos, ref[0], ref[1]);
+      for (int s = 0; s < 2; ++s)
+        ASSERT_EQ(0, std::memcmp(&fast[s], &ref[s], sizeof(Bounds))) << "side " << s << " dim " << c.dim;
+      ++compared;
+      box = ref[1];  // the right part, split again further right (Embree's binning walks so)
+      pos = box.lo[c.dim] + 0.37f * (box.hi[c.dim] - box.lo[c.dim]);
+    }
+  }
+  EXPECT_EQ(compared, 150000u);
 }
 
 namespace {

@@ -415,18 +415,22 @@ class RayScene:
     quality: 'high' (spatial splits) or 'medium'. leaves (the hybrids): 'bvh' (Embree's rtcBuildBVH
     per top cell into nkd's layout, traced by nkd) or 'scene' (an Embree scene per top cell under
     one scene of their instances, about Embree's own build time at 'high', rays about 1.08x
-    slower: docs/results/rt_builds.md).
+    slower: docs/results/rt_builds.md). split_capacity ('high', leaves 'bvh' or 'full'): the
+    spatial splits' budget, extra references x the references of each Embree build, in [0, 4]
+    (0.2, Embree's own; 0: no spatial splits).
     Triangle ids are the caller's.
     """
 
     INVALID_ID = INVALID_ID
 
     def __init__(self, vertices, triangles, builder="neural", quality="high", device=None, *, leaves="bvh",
-                 max_leaf=8, depth=None, samples=2048, seed=1, model=None, inference="recursive", workers=-1):
+                 max_leaf=8, split_capacity=0.2, depth=None, samples=2048, seed=1, model=None, inference="recursive",
+                 workers=-1):
         v, _ = _array(vertices, "vertices", 3)
         t, _ = _array(triangles, "triangles", 3, dtype=np.uint32)
         self.vertices, self.triangles = v, t
-        self._s = _nkd.RayScene(v, t, builder, quality, leaves, int(max_leaf), -1 if depth is None else int(depth),
+        self._s = _nkd.RayScene(v, t, builder, quality, leaves, int(max_leaf), float(split_capacity),
+                                -1 if depth is None else int(depth),
                                 int(samples), int(seed), _model_path(model, "rt") if builder == "neural" else "",
                                 inference, _threads(workers), _device(device))
         self._report = None

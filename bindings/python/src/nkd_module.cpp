@@ -395,7 +395,8 @@ NB_MODULE(_nkd, m) {
       .def(
           "__init__",
           [](nkd::RayScene* self, const Points& vertices, const Triangles& triangles, const std::string& builder,
-             const std::string& quality, const std::string& leaves, uint32_t max_leaf, int depth, size_t samples,
+             const std::string& quality, const std::string& leaves, uint32_t max_leaf, double split_capacity, int depth,
+             size_t samples,
              uint64_t seed, const std::string& model, const std::string& inference, int threads,
              nkd::Device* device) {
             nkd::Mesh mesh = to_mesh(vertices, triangles);
@@ -404,6 +405,7 @@ NB_MODULE(_nkd, m) {
             o.quality = nkd::parse_bvh_quality(quality);
             o.leaves = nkd::parse_ray_leaves(leaves);
             o.max_leaf = max_leaf;
+            o.split_capacity = split_capacity;
             o.depth = depth;
             o.samples = samples;
             o.seed = seed;
@@ -415,7 +417,7 @@ NB_MODULE(_nkd, m) {
             new (self) nkd::RayScene(mesh, o, device, "<arrays>");
           },
           "vertices"_a, "triangles"_a, "builder"_a = "neural", "quality"_a = "high", "leaves"_a = "bvh",
-          "max_leaf"_a = 8, "depth"_a = -1,
+          "max_leaf"_a = 8, "split_capacity"_a = 0.2, "depth"_a = -1,
           "samples"_a = 2048, "seed"_a = 1, "model"_a = "", "inference"_a = "recursive", "threads"_a = 0,
           "device"_a.none() = nb::none())
       .def_prop_ro("report_json", &nkd::RayScene::report_json)

@@ -459,6 +459,20 @@ def test_bad_meshes_and_rays_raise():
         nkd.RayScene(v, np.array([[0, 1, 2]]), builder="full", quality="ultra")
     with pytest.raises(ValueError, match="leaves"):
         nkd.RayScene(v, np.array([[0, 1, 2]]), builder="greedy", leaves="scenes")
+    for bad in (-0.1, 4.5, float("nan")):
+        with pytest.raises(ValueError, match="split_capacity"):
+            nkd.RayScene(v, np.array([[0, 1, 2]]), builder="full", split_capacity=bad)
+
+
+def test_split_capacity_bounds_the_split_references(koala):
+    n = len(koala.triangles)
+    refs = {}
+    for c in (0.0, 0.05, 0.2):
+        s = nkd.RayScene(koala.vertices, koala.triangles, builder="full", split_capacity=c)
+        assert s.report["split_capacity"] == c
+        refs[c] = s.report["references"]
+        assert n <= refs[c] <= n + int(n * c) + 1
+    assert refs[0.0] == n and refs[0.2] > n  # no room, no split; Embree's budget, some
 
 
 def test_load_scene_gives_the_cli_counts(koala):

@@ -41,6 +41,10 @@ struct RayOptions {
   BvhQuality quality = BvhQuality::kHigh;  ///< high: spatial splits; medium: binned SAH
   RayLeaves leaves = RayLeaves::kBvh;      ///< hybrids: what is built below the top
   uint32_t max_leaf = 8;                   ///< 1..32
+  /// HIGH: the spatial splits' budget, extra references x the references of each Embree build
+  /// (the whole scene, or each cell of a hybrid), in [0, 4]; Embree's own scene build uses 0.2;
+  /// 0: no spatial splits. The Embree-scene leaves (kScene) and builder kEmbree ignore it.
+  double split_capacity = 0.2;
   int depth = -1;                          ///< top depth; -1: the policy (neural) or 4
   size_t samples = 2048;
   uint64_t seed = 1;

@@ -4,11 +4,14 @@
 #include <embree3/rtcore.h>
 
 #include <algorithm>
+#include <array>
 #include <cmath>
+#include <memory>
 #include <new>
 
 #include "embree_device.h"
 #include "nkd/core/error.h"
+#include "nkd/core/parallel.h"
 #include "nkd/geometry/clip.h"
 
 namespace nkd {
@@ -29,8 +32,12 @@ struct BuildLeaf : BuildNode {
   uint32_t ids[1];  // `count` ids follow
 };
 
+// With spatial splits, the build's triangles packed in the order of its references: Embree's
+// primID is then an index into these, so a split reads one triangle's 36 bytes in place of an
+// index and three vertices scattered over the mesh. Without, primID is the mesh triangle.
 struct Context {
-  const Mesh* mesh;
+  std::unique_ptr<std::array<Vec3, 3>[]> verts;  // [reference] the triangle's vertices
+  std::unique_ptr<uint32_t[]> tri;               // [reference] the mesh triangle
 };
 
 void* create_node(RTCThreadLocalAllocator alloc, unsigned int child_count, void*) {
@@ -57,13 +64,14 @@ void set_bounds(void* node, const RTCBounds** bounds, unsigned int count, void*)
   }
 }
 
-void* create_leaf(RTCThreadLocalAllocator alloc, const RTCBuildPrimitive* prims, size_t count, void*) {
+void* create_leaf(RTCThreadLocalAllocator alloc, const RTCBuildPrimitive* prims, size_t count, void* user) {
   void* mem = rtcThreadLocalAlloc(alloc, sizeof(BuildLeaf) + sizeof(uint32_t) * count, 16);
   auto* l = new (mem) BuildLeaf();
   l->leaf = true;
   // Fragments of one triangle split into the same leaf are one reference.
+  const Context& ctx = *static_cast<const Context*>(user);
   uint32_t* ids = l->ids;
-  for (size_t i = 0; i < count; ++i) ids[i] = prims[i].primID;
+  for (size_t i = 0; i < count; ++i) ids[i] = ctx.tri ? ctx.tri[prims[i].primID] : prims[i].primID;
   std::sort(ids, ids + count);
   l->count = uint32_t(std::unique(ids, ids + count) - ids);
   return l;
@@ -72,9 +80,8 @@ void* create_leaf(RTCThreadLocalAllocator alloc, const RTCBuildPrimitive* prims,
 // Spatial split of a reference at a plane (clip.h: the way Embree splits its own triangles).
 void split_primitive(const RTCBuildPrimitive* p, unsigned int dim, float pos, RTCBounds* left, RTCBounds* right,
                      void* user) {
-  const Mesh& mesh = *static_cast<Context*>(user)->mesh;
-  const UVec3 t = mesh.triangles[p->primID];
-  const Vec3 v[3] = {mesh.positions[t[0]], mesh.positions[t[1]], mesh.positions[t[2]]};
+  const std::array<Vec3, 3>& tv = static_cast<const Context*>(user)->verts[p->primID];
+  const Vec3 v[3] = {tv[0], tv[1], tv[2]};
   const Bounds box{Vec3(p->lower_x, p->lower_y, p->lower_z), Vec3(p->upper_x, p->upper_y, p->upper_z)};
   Bounds side[2];
   split_triangle_bounds(v, box, int(dim), pos, side[0], side[1]);
@@ -124,23 +131,38 @@ Bvh build_bvh_embree(const Mesh& mesh, const std::vector<BuildPrim>& prims, cons
   if (prims.empty()) throw InvalidArgument("build_bvh_embree: no primitives");
   if (o.max_leaf < 1 || o.max_leaf > RTC_BUILD_MAX_PRIMITIVES_PER_LEAF)
     throw InvalidArgument("build_bvh_embree: max_leaf must be 1-" + std::to_string(RTC_BUILD_MAX_PRIMITIVES_PER_LEAF));
+  if (!(o.split_capacity >= 0.0 && o.split_capacity <= 4.0))
+    throw InvalidArgument("build_bvh_embree: split_capacity must be in [0, 4]");
   Bvh out;
   for (const BuildPrim& p : prims) out.bounds.grow(p.box);
 
   const bool high = o.quality == BvhQuality::kHigh;
-  size_t capacity = high ? prims.size() + size_t(double(prims.size()) * o.split_capacity) + 1 : prims.size();
-  std::vector<RTCBuildPrimitive> array(capacity);
-  for (size_t i = 0; i < prims.size(); ++i) {
-    RTCBuildPrimitive& r = array[i];
-    r.lower_x = prims[i].box.lo.x, r.lower_y = prims[i].box.lo.y, r.lower_z = prims[i].box.lo.z;
-    r.upper_x = prims[i].box.hi.x, r.upper_y = prims[i].box.hi.y, r.upper_z = prims[i].box.hi.z;
-    r.geomID = 0;
-    r.primID = prims[i].tri;
+  // HIGH with room for split references takes Embree's spatial-split builder (0: none, binned SAH).
+  const size_t n = prims.size();
+  const size_t capacity = high && o.split_capacity > 0.0 ? n + size_t(double(n) * o.split_capacity) + 1 : n;
+  const bool split = capacity > n;
+  std::unique_ptr<RTCBuildPrimitive[]> array(new RTCBuildPrimitive[capacity]);  // Embree writes past n
+  Context ctx;
+  if (split) {  // left uninitialised: every entry is written below
+    ctx.tri.reset(new uint32_t[n]);
+    ctx.verts.reset(new std::array<Vec3, 3>[n]);
   }
+  parallel_for(n, size_t(1) << 16, [&](size_t b, size_t e) {  // the vertex loads miss: on every thread
+    for (size_t i = b; i < e; ++i) {
+      RTCBuildPrimitive& r = array[i];
+      r.lower_x = prims[i].box.lo.x, r.lower_y = prims[i].box.lo.y, r.lower_z = prims[i].box.lo.z;
+      r.upper_x = prims[i].box.hi.x, r.upper_y = prims[i].box.hi.y, r.upper_z = prims[i].box.hi.z;
+      r.geomID = 0;
+      r.primID = split ? uint32_t(i) : prims[i].tri;
+      if (split) {
+        ctx.tri[i] = prims[i].tri;
+        for (int k = 0; k < 3; ++k) ctx.verts[i][size_t(k)] = mesh.vertex(prims[i].tri, k);
+      }
+    }
+  });
 
   RTCBVH bvh = rtcNewBVH(embree_device());
   embree_check("rtcNewBVH");
-  Context ctx{&mesh};
   RTCBuildArguments args = rtcDefaultBuildArguments();
   args.buildQuality = high ? RTC_BUILD_QUALITY_HIGH : RTC_BUILD_QUALITY_MEDIUM;
   args.maxBranchingFactor = BvhNode::kWidth;
@@ -149,14 +171,14 @@ Bvh build_bvh_embree(const Mesh& mesh, const std::vector<BuildPrim>& prims, cons
   args.traversalCost = o.cost_traversal;
   args.intersectionCost = o.cost_intersect;
   args.bvh = bvh;
-  args.primitives = array.data();
-  args.primitiveCount = prims.size();
+  args.primitives = array.get();
+  args.primitiveCount = n;
   args.primitiveArrayCapacity = capacity;
   args.createNode = create_node;
   args.setNodeChildren = set_children;
   args.setNodeBounds = set_bounds;
   args.createLeaf = create_leaf;
-  args.splitPrimitive = high ? split_primitive : nullptr;
+  args.splitPrimitive = split ? split_primitive : nullptr;
   args.userPtr = &ctx;
   auto* root = static_cast<BuildNode*>(rtcBuildBVH(&args));
   try {

@@ -80,6 +80,7 @@ json bvh_info(const RtBuildReport& r, Builder b) {
                {"nodes", r.bvh.nodes.size()},  {"leaves", r.bvh.leaf_count()},
                {"depth", r.bvh.depth()},       {"references", r.bvh.prim_indices.size()},
                {"ms_build", r.ms_build()}};
+  if (req.bvh.quality == BvhQuality::kHigh) info["split_capacity"] = req.bvh.split_capacity;
   if (req.builder != Builder::kFull) {
     info["top"] = {{"depth", r.top_depth}, {"leaves", r.top_leaves}, {"kd_nodes", r.bvh.kd_nodes}};
     info["expansion"] = "bvh";
@@ -128,6 +129,8 @@ RayScene::RayScene(const Mesh& mesh, const RayOptions& o, Device* device, const 
     : impl_(std::make_unique<Impl>()) {
   const Builder b = o.builder;
   if (o.max_leaf < 1 || o.max_leaf > 32) throw InvalidArgument("max_leaf must be in [1, 32]");
+  if (!(o.split_capacity >= 0.0 && o.split_capacity <= 4.0))
+    throw InvalidArgument("split_capacity must be in [0, 4]");
   if (o.depth < -1 || o.depth > (b == Builder::kOracle ? 6 : 12))
     throw InvalidArgument("depth " + std::to_string(o.depth) + " is beyond the builder's limit");
   if (o.samples < 1) throw InvalidArgument("samples must be at least 1");
@@ -158,6 +161,7 @@ RayScene::RayScene(const Mesh& mesh, const RayOptions& o, Device* device, const 
     req.builder = b;
     req.bvh.quality = o.quality;
     req.bvh.max_leaf = o.max_leaf;
+    req.bvh.split_capacity = o.split_capacity;
     req.depth = o.depth >= 0 ? o.depth : 4;
     req.samples = o.samples;
     req.seed = o.seed;

@@ -25,8 +25,9 @@ struct BvhBuildOptions {
   uint32_t sah_block = 4;       ///< Embree sahBlockSize: leaves cost per block of 4 (one 4-wide test)
   float cost_traversal = 1.2f;  ///< SAH constants given to Embree (the project's ct, ci)
   float cost_intersect = 1.0f;
-  double split_capacity =
-      0.2;  ///< HIGH: spare array capacity for split references, x count (Embree's own builder reserves 1.2x)
+  /// HIGH: spare array capacity for split references, x count, in [0, 4] (Embree's own builder
+  /// reserves 1.2x; 0: no spatial splits, the binned SAH build)
+  double split_capacity = 0.2;
 };
 
 /// A primitive reference: a triangle of the mesh and the bounds of the part of it that counts.

@@ -17,6 +17,12 @@ Bounds clip_triangle_bounds(const Vec3& a, const Vec3& b, const Vec3& c, const B
 /// widened by 2^-21 of its edge's magnitude per coordinate, so the bounds stay conservative.
 /// Embree calls this for every reference at every spatial bin boundary it crosses (most of a
 /// HIGH build), so it is float arithmetic on the vertices, not the exact clip above.
+/// SSE2 where the compiler targets it, else split_triangle_bounds_scalar.
 void split_triangle_bounds(const Vec3 (&v)[3], const Bounds& box, int dim, float pos, Bounds& left, Bounds& right);
+
+/// The same split in plain float code, one coordinate at a time: the portable form and the
+/// reference that the SSE2 form equals to the bit.
+void split_triangle_bounds_scalar(const Vec3 (&v)[3], const Bounds& box, int dim, float pos, Bounds& left,
+                                  Bounds& right);
 
 }  // namespace nkd
