@@ -48,7 +48,7 @@ const char* kRtNotes =
 
 namespace {
 
-const std::set<std::string> kBvhOptions = {"builder", "model",   "inference", "device",   "depth",  "samples",
+const std::set<std::string> kBvhOptions = {"builder", "model",   "inference", "device",   "depth",   "samples",
                                            "seed",    "quality", "leaves",    "max-leaf", "threads", "split-capacity"};
 
 // The BVH of the BVH options (RayScene, nkd/nkd_rt.h), its report printed unless `quiet`.

@@ -396,8 +396,7 @@ NB_MODULE(_nkd, m) {
           "__init__",
           [](nkd::RayScene* self, const Points& vertices, const Triangles& triangles, const std::string& builder,
              const std::string& quality, const std::string& leaves, uint32_t max_leaf, double split_capacity, int depth,
-             size_t samples,
-             uint64_t seed, const std::string& model, const std::string& inference, int threads,
+             size_t samples, uint64_t seed, const std::string& model, const std::string& inference, int threads,
              nkd::Device* device) {
             nkd::Mesh mesh = to_mesh(vertices, triangles);
             nkd::RayOptions o;
@@ -417,9 +416,8 @@ NB_MODULE(_nkd, m) {
             new (self) nkd::RayScene(mesh, o, device, "<arrays>");
           },
           "vertices"_a, "triangles"_a, "builder"_a = "neural", "quality"_a = "high", "leaves"_a = "bvh",
-          "max_leaf"_a = 8, "split_capacity"_a = 0.2, "depth"_a = -1,
-          "samples"_a = 2048, "seed"_a = 1, "model"_a = "", "inference"_a = "recursive", "threads"_a = 0,
-          "device"_a.none() = nb::none())
+          "max_leaf"_a = 8, "split_capacity"_a = 0.2, "depth"_a = -1, "samples"_a = 2048, "seed"_a = 1, "model"_a = "",
+          "inference"_a = "recursive", "threads"_a = 0, "device"_a.none() = nb::none())
       .def_prop_ro("report_json", &nkd::RayScene::report_json)
       .def_prop_ro("triangles", &nkd::RayScene::triangles)
       .def(

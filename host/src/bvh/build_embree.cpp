@@ -4,11 +4,11 @@
 #include <embree3/rtcore.h>
 
 #include <algorithm>
-#include <array>
 #include <cmath>
 #include <memory>
 #include <new>
 
+#include "../geometry/split_sse.h"
 #include "embree_device.h"
 #include "nkd/core/error.h"
 #include "nkd/core/parallel.h"
@@ -35,9 +35,12 @@ struct BuildLeaf : BuildNode {
 // With spatial splits, the build's triangles packed in the order of its references: Embree's
 // primID is then an index into these, so a split reads one triangle's 36 bytes in place of an
 // index and three vertices scattered over the mesh. Without, primID is the mesh triangle.
+struct alignas(16) TriangleRows {
+  float v[3][4];  // x, y, z, 0 per vertex: one aligned load each
+};
 struct Context {
-  std::unique_ptr<std::array<Vec3, 3>[]> verts;  // [reference] the triangle's vertices
-  std::unique_ptr<uint32_t[]> tri;               // [reference] the mesh triangle
+  std::unique_ptr<TriangleRows[]> verts;  // [reference] the triangle's vertices
+  std::unique_ptr<uint32_t[]> tri;        // [reference] the mesh triangle
 };
 
 void* create_node(RTCThreadLocalAllocator alloc, unsigned int child_count, void*) {
@@ -80,17 +83,28 @@ void* create_leaf(RTCThreadLocalAllocator alloc, const RTCBuildPrimitive* prims,
 // Spatial split of a reference at a plane (clip.h: the way Embree splits its own triangles).
 void split_primitive(const RTCBuildPrimitive* p, unsigned int dim, float pos, RTCBounds* left, RTCBounds* right,
                      void* user) {
-  const std::array<Vec3, 3>& tv = static_cast<const Context*>(user)->verts[p->primID];
-  const Vec3 v[3] = {tv[0], tv[1], tv[2]};
+  const TriangleRows& t = static_cast<const Context*>(user)->verts[p->primID];
+  RTCBounds* out[2] = {left, right};
+#if defined(__SSE2__)
+  // RTCBuildPrimitive and RTCBounds hold a box as two four-float rows: loaded and stored as they
+  // are (the rows' fourth floats, ids and padding, are not computed on and are written as 0).
+  const __m128 v[3] = {_mm_load_ps(t.v[0]), _mm_load_ps(t.v[1]), _mm_load_ps(t.v[2])};
+  const float vd[3] = {t.v[0][dim], t.v[1][dim], t.v[2][dim]};
+  __m128 lo[2], hi[2];
+  detail::split_triangle_sse(v, vd, _mm_loadu_ps(&p->lower_x), _mm_loadu_ps(&p->upper_x), int(dim), pos, lo, hi);
+  for (int s = 0; s < 2; ++s) _mm_storeu_ps(&out[s]->lower_x, lo[s]), _mm_storeu_ps(&out[s]->upper_x, hi[s]);
+#else
+  const Vec3 v[3] = {Vec3(t.v[0][0], t.v[0][1], t.v[0][2]), Vec3(t.v[1][0], t.v[1][1], t.v[1][2]),
+                     Vec3(t.v[2][0], t.v[2][1], t.v[2][2])};
   const Bounds box{Vec3(p->lower_x, p->lower_y, p->lower_z), Vec3(p->upper_x, p->upper_y, p->upper_z)};
   Bounds side[2];
   split_triangle_bounds(v, box, int(dim), pos, side[0], side[1]);
-  RTCBounds* out[2] = {left, right};
   for (int s = 0; s < 2; ++s) {
     out[s]->lower_x = side[s].lo.x, out[s]->lower_y = side[s].lo.y, out[s]->lower_z = side[s].lo.z;
     out[s]->upper_x = side[s].hi.x, out[s]->upper_y = side[s].hi.y, out[s]->upper_z = side[s].hi.z;
     out[s]->align0 = out[s]->align1 = 0;
   }
+#endif
 }
 
 // Depth-first flattening: parents before children.
@@ -109,6 +123,33 @@ BvhRef flatten(const BuildNode* n, Bvh& out) {
     out.nodes[index].set(int(c), in->box[c], r);
   }
   return {index, 0};
+}
+
+// Embree's input references (the first prims.size() entries of `array`) and, with spatial splits,
+// the context's packed triangles, on every thread (the vertex loads miss).
+void fill_references(const Mesh& mesh, const std::vector<BuildPrim>& prims, bool split, RTCBuildPrimitive* array,
+                     Context& ctx) {
+  const size_t n = prims.size();
+  if (split) {  // left uninitialised: every entry is written below
+    ctx.tri.reset(new uint32_t[n]);
+    ctx.verts.reset(new TriangleRows[n]);
+  }
+  parallel_for(n, size_t(1) << 16, [&](size_t b, size_t e) {
+    for (size_t i = b; i < e; ++i) {
+      RTCBuildPrimitive& r = array[i];
+      r.lower_x = prims[i].box.lo.x, r.lower_y = prims[i].box.lo.y, r.lower_z = prims[i].box.lo.z;
+      r.upper_x = prims[i].box.hi.x, r.upper_y = prims[i].box.hi.y, r.upper_z = prims[i].box.hi.z;
+      r.geomID = 0;
+      r.primID = split ? uint32_t(i) : prims[i].tri;
+      if (!split) continue;
+      ctx.tri[i] = prims[i].tri;
+      for (int k = 0; k < 3; ++k) {
+        const Vec3 x = mesh.vertex(prims[i].tri, k);
+        float* row = ctx.verts[i].v[k];
+        row[0] = x.x, row[1] = x.y, row[2] = x.z, row[3] = 0.0f;
+      }
+    }
+  });
 }
 
 }  // namespace
@@ -143,23 +184,7 @@ Bvh build_bvh_embree(const Mesh& mesh, const std::vector<BuildPrim>& prims, cons
   const bool split = capacity > n;
   std::unique_ptr<RTCBuildPrimitive[]> array(new RTCBuildPrimitive[capacity]);  // Embree writes past n
   Context ctx;
-  if (split) {  // left uninitialised: every entry is written below
-    ctx.tri.reset(new uint32_t[n]);
-    ctx.verts.reset(new std::array<Vec3, 3>[n]);
-  }
-  parallel_for(n, size_t(1) << 16, [&](size_t b, size_t e) {  // the vertex loads miss: on every thread
-    for (size_t i = b; i < e; ++i) {
-      RTCBuildPrimitive& r = array[i];
-      r.lower_x = prims[i].box.lo.x, r.lower_y = prims[i].box.lo.y, r.lower_z = prims[i].box.lo.z;
-      r.upper_x = prims[i].box.hi.x, r.upper_y = prims[i].box.hi.y, r.upper_z = prims[i].box.hi.z;
-      r.geomID = 0;
-      r.primID = split ? uint32_t(i) : prims[i].tri;
-      if (split) {
-        ctx.tri[i] = prims[i].tri;
-        for (int k = 0; k < 3; ++k) ctx.verts[i][size_t(k)] = mesh.vertex(prims[i].tri, k);
-      }
-    }
-  });
+  fill_references(mesh, prims, split, array.get(), ctx);
 
   RTCBVH bvh = rtcNewBVH(embree_device());
   embree_check("rtcNewBVH");

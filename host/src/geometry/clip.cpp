@@ -5,9 +5,7 @@
 #include <cmath>
 #include <cstring>
 
-#if defined(__SSE2__)
-#include <emmintrin.h>
-#endif
+#include "split_sse.h"
 
 namespace nkd {
 
@@ -119,50 +117,13 @@ void store3(__m128 x, Vec3& p) {
 }
 }  // namespace
 
-// The scalar form's operations lane by lane, with its branches (a branch-free form measured 10 %
-// slower: without SSE4.1's blends its selects cost more than the branches they replace). Equal to
-// it to the bit: the same float operations in the same order, and each min and max with its
-// operands placed so that ties (-0 against +0) keep the same one as std::min and std::max
-// (_mm_min_ps(a, b) is a < b ? a : b, std::min(x, y) is y < x ? y : x).
 void split_triangle_bounds(const Vec3 (&v)[3], const Bounds& box, int d, float pos, Bounds& left, Bounds& right) {
   const __m128 vx[3] = {load3(v[0]), load3(v[1]), load3(v[2])};
   const float vd[3] = {v[0][d], v[1][d], v[2][d]};
-  alignas(16) float lane_d[4] = {0.0f, 0.0f, 0.0f, 0.0f};
-  std::memset(&lane_d[d], 0xff, sizeof(float));
-  const __m128 on_d = _mm_load_ps(lane_d);  // all ones in lane d
-  const __m128 plane = _mm_set1_ps(pos);
-  const __m128 abs_mask = _mm_castsi128_ps(_mm_set1_epi32(0x7fffffff));
-  const __m128 ulp21 = _mm_set1_ps(0x1.0p-21f);
-  __m128 lo[2] = {_mm_set1_ps(INFINITY), _mm_set1_ps(INFINITY)};
-  __m128 hi[2] = {_mm_set1_ps(-INFINITY), _mm_set1_ps(-INFINITY)};
-  for (int i = 0; i < 3; ++i) {
-    const int j = i == 2 ? 0 : i + 1;
-    const __m128 a = vx[i], b = vx[j];
-    const float ad = vd[i], bd = vd[j];
-    if (ad <= pos) lo[0] = _mm_min_ps(a, lo[0]), hi[0] = _mm_max_ps(a, hi[0]);
-    if (ad >= pos) lo[1] = _mm_min_ps(a, lo[1]), hi[1] = _mm_max_ps(a, hi[1]);
-    if ((ad < pos && bd > pos) || (ad > pos && bd < pos)) {
-      const __m128 f = _mm_set1_ps((pos - ad) / (bd - ad));
-      __m128 x = _mm_add_ps(a, _mm_mul_ps(f, _mm_sub_ps(b, a)));
-      __m128 slack = _mm_mul_ps(_mm_add_ps(_mm_and_ps(a, abs_mask), _mm_and_ps(b, abs_mask)), ulp21);
-      x = _mm_or_ps(_mm_and_ps(on_d, plane), _mm_andnot_ps(on_d, x));  // pos on the axis, exactly
-      slack = _mm_andnot_ps(on_d, slack);                               // and no slack there
-      const __m128 xl = _mm_sub_ps(x, slack), xh = _mm_add_ps(x, slack);
-      for (int s = 0; s < 2; ++s) lo[s] = _mm_min_ps(xl, lo[s]), hi[s] = _mm_max_ps(xh, hi[s]);
-    }
-  }
-  const __m128 blo = load3(box.lo), bhi = load3(box.hi);
-  Bounds* out[2] = {&left, &right};
-  for (int s = 0; s < 2; ++s) {
-    // The box cut at the plane, then the triangle's side within it.
-    const __m128 clo = s == 0 ? blo : _mm_or_ps(_mm_and_ps(on_d, plane), _mm_andnot_ps(on_d, blo));
-    const __m128 chi = s == 0 ? _mm_or_ps(_mm_and_ps(on_d, plane), _mm_andnot_ps(on_d, bhi)) : bhi;
-    __m128 rlo = _mm_max_ps(lo[s], clo), rhi = _mm_min_ps(hi[s], chi);
-    // The triangle only touches this side (or rounding emptied it): keep the cut box.
-    if (_mm_movemask_ps(_mm_cmpgt_ps(rlo, rhi)) & 7) rlo = clo, rhi = chi;
-    store3(rlo, out[s]->lo);
-    store3(rhi, out[s]->hi);
-  }
+  __m128 lo[2], hi[2];
+  detail::split_triangle_sse(vx, vd, load3(box.lo), load3(box.hi), d, pos, lo, hi);
+  store3(lo[0], left.lo), store3(hi[0], left.hi);
+  store3(lo[1], right.lo), store3(hi[1], right.hi);
 }
 #else
 void split_triangle_bounds(const Vec3 (&v)[3], const Bounds& box, int d, float pos, Bounds& left, Bounds& right) {
