@@ -33,8 +33,8 @@ struct BuildLeaf : BuildNode {
 };
 
 // With spatial splits, the build's triangles packed in the order of its references: Embree's
-// primID is then an index into these, so a split reads one triangle's 36 bytes in place of an
-// index and three vertices scattered over the mesh. Without, primID is the mesh triangle.
+// primID is then an index into these, so a split reads one triangle's three aligned rows in place
+// of an index and three vertices scattered over the mesh. Without, primID is the mesh triangle.
 struct alignas(16) TriangleRows {
   float v[3][4];  // x, y, z, 0 per vertex: one aligned load each
 };
