@@ -3,6 +3,7 @@
 // (policy, check, report), devices and their programs, save/load, per-call threads, bad input.
 #include <gtest/gtest.h>
 
+#include <cmath>
 #include <cstdio>
 #include <filesystem>
 #include <nlohmann/json.hpp>
@@ -251,6 +252,11 @@ TEST(Facade, RaySceneAnswersAsBruteForceWithTheCallersIds) {
   Mesh broken = mesh;
   broken.triangles.emplace_back(0, 1, 99999);
   EXPECT_THROW(RayScene(broken, ray_options("full")), InputError);
+  for (double bad : {-0.5, 4.01, double(NAN)}) {
+    RayOptions o = ray_options("full");
+    o.split_capacity = bad;
+    EXPECT_THROW(RayScene(mesh, o), InvalidArgument) << bad;
+  }
   RayScene s(mesh, ray_options("full"));
   std::vector<Hit> hits;
   std::vector<Ray> far(1);
