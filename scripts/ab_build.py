@@ -8,7 +8,7 @@ same for BVHs: `nkd render SCENE ARGS` on a 128x128 image, its `bvh.ms_build` ti
 cost, nodes, leaves, references and the image's bytes compared.
 
   build/venv/bin/python3 scripts/ab_build.py --old /tmp/nkd_old --new build/bin/nkd \\
-      --args "--task rt --builder full" --rounds 3 --out docs/results/ab_rt_sweep.json
+      --args "--task rt --builder full" --rounds 3 --out docs/results --name ab_rt_sweep
 """
 import hashlib
 import json

@@ -71,7 +71,7 @@ std::unique_ptr<Backend> make_backend(const Args& args, const Scene& scene, bool
     throw UsageError(e.what());
   }
   o.max_leaf = uint32_t(args.integer("max-leaf", 8, 1, 32));
-  o.split_capacity = args.real("split-capacity", RayOptions{}.split_capacity, 0.0, 4.0);
+  o.split_capacity = args.real("split-capacity", RayOptions{}.split_capacity, 0.0, kMaxSplitCapacity);
   o.depth = int(args.integer("depth", -1, -1, b == Builder::kOracle ? 6 : 12));
   o.samples = size_t(args.integer("samples", 2048, 1, 1 << 24));
   o.seed = uint64_t(args.integer("seed", 1, 0, 1ll << 62));

@@ -172,8 +172,9 @@ Bvh build_bvh_embree(const Mesh& mesh, const std::vector<BuildPrim>& prims, cons
   if (prims.empty()) throw InvalidArgument("build_bvh_embree: no primitives");
   if (o.max_leaf < 1 || o.max_leaf > RTC_BUILD_MAX_PRIMITIVES_PER_LEAF)
     throw InvalidArgument("build_bvh_embree: max_leaf must be 1-" + std::to_string(RTC_BUILD_MAX_PRIMITIVES_PER_LEAF));
-  if (!(o.split_capacity >= 0.0 && o.split_capacity <= 4.0))
-    throw InvalidArgument("build_bvh_embree: split_capacity must be in [0, 4]");
+  if (!(o.split_capacity >= 0.0 && o.split_capacity <= kMaxSplitCapacity))
+    throw InvalidArgument("build_bvh_embree: split_capacity must be in [0, " + std::to_string(int(kMaxSplitCapacity)) +
+                          "]");
   Bvh out;
   for (const BuildPrim& p : prims) out.bounds.grow(p.box);
 

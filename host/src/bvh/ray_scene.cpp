@@ -129,7 +129,8 @@ RayScene::RayScene(const Mesh& mesh, const RayOptions& o, Device* device, const 
     : impl_(std::make_unique<Impl>()) {
   const Builder b = o.builder;
   if (o.max_leaf < 1 || o.max_leaf > 32) throw InvalidArgument("max_leaf must be in [1, 32]");
-  if (!(o.split_capacity >= 0.0 && o.split_capacity <= 4.0)) throw InvalidArgument("split_capacity must be in [0, 4]");
+  if (!(o.split_capacity >= 0.0 && o.split_capacity <= kMaxSplitCapacity))
+    throw InvalidArgument("split_capacity must be in [0, " + std::to_string(int(kMaxSplitCapacity)) + "]");
   if (o.depth < -1 || o.depth > (b == Builder::kOracle ? 6 : 12))
     throw InvalidArgument("depth " + std::to_string(o.depth) + " is beyond the builder's limit");
   if (o.samples < 1) throw InvalidArgument("samples must be at least 1");

@@ -19,9 +19,7 @@ void* raw_allocate(size_t bytes) {
   const size_t size = (bytes + align - 1) / align * align;  // aligned_alloc wants a multiple
   void* p = std::aligned_alloc(align, size);
   if (!p) throw std::bad_alloc();
-#if defined(__linux__) && defined(MADV_HUGEPAGE)
-  if (align == kHuge) madvise(p, size, MADV_HUGEPAGE);  // advice only: a refusal changes nothing
-#endif
+  if (align == kHuge) advise_huge_pages(p, size);  // advice only: a refusal changes nothing
   return p;
 }
 

@@ -19,6 +19,9 @@ enum class BvhQuality { kMedium, kHigh };
 BvhQuality parse_bvh_quality(const std::string& s);  ///< "medium" | "high"
 const char* to_string(BvhQuality q);
 
+/// The largest spatial-split budget (BvhBuildOptions::split_capacity) a build accepts.
+constexpr double kMaxSplitCapacity = 4.0;
+
 struct BvhBuildOptions {
   BvhQuality quality = BvhQuality::kHigh;
   uint32_t max_leaf = 8;        ///< Embree maxLeafSize (its limit is 32)
